@@ -1,0 +1,338 @@
+"""Exact self-collision check: all collider pairs of all checked arm pairs, by GJK.
+
+The kernel `check_state` checks one configuration; `exact_check` validates the
+input, vmaps the kernel over any leading batch shape, streams large batches in
+fixed-size chunks (one compilation), and shards each chunk's batch axis over all
+`jax.devices()`.
+
+Safety rule: a collider pair is "free" only when its GJK converged *and* its
+certified distance lower bound exceeds `free_tolerance` (float rounding of the
+support computations); everything else -- overlap, touching, non-convergence,
+NaN -- is a collision.
+
+Broadphase (paper-independent, verdict-preserving): each collider is enclosed in
+a sphere about its vertex mean m (a point of the hull). For a collider pair,
+|m_a - m_b| is an upper bound on its distance and |m_a - m_b| - r_a - r_b a lower
+bound. A pair whose lower bound exceeds the smallest upper bound of its arm pair
+cannot hold the arm pair's minimum distance, and its lower bound is positive, so
+it is free: GJK is skipped for it (computed on a compact batch of the remaining
+pairs, see `_compacted_gjk`). Verdicts and minimum distances are those of the
+full check; only the distances of pairs that cannot be the minimum are not computed.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .gjk import DEFAULT_ITERATIONS, gjk
+from .kinematics import robot_frames
+from .robot import Robot
+
+DEFAULT_CHUNK = 16384
+"""States per compiled chunk in `exact_check` (bounds memory; one compilation)."""
+LIMIT_TOLERANCE = 1e-9
+"""Joint values this far (m or rad) outside a limit still count as inside (rounding)."""
+
+
+def free_tolerance(dtype) -> float:
+    """Certified clearance (m) below which a pair counts as colliding: 1e-5 m in
+    float32, 1e-9 m in float64 (float rounding of metre-scale support points)."""
+    return 1e-5 if jnp.dtype(dtype) == jnp.float32 else 1e-9
+
+
+class CheckResult(NamedTuple):
+    """Self-collision verdicts for a batch of configurations of shape (...)."""
+
+    collision: jax.Array
+    """(...) bool, True where any checked arm pair collides (or cannot be certified)."""
+    distance: jax.Array
+    """(...) smallest distance over all checked collider pairs, metres (0 when colliding)."""
+    pair_collision: jax.Array
+    """(..., n_pairs) bool per arm pair, in the order of the checked pairs."""
+    pair_distance: jax.Array
+    """(..., n_pairs) smallest distance per arm pair, metres."""
+    converged: jax.Array
+    """(...) bool, every GJK query that ran converged."""
+
+
+@functools.lru_cache(maxsize=None)
+def collider_tables(robot: Robot):
+    """Static padded collider data.
+
+    Returns:
+      dict with `points` (n_col, n_max, 3) metres, padded by repeating the first
+      vertex; `arm` (n_col,) and `frame` (n_col,) indices; `center` (n_col, 3)
+      vertex mean in the collider frame, metres; `radius` (n_col,) metres.
+    """
+    n_max = max(len(c.points) for c in robot.colliders)
+    points = np.stack([
+        np.concatenate([c.points, np.repeat(c.points[:1], n_max - len(c.points), 0)])
+        for c in robot.colliders
+    ])
+    center = np.stack([c.points.mean(0) for c in robot.colliders])
+    radius = np.array([np.linalg.norm(c.points - m, axis=1).max()
+                       for c, m in zip(robot.colliders, center)])
+    return {
+        "points": points,
+        "arm": np.array([robot.arm_index(c.arm) for c in robot.colliders]),
+        "frame": np.array([c.frame for c in robot.colliders]),
+        "center": center,
+        "radius": radius,
+    }
+
+
+@functools.lru_cache(maxsize=None)
+def pair_tables(robot: Robot, pairs: tuple[tuple[str, str], ...]):
+    """Collider index pairs for the given arm pairs.
+
+    Returns:
+      (col_a, col_b, owner): (K,) collider indices and (K,) index into `pairs`.
+    """
+    col_a, col_b, owner = [], [], []
+    for p, (arm_a, arm_b) in enumerate(pairs):
+        for i, ci in enumerate(robot.colliders):
+            for j, cj in enumerate(robot.colliders):
+                if ci.arm == arm_a and cj.arm == arm_b:
+                    col_a.append(i)
+                    col_b.append(j)
+                    owner.append(p)
+    return np.array(col_a), np.array(col_b), np.array(owner)
+
+
+def posed_colliders(robot: Robot, q: jax.Array):
+    """World-frame collider vertices and bounding spheres for one configuration.
+
+    Args:
+      robot: the robot (static).
+      q: (n_joints,) joint values, SI units.
+
+    Returns:
+      (points, centers): (n_col, n_max, 3) and (n_col, 3), metres in T0.
+    """
+    tables = collider_tables(robot)
+    frames = robot_frames(robot, q)[tables["arm"], tables["frame"]]  # (n_col, 4, 4)
+    rot, trans = frames[:, :3, :3], frames[:, :3, 3]
+    points = jnp.einsum("cij,cnj->cni", rot, jnp.asarray(tables["points"], q.dtype))
+    centers = jnp.einsum("cij,cj->ci", rot, jnp.asarray(tables["center"], q.dtype))
+    return points + trans[:, None], centers + trans
+
+
+def within_limits(robot: Robot, q: jax.Array) -> jax.Array:
+    """(...) bool: all joint values finite and inside the robot's limits."""
+    lower = jnp.asarray(robot.lower, q.dtype) - LIMIT_TOLERANCE
+    upper = jnp.asarray(robot.upper, q.dtype) + LIMIT_TOLERANCE
+    return jnp.all(jnp.isfinite(q) & (q >= lower) & (q <= upper), axis=-1)
+
+
+def _pair_candidates(robot, pairs, q):
+    """Per collider pair of one state: sphere bounds and whether GJK must run."""
+    tables = collider_tables(robot)
+    col_a, col_b, owner = pair_tables(robot, pairs)
+    points, centers = posed_colliders(robot, q)
+    upper = jnp.linalg.norm(centers[col_a] - centers[col_b], axis=-1)
+    radius = jnp.asarray(tables["radius"], q.dtype)
+    lower = upper - radius[col_a] - radius[col_b]
+    best_upper = jnp.full(len(pairs), jnp.inf, q.dtype).at[owner].min(upper)
+    need = ~(lower > best_upper[owner]) | ~jnp.isfinite(lower)
+    return points, lower, need
+
+
+def _reduce(pairs, owner, distance, collide, converged, dtype):
+    n_pairs = len(pairs)
+    pair_distance = jnp.full(distance.shape[:-1] + (n_pairs,), jnp.inf, dtype)
+    pair_distance = pair_distance.at[..., owner].min(distance)
+    pair_collision = jnp.zeros(distance.shape[:-1] + (n_pairs,), bool).at[..., owner].max(collide)
+    return CheckResult(
+        collision=jnp.any(pair_collision, -1),
+        distance=jnp.min(pair_distance, -1),
+        pair_collision=pair_collision,
+        pair_distance=pair_distance,
+        converged=jnp.all(converged, -1),
+    )
+
+
+def check_state(robot: Robot, q: jax.Array, *, pairs: tuple[tuple[str, str], ...] | None = None,
+                iterations: int = DEFAULT_ITERATIONS) -> CheckResult:
+    """Exact check of one configuration, GJK on every collider pair (no broadphase).
+
+    The reference kernel: differentiable through `distance`, usable inside user jit
+    and vmap. `exact_check` gives the same verdicts faster on batches.
+
+    Args:
+      robot: the robot (static).
+      q: (n_joints,) joint values, SI units.
+      pairs: arm pairs to check (default `robot.pairs`).
+      iterations: GJK iteration bound (static).
+
+    Returns:
+      `CheckResult` with scalar `collision` and (n_pairs,) per-pair fields.
+    """
+    pairs = robot.pairs if pairs is None else pairs
+    col_a, col_b, owner = pair_tables(robot, pairs)
+    points, _ = posed_colliders(robot, q)
+    res = jax.vmap(functools.partial(gjk, iterations=iterations))(
+        points[col_a], points[col_b])
+    free = res.converged & (res.distance_lower_bound > free_tolerance(q.dtype))
+    collide = ~free | ~within_limits(robot, q)
+    return _reduce(pairs, owner, res.distance, collide, res.converged, q.dtype)
+
+
+def _compacted_gjk(points_a, points_b, need, iterations, block):
+    """GJK on the entries where `need`, gathered into fixed-size blocks.
+
+    Args:
+      points_a, points_b: (M, n, 3) collider vertices of M collider-pair queries.
+      need: (M,) bool, queries to run; the others get distance +inf, free.
+      block: static block size.
+
+    Returns:
+      (distance, lower_bound, converged), each (M,).
+    """
+    m = need.shape[0]
+    order = jnp.argsort(~need, stable=True)  # needed first
+    count = jnp.sum(need)
+    n_blocks = -(-m // block)
+    pad = n_blocks * block - m
+    order = jnp.concatenate([order, jnp.zeros(pad, order.dtype)])
+    dtype = points_a.dtype
+    init = (jnp.int32(0), jnp.full(m, jnp.inf, dtype), jnp.full(m, jnp.inf, dtype),
+            jnp.ones(m, bool))
+    kernel = jax.vmap(functools.partial(gjk, iterations=iterations))
+
+    def cond(state):
+        return state[0] * block < count
+
+    def body(state):
+        b, dist, lower, conv = state
+        idx = jax.lax.dynamic_slice(order, (b * block,), (block,))
+        valid = (b * block + jnp.arange(block)) < count
+        res = kernel(points_a[idx], points_b[idx])
+        target = jnp.where(valid, idx, m)  # out-of-range index: dropped
+        dist = dist.at[target].set(res.distance, mode="drop")
+        lower = lower.at[target].set(res.distance_lower_bound, mode="drop")
+        conv = conv.at[target].set(res.converged, mode="drop")
+        return b + 1, dist, lower, conv
+
+    _, dist, lower, conv = jax.lax.while_loop(cond, body, init)
+    return dist, lower, conv
+
+
+@functools.partial(jax.jit, static_argnames=("robot", "pairs", "iterations", "block"))
+def _check_chunk(q, *, robot, pairs, iterations, block):
+    """Broadphase + compacted GJK for a (N, n_joints) chunk."""
+    col_a, col_b, owner = pair_tables(robot, pairs)
+    points, sphere_lower, need = jax.vmap(lambda x: _pair_candidates(robot, pairs, x))(q)
+    n, k = need.shape
+    flat_a = points[:, col_a].reshape(n * k, *points.shape[2:])
+    flat_b = points[:, col_b].reshape(n * k, *points.shape[2:])
+    dist, lower, conv = _compacted_gjk(flat_a, flat_b, need.reshape(-1), iterations, block)
+    dist, lower, conv = dist.reshape(n, k), lower.reshape(n, k), conv.reshape(n, k)
+    lower = jnp.where(need, lower, sphere_lower)
+    dist = jnp.where(need, dist, jnp.inf)  # skipped pairs cannot hold the minimum
+    free = conv & (lower > free_tolerance(q.dtype))
+    collide = ~free | ~within_limits(robot, q)[:, None]
+    return _reduce(pairs, owner, dist, collide, conv, q.dtype)
+
+
+def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
+    """Check shape, finiteness and joint limits of host-side joint values.
+
+    Args:
+      q: (..., n_joints) joint values, SI units.
+      on_invalid: `"raise"` (default) or `"collision"` (invalid states are reported
+        as colliding by the checkers).
+
+    Returns:
+      q as a floating NumPy array.
+
+    Raises:
+      ValueError: wrong shape; or, with `on_invalid="raise"`, a NaN, infinite or
+        out-of-limit value (the message names the joint and the state index).
+    """
+    if on_invalid not in ("raise", "collision"):
+        raise ValueError(f"on_invalid must be 'raise' or 'collision', got {on_invalid!r}")
+    arr = np.asarray(q)
+    if not np.issubdtype(arr.dtype, np.floating):
+        arr = arr.astype(np.float32)
+    if arr.ndim < 1 or arr.shape[-1] != robot.n_joints:
+        raise ValueError(f"q must have shape (..., {robot.n_joints}) with joints "
+                         f"{robot.joint_names[:2]}...; got shape {arr.shape}")
+    if on_invalid == "raise":
+        flat = arr.reshape(-1, robot.n_joints)
+        bad = ~np.isfinite(flat)
+        bad |= flat < robot.lower - LIMIT_TOLERANCE
+        bad |= flat > robot.upper + LIMIT_TOLERANCE
+        if bad.any():
+            state, joint = np.argwhere(bad)[0]
+            value = flat[state, joint]
+            raise ValueError(
+                f"invalid joint value {value!r} for {robot.joint_names[joint]} in state "
+                f"{np.unravel_index(state, arr.shape[:-1]) if arr.ndim > 1 else ()}: limits are "
+                f"[{robot.lower[joint]:.6g}, {robot.upper[joint]:.6g}] (SI units); "
+                f"{int(bad.any(-1).sum())} invalid state(s). Pass on_invalid='collision' to "
+                f"report such states as colliding instead.")
+    return arr
+
+
+def _sharding(n_devices: int):
+    if n_devices == 1:
+        return None
+    mesh = jax.sharding.Mesh(np.array(jax.devices()), ("batch",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+
+def exact_check(robot: Robot, q, *, pairs: Sequence[Sequence[str]] | None = None,
+                iterations: int = DEFAULT_ITERATIONS, chunk_size: int = DEFAULT_CHUNK,
+                on_invalid: str = "raise", block: int | None = None) -> CheckResult:
+    """Exact GJK self-collision check of a batch of configurations.
+
+    Args:
+      robot: the robot.
+      q: (..., n_joints) joint values in `robot.joint_names` order: metres for
+        prismatic joints, radians for revolute ones. float32 or float64.
+      pairs: arm pairs to check, e.g. `[("LF", "RF")]`; default all `robot.pairs`.
+      iterations: GJK iteration bound.
+      chunk_size: states per compiled chunk (memory bound; the last chunk is padded).
+      on_invalid: `"raise"` or `"collision"`, see `validate_q`.
+      block: GJK compaction block size (default: a quarter of the chunk's queries).
+
+    Returns:
+      `CheckResult` with leading shape `q.shape[:-1]`, as NumPy arrays.
+
+    Raises:
+      ValueError: bad shape, or invalid values with `on_invalid="raise"`.
+    """
+    arr = validate_q(robot, q, on_invalid=on_invalid)
+    pairs = robot.pairs if pairs is None else tuple(tuple(p) for p in pairs)
+    for p in pairs:
+        robot.pair_index(p)
+    batch = arr.shape[:-1]
+    flat = arr.reshape(-1, robot.n_joints)
+    n = flat.shape[0]
+    n_dev = jax.device_count()
+    size = min(chunk_size, max(n, 1))
+    size = -(-size // n_dev) * n_dev
+    k = len(pair_tables(robot, pairs)[0])
+    block = block or max(64, size * k // 4)
+    sharding = _sharding(n_dev)
+    outs = []
+    for start in range(0, max(n, 1), size):
+        part = flat[start:start + size]
+        if len(part) < size:
+            part = np.concatenate([part, np.repeat(robot_home(robot, part.dtype)[None],
+                                                   size - len(part), 0)])
+        part = jax.device_put(part, sharding) if sharding else jnp.asarray(part)
+        outs.append(jax.tree.map(np.asarray, _check_chunk(
+            part, robot=robot, pairs=pairs, iterations=iterations, block=block)))
+    res = jax.tree.map(lambda *xs: np.concatenate(xs)[:n], *outs)
+    return jax.tree.map(lambda x: x.reshape(*batch, *x.shape[1:]), res)
+
+
+def robot_home(robot: Robot, dtype=np.float32) -> np.ndarray:
+    """(n_joints,) a configuration inside the limits (mid-range; used for padding)."""
+    return ((robot.lower + robot.upper) / 2).astype(dtype)

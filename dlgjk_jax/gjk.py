@@ -1,0 +1,254 @@
+"""A fixed-iteration, differentiable GJK distance for one pair of convex point sets.
+
+The kernel `gjk(points_a, points_b)` works on one pair; batch it with `jax.vmap`
+(as `collision.py` does). It follows Gilbert, Johnson and Keerthi (IEEE J.
+Robotics and Automation 4(2), 1988) and the paper's section 3: the distance
+between convex hulls A and B is the norm of the point of the Minkowski difference
+C = A - B nearest the origin (paper Eqs. 7-10), found by growing simplices of
+support points (Eqs. 11-12).
+
+Sub-algorithm. The nearest point of the current simplex (at most four vertices)
+is found by enumerating all of its 15 faces -- 4 vertices, 6 edges, 4 triangles
+and the tetrahedron -- projecting the origin onto each face's affine hull with
+closed-form barycentric coordinates (Cramer's rule, i.e. ratios of signed
+lengths, areas and volumes, as in Montanari, Petrinic and Barbieri, ACM TOG
+36(3), 2017), and keeping the nearest projection whose barycentric coordinates are
+all positive. Faces whose Gram determinant is tiny relative to their edge lengths
+(duplicate, collinear or coplanar vertices) are skipped rather than solved; the
+vertices are always valid candidates, so a degenerate simplex never yields NaN.
+Branch-free, so it vmaps without divergence.
+
+Certificate. For any v in C and the support point w of C in direction -v,
+every c in C has |c| >= <v, c>/|v| >= <v, w>/|v|. The running maximum of that
+quantity is returned as `distance_lower_bound`; it is valid whatever the
+sub-algorithm did, so a positive lower bound proves separation. `converged` is
+set when the duality gap |v| - <v, w>/|v| is within `tolerance` (or the origin is
+enclosed). Non-convergence within `iterations` is reported, never hidden.
+
+Gradients. The iteration picks vertex *indices* under `stop_gradient`; the
+nearest point of the final simplex is then recomputed from the input
+coordinates, so `jax.grad` of `distance` is the envelope-theorem gradient
+(lambda_i * v / |v| on the support points) wherever the closest points are unique,
+and finite (zero) where the shapes overlap.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+DEFAULT_ITERATIONS = 32
+"""Upper bound on GJK iterations; polytopes of a few dozen vertices need < 15."""
+TOLERANCE_EPS = 64.0
+"""Default `tolerance` = TOLERANCE_EPS * machine epsilon * largest |coordinate|."""
+
+_EDGES = np.array([(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)])
+_TRIANGLES = np.array([(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)])
+_FACE_DIMS = np.array([0] * 4 + [1] * 6 + [2] * 4 + [3])  # candidate order below
+
+
+class GJKResult(NamedTuple):
+    """Result of one GJK query (add leading axes when vmapped)."""
+
+    distance: jax.Array
+    """() distance between the hulls, metres (0 when they touch or overlap)."""
+    distance_lower_bound: jax.Array
+    """() certified lower bound on the distance (duality gap), metres, >= 0."""
+    point_a: jax.Array
+    """(3,) witness point on hull A nearest B."""
+    point_b: jax.Array
+    """(3,) witness point on hull B nearest A."""
+    converged: jax.Array
+    """() bool: duality gap within tolerance, or origin enclosed."""
+    iterations: jax.Array
+    """() int32 iterations used."""
+
+
+def default_tolerance(points_a: jax.Array, points_b: jax.Array) -> jax.Array:
+    """TOLERANCE_EPS * eps * largest coordinate magnitude (float rounding of supports)."""
+    eps = jnp.finfo(points_a.dtype).eps
+    scale = jnp.maximum(jnp.max(jnp.abs(points_a)), jnp.max(jnp.abs(points_b)))
+    return TOLERANCE_EPS * eps * jnp.maximum(scale, 1.0)
+
+
+def _safe_div(num, den, ok):
+    return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
+
+
+def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
+    """Point nearest the origin on the convex hull of a simplex's active vertices.
+
+    Args:
+      vertices: (4, 3) simplex vertices (points of C = A - B).
+      mask: (4,) bool, which vertices are active (at least one).
+
+    Returns:
+      (lam, v, member): (4,) barycentric weights (0 for inactive vertices), (3,) the
+      nearest point v = lam @ vertices, (4,) bool vertices of the face it lies on.
+    """
+    dtype = vertices.dtype
+    rtol = 16 * jnp.finfo(dtype).eps
+    p = vertices
+    cands_lam, cands_d2, cands_ok = [], [], []
+
+    # Vertices.
+    eye = jnp.eye(4, dtype=dtype)
+    cands_lam.append(eye)
+    cands_d2.append(jnp.sum(p * p, axis=-1))
+    cands_ok.append(mask)
+
+    # Edges: origin projected on the line p_i + t (p_j - p_i).
+    i, j = _EDGES[:, 0], _EDGES[:, 1]
+    e = p[j] - p[i]
+    ee = jnp.sum(e * e, -1)
+    ok = mask[i] & mask[j] & (ee > rtol * (jnp.sum(p[i] ** 2, -1) + jnp.sum(p[j] ** 2, -1)))
+    t = _safe_div(-jnp.sum(p[i] * e, -1), ee, ok)
+    ok = ok & (t > 0) & (t < 1)
+    lam = (1 - t)[:, None] * eye[i] + t[:, None] * eye[j]
+    pt = p[i] + t[:, None] * e
+    cands_lam.append(lam)
+    cands_d2.append(jnp.sum(pt * pt, -1))
+    cands_ok.append(ok)
+
+    # Triangles: project the origin on the plane, then barycentric coordinates as
+    # ratios of signed areas about the normal (Montanari et al.'s S2D, without the
+    # axis-aligned projection: the ratio of dot products with n is equivalent).
+    i, j, k = _TRIANGLES[:, 0], _TRIANGLES[:, 1], _TRIANGLES[:, 2]
+    e1, e2 = p[j] - p[i], p[k] - p[i]
+    n = jnp.cross(e1, e2)
+    nn = jnp.sum(n * n, -1)  # = (2 area)^2
+    ok = mask[i] & mask[j] & mask[k] & (nn > rtol * jnp.sum(e1 * e1, -1) * jnp.sum(e2 * e2, -1))
+    s = n * _safe_div(jnp.sum(p[i] * n, -1), nn, ok)[:, None]  # origin projected on the plane
+    lam_i = _safe_div(jnp.sum(n * jnp.cross(p[j] - s, p[k] - s), -1), nn, ok)
+    lam_j = _safe_div(jnp.sum(n * jnp.cross(p[k] - s, p[i] - s), -1), nn, ok)
+    lam_k = _safe_div(jnp.sum(n * jnp.cross(p[i] - s, p[j] - s), -1), nn, ok)
+    ok = ok & (lam_i > 0) & (lam_j > 0) & (lam_k > 0)
+    lam = lam_i[:, None] * eye[i] + lam_j[:, None] * eye[j] + lam_k[:, None] * eye[k]
+    cands_lam.append(lam)
+    cands_d2.append(jnp.sum(s * s, -1))
+    cands_ok.append(ok)
+
+    # Tetrahedron: barycentric coordinates of the origin as ratios of signed volumes.
+    e1, e2, e3 = p[1] - p[0], p[2] - p[0], p[3] - p[0]
+    volume = jnp.dot(e1, jnp.cross(e2, e3))
+    size = jnp.sqrt(jnp.sum(e1 * e1) * jnp.sum(e2 * e2) * jnp.sum(e3 * e3))
+    ok = jnp.all(mask) & (jnp.abs(volume) > rtol * size)
+    r = -p[0]
+    mu = jnp.stack([
+        _safe_div(jnp.dot(r, jnp.cross(e2, e3)), volume, ok),
+        _safe_div(jnp.dot(e1, jnp.cross(r, e3)), volume, ok),
+        _safe_div(jnp.dot(e1, jnp.cross(e2, r)), volume, ok),
+    ])
+    ok = ok & jnp.all(mu > 0) & (jnp.sum(mu) < 1)
+    lam = jnp.concatenate([1 - jnp.sum(mu, keepdims=True), mu])
+    cands_lam.append(lam[None])
+    cands_d2.append(jnp.zeros((1,), dtype))  # the origin is inside
+    cands_ok.append(ok[None])
+
+    lam_all = jnp.concatenate(cands_lam)  # (15, 4), ordered by face size
+    d2_all = jnp.where(jnp.concatenate(cands_ok), jnp.concatenate(cands_d2), jnp.inf)
+    # Ties within rounding go to the larger face: a valid face's nearest point is no
+    # farther than its sub-faces' in exact arithmetic, and keeping the larger face
+    # stops float32 from cycling on steep, nearly perpendicular faces.
+    scale2 = jnp.max(jnp.sum(p * p, -1) * mask)
+    dims = jnp.asarray(_FACE_DIMS, dtype)
+    best = jnp.argmin(d2_all - dims * (8 * jnp.finfo(dtype).eps) * scale2)
+    lam = lam_all[best]
+    member = lam > 0
+    member = jnp.where(jnp.any(member), member, mask)
+    return lam, lam @ p, member
+
+
+def _support(points: jax.Array, direction: jax.Array) -> jax.Array:
+    """Index of the support point of a point set in `direction` (paper Eq. 11)."""
+    return jnp.argmax(points @ direction).astype(jnp.int32)
+
+
+def gjk(points_a: jax.Array, points_b: jax.Array, *, iterations: int = DEFAULT_ITERATIONS,
+        tolerance: float | jax.Array | None = None) -> GJKResult:
+    """Distance between the convex hulls of two point sets (one pair; vmap to batch).
+
+    Args:
+      points_a: (n_a, 3) points of shape A, metres. Duplicates and interior points
+        are allowed (padding by repeating a point is harmless).
+      points_b: (n_b, 3) points of shape B, metres, same dtype.
+      iterations: static maximum number of GJK iterations.
+      tolerance: duality-gap tolerance in metres; default `default_tolerance`.
+
+    Returns:
+      `GJKResult`; `distance` is differentiable w.r.t. both point sets.
+
+    References:
+      Gilbert, Johnson, Keerthi 1988; Montanari et al. 2017 (see module docstring).
+    """
+    points_a = jnp.asarray(points_a)
+    points_b = jnp.asarray(points_b, points_a.dtype)
+    dtype = points_a.dtype
+    if tolerance is None:
+        tolerance = default_tolerance(points_a, points_b)
+    tol = jax.lax.stop_gradient(jnp.asarray(tolerance, dtype))
+    a_const = jax.lax.stop_gradient(points_a)
+    b_const = jax.lax.stop_gradient(points_b)
+
+    def simplex_points(ia, ib):
+        return a_const[ia] - b_const[ib]
+
+    v0 = jnp.mean(a_const, 0) - jnp.mean(b_const, 0)
+    ia0 = jnp.zeros(4, jnp.int32).at[0].set(_support(a_const, -v0))
+    ib0 = jnp.zeros(4, jnp.int32).at[0].set(_support(b_const, v0))
+    mask0 = jnp.array([True, False, False, False])
+    zero = jnp.zeros((), dtype)
+    init = (jnp.int32(0), ia0, ib0, mask0, zero, jnp.bool_(False), jnp.bool_(False),
+            jnp.bool_(False))
+
+    def cond(state):
+        i, *_, done = state
+        return (i < iterations) & ~done
+
+    def body(state):
+        i, ia, ib, mask, lower, _, _, _ = state
+        _, v, member = nearest_on_simplex(simplex_points(ia, ib), mask)
+        vv = jnp.dot(v, v)
+        norm_v = jnp.sqrt(vv)
+        ja, jb = _support(a_const, -v), _support(b_const, v)
+        w = a_const[ja] - b_const[jb]
+        vw = jnp.dot(v, w)
+        lower = jnp.maximum(lower, _safe_div(vw, norm_v, vv > 0))
+        overlap = vv <= tol * tol
+        # v is the projection of the origin on the affine hull of the face `member`, so
+        # <v, s> = |v|^2 for every s on it: a support point already on that face closes
+        # the duality gap exactly (what is left of it is rounding).
+        repeated = jnp.any(member & (ia == ja) & (ib == jb))
+        converged = overlap | repeated | (vv - vw <= tol * norm_v)
+        # A support point on the simplex but off the chosen face: rounding made the
+        # sub-algorithm cycle. Stop; `converged` stays False (the bound still holds).
+        cycling = jnp.any(mask & (ia == ja) & (ib == jb))
+        done = converged | cycling
+        slot = jnp.argmin(member)  # first free slot (a face of < 4 vertices unless enclosed)
+        ia = jnp.where(done, ia, ia.at[slot].set(ja))
+        ib = jnp.where(done, ib, ib.at[slot].set(jb))
+        mask = jnp.where(done, member, member | (jnp.arange(4) == slot))
+        return i + 1, ia, ib, mask, lower, overlap, converged, done
+
+    n_iter, ia, ib, mask, lower, overlap, converged, _ = jax.lax.while_loop(cond, body, init)
+
+    # Differentiable recomputation on the final simplex (indices fixed).
+    sa, sb = points_a[ia], points_b[ib]
+    lam, v, _ = nearest_on_simplex(sa - sb, mask)
+    vv = jnp.dot(v, v)
+    positive = (vv > 0) & ~overlap
+    distance = jnp.where(positive, jnp.sqrt(jnp.where(positive, vv, 1.0)), 0.0)
+    lower = jnp.where(overlap, 0.0, jnp.clip(lower, 0.0, None))
+    # NaN or infinite input: nothing is certified.
+    finite = jnp.all(jnp.isfinite(points_a)) & jnp.all(jnp.isfinite(points_b))
+    return GJKResult(
+        distance=jnp.where(finite, distance, jnp.nan),
+        distance_lower_bound=jnp.where(finite, jax.lax.stop_gradient(lower), 0.0),
+        point_a=lam @ sa,
+        point_b=lam @ sb,
+        converged=converged & finite,
+        iterations=n_iter,
+    )

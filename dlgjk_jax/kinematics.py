@@ -1,0 +1,106 @@
+"""Forward kinematics of D-H arms (paper Eq. 1 and Eq. 2).
+
+The kernel `arm_frames` handles one arm and one configuration; `forward_kinematics`
+vmaps it over the arms of a robot and over any leading batch shape of `q`.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+
+from .robot import Robot
+
+
+def dh_transform(theta: jax.Array, d: jax.Array, a: jax.Array, alpha: jax.Array) -> jax.Array:
+    """The D-H link transform of the paper's Eq. (1), from frame i-1 to frame i.
+
+    Args:
+      theta: () joint angle about z_{i-1}, radians.
+      d: () offset along z_{i-1}, metres.
+      a: () link length along x_i, metres.
+      alpha: () link twist about x_i, radians.
+
+    Returns:
+      (4, 4) homogeneous transform.
+    """
+    ct, st = jnp.cos(theta), jnp.sin(theta)
+    ca, sa = jnp.cos(alpha), jnp.sin(alpha)
+    zero, one = jnp.zeros_like(ct), jnp.ones_like(ct)
+    return jnp.stack([
+        jnp.stack([ct, -st * ca, st * sa, a * ct]),
+        jnp.stack([st, ct * ca, -ct * sa, a * st]),
+        jnp.stack([zero, sa, ca, d]),
+        jnp.stack([zero, zero, zero, one]),
+    ])
+
+
+def arm_frames(dh: jax.Array, is_prismatic: jax.Array, base: jax.Array,
+               q_arm: jax.Array) -> jax.Array:
+    """Chain the link transforms of one arm, the paper's Eq. (2).
+
+    Args:
+      dh: (n, 4) D-H rows [theta offset rad, d offset m, a m, alpha rad].
+      is_prismatic: (n,) True where joint i moves d_i, False where it turns theta_i.
+      base: (4, 4) transform from the robot base T0 to the arm's frame 0.
+      q_arm: (n,) joint values, metres or radians.
+
+    Returns:
+      (n + 1, 4, 4) transforms from T0 to frames 0..n (frame 0 is `base`).
+    """
+    theta = dh[:, 0] + jnp.where(is_prismatic, 0.0, q_arm)
+    d = dh[:, 1] + jnp.where(is_prismatic, q_arm, 0.0)
+    links = jax.vmap(dh_transform)(theta, d, dh[:, 2], dh[:, 3])
+
+    def step(transform, link):
+        nxt = transform @ link
+        return nxt, nxt
+
+    _, frames = jax.lax.scan(step, base, links)
+    return jnp.concatenate([base[None], frames], axis=0)
+
+
+def robot_frames(robot: Robot, q: jax.Array) -> jax.Array:
+    """All arms' frames for one configuration.
+
+    Args:
+      robot: the robot (static).
+      q: (n_joints,) joint values in `robot.joint_names` order, SI units.
+
+    Returns:
+      (n_arms, n_arm_joints + 1, 4, 4) transforms from T0.
+    """
+    dtype = q.dtype
+    q_arms = q.reshape(robot.n_arms, robot.n_arm_joints)
+    return jax.vmap(arm_frames)(
+        jnp.asarray(robot.dh, dtype), jnp.asarray(robot.is_prismatic),
+        jnp.asarray(robot.base, dtype), q_arms,
+    )
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _batched_frames(robot: Robot, q_flat: jax.Array) -> jax.Array:
+    return jax.vmap(functools.partial(robot_frames, robot))(q_flat)
+
+
+def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
+    """Transforms from the base frame T0 to every frame of every arm.
+
+    Args:
+      robot: the robot.
+      q: (..., n_joints) joint values in `robot.joint_names` order, metres for
+        prismatic joints, radians for revolute ones.
+
+    Returns:
+      (..., n_arms, n_arm_joints + 1, 4, 4) homogeneous transforms, metres.
+    """
+    q = jnp.asarray(q)
+    if not jnp.issubdtype(q.dtype, jnp.floating):
+        q = q.astype(jnp.result_type(float))
+    if q.shape[-1:] != (robot.n_joints,):
+        raise ValueError(f"q must have shape (..., {robot.n_joints}), got {q.shape}")
+    batch = q.shape[:-1]
+    frames = _batched_frames(robot, q.reshape(-1, robot.n_joints))
+    return frames.reshape(*batch, *frames.shape[1:])
