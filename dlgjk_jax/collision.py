@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .gjk import DEFAULT_ITERATIONS, gjk
-from .kinematics import robot_frames
+from .kinematics import arm_frames
 from .robot import Robot
 
 DEFAULT_CHUNK = 16384
@@ -91,35 +91,67 @@ def pair_tables(robot: Robot, pairs: tuple[tuple[str, str], ...]):
     """Collider index pairs for the given arm pairs.
 
     Returns:
-      (col_a, col_b, owner): (K,) collider indices and (K,) index into `pairs`.
+      (col_a, col_b, owner, groups): (K,) indices into `used_colliders(robot, pairs)`,
+      (K,) index into `pairs`, and (n_pairs, max_group) the collider-pair indices of
+      each arm pair, padded with K.
     """
+    used = used_colliders(robot, pairs)
     col_a, col_b, owner = [], [], []
     for p, (arm_a, arm_b) in enumerate(pairs):
-        for i, ci in enumerate(robot.colliders):
-            for j, cj in enumerate(robot.colliders):
-                if ci.arm == arm_a and cj.arm == arm_b:
+        for i, ci in enumerate(used):
+            for j, cj in enumerate(used):
+                if robot.colliders[ci].arm == arm_a and robot.colliders[cj].arm == arm_b:
                     col_a.append(i)
                     col_b.append(j)
                     owner.append(p)
-    return np.array(col_a), np.array(col_b), np.array(owner)
+    owner = np.array(owner)
+    size = max(int(np.sum(owner == p)) for p in range(len(pairs)))
+    groups = np.full((len(pairs), size), len(owner))
+    for p in range(len(pairs)):
+        members = np.flatnonzero(owner == p)
+        groups[p, :len(members)] = members
+    return np.array(col_a), np.array(col_b), owner, groups
 
 
-def posed_colliders(robot: Robot, q: jax.Array):
-    """World-frame collider vertices and bounding spheres for one configuration.
+@functools.lru_cache(maxsize=None)
+def used_colliders(robot: Robot, pairs: tuple[tuple[str, str], ...]) -> tuple[int, ...]:
+    """Indices of the colliders on arms that appear in `pairs`."""
+    arms = {a for p in pairs for a in p}
+    return tuple(i for i, c in enumerate(robot.colliders) if c.arm in arms)
+
+
+def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None = None):
+    """World-frame collider vertices and bounding-sphere centres for one configuration.
+
+    Only the arms and frames that carry the requested colliders are computed.
 
     Args:
       robot: the robot (static).
       q: (n_joints,) joint values, SI units.
+      colliders: static collider indices (default all).
 
     Returns:
-      (points, centers): (n_col, n_max, 3) and (n_col, 3), metres in T0.
+      (points, centers): (n_sel, n_max, 3) and (n_sel, 3), metres in T0, for the
+      selected colliders in the given order.
     """
     tables = collider_tables(robot)
-    frames = robot_frames(robot, q)[tables["arm"], tables["frame"]]  # (n_col, 4, 4)
-    rot, trans = frames[:, :3, :3], frames[:, :3, 3]
-    points = jnp.einsum("cij,cnj->cni", rot, jnp.asarray(tables["points"], q.dtype))
-    centers = jnp.einsum("cij,cj->ci", rot, jnp.asarray(tables["center"], q.dtype))
-    return points + trans[:, None], centers + trans
+    colliders = tuple(range(len(robot.colliders))) if colliders is None else colliders
+    dtype = q.dtype
+    q_arms = q.reshape(robot.n_arms, robot.n_arm_joints)
+    frames = {}
+    for arm in sorted({int(tables["arm"][c]) for c in colliders}):
+        top = max(int(tables["frame"][c]) for c in colliders if tables["arm"][c] == arm)
+        frames[arm] = arm_frames(jnp.asarray(robot.dh[arm, :top], dtype),
+                                 jnp.asarray(robot.is_prismatic[arm, :top]),
+                                 jnp.asarray(robot.base[arm], dtype), q_arms[arm, :top])
+    points, centers = [], []
+    for c in colliders:
+        transform = frames[int(tables["arm"][c])][int(tables["frame"][c])]
+        rot, trans = transform[:3, :3], transform[:3, 3]
+        local = jnp.asarray(tables["points"][c], dtype)
+        points.append(jnp.sum(local[:, None, :] * rot[None], -1) + trans)
+        centers.append(rot @ jnp.asarray(tables["center"][c], dtype) + trans)
+    return jnp.stack(points), jnp.stack(centers)
 
 
 def within_limits(robot: Robot, q: jax.Array) -> jax.Array:
@@ -129,17 +161,19 @@ def within_limits(robot: Robot, q: jax.Array) -> jax.Array:
     return jnp.all(jnp.isfinite(q) & (q >= lower) & (q <= upper), axis=-1)
 
 
-def _pair_candidates(robot, pairs, q):
-    """Per collider pair of one state: sphere bounds and whether GJK must run."""
-    tables = collider_tables(robot)
-    col_a, col_b, owner = pair_tables(robot, pairs)
-    points, centers = posed_colliders(robot, q)
+def _sphere_bounds(robot, pairs, q):
+    """Posed colliders of one state and the sphere bounds of its collider pairs.
+
+    Returns:
+      (points, lower, upper): (n_used, n_max, 3) metres; (K,) lower and upper bounds
+      on each collider pair's distance, metres (see the module docstring).
+    """
+    used = used_colliders(robot, pairs)
+    col_a, col_b, _, _ = pair_tables(robot, pairs)
+    points, centers = posed_colliders(robot, q, used)
     upper = jnp.linalg.norm(centers[col_a] - centers[col_b], axis=-1)
-    radius = jnp.asarray(tables["radius"], q.dtype)
-    lower = upper - radius[col_a] - radius[col_b]
-    best_upper = jnp.full(len(pairs), jnp.inf, q.dtype).at[owner].min(upper)
-    need = ~(lower > best_upper[owner]) | ~jnp.isfinite(lower)
-    return points, lower, need
+    radius = jnp.asarray(collider_tables(robot)["radius"][list(used)], q.dtype)
+    return points, upper - radius[col_a] - radius[col_b], upper
 
 
 def _reduce(pairs, owner, distance, collide, converged, dtype):
@@ -173,8 +207,8 @@ def check_state(robot: Robot, q: jax.Array, *, pairs: tuple[tuple[str, str], ...
       `CheckResult` with scalar `collision` and (n_pairs,) per-pair fields.
     """
     pairs = robot.pairs if pairs is None else pairs
-    col_a, col_b, owner = pair_tables(robot, pairs)
-    points, _ = posed_colliders(robot, q)
+    col_a, col_b, owner, _ = pair_tables(robot, pairs)
+    points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
     res = jax.vmap(functools.partial(gjk, iterations=iterations))(
         points[col_a], points[col_b])
     free = res.converged & (res.distance_lower_bound > free_tolerance(q.dtype))
@@ -182,24 +216,24 @@ def check_state(robot: Robot, q: jax.Array, *, pairs: tuple[tuple[str, str], ...
     return _reduce(pairs, owner, res.distance, collide, res.converged, q.dtype)
 
 
-def _compacted_gjk(points_a, points_b, need, iterations, block):
+def _compacted_gjk(gather, need, iterations, block):
     """GJK on the entries where `need`, gathered into fixed-size blocks.
 
     Args:
-      points_a, points_b: (M, n, 3) collider vertices of M collider-pair queries.
+      gather: maps (block,) flat query indices to ((block, n, 3), (block, n, 3))
+        collider vertices.
       need: (M,) bool, queries to run; the others get distance +inf, free.
+      iterations: GJK iteration bound.
       block: static block size.
 
     Returns:
       (distance, lower_bound, converged), each (M,).
     """
     m = need.shape[0]
-    order = jnp.argsort(~need, stable=True)  # needed first
     count = jnp.sum(need)
     n_blocks = -(-m // block)
-    pad = n_blocks * block - m
-    order = jnp.concatenate([order, jnp.zeros(pad, order.dtype)])
-    dtype = points_a.dtype
+    order = jnp.nonzero(need, size=n_blocks * block, fill_value=0)[0]
+    dtype = gather(order[:1])[0].dtype
     init = (jnp.int32(0), jnp.full(m, jnp.inf, dtype), jnp.full(m, jnp.inf, dtype),
             jnp.ones(m, bool))
     kernel = jax.vmap(functools.partial(gjk, iterations=iterations))
@@ -211,7 +245,7 @@ def _compacted_gjk(points_a, points_b, need, iterations, block):
         b, dist, lower, conv = state
         idx = jax.lax.dynamic_slice(order, (b * block,), (block,))
         valid = (b * block + jnp.arange(block)) < count
-        res = kernel(points_a[idx], points_b[idx])
+        res = kernel(*gather(idx))
         target = jnp.where(valid, idx, m)  # out-of-range index: dropped
         dist = dist.at[target].set(res.distance, mode="drop")
         lower = lower.at[target].set(res.distance_lower_bound, mode="drop")
@@ -224,19 +258,45 @@ def _compacted_gjk(points_a, points_b, need, iterations, block):
 
 @functools.partial(jax.jit, static_argnames=("robot", "pairs", "iterations", "block"))
 def _check_chunk(q, *, robot, pairs, iterations, block):
-    """Broadphase + compacted GJK for a (N, n_joints) chunk."""
-    col_a, col_b, owner = pair_tables(robot, pairs)
-    points, sphere_lower, need = jax.vmap(lambda x: _pair_candidates(robot, pairs, x))(q)
-    n, k = need.shape
-    flat_a = points[:, col_a].reshape(n * k, *points.shape[2:])
-    flat_b = points[:, col_b].reshape(n * k, *points.shape[2:])
-    dist, lower, conv = _compacted_gjk(flat_a, flat_b, need.reshape(-1), iterations, block)
+    """Broadphase + two GJK rounds for a (N, n_joints) chunk.
+
+    Round 1 runs GJK, for every state and arm pair, on the collider pair with the
+    smallest sphere lower bound, giving an exact distance d1. Round 2 runs GJK
+    (compacted) only on the collider pairs whose sphere lower bound is <= d1 (or not
+    finite): every other pair is farther than d1 and certified free by its sphere
+    bound, so the arm pair's minimum distance and verdict are those of a full check.
+    """
+    col_a, col_b, owner, groups = pair_tables(robot, pairs)
+    col_a, col_b = jnp.asarray(col_a), jnp.asarray(col_b)
+    dtype = q.dtype
+    points, sphere_lower, _ = jax.vmap(lambda x: _sphere_bounds(robot, pairs, x))(q)
+    n, k = sphere_lower.shape
+    kernel = jax.vmap(functools.partial(gjk, iterations=iterations))
+
+    padded = jnp.concatenate([sphere_lower, jnp.full((n, 1), jnp.inf, dtype)], 1)
+    first = jnp.asarray(groups)[jnp.arange(len(pairs)), jnp.argmin(padded[:, groups], -1)]
+    rows = jnp.arange(n)[:, None]
+    res1 = kernel(points[rows, col_a[first]].reshape(-1, *points.shape[2:]),
+                  points[rows, col_b[first]].reshape(-1, *points.shape[2:]))
+    d1 = res1.distance.reshape(n, -1)
+
+    is_first = jnp.zeros((n, k), bool).at[rows, first].set(True)
+    need = (~(sphere_lower > d1[:, owner]) | ~jnp.isfinite(sphere_lower)) & ~is_first
+
+    def gather(idx):
+        state, pair = idx // k, idx % k
+        return points[state, col_a[pair]], points[state, col_b[pair]]
+
+    dist, lower, conv = _compacted_gjk(gather, need.reshape(-1), iterations, block)
     dist, lower, conv = dist.reshape(n, k), lower.reshape(n, k), conv.reshape(n, k)
-    lower = jnp.where(need, lower, sphere_lower)
-    dist = jnp.where(need, dist, jnp.inf)  # skipped pairs cannot hold the minimum
-    free = conv & (lower > free_tolerance(q.dtype))
+
+    dist = jnp.where(need, dist, jnp.inf).at[rows, first].set(d1)  # skipped: not the minimum
+    lower = jnp.where(need, lower, sphere_lower).at[rows, first].set(
+        res1.distance_lower_bound.reshape(n, -1))
+    conv = jnp.where(need, conv, True).at[rows, first].set(res1.converged.reshape(n, -1))
+    free = conv & (lower > free_tolerance(dtype))
     collide = ~free | ~within_limits(robot, q)[:, None]
-    return _reduce(pairs, owner, dist, collide, conv, q.dtype)
+    return _reduce(pairs, owner, dist, collide, conv, dtype)
 
 
 def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
@@ -299,7 +359,7 @@ def exact_check(robot: Robot, q, *, pairs: Sequence[Sequence[str]] | None = None
       iterations: GJK iteration bound.
       chunk_size: states per compiled chunk (memory bound; the last chunk is padded).
       on_invalid: `"raise"` or `"collision"`, see `validate_q`.
-      block: GJK compaction block size (default: a quarter of the chunk's queries).
+      block: GJK compaction block of the second round (default: an eighth of a chunk).
 
     Returns:
       `CheckResult` with leading shape `q.shape[:-1]`, as NumPy arrays.
@@ -315,10 +375,11 @@ def exact_check(robot: Robot, q, *, pairs: Sequence[Sequence[str]] | None = None
     flat = arr.reshape(-1, robot.n_joints)
     n = flat.shape[0]
     n_dev = jax.device_count()
-    size = min(chunk_size, max(n, 1))
+    # One compiled size per power of two below `chunk_size`; big batches stream in
+    # chunks of exactly `chunk_size` (the last one padded).
+    size = chunk_size if n >= chunk_size else max(64, 1 << (max(n, 1) - 1).bit_length())
     size = -(-size // n_dev) * n_dev
-    k = len(pair_tables(robot, pairs)[0])
-    block = block or max(64, size * k // 4)
+    block = block or max(64, size // 8)
     sharding = _sharding(n_dev)
     outs = []
     for start in range(0, max(n, 1), size):

@@ -34,20 +34,17 @@ and finite (zero) where the shapes overlap.
 
 from __future__ import annotations
 
+from itertools import combinations
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 DEFAULT_ITERATIONS = 32
 """Upper bound on GJK iterations; polytopes of a few dozen vertices need < 15."""
 TOLERANCE_EPS = 64.0
 """Default `tolerance` = TOLERANCE_EPS * machine epsilon * largest |coordinate|."""
 
-_EDGES = np.array([(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)])
-_TRIANGLES = np.array([(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)])
-_FACE_DIMS = np.array([0] * 4 + [1] * 6 + [2] * 4 + [3])  # candidate order below
 
 
 class GJKResult(NamedTuple):
@@ -74,12 +71,23 @@ def default_tolerance(points_a: jax.Array, points_b: jax.Array) -> jax.Array:
     return TOLERANCE_EPS * eps * jnp.maximum(scale, 1.0)
 
 
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+def _sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
 def _safe_div(num, den, ok):
     return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
 
-
 def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     """Point nearest the origin on the convex hull of a simplex's active vertices.
+
+    All 15 faces are tried, unrolled component by component (XLA fuses the
+    arithmetic into a few loops over the batch); see the module docstring.
 
     Args:
       vertices: (4, 3) simplex vertices (points of C = A - B).
@@ -90,81 +98,65 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
       nearest point v = lam @ vertices, (4,) bool vertices of the face it lies on.
     """
     dtype = vertices.dtype
-    rtol = 16 * jnp.finfo(dtype).eps
-    p = vertices
-    cands_lam, cands_d2, cands_ok = [], [], []
+    eps = jnp.finfo(dtype).eps
+    rtol = 16 * eps
+    p = [tuple(vertices[i, c] for c in range(3)) for i in range(4)]
+    m = [mask[i] for i in range(4)]
+    zero = jnp.zeros((), dtype)
+    lams, d2s, oks, dims = [], [], [], []
+    sq = [_dot(pi, pi) for pi in p]
+    for i in range(4):
+        lam = [zero] * 4; lam[i] = jnp.ones((), dtype)
+        lams.append(lam); d2s.append(sq[i]); oks.append(m[i]); dims.append(0)
+    for i, j in combinations(range(4), 2):
+        e = _sub(p[j], p[i]); ee = _dot(e, e)
+        ok = m[i] & m[j] & (ee > rtol * (sq[i] + sq[j]))
+        t = _safe_div(-_dot(p[i], e), ee, ok)
+        ok = ok & (t > 0) & (t < 1)
+        pt = tuple(p[i][c] + t * e[c] for c in range(3))
+        lam = [zero] * 4; lam[i] = 1 - t; lam[j] = t
+        lams.append(lam); d2s.append(_dot(pt, pt)); oks.append(ok); dims.append(1)
+    for i, j, k in combinations(range(4), 3):
+        e1, e2 = _sub(p[j], p[i]), _sub(p[k], p[i])
+        n = _cross(e1, e2); nn = _dot(n, n)
+        ok = m[i] & m[j] & m[k] & (nn > rtol * _dot(e1, e1) * _dot(e2, e2))
+        f = _safe_div(_dot(p[i], n), nn, ok)
+        s = tuple(n[c] * f for c in range(3))
+        pi, pj, pk = _sub(p[i], s), _sub(p[j], s), _sub(p[k], s)
+        li = _safe_div(_dot(n, _cross(pj, pk)), nn, ok)
+        lj = _safe_div(_dot(n, _cross(pk, pi)), nn, ok)
+        lk = _safe_div(_dot(n, _cross(pi, pj)), nn, ok)
+        ok = ok & (li > 0) & (lj > 0) & (lk > 0)
+        lam = [zero] * 4; lam[i] = li; lam[j] = lj; lam[k] = lk
+        lams.append(lam); d2s.append(_dot(s, s)); oks.append(ok); dims.append(2)
+    e1, e2, e3 = _sub(p[1], p[0]), _sub(p[2], p[0]), _sub(p[3], p[0])
+    c23 = _cross(e2, e3)
+    vol = _dot(e1, c23)
+    size2 = _dot(e1, e1) * _dot(e2, e2) * _dot(e3, e3)
+    ok = m[0] & m[1] & m[2] & m[3] & (vol * vol > rtol * rtol * size2)
+    r = tuple(-x for x in p[0])
+    mu1 = _safe_div(_dot(r, c23), vol, ok)
+    mu2 = _safe_div(_dot(e1, _cross(r, e3)), vol, ok)
+    mu3 = _safe_div(_dot(e1, _cross(e2, r)), vol, ok)
+    ok = ok & (mu1 > 0) & (mu2 > 0) & (mu3 > 0) & (mu1 + mu2 + mu3 < 1)
+    lams.append([1 - mu1 - mu2 - mu3, mu1, mu2, mu3]); d2s.append(zero); oks.append(ok); dims.append(3)
 
-    # Vertices.
-    eye = jnp.eye(4, dtype=dtype)
-    cands_lam.append(eye)
-    cands_d2.append(jnp.sum(p * p, axis=-1))
-    cands_ok.append(mask)
-
-    # Edges: origin projected on the line p_i + t (p_j - p_i).
-    i, j = _EDGES[:, 0], _EDGES[:, 1]
-    e = p[j] - p[i]
-    ee = jnp.sum(e * e, -1)
-    ok = mask[i] & mask[j] & (ee > rtol * (jnp.sum(p[i] ** 2, -1) + jnp.sum(p[j] ** 2, -1)))
-    t = _safe_div(-jnp.sum(p[i] * e, -1), ee, ok)
-    ok = ok & (t > 0) & (t < 1)
-    lam = (1 - t)[:, None] * eye[i] + t[:, None] * eye[j]
-    pt = p[i] + t[:, None] * e
-    cands_lam.append(lam)
-    cands_d2.append(jnp.sum(pt * pt, -1))
-    cands_ok.append(ok)
-
-    # Triangles: project the origin on the plane, then barycentric coordinates as
-    # ratios of signed areas about the normal (Montanari et al.'s S2D, without the
-    # axis-aligned projection: the ratio of dot products with n is equivalent).
-    i, j, k = _TRIANGLES[:, 0], _TRIANGLES[:, 1], _TRIANGLES[:, 2]
-    e1, e2 = p[j] - p[i], p[k] - p[i]
-    n = jnp.cross(e1, e2)
-    nn = jnp.sum(n * n, -1)  # = (2 area)^2
-    ok = mask[i] & mask[j] & mask[k] & (nn > rtol * jnp.sum(e1 * e1, -1) * jnp.sum(e2 * e2, -1))
-    s = n * _safe_div(jnp.sum(p[i] * n, -1), nn, ok)[:, None]  # origin projected on the plane
-    lam_i = _safe_div(jnp.sum(n * jnp.cross(p[j] - s, p[k] - s), -1), nn, ok)
-    lam_j = _safe_div(jnp.sum(n * jnp.cross(p[k] - s, p[i] - s), -1), nn, ok)
-    lam_k = _safe_div(jnp.sum(n * jnp.cross(p[i] - s, p[j] - s), -1), nn, ok)
-    ok = ok & (lam_i > 0) & (lam_j > 0) & (lam_k > 0)
-    lam = lam_i[:, None] * eye[i] + lam_j[:, None] * eye[j] + lam_k[:, None] * eye[k]
-    cands_lam.append(lam)
-    cands_d2.append(jnp.sum(s * s, -1))
-    cands_ok.append(ok)
-
-    # Tetrahedron: barycentric coordinates of the origin as ratios of signed volumes.
-    e1, e2, e3 = p[1] - p[0], p[2] - p[0], p[3] - p[0]
-    volume = jnp.dot(e1, jnp.cross(e2, e3))
-    size = jnp.sqrt(jnp.sum(e1 * e1) * jnp.sum(e2 * e2) * jnp.sum(e3 * e3))
-    ok = jnp.all(mask) & (jnp.abs(volume) > rtol * size)
-    r = -p[0]
-    mu = jnp.stack([
-        _safe_div(jnp.dot(r, jnp.cross(e2, e3)), volume, ok),
-        _safe_div(jnp.dot(e1, jnp.cross(r, e3)), volume, ok),
-        _safe_div(jnp.dot(e1, jnp.cross(e2, r)), volume, ok),
-    ])
-    ok = ok & jnp.all(mu > 0) & (jnp.sum(mu) < 1)
-    lam = jnp.concatenate([1 - jnp.sum(mu, keepdims=True), mu])
-    cands_lam.append(lam[None])
-    cands_d2.append(jnp.zeros((1,), dtype))  # the origin is inside
-    cands_ok.append(ok[None])
-
-    lam_all = jnp.concatenate(cands_lam)  # (15, 4), ordered by face size
-    d2_all = jnp.where(jnp.concatenate(cands_ok), jnp.concatenate(cands_d2), jnp.inf)
     # Ties within rounding go to the larger face: a valid face's nearest point is no
     # farther than its sub-faces' in exact arithmetic, and keeping the larger face
     # stops float32 from cycling on steep, nearly perpendicular faces.
-    scale2 = jnp.max(jnp.sum(p * p, -1) * mask)
-    dims = jnp.asarray(_FACE_DIMS, dtype)
-    best = jnp.argmin(d2_all - dims * (8 * jnp.finfo(dtype).eps) * scale2)
-    lam = lam_all[best]
+    d2 = jnp.where(jnp.stack(oks), jnp.stack(d2s), jnp.inf)
+    scale2 = jnp.max(jnp.stack(sq) * mask)
+    best = jnp.argmin(d2 - jnp.asarray(dims, dtype) * (8 * eps) * scale2)
+    lam = jnp.stack([jnp.stack(l) for l in lams])[best]
     member = lam > 0
     member = jnp.where(jnp.any(member), member, mask)
-    return lam, lam @ p, member
+    return lam, lam @ vertices, member
 
 
 def _support(points: jax.Array, direction: jax.Array) -> jax.Array:
     """Index of the support point of a point set in `direction` (paper Eq. 11)."""
-    return jnp.argmax(points @ direction).astype(jnp.int32)
+    score = points[:, 0] * direction[0] + points[:, 1] * direction[1] + points[:, 2] * direction[2]
+    return jnp.argmax(score).astype(jnp.int32)
 
 
 def gjk(points_a: jax.Array, points_b: jax.Array, *, iterations: int = DEFAULT_ITERATIONS,

@@ -52,14 +52,16 @@ def arm_frames(dh: jax.Array, is_prismatic: jax.Array, base: jax.Array,
     """
     theta = dh[:, 0] + jnp.where(is_prismatic, 0.0, q_arm)
     d = dh[:, 1] + jnp.where(is_prismatic, q_arm, 0.0)
-    links = jax.vmap(dh_transform)(theta, d, dh[:, 2], dh[:, 3])
+    frames = [base]
+    for i in range(dh.shape[0]):  # static, short: unrolled (XLA fuses it; scan does not)
+        frames.append(compose(frames[-1], dh_transform(theta[i], d[i], dh[i, 2], dh[i, 3])))
+    return jnp.stack(frames)
 
-    def step(transform, link):
-        nxt = transform @ link
-        return nxt, nxt
 
-    _, frames = jax.lax.scan(step, base, links)
-    return jnp.concatenate([base[None], frames], axis=0)
+def compose(first: jax.Array, second: jax.Array) -> jax.Array:
+    """(4, 4) product first @ second, written as broadcast-and-sum so that XLA fuses
+    it across a vmapped batch (a batched 4x4 `dot` is far slower on CPU)."""
+    return jnp.sum(first[:, :, None] * second[None, :, :], axis=1)
 
 
 def robot_frames(robot: Robot, q: jax.Array) -> jax.Array:
