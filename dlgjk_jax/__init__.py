@@ -15,5 +15,7 @@ from .robot import Collider as Collider
 from .robot import Robot as Robot
 from .robot import RobotFileError as RobotFileError
 from .robot import load_robot as load_robot
+from .workspace import configuration_from_reduced as configuration_from_reduced
+from .workspace import reduced_coordinates as reduced_coordinates
 
 __version__ = "0.1.0"

@@ -149,15 +149,15 @@ def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | Non
         transform = frames[int(tables["arm"][c])][int(tables["frame"][c])]
         rot, trans = transform[:3, :3], transform[:3, 3]
         local = jnp.asarray(tables["points"][c], dtype)
-        points.append(jnp.sum(local[:, None, :] * rot[None], -1) + trans)
+        points.append(jnp.sum(local[:, None, :] * rot[None], -1) + trans[None])
         centers.append(rot @ jnp.asarray(tables["center"][c], dtype) + trans)
     return jnp.stack(points), jnp.stack(centers)
 
 
 def within_limits(robot: Robot, q: jax.Array) -> jax.Array:
     """(...) bool: all joint values finite and inside the robot's limits."""
-    lower = jnp.asarray(robot.lower, q.dtype) - LIMIT_TOLERANCE
-    upper = jnp.asarray(robot.upper, q.dtype) + LIMIT_TOLERANCE
+    lower = jnp.broadcast_to(jnp.asarray(robot.lower, q.dtype) - LIMIT_TOLERANCE, q.shape)
+    upper = jnp.broadcast_to(jnp.asarray(robot.upper, q.dtype) + LIMIT_TOLERANCE, q.shape)
     return jnp.all(jnp.isfinite(q) & (q >= lower) & (q <= upper), axis=-1)
 
 
@@ -375,23 +375,23 @@ def exact_check(robot: Robot, q, *, pairs: Sequence[Sequence[str]] | None = None
     flat = arr.reshape(-1, robot.n_joints)
     n = flat.shape[0]
     n_dev = jax.device_count()
-    # One compiled size per power of two below `chunk_size`; big batches stream in
-    # chunks of exactly `chunk_size` (the last one padded).
-    size = chunk_size if n >= chunk_size else max(64, 1 << (max(n, 1) - 1).bit_length())
-    size = -(-size // n_dev) * n_dev
-    block = block or max(64, size // 8)
     sharding = _sharding(n_dev)
     outs = []
-    for start in range(0, max(n, 1), size):
-        part = flat[start:start + size]
+    for start in range(0, max(n, 1), chunk_size):
+        part = flat[start:start + chunk_size]
+        # Chunks of exactly `chunk_size`; a shorter batch or last chunk is padded to a
+        # power of two (one compilation per bucket), and to a multiple of the devices.
+        size = len(part) if len(part) == chunk_size else max(64, 1 << (len(part) - 1).bit_length())
+        size = -(-min(size, chunk_size) // n_dev) * n_dev
         if len(part) < size:
             part = np.concatenate([part, np.repeat(robot_home(robot, part.dtype)[None],
                                                    size - len(part), 0)])
         part = jax.device_put(part, sharding) if sharding else jnp.asarray(part)
         outs.append(jax.tree.map(np.asarray, _check_chunk(
-            part, robot=robot, pairs=pairs, iterations=iterations, block=block)))
+            part, robot=robot, pairs=pairs, iterations=iterations,
+            block=block or max(64, size // 8))))
     res = jax.tree.map(lambda *xs: np.concatenate(xs)[:n], *outs)
-    return jax.tree.map(lambda x: x.reshape(*batch, *x.shape[1:]), res)
+    return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), res)
 
 
 def robot_home(robot: Robot, dtype=np.float32) -> np.ndarray:

@@ -105,4 +105,4 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
         raise ValueError(f"q must have shape (..., {robot.n_joints}), got {q.shape}")
     batch = q.shape[:-1]
     frames = _batched_frames(robot, q.reshape(-1, robot.n_joints))
-    return frames.reshape(*batch, *frames.shape[1:])
+    return frames.reshape(batch + frames.shape[1:])

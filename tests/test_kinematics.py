@@ -1,0 +1,77 @@
+"""Forward kinematics against the paper's closed forms, Eq. (3) and Eq. (5)."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dlgjk_jax
+
+ATOL_M = 1e-12  # float64 closed forms
+
+
+def _q(robot, **values):
+    q = np.zeros(robot.n_joints)
+    for key, v in values.items():
+        arm, joint = key.split("_")
+        q[robot.joint_index(arm, joint)] = v
+    return q
+
+
+@pytest.mark.parametrize("d1", [0.0, 0.23, 0.5])
+def test_eq3_rf_first_link(robot, d1):
+    frames = np.asarray(dlgjk_jax.forward_kinematics(robot, _q(robot, RF_lift=d1)))
+    t01 = frames[robot.arm_index("RF"), 1]
+    eq3 = np.array([[0, 0, 1, 0], [1, 0, 0, 0.125], [0, 1, 0, d1 + 0.780], [0, 0, 0, 1]])
+    np.testing.assert_allclose(t01, eq3, atol=ATOL_M)
+
+
+@pytest.mark.parametrize("d1,theta2", [(0.0, 0.0), (0.31, 0.7), (0.5, -math.pi / 2), (0.1, 1.2)])
+def test_eq5_translation(robot, d1, theta2):
+    q = _q(robot, RF_lift=d1, RF_shoulder=theta2, LF_lift=d1, LF_shoulder=theta2)
+    frames = np.asarray(dlgjk_jax.forward_kinematics(robot, q))
+    rf = frames[robot.arm_index("RF"), 2, :3, 3]
+    # Eq. (5): [351, 346 sin(theta2) + 125, -346 cos(theta2) + d1 + 780] mm
+    want = np.array([0.351, 0.346 * math.sin(theta2) + 0.125,
+                     -0.346 * math.cos(theta2) + d1 + 0.780])
+    np.testing.assert_allclose(rf, want, atol=ATOL_M)
+    # LF by the same algebra with a1 = -125 mm and theta2 + 90 deg (Table 2 as printed):
+    lf = frames[robot.arm_index("LF"), 2, :3, 3]
+    want_lf = np.array([0.351, -0.346 * math.sin(theta2) - 0.125,
+                        0.346 * math.cos(theta2) + d1 + 0.780])
+    np.testing.assert_allclose(lf, want_lf, atol=ATOL_M)
+
+
+def test_front_arms_point_up_and_down_at_zero(robot):
+    """Table 2 as printed: at zero shoulder angle LF's upper arm points up, RF's down."""
+    frames = np.asarray(dlgjk_jax.forward_kinematics(robot, _q(robot)))
+    for arm, sign in (("LF", 1), ("RF", -1)):
+        i = robot.arm_index(arm)
+        upper_arm = frames[i, 2, :3, 3] - frames[i, 1, :3, 3]
+        assert np.sign(upper_arm[2]) == sign
+
+
+def test_rotations_are_rigid(robot, rng):
+    q = rng.uniform(robot.lower, robot.upper, (50, 16))
+    rot = np.asarray(dlgjk_jax.forward_kinematics(robot, q))[..., :3, :3]
+    eye = np.broadcast_to(np.eye(3), rot.shape)
+    np.testing.assert_allclose(rot @ np.swapaxes(rot, -1, -2), eye, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(rot), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("batch", [(), (1,), (3, 2)])
+def test_batch_shapes_match_single(robot, rng, batch):
+    q = rng.uniform(robot.lower, robot.upper, batch + (16,))
+    frames = dlgjk_jax.forward_kinematics(robot, q)
+    assert frames.shape == batch + (4, 5, 4, 4)
+    flat = np.asarray(frames).reshape(-1, 4, 5, 4, 4)
+    for i, qi in enumerate(q.reshape(-1, 16)):
+        one = jax.jit(lambda x: dlgjk_jax.kinematics.robot_frames(robot, x))(jnp.asarray(qi))
+        np.testing.assert_allclose(flat[i], one, atol=1e-12)
+
+
+def test_bad_shape(robot):
+    with pytest.raises(ValueError, match=r"\(\.\.\., 16\)"):
+        dlgjk_jax.forward_kinematics(robot, np.zeros(15))
