@@ -1,0 +1,187 @@
+"""GJK against coal (distance and verdict), adversarial shapes, and finite differences."""
+
+import importlib
+
+import coal
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import dlgjk_jax
+
+gjk_mod = importlib.import_module("dlgjk_jax.gjk")
+ATOL = {np.float32: 5e-5, np.float64: 1e-9}  # m; float32 rounding on metre-scale shapes
+FREE_TOL = {np.float32: 1e-5, np.float64: 1e-9}  # same as collision.free_tolerance
+
+batched = jax.jit(jax.vmap(dlgjk_jax.gjk))
+
+
+def coal_distance(a, b):
+    """Signed distance between convex hulls by coal (negative: penetration)."""
+    def hull(p):
+        v = coal.StdVec_Vec3s()
+        for x in np.asarray(p, np.float64):
+            v.append(x)
+        return coal.Convex.convexHull(v, False, "")
+
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    return coal.distance(hull(a), coal.Transform3s(), hull(b), coal.Transform3s(), req, res)
+
+
+def random_pairs(rng, n, points=20):
+    scale = rng.uniform(0.02, 0.3, (n, 2, 1, 3))
+    a = rng.normal(size=(n, points, 3)) * scale[:, 0]
+    b = rng.normal(size=(n, points, 3)) * scale[:, 1] + rng.normal(size=(n, 1, 3)) * 0.35
+    return a, b
+
+
+def cube(center=(0, 0, 0), half=0.5, rot=None):
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * half
+    if rot is not None:
+        corners = corners @ rot.T
+    return corners + np.asarray(center)
+
+
+def rotation(rng):
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return q * np.sign(np.linalg.det(q))
+
+
+def adversarial_cases(rng):
+    """(name, A, B) pairs that break naive GJK implementations."""
+    r = rotation(rng)
+    square = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    return [
+        ("touching faces", cube(), cube((1.0, 0, 0))),
+        ("touching edges", cube(), cube((1.0, 1.0, 0))),
+        ("touching vertices", cube(), cube((1.0, 1.0, 1.0))),
+        ("overlapping", cube(), cube((0.5, 0.2, 0.1))),
+        ("nested", cube(), cube(half=0.2)),
+        ("identical", cube(), cube()),
+        ("duplicate points", np.repeat(cube(), 3, 0), np.repeat(cube((2.0, 0.3, 0)), 4, 0)),
+        ("coplanar subsets", np.vstack([square, square + [0, 0, 0.5], [[0.5, 0.5, 0.5]]]),
+         np.vstack([square, [[0.5, 0.5, -1.0]]]) + [0, 0, 1.2]),
+        ("parallel faces offset", cube(), cube((1.3, 0.4, 0.2))),
+        ("far apart", cube(), cube((40.0, -30.0, 20.0))),
+        ("millimetre gap", cube(half=0.05), cube((0.101, 0.0, 0.0), half=0.05)),
+        ("rotated near contact", cube(rot=r), cube((1.2, 0.1, 0.0), rot=rotation(rng))),
+        ("thin sliver", np.array([[0, 0, 0], [1, 0, 0], [0, 1e-4, 0], [0, 0, 1e-4]]),
+         cube((0.5, 0.5, 0.0), half=0.2)),
+    ]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_random_pairs_match_coal(dtype):
+    rng = np.random.default_rng(0)
+    a, b = random_pairs(rng, 1500)
+    a, b = a.astype(dtype), b.astype(dtype)
+    res = jax.tree.map(np.asarray, batched(jnp.asarray(a), jnp.asarray(b)))
+    ref = np.array([coal_distance(x, y) for x, y in zip(a, b, strict=True)])
+    assert res.converged.all()
+    np.testing.assert_allclose(res.distance, np.maximum(ref, 0), atol=ATOL[dtype], rtol=1e-4)
+    assert (res.distance_lower_bound <= np.maximum(ref, 0) + ATOL[dtype]).all()
+    free = res.distance_lower_bound > FREE_TOL[dtype]
+    assert not (free & (ref <= 0)).any(), "a false 'free' verdict"
+    assert (free == (ref > 0))[np.abs(ref) > 4 * ATOL[dtype]].all()
+    assert (ref > 0).mean() > 0.3 and (ref <= 0).mean() > 0.1  # both verdicts exercised
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_adversarial_shapes(dtype):
+    rng = np.random.default_rng(1)
+    for name, a, b in adversarial_cases(rng):
+        a, b = a.astype(dtype), b.astype(dtype)
+        res = dlgjk_jax.gjk(jnp.asarray(a), jnp.asarray(b))
+        ref = max(coal_distance(a, b), 0.0)
+        tol = ATOL[dtype] * max(1.0, np.abs(b).max())
+        assert np.isfinite(float(res.distance)), name
+        assert bool(res.converged), name
+        assert abs(float(res.distance) - ref) <= tol, (name, float(res.distance), ref)
+        if ref <= 0:
+            assert float(res.distance_lower_bound) <= FREE_TOL[dtype], name
+        grad = jax.grad(lambda p, q: dlgjk_jax.gjk(p, q).distance, argnums=(0, 1))(
+            jnp.asarray(a), jnp.asarray(b))
+        assert all(np.isfinite(np.asarray(g)).all() for g in grad), name
+
+
+def test_witness_points_on_hulls():
+    rng = np.random.default_rng(2)
+    a, b = random_pairs(rng, 200)
+    res = jax.tree.map(np.asarray, batched(jnp.asarray(a), jnp.asarray(b)))
+    gap = np.linalg.norm(res.point_a - res.point_b, axis=-1)
+    np.testing.assert_allclose(gap, res.distance, atol=1e-9)
+    from scipy.spatial import ConvexHull
+
+    for i in range(len(a)):
+        for pts, w in ((a[i], res.point_a[i]), (b[i], res.point_b[i])):
+            eq = ConvexHull(pts).equations
+            assert (eq[:, :3] @ w + eq[:, 3] <= 1e-9).all()
+
+
+def test_gradient_matches_finite_differences():
+    rng = np.random.default_rng(3)
+    a, b = random_pairs(rng, 40, points=8)
+    dist = jax.jit(lambda p, q: dlgjk_jax.gjk(p, q).distance)
+    grad = jax.jit(jax.grad(dist, argnums=(0, 1)))
+    h = 1e-6
+    checked = 0
+    for x, y in zip(a, b, strict=True):
+        if max(coal_distance(x, y), 0) < 1e-3:
+            continue  # overlapping: distance is flat zero
+        ga, gb = (np.asarray(g) for g in grad(jnp.asarray(x), jnp.asarray(y)))
+        for arr, g, first in ((x, ga, True), (y, gb, False)):
+            fd = np.zeros_like(arr)
+            for idx in np.ndindex(arr.shape):
+                plus, minus = arr.copy(), arr.copy()
+                plus[idx] += h
+                minus[idx] -= h
+                args_p = (plus, y) if first else (x, plus)
+                args_m = (minus, y) if first else (x, minus)
+                fd[idx] = (float(dist(*map(jnp.asarray, args_p)))
+                           - float(dist(*map(jnp.asarray, args_m)))) / (2 * h)
+            np.testing.assert_allclose(g, fd, atol=1e-6)
+        checked += 1
+    assert checked >= 20
+
+
+def test_non_convergence_is_reported():
+    rng = np.random.default_rng(4)
+    a, b = random_pairs(rng, 200)
+    one = jax.jit(jax.vmap(lambda p, q: dlgjk_jax.gjk(p, q, iterations=1)))
+    res = jax.tree.map(np.asarray, one(jnp.asarray(a), jnp.asarray(b)))
+    assert (~res.converged).sum() > 50
+    ref = np.array([max(coal_distance(x, y), 0) for x, y in zip(a, b, strict=True)])
+    assert (res.distance_lower_bound <= ref + 1e-9).all()  # the bound holds regardless
+    assert (res.iterations <= 1).all()
+
+
+def test_nan_input_is_not_free():
+    a = cube()
+    b = cube((3.0, 0, 0))
+    b[2, 1] = np.nan
+    res = dlgjk_jax.gjk(jnp.asarray(a), jnp.asarray(b))
+    assert not bool(res.converged)
+    assert float(res.distance_lower_bound) == 0.0
+
+
+coords = st.floats(-1.0, 1.0, allow_nan=False, width=64)
+shape = st.lists(st.tuples(coords, coords, coords), min_size=4, max_size=12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(shape, shape, st.tuples(coords, coords, coords))
+def test_symmetry_and_translation_invariance(a, b, shift):
+    a, b, shift = np.array(a), np.array(b) + [1.5, 0, 0], np.array(shift)
+    d_ab = dlgjk_jax.gjk(jnp.asarray(a), jnp.asarray(b))
+    d_ba = dlgjk_jax.gjk(jnp.asarray(b), jnp.asarray(a))
+    d_sh = dlgjk_jax.gjk(jnp.asarray(a + shift), jnp.asarray(b + shift))
+    assert float(d_ab.distance) >= 0
+    np.testing.assert_allclose(float(d_ab.distance), float(d_ba.distance), atol=1e-9)
+    np.testing.assert_allclose(float(d_ab.distance), float(d_sh.distance), atol=1e-9)
+
+
+def test_module_constants():
+    assert gjk_mod.DEFAULT_ITERATIONS >= 16
