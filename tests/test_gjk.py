@@ -89,22 +89,29 @@ def test_random_pairs_match_coal(dtype):
     assert (ref > 0).mean() > 0.3 and (ref <= 0).mean() > 0.1  # both verdicts exercised
 
 
+def pad(points, n):
+    """Repeat the first point up to n rows (duplicates do not change a hull)."""
+    return np.vstack([points, np.repeat(points[:1], n - len(points), 0)])
+
+
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_adversarial_shapes(dtype):
-    rng = np.random.default_rng(1)
-    for name, a, b in adversarial_cases(rng):
-        a, b = a.astype(dtype), b.astype(dtype)
-        res = dlgjk_jax.gjk(jnp.asarray(a), jnp.asarray(b))
-        ref = max(coal_distance(a, b), 0.0)
-        tol = ATOL[dtype] * max(1.0, np.abs(b).max())
-        assert np.isfinite(float(res.distance)), name
-        assert bool(res.converged), name
-        assert abs(float(res.distance) - ref) <= tol, (name, float(res.distance), ref)
+    cases = adversarial_cases(np.random.default_rng(1))
+    n = max(max(len(a), len(b)) for _, a, b in cases)
+    a = np.stack([pad(a, n) for _, a, _ in cases]).astype(dtype)
+    b = np.stack([pad(b, n) for _, _, b in cases]).astype(dtype)
+    res = jax.tree.map(np.asarray, batched(jnp.asarray(a), jnp.asarray(b)))
+    grad = jax.jit(jax.vmap(jax.grad(lambda p, q: dlgjk_jax.gjk(p, q).distance, argnums=(0, 1))))
+    ga, gb = (np.asarray(g) for g in grad(jnp.asarray(a), jnp.asarray(b)))
+    for i, (name, *_) in enumerate(cases):
+        ref = max(coal_distance(a[i], b[i]), 0.0)
+        tol = ATOL[dtype] * max(1.0, np.abs(b[i]).max())
+        assert np.isfinite(res.distance[i]), name
+        assert res.converged[i], name
+        assert abs(res.distance[i] - ref) <= tol, (name, res.distance[i], ref)
         if ref <= 0:
-            assert float(res.distance_lower_bound) <= FREE_TOL[dtype], name
-        grad = jax.grad(lambda p, q: dlgjk_jax.gjk(p, q).distance, argnums=(0, 1))(
-            jnp.asarray(a), jnp.asarray(b))
-        assert all(np.isfinite(np.asarray(g)).all() for g in grad), name
+            assert res.distance_lower_bound[i] <= FREE_TOL[dtype], name
+        assert np.isfinite(ga[i]).all() and np.isfinite(gb[i]).all(), name
 
 
 def test_witness_points_on_hulls():
@@ -162,7 +169,7 @@ def test_nan_input_is_not_free():
     a = cube()
     b = cube((3.0, 0, 0))
     b[2, 1] = np.nan
-    res = dlgjk_jax.gjk(jnp.asarray(a), jnp.asarray(b))
+    res = single(jnp.asarray(a), jnp.asarray(b))
     assert not bool(res.converged)
     assert float(res.distance_lower_bound) == 0.0
 
@@ -171,13 +178,16 @@ coords = st.floats(-1.0, 1.0, allow_nan=False, width=64)
 shape = st.lists(st.tuples(coords, coords, coords), min_size=4, max_size=12)
 
 
+single = jax.jit(dlgjk_jax.gjk)
+
+
 @settings(max_examples=60, deadline=None)
 @given(shape, shape, st.tuples(coords, coords, coords))
 def test_symmetry_and_translation_invariance(a, b, shift):
-    a, b, shift = np.array(a), np.array(b) + [1.5, 0, 0], np.array(shift)
-    d_ab = dlgjk_jax.gjk(jnp.asarray(a), jnp.asarray(b))
-    d_ba = dlgjk_jax.gjk(jnp.asarray(b), jnp.asarray(a))
-    d_sh = dlgjk_jax.gjk(jnp.asarray(a + shift), jnp.asarray(b + shift))
+    a, b, shift = pad(np.array(a), 12), pad(np.array(b), 12) + [1.5, 0, 0], np.array(shift)
+    d_ab = single(jnp.asarray(a), jnp.asarray(b))
+    d_ba = single(jnp.asarray(b), jnp.asarray(a))
+    d_sh = single(jnp.asarray(a + shift), jnp.asarray(b + shift))
     assert float(d_ab.distance) >= 0
     np.testing.assert_allclose(float(d_ab.distance), float(d_ba.distance), atol=1e-9)
     np.testing.assert_allclose(float(d_ab.distance), float(d_sh.distance), atol=1e-9)
