@@ -328,11 +328,12 @@ def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
         bad |= flat < robot.lower - LIMIT_TOLERANCE
         bad |= flat > robot.upper + LIMIT_TOLERANCE
         if bad.any():
-            state, joint = np.argwhere(bad)[0]
-            value = flat[state, joint]
+            state, joint = (int(i) for i in np.argwhere(bad)[0])
+            value = float(flat[state, joint])
+            where = tuple(int(i) for i in np.unravel_index(state, arr.shape[:-1]))
             raise ValueError(
                 f"invalid joint value {value!r} for {robot.joint_names[joint]} in state "
-                f"{np.unravel_index(state, arr.shape[:-1]) if arr.ndim > 1 else ()}: limits are "
+                f"{where}: limits are "
                 f"[{robot.lower[joint]:.6g}, {robot.upper[joint]:.6g}] (SI units); "
                 f"{int(bad.any(-1).sum())} invalid state(s). Pass on_invalid='collision' to "
                 f"report such states as colliding instead.")
