@@ -70,13 +70,19 @@ def collider_tables(robot: Robot):
       vertex mean in the collider frame, metres; `radius` (n_col,) metres.
     """
     n_max = max(len(c.points) for c in robot.colliders)
-    points = np.stack([
-        np.concatenate([c.points, np.repeat(c.points[:1], n_max - len(c.points), 0)])
-        for c in robot.colliders
-    ])
+    points = np.stack(
+        [
+            np.concatenate([c.points, np.repeat(c.points[:1], n_max - len(c.points), 0)])
+            for c in robot.colliders
+        ]
+    )
     center = np.stack([c.points.mean(0) for c in robot.colliders])
-    radius = np.array([np.linalg.norm(c.points - m, axis=1).max()
-                       for c, m in zip(robot.colliders, center)])
+    radius = np.array(
+        [
+            np.linalg.norm(c.points - m, axis=1).max()
+            for c, m in zip(robot.colliders, center, strict=True)
+        ]
+    )
     return {
         "points": points,
         "arm": np.array([robot.arm_index(c.arm) for c in robot.colliders]),
@@ -109,7 +115,7 @@ def pair_tables(robot: Robot, pairs: tuple[tuple[str, str], ...]):
     groups = np.full((len(pairs), size), len(owner))
     for p in range(len(pairs)):
         members = np.flatnonzero(owner == p)
-        groups[p, :len(members)] = members
+        groups[p, : len(members)] = members
     return np.array(col_a), np.array(col_b), owner, groups
 
 
@@ -141,9 +147,12 @@ def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | Non
     frames = {}
     for arm in sorted({int(tables["arm"][c]) for c in colliders}):
         top = max(int(tables["frame"][c]) for c in colliders if tables["arm"][c] == arm)
-        frames[arm] = arm_frames(jnp.asarray(robot.dh[arm, :top], dtype),
-                                 jnp.asarray(robot.is_prismatic[arm, :top]),
-                                 jnp.asarray(robot.base[arm], dtype), q_arms[arm, :top])
+        frames[arm] = arm_frames(
+            jnp.asarray(robot.dh[arm, :top], dtype),
+            jnp.asarray(robot.is_prismatic[arm, :top]),
+            jnp.asarray(robot.base[arm], dtype),
+            q_arms[arm, :top],
+        )
     points, centers = [], []
     for c in colliders:
         transform = frames[int(tables["arm"][c])][int(tables["frame"][c])]
@@ -190,8 +199,13 @@ def _reduce(pairs, owner, distance, collide, converged, dtype):
     )
 
 
-def check_state(robot: Robot, q: jax.Array, *, pairs: tuple[tuple[str, str], ...] | None = None,
-                iterations: int = DEFAULT_ITERATIONS) -> CheckResult:
+def check_state(
+    robot: Robot,
+    q: jax.Array,
+    *,
+    pairs: tuple[tuple[str, str], ...] | None = None,
+    iterations: int = DEFAULT_ITERATIONS,
+) -> CheckResult:
     """Exact check of one configuration, GJK on every collider pair (no broadphase).
 
     The reference kernel: differentiable through `distance`, usable inside user jit
@@ -209,8 +223,7 @@ def check_state(robot: Robot, q: jax.Array, *, pairs: tuple[tuple[str, str], ...
     pairs = robot.pairs if pairs is None else pairs
     col_a, col_b, owner, _ = pair_tables(robot, pairs)
     points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
-    res = jax.vmap(functools.partial(gjk, iterations=iterations))(
-        points[col_a], points[col_b])
+    res = jax.vmap(functools.partial(gjk, iterations=iterations))(points[col_a], points[col_b])
     free = res.converged & (res.distance_lower_bound > free_tolerance(q.dtype))
     collide = ~free | ~within_limits(robot, q)
     return _reduce(pairs, owner, res.distance, collide, res.converged, q.dtype)
@@ -234,8 +247,12 @@ def _compacted_gjk(gather, need, iterations, block):
     n_blocks = -(-m // block)
     order = jnp.nonzero(need, size=n_blocks * block, fill_value=0)[0]
     dtype = gather(order[:1])[0].dtype
-    init = (jnp.int32(0), jnp.full(m, jnp.inf, dtype), jnp.full(m, jnp.inf, dtype),
-            jnp.ones(m, bool))
+    init = (
+        jnp.int32(0),
+        jnp.full(m, jnp.inf, dtype),
+        jnp.full(m, jnp.inf, dtype),
+        jnp.ones(m, bool),
+    )
     kernel = jax.vmap(functools.partial(gjk, iterations=iterations))
 
     def cond(state):
@@ -276,8 +293,10 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     padded = jnp.concatenate([sphere_lower, jnp.full((n, 1), jnp.inf, dtype)], 1)
     first = jnp.asarray(groups)[jnp.arange(len(pairs)), jnp.argmin(padded[:, groups], -1)]
     rows = jnp.arange(n)[:, None]
-    res1 = kernel(points[rows, col_a[first]].reshape(-1, *points.shape[2:]),
-                  points[rows, col_b[first]].reshape(-1, *points.shape[2:]))
+    res1 = kernel(
+        points[rows, col_a[first]].reshape(-1, *points.shape[2:]),
+        points[rows, col_b[first]].reshape(-1, *points.shape[2:]),
+    )
     d1 = res1.distance.reshape(n, -1)
 
     is_first = jnp.zeros((n, k), bool).at[rows, first].set(True)
@@ -291,8 +310,11 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     dist, lower, conv = dist.reshape(n, k), lower.reshape(n, k), conv.reshape(n, k)
 
     dist = jnp.where(need, dist, jnp.inf).at[rows, first].set(d1)  # skipped: not the minimum
-    lower = jnp.where(need, lower, sphere_lower).at[rows, first].set(
-        res1.distance_lower_bound.reshape(n, -1))
+    lower = (
+        jnp.where(need, lower, sphere_lower)
+        .at[rows, first]
+        .set(res1.distance_lower_bound.reshape(n, -1))
+    )
     conv = jnp.where(need, conv, True).at[rows, first].set(res1.converged.reshape(n, -1))
     free = conv & (lower > free_tolerance(dtype))
     collide = ~free | ~within_limits(robot, q)[:, None]
@@ -320,8 +342,10 @@ def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
     if not np.issubdtype(arr.dtype, np.floating):
         arr = arr.astype(np.float32)
     if arr.ndim < 1 or arr.shape[-1] != robot.n_joints:
-        raise ValueError(f"q must have shape (..., {robot.n_joints}) with joints "
-                         f"{robot.joint_names[:2]}...; got shape {arr.shape}")
+        raise ValueError(
+            f"q must have shape (..., {robot.n_joints}) with joints "
+            f"{robot.joint_names[:2]}...; got shape {arr.shape}"
+        )
     if on_invalid == "raise":
         flat = arr.reshape(-1, robot.n_joints)
         bad = ~np.isfinite(flat)
@@ -336,7 +360,8 @@ def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
                 f"{where}: limits are "
                 f"[{robot.lower[joint]:.6g}, {robot.upper[joint]:.6g}] (SI units); "
                 f"{int(bad.any(-1).sum())} invalid state(s). Pass on_invalid='collision' to "
-                f"report such states as colliding instead.")
+                f"report such states as colliding instead."
+            )
     return arr
 
 
@@ -347,9 +372,16 @@ def _sharding(n_devices: int):
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
 
 
-def exact_check(robot: Robot, q, *, pairs: Sequence[Sequence[str]] | None = None,
-                iterations: int = DEFAULT_ITERATIONS, chunk_size: int = DEFAULT_CHUNK,
-                on_invalid: str = "raise", block: int | None = None) -> CheckResult:
+def exact_check(
+    robot: Robot,
+    q,
+    *,
+    pairs: Sequence[Sequence[str]] | None = None,
+    iterations: int = DEFAULT_ITERATIONS,
+    chunk_size: int = DEFAULT_CHUNK,
+    on_invalid: str = "raise",
+    block: int | None = None,
+) -> CheckResult:
     """Exact GJK self-collision check of a batch of configurations.
 
     Args:
@@ -379,18 +411,28 @@ def exact_check(robot: Robot, q, *, pairs: Sequence[Sequence[str]] | None = None
     sharding = _sharding(n_dev)
     outs = []
     for start in range(0, max(n, 1), chunk_size):
-        part = flat[start:start + chunk_size]
+        part = flat[start : start + chunk_size]
         # Chunks of exactly `chunk_size`; a shorter batch or last chunk is padded to a
         # power of two (one compilation per bucket), and to a multiple of the devices.
         size = len(part) if len(part) == chunk_size else max(64, 1 << (len(part) - 1).bit_length())
         size = -(-min(size, chunk_size) // n_dev) * n_dev
         if len(part) < size:
-            part = np.concatenate([part, np.repeat(robot_home(robot, part.dtype)[None],
-                                                   size - len(part), 0)])
+            part = np.concatenate(
+                [part, np.repeat(robot_home(robot, part.dtype)[None], size - len(part), 0)]
+            )
         part = jax.device_put(part, sharding) if sharding else jnp.asarray(part)
-        outs.append(jax.tree.map(np.asarray, _check_chunk(
-            part, robot=robot, pairs=pairs, iterations=iterations,
-            block=block or max(64, size // 8))))
+        outs.append(
+            jax.tree.map(
+                np.asarray,
+                _check_chunk(
+                    part,
+                    robot=robot,
+                    pairs=pairs,
+                    iterations=iterations,
+                    block=block or max(64, size // 8),
+                ),
+            )
+        )
     res = jax.tree.map(lambda *xs: np.concatenate(xs)[:n], *outs)
     return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), res)
 

@@ -46,7 +46,6 @@ TOLERANCE_EPS = 64.0
 """Default `tolerance` = TOLERANCE_EPS * machine epsilon * largest |coordinate|."""
 
 
-
 class GJKResult(NamedTuple):
     """Result of one GJK query (add leading axes when vmapped)."""
 
@@ -74,14 +73,18 @@ def default_tolerance(points_a: jax.Array, points_b: jax.Array) -> jax.Array:
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
+
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
 
 def _sub(a, b):
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
+
 def _safe_div(num, den, ok):
     return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
+
 
 def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     """Point nearest the origin on the convex hull of a simplex's active vertices.
@@ -106,19 +109,30 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     lams, d2s, oks, dims = [], [], [], []
     sq = [_dot(pi, pi) for pi in p]
     for i in range(4):
-        lam = [zero] * 4; lam[i] = jnp.ones((), dtype)
-        lams.append(lam); d2s.append(sq[i]); oks.append(m[i]); dims.append(0)
+        lam = [zero] * 4
+        lam[i] = jnp.ones((), dtype)
+        lams.append(lam)
+        d2s.append(sq[i])
+        oks.append(m[i])
+        dims.append(0)
     for i, j in combinations(range(4), 2):
-        e = _sub(p[j], p[i]); ee = _dot(e, e)
+        e = _sub(p[j], p[i])
+        ee = _dot(e, e)
         ok = m[i] & m[j] & (ee > rtol * (sq[i] + sq[j]))
         t = _safe_div(-_dot(p[i], e), ee, ok)
         ok = ok & (t > 0) & (t < 1)
         pt = tuple(p[i][c] + t * e[c] for c in range(3))
-        lam = [zero] * 4; lam[i] = 1 - t; lam[j] = t
-        lams.append(lam); d2s.append(_dot(pt, pt)); oks.append(ok); dims.append(1)
+        lam = [zero] * 4
+        lam[i] = 1 - t
+        lam[j] = t
+        lams.append(lam)
+        d2s.append(_dot(pt, pt))
+        oks.append(ok)
+        dims.append(1)
     for i, j, k in combinations(range(4), 3):
         e1, e2 = _sub(p[j], p[i]), _sub(p[k], p[i])
-        n = _cross(e1, e2); nn = _dot(n, n)
+        n = _cross(e1, e2)
+        nn = _dot(n, n)
         ok = m[i] & m[j] & m[k] & (nn > rtol * _dot(e1, e1) * _dot(e2, e2))
         f = _safe_div(_dot(p[i], n), nn, ok)
         s = tuple(n[c] * f for c in range(3))
@@ -127,8 +141,14 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
         lj = _safe_div(_dot(n, _cross(pk, pi)), nn, ok)
         lk = _safe_div(_dot(n, _cross(pi, pj)), nn, ok)
         ok = ok & (li > 0) & (lj > 0) & (lk > 0)
-        lam = [zero] * 4; lam[i] = li; lam[j] = lj; lam[k] = lk
-        lams.append(lam); d2s.append(_dot(s, s)); oks.append(ok); dims.append(2)
+        lam = [zero] * 4
+        lam[i] = li
+        lam[j] = lj
+        lam[k] = lk
+        lams.append(lam)
+        d2s.append(_dot(s, s))
+        oks.append(ok)
+        dims.append(2)
     e1, e2, e3 = _sub(p[1], p[0]), _sub(p[2], p[0]), _sub(p[3], p[0])
     c23 = _cross(e2, e3)
     vol = _dot(e1, c23)
@@ -139,7 +159,10 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     mu2 = _safe_div(_dot(e1, _cross(r, e3)), vol, ok)
     mu3 = _safe_div(_dot(e1, _cross(e2, r)), vol, ok)
     ok = ok & (mu1 > 0) & (mu2 > 0) & (mu3 > 0) & (mu1 + mu2 + mu3 < 1)
-    lams.append([1 - mu1 - mu2 - mu3, mu1, mu2, mu3]); d2s.append(zero); oks.append(ok); dims.append(3)
+    lams.append([1 - mu1 - mu2 - mu3, mu1, mu2, mu3])
+    d2s.append(zero)
+    oks.append(ok)
+    dims.append(3)
 
     # Ties within rounding go to the larger face: a valid face's nearest point is no
     # farther than its sub-faces' in exact arithmetic, and keeping the larger face
@@ -147,7 +170,7 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     d2 = jnp.where(jnp.stack(oks), jnp.stack(d2s), jnp.inf)
     scale2 = jnp.max(jnp.stack(sq) * mask)
     best = jnp.argmin(d2 - jnp.asarray(dims, dtype) * (8 * eps) * scale2)
-    lam = jnp.stack([jnp.stack(l) for l in lams])[best]
+    lam = jnp.stack([jnp.stack(face) for face in lams])[best]
     member = lam > 0
     member = jnp.where(jnp.any(member), member, mask)
     return lam, lam @ vertices, member
@@ -159,8 +182,13 @@ def _support(points: jax.Array, direction: jax.Array) -> jax.Array:
     return jnp.argmax(score).astype(jnp.int32)
 
 
-def gjk(points_a: jax.Array, points_b: jax.Array, *, iterations: int = DEFAULT_ITERATIONS,
-        tolerance: float | jax.Array | None = None) -> GJKResult:
+def gjk(
+    points_a: jax.Array,
+    points_b: jax.Array,
+    *,
+    iterations: int = DEFAULT_ITERATIONS,
+    tolerance: float | jax.Array | None = None,
+) -> GJKResult:
     """Distance between the convex hulls of two point sets (one pair; vmap to batch).
 
     Args:
@@ -193,8 +221,16 @@ def gjk(points_a: jax.Array, points_b: jax.Array, *, iterations: int = DEFAULT_I
     ib0 = jnp.zeros(4, jnp.int32).at[0].set(_support(b_const, v0))
     mask0 = jnp.array([True, False, False, False])
     zero = jnp.zeros((), dtype)
-    init = (jnp.int32(0), ia0, ib0, mask0, zero, jnp.bool_(False), jnp.bool_(False),
-            jnp.bool_(False))
+    init = (
+        jnp.int32(0),
+        ia0,
+        ib0,
+        mask0,
+        zero,
+        jnp.bool_(False),
+        jnp.bool_(False),
+        jnp.bool_(False),
+    )
 
     def cond(state):
         i, *_, done = state

@@ -29,16 +29,19 @@ def dh_transform(theta: jax.Array, d: jax.Array, a: jax.Array, alpha: jax.Array)
     ct, st = jnp.cos(theta), jnp.sin(theta)
     ca, sa = jnp.cos(alpha), jnp.sin(alpha)
     zero, one = jnp.zeros_like(ct), jnp.ones_like(ct)
-    return jnp.stack([
-        jnp.stack([ct, -st * ca, st * sa, a * ct]),
-        jnp.stack([st, ct * ca, -ct * sa, a * st]),
-        jnp.stack([zero, sa, ca, d]),
-        jnp.stack([zero, zero, zero, one]),
-    ])
+    return jnp.stack(
+        [
+            jnp.stack([ct, -st * ca, st * sa, a * ct]),
+            jnp.stack([st, ct * ca, -ct * sa, a * st]),
+            jnp.stack([zero, sa, ca, d]),
+            jnp.stack([zero, zero, zero, one]),
+        ]
+    )
 
 
-def arm_frames(dh: jax.Array, is_prismatic: jax.Array, base: jax.Array,
-               q_arm: jax.Array) -> jax.Array:
+def arm_frames(
+    dh: jax.Array, is_prismatic: jax.Array, base: jax.Array, q_arm: jax.Array
+) -> jax.Array:
     """Chain the link transforms of one arm, the paper's Eq. (2).
 
     Args:
@@ -77,8 +80,10 @@ def robot_frames(robot: Robot, q: jax.Array) -> jax.Array:
     dtype = q.dtype
     q_arms = q.reshape(robot.n_arms, robot.n_arm_joints)
     return jax.vmap(arm_frames)(
-        jnp.asarray(robot.dh, dtype), jnp.asarray(robot.is_prismatic),
-        jnp.asarray(robot.base, dtype), q_arms,
+        jnp.asarray(robot.dh, dtype),
+        jnp.asarray(robot.is_prismatic),
+        jnp.asarray(robot.base, dtype),
+        q_arms,
     )
 
 

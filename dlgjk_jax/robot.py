@@ -117,7 +117,9 @@ class Robot:
         try:
             return self.arm_names.index(arm)
         except ValueError:
-            raise KeyError(f"robot {self.name!r} has no arm {arm!r}; arms: {self.arm_names}")
+            raise KeyError(
+                f"robot {self.name!r} has no arm {arm!r}; arms: {self.arm_names}"
+            ) from None
 
     def joint_index(self, arm: str, joint: str) -> int:
         """Index into the 16-vector of `"ARM.joint"`, e.g. `("LF", "lift")`."""
@@ -125,7 +127,7 @@ class Robot:
         try:
             return self.joint_names.index(name)
         except ValueError:
-            raise KeyError(f"robot {self.name!r} has no joint {name!r}")
+            raise KeyError(f"robot {self.name!r} has no joint {name!r}") from None
 
     def pair_index(self, pair: str | tuple[str, str]) -> int:
         """Index of an arm pair given as `("LF", "RF")` or `"LF-RF"`."""
@@ -227,8 +229,11 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
         if n_arm_joints is None:
             n_arm_joints = len(joints)
         if not joints or len(joints) != n_arm_joints:
-            rd.fail(f"{where}.joints", f"every arm needs the same number (>0) of joints, "
-                    f"got {len(joints)} here and {n_arm_joints} in arms[0]")
+            rd.fail(
+                f"{where}.joints",
+                f"every arm needs the same number (>0) of joints, "
+                f"got {len(joints)} here and {n_arm_joints} in arms[0]",
+            )
         rows = []
         for j, joint in enumerate(joints):
             jw = f"{where}.joints[{j}]"
@@ -248,12 +253,14 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
             lower.append(lo * scale)
             upper.append(hi * scale)
             step.append(st * scale)
-            rows.append([
-                rd.number(joint, "theta", jw, 0.0) * to_rad,
-                rd.number(joint, "d", jw, 0.0) * to_m,
-                rd.number(joint, "a", jw, 0.0) * to_m,
-                rd.number(joint, "alpha", jw, 0.0) * to_rad,
-            ])
+            rows.append(
+                [
+                    rd.number(joint, "theta", jw, 0.0) * to_rad,
+                    rd.number(joint, "d", jw, 0.0) * to_m,
+                    rd.number(joint, "a", jw, 0.0) * to_m,
+                    rd.number(joint, "alpha", jw, 0.0) * to_rad,
+                ]
+            )
         dh.append(rows)
         base.append(_read_base(rd, arm, where, to_m, to_rad))
         for k, col in enumerate(rd.get(arm, "colliders", where, list, [])):
@@ -262,12 +269,15 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
             if not 0 <= frame <= n_arm_joints:
                 rd.fail(f"{cw}.frame", f"frame {frame} outside 0..{n_arm_joints}")
             points = _read_points(rd, col, cw) * to_m
-            colliders.append(Collider(arm_name, frame, rd.get(col, "name", cw, str, f"c{k}"),
-                                      points))
+            colliders.append(
+                Collider(arm_name, frame, rd.get(col, "name", cw, str, f"c{k}"), points)
+            )
 
     pairs = []
     for p, pair in enumerate(rd.get(data, "pairs", "", list)):
-        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(s, str) for s in pair)):
+        if not (
+            isinstance(pair, list) and len(pair) == 2 and all(isinstance(s, str) for s in pair)
+        ):
             rd.fail(f"pairs[{p}]", f"expected two arm names, got {pair!r}")
         for s in pair:
             if s not in arm_names:
@@ -304,8 +314,14 @@ def _read_base(rd: _Reader, arm: dict, where: str, to_m: float, to_rad: float) -
     if len(xyz) != 3 or len(rpy) != 3:
         rd.fail(f"{where}.base", "xyz and rpy need three numbers each")
     roll, pitch, yaw = (v * to_rad for v in rpy)
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch),
-                              math.sin(pitch), math.cos(yaw), math.sin(yaw))
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
     transform = np.eye(4)
     transform[:3, :3] = [
         [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
@@ -327,11 +343,15 @@ def _read_points(rd: _Reader, col: dict, where: str) -> np.ndarray:
                 rd.fail(f"{where}.points[{r}]", f"not a finite number: {v!r}")
     points = np.array(raw, dtype=float).reshape(-1, 3)
     if len(points) < 4:
-        rd.fail(f"{where}.points", f"a 3-D convex collider needs at least 4 points, got {len(points)}")
+        rd.fail(
+            f"{where}.points", f"a 3-D convex collider needs at least 4 points, got {len(points)}"
+        )
     centered = points - points.mean(axis=0)
     singular = np.linalg.svd(centered, compute_uv=False)
     if singular[-1] <= COPLANAR_RTOL * singular[0]:
-        rd.fail(f"{where}.points", "all points are coplanar (or collinear): the collider has no volume")
+        rd.fail(
+            f"{where}.points", "all points are coplanar (or collinear): the collider has no volume"
+        )
     from scipy.spatial import ConvexHull  # Qhull
 
     return points[np.sort(ConvexHull(points).vertices)]

@@ -20,8 +20,12 @@ REDUCED_NAMES = ("Hvalue", "shoulder_a", "shoulder_b")
 def pair_joints(robot: Robot, pair) -> tuple[int, int, int, int]:
     """Indices of `[lift_a, shoulder_a, lift_b, shoulder_b]` in the joint vector."""
     arm_a, arm_b = robot.pairs[robot.pair_index(pair)]
-    return (robot.joint_index(arm_a, "lift"), robot.joint_index(arm_a, "shoulder"),
-            robot.joint_index(arm_b, "lift"), robot.joint_index(arm_b, "shoulder"))
+    return (
+        robot.joint_index(arm_a, "lift"),
+        robot.joint_index(arm_a, "shoulder"),
+        robot.joint_index(arm_b, "lift"),
+        robot.joint_index(arm_b, "shoulder"),
+    )
 
 
 def reduced_coordinates(robot: Robot, pair, q) -> np.ndarray:

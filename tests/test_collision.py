@@ -38,8 +38,9 @@ def coal_pair_distances(robot, q):
             for j, cj in enumerate(robot.colliders):
                 if ci.arm == arm_a and cj.arm == arm_b:
                     res = coal.DistanceResult()
-                    d = coal.distance(hulls[i], coal.Transform3s(), hulls[j],
-                                      coal.Transform3s(), req, res)
+                    d = coal.distance(
+                        hulls[i], coal.Transform3s(), hulls[j], coal.Transform3s(), req, res
+                    )
                     best = min(best, d)
         out.append(best)
     return np.array(out)
@@ -89,8 +90,11 @@ def test_lift_difference_property(robot, pair):
     lift = rng.uniform(0, 1, n) * room
     shifted[:, la] += lift
     shifted[:, lb] += lift
-    np.testing.assert_allclose(dlgjk_jax.reduced_coordinates(robot, pair, shifted),
-                               dlgjk_jax.reduced_coordinates(robot, pair, base), atol=1e-12)
+    np.testing.assert_allclose(
+        dlgjk_jax.reduced_coordinates(robot, pair, shifted),
+        dlgjk_jax.reduced_coordinates(robot, pair, base),
+        atol=1e-12,
+    )
     a = dlgjk_jax.exact_check(robot, base.astype(np.float32), pairs=[pair.split("-")])
     b = dlgjk_jax.exact_check(robot, shifted.astype(np.float32), pairs=[pair.split("-")])
     np.testing.assert_allclose(a.distance, b.distance, atol=LIFT_ATOL_M)
@@ -135,8 +139,9 @@ def test_no_retrace_in_steady_state(robot, rng):
     dlgjk_jax.exact_check(robot, q)
     before = collision._check_chunk._cache_size()
     for _ in range(3):
-        dlgjk_jax.exact_check(robot, rng.uniform(robot.lower, robot.upper, (100, 16)).astype(
-            np.float32))
+        dlgjk_jax.exact_check(
+            robot, rng.uniform(robot.lower, robot.upper, (100, 16)).astype(np.float32)
+        )
     assert collision._check_chunk._cache_size() == before
 
 
@@ -151,10 +156,18 @@ def test_sharded_over_two_host_devices(robot, rng):
         print(json.dumps({"collision": res.collision.tolist(),
                           "distance": res.distance.tolist()}))
     """)
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
-               JAX_PLATFORMS="cpu")
-    out = subprocess.run([sys.executable, "-c", code], input=json.dumps(q.tolist()),
-                         capture_output=True, text=True, env=env, timeout=600, check=True)
+    env = dict(
+        os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        input=json.dumps(q.tolist()),
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+        check=True,
+    )
     got = json.loads(out.stdout.strip().splitlines()[-1])
     np.testing.assert_array_equal(got["collision"], want.collision)
     np.testing.assert_allclose(got["distance"], want.distance, atol=1e-6)

@@ -21,6 +21,7 @@ batched = jax.jit(jax.vmap(dlgjk_jax.gjk))
 
 def coal_distance(a, b):
     """Signed distance between convex hulls by coal (negative: penetration)."""
+
     def hull(p):
         v = coal.StdVec_Vec3s()
         for x in np.asarray(p, np.float64):
@@ -62,14 +63,20 @@ def adversarial_cases(rng):
         ("nested", cube(), cube(half=0.2)),
         ("identical", cube(), cube()),
         ("duplicate points", np.repeat(cube(), 3, 0), np.repeat(cube((2.0, 0.3, 0)), 4, 0)),
-        ("coplanar subsets", np.vstack([square, square + [0, 0, 0.5], [[0.5, 0.5, 0.5]]]),
-         np.vstack([square, [[0.5, 0.5, -1.0]]]) + [0, 0, 1.2]),
+        (
+            "coplanar subsets",
+            np.vstack([square, square + [0, 0, 0.5], [[0.5, 0.5, 0.5]]]),
+            np.vstack([square, [[0.5, 0.5, -1.0]]]) + [0, 0, 1.2],
+        ),
         ("parallel faces offset", cube(), cube((1.3, 0.4, 0.2))),
         ("far apart", cube(), cube((40.0, -30.0, 20.0))),
         ("millimetre gap", cube(half=0.05), cube((0.101, 0.0, 0.0), half=0.05)),
         ("rotated near contact", cube(rot=r), cube((1.2, 0.1, 0.0), rot=rotation(rng))),
-        ("thin sliver", np.array([[0, 0, 0], [1, 0, 0], [0, 1e-4, 0], [0, 0, 1e-4]]),
-         cube((0.5, 0.5, 0.0), half=0.2)),
+        (
+            "thin sliver",
+            np.array([[0, 0, 0], [1, 0, 0], [0, 1e-4, 0], [0, 0, 1e-4]]),
+            cube((0.5, 0.5, 0.0), half=0.2),
+        ),
     ]
 
 
@@ -147,8 +154,9 @@ def test_gradient_matches_finite_differences():
                 minus[idx] -= h
                 args_p = (plus, y) if first else (x, plus)
                 args_m = (minus, y) if first else (x, minus)
-                fd[idx] = (float(dist(*map(jnp.asarray, args_p)))
-                           - float(dist(*map(jnp.asarray, args_m)))) / (2 * h)
+                fd[idx] = (
+                    float(dist(*map(jnp.asarray, args_p))) - float(dist(*map(jnp.asarray, args_m)))
+                ) / (2 * h)
             np.testing.assert_allclose(g, fd, atol=1e-6)
         checked += 1
     assert checked >= 20

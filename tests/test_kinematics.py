@@ -34,13 +34,15 @@ def test_eq5_translation(robot, d1, theta2):
     frames = np.asarray(dlgjk_jax.forward_kinematics(robot, q))
     rf = frames[robot.arm_index("RF"), 2, :3, 3]
     # Eq. (5): [351, 346 sin(theta2) + 125, -346 cos(theta2) + d1 + 780] mm
-    want = np.array([0.351, 0.346 * math.sin(theta2) + 0.125,
-                     -0.346 * math.cos(theta2) + d1 + 0.780])
+    want = np.array(
+        [0.351, 0.346 * math.sin(theta2) + 0.125, -0.346 * math.cos(theta2) + d1 + 0.780]
+    )
     np.testing.assert_allclose(rf, want, atol=ATOL_M)
     # LF by the same algebra with a1 = -125 mm and theta2 + 90 deg (Table 2 as printed):
     lf = frames[robot.arm_index("LF"), 2, :3, 3]
-    want_lf = np.array([0.351, -0.346 * math.sin(theta2) - 0.125,
-                        0.346 * math.cos(theta2) + d1 + 0.780])
+    want_lf = np.array(
+        [0.351, -0.346 * math.sin(theta2) - 0.125, 0.346 * math.cos(theta2) + d1 + 0.780]
+    )
     np.testing.assert_allclose(lf, want_lf, atol=ATOL_M)
 
 

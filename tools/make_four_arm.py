@@ -39,8 +39,14 @@ def _octagon(center_x, half_y, half_z, chamfer):
     """Chamfered-rectangle cross-section of the upper arm at x = center_x (mm)."""
     cy, cz = half_y - chamfer, half_z - chamfer
     yz = [
-        (half_y, cz), (cy, half_z), (-cy, half_z), (-half_y, cz),
-        (-half_y, -cz), (-cy, -half_z), (cy, -half_z), (half_y, -cz),
+        (half_y, cz),
+        (cy, half_z),
+        (-cy, half_z),
+        (-half_y, cz),
+        (-half_y, -cz),
+        (-cy, -half_z),
+        (cy, -half_z),
+        (half_y, -cz),
     ]
     return np.array([[center_x, y, z] for y, z in yz])
 
@@ -85,18 +91,28 @@ def _fmt_points(points):
 
 # (theta offset deg, d offset mm, a mm, alpha deg) per joint, Table 2 of the paper.
 def _dh(a1, theta2_offset):
-    return [(90.0, 780.0, a1, 90.0), (theta2_offset, 351.0, 346.0, -90.0),
-            (0.0, 182.0, 0.0, 90.0), (0.0, 0.0, 0.0, 0.0)]
+    return [
+        (90.0, 780.0, a1, 90.0),
+        (theta2_offset, 351.0, 346.0, -90.0),
+        (0.0, 182.0, 0.0, 90.0),
+        (0.0, 0.0, 0.0, 0.0),
+    ]
 
 
 ARMS = {
-    "LS": (_dh(-575.0, -90.0), "ASSUMPTION (the paper gives no D-H rows for LS): RF's rows "
-           "with a1 = -575 mm, i.e. the image of RS under the 180-degree rotation about the "
-           "base x axis that also maps RF onto LF."),
+    "LS": (
+        _dh(-575.0, -90.0),
+        "ASSUMPTION (the paper gives no D-H rows for LS): RF's rows "
+        "with a1 = -575 mm, i.e. the image of RS under the 180-degree rotation about the "
+        "base x axis that also maps RF onto LF.",
+    ),
     "LF": (_dh(-125.0, 90.0), "Table 2 of the paper, verbatim."),
     "RF": (_dh(125.0, -90.0), "Table 2 of the paper, verbatim."),
-    "RS": (_dh(575.0, 90.0), "ASSUMPTION (the paper gives no D-H rows for RS): LF's rows "
-           "with a1 = +575 mm, a side arm 450 mm outboard of RF on the same front plate."),
+    "RS": (
+        _dh(575.0, 90.0),
+        "ASSUMPTION (the paper gives no D-H rows for RS): LF's rows "
+        "with a1 = +575 mm, a side arm 450 mm outboard of RF on the same front plate.",
+    ),
 }
 JOINTS = [  # name, type, lower, upper, step (Table 1: mm for the lift, degrees otherwise)
     ("lift", "prismatic", 0.0, 500.0, 10.0),
@@ -124,7 +140,7 @@ def main():
     ]
     for arm, (rows, note) in ARMS.items():
         out += ["[[arms]]", f'name = "{arm}"', f'source = "{note}"', ""]
-        for (jname, jtype, lo, hi, step), (theta, d, a, alpha) in zip(JOINTS, rows):
+        for (jname, jtype, lo, hi, step), (theta, d, a, alpha) in zip(JOINTS, rows, strict=True):
             out += [
                 "[[arms.joints]]",
                 f'name = "{jname}"',

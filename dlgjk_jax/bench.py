@@ -1,0 +1,175 @@
+"""Benchmarks that print their figures (`dlgjk bench ...`); never timed tests.
+
+`bench_gjk` measures, in one run on one machine:
+  (a) this GJK's pair queries per second, batched, on the robot's own collider
+      pairs posed at random configurations (float32);
+  (b) `coal.distance` on the same pairs, called from Python with hulls built once
+      and per-query transforms (coal's usual use), and the ratio a / b;
+  (c) `exact_check` states per second for one arm pair (steady state);
+  (d) the JIT compile time of `exact_check`'s chunk kernel.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import collision
+from .gjk import DEFAULT_ITERATIONS, gjk
+from .kinematics import forward_kinematics
+from .robot import Robot
+
+
+def _best_of(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def _posed_pairs(robot: Robot, q: np.ndarray, pair):
+    """World-frame vertex arrays of every collider pair of `pair` at each state."""
+    frames = np.asarray(forward_kinematics(robot, q.astype(np.float64)))
+    tables = collision.collider_tables(robot)
+    arm_a, arm_b = pair
+    ids_a = [i for i, c in enumerate(robot.colliders) if c.arm == arm_a]
+    ids_b = [i for i, c in enumerate(robot.colliders) if c.arm == arm_b]
+    pa, pb, poses = [], [], []
+    for s in range(len(q)):
+        for i in ids_a:
+            for j in ids_b:
+                ti = frames[s, tables["arm"][i], tables["frame"][i]]
+                tj = frames[s, tables["arm"][j], tables["frame"][j]]
+                pa.append(tables["points"][i] @ ti[:3, :3].T + ti[:3, 3])
+                pb.append(tables["points"][j] @ tj[:3, :3].T + tj[:3, 3])
+                poses.append((i, ti, j, tj))
+    return np.array(pa), np.array(pb), poses
+
+
+def bench_gjk(
+    robot: Robot,
+    *,
+    pair=("LF", "RF"),
+    queries: int = 200_000,
+    coal_queries: int = 20_000,
+    states: int = 131_072,
+    seed: int = 0,
+) -> dict:
+    """Run the GJK and exact-check benchmark; returns a dict of figures."""
+    rng = np.random.default_rng(seed)
+    n_pairs = sum(1 for a in robot.colliders if a.arm == pair[0]) * sum(
+        1 for b in robot.colliders if b.arm == pair[1]
+    )
+    q = rng.uniform(robot.lower, robot.upper, (-(-queries // n_pairs), robot.n_joints))
+    pa, pb, poses = _posed_pairs(robot, q, pair)
+    pa, pb = pa[:queries], pb[:queries]
+    a32, b32 = jnp.asarray(pa, jnp.float32), jnp.asarray(pb, jnp.float32)
+    kernel = jax.jit(jax.vmap(lambda x, y: gjk(x, y, iterations=DEFAULT_ITERATIONS)))
+    out = kernel(a32, b32)
+    jax.block_until_ready(out)
+    t_gjk = _best_of(lambda: kernel(a32, b32), 3)
+    gjk_rate = len(pa) / t_gjk
+
+    result = {
+        "robot": robot.name,
+        "pair": "-".join(pair),
+        "device": str(jax.devices()[0]),
+        "n_devices": jax.device_count(),
+        "gjk_queries": len(pa),
+        "gjk_queries_per_s": gjk_rate,
+        "gjk_converged_fraction": float(np.mean(np.asarray(out.converged))),
+    }
+    try:
+        import coal
+    except ImportError:
+        coal = None
+    if coal is not None:
+        hulls = []
+        for c in robot.colliders:
+            v = coal.StdVec_Vec3s()
+            for p in c.points:
+                v.append(p)
+            hulls.append(coal.Convex.convexHull(v, False, ""))
+        req = coal.DistanceRequest()
+        calls = [
+            (
+                hulls[i],
+                coal.Transform3s(ti[:3, :3].copy(), ti[:3, 3].copy()),
+                hulls[j],
+                coal.Transform3s(tj[:3, :3].copy(), tj[:3, 3].copy()),
+            )
+            for i, ti, j, tj in poses[:coal_queries]
+        ]
+        start = time.perf_counter()
+        coal_d = []
+        for ha, ta, hb, tb in calls:  # a DistanceResult keeps its minimum: one per query
+            coal_d.append(coal.distance(ha, ta, hb, tb, req, coal.DistanceResult()))
+        t_coal = time.perf_counter() - start
+        coal_rate = len(calls) / t_coal
+        ours = np.asarray(out.distance)[: len(calls)]
+        result.update(
+            {
+                "coal_queries": len(calls),
+                "coal_queries_per_s": coal_rate,
+                "gjk_over_coal": gjk_rate / coal_rate,
+                # coal answers one arm pair by querying all its collider pairs:
+                "coal_pair_states_per_s": coal_rate / n_pairs,
+                "max_abs_diff_vs_coal_m": float(np.max(np.abs(ours - np.maximum(coal_d, 0)))),
+            }
+        )
+
+    qs = rng.uniform(robot.lower, robot.upper, (states, robot.n_joints)).astype(np.float32)
+    chunk = collision.DEFAULT_CHUNK
+    pairs = (tuple(pair),)
+    part = jnp.asarray(qs[:chunk])
+    start = time.perf_counter()
+    collision._check_chunk.lower(
+        part, robot=robot, pairs=pairs, iterations=DEFAULT_ITERATIONS, block=chunk // 8
+    ).compile()
+    compile_s = time.perf_counter() - start
+    collision.exact_check(robot, qs[:chunk], pairs=pairs)  # warm the cache
+    t_check = _best_of(lambda: collision.exact_check(robot, qs, pairs=pairs), 2)
+    result.update(
+        {
+            "exact_check_states": states,
+            "exact_check_states_per_s": states / t_check,
+            "exact_check_compile_s": compile_s,
+        }
+    )
+    if "coal_pair_states_per_s" in result:
+        result["exact_check_over_coal"] = (
+            result["exact_check_states_per_s"] / result["coal_pair_states_per_s"]
+        )
+    return result
+
+
+def format_gjk(res: dict) -> str:
+    rows = [
+        ("GJK pair queries/s (batched, float32)", f"{res['gjk_queries_per_s']:,.0f}"),
+    ]
+    if "coal_queries_per_s" in res:
+        rows += [
+            ("coal.distance queries/s (Python loop)", f"{res['coal_queries_per_s']:,.0f}"),
+            ("ratio GJK / coal", f"{res['gjk_over_coal']:.2f}x"),
+            ("max |distance - coal| (m)", f"{res['max_abs_diff_vs_coal_m']:.2e}"),
+        ]
+    rows += [
+        (f"exact_check states/s ({res['pair']})", f"{res['exact_check_states_per_s']:,.0f}"),
+        ("exact_check compile time (s)", f"{res['exact_check_compile_s']:.1f}"),
+    ]
+    if "exact_check_over_coal" in res:
+        rows += [
+            (
+                f"coal, all {res['pair']} collider pairs, states/s",
+                f"{res['coal_pair_states_per_s']:,.0f}",
+            ),
+            ("ratio exact_check / coal (whole arm pair)", f"{res['exact_check_over_coal']:.2f}x"),
+        ]
+    width = max(len(r[0]) for r in rows)
+    head = f"dlgjk bench gjk -- robot {res['robot']}, {res['device']} x{res['n_devices']}"
+    return "\n".join([head] + [f"  {k:<{width}}  {v:>12}" for k, v in rows])
