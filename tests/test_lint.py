@@ -1,8 +1,9 @@
 """ruff keeps the package, tests and tools clean (skipped where ruff is missing)."""
 
+import importlib.util
 import pathlib
-import shutil
 import subprocess
+import sys
 
 import pytest
 
