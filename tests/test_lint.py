@@ -11,10 +11,12 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def test_ruff_clean():
-    ruff = shutil.which("ruff")
-    if ruff is None:
+    if importlib.util.find_spec("ruff") is None:
         pytest.skip("ruff is not installed (it is in the 'test' extra)")
     out = subprocess.run(
-        [ruff, "check", "dlgjk_jax", "tests", "tools"], cwd=ROOT, capture_output=True, text=True
+        [sys.executable, "-m", "ruff", "check", "dlgjk_jax", "tests", "tools"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
     )
     assert out.returncode == 0, out.stdout + out.stderr
