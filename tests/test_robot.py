@@ -155,14 +155,12 @@ points = [[0,0,0],[0.1,0,0],[0,0.1,0],[0,0,0.1]]
 def test_shipped_robot_file_is_generated_file():
     """four_arm.toml is what tools/make_four_arm.py writes (no hand edits drift)."""
     import runpy
-    import sys
 
     root = pathlib.Path(__file__).resolve().parents[1]
     script = root / "tools" / "make_four_arm.py"
     if not script.exists():
         pytest.skip("tools/ not present")
     ns = runpy.run_path(str(script), run_name="not_main")
-    assert sys.modules is not None
     shapes = ns["colliders"](np.random.default_rng(ns["SEED"]))
     robot = dlgjk_jax.load_robot("four_arm")
     for c in robot.colliders:
