@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import pathlib
 import sys
 import time
 
@@ -91,6 +92,174 @@ def cmd_figure(args) -> int:
     return 0
 
 
+def cmd_dataset(args) -> int:
+    from . import load_robot
+    from .dataset import build_dataset, load_dataset
+
+    if args.distributed:
+        import jax
+
+        jax.distributed.initialize()
+    robot = load_robot(args.robot)
+    pairs = robot.pairs if args.pair == "all" else [tuple(args.pair.split("-"))]
+    summaries = []
+    for pair in pairs:
+        path = build_dataset(
+            robot,
+            pair,
+            args.out,
+            space_col=args.space_col,
+            chunk_size=args.chunk_size,
+            distance_dtype=args.dtype,
+            check_samples=args.check_samples,
+            restart=args.restart,
+            progress=not args.no_progress,
+        )
+        if not path.exists():  # not process 0 under jax.distributed
+            continue
+        ds = load_dataset(path, robot)
+        meta = ds.metadata
+        summary = {
+            "path": str(path),
+            "pair": meta["pair"],
+            "kind": ds.grid.kind,
+            "shape": list(ds.grid.shape),
+            "states": meta["states"],
+            "wall_time_s": meta["wall_time_s"],
+            "states_per_s": meta["states_per_s"],
+            "devices": meta["devices"],
+            "collision_fraction": meta["collision_fraction"],
+            "reduction_check": meta["reduction_check"],
+        }
+        if args.plot:
+            from .plotting import plot_collision_maps
+
+            if ds.grid.kind == "dl-train":
+                png = path.with_suffix(".png")
+                plot_collision_maps(ds, path=png)
+                summary["plot"] = str(png)
+        summaries.append(summary)
+        if not args.json:
+            red = meta["reduction_check"]
+            print(
+                f"{path}: {meta['states']:,} states {tuple(ds.grid.shape)} in "
+                f"{meta['wall_time_s']:.1f} s = {meta['states_per_s']:,.0f} states/s on "
+                f"{meta['devices']} device(s); {meta['collision_fraction']:.2%} colliding"
+            )
+            if red:
+                print(
+                    f"  reduction check: {red['samples']:,} Space-Col states, max |distance "
+                    f"difference| {red['max_abs_diff_m']:.2e} m (tolerance {red['atol_m']:.0e} m)"
+                )
+            if "plot" in summary:
+                print(f"  collision maps: {summary['plot']}")
+    if args.json:
+        print(json.dumps(summaries, indent=2))
+    return 0
+
+
+def _dataset_for(robot, pair, args):
+    from .dataset import build_dataset, dataset_path, load_dataset
+
+    path = dataset_path(args.data, robot, pair)
+    if not path.exists():
+        print(f"{path} not found: building it (dlgjk dataset --pair {'-'.join(pair)})")
+        build_dataset(robot, pair, args.data, progress=not args.no_progress)
+    return load_dataset(path, robot)
+
+
+def cmd_train(args) -> int:
+    from . import load_robot
+    from .dlnet import TrainConfig
+    from .model import fit_pair_model, save_model, verify_model
+
+    robot = load_robot(args.robot)
+    pairs = robot.pairs if args.pair == "all" else [robot.pairs[robot.pair_index(args.pair)]]
+    cfg = TrainConfig(
+        hidden=tuple(int(h) for h in args.hidden.split(",")),
+        epochs=args.epochs,
+        batch_size=args.batch_size,
+        learning_rate=args.lr,
+        unsafe_weight=args.unsafe_weight,
+        seed=args.seed,
+    )
+    reports = []
+    for pair in pairs:
+        data = _dataset_for(robot, pair, args)
+        model = fit_pair_model(robot, data, cfg, mode=args.mode, progress=not args.no_progress)
+        check = verify_model(robot, model, data, samples=args.samples)
+        if not check["ok"]:
+            print(f"verification FAILED for {'-'.join(pair)}: {check}", file=sys.stderr)
+            return 1
+        out = pathlib.Path(args.out_dir) / f"{robot.name}_{'-'.join(pair)}.dlnet"
+        save_model(model, out)
+        meta = model.metadata
+        report = {
+            "model": str(out),
+            "pair": meta["pair"],
+            "mode": meta["mode"],
+            "margin_m": meta["margin_m"],
+            **meta["threshold"],
+            "k_min_bisection": meta["k_min_bisection"],
+            "final_loss": meta["loss_curve"][-1],
+            "training_s": meta["training"]["seconds"],
+            "verification": check,
+        }
+        reports.append(report)
+        if not args.json:
+            print(_format_model(report))
+    if args.json:
+        print(json.dumps(reports, indent=2))
+    return 0
+
+
+def _format_model(r: dict) -> str:
+    v = r["verification"]
+    return "\n".join(
+        [
+            f"{r['pair']} ({r['mode']} mode, margin {r['margin_m'] * 1000:.2f} mm): "
+            f"{r.get('model', '')}",
+            f"  K_min {r['k_min']:.6f} (bisection {r['k_min_bisection']:.6f}); K {r['k']:.6f}",
+            f"  GJK-call rate P {r['p']:.2%}; floor P_unsafe {r['p_unsafe']:.2%}",
+            f"  grid: {v['grid_states']:,} states, {v['grid_false_free']} false 'free'",
+            f"  off grid: {v['uniform_states']:,} uniform "
+            f"({v['uniform_false_free']} false 'free'), {v['near_contact_states']:,} near "
+            f"contact ({v['near_contact_false_free']} false 'free')",
+        ]
+    )
+
+
+def cmd_verify(args) -> int:
+    from . import load_robot
+    from .model import load_model, model_path, verify_model
+
+    robot = load_robot(args.robot)
+    pairs = robot.pairs if args.pair == "all" else [robot.pairs[robot.pair_index(args.pair)]]
+    reports, ok = [], True
+    for pair in pairs:
+        path = args.model or model_path(robot, pair)
+        model = load_model(path, robot, pair)
+        check = verify_model(robot, model, _dataset_for(robot, pair, args), samples=args.samples)
+        meta = model.metadata
+        report = {
+            "model": str(path),
+            "pair": meta["pair"],
+            "mode": meta["mode"],
+            "margin_m": meta["margin_m"],
+            **meta["threshold"],
+            "k_min_bisection": meta["k_min_bisection"],
+            "verification": check,
+        }
+        reports.append(report)
+        ok &= check["ok"]
+        if not args.json:
+            print(_format_model(report))
+            print("  OK" if check["ok"] else "  FAILED: false 'free' verdicts found")
+    if args.json:
+        print(json.dumps(reports, indent=2))
+    return 0 if ok else 1
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="dlgjk", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -106,6 +275,61 @@ def main(argv=None) -> int:
     bench.add_argument("--states", type=int, default=131_072)
     bench.add_argument("--json", action="store_true", help="machine-readable output")
     bench.set_defaults(func=cmd_bench)
+    data = sub.add_parser(
+        "dataset", help="check every motor-grid state of an arm pair (DL-Train / Space-Col)"
+    )
+    data.add_argument("--robot", default="four_arm")
+    data.add_argument("--pair", default="LF-RF", help="arm pair, e.g. LF-RF, or 'all'")
+    data.add_argument("--out", default="datasets", help="output folder")
+    data.add_argument("--space-col", action="store_true", help="the full four-joint grid")
+    data.add_argument("--chunk-size", type=int, default=65536, help="states per chunk")
+    data.add_argument("--dtype", choices=["float32", "float16"], default="float32")
+    data.add_argument(
+        "--check-samples",
+        type=int,
+        default=100_000,
+        help="Space-Col states on which the DL-Train reduction is verified",
+    )
+    data.add_argument("--restart", action="store_true", help="discard a partial run")
+    data.add_argument("--plot", action="store_true", help="write collision maps (PNG)")
+    data.add_argument(
+        "--distributed", action="store_true", help="call jax.distributed.initialize() (multi-host)"
+    )
+    data.add_argument("--no-progress", action="store_true")
+    data.add_argument("--json", action="store_true", help="machine-readable output")
+    data.set_defaults(func=cmd_dataset)
+    train = sub.add_parser("train", help="train a pair's DLNet and select its threshold K")
+    train.add_argument("--robot", default="four_arm")
+    train.add_argument("--pair", default="LF-RF", help="arm pair, or 'all'")
+    train.add_argument("--data", default="datasets", help="folder of DL-Train datasets")
+    train.add_argument("--out-dir", default="models", help="where the .dlnet file goes")
+    train.add_argument("--mode", choices=["certified", "paper"], default="certified")
+    train.add_argument("--hidden", default="12,24,6", help="hidden layer sizes")
+    train.add_argument("--epochs", type=int, default=30)
+    train.add_argument("--batch-size", type=int, default=1024)
+    train.add_argument("--lr", type=float, default=0.05)
+    train.add_argument(
+        "--unsafe-weight", type=float, default=1.0, help="loss weight of not-free states"
+    )
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument(
+        "--samples",
+        type=int,
+        default=100_000,
+        help="off-grid configurations checked by verification",
+    )
+    train.add_argument("--no-progress", action="store_true")
+    train.add_argument("--json", action="store_true")
+    train.set_defaults(func=cmd_train)
+    verify = sub.add_parser("verify", help="re-check a model over the grid and off the grid")
+    verify.add_argument("--robot", default="four_arm")
+    verify.add_argument("--pair", default="LF-RF", help="arm pair, or 'all'")
+    verify.add_argument("--model", default=None, help="model file (default: the shipped one)")
+    verify.add_argument("--data", default="datasets", help="folder of DL-Train datasets")
+    verify.add_argument("--samples", type=int, default=100_000)
+    verify.add_argument("--no-progress", action="store_true")
+    verify.add_argument("--json", action="store_true")
+    verify.set_defaults(func=cmd_verify)
     figure = sub.add_parser("figure", help="draw the robot's colliders (front view) to PNG")
     figure.add_argument("--robot", default="four_arm")
     figure.add_argument("--out", default="docs/four_arm_home.png")

@@ -29,14 +29,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .gjk import DEFAULT_ITERATIONS, gjk
+from .gjk import DEFAULT_ITERATIONS, gjk, gjk_batch
 from .kinematics import arm_frames
 from .robot import Robot
 
 DEFAULT_CHUNK = 16384
 """States per compiled chunk in `exact_check` (bounds memory; one compilation)."""
 LIMIT_TOLERANCE = 1e-9
-"""Joint values this far (m or rad) outside a limit still count as inside (rounding)."""
+"""Joint values this far (m or rad) outside a limit still count as inside (rounding).
+Limits are first rounded to the dtype of the joint values, so the float32 rounding of
+a limit (e.g. float32(pi / 2) > pi / 2) is inside."""
 
 
 def free_tolerance(dtype) -> float:
@@ -253,7 +255,7 @@ def _compacted_gjk(gather, need, iterations, block):
         jnp.full(m, jnp.inf, dtype),
         jnp.ones(m, bool),
     )
-    kernel = jax.vmap(functools.partial(gjk, iterations=iterations))
+    kernel = functools.partial(gjk_batch, iterations=iterations)
 
     def cond(state):
         return state[0] * block < count
@@ -288,7 +290,7 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     dtype = q.dtype
     points, sphere_lower, _ = jax.vmap(lambda x: _sphere_bounds(robot, pairs, x))(q)
     n, k = sphere_lower.shape
-    kernel = jax.vmap(functools.partial(gjk, iterations=iterations))
+    kernel = functools.partial(gjk_batch, iterations=iterations)
 
     padded = jnp.concatenate([sphere_lower, jnp.full((n, 1), jnp.inf, dtype)], 1)
     first = jnp.asarray(groups)[jnp.arange(len(pairs)), jnp.argmin(padded[:, groups], -1)]
@@ -349,8 +351,8 @@ def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
     if on_invalid == "raise":
         flat = arr.reshape(-1, robot.n_joints)
         bad = ~np.isfinite(flat)
-        bad |= flat < robot.lower - LIMIT_TOLERANCE
-        bad |= flat > robot.upper + LIMIT_TOLERANCE
+        bad |= flat < robot.lower.astype(flat.dtype) - LIMIT_TOLERANCE
+        bad |= flat > robot.upper.astype(flat.dtype) + LIMIT_TOLERANCE
         if bad.any():
             state, joint = (int(i) for i in np.argwhere(bad)[0])
             value = float(flat[state, joint])
@@ -368,7 +370,7 @@ def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
 def _sharding(n_devices: int):
     if n_devices == 1:
         return None
-    mesh = jax.sharding.Mesh(np.array(jax.devices()), ("batch",))
+    mesh = jax.sharding.Mesh(np.array(jax.local_devices()), ("batch",))
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
 
 
@@ -407,7 +409,7 @@ def exact_check(
     batch = arr.shape[:-1]
     flat = arr.reshape(-1, robot.n_joints)
     n = flat.shape[0]
-    n_dev = jax.device_count()
+    n_dev = jax.local_device_count()  # under jax.distributed each process checks its own batch
     sharding = _sharding(n_dev)
     outs = []
     for start in range(0, max(n, 1), chunk_size):

@@ -182,6 +182,94 @@ def _support(points: jax.Array, direction: jax.Array) -> jax.Array:
     return jnp.argmax(score).astype(jnp.int32)
 
 
+class _State(NamedTuple):
+    """Loop state of one GJK query (vertex indices, so it can be gathered and resumed)."""
+
+    i: jax.Array  # () int32 iterations done
+    ia: jax.Array  # (4,) int32 simplex vertex indices into A
+    ib: jax.Array  # (4,) int32 simplex vertex indices into B
+    mask: jax.Array  # (4,) bool active simplex vertices
+    lower: jax.Array  # () running certified lower bound, metres
+    overlap: jax.Array  # () bool origin enclosed / touching
+    converged: jax.Array  # () bool
+    done: jax.Array  # () bool converged or cycling
+
+
+def _init(a: jax.Array, b: jax.Array) -> _State:
+    v0 = jnp.mean(a, 0) - jnp.mean(b, 0)
+    false = jnp.bool_(False)
+    return _State(
+        i=jnp.int32(0),
+        ia=jnp.zeros(4, jnp.int32).at[0].set(_support(a, -v0)),
+        ib=jnp.zeros(4, jnp.int32).at[0].set(_support(b, v0)),
+        mask=jnp.array([True, False, False, False]),
+        lower=jnp.zeros((), a.dtype),
+        overlap=false,
+        converged=false,
+        done=false,
+    )
+
+
+def _iterate(a: jax.Array, b: jax.Array, state: _State, tol: jax.Array, until: int) -> _State:
+    """GJK iterations (paper Eqs. 11-12) on constant points until `state.i == until`
+    or the query is done."""
+
+    def cond(st):
+        return (st.i < until) & ~st.done
+
+    def body(st):
+        _, v, member = nearest_on_simplex(a[st.ia] - b[st.ib], st.mask)
+        vv = jnp.dot(v, v)
+        norm_v = jnp.sqrt(vv)
+        ja, jb = _support(a, -v), _support(b, v)
+        w = a[ja] - b[jb]
+        vw = jnp.dot(v, w)
+        lower = jnp.maximum(st.lower, _safe_div(vw, norm_v, vv > 0))
+        overlap = vv <= tol * tol
+        # v is the projection of the origin on the affine hull of the face `member`, so
+        # <v, s> = |v|^2 for every s on it: a support point already on that face closes
+        # the duality gap exactly (what is left of it is rounding).
+        repeated = jnp.any(member & (st.ia == ja) & (st.ib == jb))
+        converged = overlap | repeated | (vv - vw <= tol * norm_v)
+        # A support point on the simplex but off the chosen face: rounding made the
+        # sub-algorithm cycle. Stop; `converged` stays False (the bound still holds).
+        cycling = jnp.any(st.mask & (st.ia == ja) & (st.ib == jb))
+        done = converged | cycling
+        slot = jnp.argmin(member)  # first free slot (a face of < 4 vertices unless enclosed)
+        return _State(
+            i=st.i + 1,
+            ia=jnp.where(done, st.ia, st.ia.at[slot].set(ja)),
+            ib=jnp.where(done, st.ib, st.ib.at[slot].set(jb)),
+            mask=jnp.where(done, member, member | (jnp.arange(4) == slot)),
+            lower=lower,
+            overlap=overlap,
+            converged=converged,
+            done=done,
+        )
+
+    return jax.lax.while_loop(cond, body, state)
+
+
+def _finish(points_a: jax.Array, points_b: jax.Array, st: _State) -> GJKResult:
+    """Differentiable recomputation on the final simplex (indices fixed)."""
+    sa, sb = points_a[st.ia], points_b[st.ib]
+    lam, v, _ = nearest_on_simplex(sa - sb, st.mask)
+    vv = jnp.dot(v, v)
+    positive = (vv > 0) & ~st.overlap
+    distance = jnp.where(positive, jnp.sqrt(jnp.where(positive, vv, 1.0)), 0.0)
+    lower = jnp.where(st.overlap, 0.0, jnp.clip(st.lower, 0.0, None))
+    # NaN or infinite input: nothing is certified.
+    finite = jnp.all(jnp.isfinite(points_a)) & jnp.all(jnp.isfinite(points_b))
+    return GJKResult(
+        distance=jnp.where(finite, distance, jnp.nan),
+        distance_lower_bound=jnp.where(finite, jax.lax.stop_gradient(lower), 0.0),
+        point_a=lam @ sa,
+        point_b=lam @ sb,
+        converged=st.converged & finite,
+        iterations=st.i,
+    )
+
+
 def gjk(
     points_a: jax.Array,
     points_b: jax.Array,
@@ -206,77 +294,70 @@ def gjk(
     """
     points_a = jnp.asarray(points_a)
     points_b = jnp.asarray(points_b, points_a.dtype)
-    dtype = points_a.dtype
+    a, b, tol = _constants(points_a, points_b, tolerance)
+    return _finish(points_a, points_b, _iterate(a, b, _init(a, b), tol, iterations))
+
+
+def _constants(points_a, points_b, tolerance):
     if tolerance is None:
         tolerance = default_tolerance(points_a, points_b)
-    tol = jax.lax.stop_gradient(jnp.asarray(tolerance, dtype))
-    a_const = jax.lax.stop_gradient(points_a)
-    b_const = jax.lax.stop_gradient(points_b)
+    tol = jax.lax.stop_gradient(jnp.asarray(tolerance, points_a.dtype))
+    return jax.lax.stop_gradient(points_a), jax.lax.stop_gradient(points_b), tol
 
-    def simplex_points(ia, ib):
-        return a_const[ia] - b_const[ib]
 
-    v0 = jnp.mean(a_const, 0) - jnp.mean(b_const, 0)
-    ia0 = jnp.zeros(4, jnp.int32).at[0].set(_support(a_const, -v0))
-    ib0 = jnp.zeros(4, jnp.int32).at[0].set(_support(b_const, v0))
-    mask0 = jnp.array([True, False, False, False])
-    zero = jnp.zeros((), dtype)
-    init = (
-        jnp.int32(0),
-        ia0,
-        ib0,
-        mask0,
-        zero,
-        jnp.bool_(False),
-        jnp.bool_(False),
-        jnp.bool_(False),
-    )
+def gjk_batch(
+    points_a: jax.Array,
+    points_b: jax.Array,
+    *,
+    iterations: int = DEFAULT_ITERATIONS,
+    first_stage: int = 5,
+    bucket_divisor: int = 16,
+) -> GJKResult:
+    """`jax.vmap(gjk)` over a batch, with the slow queries compacted.
 
-    def cond(state):
-        i, *_, done = state
-        return (i < iterations) & ~done
+    A vmapped `while_loop` runs every lane until the slowest one is done, but most
+    queries finish in a few iterations (mean about 3.5 on `four_arm`, maximum 10 to
+    13 per batch). So all queries first run `first_stage` iterations; the unfinished
+    ones are then gathered into blocks of `M // bucket_divisor` (static size, as
+    many blocks as needed) and continue from their saved state up to `iterations`.
+    Each query performs the same iterations as under `vmap(gjk)`, so the results
+    are the same (up to float reassociation by the compiler).
 
-    def body(state):
-        i, ia, ib, mask, lower, _, _, _ = state
-        _, v, member = nearest_on_simplex(simplex_points(ia, ib), mask)
-        vv = jnp.dot(v, v)
-        norm_v = jnp.sqrt(vv)
-        ja, jb = _support(a_const, -v), _support(b_const, v)
-        w = a_const[ja] - b_const[jb]
-        vw = jnp.dot(v, w)
-        lower = jnp.maximum(lower, _safe_div(vw, norm_v, vv > 0))
-        overlap = vv <= tol * tol
-        # v is the projection of the origin on the affine hull of the face `member`, so
-        # <v, s> = |v|^2 for every s on it: a support point already on that face closes
-        # the duality gap exactly (what is left of it is rounding).
-        repeated = jnp.any(member & (ia == ja) & (ib == jb))
-        converged = overlap | repeated | (vv - vw <= tol * norm_v)
-        # A support point on the simplex but off the chosen face: rounding made the
-        # sub-algorithm cycle. Stop; `converged` stays False (the bound still holds).
-        cycling = jnp.any(mask & (ia == ja) & (ib == jb))
-        done = converged | cycling
-        slot = jnp.argmin(member)  # first free slot (a face of < 4 vertices unless enclosed)
-        ia = jnp.where(done, ia, ia.at[slot].set(ja))
-        ib = jnp.where(done, ib, ib.at[slot].set(jb))
-        mask = jnp.where(done, member, member | (jnp.arange(4) == slot))
-        return i + 1, ia, ib, mask, lower, overlap, converged, done
+    Args:
+      points_a: (M, n_a, 3) points of the A shapes, metres.
+      points_b: (M, n_b, 3) points of the B shapes, metres.
+      iterations: static maximum number of GJK iterations per query.
+      first_stage: static number of iterations every query runs before compaction.
+      bucket_divisor: static; compaction blocks hold `ceil(M / bucket_divisor)` queries.
 
-    n_iter, ia, ib, mask, lower, overlap, converged, _ = jax.lax.while_loop(cond, body, init)
+    Returns:
+      `GJKResult` with a leading (M,) axis; differentiable like `gjk`.
+    """
+    points_a = jnp.asarray(points_a)
+    points_b = jnp.asarray(points_b, points_a.dtype)
+    m = points_a.shape[0]
+    a, b, tol = jax.vmap(lambda x, y: _constants(x, y, None))(points_a, points_b)
+    first = min(first_stage, iterations)
+    state = jax.vmap(lambda x, y, t: _iterate(x, y, _init(x, y), t, first))(a, b, tol)
+    if first < iterations and m > 1:
+        block = -(-m // bucket_divisor)
+        pending = ~state.done
+        count = jnp.sum(pending)
+        n_blocks = -(-m // block)
+        order = jnp.nonzero(pending, size=n_blocks * block, fill_value=0)[0]
+        resume = jax.vmap(lambda x, y, s, t: _iterate(x, y, s, t, iterations))
 
-    # Differentiable recomputation on the final simplex (indices fixed).
-    sa, sb = points_a[ia], points_b[ib]
-    lam, v, _ = nearest_on_simplex(sa - sb, mask)
-    vv = jnp.dot(v, v)
-    positive = (vv > 0) & ~overlap
-    distance = jnp.where(positive, jnp.sqrt(jnp.where(positive, vv, 1.0)), 0.0)
-    lower = jnp.where(overlap, 0.0, jnp.clip(lower, 0.0, None))
-    # NaN or infinite input: nothing is certified.
-    finite = jnp.all(jnp.isfinite(points_a)) & jnp.all(jnp.isfinite(points_b))
-    return GJKResult(
-        distance=jnp.where(finite, distance, jnp.nan),
-        distance_lower_bound=jnp.where(finite, jax.lax.stop_gradient(lower), 0.0),
-        point_a=lam @ sa,
-        point_b=lam @ sb,
-        converged=converged & finite,
-        iterations=n_iter,
-    )
+        def cond(carry):
+            return carry[0] * block < count
+
+        def body(carry):
+            k, st = carry
+            idx = jax.lax.dynamic_slice(order, (k * block,), (block,))
+            valid = (k * block + jnp.arange(block)) < count
+            sub = resume(a[idx], b[idx], jax.tree.map(lambda x: x[idx], st), tol[idx])
+            target = jnp.where(valid, idx, m)  # out-of-range index: dropped
+            st = jax.tree.map(lambda x, y: x.at[target].set(y, mode="drop"), st, sub)
+            return k + 1, st
+
+        _, state = jax.lax.while_loop(cond, body, (jnp.int32(0), state))
+    return jax.vmap(_finish)(points_a, points_b, state)

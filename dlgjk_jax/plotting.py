@@ -30,12 +30,25 @@ def plot_front_view(robot: Robot, q, ax=None, *, title: str | None = None):
         t = frames[robot.arm_index(c.arm), c.frame]
         yz = (c.points @ t[:3, :3].T + t[:3, 3])[:, 1:] * 1000
         hull = yz[ConvexHull(yz).vertices]
-        ax.fill(hull[:, 0], hull[:, 1], facecolor="0.85", edgecolor="0.1",
-                hatch=hatches.get(c.arm, ""), linewidth=1.0)
+        ax.fill(
+            hull[:, 0],
+            hull[:, 1],
+            facecolor="0.85",
+            edgecolor="0.1",
+            hatch=hatches.get(c.arm, ""),
+            linewidth=1.0,
+        )
     for a, arm in enumerate(robot.arm_names):
         origin = frames[a, 1, :3, 3] * 1000
-        ax.annotate(arm, (origin[1], origin[2]), xytext=(0, 12), textcoords="offset points",
-                    ha="center", fontsize=11, fontweight="bold")
+        ax.annotate(
+            arm,
+            (origin[1], origin[2]),
+            xytext=(0, 12),
+            textcoords="offset points",
+            ha="center",
+            fontsize=11,
+            fontweight="bold",
+        )
         ax.plot(frames[a, 1:3, 1, 3] * 1000, frames[a, 1:3, 2, 3] * 1000, "k-", lw=2)
     ax.set_aspect("equal")
     ax.set_xlabel("base y (mm)")
@@ -54,8 +67,77 @@ def save_home_figure(robot: Robot, path: str) -> None:
     q = np.zeros(robot.n_joints)
     for arm in robot.arm_names:
         q[robot.joint_index(arm, "lift")] = 0.25
-    ax = plot_front_view(robot, q, title="four_arm at zero shoulder angles (Table 2 as "
-                         "printed: LF up, RF down)")
+    ax = plot_front_view(
+        robot, q, title="four_arm at zero shoulder angles (Table 2 as printed: LF up, RF down)"
+    )
     ax.figure.tight_layout()
     ax.figure.savefig(path, dpi=110)
     plt.close(ax.figure)
+
+
+def plot_collision_maps(dataset, hvalues=None, *, path=None):
+    """Collision maps of a DL-Train dataset: verdict and distance over
+    (shoulder_a, shoulder_b) at a few Hvalues (the paper's Figs. 9-11, as maps).
+
+    Args:
+      dataset: a `dataset.Dataset` of kind `"dl-train"`.
+      hvalues: (k,) Hvalues in metres (default: five spread over the range); the
+        nearest grid values are drawn.
+      path: if given, the figure is saved there as PNG.
+
+    Returns:
+      The matplotlib Figure: top row colliding (black) / free (white), bottom row
+      distance in millimetres (cividis, readable in grey).
+    """
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if dataset.grid.kind != "dl-train":
+        raise ValueError("collision maps are drawn from DL-Train datasets (axes Hvalue, shoulders)")
+    h_axis, sa_axis, sb_axis = dataset.grid.axes
+    h_all = h_axis.values(np.arange(h_axis.count))
+    if hvalues is None:
+        hvalues = h_all[np.linspace(0, h_axis.count - 1, 5).round().astype(int)]
+    rows = [int(np.argmin(np.abs(h_all - h))) for h in np.atleast_1d(hvalues)]
+    extent = [
+        np.degrees(sb_axis.lower),
+        np.degrees(sb_axis.values(sb_axis.count - 1)),
+        np.degrees(sa_axis.lower),
+        np.degrees(sa_axis.values(sa_axis.count - 1)),
+    ]
+    fig, axes = plt.subplots(
+        2, len(rows), figsize=(3.0 * len(rows) + 1.2, 6.6), squeeze=False, layout="constrained"
+    )
+    vmax = float(dataset.distance.max()) * 1000
+    for col, h in enumerate(rows):
+        top, bottom = axes[0, col], axes[1, col]
+        top.imshow(
+            dataset.collision[h], origin="lower", extent=extent, cmap="gray_r", vmin=0, vmax=1
+        )
+        top.set_title(
+            f"Hvalue = {h_all[h] * 1000:.0f} mm\n{dataset.collision[h].mean():.1%} colliding"
+        )
+        im = bottom.imshow(
+            dataset.distance[h].astype(np.float32) * 1000,
+            origin="lower",
+            extent=extent,
+            cmap="cividis",
+            vmin=0,
+            vmax=vmax,
+        )
+        for ax in (top, bottom):
+            ax.set_xlabel(f"{sb_axis.name} (deg)")
+            if col == 0:
+                ax.set_ylabel(f"{sa_axis.name} (deg)")
+    fig.colorbar(im, ax=list(axes[1]), label="minimum distance (mm)", shrink=0.9)
+    meta = dataset.metadata
+    fig.suptitle(
+        f"{meta['robot']} {meta['pair']}: exact GJK over the DL-Train grid "
+        f"\n(top: colliding in black; bottom: minimum distance)"
+    )
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig

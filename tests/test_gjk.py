@@ -203,3 +203,33 @@ def test_symmetry_and_translation_invariance(a, b, shift):
 
 def test_module_constants():
     assert gjk_mod.DEFAULT_ITERATIONS >= 16
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_gjk_batch_matches_coal_and_reports_like_gjk(dtype):
+    """The compacted batch gives coal's distances, and the per-query iteration counts
+    and flags of `vmap(gjk)` (each query runs the same iterations)."""
+    rng = np.random.default_rng(5)
+    a, b = random_pairs(rng, 1200)
+    a, b = jnp.asarray(a.astype(dtype)), jnp.asarray(b.astype(dtype))
+    staged = jax.jit(lambda x, y: gjk_mod.gjk_batch(x, y, first_stage=2, bucket_divisor=8))
+    res = jax.tree.map(np.asarray, staged(a, b))
+    plain = jax.tree.map(np.asarray, batched(a, b))
+    assert (plain.iterations > 2).mean() > 0.3  # the compacted stage does real work
+    ref = np.array([coal_distance(x, y) for x, y in zip(np.asarray(a), np.asarray(b), strict=True)])
+    np.testing.assert_allclose(res.distance, np.maximum(ref, 0), atol=ATOL[dtype], rtol=1e-4)
+    np.testing.assert_array_equal(res.iterations, plain.iterations)
+    np.testing.assert_array_equal(res.converged, plain.converged)
+    free = res.distance_lower_bound > FREE_TOL[dtype]
+    assert not (free & (ref <= 0)).any(), "a false 'free' verdict"
+
+
+def test_gjk_batch_non_convergence_and_gradient():
+    rng = np.random.default_rng(6)
+    a, b = (jnp.asarray(x) for x in random_pairs(rng, 300))
+    capped = jax.tree.map(np.asarray, gjk_mod.gjk_batch(a, b, iterations=3, first_stage=1))
+    assert (~capped.converged).sum() > 20 and (capped.iterations <= 3).all()
+    grad_batch = jax.grad(lambda x, y: gjk_mod.gjk_batch(x, y).distance.sum(), argnums=(0, 1))
+    grad_plain = jax.vmap(jax.grad(lambda x, y: dlgjk_jax.gjk(x, y).distance, argnums=(0, 1)))
+    for g1, g2 in zip(jax.jit(grad_batch)(a, b), jax.jit(grad_plain)(a, b), strict=True):
+        np.testing.assert_allclose(np.asarray(g1), np.asarray(g2), atol=1e-9)

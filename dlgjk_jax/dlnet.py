@@ -1,0 +1,185 @@
+"""DLNet: the paper's first-level network, in Flax, trained with optax SGD and BCE.
+
+Section 4.2.2: a fully connected 3:12:24:6:1 network with ReLU hidden layers and a
+sigmoid output (the paper's OutDL, here `p_free`, the probability that the state
+is free) over the reduced coordinates `[Hvalue, shoulder_a, shoulder_b]`, trained
+on the DL-Train set with stochastic gradient descent and binary cross-entropy.
+
+The network is a pure function of its parameters (`logit_free(params, x)`, one
+state; `jax.vmap` batches it). Inputs are normalised to [-1, 1] by the grid's
+range, stored with the model. Training draws shuffled minibatches from the whole
+DL-Train set with a fixed seed and records the mean loss per epoch (Fig. 13).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from typing import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+PAPER_HIDDEN = (12, 24, 6)
+"""Hidden layer sizes of the paper's DLNet (Fig. 12)."""
+
+
+class DLNet(nn.Module):
+    """Fully connected ReLU network with one logit output (sigmoid gives `p_free`)."""
+
+    hidden: Sequence[int] = PAPER_HIDDEN
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        """x: (..., 3) normalised reduced coordinates. Returns (...) logits of p_free."""
+        for width in self.hidden:
+            x = nn.relu(nn.Dense(width)(x))
+        return nn.Dense(1)(x)[..., 0]
+
+
+@dataclasses.dataclass(frozen=True)
+class Normaliser:
+    """Affine map of reduced coordinates (m, rad, rad) onto [-1, 1]^3."""
+
+    center: tuple[float, float, float]
+    half_range: tuple[float, float, float]
+
+    @classmethod
+    def from_grid(cls, grid) -> "Normaliser":
+        lo = np.array([a.lower for a in grid.axes])
+        hi = np.array([a.values(a.count - 1) for a in grid.axes])
+        return cls(
+            tuple(map(float, (lo + hi) / 2)), tuple(map(float, np.maximum((hi - lo) / 2, 1e-12)))
+        )
+
+    def __call__(self, reduced):
+        """(..., 3) reduced coordinates -> (..., 3) normalised inputs (same array type)."""
+        xp = jnp if isinstance(reduced, jax.Array) else np
+        center = xp.asarray(self.center, reduced.dtype)
+        half = xp.asarray(self.half_range, reduced.dtype)
+        return (reduced - center) / half
+
+
+def init_params(hidden: Sequence[int] = PAPER_HIDDEN, seed: int = 0):
+    """Initial parameters (Flax default initialisers, fixed seed)."""
+    return DLNet(tuple(hidden)).init(jax.random.PRNGKey(seed), jnp.zeros((1, 3), jnp.float32))
+
+
+def logit_free(params, x: jax.Array, hidden: Sequence[int] = PAPER_HIDDEN) -> jax.Array:
+    """Logit of `p_free` for normalised inputs x: (..., 3) -> (...)."""
+    return DLNet(tuple(hidden)).apply(params, x)
+
+
+@functools.partial(jax.jit, static_argnames=("hidden",))
+def batched_logits(params, x: jax.Array, hidden: tuple[int, ...] = PAPER_HIDDEN) -> jax.Array:
+    """(N, 3) normalised inputs -> (N,) float32 logits (one state per row)."""
+    return jax.vmap(lambda row: logit_free(params, row, hidden))(x)
+
+
+def evaluate(params, x: np.ndarray, hidden: Sequence[int] = PAPER_HIDDEN, chunk: int = 1 << 20):
+    """(N, 3) normalised inputs -> (N,) float32 logits, in fixed-size chunks (one
+    compilation; the last chunk is padded)."""
+    hidden = tuple(hidden)
+    out = np.empty(len(x), np.float32)
+    for start in range(0, len(x), chunk):
+        part = x[start : start + chunk]
+        n = len(part)
+        if n < chunk and len(x) > chunk:
+            part = np.concatenate([part, np.zeros((chunk - n, 3), part.dtype)])
+        out[start : start + n] = np.asarray(batched_logits(params, jnp.asarray(part), hidden))[:n]
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Training settings (SGD with momentum, BCE on logits)."""
+
+    hidden: tuple[int, ...] = PAPER_HIDDEN
+    epochs: int = 30
+    batch_size: int = 1024
+    learning_rate: float = 0.05
+    momentum: float = 0.9
+    unsafe_weight: float = 1.0
+    """Loss weight of the not-free states (free states weigh 1)."""
+    seed: int = 0
+
+
+def _train_epoch_fn(cfg: TrainConfig, steps: int):
+    tx = optax.sgd(cfg.learning_rate, momentum=cfg.momentum)
+
+    def loss_fn(params, x, y, w):
+        logits = logit_free(params, x, cfg.hidden)
+        return jnp.sum(w * optax.sigmoid_binary_cross_entropy(logits, y)) / jnp.sum(w)
+
+    @jax.jit
+    def run(params, opt_state, xs, ys, ws):
+        """scan over `steps` minibatches: xs (steps, B, 3), ys, ws (steps, B)."""
+
+        def step(carry, batch):
+            params, opt_state = carry
+            loss, grads = jax.value_and_grad(loss_fn)(params, *batch)
+            updates, opt_state = tx.update(grads, opt_state, params)
+            return (optax.apply_updates(params, updates), opt_state), loss
+
+        (params, opt_state), losses = jax.lax.scan(step, (params, opt_state), (xs, ys, ws))
+        return params, opt_state, jnp.mean(losses)
+
+    return tx, run
+
+
+def train(
+    x: np.ndarray,
+    free: np.ndarray,
+    cfg: TrainConfig = TrainConfig(),
+    *,
+    progress: bool = True,
+):
+    """Fit DLNet to labelled states.
+
+    Args:
+      x: (N, 3) float32 normalised reduced coordinates.
+      free: (N,) bool target (True: free, p_free -> 1).
+      cfg: training settings.
+      progress: show a tqdm bar over epochs with the loss.
+
+    Returns:
+      (params, losses, seconds): trained parameters, (epochs,) mean BCE per epoch.
+    """
+    from tqdm.auto import tqdm
+
+    x = np.asarray(x, np.float32)
+    y = np.asarray(free, np.float32)
+    w = np.where(free, 1.0, cfg.unsafe_weight).astype(np.float32)
+    rng = np.random.default_rng(cfg.seed)
+    params = init_params(cfg.hidden, cfg.seed)
+    steps_per_call = 512
+    block = steps_per_call * cfg.batch_size
+    tx, run = _train_epoch_fn(cfg, steps_per_call)
+    opt_state = tx.init(params)
+    losses = []
+    start = time.perf_counter()
+    bar = tqdm(range(cfg.epochs), desc="DLNet epochs", disable=not progress, unit="epoch")
+    for _ in bar:
+        order = rng.permutation(len(x))
+        n_blocks = max(1, len(x) // block)  # drop the ragged tail of each shuffled epoch
+        epoch_loss = []
+        for b in range(n_blocks):
+            idx = order[b * block : (b + 1) * block]
+            if len(idx) < block:  # tiny datasets: sample with replacement to fill a block
+                idx = rng.choice(order, block)
+            shape = (steps_per_call, cfg.batch_size)
+            params, opt_state, loss = run(
+                params,
+                opt_state,
+                jnp.asarray(x[idx].reshape(*shape, 3)),
+                jnp.asarray(y[idx].reshape(shape)),
+                jnp.asarray(w[idx].reshape(shape)),
+            )
+            epoch_loss.append(float(loss))
+        losses.append(float(np.mean(epoch_loss)))
+        bar.set_postfix(loss=f"{losses[-1]:.4f}")
+    return params, np.array(losses), time.perf_counter() - start

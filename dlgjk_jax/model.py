@@ -1,0 +1,296 @@
+"""Trained first levels: a pair's DLNet parameters with everything needed to trust them.
+
+A model file is one msgpack document (`flax.serialization`) holding the Flax
+parameters (as `flax.serialization.to_bytes`), a JSON metadata string (robot
+fingerprint, pair, topology, input normalisation, K_min, the chosen K, margin,
+grid, P, P_unsafe, loss curve, package version) and a SHA-256 over both. Loading
+checks the checksum, the format, the robot's fingerprint and the pair, and fails
+with a message that says which.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import pathlib
+
+import flax.serialization
+import jax.numpy as jnp
+import numpy as np
+
+from .dlnet import Normaliser, init_params
+from .robot import Robot
+
+FORMAT = "dlgjk-dlnet"
+FORMAT_VERSION = 1
+MODELS_DIR = pathlib.Path(__file__).parent / "models"
+
+
+class ModelError(ValueError):
+    """A model file is missing, corrupted, or belongs to another robot or pair."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PairModel:
+    """A trained DLNet for one arm pair and its verified threshold."""
+
+    params: dict
+    metadata: dict
+
+    @property
+    def pair(self) -> tuple[str, str]:
+        return tuple(self.metadata["pair"].split("-"))
+
+    @property
+    def hidden(self) -> tuple[int, ...]:
+        return tuple(self.metadata["hidden"])
+
+    @property
+    def normaliser(self) -> Normaliser:
+        n = self.metadata["normaliser"]
+        return Normaliser(tuple(n["center"]), tuple(n["half_range"]))
+
+    @property
+    def logit_k(self) -> float:
+        """Chosen threshold as a logit: "no risk" iff logit(p_free) > logit_k."""
+        return float(self.metadata["threshold"]["logit_k"])
+
+    @property
+    def rounded(self) -> bool:
+        """Certified mode: the network sees reduced coordinates rounded to the grid."""
+        return self.metadata["mode"] == "certified"
+
+    def numpy_params(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """[(kernel (n_in, n_out), bias (n_out,))] per Dense layer, float32."""
+        layers = self.params["params"]
+        return [
+            (np.asarray(layers[f"Dense_{i}"]["kernel"]), np.asarray(layers[f"Dense_{i}"]["bias"]))
+            for i in range(len(layers))
+        ]
+
+
+def _digest(params_bytes: bytes, meta_json: str) -> str:
+    return hashlib.sha256(params_bytes + meta_json.encode()).hexdigest()
+
+
+def save_model(model: PairModel, path) -> pathlib.Path:
+    """Write a model file (msgpack, see module docstring)."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    params_bytes = flax.serialization.to_bytes(model.params)
+    meta_json = json.dumps(model.metadata, sort_keys=True)
+    doc = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "metadata": meta_json,
+        "params": params_bytes,
+        "sha256": _digest(params_bytes, meta_json),
+    }
+    path.write_bytes(flax.serialization.msgpack_serialize(doc))
+    return path
+
+
+def model_path(robot: Robot, pair) -> pathlib.Path:
+    """The shipped model of a pair: `dlgjk_jax/models/ROBOT_PAIR.dlnet`."""
+    a, b = robot.pairs[robot.pair_index(pair)]
+    return MODELS_DIR / f"{robot.name}_{a}-{b}.dlnet"
+
+
+def load_model(path, robot: Robot | None = None, pair=None) -> PairModel:
+    """Read and verify a model file.
+
+    Args:
+      path: the `.dlnet` file.
+      robot: if given, the model must have been trained for this robot (fingerprint).
+      pair: if given, the model must be for this arm pair.
+
+    Raises:
+      ModelError: missing or corrupted file, wrong robot or wrong pair.
+    """
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ModelError(f"{path}: no such model file")
+    try:
+        doc = flax.serialization.msgpack_restore(path.read_bytes())
+        meta_json, params_bytes = doc["metadata"], doc["params"]
+        ok = doc["format"] == FORMAT and doc["format_version"] == FORMAT_VERSION
+    except Exception as err:  # msgpack damage, missing keys
+        raise ModelError(
+            f"{path}: not a readable model file ({type(err).__name__}: {err})"
+        ) from err
+    if not ok:
+        raise ModelError(f"{path}: not a {FORMAT} v{FORMAT_VERSION} file")
+    if _digest(params_bytes, meta_json) != doc.get("sha256"):
+        raise ModelError(f"{path}: checksum mismatch: the file is corrupted")
+    meta = json.loads(meta_json)
+    if robot is not None and meta["robot_fingerprint"] != robot.fingerprint:
+        raise ModelError(
+            f"{path}: trained for robot {meta['robot']!r} (fingerprint "
+            f"{meta['robot_fingerprint'][:12]}...), not for {robot.name!r} from {robot.source} "
+            f"(fingerprint {robot.fingerprint[:12]}...): retrain with `dlgjk train`"
+        )
+    if pair is not None:
+        want = "-".join(robot.pairs[robot.pair_index(pair)]) if robot else "-".join(pair)
+        if meta["pair"] != want:
+            raise ModelError(f"{path}: a model for pair {meta['pair']}, not {want}")
+    template = init_params(tuple(meta["hidden"]))
+    try:
+        params = flax.serialization.from_bytes(template, params_bytes)
+    except Exception as err:
+        raise ModelError(
+            f"{path}: parameters do not match topology {meta['hidden']}: {err}"
+        ) from err
+    params = {
+        "params": {
+            k: {n: jnp.asarray(v) for n, v in layer.items()}
+            for k, layer in params["params"].items()
+        }
+    }
+    return PairModel(params=params, metadata=meta)
+
+
+def snap_to_grid(model: PairModel, reduced):
+    """(..., 3) reduced coordinates -> the nearest DL-Train grid point's (certified
+    mode) or unchanged (paper mode). NumPy or JAX arrays."""
+    if not model.rounded:
+        return reduced
+    xp = jnp if not isinstance(reduced, np.ndarray) else np
+    axes = model.metadata["grid"]["axes"]
+    lower = xp.asarray([a["lower"] for a in axes], reduced.dtype)
+    step = xp.asarray([a["step"] for a in axes], reduced.dtype)
+    top = xp.asarray([a["count"] - 1 for a in axes], reduced.dtype)
+    return lower + xp.clip(xp.round((reduced - lower) / step), 0, top) * step
+
+
+def fit_pair_model(
+    robot: Robot, dataset, cfg=None, *, mode: str = "certified", progress: bool = True
+) -> PairModel:
+    """Train a pair's DLNet on its DL-Train dataset and select its threshold.
+
+    Args:
+      robot: the robot the dataset was built for.
+      dataset: a DL-Train `dataset.Dataset`.
+      cfg: `dlnet.TrainConfig` (default settings if None).
+      mode: `"certified"` (labels free only beyond the margin delta, network on
+        grid-rounded inputs: "no risk" implies free for every configuration) or
+        `"paper"` (margin 0, no rounding: the guarantee holds on grid states).
+
+    Returns:
+      The `PairModel`, with K_min, K, P, P_unsafe, the loss curve and the P/K curve
+      in its metadata.
+    """
+    from . import __version__
+    from .dlnet import TrainConfig, evaluate, train
+    from .threshold import bisect_k_min, certified_margin, gate_curve, select_threshold
+
+    if mode not in ("certified", "paper"):
+        raise ValueError(f"mode must be 'certified' or 'paper', got {mode!r}")
+    if dataset.grid.kind != "dl-train":
+        raise ValueError(
+            f"{dataset.path}: DLNet trains on DL-Train datasets, not {dataset.grid.kind}"
+        )
+    cfg = cfg or TrainConfig()
+    margin = certified_margin(robot, dataset.grid) if mode == "certified" else 0.0
+    free = dataset.free(margin).reshape(-1)
+    norm = Normaliser.from_grid(dataset.grid)
+    x = norm(dataset.reduced())
+    params, losses, seconds = train(x, free, cfg, progress=progress)
+    logits = evaluate(params, x, cfg.hidden)
+    sel = select_threshold(logits, free)
+    bisected = bisect_k_min(logits, free)
+    curve = gate_curve(logits, free, dataset.distance.reshape(-1))
+    meta = {
+        "robot": robot.name,
+        "robot_fingerprint": robot.fingerprint,
+        "pair": dataset.metadata["pair"],
+        "hidden": list(cfg.hidden),
+        "normaliser": {"center": list(norm.center), "half_range": list(norm.half_range)},
+        "grid": dataset.metadata["grid"],
+        "mode": mode,
+        "margin_m": margin,
+        "threshold": sel,
+        "k_min_bisection": float(1 / (1 + np.exp(-bisected))),
+        "logit_k_min_bisection": float(bisected),
+        "gate_curve": curve,
+        "loss_curve": losses.tolist(),
+        "training": {**dataclasses.asdict(cfg), "seconds": seconds, "states": int(len(x))},
+        "dataset_sha256": dataset.metadata["sha256"],
+        "dlgjk_version": __version__,
+    }
+    return PairModel(params=params, metadata=meta)
+
+
+def pair_logits(model: PairModel, reduced: np.ndarray) -> np.ndarray:
+    """(N, 3) reduced coordinates (m, rad, rad) -> (N,) float32 logits of p_free, with
+    the model's grid rounding (certified mode) and normalisation."""
+    from .dlnet import evaluate
+
+    x = model.normaliser(snap_to_grid(model, np.asarray(reduced, np.float64)))
+    return evaluate(model.params, x.astype(np.float32), model.hidden)
+
+
+def verify_model(
+    robot: Robot, model: PairModel, dataset, *, samples: int = 100_000, seed: int = 0
+) -> dict:
+    """Re-check a model's verdicts over the whole DL-Train grid and off the grid.
+
+    1. Grid: every state judged "no risk" (logit > logit_k) must be free by the
+       dataset with the model's margin.
+    2. Off the grid (certified mode's claim): `samples` uniform random configurations
+       within the joint limits, and `samples` configurations near the "no risk"
+       states closest to contact (each reduced coordinate moved uniformly within
+       half a step, lifts placed at random), are checked with `exact_check`; none
+       judged "no risk" may collide.
+
+    Returns:
+      dict of counts; `ok` is True when no false "free" verdict was found (off-grid
+      counts only bind in certified mode).
+    """
+    from .collision import exact_check
+    from .workspace import configuration_from_reduced, pair_joints, reduced_coordinates
+
+    grid = dataset.grid
+    margin = model.metadata["margin_m"]
+    free = dataset.free(margin).reshape(-1)
+    reduced = dataset.grid.reduced(np.arange(grid.size))
+    logits = pair_logits(model, reduced)
+    no_risk = logits > model.logit_k
+    out = {
+        "pair": model.metadata["pair"],
+        "mode": model.metadata["mode"],
+        "grid_states": int(grid.size),
+        "grid_no_risk": int(no_risk.sum()),
+        "grid_false_free": int((no_risk & ~free).sum()),
+        "grid_p": float(1 - no_risk.mean()),
+    }
+    rng = np.random.default_rng(seed)
+    pairs = [grid.pair]
+    q_uniform = rng.uniform(robot.lower, robot.upper, (samples, robot.n_joints))
+    # Near contact: the "no risk" states with the smallest distances, moved off-grid.
+    dist = dataset.distance.reshape(-1).astype(np.float64)
+    closest = np.flatnonzero(no_risk)[np.argsort(dist[no_risk])[:samples]]
+    steps = np.array([a.step for a in grid.axes])
+    near = reduced[rng.choice(closest, samples)] + rng.uniform(-0.5, 0.5, (samples, 3)) * steps
+    q_near = configuration_from_reduced(robot, grid.pair, near)
+    la, _, lb, _ = pair_joints(robot, grid.pair)
+    room = robot.upper[lb] - np.maximum(q_near[:, la], q_near[:, lb])  # common lift room
+    shift = rng.uniform(0, 1, samples) * np.maximum(room, 0)
+    q_near[:, la] += shift
+    q_near[:, lb] += shift
+    lo, hi = robot.lower, robot.upper
+    inside = np.all((q_near >= lo) & (q_near <= hi), axis=1)
+    q_near = q_near[inside]
+    for name, q in (("uniform", q_uniform), ("near_contact", q_near)):
+        q32 = q.astype(np.float32)
+        judged = pair_logits(model, reduced_coordinates(robot, grid.pair, q32)) > model.logit_k
+        res = exact_check(robot, q32, pairs=pairs)
+        out[f"{name}_states"] = int(len(q))
+        out[f"{name}_no_risk"] = int(judged.sum())
+        out[f"{name}_false_free"] = int((judged & res.collision).sum())
+        out[f"{name}_min_distance_no_risk_m"] = (
+            float(res.distance[judged].min()) if judged.any() else None
+        )
+    off = out["uniform_false_free"] + out["near_contact_false_free"]
+    out["ok"] = out["grid_false_free"] == 0 and (off == 0 or model.metadata["mode"] != "certified")
+    return out
