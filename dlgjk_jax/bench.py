@@ -1,8 +1,9 @@
 """Benchmarks that print their figures (`dlgjk bench ...`); never timed tests.
 
 `bench_gjk` measures, in one run on one machine:
-  (a) this GJK's pair queries per second, batched, on the robot's own collider
-      pairs posed at random configurations (float32);
+  (a) this GJK's pair queries per second, batched (`vmap(gjk)` and the compacted
+      `gjk_batch`), on the robot's own collider pairs posed at random
+      configurations (float32);
   (b) `coal.distance` on the same pairs, called from Python with hulls built once
       and per-query transforms (coal's usual use), and the ratio a / b;
   (c) `exact_check` states per second for one arm pair (steady state);
@@ -18,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import collision
-from .gjk import DEFAULT_ITERATIONS, gjk
+from .gjk import DEFAULT_ITERATIONS, gjk, gjk_batch
 from .kinematics import forward_kinematics
 from .robot import Robot
 
@@ -72,7 +73,10 @@ def bench_gjk(
     kernel = jax.jit(jax.vmap(lambda x, y: gjk(x, y, iterations=DEFAULT_ITERATIONS)))
     out = kernel(a32, b32)
     jax.block_until_ready(out)
-    t_gjk = _best_of(lambda: kernel(a32, b32), 3)
+    t_vmap = _best_of(lambda: kernel(a32, b32), 3)
+    staged = jax.jit(lambda x, y: gjk_batch(x, y, iterations=DEFAULT_ITERATIONS))
+    jax.block_until_ready(staged(a32, b32))
+    t_gjk = _best_of(lambda: staged(a32, b32), 3)
     gjk_rate = len(pa) / t_gjk
 
     result = {
@@ -82,6 +86,7 @@ def bench_gjk(
         "n_devices": jax.device_count(),
         "gjk_queries": len(pa),
         "gjk_queries_per_s": gjk_rate,
+        "gjk_vmap_queries_per_s": len(pa) / t_vmap,
         "gjk_converged_fraction": float(np.mean(np.asarray(out.converged))),
     }
     try:
@@ -150,12 +155,13 @@ def bench_gjk(
 
 def format_gjk(res: dict) -> str:
     rows = [
-        ("GJK pair queries/s (batched, float32)", f"{res['gjk_queries_per_s']:,.0f}"),
+        ("GJK queries/s, vmap(gjk) (float32)", f"{res['gjk_vmap_queries_per_s']:,.0f}"),
+        ("GJK queries/s, gjk_batch (compacted)", f"{res['gjk_queries_per_s']:,.0f}"),
     ]
     if "coal_queries_per_s" in res:
         rows += [
             ("coal.distance queries/s (Python loop)", f"{res['coal_queries_per_s']:,.0f}"),
-            ("ratio GJK / coal", f"{res['gjk_over_coal']:.2f}x"),
+            ("ratio gjk_batch / coal", f"{res['gjk_over_coal']:.2f}x"),
             ("max |distance - coal| (m)", f"{res['max_abs_diff_vs_coal_m']:.2e}"),
         ]
     rows += [

@@ -26,48 +26,75 @@ def _demo_path(robot, n_states: int = 800) -> np.ndarray:
     return np.clip(q, robot.lower, robot.upper)
 
 
+def _timed(fn, repeats: int = 3):
+    """(result, first call s, best steady-state s)."""
+    start = time.perf_counter()
+    out = fn()
+    first = time.perf_counter() - start
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - start)
+    return out, first, best
+
+
 def cmd_demo(args) -> int:
+    """The main job: an 800-state working path checked by global GJK and by DLGJK,
+    for LF-RF alone and for the whole robot (paper section 5.3, Fig. 18)."""
     from . import exact_check, load_robot
+    from .cascade import DLGJK
 
     robot = load_robot(args.robot)
     path = _demo_path(robot).astype(np.float32)
-    print(
-        f"robot {robot.name}: arms {', '.join(robot.arm_names)}; "
-        f"pairs {', '.join('-'.join(p) for p in robot.pairs)}"
-    )
-    start = time.perf_counter()
-    exact_check(robot, path)
-    first = time.perf_counter() - start
-    start = time.perf_counter()
-    res = exact_check(robot, path)
-    warm = time.perf_counter() - start
-    hits = np.flatnonzero(res.collision)
-    summary = {
-        "states": len(path),
-        "colliding_states": int(res.collision.sum()),
-        "first_colliding_index": int(hits[0]) if len(hits) else None,
-        "per_pair_colliding": {
-            "-".join(p): int(res.pair_collision[:, i].sum()) for i, p in enumerate(robot.pairs)
-        },
-        "min_distance_m": float(res.distance.min()),
-        "first_call_s": first,
-        "steady_state_s": warm,
-        "states_per_s": len(path) / warm,
-    }
+    checker = DLGJK.pretrained(robot)
+    front = [("LF", "RF")]
+    rows = []
+    for label, pairs in (("LF-RF", front), ("four-arm", list(robot.pairs))):
+        idx = [robot.pairs.index(tuple(p)) for p in pairs]
+        exact, e_first, e_time = _timed(lambda p=pairs: exact_check(robot, path, pairs=p))
+        two, d_first, d_time = _timed(lambda: checker.check(path))
+        pair_states = len(path) * len(pairs)
+        calls = int(two.gjk_states[idx].sum())
+        agree = bool(np.array_equal(two.pair_collision[:, idx], exact.pair_collision))
+        hits = np.flatnonzero(exact.collision)
+        rows.append(
+            {
+                "system": label,
+                "pair_states": pair_states,
+                "gjk_calls_global": pair_states,
+                "gjk_calls_dlgjk": calls,
+                "gjk_call_reduction": 1 - calls / pair_states,
+                "global_gjk_s": e_time,
+                "dlgjk_s": d_time,
+                "first_call_s": {"global_gjk": e_first, "dlgjk": d_first},
+                "colliding_states": int(exact.collision.sum()),
+                "first_colliding_index": int(hits[0]) if len(hits) else None,
+                "verdicts_equal": agree,
+            }
+        )
     if args.json:
-        print(json.dumps(summary, indent=2))
-        return 0
-    print(f"800-state working path of LF and RF, exact GJK check of all {len(robot.pairs)} pairs")
+        print(json.dumps({"robot": robot.name, "states": len(path), "systems": rows}, indent=2))
+        return 0 if all(r["verdicts_equal"] for r in rows) else 1
     print(
-        f"  colliding states      {summary['colliding_states']} "
-        f"(first at index {summary['first_colliding_index']})"
+        f"robot {robot.name}: {len(path)}-state working path (LF and RF swing through "
+        f"their shared workspace), checked by global GJK and by DLGJK (shipped models)"
     )
-    for k, v in summary["per_pair_colliding"].items():
-        print(f"    {k:<8} {v} colliding states")
-    print(f"  smallest distance     {summary['min_distance_m'] * 1000:.1f} mm")
-    print(f"  first call            {first:.2f} s (includes JIT compilation)")
-    print(f"  steady state          {warm * 1000:.1f} ms = {summary['states_per_s']:,.0f} states/s")
-    return 0
+    head = f"  {'system':<9} {'pair-states':>11} {'GJK calls':>10} {'DLGJK calls':>12} "
+    head += f"{'reduction':>9} {'global GJK':>11} {'DLGJK':>9} {'colliding':>9}  verdicts"
+    print(head)
+    for r in rows:
+        print(
+            f"  {r['system']:<9} {r['pair_states']:>11} {r['gjk_calls_global']:>10} "
+            f"{r['gjk_calls_dlgjk']:>12} {r['gjk_call_reduction']:>9.1%} "
+            f"{r['global_gjk_s'] * 1000:>8.1f} ms {r['dlgjk_s'] * 1000:>6.1f} ms "
+            f"{r['colliding_states']:>9}  {'equal' if r['verdicts_equal'] else 'DIFFER'}"
+        )
+    print(
+        "  (times: best of 3 steady-state runs after a first call that compiles; "
+        "paper Fig. 18: 800 -> 156 and 2400 -> 496 GJK calls)"
+    )
+    return 0 if all(r["verdicts_equal"] for r in rows) else 1
 
 
 def cmd_bench(args) -> int:
@@ -181,6 +208,8 @@ def cmd_train(args) -> int:
         batch_size=args.batch_size,
         learning_rate=args.lr,
         unsafe_weight=args.unsafe_weight,
+        hard_rounds=args.hard_rounds,
+        hard_weight=args.hard_weight,
         seed=args.seed,
     )
     reports = []
@@ -311,6 +340,13 @@ def main(argv=None) -> int:
     train.add_argument(
         "--unsafe-weight", type=float, default=1.0, help="loss weight of not-free states"
     )
+    train.add_argument(
+        "--hard-rounds",
+        type=int,
+        default=0,
+        help="hard-example fine-tuning rounds (not-free states called free)",
+    )
+    train.add_argument("--hard-weight", type=float, default=30.0)
     train.add_argument("--seed", type=int, default=0)
     train.add_argument(
         "--samples",

@@ -63,17 +63,22 @@ class Dataset:
 
     @property
     def distance_error_bound(self) -> float:
-        """Bound (m) on |stored distance - true distance| for non-colliding states."""
+        """Absolute part (m) of the bound on |stored - true distance| (non-colliding)."""
         return float(self.metadata["distance_error_bound_m"])
 
-    def free(self, margin: float = 0.0) -> np.ndarray:
-        """(grid.shape) bool: certified free with at least `margin` metres of clearance.
+    @property
+    def distance_relative_error(self) -> float:
+        """Relative part of that bound: |error| <= abs + rel * distance."""
+        return float(self.metadata["distance_relative_error"])
 
-        Uses the stored distance minus its error bound, so a True is never optimistic.
+    def free(self, margin: float = 0.0) -> np.ndarray:
+        """(grid.shape) bool: certified free with more than `margin` metres of clearance.
+
+        Uses the stored distance less its error bound, so a True is never optimistic.
         """
-        return ~self.collision & (
-            self.distance.astype(np.float64) - self.distance_error_bound > margin
-        )
+        d = self.distance.astype(np.float64)
+        lower = d * (1 - self.distance_relative_error) - self.distance_error_bound
+        return ~self.collision & (lower > margin)
 
     def reduced(self) -> np.ndarray:
         """(N, 3) float32 `[Hvalue (m), shoulder_a (rad), shoulder_b (rad)]` of all states
@@ -87,35 +92,35 @@ def dataset_path(out_dir, robot: Robot, pair, *, space_col: bool = False) -> pat
     return pathlib.Path(out_dir) / f"{robot.name}_{'-'.join(grid.pair)}_{grid.kind}.npz"
 
 
-def _error_bound(robot: Robot, dtype: str, tolerance_eps: float) -> float:
-    """Bound on the stored distance's error: GJK's duality-gap tolerance at the largest
-    coordinate any collider point can reach, plus float16 rounding if used."""
+def _error_bound(robot: Robot, dtype: str, tolerance_eps: float) -> tuple[float, float]:
+    """(absolute m, relative) bound on the stored distance's error: GJK's duality-gap
+    tolerance at the largest coordinate any collider point can reach plus its relative
+    gap criterion, and float16 rounding if used."""
+    from .gjk import RELATIVE_GAP_EPS
+
+    eps32 = float(np.finfo(np.float32).eps)
     reach = 0.0
-    for arm in range(robot.n_arms):
+    for arm, name in enumerate(robot.arm_names):
         sl = slice(arm * robot.n_arm_joints, (arm + 1) * robot.n_arm_joints)
-        stroke = np.where(
-            robot.is_prismatic[arm], np.abs(robot.upper[sl]) + np.abs(robot.lower[sl]), 0
-        )
-        chain = np.abs(robot.dh[arm, :, 1]).sum() + np.abs(robot.dh[arm, :, 2]).sum() + stroke.sum()
+        stroke = np.abs(robot.upper[sl]) + np.abs(robot.lower[sl])
+        chain = np.abs(robot.dh[arm, :, 1:3]).sum() + stroke[robot.is_prismatic[arm]].sum()
         local = max(
-            (
-                np.linalg.norm(c.points, axis=1).max()
-                for c in robot.colliders
-                if c.arm == robot.arm_names[arm]
-            ),
+            (np.linalg.norm(c.points, axis=1).max() for c in robot.colliders if c.arm == name),
             default=0.0,
         )
         reach = max(reach, float(np.linalg.norm(robot.base[arm, :3, 3]) + chain + local))
-    bound = tolerance_eps * float(np.finfo(np.float32).eps) * max(1.0, reach)
+    absolute = tolerance_eps * eps32 * max(1.0, reach)
+    relative = RELATIVE_GAP_EPS * eps32
     if dtype == "float16":
-        bound += FLOAT16_RELATIVE_ERROR * 2 * reach + 2.0**-25  # distances < 2 * reach
-    return bound
+        absolute += 2.0**-25  # subnormal range
+        relative += FLOAT16_RELATIVE_ERROR
+    return absolute, relative
 
 
 def _config(robot: Robot, grid: PairGrid, chunk_size: int, dtype: str) -> dict:
     from . import __version__
     from .collision import free_tolerance
-    from .gjk import DEFAULT_ITERATIONS, TOLERANCE_EPS
+    from .gjk import DEFAULT_ITERATIONS, RELATIVE_GAP_EPS, TOLERANCE_EPS
 
     return {
         "format": FORMAT,
@@ -132,10 +137,12 @@ def _config(robot: Robot, grid: PairGrid, chunk_size: int, dtype: str) -> dict:
         "gjk": {
             "iterations": DEFAULT_ITERATIONS,
             "tolerance_eps": TOLERANCE_EPS,
+            "relative_gap_eps": RELATIVE_GAP_EPS,
             "compute_dtype": "float32",
             "free_tolerance_m": free_tolerance(np.float32),
         },
-        "distance_error_bound_m": _error_bound(robot, dtype, TOLERANCE_EPS),
+        "distance_error_bound_m": _error_bound(robot, dtype, TOLERANCE_EPS)[0],
+        "distance_relative_error": _error_bound(robot, dtype, TOLERANCE_EPS)[1],
     }
 
 

@@ -105,6 +105,12 @@ class TrainConfig:
     momentum: float = 0.9
     unsafe_weight: float = 1.0
     """Loss weight of the not-free states (free states weigh 1)."""
+    hard_rounds: int = 0
+    """Rounds of hard-example fine-tuning after `epochs`: the not-free states the
+    network calls free (logit > 0) get weight `hard_weight`, then `hard_epochs` more
+    epochs. K_min is set by the worst such state, so this targets it directly."""
+    hard_weight: float = 30.0
+    hard_epochs: int = 3
     seed: int = 0
 
 
@@ -147,7 +153,8 @@ def train(
       progress: show a tqdm bar over epochs with the loss.
 
     Returns:
-      (params, losses, seconds): trained parameters, (epochs,) mean BCE per epoch.
+      (params, losses, seconds, rounds): trained parameters, mean (weighted) BCE per
+      epoch, wall time, and K_min / P before and after each hard-example round.
     """
     from tqdm.auto import tqdm
 
@@ -161,25 +168,46 @@ def train(
     tx, run = _train_epoch_fn(cfg, steps_per_call)
     opt_state = tx.init(params)
     losses = []
+    rounds = []
     start = time.perf_counter()
-    bar = tqdm(range(cfg.epochs), desc="DLNet epochs", disable=not progress, unit="epoch")
-    for _ in bar:
-        order = rng.permutation(len(x))
-        n_blocks = max(1, len(x) // block)  # drop the ragged tail of each shuffled epoch
-        epoch_loss = []
-        for b in range(n_blocks):
-            idx = order[b * block : (b + 1) * block]
-            if len(idx) < block:  # tiny datasets: sample with replacement to fill a block
-                idx = rng.choice(order, block)
-            shape = (steps_per_call, cfg.batch_size)
-            params, opt_state, loss = run(
-                params,
-                opt_state,
-                jnp.asarray(x[idx].reshape(*shape, 3)),
-                jnp.asarray(y[idx].reshape(shape)),
-                jnp.asarray(w[idx].reshape(shape)),
-            )
-            epoch_loss.append(float(loss))
-        losses.append(float(np.mean(epoch_loss)))
-        bar.set_postfix(loss=f"{losses[-1]:.4f}")
-    return params, np.array(losses), time.perf_counter() - start
+
+    def epochs(n, weights, label):
+        nonlocal params, opt_state
+        bar = tqdm(range(n), desc=label, disable=not progress, unit="epoch")
+        for _ in bar:
+            order = rng.permutation(len(x))
+            n_blocks = max(1, len(x) // block)  # drop the ragged tail of each shuffled epoch
+            epoch_loss = []
+            for b in range(n_blocks):
+                idx = order[b * block : (b + 1) * block]
+                if len(idx) < block:  # tiny datasets: sample with replacement to fill a block
+                    idx = rng.choice(order, block)
+                shape = (steps_per_call, cfg.batch_size)
+                params, opt_state, loss = run(
+                    params,
+                    opt_state,
+                    jnp.asarray(x[idx].reshape(*shape, 3)),
+                    jnp.asarray(y[idx].reshape(shape)),
+                    jnp.asarray(weights[idx].reshape(shape)),
+                )
+                epoch_loss.append(float(loss))
+            losses.append(float(np.mean(epoch_loss)))
+            bar.set_postfix(loss=f"{losses[-1]:.4f}")
+
+    def record(r):
+        from .threshold import select_threshold
+
+        sel = select_threshold(evaluate(params, x, cfg.hidden), free)
+        rounds.append({"round": r, "logit_k_min": sel["logit_k_min"], "p": sel["p"]})
+        return sel
+
+    epochs(cfg.epochs, w, "DLNet epochs")
+    for r in range(cfg.hard_rounds):
+        record(r)
+        logits = evaluate(params, x, cfg.hidden)
+        hard = ~free & (logits > 0)
+        w_round = np.where(hard, cfg.hard_weight, w).astype(np.float32)
+        epochs(cfg.hard_epochs, w_round, f"hard round {r + 1}")
+    if cfg.hard_rounds:
+        record(cfg.hard_rounds)
+    return params, np.array(losses), time.perf_counter() - start, rounds

@@ -22,8 +22,10 @@ Certificate. For any v in C and the support point w of C in direction -v,
 every c in C has |c| >= <v, c>/|v| >= <v, w>/|v|. The running maximum of that
 quantity is returned as `distance_lower_bound`; it is valid whatever the
 sub-algorithm did, so a positive lower bound proves separation. `converged` is
-set when the duality gap |v| - <v, w>/|v| is within `tolerance` (or the origin is
-enclosed). Non-convergence within `iterations` is reported, never hidden.
+set when the duality gap |v| - <v, w>/|v| is within `tolerance` plus
+`RELATIVE_GAP_EPS * eps * |v|` (GJK 1988's relative criterion; float32 rounding of
+the support products stalls the gap near 1e-5 m on metre-scale shapes), or the
+origin is enclosed. Non-convergence within `iterations` is reported, never hidden.
 
 Gradients. The iteration picks vertex *indices* under `stop_gradient`; the
 nearest point of the final simplex is then recomputed from the input
@@ -44,6 +46,10 @@ DEFAULT_ITERATIONS = 32
 """Upper bound on GJK iterations; polytopes of a few dozen vertices need < 15."""
 TOLERANCE_EPS = 64.0
 """Default `tolerance` = TOLERANCE_EPS * machine epsilon * largest |coordinate|."""
+RELATIVE_GAP_EPS = 4096.0
+"""The gap may also be RELATIVE_GAP_EPS * eps * |v| (4.9e-4 |v| in float32, 9.1e-13 |v|
+in float64): distances are then within that fraction, and the lower bound stays
+certified whatever the gap."""
 
 
 class GJKResult(NamedTuple):
@@ -230,7 +236,8 @@ def _iterate(a: jax.Array, b: jax.Array, state: _State, tol: jax.Array, until: i
         # <v, s> = |v|^2 for every s on it: a support point already on that face closes
         # the duality gap exactly (what is left of it is rounding).
         repeated = jnp.any(member & (st.ia == ja) & (st.ib == jb))
-        converged = overlap | repeated | (vv - vw <= tol * norm_v)
+        rel = RELATIVE_GAP_EPS * jnp.finfo(vv.dtype).eps
+        converged = overlap | repeated | (vv - vw <= (tol + rel * norm_v) * norm_v)
         # A support point on the simplex but off the chosen face: rounding made the
         # sub-algorithm cycle. Stop; `converged` stays False (the bound still holds).
         cycling = jnp.any(st.mask & (st.ia == ja) & (st.ib == jb))

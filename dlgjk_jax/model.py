@@ -195,7 +195,7 @@ def fit_pair_model(
     free = dataset.free(margin).reshape(-1)
     norm = Normaliser.from_grid(dataset.grid)
     x = norm(dataset.reduced())
-    params, losses, seconds = train(x, free, cfg, progress=progress)
+    params, losses, seconds, rounds = train(x, free, cfg, progress=progress)
     logits = evaluate(params, x, cfg.hidden)
     sel = select_threshold(logits, free)
     bisected = bisect_k_min(logits, free)
@@ -214,7 +214,12 @@ def fit_pair_model(
         "logit_k_min_bisection": float(bisected),
         "gate_curve": curve,
         "loss_curve": losses.tolist(),
-        "training": {**dataclasses.asdict(cfg), "seconds": seconds, "states": int(len(x))},
+        "training": {
+            **dataclasses.asdict(cfg),
+            "seconds": seconds,
+            "states": int(len(x)),
+            "hard_rounds_effect": rounds,
+        },
         "dataset_sha256": dataset.metadata["sha256"],
         "dlgjk_version": __version__,
     }

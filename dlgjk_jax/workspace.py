@@ -278,7 +278,8 @@ def check_reduction(
     Each sampled state `[lift_a, shoulder_a, lift_b, shoulder_b]` is checked exactly
     (float32, as the datasets are) beside the DL-Train representative with the same
     Hvalue and shoulders;
-    distances must agree within `REDUCTION_ATOL_M` and verdicts must agree wherever
+    distances must agree within `REDUCTION_ATOL_M` plus twice GJK's relative gap
+    criterion (1e-3 of the distance) and verdicts must agree wherever
     both GJK runs converged and the distance is not within that tolerance of contact.
 
     Args:
@@ -295,6 +296,7 @@ def check_reduction(
       ReductionError: the reduction fails; the message names the worst state.
     """
     from .collision import exact_check, free_tolerance
+    from .gjk import RELATIVE_GAP_EPS
 
     space = space_col_grid(robot, pair)
     train = dl_train_grid(robot, pair)
@@ -308,11 +310,14 @@ def check_reduction(
     full = exact_check(robot, space.configurations(robot, flat), **opts)
     rep = exact_check(robot, train.configurations(robot, train_flat), **opts)
     diff = np.abs(full.distance - rep.distance)
+    # GJK's distances are within its relative gap criterion (gjk.RELATIVE_GAP_EPS).
+    rel = RELATIVE_GAP_EPS * float(np.finfo(np.float32).eps)
+    allowed = REDUCTION_ATOL_M + 2 * rel * np.maximum(full.distance, rep.distance)
     near = np.minimum(full.distance, rep.distance) <= REDUCTION_ATOL_M + free_tolerance(np.float32)
     # A query that did not converge is reported as colliding (safe) whatever the
     # geometry, so verdicts are compared where both converged.
     both = full.converged & rep.converged
-    bad = (diff > REDUCTION_ATOL_M) | ((full.collision != rep.collision) & ~near & both)
+    bad = (diff > allowed) | ((full.collision != rep.collision) & ~near & both)
     if bad.any():
         worst = int(np.argmax(np.where(bad, diff, -1.0)))
         names = [a.name for a in space.axes]
@@ -331,6 +336,7 @@ def check_reduction(
         "samples": int(samples),
         "seed": int(seed),
         "max_abs_diff_m": float(diff.max()) if samples else 0.0,
+        "max_diff_over_allowed": float((diff / allowed).max()) if samples else 0.0,
         "atol_m": REDUCTION_ATOL_M,
         "not_converged": int((~both).sum()),
     }

@@ -16,6 +16,11 @@ gjk_mod = importlib.import_module("dlgjk_jax.gjk")
 ATOL = {np.float32: 5e-5, np.float64: 1e-9}  # m; float32 rounding on metre-scale shapes
 FREE_TOL = {np.float32: 1e-5, np.float64: 1e-9}  # same as collision.free_tolerance
 
+
+def rtol(dtype):
+    """GJK's documented relative gap criterion (4.9e-4 in float32)."""
+    return gjk_mod.RELATIVE_GAP_EPS * np.finfo(dtype).eps
+
 batched = jax.jit(jax.vmap(dlgjk_jax.gjk))
 
 
@@ -88,7 +93,7 @@ def test_random_pairs_match_coal(dtype):
     res = jax.tree.map(np.asarray, batched(jnp.asarray(a), jnp.asarray(b)))
     ref = np.array([coal_distance(x, y) for x, y in zip(a, b, strict=True)])
     assert res.converged.all()
-    np.testing.assert_allclose(res.distance, np.maximum(ref, 0), atol=ATOL[dtype], rtol=1e-4)
+    np.testing.assert_allclose(res.distance, np.maximum(ref, 0), atol=ATOL[dtype], rtol=rtol(dtype))
     assert (res.distance_lower_bound <= np.maximum(ref, 0) + ATOL[dtype]).all()
     free = res.distance_lower_bound > FREE_TOL[dtype]
     assert not (free & (ref <= 0)).any(), "a false 'free' verdict"
@@ -217,7 +222,7 @@ def test_gjk_batch_matches_coal_and_reports_like_gjk(dtype):
     plain = jax.tree.map(np.asarray, batched(a, b))
     assert (plain.iterations > 2).mean() > 0.3  # the compacted stage does real work
     ref = np.array([coal_distance(x, y) for x, y in zip(np.asarray(a), np.asarray(b), strict=True)])
-    np.testing.assert_allclose(res.distance, np.maximum(ref, 0), atol=ATOL[dtype], rtol=1e-4)
+    np.testing.assert_allclose(res.distance, np.maximum(ref, 0), atol=ATOL[dtype], rtol=rtol(dtype))
     np.testing.assert_array_equal(res.iterations, plain.iterations)
     np.testing.assert_array_equal(res.converged, plain.converged)
     free = res.distance_lower_bound > FREE_TOL[dtype]

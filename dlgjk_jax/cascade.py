@@ -1,0 +1,225 @@
+"""The two-level DLGJK check (paper section 4.3, Algorithms 1 and 2).
+
+For each arm pair, DLNet judges every state first; only the states it flags as at
+risk (`logit(p_free) <= logit_K`) go to the exact GJK check, and the robot
+collides where any pair collides. In a vmapped program both branches of a `cond`
+run, so skipping work needs the at-risk states gathered into a compact batch: the
+first level runs as one jitted, vmapped function over the whole batch; the
+flagged states of each pair are then gathered on the host and checked by
+`exact_check` for that pair alone, whose power-of-two buckets keep the number of
+compilations small and fixed (no recompilation in steady state).
+
+Verdicts equal `exact_check`'s: with the shipped (certified) models, "no risk"
+implies free for every configuration within the joint limits (see
+`threshold.py`), and every other state is checked exactly. Distances are exact
+for checked states; for states judged "no risk" the pair distance is reported as
++inf (not computed; it exceeds the model's margin).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .collision import exact_check, validate_q, within_limits
+from .dlnet import logit_free
+from .model import PairModel, load_model, model_path, snap_to_grid
+from .robot import Robot
+from .workspace import pair_joints
+
+
+class CascadeResult(NamedTuple):
+    """`collision.CheckResult`'s fields plus how much work the first level saved."""
+
+    collision: np.ndarray
+    """(...) bool, True where any arm pair collides (or cannot be certified)."""
+    distance: np.ndarray
+    """(...) smallest computed distance, metres (+inf where no pair needed GJK)."""
+    pair_collision: np.ndarray
+    """(..., n_pairs) bool per arm pair."""
+    pair_distance: np.ndarray
+    """(..., n_pairs) metres; +inf where DLNet judged the pair free (not computed)."""
+    converged: np.ndarray
+    """(...) bool, every GJK query that ran converged."""
+    gjk_states: np.ndarray
+    """(n_pairs,) int, number of states sent to GJK per pair."""
+    at_risk: np.ndarray
+    """(..., n_pairs) bool, the first level's verdict (True: GJK was called)."""
+
+
+def _first_level_kernel(model: PairModel, joints, q: jax.Array) -> jax.Array:
+    """() logit of p_free for one (n_joints,) configuration (Algorithm 1, steps 2-4)."""
+    la, sa, lb, sb = joints
+    reduced = jnp.stack([q[la] - q[lb], q[sa], q[sb]])
+    x = model.normaliser(snap_to_grid(model, reduced))
+    return logit_free(model.params, x, model.hidden)
+
+
+class DLGJK:
+    """Two-level self-collision checker of a robot: DLNet gate, then exact GJK."""
+
+    def __init__(self, robot: Robot, models: Sequence[PairModel]):
+        self.robot = robot
+        by_pair = {m.metadata["pair"]: m for m in models}
+        self.pairs = tuple(tuple(p) for p in robot.pairs)
+        missing = ["-".join(p) for p in self.pairs if "-".join(p) not in by_pair]
+        if missing:
+            raise ValueError(f"no DLNet model for pair(s) {missing} of robot {robot.name!r}")
+        self.models = tuple(by_pair["-".join(p)] for p in self.pairs)
+        for m in self.models:
+            if m.metadata["robot_fingerprint"] != robot.fingerprint:
+                raise ValueError(
+                    f"model for {m.metadata['pair']} was trained for another robot description"
+                )
+        self._first_level = jax.jit(self._first_level_impl)
+
+    @classmethod
+    def pretrained(cls, robot: Robot) -> "DLGJK":
+        """The models shipped with the package (`dlgjk_jax/models/`), verified on load."""
+        return cls(robot, [load_model(model_path(robot, p), robot, p) for p in robot.pairs])
+
+    @classmethod
+    def from_files(cls, robot: Robot, paths) -> "DLGJK":
+        return cls(robot, [load_model(p, robot) for p in paths])
+
+    def _first_level_impl(self, q: jax.Array) -> jax.Array:
+        """(N, n_joints) -> (N, n_pairs) bool at risk (GJK needed)."""
+        risks = []
+        for pair, m in zip(self.pairs, self.models, strict=True):
+            kernel = functools.partial(_first_level_kernel, m, pair_joints(self.robot, pair))
+            logits = jax.vmap(kernel)(q)
+            risks.append(~(logits > m.logit_k))  # NaN logits are at risk
+        ok = within_limits(self.robot, q)
+        return jnp.stack(risks, -1) | ~ok[:, None]
+
+    def at_risk(self, q) -> np.ndarray:
+        """(..., n_pairs) bool: the first level's verdict per pair (True: GJK needed)."""
+        arr = np.asarray(q, np.float32)
+        flat = arr.reshape(-1, self.robot.n_joints)
+        n = len(flat)
+        size = max(64, 1 << max(n - 1, 0).bit_length())  # power-of-two buckets
+        padded = np.zeros((size, self.robot.n_joints), np.float32)
+        padded[:n] = flat
+        padded[n:] = (self.robot.lower + self.robot.upper) / 2
+        risk = np.asarray(self._first_level(jnp.asarray(padded)))[:n]
+        return risk.reshape(arr.shape[:-1] + (len(self.pairs),))
+
+    def check(self, q, *, on_invalid: str = "raise") -> CascadeResult:
+        """Check a batch of configurations (Algorithm 2).
+
+        Args:
+          q: (..., n_joints) joint values, SI units.
+          on_invalid: `"raise"` or `"collision"` (see `collision.validate_q`).
+
+        Returns:
+          `CascadeResult` with leading shape `q.shape[:-1]`; its verdicts equal
+          `exact_check`'s.
+        """
+        arr = validate_q(self.robot, q, on_invalid=on_invalid).astype(np.float32)
+        batch = arr.shape[:-1]
+        flat = arr.reshape(-1, self.robot.n_joints)
+        n, n_pairs = len(flat), len(self.pairs)
+        risk = self.at_risk(flat)
+        pair_collision = np.zeros((n, n_pairs), bool)
+        pair_distance = np.full((n, n_pairs), np.inf, np.float32)
+        converged = np.ones(n, bool)
+        for p, pair in enumerate(self.pairs):
+            idx = np.flatnonzero(risk[:, p])
+            if len(idx) == 0:
+                continue
+            res = exact_check(self.robot, flat[idx], pairs=[pair], on_invalid="collision")
+            pair_collision[idx, p] = res.collision
+            pair_distance[idx, p] = res.distance
+            converged[idx] &= res.converged
+        out = CascadeResult(
+            collision=pair_collision.any(-1),
+            distance=pair_distance.min(-1),
+            pair_collision=pair_collision,
+            pair_distance=pair_distance,
+            converged=converged,
+            gjk_states=risk.sum(0),
+            at_risk=risk,
+        )
+        return out._replace(
+            **{
+                f: getattr(out, f).reshape(batch + getattr(out, f).shape[1:])
+                for f in (
+                    "collision",
+                    "distance",
+                    "pair_collision",
+                    "pair_distance",
+                    "converged",
+                    "at_risk",
+                )
+            }
+        )
+
+
+class Guard:
+    """Real-time gate for one command at a time (the paper's 50 Hz control mode).
+
+    `allow(q)` runs the first level in NumPy (a few small matrix products, no
+    dispatch), and the exact check (`collision.check_state`, jitted per pair) only
+    for the pairs DLNet flags. Verdicts equal `DLGJK.check`'s.
+    """
+
+    def __init__(self, robot: Robot, models: Sequence[PairModel]):
+        self._cascade = DLGJK(robot, models)
+        self.robot = robot
+        self._layers = [m.numpy_params() for m in self._cascade.models]
+        self._joints = [pair_joints(robot, p) for p in self._cascade.pairs]
+        self._exact = []
+        for pair in self._cascade.pairs:
+            fn = jax.jit(functools.partial(_exact_one, robot, (pair,)))
+            fn(jnp.asarray(((robot.lower + robot.upper) / 2).astype(np.float32)))  # warm-up
+            self._exact.append(fn)
+
+    @classmethod
+    def pretrained(cls, robot: Robot) -> "Guard":
+        return cls(robot, DLGJK.pretrained(robot).models)
+
+    def _logit(self, p: int, q: np.ndarray) -> float:
+        m = self._cascade.models[p]
+        la, sa, lb, sb = self._joints[p]
+        x = np.array([q[la] - q[lb], q[sa], q[sb]], np.float32)
+        h = m.normaliser(snap_to_grid(m, x)).astype(np.float32)
+        layers = self._layers[p]
+        for i, (w, b) in enumerate(layers):
+            h = h @ w + b
+            if i < len(layers) - 1:
+                h = np.maximum(h, 0)
+        return float(h[0])
+
+    def allow(self, q, *, on_invalid: str = "raise") -> bool:
+        """Whether one command may be sent: True only if no arm pair collides.
+
+        Args:
+          q: (n_joints,) joint values, SI units.
+          on_invalid: `"raise"` (ValueError for NaN, infinite, out-of-limit or
+            wrongly shaped input) or `"collision"` (such input is refused: False).
+        """
+        arr = np.asarray(q, np.float32)
+        if arr.shape != (self.robot.n_joints,):
+            raise ValueError(f"q must have shape ({self.robot.n_joints},), got {arr.shape}")
+        lo = self.robot.lower.astype(np.float32)
+        hi = self.robot.upper.astype(np.float32)
+        if not (np.all(np.isfinite(arr)) and np.all(arr >= lo) and np.all(arr <= hi)):
+            if on_invalid == "collision":
+                return False
+            validate_q(self.robot, arr[None])  # raises, naming the joint
+        for p, m in enumerate(self._cascade.models):
+            if self._logit(p, arr) > m.logit_k:
+                continue  # DLNet: no risk (certified)
+            if bool(self._exact[p](arr)):
+                return False
+        return True
+
+
+def _exact_one(robot: Robot, pairs, q: jax.Array) -> jax.Array:
+    from .collision import check_state
+
+    return check_state(robot, q, pairs=pairs).collision

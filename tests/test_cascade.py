@@ -1,0 +1,62 @@
+"""DLGJK (two-level) verdicts equal the exact checker's; the gate skips work; bad
+input never yields 'free'."""
+
+import numpy as np
+import pytest
+
+import dlgjk_jax
+from dlgjk_jax import workspace
+from dlgjk_jax.cascade import DLGJK
+
+
+@pytest.fixture(scope="module")
+def checker(robot):
+    return DLGJK.pretrained(robot)
+
+
+def near_contact_states(robot, rng, n):
+    """Grid-adjacent states of each pair with shoulders swung towards each other."""
+    out = []
+    for pair in robot.pairs:
+        grid = workspace.dl_train_grid(robot, pair)
+        q = grid.configurations(robot, rng.integers(0, grid.size, n), np.float64)
+        q += rng.uniform(-0.5, 0.5, q.shape) * robot.step  # off the grid
+        out.append(np.clip(q, robot.lower, robot.upper))
+    return np.concatenate(out).astype(np.float32)
+
+
+def test_verdicts_equal_exact_check(robot, checker, rng):
+    q = np.concatenate(
+        [
+            rng.uniform(robot.lower, robot.upper, (3000, robot.n_joints)).astype(np.float32),
+            near_contact_states(robot, rng, 1500),
+        ]
+    )
+    exact = dlgjk_jax.exact_check(robot, q)
+    two = checker.check(q)
+    np.testing.assert_array_equal(two.collision, exact.collision)
+    np.testing.assert_array_equal(two.pair_collision, exact.pair_collision)
+    checked = two.at_risk
+    np.testing.assert_allclose(two.pair_distance[checked], exact.pair_distance[checked], atol=1e-6)
+    assert (two.gjk_states < len(q)).all() and (two.gjk_states > 0).all()
+    assert exact.collision.any() and (~exact.collision).any()
+
+
+@pytest.mark.parametrize("batch", [(), (1,), (3, 2)])
+def test_batch_shapes(robot, checker, rng, batch):
+    q = rng.uniform(robot.lower, robot.upper, batch + (robot.n_joints,)).astype(np.float32)
+    res = checker.check(q)
+    assert res.collision.shape == batch and res.pair_collision.shape == batch + (3,)
+    np.testing.assert_array_equal(res.collision, dlgjk_jax.exact_check(robot, q).collision)
+
+
+def test_bad_input_is_never_free(robot, checker):
+    q = np.tile(((robot.lower + robot.upper) / 2).astype(np.float32), (3, 1))
+    q[0, 2] = np.nan
+    q[1, 0] = robot.upper[0] + 0.1
+    with pytest.raises(ValueError, match="invalid joint value"):
+        checker.check(q)
+    res = checker.check(q, on_invalid="collision")
+    assert res.collision[0] and res.collision[1]
+    with pytest.raises(ValueError, match="shape"):
+        checker.check(q[:, :5])
