@@ -179,3 +179,74 @@ def format_gjk(res: dict) -> str:
     width = max(len(r[0]) for r in rows)
     head = f"dlgjk bench gjk -- robot {res['robot']}, {res['device']} x{res['n_devices']}"
     return "\n".join([head] + [f"  {k:<{width}}  {v:>12}" for k, v in rows])
+
+
+def bench_guard(robot: Robot, *, commands: int = 2000, seed: int = 0) -> dict:
+    """Latency of `Guard.allow` for single commands (the paper's 50 Hz mode), after
+    warm-up, on uniformly random commands and on commands near contact (grid states
+    of each pair moved off the grid), side by side with a single-state `exact_check`."""
+    from .cascade import Guard
+    from .workspace import dl_train_grid
+
+    rng = np.random.default_rng(seed)
+    guard = Guard.pretrained(robot)
+    uniform = rng.uniform(robot.lower, robot.upper, (commands, robot.n_joints))
+    near = []
+    for pair in robot.pairs:
+        grid = dl_train_grid(robot, pair)
+        q = grid.configurations(robot, rng.integers(0, grid.size, commands // 3), np.float64)
+        near.append(
+            np.clip(q + rng.uniform(-0.5, 0.5, q.shape) * robot.step, robot.lower, robot.upper)
+        )
+    sets = {
+        "uniform": uniform.astype(np.float32),
+        "near_contact": np.concatenate(near).astype(np.float32),
+    }
+    for q in sets.values():  # warm-up: compile every pair's exact kernel path
+        for x in q[:50]:
+            guard.allow(x)
+    out = {"robot": robot.name, "commands": commands}
+    for name, q in sets.items():
+        lat, allowed = [], 0
+        for x in q:
+            start = time.perf_counter()
+            allowed += guard.allow(x)
+            lat.append(time.perf_counter() - start)
+        lat = np.array(lat) * 1e6
+        out[name] = {
+            "p50_us": float(np.percentile(lat, 50)),
+            "p99_us": float(np.percentile(lat, 99)),
+            "max_us": float(lat.max()),
+            "allowed_fraction": allowed / len(q),
+        }
+    collision.exact_check(robot, sets["uniform"][:1])
+    lat = []
+    for x in sets["uniform"][:500]:
+        start = time.perf_counter()
+        collision.exact_check(robot, x[None])
+        lat.append(time.perf_counter() - start)
+    lat = np.array(lat) * 1e6
+    out["exact_check_single"] = {
+        "p50_us": float(np.percentile(lat, 50)),
+        "p99_us": float(np.percentile(lat, 99)),
+    }
+    return out
+
+
+def format_guard(res: dict) -> str:
+    lines = [f"dlgjk bench guard -- robot {res['robot']}, latency of one command after warm-up"]
+    lines.append(
+        f"  {'commands':<34} {'p50 (us)':>9} {'p99 (us)':>9} {'max (us)':>9} {'allowed':>8}"
+    )
+    for name in ("uniform", "near_contact"):
+        r = res[name]
+        lines.append(
+            f"  Guard.allow, {name:<21} {r['p50_us']:>9.0f} {r['p99_us']:>9.0f} "
+            f"{r['max_us']:>9.0f} {r['allowed_fraction']:>8.1%}"
+        )
+    r = res["exact_check_single"]
+    lines.append(
+        f"  {'exact_check, one state (uniform)':<34} {r['p50_us']:>9.0f} {r['p99_us']:>9.0f}"
+    )
+    lines.append("  (bound: p99 < 1000 us, inside the 20 ms period of 50 Hz control)")
+    return "\n".join(lines)

@@ -102,6 +102,12 @@ def cmd_bench(args) -> int:
     from .bench import bench_gjk, format_gjk
 
     robot = load_robot(args.robot)
+    if args.what == "guard":
+        from .bench import bench_guard, format_guard
+
+        res = bench_guard(robot)
+        print(json.dumps(res, indent=2) if args.json else format_guard(res))
+        return 0
     if args.what == "gjk":
         res = bench_gjk(
             robot, pair=tuple(args.pair.split("-")), queries=args.queries, states=args.states
@@ -289,6 +295,67 @@ def cmd_verify(args) -> int:
     return 0 if ok else 1
 
 
+def read_path_csv(robot, path, *, motor_units: bool = False) -> np.ndarray:
+    """(T, n_joints) SI joint values from a CSV with a header of joint names (any
+    order, all joints); `motor_units`: prismatic joints in mm, revolute in degrees."""
+    import csv
+
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        raise ValueError(f"{path}: empty file")
+    header = [h.strip() for h in rows[0]]
+    missing = [n for n in robot.joint_names if n not in header]
+    if missing:
+        raise ValueError(f"{path}: header lacks joint columns {missing[:4]}...")
+    col = [header.index(n) for n in robot.joint_names]
+    values = np.empty((len(rows) - 1, robot.n_joints))
+    for r, row in enumerate(rows[1:], start=2):
+        try:
+            values[r - 2] = [float(row[c]) for c in col]
+        except (ValueError, IndexError) as err:
+            raise ValueError(f"{path}: line {r}: not a number in every joint column") from err
+    if motor_units:
+        values = np.where(robot.is_prismatic.reshape(-1), values / 1000, np.radians(values))
+    return values
+
+
+def cmd_check(args) -> int:
+    from . import load_robot
+    from .cascade import DLGJK
+    from .paths import check_path
+
+    robot = load_robot(args.robot)
+    q = read_path_csv(robot, args.path, motor_units=args.motor_units)
+    checker = None if args.exact else DLGJK.pretrained(robot)
+    res = check_path(robot, q, checker=checker, segments=args.segments, on_invalid=args.on_invalid)
+    out = {
+        "path": args.path,
+        "states": len(q),
+        "colliding_states": int(res.collision.sum()),
+        "first_collision": res.first_collision,
+        "gjk_calls": {"-".join(p): int(c) for p, c in zip(robot.pairs, res.gjk_calls, strict=True)},
+        "collision": res.collision.astype(int).tolist(),
+    }
+    if args.segments:
+        out["uncertified_segments"] = res.uncertified
+        out["segments_certified"] = int(res.segment_certified.sum())
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(
+            f"{args.path}: {out['states']} states, {out['colliding_states']} colliding "
+            f"(first at {out['first_collision']}); GJK calls {out['gjk_calls']}"
+        )
+        if args.segments:
+            print(
+                f"  segments certified free: {out['segments_certified']} of {len(q) - 1}; "
+                f"uncertified: {res.uncertified[:10]}"
+            )
+    free = out["colliding_states"] == 0 and (not args.segments or not res.uncertified)
+    return 0 if free else 3
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="dlgjk", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -297,7 +364,7 @@ def main(argv=None) -> int:
     demo.add_argument("--json", action="store_true", help="machine-readable output")
     demo.set_defaults(func=cmd_demo)
     bench = sub.add_parser("bench", help="benchmarks that print their figures")
-    bench.add_argument("what", choices=["gjk"])
+    bench.add_argument("what", choices=["gjk", "guard"])
     bench.add_argument("--robot", default="four_arm")
     bench.add_argument("--pair", default="LF-RF")
     bench.add_argument("--queries", type=int, default=200_000)
@@ -366,6 +433,15 @@ def main(argv=None) -> int:
     verify.add_argument("--no-progress", action="store_true")
     verify.add_argument("--json", action="store_true")
     verify.set_defaults(func=cmd_verify)
+    check = sub.add_parser("check", help="check a planned path from a CSV file")
+    check.add_argument("path", help="CSV, header of joint names, one row per state")
+    check.add_argument("--robot", default="four_arm")
+    check.add_argument("--motor-units", action="store_true", help="mm and degrees")
+    check.add_argument("--segments", action="store_true", help="certify between states")
+    check.add_argument("--exact", action="store_true", help="global GJK instead of DLGJK")
+    check.add_argument("--on-invalid", choices=["raise", "collision"], default="raise")
+    check.add_argument("--json", action="store_true")
+    check.set_defaults(func=cmd_check)
     figure = sub.add_parser("figure", help="draw the robot's colliders (front view) to PNG")
     figure.add_argument("--robot", default="four_arm")
     figure.add_argument("--out", default="docs/four_arm_home.png")

@@ -15,7 +15,7 @@ def checker(robot):
 
 
 def near_contact_states(robot, rng, n):
-    """Grid-adjacent states of each pair with shoulders swung towards each other."""
+    """Random grid states of each pair, moved off the grid by up to half a step."""
     out = []
     for pair in robot.pairs:
         grid = workspace.dl_train_grid(robot, pair)
@@ -60,3 +60,26 @@ def test_bad_input_is_never_free(robot, checker):
     assert res.collision[0] and res.collision[1]
     with pytest.raises(ValueError, match="shape"):
         checker.check(q[:, :5])
+
+
+def test_guard_verdicts_equal_the_batched_checker(robot, checker, rng):
+    from dlgjk_jax.cascade import Guard
+
+    guard = Guard(robot, checker.models)
+    q = np.concatenate(
+        [
+            rng.uniform(robot.lower, robot.upper, (150, robot.n_joints)).astype(np.float32),
+            near_contact_states(robot, rng, 50),
+        ]
+    )
+    want = ~dlgjk_jax.exact_check(robot, q).collision
+    got = np.array([guard.allow(x) for x in q])
+    np.testing.assert_array_equal(got, want)
+    assert want.any() and (~want).any()
+    bad = q[0].copy()
+    bad[3] = np.inf
+    with pytest.raises(ValueError, match="invalid joint value"):
+        guard.allow(bad)
+    assert guard.allow(bad, on_invalid="collision") is False
+    with pytest.raises(ValueError, match="shape"):
+        guard.allow(q[:2])

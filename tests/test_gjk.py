@@ -21,6 +21,7 @@ def rtol(dtype):
     """GJK's documented relative gap criterion (4.9e-4 in float32)."""
     return gjk_mod.RELATIVE_GAP_EPS * np.finfo(dtype).eps
 
+
 batched = jax.jit(jax.vmap(dlgjk_jax.gjk))
 
 

@@ -1,0 +1,172 @@
+"""Checks of planned paths `(T, n_joints)`: per state, and certified between states.
+
+State mode (the paper's Fig. 18): every state is checked (by `DLGJK` when given,
+else by `exact_check`), reporting per-state verdicts, the first colliding index and
+the GJK calls per pair.
+
+Segment mode (beyond the paper): a planned path moves continuously, here linearly in
+joint space, between its states. Along a segment from q0 to q1 no collider point of
+arm x moves by more than
+
+    M_x = sum_k |q1_k - q0_k| * rho_k,
+
+over the joints k of arm x, with rho_k = 1 for a prismatic joint and, for a revolute
+joint, a bound on the distance of the arm's collider points from its axis at any
+configuration (`motion_bounds`). Distances are 1-Lipschitz in such motions, so for the
+pair (a, b) and t in [0, 1], d(t) >= max(d0 - M t, d1 - M (1 - t)) >= (d0 + d1 - M) / 2
+with M = M_a + M_b. A segment is certified free when d0 + d1 > M (with the distances'
+error bounds subtracted); otherwise it is split at its midpoint (checked exactly),
+down to `resolution`, and segments that still cannot be certified are reported.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import numpy as np
+
+from .collision import exact_check, validate_q
+from .robot import Robot
+
+DISTANCE_RELATIVE_ERROR = 4096 * float(np.finfo(np.float32).eps)
+"""GJK's relative gap criterion in float32 (gjk.RELATIVE_GAP_EPS * eps)."""
+DISTANCE_ABSOLUTE_ERROR = 1e-4
+"""Absolute allowance (m) for float32 GJK tolerance and pose rounding."""
+
+
+class PathResult(NamedTuple):
+    collision: np.ndarray
+    """(T,) bool per state."""
+    first_collision: int | None
+    """Index of the first colliding state, or None."""
+    gjk_calls: np.ndarray
+    """(n_pairs,) states sent to GJK per pair (T each for the exact checker)."""
+    segment_certified: np.ndarray | None
+    """(T - 1,) bool, segment mode: the motion from state i to i + 1 is certified free."""
+    uncertified: list
+    """Segment mode: (i, t0, t1) parameter intervals of segment i left uncertified."""
+
+
+@functools.lru_cache(maxsize=None)
+def motion_bounds(robot: Robot) -> np.ndarray:
+    """(n_joints,) rho_k: metres of collider-point motion per unit of joint k.
+
+    For joint k of an arm (D-H joint k turns about z of frame k), a point of a
+    collider on frame f > k lies within `sum_{m=k}^{f-1} (|a_m| + |d_m| + stroke_m)
+    + |p|_local` of frame k's origin, whatever the configuration; for f = k + 1 the
+    distance from the axis is exact (z-rotation and z-translation leave it unchanged).
+    Prismatic joints move points by exactly the joint's change (rho = 1).
+    """
+    rho = np.zeros(robot.n_joints)
+    n = robot.n_arm_joints
+    for arm, name in enumerate(robot.arm_names):
+        dh = robot.dh[arm]
+        sl = slice(arm * n, (arm + 1) * n)
+        stroke = np.where(
+            robot.is_prismatic[arm], np.maximum(abs(robot.lower[sl]), abs(robot.upper[sl])), 0
+        )
+        for k in range(n):
+            j = arm * n + k
+            if robot.is_prismatic[arm, k]:
+                rho[j] = 1.0 if any(c.arm == name and c.frame > k for c in robot.colliders) else 0.0
+                continue
+            for c in robot.colliders:
+                if c.arm != name or c.frame <= k:
+                    continue
+                if c.frame == k + 1:
+                    a, alpha = dh[k, 2], dh[k, 3]
+                    ca, sa = np.cos(alpha), np.sin(alpha)
+                    # Tx(a) Rx(alpha) p, radial part about z
+                    x = c.points[:, 0] + a
+                    y = ca * c.points[:, 1] - sa * c.points[:, 2]
+                    r = float(np.sqrt(x**2 + y**2).max())
+                else:
+                    links = sum(
+                        abs(dh[m, 1]) + abs(dh[m, 2]) + stroke[m] for m in range(k, c.frame)
+                    )
+                    r = float(links + np.linalg.norm(c.points, axis=1).max())
+                rho[j] = max(rho[j], r)
+    return rho
+
+
+def _pair_motion(robot: Robot, pairs, dq: np.ndarray) -> np.ndarray:
+    """(S, n_pairs) bound M on relative collider motion of each pair over segments dq (S, n)."""
+    moved = np.abs(dq) * motion_bounds(robot)
+    per_arm = moved.reshape(len(dq), robot.n_arms, robot.n_arm_joints).sum(-1)
+    idx = np.array([[robot.arm_index(a), robot.arm_index(b)] for a, b in pairs])
+    return per_arm[:, idx[:, 0]] + per_arm[:, idx[:, 1]]
+
+
+def _lower(distance, collision):
+    d = np.where(collision, -np.inf, distance.astype(np.float64))
+    return d * (1 - DISTANCE_RELATIVE_ERROR) - DISTANCE_ABSOLUTE_ERROR
+
+
+def check_path(
+    robot: Robot,
+    path,
+    *,
+    checker=None,
+    segments: bool = False,
+    resolution: float = 1e-3,
+    on_invalid: str = "raise",
+) -> PathResult:
+    """Check a planned path.
+
+    Args:
+      robot: the robot.
+      path: (T, n_joints) joint values, SI units.
+      checker: a `DLGJK` for state mode (default: `exact_check`).
+      segments: also certify the motion between consecutive states.
+      resolution: smallest segment (max joint change, m or rad) to split further.
+      on_invalid: `"raise"` or `"collision"` (see `collision.validate_q`).
+
+    Returns:
+      `PathResult`.
+    """
+    q = validate_q(robot, path, on_invalid=on_invalid).astype(np.float32)
+    if q.ndim != 2:
+        raise ValueError(f"path must have shape (T, {robot.n_joints}), got {q.shape}")
+    pairs = robot.pairs
+    if checker is not None:
+        res = checker.check(q, on_invalid=on_invalid)
+        calls = np.asarray(res.gjk_states)
+    else:
+        res = exact_check(robot, q, on_invalid=on_invalid)
+        calls = np.full(len(pairs), len(q))
+    hits = np.flatnonzero(res.collision)
+    first = int(hits[0]) if len(hits) else None
+    if not segments or len(q) < 2:
+        return PathResult(res.collision, first, calls, None, [])
+
+    exact = res if checker is None else exact_check(robot, q, on_invalid=on_invalid)
+    lower = _lower(exact.pair_distance, exact.pair_collision)
+    # work items: (segment index, t0, t1, q0, q1, d0, d1)
+    seg = np.arange(len(q) - 1)
+    todo = (seg, np.zeros(len(seg)), np.ones(len(seg)), q[:-1], q[1:], lower[:-1], lower[1:])
+    certified = np.ones(len(seg), bool)
+    uncertified = []
+    while len(todo[0]):
+        s, t0, t1, q0, q1, d0, d1 = todo
+        motion = _pair_motion(robot, pairs, (q1 - q0).astype(np.float64))
+        ok = np.all(d0 + d1 > motion, axis=1)
+        small = np.abs(q1 - q0).max(1) <= resolution
+        stuck = ~ok & small
+        for i in np.flatnonzero(stuck):
+            certified[s[i]] = False
+            uncertified.append((int(s[i]), float(t0[i]), float(t1[i])))
+        split = ~ok & ~stuck
+        if not split.any():
+            break
+        s, t0, t1, q0, q1, d0, d1 = (x[split] for x in (s, t0, t1, q0, q1, d0, d1))
+        mid = ((q0.astype(np.float64) + q1) / 2).astype(np.float32)
+        r = exact_check(robot, mid, on_invalid="collision")
+        dm = _lower(r.pair_distance, r.pair_collision)
+        tm = (t0 + t1) / 2
+        todo = tuple(
+            np.concatenate(pair)
+            for pair in ((s, s), (t0, tm), (tm, t1), (q0, mid), (mid, q1), (d0, dm), (dm, d1))
+        )
+    certified &= ~res.collision[:-1] & ~res.collision[1:]
+    return PathResult(res.collision, first, calls, certified, sorted(uncertified))
