@@ -250,3 +250,49 @@ def format_guard(res: dict) -> str:
     )
     lines.append("  (bound: p99 < 1000 us, inside the 20 ms period of 50 Hz control)")
     return "\n".join(lines)
+
+
+def bench_dlnet(robot: Robot) -> dict:
+    """Inference time of each shipped DLNet over its pair's whole DL-Train grid
+    (13.2 million states for `four_arm`), batched on the CPU, after a warm-up call;
+    the inputs (grid coordinates, snapped and normalised) are built before timing."""
+    from .dlnet import evaluate
+    from .model import load_model, model_path, snap_to_grid
+    from .workspace import dl_train_grid
+
+    out = {"robot": robot.name, "device": str(jax.devices()[0]), "pairs": {}}
+    for pair in robot.pairs:
+        model = load_model(model_path(robot, pair), robot, pair)
+        grid = dl_train_grid(robot, pair)
+        x = model.normaliser(snap_to_grid(model, grid.reduced(np.arange(grid.size))))
+        x = x.astype(np.float32)
+        evaluate(model.params, x[: 1 << 20], model.hidden)  # compile
+        seconds = _best_of(lambda m=model, x=x: evaluate(m.params, x, m.hidden), 2)
+        out["pairs"]["-".join(pair)] = {
+            "states": grid.size,
+            "seconds": seconds,
+            "us_per_state": seconds / grid.size * 1e6,
+            "k_min": model.metadata["threshold"]["k_min"],
+            "p": model.metadata["threshold"]["p"],
+            "p_unsafe": model.metadata["threshold"]["p_unsafe"],
+            "margin_m": model.metadata["margin_m"],
+            "training_s": model.metadata["training"]["seconds"],
+        }
+    return out
+
+
+def format_dlnet(res: dict) -> str:
+    lines = [
+        f"dlgjk bench dlnet -- robot {res['robot']}, {res['device']}; shipped models, "
+        "inference over the whole DL-Train grid",
+        f"  {'pair':<6} {'states':>11} {'inference':>10} {'per state':>10} {'K_min':>9} "
+        f"{'P':>7} {'P_unsafe':>8} {'margin':>8} {'training':>9}",
+    ]
+    for pair, r in res["pairs"].items():
+        lines.append(
+            f"  {pair:<6} {r['states']:>11,} {r['seconds']:>8.2f} s "
+            f"{r['us_per_state'] * 1000:>7.1f} ns {r['k_min']:>9.6f} {r['p']:>7.2%} "
+            f"{r['p_unsafe']:>8.2%} "
+            f"{r['margin_m'] * 1000:>5.2f} mm {r['training_s'] / 60:>6.1f} min"
+        )
+    return "\n".join(lines)

@@ -102,6 +102,12 @@ def cmd_bench(args) -> int:
     from .bench import bench_gjk, format_gjk
 
     robot = load_robot(args.robot)
+    if args.what == "dlnet":
+        from .bench import bench_dlnet, format_dlnet
+
+        res = bench_dlnet(robot)
+        print(json.dumps(res, indent=2) if args.json else format_dlnet(res))
+        return 0
     if args.what == "guard":
         from .bench import bench_guard, format_guard
 
@@ -228,24 +234,28 @@ def cmd_train(args) -> int:
             return 1
         out = pathlib.Path(args.out_dir) / f"{robot.name}_{'-'.join(pair)}.dlnet"
         save_model(model, out)
-        meta = model.metadata
-        report = {
-            "model": str(out),
-            "pair": meta["pair"],
-            "mode": meta["mode"],
-            "margin_m": meta["margin_m"],
-            **meta["threshold"],
-            "k_min_bisection": meta["k_min_bisection"],
-            "final_loss": meta["loss_curve"][-1],
-            "training_s": meta["training"]["seconds"],
-            "verification": check,
-        }
+        report = _model_report(out, model, check)
+        report["final_loss"] = model.metadata["loss_curve"][-1]
+        report["training_s"] = model.metadata["training"]["seconds"]
         reports.append(report)
         if not args.json:
             print(_format_model(report))
     if args.json:
         print(json.dumps(reports, indent=2))
     return 0
+
+
+def _model_report(path, model, check) -> dict:
+    meta = model.metadata
+    return {
+        "model": str(path),
+        "pair": meta["pair"],
+        "mode": meta["mode"],
+        "margin_m": meta["margin_m"],
+        **meta["threshold"],
+        "k_min_bisection": meta["k_min_bisection"],
+        "verification": check,
+    }
 
 
 def _format_model(r: dict) -> str:
@@ -275,16 +285,7 @@ def cmd_verify(args) -> int:
         path = args.model or model_path(robot, pair)
         model = load_model(path, robot, pair)
         check = verify_model(robot, model, _dataset_for(robot, pair, args), samples=args.samples)
-        meta = model.metadata
-        report = {
-            "model": str(path),
-            "pair": meta["pair"],
-            "mode": meta["mode"],
-            "margin_m": meta["margin_m"],
-            **meta["threshold"],
-            "k_min_bisection": meta["k_min_bisection"],
-            "verification": check,
-        }
+        report = _model_report(path, model, check)
         reports.append(report)
         ok &= check["ok"]
         if not args.json:
@@ -364,7 +365,7 @@ def main(argv=None) -> int:
     demo.add_argument("--json", action="store_true", help="machine-readable output")
     demo.set_defaults(func=cmd_demo)
     bench = sub.add_parser("bench", help="benchmarks that print their figures")
-    bench.add_argument("what", choices=["gjk", "guard"])
+    bench.add_argument("what", choices=["gjk", "dlnet", "guard"])
     bench.add_argument("--robot", default="four_arm")
     bench.add_argument("--pair", default="LF-RF")
     bench.add_argument("--queries", type=int, default=200_000)

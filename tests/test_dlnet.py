@@ -73,7 +73,7 @@ def test_threshold_is_the_largest_unsafe_logit(rng):
     assert sel["p"] == np.mean(logits <= sel["logit_k"]) and sel["p_unsafe"] == np.mean(~free)
     assert sel["p"] >= sel["p_unsafe"]
     dist = np.abs(logits) + rng.uniform(0, 0.01, 5000)
-    curve = threshold.gate_curve(logits, free, dist, ks=[0.5, 0.9, 0.99])
+    curve = threshold.gate_curve(logits, free, dist, ks=[0.3, 0.6, 0.9])
     for k, p, det in zip(curve["k"], curve["p"], curve["detection_distance_m"], strict=True):
         lk = np.log(k / (1 - k))
         assert p == pytest.approx(np.mean(logits <= lk))
