@@ -140,7 +140,7 @@ def cmd_dataset(args) -> int:
 
         jax.distributed.initialize()
     robot = load_robot(args.robot)
-    pairs = robot.pairs if args.pair == "all" else [tuple(args.pair.split("-"))]
+    pairs = _pairs_arg(robot, args.pair)
     summaries = []
     for pair in pairs:
         path = build_dataset(
@@ -197,6 +197,11 @@ def cmd_dataset(args) -> int:
     return 0
 
 
+def _pairs_arg(robot, pair: str) -> list[tuple[str, str]]:
+    """`--pair`: one arm pair such as "LF-RF", or "all" (the robot's pairs, its order)."""
+    return list(robot.pairs) if pair == "all" else [robot.pairs[robot.pair_index(pair)]]
+
+
 def _dataset_for(robot, pair, args):
     from .dataset import build_dataset, dataset_path, load_dataset
 
@@ -213,7 +218,7 @@ def cmd_train(args) -> int:
     from .model import fit_pair_model, save_model, verify_model
 
     robot = load_robot(args.robot)
-    pairs = robot.pairs if args.pair == "all" else [robot.pairs[robot.pair_index(args.pair)]]
+    pairs = _pairs_arg(robot, args.pair)
     cfg = TrainConfig(
         hidden=tuple(int(h) for h in args.hidden.split(",")),
         epochs=args.epochs,
@@ -279,7 +284,7 @@ def cmd_verify(args) -> int:
     from .model import load_model, model_path, verify_model
 
     robot = load_robot(args.robot)
-    pairs = robot.pairs if args.pair == "all" else [robot.pairs[robot.pair_index(args.pair)]]
+    pairs = _pairs_arg(robot, args.pair)
     reports, ok = [], True
     for pair in pairs:
         path = args.model or model_path(robot, pair)

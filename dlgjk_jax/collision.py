@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .gjk import DEFAULT_ITERATIONS, gjk, gjk_batch
+from .gjk import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
 from .kinematics import arm_frames
 from .robot import Robot
 
@@ -247,34 +247,14 @@ def _compacted_gjk(gather, need, iterations, block):
       (distance, lower_bound, converged), each (M,).
     """
     m = need.shape[0]
-    count = jnp.sum(need)
-    n_blocks = -(-m // block)
-    order = jnp.nonzero(need, size=n_blocks * block, fill_value=0)[0]
-    dtype = gather(order[:1])[0].dtype
-    init = (
-        jnp.int32(0),
-        jnp.full(m, jnp.inf, dtype),
-        jnp.full(m, jnp.inf, dtype),
-        jnp.ones(m, bool),
-    )
-    kernel = functools.partial(gjk_batch, iterations=iterations)
+    dtype = gather(jnp.zeros(1, jnp.int32))[0].dtype
+    init = (jnp.full(m, jnp.inf, dtype), jnp.full(m, jnp.inf, dtype), jnp.ones(m, bool))
 
-    def cond(state):
-        return state[0] * block < count
+    def run(idx, _):
+        res = gjk_batch(*gather(idx), iterations=iterations)
+        return res.distance, res.distance_lower_bound, res.converged
 
-    def body(state):
-        b, dist, lower, conv = state
-        idx = jax.lax.dynamic_slice(order, (b * block,), (block,))
-        valid = (b * block + jnp.arange(block)) < count
-        res = kernel(*gather(idx))
-        target = jnp.where(valid, idx, m)  # out-of-range index: dropped
-        dist = dist.at[target].set(res.distance, mode="drop")
-        lower = lower.at[target].set(res.distance_lower_bound, mode="drop")
-        conv = conv.at[target].set(res.converged, mode="drop")
-        return b + 1, dist, lower, conv
-
-    _, dist, lower, conv = jax.lax.while_loop(cond, body, init)
-    return dist, lower, conv
+    return compacted_update(need, block, init, run)
 
 
 @functools.partial(jax.jit, static_argnames=("robot", "pairs", "iterations", "block"))

@@ -122,6 +122,7 @@ def _config(robot: Robot, grid: PairGrid, chunk_size: int, dtype: str) -> dict:
     from .collision import free_tolerance
     from .gjk import DEFAULT_ITERATIONS, RELATIVE_GAP_EPS, TOLERANCE_EPS
 
+    absolute, relative = _error_bound(robot, dtype, TOLERANCE_EPS)
     return {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -141,8 +142,8 @@ def _config(robot: Robot, grid: PairGrid, chunk_size: int, dtype: str) -> dict:
             "compute_dtype": "float32",
             "free_tolerance_m": free_tolerance(np.float32),
         },
-        "distance_error_bound_m": _error_bound(robot, dtype, TOLERANCE_EPS)[0],
-        "distance_relative_error": _error_bound(robot, dtype, TOLERANCE_EPS)[1],
+        "distance_error_bound_m": absolute,
+        "distance_relative_error": relative,
     }
 
 

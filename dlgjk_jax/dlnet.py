@@ -114,7 +114,7 @@ class TrainConfig:
     seed: int = 0
 
 
-def _train_epoch_fn(cfg: TrainConfig, steps: int):
+def _train_epoch_fn(cfg: TrainConfig):
     tx = optax.sgd(cfg.learning_rate, momentum=cfg.momentum)
 
     def loss_fn(params, x, y, w):
@@ -123,7 +123,7 @@ def _train_epoch_fn(cfg: TrainConfig, steps: int):
 
     @jax.jit
     def run(params, opt_state, xs, ys, ws):
-        """scan over `steps` minibatches: xs (steps, B, 3), ys, ws (steps, B)."""
+        """scan over minibatches: xs (steps, B, 3), ys, ws (steps, B)."""
 
         def step(carry, batch):
             params, opt_state = carry
@@ -165,7 +165,7 @@ def train(
     params = init_params(cfg.hidden, cfg.seed)
     steps_per_call = 512
     block = steps_per_call * cfg.batch_size
-    tx, run = _train_epoch_fn(cfg, steps_per_call)
+    tx, run = _train_epoch_fn(cfg)
     opt_state = tx.init(params)
     losses = []
     rounds = []

@@ -347,24 +347,49 @@ def gjk_batch(
     first = min(first_stage, iterations)
     state = jax.vmap(lambda x, y, t: _iterate(x, y, _init(x, y), t, first))(a, b, tol)
     if first < iterations and m > 1:
-        block = -(-m // bucket_divisor)
-        pending = ~state.done
-        count = jnp.sum(pending)
-        n_blocks = -(-m // block)
-        order = jnp.nonzero(pending, size=n_blocks * block, fill_value=0)[0]
         resume = jax.vmap(lambda x, y, s, t: _iterate(x, y, s, t, iterations))
-
-        def cond(carry):
-            return carry[0] * block < count
-
-        def body(carry):
-            k, st = carry
-            idx = jax.lax.dynamic_slice(order, (k * block,), (block,))
-            valid = (k * block + jnp.arange(block)) < count
-            sub = resume(a[idx], b[idx], jax.tree.map(lambda x: x[idx], st), tol[idx])
-            target = jnp.where(valid, idx, m)  # out-of-range index: dropped
-            st = jax.tree.map(lambda x, y: x.at[target].set(y, mode="drop"), st, sub)
-            return k + 1, st
-
-        _, state = jax.lax.while_loop(cond, body, (jnp.int32(0), state))
+        state = compacted_update(
+            ~state.done,
+            -(-m // bucket_divisor),
+            state,
+            lambda idx, st: resume(a[idx], b[idx], jax.tree.map(lambda x: x[idx], st), tol[idx]),
+        )
     return jax.vmap(_finish)(points_a, points_b, state)
+
+
+def compacted_update(need: jax.Array, block: int, values, fn):
+    """Recompute the entries of `values` where `need`, in compact fixed-size blocks.
+
+    The entries to update are gathered into blocks of `block` indices (static size,
+    as many blocks as there are needed entries, in a `while_loop`), so the work
+    scales with the number of needed entries, not with M.
+
+    Args:
+      need: (M,) bool, entries to recompute.
+      block: static block size.
+      values: pytree of (M, ...) arrays; the other entries are kept.
+      fn: `fn(idx, values)` -> pytree like `values` with leading axis (block,), the new
+        values of entries `idx` (block,) (indices past the needed ones are padding and
+        their results are dropped).
+
+    Returns:
+      `values` with the needed entries replaced.
+    """
+    m = need.shape[0]
+    count = jnp.sum(need)
+    n_blocks = -(-m // block)
+    order = jnp.nonzero(need, size=n_blocks * block, fill_value=0)[0]
+
+    def cond(carry):
+        return carry[0] * block < count
+
+    def body(carry):
+        k, vals = carry
+        idx = jax.lax.dynamic_slice(order, (k * block,), (block,))
+        valid = (k * block + jnp.arange(block)) < count
+        target = jnp.where(valid, idx, m)  # out-of-range index: dropped
+        new = fn(idx, vals)
+        vals = jax.tree.map(lambda x, y: x.at[target].set(y, mode="drop"), vals, new)
+        return k + 1, vals
+
+    return jax.lax.while_loop(cond, body, (jnp.int32(0), values))[1]

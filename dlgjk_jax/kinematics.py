@@ -10,6 +10,7 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .robot import Robot
 
@@ -111,3 +112,45 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
     batch = q.shape[:-1]
     frames = _batched_frames(robot, q.reshape(-1, robot.n_joints))
     return frames.reshape(batch + frames.shape[1:])
+
+
+@functools.lru_cache(maxsize=None)
+def motion_bounds(robot: Robot) -> np.ndarray:
+    """(n_joints,) rho_k: metres of collider-point motion per unit of joint k.
+
+    For joint k of an arm (D-H joint k turns about z of frame k), a point of a
+    collider on frame f > k lies within `sum_{m=k}^{f-1} (|a_m| + |d_m| + stroke_m)
+    + |p|_local` of frame k's origin, whatever the configuration; for f = k + 1 the
+    distance from the axis is exact (z-rotation and z-translation leave it unchanged).
+    Prismatic joints move points by exactly the joint's change (rho = 1).
+    """
+    rho = np.zeros(robot.n_joints)
+    n = robot.n_arm_joints
+    for arm, name in enumerate(robot.arm_names):
+        dh = robot.dh[arm]
+        sl = slice(arm * n, (arm + 1) * n)
+        stroke = np.where(
+            robot.is_prismatic[arm], np.maximum(abs(robot.lower[sl]), abs(robot.upper[sl])), 0
+        )
+        for k in range(n):
+            j = arm * n + k
+            if robot.is_prismatic[arm, k]:
+                rho[j] = 1.0 if any(c.arm == name and c.frame > k for c in robot.colliders) else 0.0
+                continue
+            for c in robot.colliders:
+                if c.arm != name or c.frame <= k:
+                    continue
+                if c.frame == k + 1:
+                    a, alpha = dh[k, 2], dh[k, 3]
+                    ca, sa = np.cos(alpha), np.sin(alpha)
+                    # Tx(a) Rx(alpha) p, radial part about z
+                    x = c.points[:, 0] + a
+                    y = ca * c.points[:, 1] - sa * c.points[:, 2]
+                    r = float(np.sqrt(x**2 + y**2).max())
+                else:
+                    links = sum(
+                        abs(dh[m, 1]) + abs(dh[m, 2]) + stroke[m] for m in range(k, c.frame)
+                    )
+                    r = float(links + np.linalg.norm(c.points, axis=1).max())
+                rho[j] = max(rho[j], r)
+    return rho

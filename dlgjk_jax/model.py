@@ -279,7 +279,7 @@ def verify_model(
     near = reduced[rng.choice(closest, samples)] + rng.uniform(-0.5, 0.5, (samples, 3)) * steps
     q_near = configuration_from_reduced(robot, grid.pair, near)
     la, _, lb, _ = pair_joints(robot, grid.pair)
-    room = robot.upper[lb] - np.maximum(q_near[:, la], q_near[:, lb])  # common lift room
+    room = np.minimum(robot.upper[la] - q_near[:, la], robot.upper[lb] - q_near[:, lb])
     shift = rng.uniform(0, 1, samples) * np.maximum(room, 0)
     q_near[:, la] += shift
     q_near[:, lb] += shift

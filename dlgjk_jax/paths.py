@@ -21,15 +21,16 @@ down to `resolution`, and segments that still cannot be certified are reported.
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import numpy as np
 
 from .collision import exact_check, validate_q
+from .gjk import RELATIVE_GAP_EPS
+from .kinematics import motion_bounds
 from .robot import Robot
 
-DISTANCE_RELATIVE_ERROR = 4096 * float(np.finfo(np.float32).eps)
+DISTANCE_RELATIVE_ERROR = RELATIVE_GAP_EPS * float(np.finfo(np.float32).eps)
 """GJK's relative gap criterion in float32 (gjk.RELATIVE_GAP_EPS * eps)."""
 DISTANCE_ABSOLUTE_ERROR = 1e-4
 """Absolute allowance (m) for float32 GJK tolerance and pose rounding."""
@@ -46,48 +47,6 @@ class PathResult(NamedTuple):
     """(T - 1,) bool, segment mode: the motion from state i to i + 1 is certified free."""
     uncertified: list
     """Segment mode: (i, t0, t1) parameter intervals of segment i left uncertified."""
-
-
-@functools.lru_cache(maxsize=None)
-def motion_bounds(robot: Robot) -> np.ndarray:
-    """(n_joints,) rho_k: metres of collider-point motion per unit of joint k.
-
-    For joint k of an arm (D-H joint k turns about z of frame k), a point of a
-    collider on frame f > k lies within `sum_{m=k}^{f-1} (|a_m| + |d_m| + stroke_m)
-    + |p|_local` of frame k's origin, whatever the configuration; for f = k + 1 the
-    distance from the axis is exact (z-rotation and z-translation leave it unchanged).
-    Prismatic joints move points by exactly the joint's change (rho = 1).
-    """
-    rho = np.zeros(robot.n_joints)
-    n = robot.n_arm_joints
-    for arm, name in enumerate(robot.arm_names):
-        dh = robot.dh[arm]
-        sl = slice(arm * n, (arm + 1) * n)
-        stroke = np.where(
-            robot.is_prismatic[arm], np.maximum(abs(robot.lower[sl]), abs(robot.upper[sl])), 0
-        )
-        for k in range(n):
-            j = arm * n + k
-            if robot.is_prismatic[arm, k]:
-                rho[j] = 1.0 if any(c.arm == name and c.frame > k for c in robot.colliders) else 0.0
-                continue
-            for c in robot.colliders:
-                if c.arm != name or c.frame <= k:
-                    continue
-                if c.frame == k + 1:
-                    a, alpha = dh[k, 2], dh[k, 3]
-                    ca, sa = np.cos(alpha), np.sin(alpha)
-                    # Tx(a) Rx(alpha) p, radial part about z
-                    x = c.points[:, 0] + a
-                    y = ca * c.points[:, 1] - sa * c.points[:, 2]
-                    r = float(np.sqrt(x**2 + y**2).max())
-                else:
-                    links = sum(
-                        abs(dh[m, 1]) + abs(dh[m, 2]) + stroke[m] for m in range(k, c.frame)
-                    )
-                    r = float(links + np.linalg.norm(c.points, axis=1).max())
-                rho[j] = max(rho[j], r)
-    return rho
 
 
 def _pair_motion(robot: Robot, pairs, dq: np.ndarray) -> np.ndarray:

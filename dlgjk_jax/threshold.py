@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .kinematics import motion_bounds
 from .robot import Robot
 
 ROUNDING_SLACK_M = 1e-6
@@ -46,24 +47,8 @@ move an unsafe state across it (observed differences are ~1e-6)."""
 
 def shoulder_radius(robot: Robot, arm: str) -> float:
     """Largest distance (m) of the arm's shoulder-moved collider vertices from its
-    shoulder axis (z of the shoulder joint's frame; D-H joint i turns about z_{i-1})."""
-    names = [n.split(".", 1)[1] for n in robot.joint_names if n.startswith(arm + ".")]
-    frame = names.index("shoulder")  # the shoulder turns about z of D-H frame `frame`
-    from .kinematics import forward_kinematics
-
-    frames = np.asarray(forward_kinematics(robot, (robot.lower + robot.upper) / 2))
-    a = robot.arm_index(arm)
-    axis_t = frames[a, frame]
-    origin, axis = axis_t[:3, 3], axis_t[:3, 2]
-    rho = 0.0
-    for c in robot.colliders:
-        if c.arm != arm or c.frame <= frame:
-            continue  # not moved by the shoulder
-        t = frames[a, c.frame]
-        pts = c.points @ t[:3, :3].T + t[:3, 3] - origin
-        radial = pts - np.outer(pts @ axis, axis)
-        rho = max(rho, float(np.linalg.norm(radial, axis=1).max()))
-    return rho
+    shoulder axis, at any configuration (`kinematics.motion_bounds` of the shoulder)."""
+    return float(motion_bounds(robot)[robot.joint_index(arm, "shoulder")])
 
 
 def certified_margin(robot: Robot, grid) -> float:
