@@ -25,7 +25,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .collision import exact_check, validate_q, within_limits
+from .collision import (
+    sphere_bounds,
+    exact_check,
+    free_tolerance,
+    pair_tables,
+    validate_q,
+    within_limits,
+)
+from .gjk import gjk
 from .dlnet import logit_free
 from .model import PairModel, load_model, model_path, snap_to_grid
 from .robot import Robot
@@ -162,37 +170,28 @@ class DLGJK:
 class Guard:
     """Real-time gate for one command at a time (the paper's 50 Hz control mode).
 
-    `allow(q)` runs the first level in NumPy (a few small matrix products, no
-    dispatch), and the exact check (`collision.check_state`, jitted per pair) only
-    for the pairs DLNet flags. Verdicts equal `DLGJK.check`'s.
+    `allow(q)` validates the command in NumPy and then makes one jitted call,
+    `_guard_kernel`: forward kinematics, the three DLNets, and -- only when some
+    pair is at risk (a non-vmapped `lax.cond` really skips) -- one GJK batch over
+    the collider pairs of the at-risk arm pairs whose bounding spheres touch.
+    One dispatch and one GJK loop whatever the number of at-risk pairs: on CPU
+    the per-call and per-iteration overheads, not the arithmetic, set the
+    latency. Verdicts equal `DLGJK.check`'s (same first level, same certified
+    sphere bound and GJK rule as `exact_check`).
     """
 
     def __init__(self, robot: Robot, models: Sequence[PairModel]):
         self._cascade = DLGJK(robot, models)
         self.robot = robot
-        self._layers = [m.numpy_params() for m in self._cascade.models]
-        self._joints = [pair_joints(robot, p) for p in self._cascade.pairs]
-        self._exact = []
-        for pair in self._cascade.pairs:
-            fn = jax.jit(functools.partial(_exact_one, robot, (pair,)))
-            fn(jnp.asarray(((robot.lower + robot.upper) / 2).astype(np.float32)))  # warm-up
-            self._exact.append(fn)
+        self._lower = robot.lower.astype(np.float32)
+        self._upper = robot.upper.astype(np.float32)
+        kernel = functools.partial(_guard_kernel, robot, self._cascade.models)
+        self._kernel = jax.jit(kernel).lower(jnp.zeros(robot.n_joints, jnp.float32)).compile()
+        self._kernel(jnp.asarray((self._lower + self._upper) / 2))  # warm-up
 
     @classmethod
     def pretrained(cls, robot: Robot) -> "Guard":
         return cls(robot, DLGJK.pretrained(robot).models)
-
-    def _logit(self, p: int, q: np.ndarray) -> float:
-        m = self._cascade.models[p]
-        la, sa, lb, sb = self._joints[p]
-        x = np.array([q[la] - q[lb], q[sa], q[sb]], np.float32)
-        h = m.normaliser(snap_to_grid(m, x)).astype(np.float32)
-        layers = self._layers[p]
-        for i, (w, b) in enumerate(layers):
-            h = h @ w + b
-            if i < len(layers) - 1:
-                h = np.maximum(h, 0)
-        return float(h[0])
 
     def allow(self, q, *, on_invalid: str = "raise") -> bool:
         """Whether one command may be sent: True only if no arm pair collides.
@@ -205,21 +204,41 @@ class Guard:
         arr = np.asarray(q, np.float32)
         if arr.shape != (self.robot.n_joints,):
             raise ValueError(f"q must have shape ({self.robot.n_joints},), got {arr.shape}")
-        lo = self.robot.lower.astype(np.float32)
-        hi = self.robot.upper.astype(np.float32)
-        if not (np.all(np.isfinite(arr)) and np.all(arr >= lo) and np.all(arr <= hi)):
+        if not (
+            np.all(np.isfinite(arr)) and np.all(arr >= self._lower) and np.all(arr <= self._upper)
+        ):
             if on_invalid == "collision":
                 return False
             validate_q(self.robot, arr[None])  # raises, naming the joint
-        for p, m in enumerate(self._cascade.models):
-            if self._logit(p, arr) > m.logit_k:
-                continue  # DLNet: no risk (certified)
-            if bool(self._exact[p](arr)):
-                return False
-        return True
+        return bool(self._kernel(arr))
 
 
-def _exact_one(robot: Robot, pairs, q: jax.Array) -> jax.Array:
-    from .collision import check_state
+def _guard_kernel(robot: Robot, models: Sequence[PairModel], q: jax.Array) -> jax.Array:
+    """() bool, True if the (n_joints,) float32 command `q` may be sent.
 
-    return check_state(robot, q, pairs=pairs).collision
+    First level as `DLGJK._first_level_impl` (Algorithm 1); the exact level checks
+    collider pair k only if its arm pair is at risk and its sphere lower bound is
+    <= `free_tolerance` (otherwise the sphere bound certifies it free, as in
+    `exact_check`); unneeded lanes get two coincident-free single points, which
+    converge in one GJK iteration, so the loop runs as long as the needed lanes.
+    """
+    pairs = tuple(tuple(p) for p in robot.pairs)
+    risk = []
+    for pair, m in zip(pairs, models, strict=True):
+        logit = _first_level_kernel(m, pair_joints(robot, pair), q)
+        risk.append(~(logit > m.logit_k))  # NaN logits are at risk
+    risk = jnp.stack(risk) | ~within_limits(robot, q)
+
+    def exact(q):
+        col_a, col_b, owner, _ = pair_tables(robot, pairs)
+        points, sphere_lower, _ = sphere_bounds(robot, pairs, q)
+        need = risk[owner] & ~(sphere_lower > free_tolerance(q.dtype))
+        far = jnp.zeros_like(points[0]).at[:, 0].set(1.0)
+        pa = jnp.where(need[:, None, None], points[col_a], jnp.zeros_like(far))
+        pb = jnp.where(need[:, None, None], points[col_b], far)
+        res = jax.vmap(gjk)(pa, pb)
+        free = res.converged & (res.distance_lower_bound > free_tolerance(q.dtype))
+        return jnp.any(need & ~free)
+
+    collide = jax.lax.cond(jnp.any(risk), exact, lambda q: jnp.array(False), q)
+    return ~collide & within_limits(robot, q)

@@ -174,7 +174,7 @@ def within_limits(robot: Robot, q: jax.Array) -> jax.Array:
     return jnp.all(jnp.isfinite(q) & (q >= lower) & (q <= upper), axis=-1)
 
 
-def _sphere_bounds(robot, pairs, q):
+def sphere_bounds(robot, pairs, q):
     """Posed colliders of one state and the sphere bounds of its collider pairs.
 
     Returns:
@@ -270,7 +270,7 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     col_a, col_b, owner, groups = pair_tables(robot, pairs)
     col_a, col_b = jnp.asarray(col_a), jnp.asarray(col_b)
     dtype = q.dtype
-    points, sphere_lower, _ = jax.vmap(lambda x: _sphere_bounds(robot, pairs, x))(q)
+    points, sphere_lower, _ = jax.vmap(lambda x: sphere_bounds(robot, pairs, x))(q)
     n, k = sphere_lower.shape
     kernel = functools.partial(gjk_batch, iterations=iterations)
 

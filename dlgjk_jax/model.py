@@ -61,14 +61,6 @@ class PairModel:
         """Certified mode: the network sees reduced coordinates rounded to the grid."""
         return self.metadata["mode"] == "certified"
 
-    def numpy_params(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """[(kernel (n_in, n_out), bias (n_out,))] per Dense layer, float32."""
-        layers = self.params["params"]
-        return [
-            (np.asarray(layers[f"Dense_{i}"]["kernel"]), np.asarray(layers[f"Dense_{i}"]["bias"]))
-            for i in range(len(layers))
-        ]
-
 
 def _digest(params_bytes: bytes, meta_json: str) -> str:
     return hashlib.sha256(params_bytes + meta_json.encode()).hexdigest()
