@@ -26,15 +26,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from .collision import (
-    sphere_bounds,
     exact_check,
     free_tolerance,
     pair_tables,
+    sphere_bounds,
     validate_q,
     within_limits,
 )
-from .gjk import gjk
 from .dlnet import logit_free
+from .gjk import gjk
 from .model import PairModel, load_model, model_path, snap_to_grid
 from .robot import Robot
 from .workspace import pair_joints
