@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 
 import jax
@@ -252,22 +253,31 @@ def format_guard(res: dict) -> str:
     return "\n".join(lines)
 
 
+def _grid_inference(model, grid) -> tuple[float, np.ndarray]:
+    """(best of 2 seconds, (grid.size,) logits) of DLNet over a pair's whole grid,
+    batched, after a warm-up call; inputs (snapped, normalised) built before timing."""
+    from .dlnet import evaluate
+    from .model import snap_to_grid
+
+    x = model.normaliser(snap_to_grid(model, grid.reduced(np.arange(grid.size))))
+    x = x.astype(np.float32)
+    evaluate(model.params, x[: 1 << 20], model.hidden)  # compile
+    seconds = _best_of(lambda: evaluate(model.params, x, model.hidden), 2)
+    return seconds, np.asarray(evaluate(model.params, x, model.hidden))
+
+
 def bench_dlnet(robot: Robot) -> dict:
     """Inference time of each shipped DLNet over its pair's whole DL-Train grid
     (13.2 million states for `four_arm`), batched on the CPU, after a warm-up call;
     the inputs (grid coordinates, snapped and normalised) are built before timing."""
-    from .dlnet import evaluate
-    from .model import load_model, model_path, snap_to_grid
+    from .model import load_model, model_path
     from .workspace import dl_train_grid
 
     out = {"robot": robot.name, "device": str(jax.devices()[0]), "pairs": {}}
     for pair in robot.pairs:
         model = load_model(model_path(robot, pair), robot, pair)
         grid = dl_train_grid(robot, pair)
-        x = model.normaliser(snap_to_grid(model, grid.reduced(np.arange(grid.size))))
-        x = x.astype(np.float32)
-        evaluate(model.params, x[: 1 << 20], model.hidden)  # compile
-        seconds = _best_of(lambda m=model, x=x: evaluate(m.params, x, m.hidden), 2)
+        seconds, _ = _grid_inference(model, grid)
         out["pairs"]["-".join(pair)] = {
             "states": grid.size,
             "seconds": seconds,
@@ -295,4 +305,389 @@ def format_dlnet(res: dict) -> str:
             f"{r['p_unsafe']:>8.2%} "
             f"{r['margin_m'] * 1000:>5.2f} mm {r['training_s'] / 60:>6.1f} min"
         )
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------
+# `dlgjk bench paper`: the paper's Tables 3-8 and Fig. 18, with baselines
+# ---------------------------------------------------------------------------
+
+
+def _coal_shapes(robot: Robot):
+    """coal convex hulls of the robot's colliders (built once), or None without coal."""
+    try:
+        import coal
+    except ImportError:
+        return None
+    hulls = []
+    for c in robot.colliders:
+        v = coal.StdVec_Vec3s()
+        for p in c.points:
+            v.append(p)
+        hulls.append(coal.Convex.convexHull(v, False, ""))
+    return coal, hulls
+
+
+def _coal_seconds_per_state(robot: Robot, pair, q: np.ndarray, shapes) -> float:
+    """Seconds per state of coal.distance on every collider pair of `pair` (Python loop,
+    hulls built once, transforms prepared outside the timer)."""
+    coal, hulls = shapes
+    _, _, poses = _posed_pairs(robot, q, pair)
+    calls = [
+        (
+            hulls[i],
+            coal.Transform3s(ti[:3, :3].copy(), ti[:3, 3].copy()),
+            hulls[j],
+            coal.Transform3s(tj[:3, :3].copy(), tj[:3, 3].copy()),
+        )
+        for i, ti, j, tj in poses
+    ]
+    req = coal.DistanceRequest()
+    start = time.perf_counter()
+    for ha, ta, hb, tb in calls:
+        coal.distance(ha, ta, hb, tb, req, coal.DistanceResult())
+    return (time.perf_counter() - start) / len(q)
+
+
+def _latency_us(fn, qs) -> float:
+    """Median latency (us) of `fn(q)` over single states `qs`, after two warm-up calls."""
+    for x in qs[:2]:
+        jax.block_until_ready(fn(x))
+    lat = []
+    for x in qs:
+        start = time.perf_counter()
+        jax.block_until_ready(fn(x))
+        lat.append(time.perf_counter() - start)
+    return float(np.median(lat) * 1e6)
+
+
+def _lookup_table(model, dataset):
+    """Certified label table of the DL-Train grid: free iff the stored distance (less its
+    error bound) exceeds the model's margin delta, so that a configuration rounded to its
+    nearest grid point is free too (the argument of `threshold.py`)."""
+    return dataset.free(margin=model.metadata["margin_m"]).reshape(-1)
+
+
+def _lookup_at_risk(grid, table, reduced: np.ndarray) -> np.ndarray:
+    """(N,) bool: nearest grid state of each (N, 3) reduced configuration not free."""
+    idx = [
+        np.clip(np.rint((reduced[:, i] - ax.lower) / ax.step), 0, ax.count - 1).astype(np.int64)
+        for i, ax in enumerate(grid.axes)
+    ]
+    return ~table[np.ravel_multi_index(idx, grid.shape)]
+
+
+def bench_paper(
+    robot: Robot,
+    *,
+    pairs=None,
+    states: int | None = None,
+    data_dir=None,
+    chunk: int = 1 << 20,
+    coal_states: int = 2000,
+    single_states: int = 300,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict:
+    """The paper's experiments (section 5), measured in one run per arm pair.
+
+    For each pair, on the DL-Train grid (all 13,162,421 states of `four_arm`, or a
+    uniform sample of `states` of them), side by side on the same states:
+      - Tables 3/4: T_DL and T_GJK, seconds per state: DLNet over the whole grid
+        (batched, `dlnet.evaluate`) and `exact_check` for the pair (batched), and the
+        latency of one jitted call for a single state (first level; `check_state`).
+      - Tables 5-8: T1 = T_DL, T2 = T_DL + T_GJK, P (the states sent to GJK), the
+        expectation E(T) = T1 (1 - P) + T2 P (paper Table 6) and its reduction
+        against T_GJK; the measured time of `DLGJK.check` over the same states, the
+        measured speed-up over global GJK (`exact_check`) and the expected one
+        1 / (P + T_DL / T_GJK).
+      - Baselines: GJK on every collider pair without broadphase (`check_state`
+        vmapped, on the first chunk), a bounding-sphere first level in front of
+        `exact_check`, a certified lookup table of the grid's labels as the first
+        level (needs the pair's dataset in `data_dir`), and coal as the exact second
+        level (per-state time from `coal_states` at-risk states).
+    Verdicts of every two-level variant are compared with `exact_check`'s.
+    """
+    from tqdm.auto import tqdm
+
+    from .cascade import DLGJK, first_level_logit
+    from .collision import bucket_sizes, check_state, exact_check, free_tolerance, sphere_bounds
+    from .model import load_model, model_path
+    from .workspace import dl_train_grid, pair_joints, reduced_coordinates
+
+    rng = np.random.default_rng(seed)
+    pairs = list(robot.pairs) if pairs is None else [tuple(p) for p in pairs]
+    shapes = _coal_shapes(robot)
+    out = {
+        "robot": robot.name,
+        "device": str(jax.devices()[0]),
+        "n_devices": jax.device_count(),
+        "pairs": {},
+    }
+    for pair in pairs:
+        name = "-".join(pair)
+        model = load_model(model_path(robot, pair), robot, pair)
+        checker = DLGJK(robot, [model], pairs=[pair])
+        grid = dl_train_grid(robot, pair)
+        table = None
+        if data_dir is not None:
+            from .dataset import dataset_path, load_dataset
+
+            path = dataset_path(data_dir, robot, pair)
+            if path.exists():
+                table = _lookup_table(model, load_dataset(path, robot))
+
+        # Table 3 (DLNet): inference over the whole grid, batched.
+        t_dl_grid, logits = _grid_inference(model, grid)
+        p_grid = float(np.mean(~(logits > model.logit_k)))
+        del logits
+
+        flat = (
+            np.arange(grid.size)
+            if not states
+            else np.sort(rng.choice(grid.size, min(states, grid.size), replace=False))
+        )
+        sphere_kernel = jax.jit(
+            jax.vmap(
+                lambda q, p=(pair,): jnp.any(
+                    ~(sphere_bounds(robot, p, q)[1] > free_tolerance(q.dtype))
+                )
+            )
+        )
+        # Compile every kernel the timed loop can meet, outside the timers.
+        warm = grid.configurations(robot, flat[:chunk], np.float32)
+        for size in bucket_sizes():
+            exact_check(robot, warm[:size], pairs=[pair])
+        checker.at_risk(warm)
+        jax.block_until_ready(sphere_kernel(jnp.asarray(warm)))
+        t = dict.fromkeys(("global", "dlgjk", "sphere", "lookup", "no_broadphase"), 0.0)
+        calls = dict.fromkeys(("dlgjk", "sphere", "lookup"), 0)
+        mismatch = dict.fromkeys(("dlgjk", "sphere", "lookup"), 0)
+        colliding = 0
+        no_broadphase_states = 0
+        risky_sample = []
+        chunks = range(0, len(flat), chunk)
+        for start in tqdm(chunks, desc=f"bench paper {name}", disable=not progress, unit="chunk"):
+            q = grid.configurations(robot, flat[start : start + chunk], np.float32)
+            padded = np.concatenate([q, np.repeat(q[:1], len(warm) - len(q), 0)])
+            t0 = time.perf_counter()
+            ref = exact_check(robot, q, pairs=[pair])
+            t["global"] += time.perf_counter() - t0
+            colliding += int(ref.collision.sum())
+
+            t0 = time.perf_counter()
+            two = checker.check(q)
+            t["dlgjk"] += time.perf_counter() - t0
+            calls["dlgjk"] += int(two.gjk_states[0])
+            mismatch["dlgjk"] += int(np.sum(two.collision != ref.collision))
+            risky = np.flatnonzero(two.at_risk[:, 0])
+            if len(risky_sample) < coal_states:
+                risky_sample.extend(
+                    q[rng.choice(risky, min(len(risky), coal_states), replace=False)]
+                )
+
+            t0 = time.perf_counter()
+            flag = np.asarray(sphere_kernel(jnp.asarray(padded)))[: len(q)]
+            verdict = np.zeros(len(q), bool)
+            if flag.any():
+                verdict[flag] = exact_check(robot, q[flag], pairs=[pair]).collision
+            t["sphere"] += time.perf_counter() - t0
+            calls["sphere"] += int(flag.sum())
+            mismatch["sphere"] += int(np.sum(verdict != ref.collision))
+
+            if table is not None:
+                t0 = time.perf_counter()
+                flag = _lookup_at_risk(grid, table, reduced_coordinates(robot, pair, q))
+                verdict = np.zeros(len(q), bool)
+                if flag.any():
+                    verdict[flag] = exact_check(robot, q[flag], pairs=[pair]).collision
+                t["lookup"] += time.perf_counter() - t0
+                calls["lookup"] += int(flag.sum())
+                mismatch["lookup"] += int(np.sum(verdict != ref.collision))
+
+            if start == 0:  # the paper's global GJK: every collider pair, no broadphase
+                nb = jax.jit(
+                    jax.vmap(lambda s, p=(pair,): check_state(robot, s, pairs=p).collision)
+                )
+                part = jnp.asarray(q[: min(len(q), 65536)])
+                jax.block_until_ready(nb(part))
+                t["no_broadphase"] = _best_of(lambda f=nb, part=part: f(part), 1)
+                no_broadphase_states = int(part.shape[0])
+
+        n = len(flat)
+        t_dl = t_dl_grid / grid.size
+        t_gjk = t["global"] / n
+        p = calls["dlgjk"] / n
+        expected_t = t_dl * (1 - p) + (t_dl + t_gjk) * p
+        expected_speedup = 1 / (p + t_dl / t_gjk)
+        measured_speedup = t["global"] / t["dlgjk"]
+
+        # Table 4, single states: one jitted call per state (dispatch included).
+        la, sa, lb, sb = pair_joints(robot, pair)
+        single_q = grid.configurations(robot, rng.choice(grid.size, single_states), np.float32)
+        first_one = jax.jit(functools.partial(first_level_logit, model, (la, sa, lb, sb)))
+        exact_one = jax.jit(lambda s, p=(pair,): check_state(robot, s, pairs=p).collision)
+        row = {
+            "states": n,
+            "grid_states": grid.size,
+            "sample": bool(states),
+            "t_dl_batched_s": t_dl,
+            "t_dl_grid_s": t_dl_grid,
+            "t_gjk_batched_s": t_gjk,
+            "t_dl_single_us": _latency_us(first_one, single_q),
+            "t_gjk_single_us": _latency_us(exact_one, single_q),
+            "t1_s": t_dl,
+            "t2_s": t_dl + t_gjk,
+            "p": p,
+            "p_grid": p_grid,
+            "p_unsafe": model.metadata["threshold"]["p_unsafe"],
+            "colliding_fraction": colliding / n,
+            "expected_t_s": expected_t,
+            "expected_reduction": 1 - expected_t / t_gjk,
+            "global_gjk_s": t["global"],
+            "dlgjk_s": t["dlgjk"],
+            "measured_reduction": 1 - t["dlgjk"] / t["global"],
+            "expected_speedup": expected_speedup,
+            "measured_speedup": measured_speedup,
+            "speedup_ratio": measured_speedup / expected_speedup,
+            "gjk_calls": calls["dlgjk"],
+            "verdict_mismatches": mismatch["dlgjk"],
+            "baselines": {
+                "no_broadphase_gjk": {
+                    "states": no_broadphase_states,
+                    "s_per_state": t["no_broadphase"] / max(no_broadphase_states, 1),
+                },
+                "sphere_first_level": {
+                    "seconds": t["sphere"],
+                    "p": calls["sphere"] / n,
+                    "speedup": t["global"] / t["sphere"],
+                    "verdict_mismatches": mismatch["sphere"],
+                },
+            },
+        }
+        if table is not None:
+            row["baselines"]["lookup_first_level"] = {
+                "seconds": t["lookup"],
+                "p": calls["lookup"] / n,
+                "speedup": t["global"] / t["lookup"],
+                "verdict_mismatches": mismatch["lookup"],
+                "table_bytes": int(table.size),
+            }
+        if shapes is not None:
+            risky_q = np.array(risky_sample[:coal_states])
+            uniform_q = grid.configurations(robot, rng.choice(grid.size, coal_states), np.float32)
+            t_coal_risky = _coal_seconds_per_state(robot, pair, risky_q, shapes)
+            t_coal = _coal_seconds_per_state(robot, pair, uniform_q, shapes)
+            row["baselines"]["coal_second_level"] = {
+                "states": len(risky_q),
+                "s_per_at_risk_state": t_coal_risky,
+                "s_per_state": t_coal,
+                "dlgjk_coal_s_per_state": t_dl + p * t_coal_risky,
+                "dlgjk_gjk_s_per_state": t["dlgjk"] / n,
+            }
+        out["pairs"][name] = row
+
+    # Fig. 18: GJK calls on the demo's 800-state path, LF-RF and four-arm.
+    from .paths import demo_path
+
+    path = demo_path(robot).astype(np.float32)
+    two = DLGJK.pretrained(robot).check(path)
+    front = robot.pair_index(("LF", "RF")) if ("LF", "RF") in robot.pairs else 0
+    out["fig18"] = {
+        "states": len(path),
+        "lf_rf": {"global": len(path), "dlgjk": int(two.gjk_states[front])},
+        "four_arm": {"global": len(path) * len(robot.pairs), "dlgjk": int(two.gjk_states.sum())},
+        "at_risk": two.at_risk.astype(int).tolist(),
+    }
+    return out
+
+
+def format_paper(res: dict) -> str:
+    """Paper-style tables of `bench_paper`'s result."""
+    lines = [
+        f"dlgjk bench paper -- robot {res['robot']}, {res['device']} x{res['n_devices']}",
+        "",
+        "Tables 3/4: single-check time of DLNet and GJK (global GJK = exact_check)",
+        f"  {'pair':<6} {'states':>11} {'T_DL batched':>13} {'T_GJK batched':>14} "
+        f"{'T_DL 1 state':>13} {'T_GJK 1 state':>14}",
+    ]
+    for name, r in res["pairs"].items():
+        lines.append(
+            f"  {name:<6} {r['states']:>11,} {r['t_dl_batched_s'] * 1e9:>10.1f} ns "
+            f"{r['t_gjk_batched_s'] * 1e6:>11.2f} us {r['t_dl_single_us']:>10.0f} us "
+            f"{r['t_gjk_single_us']:>11.0f} us"
+        )
+    lines += [
+        "",
+        "Tables 5-8: time expectation E(T) = T1 (1 - P) + T2 P and measured DLGJK time",
+        f"  {'pair':<6} {'P':>7} {'T1':>9} {'T2':>9} {'E(T)':>9} {'E red.':>7} "
+        f"{'global':>8} {'DLGJK':>8} {'meas. red.':>10} {'speed-up exp/meas':>18} {'ratio':>6}",
+    ]
+    for name, r in res["pairs"].items():
+        lines.append(
+            f"  {name:<6} {r['p']:>7.2%} {r['t1_s'] * 1e6:>6.3f} us {r['t2_s'] * 1e6:>6.2f} us "
+            f"{r['expected_t_s'] * 1e6:>6.2f} us {r['expected_reduction']:>7.1%} "
+            f"{r['global_gjk_s']:>6.1f} s {r['dlgjk_s']:>6.1f} s {r['measured_reduction']:>10.1%} "
+            f"{r['expected_speedup']:>8.2f}x /{r['measured_speedup']:>6.2f}x "
+            f"{r['speedup_ratio']:>6.2f}"
+        )
+    lines.append(
+        "  (paper: P = 2.3 / 3.5 / 3.4 %, E(T) reduced by 97.7 %; here P cannot fall below "
+        "P_unsafe, the at-risk share of the workspace: "
+        + ", ".join(f"{n} {r['p_unsafe']:.1%}" for n, r in res["pairs"].items())
+        + "; bound: measured speed-up >= 0.8 x expected)"
+    )
+    lines += [
+        "",
+        "Baselines on the same states (time over all states, speed-up vs global GJK)",
+        f"  {'pair':<6} {'first level':<26} {'P':>7} {'time':>8} {'speed-up':>9} {'verdicts':>9}",
+    ]
+    for name, r in res["pairs"].items():
+        b = r["baselines"]
+        rows = [
+            ("DLNet (DLGJK)", r["p"], r["dlgjk_s"], r["measured_speedup"], r["verdict_mismatches"])
+        ]
+        s = b["sphere_first_level"]
+        rows.append(
+            ("bounding spheres", s["p"], s["seconds"], s["speedup"], s["verdict_mismatches"])
+        )
+        if "lookup_first_level" in b:
+            lk = b["lookup_first_level"]
+            rows.append(
+                (
+                    f"lookup table ({lk['table_bytes'] / 1e6:.0f} MB)",
+                    lk["p"],
+                    lk["seconds"],
+                    lk["speedup"],
+                    lk["verdict_mismatches"],
+                )
+            )
+        for label, p, sec, sp, mm in rows:
+            lines.append(
+                f"  {name:<6} {label:<26} {p:>7.2%} {sec:>6.1f} s {sp:>8.2f}x "
+                f"{'equal' if mm == 0 else f'{mm} DIFFER':>9}"
+            )
+        nb = b["no_broadphase_gjk"]
+        lines.append(
+            f"  {name:<6} GJK on every collider pair, no broadphase: "
+            f"{nb['s_per_state'] * 1e6:.2f} us/state ({nb['states']:,} states) vs "
+            f"exact_check {r['t_gjk_batched_s'] * 1e6:.2f} us/state"
+        )
+        if "coal_second_level" in b:
+            c = b["coal_second_level"]
+            lines.append(
+                f"  {name:<6} coal as second level: {c['s_per_at_risk_state'] * 1e6:.1f} us per "
+                f"at-risk state ({c['states']:,} sampled), {c['s_per_state'] * 1e6:.1f} us per "
+                f"grid state; DLNet + coal {c['dlgjk_coal_s_per_state'] * 1e6:.2f} us/state vs "
+                f"DLNet + exact_check {c['dlgjk_gjk_s_per_state'] * 1e6:.2f} us/state"
+            )
+    f = res["fig18"]
+    lines += [
+        "",
+        f"Fig. 18: GJK calls on the {f['states']}-state demo path (dlgjk demo)",
+        f"  LF-RF     global GJK {f['lf_rf']['global']:>5}   DLGJK {f['lf_rf']['dlgjk']:>5}"
+        "   (paper: 800 -> 156)",
+        f"  four-arm  global GJK {f['four_arm']['global']:>5}   DLGJK {f['four_arm']['dlgjk']:>5}"
+        "   (paper: 2400 -> 496)",
+    ]
     return "\n".join(lines)

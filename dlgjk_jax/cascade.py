@@ -59,7 +59,7 @@ class CascadeResult(NamedTuple):
     """(..., n_pairs) bool, the first level's verdict (True: GJK was called)."""
 
 
-def _first_level_kernel(model: PairModel, joints, q: jax.Array) -> jax.Array:
+def first_level_logit(model: PairModel, joints, q: jax.Array) -> jax.Array:
     """() logit of p_free for one (n_joints,) configuration (Algorithm 1, steps 2-4)."""
     la, sa, lb, sb = joints
     reduced = jnp.stack([q[la] - q[lb], q[sa], q[sb]])
@@ -70,10 +70,22 @@ def _first_level_kernel(model: PairModel, joints, q: jax.Array) -> jax.Array:
 class DLGJK:
     """Two-level self-collision checker of a robot: DLNet gate, then exact GJK."""
 
-    def __init__(self, robot: Robot, models: Sequence[PairModel]):
+    def __init__(
+        self,
+        robot: Robot,
+        models: Sequence[PairModel],
+        pairs: Sequence[Sequence[str]] | None = None,
+    ):
+        """Args:
+        robot: the robot the models were trained for.
+        models: one `PairModel` per checked pair (any order).
+        pairs: arm pairs to check (default `robot.pairs`), like `exact_check`'s.
+        """
         self.robot = robot
         by_pair = {m.metadata["pair"]: m for m in models}
-        self.pairs = tuple(tuple(p) for p in robot.pairs)
+        self.pairs = tuple(tuple(p) for p in (robot.pairs if pairs is None else pairs))
+        for p in self.pairs:
+            robot.pair_index(p)
         missing = ["-".join(p) for p in self.pairs if "-".join(p) not in by_pair]
         if missing:
             raise ValueError(f"no DLNet model for pair(s) {missing} of robot {robot.name!r}")
@@ -98,7 +110,7 @@ class DLGJK:
         """(N, n_joints) -> (N, n_pairs) bool at risk (GJK needed)."""
         risks = []
         for pair, m in zip(self.pairs, self.models, strict=True):
-            kernel = functools.partial(_first_level_kernel, m, pair_joints(self.robot, pair))
+            kernel = functools.partial(first_level_logit, m, pair_joints(self.robot, pair))
             logits = jax.vmap(kernel)(q)
             risks.append(~(logits > m.logit_k))  # NaN logits are at risk
         ok = within_limits(self.robot, q)
@@ -225,7 +237,7 @@ def _guard_kernel(robot: Robot, models: Sequence[PairModel], q: jax.Array) -> ja
     pairs = tuple(tuple(p) for p in robot.pairs)
     risk = []
     for pair, m in zip(pairs, models, strict=True):
-        logit = _first_level_kernel(m, pair_joints(robot, pair), q)
+        logit = first_level_logit(m, pair_joints(robot, pair), q)
         risk.append(~(logit > m.logit_k))  # NaN logits are at risk
     risk = jnp.stack(risk) | ~within_limits(robot, q)
 

@@ -11,21 +11,6 @@ import time
 import numpy as np
 
 
-def _demo_path(robot, n_states: int = 800) -> np.ndarray:
-    """A smooth working path of the front arms: LF and RF swing their shoulders
-    and lifts through the shared workspace (other joints at rest). SI units."""
-    t = np.linspace(0.0, 1.0, n_states)
-    q = np.tile((robot.lower + robot.upper) / 2, (n_states, 1))
-    j = robot.joint_index
-    q[:, j("LF", "lift")] = 0.35 + 0.14 * np.sin(2 * np.pi * t)
-    q[:, j("RF", "lift")] = 0.2 - 0.15 * np.sin(2 * np.pi * t + 0.6)
-    q[:, j("LF", "shoulder")] = -1.2 * np.sin(3 * np.pi * t)
-    q[:, j("RF", "shoulder")] = -1.2 * np.sin(3 * np.pi * t + 0.4)
-    for arm in ("LS", "RS"):  # side arms swung outwards, away from the front arms
-        q[:, j(arm, "shoulder")] = -1.2
-    return np.clip(q, robot.lower, robot.upper)
-
-
 def _timed(fn, repeats: int = 3):
     """(result, first call s, best steady-state s)."""
     start = time.perf_counter()
@@ -44,9 +29,10 @@ def cmd_demo(args) -> int:
     for LF-RF alone and for the whole robot (paper section 5.3, Fig. 18)."""
     from . import exact_check, load_robot
     from .cascade import DLGJK
+    from .paths import demo_path
 
     robot = load_robot(args.robot)
-    path = _demo_path(robot).astype(np.float32)
+    path = demo_path(robot).astype(np.float32)
     checker = DLGJK.pretrained(robot)
     front = [("LF", "RF")]
     rows = []
@@ -114,9 +100,31 @@ def cmd_bench(args) -> int:
         res = bench_guard(robot)
         print(json.dumps(res, indent=2) if args.json else format_guard(res))
         return 0
+    if args.what == "paper":
+        from .bench import bench_paper, format_paper
+
+        res = bench_paper(
+            robot,
+            pairs=_pairs_arg(robot, args.pair or "all"),
+            states=args.states,
+            data_dir=args.data,
+            progress=not args.no_progress,
+        )
+        if args.plot:
+            from .plotting import plot_fig18
+
+            res["fig18"]["plot"] = str(plot_fig18(res["fig18"], robot, args.plot))
+        if not args.json:
+            del res["fig18"]["at_risk"]
+        print(json.dumps(res, indent=2) if args.json else format_paper(res))
+        bad = sum(r["verdict_mismatches"] for r in res["pairs"].values())
+        return 1 if bad else 0
     if args.what == "gjk":
         res = bench_gjk(
-            robot, pair=tuple(args.pair.split("-")), queries=args.queries, states=args.states
+            robot,
+            pair=tuple((args.pair or "LF-RF").split("-")),
+            queries=args.queries,
+            states=args.states or 131_072,
         )
         print(json.dumps(res, indent=2) if args.json else format_gjk(res))
     return 0
@@ -370,11 +378,29 @@ def main(argv=None) -> int:
     demo.add_argument("--json", action="store_true", help="machine-readable output")
     demo.set_defaults(func=cmd_demo)
     bench = sub.add_parser("bench", help="benchmarks that print their figures")
-    bench.add_argument("what", choices=["gjk", "dlnet", "guard"])
+    bench.add_argument(
+        "what",
+        choices=["paper", "gjk", "dlnet", "guard"],
+        help="paper: Tables 3-8 and Fig. 18 with baselines; gjk: GJK vs coal; "
+        "dlnet: inference over the grid; guard: single-command latency",
+    )
     bench.add_argument("--robot", default="four_arm")
-    bench.add_argument("--pair", default="LF-RF")
+    bench.add_argument(
+        "--pair", default=None, help="arm pair (gjk: default LF-RF; paper: default all)"
+    )
     bench.add_argument("--queries", type=int, default=200_000)
-    bench.add_argument("--states", type=int, default=131_072)
+    bench.add_argument(
+        "--states",
+        type=int,
+        default=None,
+        help="paper: uniform sample of grid states per pair (default: the whole grid); "
+        "gjk: exact_check states (default 131072)",
+    )
+    bench.add_argument(
+        "--data", default=None, help="paper: folder of DL-Train datasets (lookup-table baseline)"
+    )
+    bench.add_argument("--plot", default=None, help="paper: folder for the Fig. 18 PNG")
+    bench.add_argument("--no-progress", action="store_true")
     bench.add_argument("--json", action="store_true", help="machine-readable output")
     bench.set_defaults(func=cmd_bench)
     data = sub.add_parser(

@@ -396,10 +396,7 @@ def exact_check(
     outs = []
     for start in range(0, max(n, 1), chunk_size):
         part = flat[start : start + chunk_size]
-        # Chunks of exactly `chunk_size`; a shorter batch or last chunk is padded to a
-        # power of two (one compilation per bucket), and to a multiple of the devices.
-        size = len(part) if len(part) == chunk_size else max(64, 1 << (len(part) - 1).bit_length())
-        size = -(-min(size, chunk_size) // n_dev) * n_dev
+        size = -(-min(_bucket(len(part), n, chunk_size), chunk_size) // n_dev) * n_dev
         if len(part) < size:
             part = np.concatenate(
                 [part, np.repeat(robot_home(robot, part.dtype)[None], size - len(part), 0)]
@@ -419,6 +416,28 @@ def exact_check(
         )
     res = jax.tree.map(lambda *xs: np.concatenate(xs)[:n], *outs)
     return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), res)
+
+
+def _bucket(part: int, total: int, chunk_size: int) -> int:
+    """Padded size of a chunk of `part` states from a batch of `total`: the chunk size
+    for every chunk of a batch larger than one chunk (the last one is padded), else
+    the smallest 64 * 4**k >= part. At most five compilations per (robot, pairs) for
+    the default chunk of 16384 = 64 * 4**4, and no new one in steady state."""
+    if total > chunk_size or part >= chunk_size:
+        return chunk_size
+    size = 64
+    while size < part:
+        size *= 4
+    return size
+
+
+def bucket_sizes(chunk_size: int = DEFAULT_CHUNK) -> list[int]:
+    """Every padded chunk size `exact_check` can compile for (warm-up)."""
+    sizes, size = [], 64
+    while size < chunk_size:
+        sizes.append(size)
+        size *= 4
+    return sizes + [chunk_size]
 
 
 def robot_home(robot: Robot, dtype=np.float32) -> np.ndarray:

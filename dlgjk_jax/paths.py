@@ -49,6 +49,21 @@ class PathResult(NamedTuple):
     """Segment mode: (i, t0, t1) parameter intervals of segment i left uncertified."""
 
 
+def demo_path(robot: Robot, n_states: int = 800) -> np.ndarray:
+    """(n_states, n_joints) a smooth working path of the front arms: LF and RF swing their shoulders
+    and lifts through the shared workspace (other joints at rest). SI units."""
+    t = np.linspace(0.0, 1.0, n_states)
+    q = np.tile((robot.lower + robot.upper) / 2, (n_states, 1))
+    j = robot.joint_index
+    q[:, j("LF", "lift")] = 0.35 + 0.14 * np.sin(2 * np.pi * t)
+    q[:, j("RF", "lift")] = 0.2 - 0.15 * np.sin(2 * np.pi * t + 0.6)
+    q[:, j("LF", "shoulder")] = -1.2 * np.sin(3 * np.pi * t)
+    q[:, j("RF", "shoulder")] = -1.2 * np.sin(3 * np.pi * t + 0.4)
+    for arm in ("LS", "RS"):  # side arms swung outwards, away from the front arms
+        q[:, j(arm, "shoulder")] = -1.2
+    return np.clip(q, robot.lower, robot.upper)
+
+
 def _pair_motion(robot: Robot, pairs, dq: np.ndarray) -> np.ndarray:
     """(S, n_pairs) bound M on relative collider motion of each pair over segments dq (S, n)."""
     moved = np.abs(dq) * motion_bounds(robot)

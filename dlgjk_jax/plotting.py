@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pathlib
+
 import numpy as np
 
 from .kinematics import forward_kinematics
@@ -141,3 +143,42 @@ def plot_collision_maps(dataset, hvalues=None, *, path=None):
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig
+
+
+def plot_fig18(fig18: dict, robot: Robot, out_dir) -> pathlib.Path:
+    """The paper's Fig. 18 over time: cumulative GJK calls along the demo path,
+    global GJK against DLGJK, for LF-RF and for the four-arm robot.
+
+    Args:
+      fig18: `bench_paper(...)["fig18"]` (needs its per-state `at_risk` (T, n_pairs)).
+      robot: the robot (pair names).
+      out_dir: folder; the figure is written there as `fig18_gjk_calls.png`.
+
+    Returns:
+      The PNG path.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    risk = np.asarray(fig18["at_risk"], bool)
+    steps = np.arange(1, len(risk) + 1)
+    front = robot.pair_index(("LF", "RF")) if ("LF", "RF") in robot.pairs else 0
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), layout="constrained")
+    for ax, (label, cols) in zip(
+        axes, (("LF-RF", [front]), ("four-arm", list(range(len(robot.pairs))))), strict=True
+    ):
+        ax.plot(steps, steps * len(cols), color="0.6", ls="--", label="global GJK")
+        ax.plot(steps, np.cumsum(risk[:, cols].sum(1)), color="k", label="DLGJK")
+        ax.set_xlabel("path state")
+        ax.set_ylabel("GJK calls (cumulative)")
+        ax.set_title(f"{label}: {int(risk[:, cols].sum())} of {len(risk) * len(cols)} calls")
+        ax.legend(loc="upper left")
+    fig.suptitle(f"{robot.name}: GJK calls along the {len(risk)}-state demo path (Fig. 18)")
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "fig18_gjk_calls.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
