@@ -25,6 +25,8 @@ from .model import load_model as load_model
 from .model import save_model as save_model
 from .paths import PathResult as PathResult
 from .paths import check_path as check_path
+from .repair import RepairResult as RepairResult
+from .repair import repair_path as repair_path
 from .robot import Collider as Collider
 from .robot import Robot as Robot
 from .robot import RobotFileError as RobotFileError

@@ -128,12 +128,13 @@ class DLGJK:
         risk = np.asarray(self._first_level(jnp.asarray(padded)))[:n]
         return risk.reshape(arr.shape[:-1] + (len(self.pairs),))
 
-    def check(self, q, *, on_invalid: str = "raise") -> CascadeResult:
+    def check(self, q, *, on_invalid: str = "raise", progress: bool = False) -> CascadeResult:
         """Check a batch of configurations (Algorithm 2).
 
         Args:
           q: (..., n_joints) joint values, SI units.
           on_invalid: `"raise"` or `"collision"` (see `collision.validate_q`).
+          progress: progress bars (stderr) over each pair's GJK chunks.
 
         Returns:
           `CascadeResult` with leading shape `q.shape[:-1]`; its verdicts equal
@@ -151,7 +152,13 @@ class DLGJK:
             idx = np.flatnonzero(risk[:, p])
             if len(idx) == 0:
                 continue
-            res = exact_check(self.robot, flat[idx], pairs=[pair], on_invalid="collision")
+            res = exact_check(
+                self.robot,
+                flat[idx],
+                pairs=[pair],
+                on_invalid="collision",
+                progress=progress and f"GJK {'-'.join(pair)}",
+            )
             pair_collision[idx, p] = res.collision
             pair_distance[idx, p] = res.distance
             converged[idx] &= res.converged

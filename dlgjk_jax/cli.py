@@ -342,7 +342,14 @@ def cmd_check(args) -> int:
     robot = load_robot(args.robot)
     q = read_path_csv(robot, args.path, motor_units=args.motor_units)
     checker = None if args.exact else DLGJK.pretrained(robot)
-    res = check_path(robot, q, checker=checker, segments=args.segments, on_invalid=args.on_invalid)
+    res = check_path(
+        robot,
+        q,
+        checker=checker,
+        segments=args.segments,
+        on_invalid=args.on_invalid,
+        progress=not args.no_progress,
+    )
     out = {
         "path": args.path,
         "states": len(q),
@@ -472,6 +479,7 @@ def main(argv=None) -> int:
     check.add_argument("--segments", action="store_true", help="certify between states")
     check.add_argument("--exact", action="store_true", help="global GJK instead of DLGJK")
     check.add_argument("--on-invalid", choices=["raise", "collision"], default="raise")
+    check.add_argument("--no-progress", action="store_true")
     check.add_argument("--json", action="store_true")
     check.set_defaults(func=cmd_check)
     figure = sub.add_parser("figure", help="draw the robot's colliders (front view) to PNG")

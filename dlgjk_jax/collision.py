@@ -28,6 +28,7 @@ from typing import NamedTuple, Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+from tqdm.auto import tqdm
 
 from .gjk import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
 from .kinematics import arm_frames
@@ -266,6 +267,8 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     (compacted) only on the collider pairs whose sphere lower bound is <= d1 (or not
     finite): every other pair is farther than d1 and certified free by its sphere
     bound, so the arm pair's minimum distance and verdict are those of a full check.
+    Where d1 = 0 (overlap) round 2 is skipped for that arm pair: its minimum is 0 and
+    it collides; the skipped pairs' distances are not computed (+inf).
     """
     col_a, col_b, owner, groups = pair_tables(robot, pairs)
     col_a, col_b = jnp.asarray(col_a), jnp.asarray(col_b)
@@ -285,6 +288,9 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
 
     is_first = jnp.zeros((n, k), bool).at[rows, first].set(True)
     need = (~(sphere_lower > d1[:, owner]) | ~jnp.isfinite(sphere_lower)) & ~is_first
+    # d1 == 0 (the first pair overlaps): the arm pair's minimum distance is 0 and it
+    # collides whatever its other pairs do, so round 2 has nothing to add for it.
+    need &= ~(d1[:, owner] == 0)
 
     def gather(idx):
         state, pair = idx // k, idx % k
@@ -365,6 +371,7 @@ def exact_check(
     chunk_size: int = DEFAULT_CHUNK,
     on_invalid: str = "raise",
     block: int | None = None,
+    progress: bool | str = False,
 ) -> CheckResult:
     """Exact GJK self-collision check of a batch of configurations.
 
@@ -377,6 +384,8 @@ def exact_check(
       chunk_size: states per compiled chunk (memory bound; the last chunk is padded).
       on_invalid: `"raise"` or `"collision"`, see `validate_q`.
       block: GJK compaction block of the second round (default: an eighth of a chunk).
+      progress: a progress bar over chunks on stderr (a string names it) for batches
+        of more than one chunk.
 
     Returns:
       `CheckResult` with leading shape `q.shape[:-1]`, as NumPy arrays.
@@ -394,7 +403,10 @@ def exact_check(
     n_dev = jax.local_device_count()  # under jax.distributed each process checks its own batch
     sharding = _sharding(n_dev)
     outs = []
-    for start in range(0, max(n, 1), chunk_size):
+    starts = range(0, max(n, 1), chunk_size)
+    desc = progress if isinstance(progress, str) else "exact_check"
+    show = bool(progress) and len(starts) > 1
+    for start in tqdm(starts, desc=desc, unit="chunk", disable=not show, leave=False):
         part = flat[start : start + chunk_size]
         size = -(-min(_bucket(len(part), n, chunk_size), chunk_size) // n_dev) * n_dev
         if len(part) < size:

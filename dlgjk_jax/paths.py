@@ -24,6 +24,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from .collision import exact_check, validate_q
 from .gjk import RELATIVE_GAP_EPS
@@ -72,7 +73,9 @@ def _pair_motion(robot: Robot, pairs, dq: np.ndarray) -> np.ndarray:
     return per_arm[:, idx[:, 0]] + per_arm[:, idx[:, 1]]
 
 
-def _lower(distance, collision):
+def certified_clearance(distance, collision) -> np.ndarray:
+    """float64 lower bound (m) on the true distance from `exact_check`'s float32
+    `distance` (..., any shape) and `collision`: -inf where colliding."""
     d = np.where(collision, -np.inf, distance.astype(np.float64))
     return d * (1 - DISTANCE_RELATIVE_ERROR) - DISTANCE_ABSOLUTE_ERROR
 
@@ -85,6 +88,7 @@ def check_path(
     segments: bool = False,
     resolution: float = 1e-3,
     on_invalid: str = "raise",
+    progress: bool = False,
 ) -> PathResult:
     """Check a planned path.
 
@@ -95,6 +99,7 @@ def check_path(
       segments: also certify the motion between consecutive states.
       resolution: smallest segment (max joint change, m or rad) to split further.
       on_invalid: `"raise"` or `"collision"` (see `collision.validate_q`).
+      progress: progress bars on stderr (long paths; segment subdivision rounds).
 
     Returns:
       `PathResult`.
@@ -104,24 +109,28 @@ def check_path(
         raise ValueError(f"path must have shape (T, {robot.n_joints}), got {q.shape}")
     pairs = robot.pairs
     if checker is not None:
-        res = checker.check(q, on_invalid=on_invalid)
+        res = checker.check(q, on_invalid=on_invalid, progress=progress)
         calls = np.asarray(res.gjk_states)
     else:
-        res = exact_check(robot, q, on_invalid=on_invalid)
+        res = exact_check(robot, q, on_invalid=on_invalid, progress=progress)
         calls = np.full(len(pairs), len(q))
     hits = np.flatnonzero(res.collision)
     first = int(hits[0]) if len(hits) else None
     if not segments or len(q) < 2:
         return PathResult(res.collision, first, calls, None, [])
 
-    exact = res if checker is None else exact_check(robot, q, on_invalid=on_invalid)
-    lower = _lower(exact.pair_distance, exact.pair_collision)
+    exact = (
+        res if checker is None else exact_check(robot, q, on_invalid=on_invalid, progress=progress)
+    )
+    lower = certified_clearance(exact.pair_distance, exact.pair_collision)
     # work items: (segment index, t0, t1, q0, q1, d0, d1)
     seg = np.arange(len(q) - 1)
     todo = (seg, np.zeros(len(seg)), np.ones(len(seg)), q[:-1], q[1:], lower[:-1], lower[1:])
     certified = np.ones(len(seg), bool)
     uncertified = []
+    bar = tqdm(desc="segments", unit="segment", disable=not progress, leave=False)
     while len(todo[0]):
+        bar.update(len(todo[0]))
         s, t0, t1, q0, q1, d0, d1 = todo
         motion = _pair_motion(robot, pairs, (q1 - q0).astype(np.float64))
         ok = np.all(d0 + d1 > motion, axis=1)
@@ -136,11 +145,12 @@ def check_path(
         s, t0, t1, q0, q1, d0, d1 = (x[split] for x in (s, t0, t1, q0, q1, d0, d1))
         mid = ((q0.astype(np.float64) + q1) / 2).astype(np.float32)
         r = exact_check(robot, mid, on_invalid="collision")
-        dm = _lower(r.pair_distance, r.pair_collision)
+        dm = certified_clearance(r.pair_distance, r.pair_collision)
         tm = (t0 + t1) / 2
         todo = tuple(
             np.concatenate(pair)
             for pair in ((s, s), (t0, tm), (tm, t1), (q0, mid), (mid, q1), (d0, dm), (dm, d1))
         )
+    bar.close()
     certified &= ~res.collision[:-1] & ~res.collision[1:]
     return PathResult(res.collision, first, calls, certified, sorted(uncertified))

@@ -62,6 +62,19 @@ def test_bad_input_is_never_free(robot, checker):
         checker.check(q[:, :5])
 
 
+def test_subset_of_pairs_equals_exact_check_of_those_pairs(robot, checker, rng):
+    pair = ("RF", "RS")
+    sub = DLGJK(robot, checker.models, pairs=[pair])
+    q = near_contact_states(robot, rng, 300)
+    want = dlgjk_jax.exact_check(robot, q, pairs=[pair])
+    got = sub.check(q)
+    np.testing.assert_array_equal(got.collision, want.collision)
+    assert got.pair_collision.shape == (len(q), 1) and got.gjk_states.shape == (1,)
+    assert want.collision.any() and (~want.collision).any()
+    with pytest.raises(KeyError, match="no arm pair"):
+        DLGJK(robot, checker.models, pairs=[("LF", "RS")])
+
+
 def test_guard_verdicts_equal_the_batched_checker(robot, checker, rng):
     from dlgjk_jax.cascade import Guard
 

@@ -14,7 +14,7 @@ def test_ruff_clean():
     if importlib.util.find_spec("ruff") is None:
         pytest.skip("ruff is not installed (it is in the 'test' extra)")
     out = subprocess.run(
-        [sys.executable, "-m", "ruff", "check", "dlgjk_jax", "tests", "tools"],
+        [sys.executable, "-m", "ruff", "check", "dlgjk_jax", "tests", "tools", "notebooks"],
         cwd=ROOT,
         capture_output=True,
         text=True,

@@ -1,0 +1,172 @@
+"""Gradient-based repair of a colliding path through the differentiable GJK.
+
+Beyond the paper: given a planned path (T, n_joints) whose inner states collide,
+move those states by gradient descent on a clearance penalty until every state is
+free with a stated clearance by `exact_check`, keeping the endpoints fixed and the
+joint values inside their limits -- or say that it could not.
+
+Objective, for the joint values Q of the inner states (float32, SI units):
+
+    L(Q) = sum_{t, k} relu(c* - d_tk(Q))^2                       (clearance)
+         + sum_{t, k overlapping} relu(r_k - |m_a - m_b|_tk)^2    (push apart)
+         + lambda * sum_t |q_{t+1} - q_t|^2                       (smoothness)
+         + mu * sum_t |q_t - q_t^0|^2                             (stay near the plan)
+
+with d_tk the GJK distance of collider pair k at state t (`gjk.gjk`, whose gradient is
+the envelope-theorem gradient on the witness points), c* = `target_factor` *
+`clearance`, and, for overlapping pairs (d = 0 has zero gradient), the distance of the
+colliders' vertex means m_a, m_b pushed towards the sum r_k of their bounding radii.
+optax's Adam takes the steps; after each step the joint values are projected onto the
+limits and the endpoints reset. The result is accepted only by `exact_check`.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from .collision import (
+    collider_tables,
+    exact_check,
+    pair_tables,
+    posed_colliders,
+    used_colliders,
+    validate_q,
+)
+from .gjk import gjk
+from .paths import certified_clearance
+from .robot import Robot
+
+
+class RepairResult(NamedTuple):
+    path: np.ndarray
+    """(T, n_joints) repaired joint values, SI units (the input where `ok` is False and
+    nothing helped: always the last iterate)."""
+    ok: bool
+    """Every state is free with at least `clearance` by `exact_check`."""
+    distance: np.ndarray
+    """(T,) certified clearance of each repaired state (`exact_check`'s distance less
+    its float32 error bound, 0 where colliding), metres."""
+    initial_distance: np.ndarray
+    """(T,) the same for the input path."""
+    steps: int
+    """Gradient steps taken."""
+
+
+def _state_penalty(robot: Robot, pairs, target, q: jax.Array) -> jax.Array:
+    """() clearance penalty (m^2) of one (n_joints,) configuration."""
+    col_a, col_b, _, _ = pair_tables(robot, pairs)
+    used = used_colliders(robot, pairs)
+    points, centers = posed_colliders(robot, q, used)
+    res = jax.vmap(gjk)(points[col_a], points[col_b])
+    radius = jnp.asarray(collider_tables(robot)["radius"][list(used)], q.dtype)
+    reach = radius[col_a] + radius[col_b]
+    overlap = jax.lax.stop_gradient(res.distance <= 1e-6)
+    gap = jnp.linalg.norm(centers[col_a] - centers[col_b] + 1e-12, axis=-1)
+    push = jnp.where(overlap, jax.nn.relu(reach - gap) ** 2, 0.0)
+    return jnp.sum(jax.nn.relu(target - res.distance) ** 2) + jnp.sum(push)
+
+
+@functools.partial(
+    jax.jit, static_argnames=("robot", "pairs", "steps", "learning_rate", "smoothness", "fidelity")
+)
+def _descend(q0, q, target, *, robot, pairs, steps, learning_rate, smoothness, fidelity):
+    """`steps` projected Adam steps on the inner states of the (T, n_joints) path `q`."""
+    lower = jnp.broadcast_to(jnp.asarray(robot.lower, q.dtype), q.shape)
+    upper = jnp.broadcast_to(jnp.asarray(robot.upper, q.dtype), q.shape)
+    inner = jnp.zeros(q.shape[0], bool).at[1:-1].set(True)[:, None]
+    penalty = jax.vmap(functools.partial(_state_penalty, robot, pairs, target))
+
+    def loss(x):
+        smooth = jnp.sum((x[1:] - x[:-1]) ** 2)
+        return jnp.sum(penalty(x)) + smoothness * smooth + fidelity * jnp.sum((x - q0) ** 2)
+
+    opt = optax.adam(learning_rate)
+
+    def step(carry, _):
+        x, state = carry
+        value, grad = jax.value_and_grad(loss)(x)
+        grad = jnp.where(inner, grad, 0.0)
+        updates, state = opt.update(grad, state, x)
+        x = jnp.clip(optax.apply_updates(x, updates), lower, upper)
+        return (jnp.where(inner, x, q0), state), value
+
+    (x, _), losses = jax.lax.scan(step, (q, opt.init(q)), None, length=steps)
+    return x, losses
+
+
+def repair_path(
+    robot: Robot,
+    path,
+    *,
+    clearance: float = 0.005,
+    pairs=None,
+    target_factor: float = 2.0,
+    steps: int = 200,
+    rounds: int = 5,
+    learning_rate: float = 5e-3,
+    smoothness: float = 1.0,
+    fidelity: float = 0.01,
+) -> RepairResult:
+    """Move the inner states of a path until each is free with `clearance`.
+
+    Args:
+      robot: the robot.
+      path: (T, n_joints) joint values, SI units, T >= 3; the first and last states
+        must already be free with `clearance` (they stay fixed).
+      clearance: minimum distance (m) every state must have by `exact_check`.
+      pairs: arm pairs to repair and check (default `robot.pairs`).
+      target_factor: the penalty aims at `target_factor * clearance`.
+      steps: Adam steps per round (one jitted `lax.scan`).
+      rounds: rounds of `steps`, each followed by an `exact_check` of the result.
+      learning_rate: Adam step size (m or rad per step, roughly).
+      smoothness: weight lambda of the squared joint differences between states.
+      fidelity: weight mu of the squared distance to the input path.
+
+    Returns:
+      `RepairResult`; `ok` is False when `rounds` were not enough (the caller must
+      not use the path then).
+
+    Raises:
+      ValueError: bad path shape or values, or colliding endpoints.
+    """
+    q0 = validate_q(robot, path).astype(np.float32)
+    if q0.ndim != 2 or len(q0) < 3:
+        raise ValueError(f"path must have shape (T >= 3, {robot.n_joints}), got {q0.shape}")
+    pairs = robot.pairs if pairs is None else tuple(tuple(p) for p in pairs)
+
+    def distances(q):  # certified: float32 GJK error bounds subtracted
+        res = exact_check(robot, q, pairs=pairs)
+        return np.maximum(certified_clearance(res.distance, res.collision), 0.0)
+
+    initial = distances(q0)
+    for end in (0, len(q0) - 1):
+        if initial[end] < clearance:
+            raise ValueError(
+                f"path state {end} (an endpoint, kept fixed) has clearance "
+                f"{initial[end] * 1000:.2f} mm < {clearance * 1000:.2f} mm"
+            )
+    q, d, taken = q0, initial, 0
+    for _ in range(rounds):
+        if np.all(d >= clearance):
+            break
+        q, _ = _descend(
+            jnp.asarray(q0),
+            jnp.asarray(q),
+            jnp.float32(target_factor * clearance),
+            robot=robot,
+            pairs=pairs,
+            steps=steps,
+            learning_rate=learning_rate,
+            smoothness=smoothness,
+            fidelity=fidelity,
+        )
+        q = np.asarray(q)
+        taken += steps
+        d = distances(q)
+    return RepairResult(q, bool(np.all(d >= clearance)), d, initial, taken)
