@@ -90,27 +90,11 @@ def bench_gjk(
         "gjk_vmap_queries_per_s": len(pa) / t_vmap,
         "gjk_converged_fraction": float(np.mean(np.asarray(out.converged))),
     }
-    try:
-        import coal
-    except ImportError:
-        coal = None
-    if coal is not None:
-        hulls = []
-        for c in robot.colliders:
-            v = coal.StdVec_Vec3s()
-            for p in c.points:
-                v.append(p)
-            hulls.append(coal.Convex.convexHull(v, False, ""))
+    shapes = _coal_shapes(robot)
+    if shapes is not None:
+        coal = shapes[0]
         req = coal.DistanceRequest()
-        calls = [
-            (
-                hulls[i],
-                coal.Transform3s(ti[:3, :3].copy(), ti[:3, 3].copy()),
-                hulls[j],
-                coal.Transform3s(tj[:3, :3].copy(), tj[:3, 3].copy()),
-            )
-            for i, ti, j, tj in poses[:coal_queries]
-        ]
+        calls = _coal_calls(shapes, poses[:coal_queries])
         start = time.perf_counter()
         coal_d = []
         for ha, ta, hb, tb in calls:  # a DistanceResult keeps its minimum: one per query
@@ -328,12 +312,10 @@ def _coal_shapes(robot: Robot):
     return coal, hulls
 
 
-def _coal_seconds_per_state(robot: Robot, pair, q: np.ndarray, shapes) -> float:
-    """Seconds per state of coal.distance on every collider pair of `pair` (Python loop,
-    hulls built once, transforms prepared outside the timer)."""
+def _coal_calls(shapes, poses) -> list:
+    """coal.distance arguments (hull, transform, hull, transform) for `_posed_pairs` poses."""
     coal, hulls = shapes
-    _, _, poses = _posed_pairs(robot, q, pair)
-    calls = [
+    return [
         (
             hulls[i],
             coal.Transform3s(ti[:3, :3].copy(), ti[:3, 3].copy()),
@@ -342,6 +324,13 @@ def _coal_seconds_per_state(robot: Robot, pair, q: np.ndarray, shapes) -> float:
         )
         for i, ti, j, tj in poses
     ]
+
+
+def _coal_seconds_per_state(robot: Robot, pair, q: np.ndarray, shapes) -> float:
+    """Seconds per state of coal.distance on every collider pair of `pair` (Python loop,
+    hulls built once, transforms prepared outside the timer)."""
+    coal = shapes[0]
+    calls = _coal_calls(shapes, _posed_pairs(robot, q, pair)[2])
     req = coal.DistanceRequest()
     start = time.perf_counter()
     for ha, ta, hb, tb in calls:
@@ -486,24 +475,18 @@ def bench_paper(
                     q[rng.choice(risky, min(len(risky), coal_states), replace=False)]
                 )
 
-            t0 = time.perf_counter()
-            flag = np.asarray(sphere_kernel(jnp.asarray(padded)))[: len(q)]
-            verdict = np.zeros(len(q), bool)
-            if flag.any():
-                verdict[flag] = exact_check(robot, q[flag], pairs=[pair]).collision
-            t["sphere"] += time.perf_counter() - t0
-            calls["sphere"] += int(flag.sum())
-            mismatch["sphere"] += int(np.sum(verdict != ref.collision))
-
-            if table is not None:
-                t0 = time.perf_counter()
-                flag = _lookup_at_risk(grid, table, reduced_coordinates(robot, pair, q))
+            for key in ("sphere", "lookup") if table is not None else ("sphere",):
+                t0 = time.perf_counter()  # a baseline first level, then exact_check
+                if key == "sphere":
+                    flag = np.asarray(sphere_kernel(jnp.asarray(padded)))[: len(q)]
+                else:
+                    flag = _lookup_at_risk(grid, table, reduced_coordinates(robot, pair, q))
                 verdict = np.zeros(len(q), bool)
                 if flag.any():
                     verdict[flag] = exact_check(robot, q[flag], pairs=[pair]).collision
-                t["lookup"] += time.perf_counter() - t0
-                calls["lookup"] += int(flag.sum())
-                mismatch["lookup"] += int(np.sum(verdict != ref.collision))
+                t[key] += time.perf_counter() - t0
+                calls[key] += int(flag.sum())
+                mismatch[key] += int(np.sum(verdict != ref.collision))
 
             if start == 0:  # the paper's global GJK: every collider pair, no broadphase
                 nb = jax.jit(
