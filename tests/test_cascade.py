@@ -14,15 +14,22 @@ def checker(robot):
     return DLGJK.pretrained(robot)
 
 
-def near_contact_states(robot, rng, n):
-    """Random grid states of each pair, moved off the grid by up to half a step."""
+def grid_states(robot, rng, n, *, off_grid=True):
+    """Random DL-Train grid states of each pair (n per pair), moved off the grid by up
+    to half a motor step unless `off_grid` is False."""
     out = []
     for pair in robot.pairs:
         grid = workspace.dl_train_grid(robot, pair)
         q = grid.configurations(robot, rng.integers(0, grid.size, n), np.float64)
-        q += rng.uniform(-0.5, 0.5, q.shape) * robot.step  # off the grid
+        if off_grid:
+            q += rng.uniform(-0.5, 0.5, q.shape) * robot.step
         out.append(np.clip(q, robot.lower, robot.upper))
     return np.concatenate(out).astype(np.float32)
+
+
+def near_contact_states(robot, rng, n):
+    """Random grid states of each pair, moved off the grid by up to half a step."""
+    return grid_states(robot, rng, n)
 
 
 def test_verdicts_equal_exact_check(robot, checker, rng):
@@ -30,6 +37,7 @@ def test_verdicts_equal_exact_check(robot, checker, rng):
         [
             rng.uniform(robot.lower, robot.upper, (3000, robot.n_joints)).astype(np.float32),
             near_contact_states(robot, rng, 1500),
+            grid_states(robot, rng, 1000, off_grid=False),
         ]
     )
     exact = dlgjk_jax.exact_check(robot, q)
