@@ -34,7 +34,7 @@ from .collision import (
     within_limits,
 )
 from .dlnet import logit_free
-from .gjk import gjk
+from .gjk import DEFAULT_ITERATIONS, constants, finish, init, step
 from .model import PairModel, load_model, model_path, snap_to_grid
 from .robot import Robot
 from .workspace import pair_joints
@@ -189,14 +189,14 @@ class DLGJK:
 class Guard:
     """Real-time gate for one command at a time (the paper's 50 Hz control mode).
 
-    `allow(q)` validates the command in NumPy and then makes one jitted call,
-    `_guard_kernel`: forward kinematics, the three DLNets, and -- only when some
-    pair is at risk (a non-vmapped `lax.cond` really skips) -- one GJK batch over
-    the collider pairs of the at-risk arm pairs whose bounding spheres touch.
-    One dispatch and one GJK loop whatever the number of at-risk pairs: on CPU
-    the per-call and per-iteration overheads, not the arithmetic, set the
-    latency. Verdicts equal `DLGJK.check`'s (same first level, same certified
-    sphere bound and GJK rule as `exact_check`).
+    `allow(q)` validates the command and runs the first level in NumPy: the three
+    DLNets as one block-diagonal network (four small matrix products, no dispatch).
+    Only when some pair is at risk does it make one jitted call, `_guard_exact`:
+    forward kinematics and one GJK batch over the collider pairs of the at-risk arm
+    pairs whose bounding spheres touch. One dispatch and one GJK loop whatever the
+    number of at-risk pairs: on CPU the per-call and per-iteration overheads, not the
+    arithmetic, set the latency. Verdicts equal `DLGJK.check`'s (the same certified
+    models, the same certified sphere bound and GJK rule as `exact_check`).
     """
 
     def __init__(self, robot: Robot, models: Sequence[PairModel]):
@@ -204,13 +204,19 @@ class Guard:
         self.robot = robot
         self._lower = robot.lower.astype(np.float32)
         self._upper = robot.upper.astype(np.float32)
-        kernel = functools.partial(_guard_kernel, robot, self._cascade.models)
-        self._kernel = jax.jit(kernel).lower(jnp.zeros(robot.n_joints, jnp.float32)).compile()
-        self._kernel(jnp.asarray((self._lower + self._upper) / 2))  # warm-up
+        self._first = _BlockNetwork(robot, self._cascade.pairs, self._cascade.models)
+        kernel = functools.partial(_guard_exact, robot, self._cascade.pairs)
+        example = (jnp.zeros(robot.n_joints, jnp.float32), jnp.ones(len(models), bool))
+        self._kernel = jax.jit(kernel).lower(*example).compile()
+        self._kernel(jnp.asarray((self._lower + self._upper) / 2), example[1])  # warm-up
 
     @classmethod
     def pretrained(cls, robot: Robot) -> "Guard":
         return cls(robot, DLGJK.pretrained(robot).models)
+
+    def at_risk(self, q) -> np.ndarray:
+        """(n_pairs,) bool, the first level's verdict for one valid (n_joints,) command."""
+        return self._first(np.asarray(q, np.float32))
 
     def allow(self, q, *, on_invalid: str = "raise") -> bool:
         """Whether one command may be sent: True only if no arm pair collides.
@@ -229,35 +235,102 @@ class Guard:
             if on_invalid == "collision":
                 return False
             validate_q(self.robot, arr[None])  # raises, naming the joint
-        return bool(self._kernel(arr))
+        risk = self._first(arr)
+        if not risk.any():
+            return True  # DLNet: no risk for any pair (certified)
+        return not bool(self._kernel(arr, risk))
 
 
-def _guard_kernel(robot: Robot, models: Sequence[PairModel], q: jax.Array) -> jax.Array:
-    """() bool, True if the (n_joints,) float32 command `q` may be sent.
+class _BlockNetwork:
+    """The first level of all pairs for one float32 state, in NumPy (Algorithm 1,
+    steps 2-4): reduced coordinates, grid rounding (certified models), normalisation,
+    and the pairs' DLNets as one network with block-diagonal layers."""
 
-    First level as `DLGJK._first_level_impl` (Algorithm 1); the exact level checks
-    collider pair k only if its arm pair is at risk and its sphere lower bound is
-    <= `free_tolerance` (otherwise the sphere bound certifies it free, as in
-    `exact_check`); unneeded lanes get two coincident-free single points, which
-    converge in one GJK iteration, so the loop runs as long as the needed lanes.
+    def __init__(self, robot: Robot, pairs, models: Sequence[PairModel]):
+        joints = np.array([pair_joints(robot, p) for p in pairs])  # (n_pairs, 4)
+        self.la, self.sa, self.lb, self.sb = joints.T
+        f32 = np.float32
+        axes = [m.metadata["grid"]["axes"] for m in models]
+        self.lower = np.array([[a["lower"] for a in ax] for ax in axes], f32)
+        self.step = np.array([[a["step"] for a in ax] for ax in axes], f32)
+        self.top = np.array([[a["count"] - 1 for a in ax] for ax in axes], f32)
+        self.rounded = np.array([m.rounded for m in models])[:, None]
+        self.center = np.array([m.normaliser.center for m in models], f32)
+        self.half = np.array([m.normaliser.half_range for m in models], f32)
+        self.logit_k = np.array([m.logit_k for m in models])
+        per_model = []
+        for m in models:
+            layers = m.params["params"]
+            per_model.append(
+                [
+                    (np.asarray(layers[f"Dense_{i}"]["kernel"]), layers[f"Dense_{i}"]["bias"])
+                    for i in range(len(layers))
+                ]
+            )
+        if len({len(layers) for layers in per_model}) != 1:
+            raise ValueError("the pairs' DLNets must have the same number of layers")
+        self.layers = []
+        for i in range(len(per_model[0])):
+            blocks = [layers[i] for layers in per_model]
+            w = np.zeros((sum(k.shape[0] for k, _ in blocks), sum(k.shape[1] for k, _ in blocks)))
+            r = c = 0
+            for k, _ in blocks:
+                w[r : r + k.shape[0], c : c + k.shape[1]] = k
+                r, c = r + k.shape[0], c + k.shape[1]
+            bias = np.concatenate([np.asarray(b) for _, b in blocks])
+            self.layers.append((w.astype(f32), bias.astype(f32)))
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """(n_joints,) float32 -> (n_pairs,) bool at risk (NaN logits are at risk)."""
+        reduced = np.stack([q[self.la] - q[self.lb], q[self.sa], q[self.sb]], -1)
+        snapped = self.lower + np.clip(
+            np.round((reduced - self.lower) / self.step), 0, self.top
+        ) * (self.step)
+        x = ((np.where(self.rounded, snapped, reduced) - self.center) / self.half).reshape(-1)
+        for i, (w, b) in enumerate(self.layers):
+            x = x @ w + b
+            if i < len(self.layers) - 1:
+                x = np.maximum(x, 0)
+        return ~(x > self.logit_k)
+
+
+def _guard_exact(robot: Robot, pairs, q: jax.Array, risk: jax.Array) -> jax.Array:
+    """() bool: some at-risk pair collides at the (n_joints,) float32 command `q`.
+
+    Collider pair k is checked only if its arm pair is at risk (`risk`, (n_pairs,)
+    bool) and its sphere lower bound is <= `free_tolerance` (otherwise the sphere
+    bound certifies it free, as in `exact_check`); unneeded lanes get two separated
+    single points, which converge in one GJK iteration. All lanes iterate in one
+    loop (`gjk.step`, the per-lane rule of `gjk`), which stops as soon as one needed
+    lane is done and not certified free: the command is refused whatever the other
+    lanes give, so a colliding command costs the iterations of its fastest overlap.
     """
-    pairs = tuple(tuple(p) for p in robot.pairs)
-    risk = []
-    for pair, m in zip(pairs, models, strict=True):
-        logit = first_level_logit(m, pair_joints(robot, pair), q)
-        risk.append(~(logit > m.logit_k))  # NaN logits are at risk
-    risk = jnp.stack(risk) | ~within_limits(robot, q)
+    col_a, col_b, owner, _ = pair_tables(robot, pairs)
+    points, sphere_lower, _ = sphere_bounds(robot, pairs, q)
+    need = risk[owner] & ~(sphere_lower > free_tolerance(q.dtype))
+    far = jnp.zeros_like(points[0]).at[:, 0].set(1.0)
+    pa = jnp.where(need[:, None, None], points[col_a], jnp.zeros_like(far))
+    pb = jnp.where(need[:, None, None], points[col_b], far)
+    a, b, tol = jax.vmap(lambda x, y: constants(x, y, None))(pa, pb)
 
-    def exact(q):
-        col_a, col_b, owner, _ = pair_tables(robot, pairs)
-        points, sphere_lower, _ = sphere_bounds(robot, pairs, q)
-        need = risk[owner] & ~(sphere_lower > free_tolerance(q.dtype))
-        far = jnp.zeros_like(points[0]).at[:, 0].set(1.0)
-        pa = jnp.where(need[:, None, None], points[col_a], jnp.zeros_like(far))
-        pb = jnp.where(need[:, None, None], points[col_b], far)
-        res = jax.vmap(gjk)(pa, pb)
-        free = res.converged & (res.distance_lower_bound > free_tolerance(q.dtype))
-        return jnp.any(need & ~free)
+    def cond(carry):
+        i, st = carry
+        # `finish`'s rule on the loop state: free iff converged, no overlap, bound > tol.
+        free = st.converged & ~st.overlap & (st.lower > free_tolerance(q.dtype))
+        refused = need & st.done & ~free
+        return (i < DEFAULT_ITERATIONS) & jnp.any(~st.done) & ~jnp.any(refused)
 
-    collide = jax.lax.cond(jnp.any(risk), exact, lambda q: jnp.array(False), q)
-    return ~collide & within_limits(robot, q)
+    def body(carry):
+        i, st = carry
+        new = jax.vmap(step)(a, b, st, tol)
+        return i + 1, jax.tree.map(lambda n, o: jnp.where(_lanes(st.done, n), o, n), new, st)
+
+    _, st = jax.lax.while_loop(cond, body, (jnp.int32(0), jax.vmap(init)(a, b)))
+    res = jax.vmap(finish)(pa, pb, st)
+    free = res.converged & (res.distance_lower_bound > free_tolerance(q.dtype))
+    return jnp.any(need & ~free) | ~within_limits(robot, q)
+
+
+def _lanes(done: jax.Array, x: jax.Array) -> jax.Array:
+    """(n,) lane mask broadcast against a (n, ...) loop-state leaf."""
+    return done.reshape(done.shape + (1,) * (x.ndim - 1))

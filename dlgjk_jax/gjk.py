@@ -188,7 +188,7 @@ def _support(points: jax.Array, direction: jax.Array) -> jax.Array:
     return jnp.argmax(score).astype(jnp.int32)
 
 
-class _State(NamedTuple):
+class State(NamedTuple):
     """Loop state of one GJK query (vertex indices, so it can be gathered and resumed)."""
 
     i: jax.Array  # () int32 iterations done
@@ -201,10 +201,11 @@ class _State(NamedTuple):
     done: jax.Array  # () bool converged or cycling
 
 
-def _init(a: jax.Array, b: jax.Array) -> _State:
+def init(a: jax.Array, b: jax.Array) -> State:
+    """Loop state of one query: the support point of the centroid difference."""
     v0 = jnp.mean(a, 0) - jnp.mean(b, 0)
     false = jnp.bool_(False)
-    return _State(
+    return State(
         i=jnp.int32(0),
         ia=jnp.zeros(4, jnp.int32).at[0].set(_support(a, -v0)),
         ib=jnp.zeros(4, jnp.int32).at[0].set(_support(b, v0)),
@@ -216,48 +217,51 @@ def _init(a: jax.Array, b: jax.Array) -> _State:
     )
 
 
-def _iterate(a: jax.Array, b: jax.Array, state: _State, tol: jax.Array, until: int) -> _State:
+def step(a: jax.Array, b: jax.Array, st: State, tol: jax.Array) -> State:
+    """One GJK iteration (paper Eqs. 11-12) of one query on constant points
+    (`constants`); callers stop iterating once `st.done`."""
+    _, v, member = nearest_on_simplex(a[st.ia] - b[st.ib], st.mask)
+    vv = jnp.dot(v, v)
+    norm_v = jnp.sqrt(vv)
+    ja, jb = _support(a, -v), _support(b, v)
+    w = a[ja] - b[jb]
+    vw = jnp.dot(v, w)
+    lower = jnp.maximum(st.lower, _safe_div(vw, norm_v, vv > 0))
+    overlap = vv <= tol * tol
+    # v is the projection of the origin on the affine hull of the face `member`, so
+    # <v, s> = |v|^2 for every s on it: a support point already on that face closes
+    # the duality gap exactly (what is left of it is rounding).
+    repeated = jnp.any(member & (st.ia == ja) & (st.ib == jb))
+    rel = RELATIVE_GAP_EPS * jnp.finfo(vv.dtype).eps
+    converged = overlap | repeated | (vv - vw <= (tol + rel * norm_v) * norm_v)
+    # A support point on the simplex but off the chosen face: rounding made the
+    # sub-algorithm cycle. Stop; `converged` stays False (the bound still holds).
+    cycling = jnp.any(st.mask & (st.ia == ja) & (st.ib == jb))
+    done = converged | cycling
+    slot = jnp.argmin(member)  # first free slot (a face of < 4 vertices unless enclosed)
+    return State(
+        i=st.i + 1,
+        ia=jnp.where(done, st.ia, st.ia.at[slot].set(ja)),
+        ib=jnp.where(done, st.ib, st.ib.at[slot].set(jb)),
+        mask=jnp.where(done, member, member | (jnp.arange(4) == slot)),
+        lower=lower,
+        overlap=overlap,
+        converged=converged,
+        done=done,
+    )
+
+
+def _iterate(a: jax.Array, b: jax.Array, state: State, tol: jax.Array, until: int) -> State:
     """GJK iterations (paper Eqs. 11-12) on constant points until `state.i == until`
     or the query is done."""
 
     def cond(st):
         return (st.i < until) & ~st.done
 
-    def body(st):
-        _, v, member = nearest_on_simplex(a[st.ia] - b[st.ib], st.mask)
-        vv = jnp.dot(v, v)
-        norm_v = jnp.sqrt(vv)
-        ja, jb = _support(a, -v), _support(b, v)
-        w = a[ja] - b[jb]
-        vw = jnp.dot(v, w)
-        lower = jnp.maximum(st.lower, _safe_div(vw, norm_v, vv > 0))
-        overlap = vv <= tol * tol
-        # v is the projection of the origin on the affine hull of the face `member`, so
-        # <v, s> = |v|^2 for every s on it: a support point already on that face closes
-        # the duality gap exactly (what is left of it is rounding).
-        repeated = jnp.any(member & (st.ia == ja) & (st.ib == jb))
-        rel = RELATIVE_GAP_EPS * jnp.finfo(vv.dtype).eps
-        converged = overlap | repeated | (vv - vw <= (tol + rel * norm_v) * norm_v)
-        # A support point on the simplex but off the chosen face: rounding made the
-        # sub-algorithm cycle. Stop; `converged` stays False (the bound still holds).
-        cycling = jnp.any(st.mask & (st.ia == ja) & (st.ib == jb))
-        done = converged | cycling
-        slot = jnp.argmin(member)  # first free slot (a face of < 4 vertices unless enclosed)
-        return _State(
-            i=st.i + 1,
-            ia=jnp.where(done, st.ia, st.ia.at[slot].set(ja)),
-            ib=jnp.where(done, st.ib, st.ib.at[slot].set(jb)),
-            mask=jnp.where(done, member, member | (jnp.arange(4) == slot)),
-            lower=lower,
-            overlap=overlap,
-            converged=converged,
-            done=done,
-        )
-
-    return jax.lax.while_loop(cond, body, state)
+    return jax.lax.while_loop(cond, lambda st: step(a, b, st, tol), state)
 
 
-def _finish(points_a: jax.Array, points_b: jax.Array, st: _State) -> GJKResult:
+def finish(points_a: jax.Array, points_b: jax.Array, st: State) -> GJKResult:
     """Differentiable recomputation on the final simplex (indices fixed)."""
     sa, sb = points_a[st.ia], points_b[st.ib]
     lam, v, _ = nearest_on_simplex(sa - sb, st.mask)
@@ -301,11 +305,13 @@ def gjk(
     """
     points_a = jnp.asarray(points_a)
     points_b = jnp.asarray(points_b, points_a.dtype)
-    a, b, tol = _constants(points_a, points_b, tolerance)
-    return _finish(points_a, points_b, _iterate(a, b, _init(a, b), tol, iterations))
+    a, b, tol = constants(points_a, points_b, tolerance)
+    return finish(points_a, points_b, _iterate(a, b, init(a, b), tol, iterations))
 
 
-def _constants(points_a, points_b, tolerance):
+def constants(points_a, points_b, tolerance):
+    """(points_a, points_b, tol) with gradients stopped: what `init` and `step` read
+    (the differentiable distance is recomputed by `finish`)."""
     if tolerance is None:
         tolerance = default_tolerance(points_a, points_b)
     tol = jax.lax.stop_gradient(jnp.asarray(tolerance, points_a.dtype))
@@ -343,9 +349,9 @@ def gjk_batch(
     points_a = jnp.asarray(points_a)
     points_b = jnp.asarray(points_b, points_a.dtype)
     m = points_a.shape[0]
-    a, b, tol = jax.vmap(lambda x, y: _constants(x, y, None))(points_a, points_b)
+    a, b, tol = jax.vmap(lambda x, y: constants(x, y, None))(points_a, points_b)
     first = min(first_stage, iterations)
-    state = jax.vmap(lambda x, y, t: _iterate(x, y, _init(x, y), t, first))(a, b, tol)
+    state = jax.vmap(lambda x, y, t: _iterate(x, y, init(x, y), t, first))(a, b, tol)
     if first < iterations and m > 1:
         resume = jax.vmap(lambda x, y, s, t: _iterate(x, y, s, t, iterations))
         state = compacted_update(
@@ -354,7 +360,7 @@ def gjk_batch(
             state,
             lambda idx, st: resume(a[idx], b[idx], jax.tree.map(lambda x: x[idx], st), tol[idx]),
         )
-    return jax.vmap(_finish)(points_a, points_b, state)
+    return jax.vmap(finish)(points_a, points_b, state)
 
 
 def compacted_update(need: jax.Array, block: int, values, fn):

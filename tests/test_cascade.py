@@ -106,6 +106,25 @@ def test_guard_verdicts_equal_the_batched_checker(robot, checker, rng):
         guard.allow(q[:2])
 
 
+def test_guard_first_level_equals_the_batched_first_level(robot, checker, rng):
+    """The guard's NumPy block network (three DLNets in one) gives the jitted batched
+    first level's at-risk verdict on every state, on and off the grid."""
+    from dlgjk_jax.cascade import Guard
+
+    guard = Guard(robot, checker.models)
+    q = np.concatenate(
+        [
+            rng.uniform(robot.lower, robot.upper, (4000, robot.n_joints)).astype(np.float32),
+            grid_states(robot, rng, 2000),
+            grid_states(robot, rng, 2000, off_grid=False),
+        ]
+    )
+    want = checker.at_risk(q)
+    got = np.array([guard.at_risk(x) for x in q])
+    np.testing.assert_array_equal(got, want)
+    assert want.any() and (~want).any()
+
+
 def run_cli(args):
     import contextlib
     import io
