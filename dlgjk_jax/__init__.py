@@ -18,6 +18,7 @@ from .dataset import load_dataset as load_dataset
 from .gjk import GJKResult as GJKResult
 from .gjk import gjk as gjk
 from .gjk import gjk_batch as gjk_batch
+from .hull import bounded_hull as bounded_hull
 from .kinematics import forward_kinematics as forward_kinematics
 from .model import ModelError as ModelError
 from .model import PairModel as PairModel

@@ -1,0 +1,131 @@
+"""Convex colliders with a bounded vertex count that never shrink the shape.
+
+GJK's cost grows with the vertex count of its point sets (each support query, paper
+Eq. 11, is an argmax over them), and padded batches need one fixed count. A collision
+mesh of a real robot (URDF) has hundreds to thousands of vertices; `bounded_hull`
+replaces its convex hull by a polytope of at most `max_vertices` vertices that
+*contains* it, so a collision of the original shapes is never missed: every "free"
+verdict on the simplified colliders is free for the originals.
+
+Construction (an outer approximation by supporting half-spaces): start from the
+6 supporting planes normal to the principal axes (an oriented bounding box, so the
+intersection is bounded); then, greedily, add the original hull facet that cuts off
+the polytope vertex lying farthest outside the original hull, while the vertex count
+stays within the bound. Every plane is a supporting plane of the original points
+(pushed out by `OUTWARD_REL`, so rounding cannot cut a point off), hence the
+intersection contains them. A polytope cut by m planes has at most 2m - 4 vertices.
+
+Primitives of URDF (`box`, `cylinder`, `sphere`) become circumscribed polytopes the
+same way: `box_points`, `cylinder_points`, `sphere_points`. All lengths in metres.
+Runs once, in NumPy and scipy's Qhull, when a robot is loaded.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import ConvexHull, HalfspaceIntersection
+
+MAX_VERTICES = 64
+"""Default vertex bound of one collider."""
+OUTWARD_REL = 1e-9
+"""Supporting planes are pushed out by this fraction of the shape's diameter, so that
+floating-point rounding of the polytope's vertices cannot cut an original point off."""
+
+
+def bounded_hull(points, *, max_vertices: int = MAX_VERTICES) -> np.ndarray:
+    """Vertices of a convex polytope that contains conv(points), at most `max_vertices`.
+
+    Args:
+      points: (n, 3) points, metres; at least 4, not coplanar.
+      max_vertices: bound on the result's vertex count (>= 8).
+
+    Returns:
+      (m, 3) float64 vertices, m <= max_vertices: the hull vertices of `points`
+      themselves when there are few enough, else the outer approximation described
+      in the module docstring.
+
+    Raises:
+      ValueError: `max_vertices` < 8, or the points are flat or not finite.
+    """
+    if max_vertices < 8:
+        raise ValueError(f"max_vertices must be >= 8 (the bounding box), got {max_vertices}")
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    if not np.all(np.isfinite(pts)):
+        raise ValueError("collider points must be finite")
+    hull = ConvexHull(pts)  # raises QhullError on flat input
+    vertices = pts[np.sort(hull.vertices)]
+    if len(vertices) <= max_vertices:
+        return vertices
+    center = vertices.mean(0)
+    local = vertices - center
+    diameter = 2 * np.linalg.norm(local, axis=1).max()
+    pad = OUTWARD_REL * diameter
+
+    def support(normals):
+        return (local @ normals.T).max(0) + pad
+
+    facets = _unique_normals(hull.equations[:, :3])
+    facet_support = support(facets)  # constant: computed once
+    axes = np.linalg.svd(local, full_matrices=False)[2]  # principal axes (rows)
+    normals = np.concatenate([axes, -axes])  # the oriented bounding box
+    best = _polytope(normals, support(normals))
+    while True:
+        # Distance of each polytope vertex outside the original hull (its worst facet).
+        outside = best @ facets.T - facet_support[None]
+        worst = np.unravel_index(np.argmax(outside), outside.shape)
+        if outside[worst] <= pad:
+            break  # the polytope is the original hull (up to the padding)
+        trial = np.concatenate([normals, facets[worst[1]][None]])
+        candidate = _polytope(trial, support(trial))
+        if len(candidate) > max_vertices:
+            break
+        normals, best = trial, candidate
+    return best + center
+
+
+def _polytope(normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Vertices of {x : normals @ x <= offsets}, a bounded polytope around the origin."""
+    halfspaces = np.concatenate([normals, -offsets[:, None]], axis=1)
+    corners = HalfspaceIntersection(halfspaces, np.zeros(3)).intersections
+    return corners[ConvexHull(corners).vertices]
+
+
+def _unique_normals(normals: np.ndarray, *, decimals: int = 9) -> np.ndarray:
+    """Qhull splits coplanar faces into triangles: one normal per distinct plane."""
+    return np.unique(np.round(normals, decimals), axis=0)
+
+
+def box_points(size) -> np.ndarray:
+    """(8, 3) corners of a box centred at the origin; `size` (3,) edge lengths, metres."""
+    half = np.asarray(size, np.float64).reshape(3) / 2
+    if not np.all(half > 0):
+        raise ValueError(f"box size must be positive, got {size}")
+    return np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]) * half
+
+
+def cylinder_points(radius: float, length: float, *, sides: int = 16) -> np.ndarray:
+    """(2 * sides, 3) vertices of a prism circumscribing a cylinder along z, centred at
+    the origin (URDF's convention): a regular `sides`-gon whose edges touch the circle."""
+    if not (radius > 0 and length > 0):
+        raise ValueError(f"cylinder radius and length must be positive, got {radius}, {length}")
+    angle = 2 * np.pi * (np.arange(sides) + 0.5) / sides
+    r = radius / np.cos(np.pi / sides)  # circumradius of the polygon with apothem `radius`
+    ring = np.stack([r * np.cos(angle), r * np.sin(angle)], -1)
+    return np.concatenate(
+        [np.c_[ring, np.full(sides, -length / 2)], np.c_[ring, np.full(sides, length / 2)]]
+    )
+
+
+def sphere_points(radius: float, *, max_vertices: int = MAX_VERTICES) -> np.ndarray:
+    """(m, 3) vertices, m <= max_vertices, of a polytope circumscribing a sphere centred
+    at the origin: the intersection of the tangent half-spaces at near-uniform
+    (Fibonacci) directions, whose number keeps the vertex count within the bound."""
+    if not radius > 0:
+        raise ValueError(f"sphere radius must be positive, got {radius}")
+    n = (max_vertices + 4) // 2  # a simple polytope with n faces has 2n - 4 vertices
+    i = np.arange(n) + 0.5
+    z = 1 - 2 * i / n
+    phi = np.pi * (1 + 5**0.5) * i
+    rxy = np.sqrt(1 - z**2)
+    normals = np.stack([rxy * np.cos(phi), rxy * np.sin(phi), z], -1)
+    return _polytope(normals, np.full(n, radius * (1 + OUTWARD_REL)))
