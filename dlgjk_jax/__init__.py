@@ -32,6 +32,8 @@ from .robot import Collider as Collider
 from .robot import Robot as Robot
 from .robot import RobotFileError as RobotFileError
 from .robot import load_robot as load_robot
+from .urdf import LinkCollider as LinkCollider
+from .urdf import urdf_colliders as urdf_colliders
 from .workspace import ReductionError as ReductionError
 from .workspace import check_reduction as check_reduction
 from .workspace import configuration_from_reduced as configuration_from_reduced
