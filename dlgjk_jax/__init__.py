@@ -32,7 +32,10 @@ from .robot import Collider as Collider
 from .robot import Robot as Robot
 from .robot import RobotFileError as RobotFileError
 from .robot import load_robot as load_robot
+from .urdf import ChainJoint as ChainJoint
 from .urdf import LinkCollider as LinkCollider
+from .urdf import chain_transforms as chain_transforms
+from .urdf import urdf_chain as urdf_chain
 from .urdf import urdf_colliders as urdf_colliders
 from .workspace import ReductionError as ReductionError
 from .workspace import check_reduction as check_reduction

@@ -58,26 +58,8 @@ def urdf_colliders(
         elements, or a collision element names a mesh that cannot be found or read;
         the message names the file and the link.
     """
-    import yourdfpy
-    from lxml import etree
-
     path = pathlib.Path(path)
-    if not path.is_file():
-        raise RobotFileError(f"{path}: no such URDF file")
-    try:  # strict first: yourdfpy recovers from broken XML, and a truncated file
-        etree.parse(str(path))  # would silently lose its colliders
-    except etree.XMLSyntaxError as err:
-        raise RobotFileError(f"{path}: not well-formed XML: {err}") from err
-    try:
-        model = yourdfpy.URDF.load(
-            str(path),
-            build_scene_graph=False,
-            build_collision_scene_graph=False,
-            load_meshes=False,
-            load_collision_meshes=False,
-        )
-    except Exception as err:  # lxml and yourdfpy raise many kinds
-        raise RobotFileError(f"{path}: not a readable URDF: {err}") from err
+    model = _read(path)
     out = []
     for link in model.robot.links:
         for i, col in enumerate(link.collisions):
@@ -90,6 +72,128 @@ def urdf_colliders(
     if not out:
         raise RobotFileError(f"{path}: no <collision> elements: nothing to check")
     return out
+
+
+def _read(path: pathlib.Path):
+    """The yourdfpy model of a URDF file, after a strict XML check."""
+    import yourdfpy
+    from lxml import etree
+
+    if not path.is_file():
+        raise RobotFileError(f"{path}: no such URDF file")
+    try:  # strict first: yourdfpy recovers from broken XML, and a truncated file
+        etree.parse(str(path))  # would silently lose its colliders
+    except etree.XMLSyntaxError as err:
+        raise RobotFileError(f"{path}: not well-formed XML: {err}") from err
+    try:
+        return yourdfpy.URDF.load(
+            str(path),
+            build_scene_graph=False,
+            build_collision_scene_graph=False,
+            load_meshes=False,
+            load_collision_meshes=False,
+        )
+    except Exception as err:  # lxml and yourdfpy raise many kinds
+        raise RobotFileError(f"{path}: not a readable URDF: {err}") from err
+
+
+class ChainJoint(NamedTuple):
+    """One joint of a serial chain read from a URDF (URDF's joint model)."""
+
+    name: str
+    type: str
+    """`"revolute"`, `"continuous"`, `"prismatic"` or `"fixed"`."""
+    child: str
+    """The link it moves."""
+    origin: np.ndarray
+    """(4, 4) parent link frame to joint frame at q = 0, metres."""
+    axis: np.ndarray
+    """(3,) unit axis in the joint frame (rotation or translation)."""
+    lower: float
+    """Lower limit, radians or metres (-pi for continuous joints, 0 for fixed)."""
+    upper: float
+
+
+def urdf_chain(path, root: str, tip: str) -> list[ChainJoint]:
+    """The joints from link `root` down to link `tip` of a URDF, in order.
+
+    The child link of joint i has the frame `T_{i-1} @ origin_i @ motion(axis_i, q_i)`
+    (URDF's joint model), with `T_{-1}` the root link's frame.
+
+    Raises:
+      RobotFileError: unknown links, `tip` not below `root`, or a joint type other
+        than revolute, continuous, prismatic and fixed, or a mimic joint.
+    """
+    path = pathlib.Path(path)
+    model = _read(path)
+    links = {link.name for link in model.robot.links}
+    for name in (root, tip):
+        if name not in links:
+            raise RobotFileError(f"{path}: no link {name!r}")
+    by_child = {j.child: j for j in model.robot.joints}
+    chain, link = [], tip
+    while link != root:
+        if link not in by_child:
+            raise RobotFileError(f"{path}: link {tip!r} is not below link {root!r}")
+        joint = by_child[link]
+        where = f"{path}: joint {joint.name!r}"
+        if joint.type not in ("revolute", "continuous", "prismatic", "fixed"):
+            raise RobotFileError(f"{where}: joint type {joint.type!r} is not supported")
+        if joint.mimic is not None:
+            raise RobotFileError(f"{where}: mimic joints are not supported")
+        axis = np.array([1.0, 0, 0]) if joint.axis is None else np.asarray(joint.axis, float)
+        if joint.type != "fixed" and not np.linalg.norm(axis) > 0:
+            raise RobotFileError(f"{where}: axis must be non-zero")
+        if joint.type == "continuous":
+            lower, upper = -np.pi, np.pi
+        elif joint.type == "fixed":
+            lower = upper = 0.0
+        else:
+            if joint.limit is None or joint.limit.lower is None or joint.limit.upper is None:
+                raise RobotFileError(f"{where}: a {joint.type} joint needs <limit lower upper>")
+            lower, upper = float(joint.limit.lower), float(joint.limit.upper)
+        origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, float)
+        chain.append(
+            ChainJoint(
+                joint.name,
+                joint.type,
+                joint.child,
+                origin,
+                axis / np.linalg.norm(axis),
+                lower,
+                upper,
+            )  # fmt: skip
+        )
+        link = joint.parent
+    return chain[::-1]
+
+
+def chain_transforms(chain: list[ChainJoint], q) -> np.ndarray:
+    """(len(chain) + 1, 4, 4) link frames in the root frame (index 0: the root), NumPy.
+
+    Args:
+      chain: from `urdf_chain`.
+      q: (n_moving,) joint values of the non-fixed joints in chain order, SI units.
+    """
+    q = list(np.asarray(q, float).reshape(-1))
+    moving = sum(j.type != "fixed" for j in chain)
+    if len(q) != moving:
+        raise ValueError(f"q needs {moving} values (the chain's non-fixed joints), got {len(q)}")
+    frames = [np.eye(4)]
+    for joint in chain:
+        motion = np.eye(4)
+        if joint.type in ("revolute", "continuous"):
+            motion[:3, :3] = _rotation(joint.axis, q.pop(0))
+        elif joint.type == "prismatic":
+            motion[:3, 3] = joint.axis * q.pop(0)
+        frames.append(frames[-1] @ joint.origin @ motion)
+    return np.stack(frames)
+
+
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """(3, 3) rotation by `angle` radians about the unit `axis` (Rodrigues)."""
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
 
 
 def _geometry_points(geometry, where, folder, package_dirs, max_vertices) -> np.ndarray:

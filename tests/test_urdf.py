@@ -127,3 +127,60 @@ def test_missing_mesh_and_package_name_the_link(toy, tmp_path):
         urdf_colliders(empty)
     with pytest.raises(RobotFileError, match="no such URDF"):
         urdf_colliders(tmp_path / "none.urdf")
+
+
+CHAIN_URDF = """<?xml version="1.0"?>
+<robot name="chain">
+  <link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="tip"/>
+  <link name="other"/>
+  <joint name="j1" type="revolute">
+    <parent link="base"/><child link="l1"/>
+    <origin xyz="0.1 0 0.2" rpy="0 0 0.3"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j2" type="prismatic">
+    <parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0.3 0" rpy="0.2 0.1 0"/><axis xyz="0.6 0 0.8"/>
+    <limit lower="0" upper="0.5" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j3" type="fixed">
+    <parent link="l2"/><child link="l3"/>
+    <origin xyz="0 0 0.15" rpy="1.0 -0.5 0.25"/>
+  </joint>
+  <joint name="j4" type="continuous">
+    <parent link="l3"/><child link="tip"/>
+    <origin xyz="0.05 0.05 0"/><axis xyz="0 1 0"/>
+  </joint>
+  <joint name="j5" type="revolute">
+    <parent link="base"/><child link="other"/>
+    <axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/>
+  </joint>
+</robot>
+"""
+
+
+def test_chain_kinematics_equal_yourdfpy(tmp_path):
+    import yourdfpy
+
+    from dlgjk_jax.urdf import chain_transforms, urdf_chain
+
+    path = tmp_path / "chain.urdf"
+    path.write_text(CHAIN_URDF)
+    chain = urdf_chain(path, "base", "tip")
+    assert [j.name for j in chain] == ["j1", "j2", "j3", "j4"]
+    assert (chain[3].lower, chain[3].upper) == (-np.pi, np.pi)  # continuous
+    ref = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = [rng.uniform(-2, 2), rng.uniform(0, 0.5), rng.uniform(-np.pi, np.pi)]
+        ref.update_cfg({"j1": q[0], "j2": q[1], "j4": q[2], "j5": 0.0})
+        frames = chain_transforms(chain, q)
+        for link, frame in zip(["l1", "l2", "l3", "tip"], frames[1:], strict=True):
+            want = ref.get_transform(frame_to=link, frame_from="base")
+            np.testing.assert_allclose(frame, want, atol=1e-12)
+    with pytest.raises(RobotFileError, match="not below"):
+        urdf_chain(path, "l1", "other")
+    with pytest.raises(RobotFileError, match="no link"):
+        urdf_chain(path, "base", "hand")
+    with pytest.raises(ValueError, match="3 values"):
+        chain_transforms(chain, [0.0, 0.0])
