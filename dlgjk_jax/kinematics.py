@@ -1,7 +1,9 @@
-"""Forward kinematics of D-H arms (paper Eq. 1 and Eq. 2).
+"""Forward kinematics of D-H arms (paper Eq. 1 and Eq. 2) and of URDF-style chains.
 
 The kernel `arm_frames` handles one arm and one configuration; `forward_kinematics`
 vmaps it over the arms of a robot and over any leading batch shape of `q`.
+`chain_frames` is the same for a chain in URDF's joint model (a fixed origin, then a
+rotation about or translation along an axis); robots are not yet built from it.
 """
 
 from __future__ import annotations
@@ -66,6 +68,47 @@ def compose(first: jax.Array, second: jax.Array) -> jax.Array:
     """(4, 4) product first @ second, written as broadcast-and-sum so that XLA fuses
     it across a vmapped batch (a batched 4x4 `dot` is far slower on CPU)."""
     return jnp.sum(first[:, :, None] * second[None, :, :], axis=1)
+
+
+def joint_motion(axis: jax.Array, is_prismatic: jax.Array, q: jax.Array) -> jax.Array:
+    """(4, 4) motion of one URDF-style joint: rotation by `q` radians about the unit
+    `axis` (Rodrigues' formula) or translation by `q` metres along it.
+
+    Args:
+      axis: (3,) unit axis in the joint frame.
+      is_prismatic: () True for a translation, False for a rotation.
+      q: () joint value, metres or radians (0 for a fixed joint).
+    """
+    x, y, z = axis[0], axis[1], axis[2]
+    zero = jnp.zeros_like(x)
+    k = jnp.stack([jnp.stack([zero, -z, y]), jnp.stack([z, zero, -x]), jnp.stack([-y, x, zero])])
+    angle = jnp.where(is_prismatic, 0.0, q)
+    rot = jnp.eye(3, dtype=axis.dtype) + jnp.sin(angle) * k + (1 - jnp.cos(angle)) * (k @ k)
+    shift = jnp.where(is_prismatic, q, 0.0) * axis
+    top = jnp.concatenate([rot, shift[:, None]], axis=1)
+    return jnp.concatenate([top, jnp.array([[0, 0, 0, 1]], axis.dtype)], axis=0)
+
+
+def chain_frames(
+    origins: jax.Array, axes: jax.Array, is_prismatic: jax.Array, q: jax.Array
+) -> jax.Array:
+    """Link frames of one serial chain in URDF's joint model, for one configuration:
+    frame i+1 = frame i @ origins[i] @ joint_motion(axes[i], is_prismatic[i], q[i]).
+
+    Args:
+      origins: (n, 4, 4) parent link to joint frame at q = 0, metres.
+      axes: (n, 3) unit joint axes in the joint frames (a fixed joint: any axis, q = 0).
+      is_prismatic: (n,) True where joint i translates.
+      q: (n,) joint values, metres or radians.
+
+    Returns:
+      (n + 1, 4, 4) transforms from the chain's root link frame (index 0: identity).
+    """
+    frames = [jnp.eye(4, dtype=origins.dtype)]
+    for i in range(origins.shape[0]):  # static, short: unrolled
+        step = compose(origins[i], joint_motion(axes[i], is_prismatic[i], q[i]))
+        frames.append(compose(frames[-1], step))
+    return jnp.stack(frames)
 
 
 def robot_frames(robot: Robot, q: jax.Array) -> jax.Array:

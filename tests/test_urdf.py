@@ -184,3 +184,46 @@ def test_chain_kinematics_equal_yourdfpy(tmp_path):
         urdf_chain(path, "base", "hand")
     with pytest.raises(ValueError, match="3 values"):
         chain_transforms(chain, [0.0, 0.0])
+
+
+@pytest.mark.parametrize("batch", [(), (1,), (3, 2)])
+def test_jax_chain_frames_equal_the_urdf_chain(tmp_path, batch):
+    """`kinematics.chain_frames` (jitted, vmapped) against `chain_transforms`, which is
+    itself tested against yourdfpy above; gradients against central differences."""
+    import jax
+    import jax.numpy as jnp
+
+    from dlgjk_jax.kinematics import chain_frames
+    from dlgjk_jax.urdf import chain_transforms, urdf_chain
+
+    path = tmp_path / "chain.urdf"
+    path.write_text(CHAIN_URDF)
+    chain = urdf_chain(path, "base", "tip")
+    origins = jnp.asarray(np.stack([j.origin for j in chain]))
+    axes = jnp.asarray(np.stack([j.axis for j in chain]))
+    prismatic = jnp.asarray([j.type == "prismatic" for j in chain])
+    moving = np.array([j.type != "fixed" for j in chain])
+    rng = np.random.default_rng(1)
+    q_moving = rng.uniform([-2, 0, -np.pi], [2, 0.5, np.pi], batch + (3,))
+    q = np.zeros(batch + (len(chain),))
+    q[..., moving] = q_moving
+
+    fn = jax.jit(lambda x: chain_frames(origins, axes, prismatic, x))
+    for _ in batch:
+        fn = jax.vmap(fn)
+    got = np.asarray(fn(jnp.asarray(q, jnp.float64)))  # x64 is on (conftest)
+    flat_q, flat_got = q_moving.reshape(-1, 3), got.reshape(-1, len(chain) + 1, 4, 4)
+    for x, frames in zip(flat_q, flat_got, strict=True):
+        np.testing.assert_allclose(frames, chain_transforms(chain, x), atol=1e-12)
+
+    def tip_x(x):
+        return chain_frames(origins, axes, prismatic, x)[-1, 0, 3]
+
+    x0 = jnp.asarray(q.reshape(-1, len(chain))[0], jnp.float64)
+    grad = np.asarray(jax.grad(tip_x)(x0))
+    eps = 1e-6
+    fd = [
+        (tip_x(x0.at[i].add(eps)) - tip_x(x0.at[i].add(-eps))) / (2 * eps)
+        for i in range(len(chain))
+    ]
+    np.testing.assert_allclose(grad[moving], np.asarray(fd)[moving], atol=1e-8)
