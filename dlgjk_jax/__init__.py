@@ -19,6 +19,7 @@ from .gjk import GJKResult as GJKResult
 from .gjk import gjk as gjk
 from .gjk import gjk_batch as gjk_batch
 from .hull import bounded_hull as bounded_hull
+from .kinematics import chain_frames as chain_frames
 from .kinematics import forward_kinematics as forward_kinematics
 from .model import ModelError as ModelError
 from .model import PairModel as PairModel
@@ -34,7 +35,7 @@ from .robot import RobotFileError as RobotFileError
 from .robot import load_robot as load_robot
 from .urdf import ChainJoint as ChainJoint
 from .urdf import LinkCollider as LinkCollider
-from .urdf import chain_transforms as chain_transforms
+from .urdf import chain_arrays as chain_arrays
 from .urdf import urdf_chain as urdf_chain
 from .urdf import urdf_colliders as urdf_colliders
 from .workspace import ReductionError as ReductionError

@@ -118,7 +118,8 @@ def urdf_chain(path, root: str, tip: str) -> list[ChainJoint]:
     """The joints from link `root` down to link `tip` of a URDF, in order.
 
     The child link of joint i has the frame `T_{i-1} @ origin_i @ motion(axis_i, q_i)`
-    (URDF's joint model), with `T_{-1}` the root link's frame.
+    (URDF's joint model), with `T_{-1}` the root link's frame: `kinematics.chain_frames`
+    of `chain_arrays(chain)`.
 
     Raises:
       RobotFileError: unknown links, `tip` not below `root`, or a joint type other
@@ -168,32 +169,12 @@ def urdf_chain(path, root: str, tip: str) -> list[ChainJoint]:
     return chain[::-1]
 
 
-def chain_transforms(chain: list[ChainJoint], q) -> np.ndarray:
-    """(len(chain) + 1, 4, 4) link frames in the root frame (index 0: the root), NumPy.
-
-    Args:
-      chain: from `urdf_chain`.
-      q: (n_moving,) joint values of the non-fixed joints in chain order, SI units.
-    """
-    q = list(np.asarray(q, float).reshape(-1))
-    moving = sum(j.type != "fixed" for j in chain)
-    if len(q) != moving:
-        raise ValueError(f"q needs {moving} values (the chain's non-fixed joints), got {len(q)}")
-    frames = [np.eye(4)]
-    for joint in chain:
-        motion = np.eye(4)
-        if joint.type in ("revolute", "continuous"):
-            motion[:3, :3] = _rotation(joint.axis, q.pop(0))
-        elif joint.type == "prismatic":
-            motion[:3, 3] = joint.axis * q.pop(0)
-        frames.append(frames[-1] @ joint.origin @ motion)
-    return np.stack(frames)
-
-
-def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    """(3, 3) rotation by `angle` radians about the unit `axis` (Rodrigues)."""
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+def chain_arrays(chain: list[ChainJoint]):
+    """The arrays `kinematics.chain_frames` takes, for a chain from `urdf_chain`:
+    (n, 4, 4) origins, (n, 3) unit axes and (n,) is_prismatic (fixed joints take q = 0)."""
+    origins = np.stack([j.origin for j in chain])
+    axes = np.stack([j.axis for j in chain])
+    return origins, axes, np.array([j.type == "prismatic" for j in chain])
 
 
 def _geometry_points(geometry, where, folder, package_dirs, max_vertices) -> np.ndarray:

@@ -159,49 +159,41 @@ CHAIN_URDF = """<?xml version="1.0"?>
 """
 
 
-def test_chain_kinematics_equal_yourdfpy(tmp_path):
-    import yourdfpy
-
-    from dlgjk_jax.urdf import chain_transforms, urdf_chain
-
+def chain_file(tmp_path):
     path = tmp_path / "chain.urdf"
     path.write_text(CHAIN_URDF)
+    return path
+
+
+def test_chain_reads_joints_in_order_and_names_bad_links(tmp_path):
+    from dlgjk_jax.urdf import urdf_chain
+
+    path = chain_file(tmp_path)
     chain = urdf_chain(path, "base", "tip")
     assert [j.name for j in chain] == ["j1", "j2", "j3", "j4"]
+    assert [j.type for j in chain] == ["revolute", "prismatic", "fixed", "continuous"]
+    assert (chain[1].lower, chain[1].upper) == (0.0, 0.5)
     assert (chain[3].lower, chain[3].upper) == (-np.pi, np.pi)  # continuous
-    ref = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False)
-    rng = np.random.default_rng(0)
-    for _ in range(20):
-        q = [rng.uniform(-2, 2), rng.uniform(0, 0.5), rng.uniform(-np.pi, np.pi)]
-        ref.update_cfg({"j1": q[0], "j2": q[1], "j4": q[2], "j5": 0.0})
-        frames = chain_transforms(chain, q)
-        for link, frame in zip(["l1", "l2", "l3", "tip"], frames[1:], strict=True):
-            want = ref.get_transform(frame_to=link, frame_from="base")
-            np.testing.assert_allclose(frame, want, atol=1e-12)
     with pytest.raises(RobotFileError, match="not below"):
         urdf_chain(path, "l1", "other")
     with pytest.raises(RobotFileError, match="no link"):
         urdf_chain(path, "base", "hand")
-    with pytest.raises(ValueError, match="3 values"):
-        chain_transforms(chain, [0.0, 0.0])
 
 
 @pytest.mark.parametrize("batch", [(), (1,), (3, 2)])
-def test_jax_chain_frames_equal_the_urdf_chain(tmp_path, batch):
-    """`kinematics.chain_frames` (jitted, vmapped) against `chain_transforms`, which is
-    itself tested against yourdfpy above; gradients against central differences."""
+def test_chain_frames_equal_yourdfpy(tmp_path, batch):
+    """`kinematics.chain_frames` (jitted, vmapped) against yourdfpy's forward kinematics;
+    its gradient against central differences."""
     import jax
     import jax.numpy as jnp
+    import yourdfpy
 
     from dlgjk_jax.kinematics import chain_frames
-    from dlgjk_jax.urdf import chain_transforms, urdf_chain
+    from dlgjk_jax.urdf import chain_arrays, urdf_chain
 
-    path = tmp_path / "chain.urdf"
-    path.write_text(CHAIN_URDF)
+    path = chain_file(tmp_path)
     chain = urdf_chain(path, "base", "tip")
-    origins = jnp.asarray(np.stack([j.origin for j in chain]))
-    axes = jnp.asarray(np.stack([j.axis for j in chain]))
-    prismatic = jnp.asarray([j.type == "prismatic" for j in chain])
+    origins, axes, prismatic = (jnp.asarray(a) for a in chain_arrays(chain))
     moving = np.array([j.type != "fixed" for j in chain])
     rng = np.random.default_rng(1)
     q_moving = rng.uniform([-2, 0, -np.pi], [2, 0.5, np.pi], batch + (3,))
@@ -212,9 +204,14 @@ def test_jax_chain_frames_equal_the_urdf_chain(tmp_path, batch):
     for _ in batch:
         fn = jax.vmap(fn)
     got = np.asarray(fn(jnp.asarray(q, jnp.float64)))  # x64 is on (conftest)
+    ref = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False)
     flat_q, flat_got = q_moving.reshape(-1, 3), got.reshape(-1, len(chain) + 1, 4, 4)
     for x, frames in zip(flat_q, flat_got, strict=True):
-        np.testing.assert_allclose(frames, chain_transforms(chain, x), atol=1e-12)
+        ref.update_cfg({"j1": x[0], "j2": x[1], "j4": x[2], "j5": 0.0})
+        np.testing.assert_allclose(frames[0], np.eye(4))
+        for link, frame in zip(["l1", "l2", "l3", "tip"], frames[1:], strict=True):
+            want = ref.get_transform(frame_to=link, frame_from="base")
+            np.testing.assert_allclose(frame, want, atol=1e-12)
 
     def tip_x(x):
         return chain_frames(origins, axes, prismatic, x)[-1, 0, 3]
