@@ -34,7 +34,7 @@ from .collision import (
     within_limits,
 )
 from .dlnet import logit_free
-from .gjk import DEFAULT_ITERATIONS, constants, finish, init, step
+from .gjk import DEFAULT_ITERATIONS, constants, init, step
 from .model import PairModel, load_model, model_path, snap_to_grid
 from .robot import Robot
 from .workspace import pair_joints
@@ -283,9 +283,10 @@ class _BlockNetwork:
     def __call__(self, q: np.ndarray) -> np.ndarray:
         """(n_joints,) float32 -> (n_pairs,) bool at risk (NaN logits are at risk)."""
         reduced = np.stack([q[self.la] - q[self.lb], q[self.sa], q[self.sb]], -1)
-        snapped = self.lower + np.clip(
-            np.round((reduced - self.lower) / self.step), 0, self.top
-        ) * (self.step)
+        snapped = (
+            self.lower
+            + np.clip(np.round((reduced - self.lower) / self.step), 0, self.top) * self.step
+        )
         x = ((np.where(self.rounded, snapped, reduced) - self.center) / self.half).reshape(-1)
         for i, (w, b) in enumerate(self.layers):
             x = x @ w + b
@@ -313,11 +314,12 @@ def _guard_exact(robot: Robot, pairs, q: jax.Array, risk: jax.Array) -> jax.Arra
     pb = jnp.where(need[:, None, None], points[col_b], far)
     a, b, tol = jax.vmap(lambda x, y: constants(x, y, None))(pa, pb)
 
+    def free(st):  # `finish`'s rule on the loop state (the points are finite here)
+        return st.converged & ~st.overlap & (st.lower > free_tolerance(q.dtype))
+
     def cond(carry):
         i, st = carry
-        # `finish`'s rule on the loop state: free iff converged, no overlap, bound > tol.
-        free = st.converged & ~st.overlap & (st.lower > free_tolerance(q.dtype))
-        refused = need & st.done & ~free
+        refused = need & st.done & ~free(st)
         return (i < DEFAULT_ITERATIONS) & jnp.any(~st.done) & ~jnp.any(refused)
 
     def body(carry):
@@ -326,9 +328,7 @@ def _guard_exact(robot: Robot, pairs, q: jax.Array, risk: jax.Array) -> jax.Arra
         return i + 1, jax.tree.map(lambda n, o: jnp.where(_lanes(st.done, n), o, n), new, st)
 
     _, st = jax.lax.while_loop(cond, body, (jnp.int32(0), jax.vmap(init)(a, b)))
-    res = jax.vmap(finish)(pa, pb, st)
-    free = res.converged & (res.distance_lower_bound > free_tolerance(q.dtype))
-    return jnp.any(need & ~free) | ~within_limits(robot, q)
+    return jnp.any(need & ~free(st)) | ~within_limits(robot, q)
 
 
 def _lanes(done: jax.Array, x: jax.Array) -> jax.Array:
