@@ -142,9 +142,11 @@ def urdf_chain(path, root: str, tip: str) -> list[ChainJoint]:
             raise RobotFileError(f"{where}: joint type {joint.type!r} is not supported")
         if joint.mimic is not None:
             raise RobotFileError(f"{where}: mimic joints are not supported")
-        axis = np.array([1.0, 0, 0]) if joint.axis is None else np.asarray(joint.axis, float)
-        if joint.type != "fixed" and not np.linalg.norm(axis) > 0:
-            raise RobotFileError(f"{where}: axis must be non-zero")
+        axis = np.array([1.0, 0, 0])  # URDF's default; a fixed joint's axis is unused
+        if joint.type != "fixed" and joint.axis is not None:
+            axis = np.asarray(joint.axis, float)
+            if not np.linalg.norm(axis) > 0:
+                raise RobotFileError(f"{where}: axis must be non-zero")
         if joint.type == "continuous":
             lower, upper = -np.pi, np.pi
         elif joint.type == "fixed":
@@ -163,7 +165,7 @@ def urdf_chain(path, root: str, tip: str) -> list[ChainJoint]:
                 axis / np.linalg.norm(axis),
                 lower,
                 upper,
-            )  # fmt: skip
+            )
         )
         link = joint.parent
     return chain[::-1]

@@ -145,7 +145,7 @@ CHAIN_URDF = """<?xml version="1.0"?>
   </joint>
   <joint name="j3" type="fixed">
     <parent link="l2"/><child link="l3"/>
-    <origin xyz="0 0 0.15" rpy="1.0 -0.5 0.25"/>
+    <origin xyz="0 0 0.15" rpy="1.0 -0.5 0.25"/><axis xyz="0 0 0"/>
   </joint>
   <joint name="j4" type="continuous">
     <parent link="l3"/><child link="tip"/>
