@@ -39,17 +39,15 @@ def _posed_pairs(robot: Robot, q: np.ndarray, pair):
     frames = np.asarray(forward_kinematics(robot, q.astype(np.float64)))
     tables = collision.collider_tables(robot)
     arm_a, arm_b = pair
-    ids_a = [i for i, c in enumerate(robot.colliders) if c.arm == arm_a]
-    ids_b = [i for i, c in enumerate(robot.colliders) if c.arm == arm_b]
+    checked = robot.collider_pairs(arm_a, arm_b)
     pa, pb, poses = [], [], []
     for s in range(len(q)):
-        for i in ids_a:
-            for j in ids_b:
-                ti = frames[s, tables["arm"][i], tables["frame"][i]]
-                tj = frames[s, tables["arm"][j], tables["frame"][j]]
-                pa.append(tables["points"][i] @ ti[:3, :3].T + ti[:3, 3])
-                pb.append(tables["points"][j] @ tj[:3, :3].T + tj[:3, 3])
-                poses.append((i, ti, j, tj))
+        for i, j in checked:
+            ti = frames[s, tables["link"][i]]
+            tj = frames[s, tables["link"][j]]
+            pa.append(tables["points"][i] @ ti[:3, :3].T + ti[:3, 3])
+            pb.append(tables["points"][j] @ tj[:3, :3].T + tj[:3, 3])
+            poses.append((i, ti, j, tj))
     return np.array(pa), np.array(pb), poses
 
 
@@ -64,9 +62,7 @@ def bench_gjk(
 ) -> dict:
     """Run the GJK and exact-check benchmark; returns a dict of figures."""
     rng = np.random.default_rng(seed)
-    n_pairs = sum(1 for a in robot.colliders if a.arm == pair[0]) * sum(
-        1 for b in robot.colliders if b.arm == pair[1]
-    )
+    n_pairs = len(robot.collider_pairs(*pair))
     q = rng.uniform(robot.lower, robot.upper, (-(-queries // n_pairs), robot.n_joints))
     pa, pb, poses = _posed_pairs(robot, q, pair)
     pa, pb = pa[:queries], pb[:queries]

@@ -31,7 +31,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .gjk import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
-from .kinematics import arm_frames
+from .kinematics import link_frames
 from .robot import Robot
 
 DEFAULT_CHUNK = 16384
@@ -71,7 +71,7 @@ def collider_tables(robot: Robot):
 
     Returns:
       dict with `points` (n_col, n_max, 3) metres, padded by repeating the first
-      vertex; `arm` (n_col,) and `frame` (n_col,) indices; `center` (n_col, 3)
+      vertex; `arm` (n_col,) and `link` (n_col,) indices; `center` (n_col, 3)
       vertex mean in the collider frame, metres; `radius` (n_col,) metres.
     """
     n_max = max(len(c.points) for c in robot.colliders)
@@ -91,7 +91,7 @@ def collider_tables(robot: Robot):
     return {
         "points": points,
         "arm": np.array([robot.arm_index(c.arm) for c in robot.colliders]),
-        "frame": np.array([c.frame for c in robot.colliders]),
+        "link": np.array([c.link for c in robot.colliders]),
         "center": center,
         "radius": radius,
     }
@@ -107,14 +107,16 @@ def pair_tables(robot: Robot, pairs: tuple[tuple[str, str], ...]):
       each arm pair, padded with K.
     """
     used = used_colliders(robot, pairs)
+    position = {c: i for i, c in enumerate(used)}
     col_a, col_b, owner = [], [], []
     for p, (arm_a, arm_b) in enumerate(pairs):
-        for i, ci in enumerate(used):
-            for j, cj in enumerate(used):
-                if robot.colliders[ci].arm == arm_a and robot.colliders[cj].arm == arm_b:
-                    col_a.append(i)
-                    col_b.append(j)
-                    owner.append(p)
+        checked = robot.collider_pairs(arm_a, arm_b)
+        if not checked:
+            raise ValueError(f"robot {robot.name!r}: arm pair {arm_a}-{arm_b} has no collider pairs")
+        for ci, cj in checked:
+            col_a.append(position[ci])
+            col_b.append(position[cj])
+            owner.append(p)
     owner = np.array(owner)
     size = max(int(np.sum(owner == p)) for p in range(len(pairs)))
     groups = np.full((len(pairs), size), len(owner))
@@ -134,7 +136,7 @@ def used_colliders(robot: Robot, pairs: tuple[tuple[str, str], ...]) -> tuple[in
 def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None = None):
     """World-frame collider vertices and bounding-sphere centres for one configuration.
 
-    Only the arms and frames that carry the requested colliders are computed.
+    Only the links that carry the requested colliders (and their ancestors) are computed.
 
     Args:
       robot: the robot (static).
@@ -148,19 +150,10 @@ def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | Non
     tables = collider_tables(robot)
     colliders = tuple(range(len(robot.colliders))) if colliders is None else colliders
     dtype = q.dtype
-    q_arms = q.reshape(robot.n_arms, robot.n_arm_joints)
-    frames = {}
-    for arm in sorted({int(tables["arm"][c]) for c in colliders}):
-        top = max(int(tables["frame"][c]) for c in colliders if tables["arm"][c] == arm)
-        frames[arm] = arm_frames(
-            jnp.asarray(robot.dh[arm, :top], dtype),
-            jnp.asarray(robot.is_prismatic[arm, :top]),
-            jnp.asarray(robot.base[arm], dtype),
-            q_arms[arm, :top],
-        )
+    frames = link_frames(robot.links, q, sorted({int(tables["link"][c]) for c in colliders}))
     points, centers = [], []
     for c in colliders:
-        transform = frames[int(tables["arm"][c])][int(tables["frame"][c])]
+        transform = frames[int(tables["link"][c])]
         rot, trans = transform[:3, :3], transform[:3, 3]
         local = jnp.asarray(tables["points"][c], dtype)
         points.append(jnp.sum(local[:, None, :] * rot[None], -1) + trans[None])

@@ -97,18 +97,10 @@ def _error_bound(robot: Robot, dtype: str, tolerance_eps: float) -> tuple[float,
     tolerance at the largest coordinate any collider point can reach plus its relative
     gap criterion, and float16 rounding if used."""
     from .gjk import RELATIVE_GAP_EPS
+    from .kinematics import reach_bound
 
     eps32 = float(np.finfo(np.float32).eps)
-    reach = 0.0
-    for arm, name in enumerate(robot.arm_names):
-        sl = slice(arm * robot.n_arm_joints, (arm + 1) * robot.n_arm_joints)
-        stroke = np.abs(robot.upper[sl]) + np.abs(robot.lower[sl])
-        chain = np.abs(robot.dh[arm, :, 1:3]).sum() + stroke[robot.is_prismatic[arm]].sum()
-        local = max(
-            (np.linalg.norm(c.points, axis=1).max() for c in robot.colliders if c.arm == name),
-            default=0.0,
-        )
-        reach = max(reach, float(np.linalg.norm(robot.base[arm, :3, 3]) + chain + local))
+    reach = reach_bound(robot)
     absolute = tolerance_eps * eps32 * max(1.0, reach)
     relative = RELATIVE_GAP_EPS * eps32
     if dtype == "float16":

@@ -1,67 +1,24 @@
-"""Forward kinematics of D-H arms (paper Eq. 1 and Eq. 2) and of URDF-style chains.
+"""Forward kinematics of link trees: D-H arms (paper Eq. 1 and Eq. 2) and URDF robots.
 
-The kernel `arm_frames` handles one arm and one configuration; `forward_kinematics`
-vmaps it over the arms of a robot and over any leading batch shape of `q`.
-`chain_frames` is the same for a chain in URDF's joint model (a fixed origin, then a
-rotation about or translation along an axis); robots are not yet built from it.
+Every link frame is `T_parent @ origin @ motion(axis, q) @ post` (`robot.Link`): URDF's
+joint model (origin, then a rotation about or translation along the axis) with an
+optional fixed transform after the motion, which carries a D-H row's fixed part. The
+kernel `link_frames` handles one configuration and only the links asked for (and their
+ancestors); `forward_kinematics` vmaps it over any leading batch shape of `q`. The
+link data is static (numpy, from the hashable `Robot`), so identity origins and posts
+and fixed joints cost nothing in the compiled program.
 """
 
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .robot import Robot
-
-
-def dh_transform(theta: jax.Array, d: jax.Array, a: jax.Array, alpha: jax.Array) -> jax.Array:
-    """The D-H link transform of the paper's Eq. (1), from frame i-1 to frame i.
-
-    Args:
-      theta: () joint angle about z_{i-1}, radians.
-      d: () offset along z_{i-1}, metres.
-      a: () link length along x_i, metres.
-      alpha: () link twist about x_i, radians.
-
-    Returns:
-      (4, 4) homogeneous transform.
-    """
-    ct, st = jnp.cos(theta), jnp.sin(theta)
-    ca, sa = jnp.cos(alpha), jnp.sin(alpha)
-    zero, one = jnp.zeros_like(ct), jnp.ones_like(ct)
-    return jnp.stack(
-        [
-            jnp.stack([ct, -st * ca, st * sa, a * ct]),
-            jnp.stack([st, ct * ca, -ct * sa, a * st]),
-            jnp.stack([zero, sa, ca, d]),
-            jnp.stack([zero, zero, zero, one]),
-        ]
-    )
-
-
-def arm_frames(
-    dh: jax.Array, is_prismatic: jax.Array, base: jax.Array, q_arm: jax.Array
-) -> jax.Array:
-    """Chain the link transforms of one arm, the paper's Eq. (2).
-
-    Args:
-      dh: (n, 4) D-H rows [theta offset rad, d offset m, a m, alpha rad].
-      is_prismatic: (n,) True where joint i moves d_i, False where it turns theta_i.
-      base: (4, 4) transform from the robot base T0 to the arm's frame 0.
-      q_arm: (n,) joint values, metres or radians.
-
-    Returns:
-      (n + 1, 4, 4) transforms from T0 to frames 0..n (frame 0 is `base`).
-    """
-    theta = dh[:, 0] + jnp.where(is_prismatic, 0.0, q_arm)
-    d = dh[:, 1] + jnp.where(is_prismatic, q_arm, 0.0)
-    frames = [base]
-    for i in range(dh.shape[0]):  # static, short: unrolled (XLA fuses it; scan does not)
-        frames.append(compose(frames[-1], dh_transform(theta[i], d[i], dh[i, 2], dh[i, 3])))
-    return jnp.stack(frames)
+from .robot import Link, Robot
 
 
 def compose(first: jax.Array, second: jax.Array) -> jax.Array:
@@ -70,65 +27,103 @@ def compose(first: jax.Array, second: jax.Array) -> jax.Array:
     return jnp.sum(first[:, :, None] * second[None, :, :], axis=1)
 
 
-def joint_motion(axis: jax.Array, is_prismatic: jax.Array, q: jax.Array) -> jax.Array:
-    """(4, 4) motion of one URDF-style joint: rotation by `q` radians about the unit
-    `axis` (Rodrigues' formula) or translation by `q` metres along it.
+def joint_motion(axis: np.ndarray, prismatic: bool, q: jax.Array) -> jax.Array:
+    """(4, 4) motion of one joint: rotation by `q` radians about the unit `axis`
+    (Rodrigues' formula) or translation by `q` metres along it.
 
     Args:
-      axis: (3,) unit axis in the joint frame.
-      is_prismatic: () True for a translation, False for a rotation.
-      q: () joint value, metres or radians (0 for a fixed joint).
+      axis: (3,) unit axis in the joint frame (static).
+      prismatic: True for a translation, False for a rotation (static).
+      q: () joint value, metres or radians.
     """
-    x, y, z = axis[0], axis[1], axis[2]
-    zero = jnp.zeros_like(x)
-    k = jnp.stack([jnp.stack([zero, -z, y]), jnp.stack([z, zero, -x]), jnp.stack([-y, x, zero])])
-    angle = jnp.where(is_prismatic, 0.0, q)
-    rot = jnp.eye(3, dtype=axis.dtype) + jnp.sin(angle) * k + (1 - jnp.cos(angle)) * (k @ k)
-    shift = jnp.where(is_prismatic, q, 0.0) * axis
-    top = jnp.concatenate([rot, shift[:, None]], axis=1)
-    return jnp.concatenate([top, jnp.array([[0, 0, 0, 1]], axis.dtype)], axis=0)
+    axis = np.asarray(axis, np.float64)
+    dtype = q.dtype
+    if prismatic:
+        shift = q * jnp.asarray(axis, dtype)
+        top = jnp.concatenate([jnp.eye(3, dtype=dtype), shift[:, None]], axis=1)
+    else:
+        x, y, z = axis
+        k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+        rot = (
+            jnp.asarray(np.eye(3), dtype)
+            + jnp.sin(q) * jnp.asarray(k, dtype)
+            + (1 - jnp.cos(q)) * jnp.asarray(k @ k, dtype)
+        )
+        top = jnp.concatenate([rot, jnp.zeros((3, 1), dtype)], axis=1)
+    return jnp.concatenate([top, jnp.array([[0, 0, 0, 1]], dtype)], axis=0)
 
 
-def chain_frames(
-    origins: jax.Array, axes: jax.Array, is_prismatic: jax.Array, q: jax.Array
-) -> jax.Array:
+def link_frames(
+    links: Sequence[Link], q: jax.Array, wanted: Sequence[int] | None = None
+) -> dict[int, jax.Array]:
+    """Frames of the `wanted` links (default all) for one configuration.
+
+    Args:
+      links: the tree, parents before children (static).
+      q: (n_joints,) joint values, metres or radians.
+      wanted: static link indices; their ancestors are computed too.
+
+    Returns:
+      {link index: (4, 4) transform from the base frame T0}, metres.
+    """
+    need = set(range(len(links))) if wanted is None else set()
+    for i in wanted or ():
+        while i >= 0 and i not in need:
+            need.add(i)
+            i = links[i].parent
+    dtype = q.dtype
+    frames: dict[int, jax.Array] = {}
+    for i in sorted(need):  # static, short: unrolled (XLA fuses it; scan does not)
+        link = links[i]
+        frame = None if link.parent < 0 else frames[link.parent]
+        if not np.array_equal(link.origin, np.eye(4)) or frame is None:
+            origin = jnp.asarray(link.origin, dtype)
+            frame = origin if frame is None else compose(frame, origin)
+        if link.joint >= 0:
+            value = link.scale * q[link.joint] + link.offset
+            motion = joint_motion(link.axis, link.prismatic, value)
+            if link.post is not None:
+                motion = compose(motion, jnp.asarray(link.post, dtype))
+            frame = compose(frame, motion)
+        elif link.post is not None:
+            frame = compose(frame, jnp.asarray(link.post, dtype))
+        frames[i] = frame
+    return frames
+
+
+def chain_frames(origins, axes, is_prismatic, q: jax.Array) -> jax.Array:
     """Link frames of one serial chain in URDF's joint model, for one configuration:
     frame i+1 = frame i @ origins[i] @ joint_motion(axes[i], is_prismatic[i], q[i]).
 
     Args:
-      origins: (n, 4, 4) parent link to joint frame at q = 0, metres.
-      axes: (n, 3) unit joint axes in the joint frames (a fixed joint: any axis, q = 0).
-      is_prismatic: (n,) True where joint i translates.
-      q: (n,) joint values, metres or radians.
+      origins: (n, 4, 4) parent link to joint frame at q = 0, metres (static).
+      axes: (n, 3) unit joint axes in the joint frames (static).
+      is_prismatic: (n,) True where joint i translates (static).
+      q: (n,) joint values, metres or radians (a fixed joint: pass 0).
 
     Returns:
       (n + 1, 4, 4) transforms from the chain's root link frame (index 0: identity).
     """
-    frames = [jnp.eye(4, dtype=origins.dtype)]
-    for i in range(origins.shape[0]):  # static, short: unrolled
-        step = compose(origins[i], joint_motion(axes[i], is_prismatic[i], q[i]))
-        frames.append(compose(frames[-1], step))
-    return jnp.stack(frames)
+    origins, axes, is_prismatic = (np.asarray(a) for a in (origins, axes, is_prismatic))
+    links = [Link("root", -1, np.eye(4), np.array([0.0, 0, 1]), -1)]
+    for i in range(len(origins)):
+        links.append(Link(f"j{i}", i, origins[i], axes[i], i, bool(is_prismatic[i])))
+    frames = link_frames(links, jnp.asarray(q))
+    return jnp.stack([frames[i] for i in range(len(links))])
 
 
 def robot_frames(robot: Robot, q: jax.Array) -> jax.Array:
-    """All arms' frames for one configuration.
+    """All link frames for one configuration.
 
     Args:
       robot: the robot (static).
       q: (n_joints,) joint values in `robot.joint_names` order, SI units.
 
     Returns:
-      (n_arms, n_arm_joints + 1, 4, 4) transforms from T0.
+      (n_links, 4, 4) transforms from T0, in `robot.links` order.
     """
-    dtype = q.dtype
-    q_arms = q.reshape(robot.n_arms, robot.n_arm_joints)
-    return jax.vmap(arm_frames)(
-        jnp.asarray(robot.dh, dtype),
-        jnp.asarray(robot.is_prismatic),
-        jnp.asarray(robot.base, dtype),
-        q_arms,
-    )
+    frames = link_frames(robot.links, q)
+    return jnp.stack([frames[i] for i in range(len(robot.links))])
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -145,7 +140,7 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
         prismatic joints, radians for revolute ones.
 
     Returns:
-      (..., n_arms, n_arm_joints + 1, 4, 4) homogeneous transforms, metres.
+      (..., n_links, 4, 4) homogeneous transforms, metres, in `robot.links` order.
     """
     q = jnp.asarray(q)
     if not jnp.issubdtype(q.dtype, jnp.floating):
@@ -161,39 +156,74 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
 def motion_bounds(robot: Robot) -> np.ndarray:
     """(n_joints,) rho_k: metres of collider-point motion per unit of joint k.
 
-    For joint k of an arm (D-H joint k turns about z of frame k), a point of a
-    collider on frame f > k lies within `sum_{m=k}^{f-1} (|a_m| + |d_m| + stroke_m)
-    + |p|_local` of frame k's origin, whatever the configuration; for f = k + 1 the
-    distance from the axis is exact (z-rotation and z-translation leave it unchanged).
-    Prismatic joints move points by exactly the joint's change (rho = 1).
+    A revolute joint k turns the points of the colliders below it about its axis, which
+    passes through its joint frame's origin o. A point p of a collider on link f, with
+    links m_1 (moved by k) .. m_r = f on the way down, lies within
+    `|t(post_1)| + sum_{m_2..m_r} (|t(origin)| + stroke + |t(post)|) + |p|_local` of o,
+    whatever the configuration (`t` the translation part; stroke the largest |q| of a
+    prismatic joint, 0 for a revolute one); when f = m_1 the distance from the axis is
+    computed exactly (`post_1 @ p` projected off the axis). A prismatic joint moves the
+    points by exactly its change (rho = |scale|). Joints shared by several links (mimic)
+    take the sum of their links' bounds.
     """
     rho = np.zeros(robot.n_joints)
-    n = robot.n_arm_joints
-    for arm, name in enumerate(robot.arm_names):
-        dh = robot.dh[arm]
-        sl = slice(arm * n, (arm + 1) * n)
-        stroke = np.where(
-            robot.is_prismatic[arm], np.maximum(abs(robot.lower[sl]), abs(robot.upper[sl])), 0
-        )
-        for k in range(n):
-            j = arm * n + k
-            if robot.is_prismatic[arm, k]:
-                rho[j] = 1.0 if any(c.arm == name and c.frame > k for c in robot.colliders) else 0.0
+    links = robot.links
+    stroke = _strokes(robot)
+    for k_link, link in enumerate(links):
+        if link.joint < 0:
+            continue
+        best = 0.0
+        for c in robot.colliders:
+            path = []  # links from c.link up to k_link
+            i = c.link
+            while i >= 0 and i != k_link:
+                path.append(i)
+                i = links[i].parent
+            if i != k_link:
                 continue
-            for c in robot.colliders:
-                if c.arm != name or c.frame <= k:
-                    continue
-                if c.frame == k + 1:
-                    a, alpha = dh[k, 2], dh[k, 3]
-                    ca, sa = np.cos(alpha), np.sin(alpha)
-                    # Tx(a) Rx(alpha) p, radial part about z
-                    x = c.points[:, 0] + a
-                    y = ca * c.points[:, 1] - sa * c.points[:, 2]
-                    r = float(np.sqrt(x**2 + y**2).max())
-                else:
-                    links = sum(
-                        abs(dh[m, 1]) + abs(dh[m, 2]) + stroke[m] for m in range(k, c.frame)
-                    )
-                    r = float(links + np.linalg.norm(c.points, axis=1).max())
-                rho[j] = max(rho[j], r)
+            if link.prismatic:
+                best = 1.0
+                continue
+            post = np.eye(4) if link.post is None else link.post
+            if not path:
+                local = c.points @ post[:3, :3].T + post[:3, 3]
+                axial = local @ link.axis
+                radial = np.linalg.norm(local - axial[:, None] * link.axis, axis=1)
+                best = max(best, float(radial.max()))
+                continue
+            reach = _shift(link.post) + float(np.linalg.norm(c.points, axis=1).max())
+            for m in path:
+                reach += _shift(links[m].origin) + stroke[m] + _shift(links[m].post)
+            best = max(best, reach)
+        rho[link.joint] += abs(link.scale) * best
     return rho
+
+
+def reach_bound(robot: Robot) -> float:
+    """Metres: no collider point is farther than this from T0's origin, at any
+    configuration (sum of the link offsets and prismatic strokes down to each collider)."""
+    stroke = _strokes(robot)
+    best = 0.0
+    for c in robot.colliders:
+        reach, i = float(np.linalg.norm(c.points, axis=1).max()), c.link
+        while i >= 0:
+            link = robot.links[i]
+            reach += _shift(link.origin) + stroke[i] + _shift(link.post)
+            i = link.parent
+        best = max(best, reach)
+    return best
+
+
+def _strokes(robot: Robot) -> np.ndarray:
+    """(n_links,) largest |translation| a link's prismatic joint can add, metres."""
+    stroke = np.zeros(len(robot.links))
+    for i, link in enumerate(robot.links):
+        if link.joint >= 0 and link.prismatic:
+            lo, hi = robot.lower[link.joint], robot.upper[link.joint]
+            stroke[i] = abs(link.scale) * max(abs(lo), abs(hi)) + abs(link.offset)
+    return stroke
+
+
+def _shift(transform: np.ndarray | None) -> float:
+    """|translation| of a (4, 4) transform, metres (0 for None)."""
+    return 0.0 if transform is None else float(np.linalg.norm(transform[:3, 3]))

@@ -68,7 +68,7 @@ def demo_path(robot: Robot, n_states: int = 800) -> np.ndarray:
 def _pair_motion(robot: Robot, pairs, dq: np.ndarray) -> np.ndarray:
     """(S, n_pairs) bound M on relative collider motion of each pair over segments dq (S, n)."""
     moved = np.abs(dq) * motion_bounds(robot)
-    per_arm = moved.reshape(len(dq), robot.n_arms, robot.n_arm_joints).sum(-1)
+    per_arm = moved @ robot.arm_joints().T.astype(moved.dtype)
     idx = np.array([[robot.arm_index(a), robot.arm_index(b)] for a, b in pairs])
     return per_arm[:, idx[:, 0]] + per_arm[:, idx[:, 1]]
 

@@ -29,7 +29,7 @@ def plot_front_view(robot: Robot, q, ax=None, *, title: str | None = None):
     frames = np.asarray(forward_kinematics(robot, np.asarray(q, np.float64)))
     hatches = {"LS": "//", "LF": "..", "RF": "\\\\", "RS": "xx"}
     for c in robot.colliders:
-        t = frames[robot.arm_index(c.arm), c.frame]
+        t = frames[c.link]
         yz = (c.points @ t[:3, :3].T + t[:3, 3])[:, 1:] * 1000
         hull = yz[ConvexHull(yz).vertices]
         ax.fill(

@@ -1,9 +1,14 @@
 """Robot descriptions: the TOML file format, its validation, and the `Robot` type.
 
-A robot is a set of serial arms described by D-H rows (paper Eq. 1), each with
-convex colliders attached to any of its frames, and a list of arm pairs to check
-(the paper's dual-manipulator systems). The file format is documented in
-README.md ("Robot description files"); `four_arm` ships in `dlgjk_jax/robots/`.
+A `Robot` is a tree of links (`Link`: a fixed origin, a joint motion about or along an
+axis, an optional fixed transform after it), convex colliders attached to links and
+grouped into named arms, and the arm pairs to check (the paper's dual-manipulator
+systems). Two sources build it: TOML files of serial D-H arms (paper Eq. 1; the format
+is documented in README.md, "Robot description files"; `four_arm` ships in
+`dlgjk_jax/robots/`) and URDF files (`dlgjk_jax.urdf.robot_from_urdf`). A D-H row
+becomes a link with the joint motion about z first and the row's fixed part
+Rz(theta0) Tz(d0) Tx(a) Rx(alpha) after it (Rz and Tz commute with the motion), so
+both go through the same forward kinematics (`kinematics.link_frames`).
 
 Units: the file states its own (`[units] length = "mm" | "m"`, `angle = "deg" |
 "rad"`); everything a `Robot` holds is SI (metres, radians; ROS REP 103).
@@ -37,22 +42,50 @@ class RobotFileError(ValueError):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
+class Link:
+    """One link of the kinematic tree: its frame is
+    `T_parent @ origin @ motion(axis, scale * q[joint] + offset) @ post`."""
+
+    name: str
+    """`"ARM.Tf"` (frame f of a D-H arm) or the URDF link name."""
+    parent: int
+    """Index of the parent link in `Robot.links` (< own index), -1 for the base T0."""
+    origin: np.ndarray
+    """(4, 4) parent frame to joint frame at q = 0, metres."""
+    axis: np.ndarray
+    """(3,) unit joint axis in the joint frame."""
+    joint: int
+    """Index into q of the joint that moves it, -1 for a fixed link."""
+    prismatic: bool = False
+    """True: translation along `axis` (metres); False: rotation about it (radians)."""
+    scale: float = 1.0
+    """Joint value multiplier (URDF mimic joints; 1 otherwise)."""
+    offset: float = 0.0
+    """Joint value offset (URDF mimic joints; 0 otherwise), metres or radians."""
+    post: np.ndarray | None = None
+    """(4, 4) fixed transform after the motion (the D-H row's fixed part), or None."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
 class Collider:
-    """One convex collider: the convex hull of `points`, rigidly attached to a frame."""
+    """One convex collider: the convex hull of `points`, rigidly attached to a link."""
 
     arm: str
-    """Name of the arm that carries it."""
+    """Name of the arm (link group) that carries it."""
     frame: int
-    """D-H frame index it is attached to (0 = arm base, 2 = the paper's T2)."""
+    """Position in its arm: the D-H frame index (0 = arm base, 2 = the paper's T2),
+    for URDF robots the index of its link among the arm's links."""
     name: str
     """Name from the description file, e.g. `"upper_arm"`."""
     points: np.ndarray
-    """(n, 3) hull vertices in that frame, metres (interior points are dropped)."""
+    """(n, 3) hull vertices in the link frame, metres (interior points are dropped)."""
+    link: int = -1
+    """Index of its link in `Robot.links`."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Robot:
-    """A multi-manipulator robot made of D-H arms; all arrays in SI units.
+    """A multi-manipulator robot: a link tree with colliders grouped into arms; SI units.
 
     Equality and hashing use `fingerprint`, the SHA-256 of the description's
     canonical content, so two loads of the same file are interchangeable as jit
@@ -66,22 +99,28 @@ class Robot:
     """SHA-256 hex digest of the canonical JSON form of the parsed description."""
     arm_names: tuple[str, ...]
     joint_names: tuple[str, ...]
-    """`n_arms * n_arm_joints` names `"ARM.joint"` in arm order."""
+    """Joint names: `"ARM.joint"` in arm order (D-H files) or URDF joint names."""
     joint_types: tuple[str, ...]
-    """`"revolute"` or `"prismatic"` per joint, same order as `joint_names`."""
+    """`"revolute"`, `"prismatic"` or `"continuous"` per joint, `joint_names` order."""
     lower: np.ndarray
-    """(n_joints,) lower joint limits, metres or radians."""
+    """(n_joints,) lower joint limits, metres or radians (-inf: continuous)."""
     upper: np.ndarray
-    """(n_joints,) upper joint limits, metres or radians."""
+    """(n_joints,) upper joint limits, metres or radians (+inf: continuous)."""
     step: np.ndarray
-    """(n_joints,) motor step of each joint (paper Table 1), metres or radians."""
-    dh: np.ndarray
-    """(n_arms, n_arm_joints, 4) D-H rows [theta offset rad, d offset m, a m, alpha rad]."""
-    base: np.ndarray
-    """(n_arms, 4, 4) fixed transform from the robot base T0 to each arm's frame 0."""
+    """(n_joints,) motor step of each joint (paper Table 1), metres or radians (0: none)."""
+    links: tuple[Link, ...]
+    """The kinematic tree, parents before children."""
     pairs: tuple[tuple[str, str], ...]
-    """Arm pairs to check, e.g. `(("LF", "RF"), ...)`."""
+    """Arm pairs to check, e.g. `(("LF", "RF"), ...)`; `("A", "A")` checks arm A
+    against itself (links neither equal nor joined by one joint)."""
     colliders: tuple[Collider, ...]
+    dh: np.ndarray | None = None
+    """(n_arms, n_arm_joints, 4) D-H rows [theta offset rad, d offset m, a m, alpha rad]
+    (robots from D-H files; None for URDF robots)."""
+    base: np.ndarray | None = None
+    """(n_arms, 4, 4) fixed transform from T0 to each D-H arm's frame 0 (or None)."""
+    disabled: frozenset = frozenset()
+    """Link-name pairs `frozenset({a, b})` never checked (an SRDF's disable_collisions)."""
 
     def __hash__(self) -> int:
         return hash(self.fingerprint)
@@ -100,18 +139,55 @@ class Robot:
         return len(self.arm_names)
 
     @property
-    def n_arm_joints(self) -> int:
-        return self.dh.shape[1]
-
-    @property
     def n_joints(self) -> int:
         return len(self.joint_names)
 
     @property
     def is_prismatic(self) -> np.ndarray:
-        """(n_arms, n_arm_joints) True where the joint is prismatic (moves d_i)."""
-        kinds = np.array([t == "prismatic" for t in self.joint_types])
-        return kinds.reshape(self.n_arms, self.n_arm_joints)
+        """(n_joints,) True where the joint is prismatic (metres)."""
+        return np.array([t == "prismatic" for t in self.joint_types])
+
+    def link_index(self, name: str) -> int:
+        """Index into `links` (and into `forward_kinematics`' link axis), e.g. `"RF.T2"`."""
+        for i, link in enumerate(self.links):
+            if link.name == name:
+                return i
+        raise KeyError(f"robot {self.name!r} has no link {name!r}")
+
+    def arm_joints(self) -> np.ndarray:
+        """(n_arms, n_joints) bool: joint j moves some collider of arm i."""
+        out = np.zeros((self.n_arms, self.n_joints), bool)
+        for c in self.colliders:
+            link = c.link
+            while link >= 0:
+                if self.links[link].joint >= 0:
+                    out[self.arm_index(c.arm), self.links[link].joint] = True
+                link = self.links[link].parent
+        return out
+
+    def collider_pairs(self, arm_a: str, arm_b: str) -> list[tuple[int, int]]:
+        """Collider index pairs checked for the arm pair (arm_a, arm_b).
+
+        Different arms: every collider of one against every collider of the other.
+        One arm against itself: pairs on different links not joined by one joint.
+        Both minus the link pairs in `disabled`.
+        """
+        out = []
+        for i, ci in enumerate(self.colliders):
+            if ci.arm != arm_a:
+                continue
+            for j, cj in enumerate(self.colliders):
+                if cj.arm != arm_b or (arm_a == arm_b and j <= i):
+                    continue
+                la, lb = self.links[ci.link], self.links[cj.link]
+                if arm_a == arm_b and (
+                    ci.link == cj.link or la.parent == cj.link or lb.parent == ci.link
+                ):
+                    continue
+                if frozenset((la.name, lb.name)) in self.disabled:
+                    continue
+                out.append((i, j))
+        return out
 
     def arm_index(self, arm: str) -> int:
         try:
@@ -139,11 +215,14 @@ class Robot:
         raise KeyError(f"robot {self.name!r} has no arm pair {pair!r}; pairs: {names}")
 
 
-def load_robot(name_or_path: str | pathlib.Path) -> Robot:
+def load_robot(name_or_path: str | pathlib.Path, **urdf_options) -> Robot:
     """Read and validate a robot description.
 
     Args:
-      name_or_path: a shipped robot's name (`"four_arm"`) or a path to a `.toml` file.
+      name_or_path: a shipped robot's name (`"four_arm"`), a path to a `.toml` file,
+        or a path to a `.urdf` file.
+      **urdf_options: for a URDF: `arms` (required), `pairs`, `srdf`, `package_dirs`,
+        `self_collision`, `max_vertices`; see `dlgjk_jax.urdf.robot_from_urdf`.
 
     Returns:
       The `Robot`, in SI units.
@@ -153,6 +232,12 @@ def load_robot(name_or_path: str | pathlib.Path) -> Robot:
         and the offending field.
     """
     path = pathlib.Path(name_or_path)
+    if path.suffix.lower() == ".urdf":
+        from .urdf import robot_from_urdf
+
+        return robot_from_urdf(path, **urdf_options)
+    if urdf_options:
+        raise TypeError(f"options {sorted(urdf_options)} apply to URDF files only")
     if not path.suffix and not path.exists():
         path = ROBOTS_DIR / f"{name_or_path}.toml"
     if not path.is_file():
@@ -217,7 +302,7 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
     if not arms:
         rd.fail("arms", "at least one arm is required")
     arm_names, joint_names, joint_types = [], [], []
-    lower, upper, step, dh, base, colliders = [], [], [], [], [], []
+    lower, upper, step, dh, base, colliders, links = [], [], [], [], [], [], []
     n_arm_joints = None
     for i, arm in enumerate(arms):
         where = f"arms[{i}]"
@@ -263,15 +348,17 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
             )
         dh.append(rows)
         base.append(_read_base(rd, arm, where, to_m, to_rad))
+        first = len(links)
+        types = joint_types[-len(rows) :]
+        links += _dh_links(arm_name, base[-1], rows, types, first, len(lower) - len(rows))
         for k, col in enumerate(rd.get(arm, "colliders", where, list, [])):
             cw = f"{where}.colliders[{k}]"
             frame = rd.get(col, "frame", cw, int)
             if not 0 <= frame <= n_arm_joints:
                 rd.fail(f"{cw}.frame", f"frame {frame} outside 0..{n_arm_joints}")
             points = _read_points(rd, col, cw) * to_m
-            colliders.append(
-                Collider(arm_name, frame, rd.get(col, "name", cw, str, f"c{k}"), points)
-            )
+            name_k = rd.get(col, "name", cw, str, f"c{k}")
+            colliders.append(Collider(arm_name, frame, name_k, points, first + frame))
 
     pairs = []
     for p, pair in enumerate(rd.get(data, "pairs", "", list)):
@@ -299,11 +386,46 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
         lower=np.array(lower),
         upper=np.array(upper),
         step=np.array(step),
-        dh=np.array(dh),
-        base=np.array(base),
+        links=tuple(links),
         pairs=tuple(pairs),
         colliders=tuple(colliders),
+        dh=np.array(dh),
+        base=np.array(base),
     )
+
+
+def dh_fixed_part(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
+    """(4, 4) Rz(theta) Tz(d) Tx(a) Rx(alpha): paper Eq. (1) at zero joint motion."""
+    ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
+    return np.array(
+        [[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0, sa, ca, d], [0, 0, 0, 1]]
+    )
+
+
+def _dh_links(arm: str, base: np.ndarray, rows, types, first: int, start: int) -> list[Link]:
+    """Links `ARM.T0..Tn` of one D-H arm: T0 at index `first` of `Robot.links`, joint i
+    of the arm at q index `start + i`.
+
+    Joint i turns about (or slides along) z of frame i-1, then the row's fixed part
+    follows: T_i = T_{i-1} @ motion(z, q_i) @ Rz(theta0) Tz(d0) Tx(a) Rx(alpha), which
+    is Eq. (1) with theta = theta0 + q_i (revolute) or d = d0 + q_i (prismatic),
+    because Rz and Tz commute with rotations about and translations along z.
+    """
+    z = np.array([0.0, 0.0, 1.0])
+    links = [Link(f"{arm}.T0", -1, np.asarray(base, float), z, -1)]
+    for i, row in enumerate(rows):
+        links.append(
+            Link(
+                f"{arm}.T{i + 1}",
+                first + i,
+                np.eye(4),
+                z,
+                start + i,
+                prismatic=types[i] == "prismatic",
+                post=dh_fixed_part(*row),
+            )
+        )
+    return links
 
 
 def _read_base(rd: _Reader, arm: dict, where: str, to_m: float, to_rad: float) -> np.ndarray:

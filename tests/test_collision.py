@@ -25,7 +25,7 @@ def coal_pair_distances(robot, q):
     frames = np.asarray(dlgjk_jax.forward_kinematics(robot, q.astype(np.float64)))
     hulls = []
     for c in robot.colliders:
-        t = frames[robot.arm_index(c.arm), c.frame]
+        t = frames[c.link]
         v = coal.StdVec_Vec3s()
         for p in c.points @ t[:3, :3].T + t[:3, 3]:
             v.append(p)

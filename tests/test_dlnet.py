@@ -104,14 +104,13 @@ def test_certified_margin_bounds_collider_motion(robot, rng):
     fg = np.asarray(dlgjk_jax.forward_kinematics(robot, g))
     worst = np.zeros(400)
     for arm in ("LF", "RF"):
-        a = robot.arm_index(arm)
         move = np.zeros(400)
         for c in robot.colliders:
             if c.arm == arm:
-                pq = np.einsum("nij,kj->nki", fq[:, a, c.frame, :3, :3], c.points)
-                pg = np.einsum("nij,kj->nki", fg[:, a, c.frame, :3, :3], c.points)
-                pq += fq[:, a, c.frame, None, :3, 3]
-                pg += fg[:, a, c.frame, None, :3, 3]
+                pq = np.einsum("nij,kj->nki", fq[:, c.link, :3, :3], c.points)
+                pg = np.einsum("nij,kj->nki", fg[:, c.link, :3, :3], c.points)
+                pq += fq[:, c.link, None, :3, 3]
+                pg += fg[:, c.link, None, :3, 3]
                 move = np.maximum(move, np.linalg.norm(pq - pg, axis=-1).max(-1))
         worst += move
     assert (worst <= delta).all()

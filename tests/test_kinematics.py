@@ -23,7 +23,7 @@ def _q(robot, **values):
 @pytest.mark.parametrize("d1", [0.0, 0.23, 0.5])
 def test_eq3_rf_first_link(robot, d1):
     frames = np.asarray(dlgjk_jax.forward_kinematics(robot, _q(robot, RF_lift=d1)))
-    t01 = frames[robot.arm_index("RF"), 1]
+    t01 = frames[robot.link_index("RF.T1")]
     eq3 = np.array([[0, 0, 1, 0], [1, 0, 0, 0.125], [0, 1, 0, d1 + 0.780], [0, 0, 0, 1]])
     np.testing.assert_allclose(t01, eq3, atol=ATOL_M)
 
@@ -32,14 +32,14 @@ def test_eq3_rf_first_link(robot, d1):
 def test_eq5_translation(robot, d1, theta2):
     q = _q(robot, RF_lift=d1, RF_shoulder=theta2, LF_lift=d1, LF_shoulder=theta2)
     frames = np.asarray(dlgjk_jax.forward_kinematics(robot, q))
-    rf = frames[robot.arm_index("RF"), 2, :3, 3]
+    rf = frames[robot.link_index("RF.T2"), :3, 3]
     # Eq. (5): [351, 346 sin(theta2) + 125, -346 cos(theta2) + d1 + 780] mm
     want = np.array(
         [0.351, 0.346 * math.sin(theta2) + 0.125, -0.346 * math.cos(theta2) + d1 + 0.780]
     )
     np.testing.assert_allclose(rf, want, atol=ATOL_M)
     # LF by the same algebra with a1 = -125 mm and theta2 + 90 deg (Table 2 as printed):
-    lf = frames[robot.arm_index("LF"), 2, :3, 3]
+    lf = frames[robot.link_index("LF.T2"), :3, 3]
     want_lf = np.array(
         [0.351, -0.346 * math.sin(theta2) - 0.125, 0.346 * math.cos(theta2) + d1 + 0.780]
     )
@@ -50,8 +50,8 @@ def test_front_arms_point_up_and_down_at_zero(robot):
     """Table 2 as printed: at zero shoulder angle LF's upper arm points up, RF's down."""
     frames = np.asarray(dlgjk_jax.forward_kinematics(robot, _q(robot)))
     for arm, sign in (("LF", 1), ("RF", -1)):
-        i = robot.arm_index(arm)
-        upper_arm = frames[i, 2, :3, 3] - frames[i, 1, :3, 3]
+        t1, t2 = robot.link_index(f"{arm}.T1"), robot.link_index(f"{arm}.T2")
+        upper_arm = frames[t2, :3, 3] - frames[t1, :3, 3]
         assert np.sign(upper_arm[2]) == sign
 
 
@@ -67,8 +67,8 @@ def test_rotations_are_rigid(robot, rng):
 def test_batch_shapes_match_single(robot, rng, batch):
     q = rng.uniform(robot.lower, robot.upper, batch + (16,))
     frames = dlgjk_jax.forward_kinematics(robot, q)
-    assert frames.shape == batch + (4, 5, 4, 4)
-    flat = np.asarray(frames).reshape(-1, 4, 5, 4, 4)
+    assert frames.shape == batch + (20, 4, 4)
+    flat = np.asarray(frames).reshape(-1, 20, 4, 4)
     for i, qi in enumerate(q.reshape(-1, 16)):
         one = jax.jit(lambda x: dlgjk_jax.kinematics.robot_frames(robot, x))(jnp.asarray(qi))
         np.testing.assert_allclose(flat[i], one, atol=1e-12)

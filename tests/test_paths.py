@@ -12,7 +12,7 @@ def collider_points(robot, q):
     frames = np.asarray(dlgjk_jax.forward_kinematics(robot, np.asarray(q, np.float64)))
     out = []
     for c in robot.colliders:
-        t = frames[robot.arm_index(c.arm), c.frame]
+        t = frames[c.link]
         out.append(c.points @ t[:3, :3].T + t[:3, 3])
     return out
 
