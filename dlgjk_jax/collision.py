@@ -112,7 +112,9 @@ def pair_tables(robot: Robot, pairs: tuple[tuple[str, str], ...]):
     for p, (arm_a, arm_b) in enumerate(pairs):
         checked = robot.collider_pairs(arm_a, arm_b)
         if not checked:
-            raise ValueError(f"robot {robot.name!r}: arm pair {arm_a}-{arm_b} has no collider pairs")
+            raise ValueError(
+                f"robot {robot.name!r}: arm pair {arm_a}-{arm_b} has no collider pairs"
+            )
         for ci, cj in checked:
             col_a.append(position[ci])
             col_b.append(position[cj])
@@ -133,10 +135,35 @@ def used_colliders(robot: Robot, pairs: tuple[tuple[str, str], ...]) -> tuple[in
     return tuple(i for i, c in enumerate(robot.colliders) if c.arm in arms)
 
 
-def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None = None):
-    """World-frame collider vertices and bounding-sphere centres for one configuration.
+def collider_poses(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None = None):
+    """Rotations and translations of the colliders' links for one configuration.
 
     Only the links that carry the requested colliders (and their ancestors) are computed.
+
+    Args:
+      robot: the robot (static).
+      q: (n_joints,) joint values, SI units.
+      colliders: static collider indices (default all).
+
+    Returns:
+      (rot, trans): (n_sel, 3, 3) and (n_sel, 3), link frame to T0 (metres), for the
+      selected colliders in the given order.
+    """
+    tables = collider_tables(robot)
+    colliders = tuple(range(len(robot.colliders))) if colliders is None else colliders
+    frames = link_frames(robot.links, q, sorted({int(tables["link"][c]) for c in colliders}))
+    transforms = jnp.stack([frames[int(tables["link"][c])] for c in colliders])
+    return transforms[:, :3, :3], transforms[:, :3, 3]
+
+
+def pose_points(local: jax.Array, rot: jax.Array, trans: jax.Array) -> jax.Array:
+    """(..., n, 3) points `rot @ p + trans` for local points (..., n, 3), rot (..., 3, 3)
+    and trans (..., 3) (broadcast-and-sum: fuses across batches on CPU)."""
+    return jnp.sum(local[..., :, None, :] * rot[..., None, :, :], -1) + trans[..., None, :]
+
+
+def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None = None):
+    """World-frame collider vertices and bounding-sphere centres for one configuration.
 
     Args:
       robot: the robot (static).
@@ -149,16 +176,10 @@ def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | Non
     """
     tables = collider_tables(robot)
     colliders = tuple(range(len(robot.colliders))) if colliders is None else colliders
-    dtype = q.dtype
-    frames = link_frames(robot.links, q, sorted({int(tables["link"][c]) for c in colliders}))
-    points, centers = [], []
-    for c in colliders:
-        transform = frames[int(tables["link"][c])]
-        rot, trans = transform[:3, :3], transform[:3, 3]
-        local = jnp.asarray(tables["points"][c], dtype)
-        points.append(jnp.sum(local[:, None, :] * rot[None], -1) + trans[None])
-        centers.append(rot @ jnp.asarray(tables["center"][c], dtype) + trans)
-    return jnp.stack(points), jnp.stack(centers)
+    rot, trans = collider_poses(robot, q, colliders)
+    local = jnp.asarray(tables["points"][list(colliders)], q.dtype)
+    center = jnp.asarray(tables["center"][list(colliders)], q.dtype)
+    return pose_points(local, rot, trans), pose_points(center[:, None], rot, trans)[:, 0]
 
 
 def within_limits(robot: Robot, q: jax.Array) -> jax.Array:
@@ -176,11 +197,22 @@ def sphere_bounds(robot, pairs, q):
       on each collider pair's distance, metres (see the module docstring).
     """
     used = used_colliders(robot, pairs)
+    rot, trans, lower, upper = _sphere_pose_bounds(robot, pairs, q)
+    local = jnp.asarray(collider_tables(robot)["points"][list(used)], q.dtype)
+    return pose_points(local, rot, trans), lower, upper
+
+
+def _sphere_pose_bounds(robot, pairs, q):
+    """(rot, trans, lower, upper): the used colliders' poses (see `collider_poses`) and
+    the sphere bounds (K,) of the collider pairs of one state, metres."""
+    used = used_colliders(robot, pairs)
     col_a, col_b, _, _ = pair_tables(robot, pairs)
-    points, centers = posed_colliders(robot, q, used)
+    rot, trans = collider_poses(robot, q, used)
+    center = jnp.asarray(collider_tables(robot)["center"][list(used)], q.dtype)
+    centers = pose_points(center[:, None], rot, trans)[:, 0]
     upper = jnp.linalg.norm(centers[col_a] - centers[col_b], axis=-1)
     radius = jnp.asarray(collider_tables(robot)["radius"][list(used)], q.dtype)
-    return points, upper - radius[col_a] - radius[col_b], upper
+    return rot, trans, upper - radius[col_a] - radius[col_b], upper
 
 
 def _reduce(pairs, owner, distance, collide, converged, dtype):
@@ -266,16 +298,20 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     col_a, col_b, owner, groups = pair_tables(robot, pairs)
     col_a, col_b = jnp.asarray(col_a), jnp.asarray(col_b)
     dtype = q.dtype
-    points, sphere_lower, _ = jax.vmap(lambda x: sphere_bounds(robot, pairs, x))(q)
+    rot, trans, sphere_lower, _ = jax.vmap(lambda x: _sphere_pose_bounds(robot, pairs, x))(q)
+    local = jnp.asarray(collider_tables(robot)["points"][list(used_colliders(robot, pairs))], dtype)
     n, k = sphere_lower.shape
     kernel = functools.partial(gjk_batch, iterations=iterations)
+
+    def posed(state, col):  # vertices of colliders col (...) at states state (...)
+        return pose_points(local[col], rot[state, col], trans[state, col])
 
     padded = jnp.concatenate([sphere_lower, jnp.full((n, 1), jnp.inf, dtype)], 1)
     first = jnp.asarray(groups)[jnp.arange(len(pairs)), jnp.argmin(padded[:, groups], -1)]
     rows = jnp.arange(n)[:, None]
     res1 = kernel(
-        points[rows, col_a[first]].reshape(-1, *points.shape[2:]),
-        points[rows, col_b[first]].reshape(-1, *points.shape[2:]),
+        posed(rows, col_a[first]).reshape(-1, *local.shape[1:]),
+        posed(rows, col_b[first]).reshape(-1, *local.shape[1:]),
     )
     d1 = res1.distance.reshape(n, -1)
 
@@ -287,7 +323,7 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
 
     def gather(idx):
         state, pair = idx // k, idx % k
-        return points[state, col_a[pair]], points[state, col_b[pair]]
+        return posed(state, col_a[pair]), posed(state, col_b[pair])
 
     dist, lower, conv = _compacted_gjk(gather, need.reshape(-1), iterations, block)
     dist, lower, conv = dist.reshape(n, k), lower.reshape(n, k), conv.reshape(n, k)

@@ -398,7 +398,12 @@ def dh_fixed_part(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
     """(4, 4) Rz(theta) Tz(d) Tx(a) Rx(alpha): paper Eq. (1) at zero joint motion."""
     ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
     return np.array(
-        [[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0, sa, ca, d], [0, 0, 0, 1]]
+        [
+            [ct, -st * ca, st * sa, a * ct],
+            [st, ct * ca, -ct * sa, a * st],
+            [0, sa, ca, d],
+            [0, 0, 0, 1],
+        ]
     )
 
 

@@ -9,12 +9,19 @@ element is applied last (a rigid motion keeps containment). Mesh paths with
 `package://PKG/...` are resolved against the directories the caller gives; relative
 paths against the URDF's folder. Lengths in metres (URDF's unit).
 
-This is the geometry half of loading URDF robots (kinematic trees are not yet read into
-a `Robot`).
+`robot_from_urdf` (also `dlgjk_jax.load_robot("x.urdf", arms=...)`) builds a `Robot`:
+the links that carry colliders of the named arms and their ancestors become the link
+tree (URDF's joint model; revolute, continuous, prismatic, fixed and mimic joints), the
+movable joints among them become q, and an SRDF's `<disable_collisions>` remove
+link pairs.
 """
 
 from __future__ import annotations
 
+import fnmatch
+import hashlib
+import itertools
+import json
 import pathlib
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple
@@ -22,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import hull
-from .robot import RobotFileError
+from .robot import Collider, Link, Robot, RobotFileError
 
 
 class LinkCollider(NamedTuple):
@@ -242,3 +249,251 @@ def _mesh_vertices(file: pathlib.Path, where: str) -> np.ndarray:
     if len(vertices) < 4:
         raise RobotFileError(f"{where}: mesh {file} has {len(vertices)} vertices (< 4)")
     return vertices
+
+
+def robot_from_urdf(
+    path,
+    *,
+    arms: Mapping[str, str | Sequence[str]],
+    pairs: Sequence[tuple[str, str]] | None = None,
+    srdf=None,
+    package_dirs: Mapping[str, str] | Sequence[str] | None = None,
+    self_collision: bool = False,
+    max_vertices: int = hull.MAX_VERTICES,
+    name: str | None = None,
+) -> Robot:
+    """A `Robot` from a URDF file: arms are named groups of links.
+
+    Args:
+      path: the `.urdf` file.
+      arms: `{arm name: link name pattern or list of patterns}` (shell-style, as
+        `fnmatch`: `"left_*"`); a link may belong to one arm only. Links without
+        collision elements are ignored; every arm needs at least one collider.
+      pairs: arm pairs to check, e.g. `[("left", "right")]`; default every pair of
+        different arms, in the order of `arms`.
+      srdf: optional SRDF file; its `<disable_collisions link1 link2>` pairs are not
+        checked (MoveIt writes "Never" for pairs it never saw colliding in sampling:
+        a disabled pair is the caller's decision, not a checked one).
+      package_dirs: where `package://` meshes live (see `urdf_colliders`).
+      self_collision: also check each arm against itself (`("A", "A")` pairs: colliders
+        on different links not joined by one joint, minus the SRDF's pairs).
+      max_vertices: vertex bound of every collider (`hull.bounded_hull`).
+      name: robot name (default: the URDF's `<robot name>`).
+
+    Returns:
+      The `Robot`; q holds the movable, non-mimic joints that move its colliders, in
+      the URDF's joint order, SI units; continuous joints have limits (-inf, inf).
+
+    Raises:
+      RobotFileError: a malformed file, unknown links in the SRDF, an arm without
+        colliders or a link in two arms, unsupported joint types (floating, planar);
+        the message names the file and the element.
+    """
+    path = pathlib.Path(path)
+    model = _read(path)
+    robot = model.robot
+    by_child = {j.child: j for j in robot.joints}
+    link_names = [link.name for link in robot.links]
+    if not arms:
+        raise RobotFileError(f"{path}: arms: name at least one arm (a group of links)")
+
+    group = {}  # link -> arm
+    for arm, patterns in arms.items():
+        patterns = [patterns] if isinstance(patterns, str) else list(patterns)
+        for pattern in patterns:
+            matched = fnmatch.filter(link_names, pattern)
+            if not matched:
+                raise RobotFileError(f"{path}: arms[{arm!r}]: no link matches {pattern!r}")
+            for link in matched:
+                if group.setdefault(link, arm) != arm:
+                    raise RobotFileError(
+                        f"{path}: link {link!r} is in arms {group[link]!r} and {arm!r}"
+                    )
+    found = [c for c in urdf_colliders(path, package_dirs=package_dirs, max_vertices=max_vertices)]
+    mine = [c for c in found if c.link in group]
+    for arm in arms:
+        if not any(group[c.link] == arm for c in mine):
+            raise RobotFileError(f"{path}: arms[{arm!r}]: its links have no collision elements")
+
+    # links: colliders' links and their ancestors, parents first (URDF order breaks ties)
+    needed = set()
+    for c in mine:
+        link = c.link
+        while link not in needed:
+            needed.add(link)
+            if link not in by_child:
+                break
+            link = by_child[link].parent
+    order = sorted(needed, key=lambda n: (_depth(n, by_child), link_names.index(n)))
+    joints = [by_child[n] for n in order if n in by_child]
+    for joint in joints:
+        if joint.type not in ("revolute", "continuous", "prismatic", "fixed"):
+            raise RobotFileError(
+                f"{path}: joint {joint.name!r}: type {joint.type!r} is not supported"
+            )
+    sources = {j.mimic.joint for j in joints if j.type != "fixed" and j.mimic is not None}
+    by_name = {j.name: j for j in robot.joints}
+    q_joints = [
+        j
+        for j in robot.joints
+        if j.type != "fixed" and (j.mimic is None) and (j in joints or j.name in sources)
+    ]
+    for src in sources:
+        if src not in by_name or by_name[src].mimic is not None or by_name[src].type == "fixed":
+            raise RobotFileError(f"{path}: mimic joint source {src!r} is not a movable joint")
+    q_index = {j.name: i for i, j in enumerate(q_joints)}
+    lower, upper, types = [], [], []
+    for j in q_joints:
+        lo, hi = _limits(j, path)
+        lower.append(lo)
+        upper.append(hi)
+        types.append(
+            "prismatic"
+            if j.type == "prismatic"
+            else "revolute"
+            if j.type == "revolute"
+            else "continuous"
+        )
+
+    index = {n: i for i, n in enumerate(order)}
+    links = []
+    for n in order:
+        joint = by_child.get(n)
+        if joint is None:  # the tree's root: the base frame T0
+            links.append(Link(n, -1, np.eye(4), np.array([1.0, 0, 0]), -1))
+            continue
+        origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, float)
+        if joint.type == "fixed":
+            links.append(Link(n, index[joint.parent], origin, np.array([1.0, 0, 0]), -1))
+            continue
+        axis = np.array([1.0, 0, 0]) if joint.axis is None else np.asarray(joint.axis, float)
+        if not np.linalg.norm(axis) > 0:
+            raise RobotFileError(f"{path}: joint {joint.name!r}: axis must be non-zero")
+        scale, offset, source = 1.0, 0.0, joint.name
+        if joint.mimic is not None:
+            source = joint.mimic.joint
+            scale = 1.0 if joint.mimic.multiplier is None else float(joint.mimic.multiplier)
+            offset = 0.0 if joint.mimic.offset is None else float(joint.mimic.offset)
+        links.append(
+            Link(
+                n,
+                index[joint.parent],
+                origin,
+                axis / np.linalg.norm(axis),
+                q_index[source],
+                prismatic=joint.type == "prismatic",
+                scale=scale,
+                offset=offset,
+            )
+        )
+
+    per_arm = {arm: 0 for arm in arms}
+    colliders = []
+    for c in mine:
+        arm = group[c.link]
+        colliders.append(Collider(arm, per_arm[arm], c.name, c.points, index[c.link]))
+        per_arm[arm] += 1
+    arm_names = tuple(arms)
+    if pairs is None:
+        pairs = list(itertools.combinations(arm_names, 2))
+    pairs = [tuple(p) for p in pairs]
+    for p in pairs:
+        if len(p) != 2 or any(a not in arm_names for a in p) or p[0] == p[1]:
+            raise RobotFileError(f"{path}: pairs: {p!r} is not two different arms of {arm_names}")
+    if self_collision:
+        pairs += [(a, a) for a in arm_names]
+    disabled = frozenset() if srdf is None else read_srdf_disabled(srdf, set(link_names))
+
+    content = {
+        "urdf": path.name,
+        "links": [
+            [
+                lk.name,
+                lk.parent,
+                lk.origin.tolist(),
+                lk.axis.tolist(),
+                lk.joint,
+                lk.prismatic,
+                lk.scale,
+                lk.offset,
+            ]
+            for lk in links
+        ],
+        "joints": [
+            [j.name, t, lo, hi] for j, t, lo, hi in zip(q_joints, types, lower, upper, strict=True)
+        ],
+        "colliders": [[c.arm, c.link, c.name, c.points.tolist()] for c in colliders],
+        "pairs": pairs,
+        "disabled": sorted(sorted(d) for d in disabled),
+    }
+    canonical = json.dumps(content, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    robot_out = Robot(
+        name=name or robot.name,
+        source=str(path),
+        fingerprint=hashlib.sha256(canonical.encode()).hexdigest(),
+        arm_names=arm_names,
+        joint_names=tuple(j.name for j in q_joints),
+        joint_types=tuple(types),
+        lower=np.array(lower, float),
+        upper=np.array(upper, float),
+        step=np.zeros(len(q_joints)),
+        links=tuple(links),
+        pairs=tuple(pairs),
+        colliders=tuple(colliders),
+        disabled=disabled,
+    )
+    for a, b in pairs:
+        if not robot_out.collider_pairs(a, b):
+            raise RobotFileError(f"{path}: arm pair {a}-{b}: every collider pair is disabled")
+    return robot_out
+
+
+def read_srdf_disabled(srdf, links: set[str] | None = None) -> frozenset:
+    """`frozenset({link1, link2})` of every `<disable_collisions>` of an SRDF file.
+
+    Raises:
+      RobotFileError: missing or not well-formed file, an element without link1/link2,
+        or (given `links`) a link name the URDF does not have.
+    """
+    from lxml import etree
+
+    srdf = pathlib.Path(srdf)
+    if not srdf.is_file():
+        raise RobotFileError(f"{srdf}: no such SRDF file")
+    try:
+        root = etree.parse(str(srdf)).getroot()
+    except etree.XMLSyntaxError as err:
+        raise RobotFileError(f"{srdf}: not well-formed XML: {err}") from err
+    out = set()
+    for k, element in enumerate(root.iter("disable_collisions")):
+        a, b = element.get("link1"), element.get("link2")
+        if not a or not b:
+            raise RobotFileError(f"{srdf}: disable_collisions[{k}] needs link1 and link2")
+        for n in (a, b):
+            if links is not None and n not in links:
+                raise RobotFileError(f"{srdf}: disable_collisions[{k}]: no link {n!r} in the URDF")
+        out.add(frozenset((a, b)))
+    return frozenset(out)
+
+
+def _depth(link: str, by_child) -> int:
+    depth = 0
+    while link in by_child:
+        link = by_child[link].parent
+        depth += 1
+    return depth
+
+
+def _limits(joint, path) -> tuple[float, float]:
+    """(lower, upper) of a movable joint: -inf, inf for continuous ones."""
+    if joint.type == "continuous":
+        return -np.inf, np.inf
+    limit = joint.limit
+    if limit is None or limit.lower is None or limit.upper is None:
+        raise RobotFileError(
+            f"{path}: joint {joint.name!r}: a {joint.type} joint needs <limit lower upper>"
+        )
+    lo, hi = float(limit.lower), float(limit.upper)
+    if not lo <= hi:
+        raise RobotFileError(f"{path}: joint {joint.name!r}: lower limit {lo} exceeds upper {hi}")
+    return lo, hi
