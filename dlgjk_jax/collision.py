@@ -11,13 +11,14 @@ support computations); everything else -- overlap, touching, non-convergence,
 NaN -- is a collision.
 
 Broadphase (paper-independent, verdict-preserving): each collider is enclosed in
-a sphere about its vertex mean m (a point of the hull). For a collider pair,
-|m_a - m_b| is an upper bound on its distance and |m_a - m_b| - r_a - r_b a lower
-bound. A pair whose lower bound exceeds the smallest upper bound of its arm pair
-cannot hold the arm pair's minimum distance, and its lower bound is positive, so
-it is free: GJK is skipped for it (computed on a compact batch of the remaining
-pairs, see `_compacted_gjk`). Verdicts and minimum distances are those of the
-full check; only the distances of pairs that cannot be the minimum are not computed.
+a sphere about its vertex mean m (a point of the hull) and in a capsule
+(`capsule.py`). For a collider pair, |m_a - m_b| is an upper bound on its distance,
+and the larger of |m_a - m_b| - r_a - r_b and the capsule bound a lower bound. A
+pair whose lower bound exceeds the smallest upper bound of its arm pair cannot hold
+the arm pair's minimum distance, and its lower bound is positive, so it is free:
+GJK is skipped for it (computed on a compact batch of the remaining pairs, see
+`_compacted_gjk`). Verdicts and minimum distances are those of the full check; only
+the distances of pairs that cannot be the minimum are not computed.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
+from .capsule import fit_capsule
+from .capsule import lower_bound as capsule_lower_bound
 from .gjk import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
 from .kinematics import link_frames
 from .robot import Robot
@@ -72,7 +75,8 @@ def collider_tables(robot: Robot):
     Returns:
       dict with `points` (n_col, n_max, 3) metres, padded by repeating the first
       vertex; `arm` (n_col,) and `link` (n_col,) indices; `center` (n_col, 3)
-      vertex mean in the collider frame, metres; `radius` (n_col,) metres.
+      vertex mean in the collider frame, metres; `radius` (n_col,) metres; `segment`
+      (n_col, 2, 3) and `capsule_radius` (n_col,), a bounding capsule, metres.
     """
     n_max = max(len(c.points) for c in robot.colliders)
     points = np.stack(
@@ -88,8 +92,11 @@ def collider_tables(robot: Robot):
             for c, m in zip(robot.colliders, center, strict=True)
         ]
     )
+    capsules = [fit_capsule(c.points) for c in robot.colliders]
     return {
         "points": points,
+        "segment": np.stack([np.stack([p0, p1]) for p0, p1, _ in capsules]),
+        "capsule_radius": np.array([r for _, _, r in capsules]),
         "arm": np.array([robot.arm_index(c.arm) for c in robot.colliders]),
         "link": np.array([c.link for c in robot.colliders]),
         "center": center,
@@ -204,15 +211,24 @@ def sphere_bounds(robot, pairs, q):
 
 def _sphere_pose_bounds(robot, pairs, q):
     """(rot, trans, lower, upper): the used colliders' poses (see `collider_poses`) and
-    the sphere bounds (K,) of the collider pairs of one state, metres."""
-    used = used_colliders(robot, pairs)
+    bounds (K,) on the distances of the collider pairs of one state, metres: the
+    larger of the sphere and capsule lower bounds, the centre distance above."""
+    used = list(used_colliders(robot, pairs))
+    tables = collider_tables(robot)
     col_a, col_b, _, _ = pair_tables(robot, pairs)
-    rot, trans = collider_poses(robot, q, used)
-    center = jnp.asarray(collider_tables(robot)["center"][list(used)], q.dtype)
+    rot, trans = collider_poses(robot, q, tuple(used))
+    center = jnp.asarray(tables["center"][used], q.dtype)
     centers = pose_points(center[:, None], rot, trans)[:, 0]
     upper = jnp.linalg.norm(centers[col_a] - centers[col_b], axis=-1)
-    radius = jnp.asarray(collider_tables(robot)["radius"][list(used)], q.dtype)
-    return rot, trans, upper - radius[col_a] - radius[col_b], upper
+    radius = jnp.asarray(tables["radius"][used], q.dtype)
+    sphere = upper - radius[col_a] - radius[col_b]
+    segment = pose_points(jnp.asarray(tables["segment"][used], q.dtype), rot, trans)
+    cap_radius = jnp.asarray(tables["capsule_radius"][used], q.dtype)
+    scale = jnp.max(jnp.abs(centers)) + jnp.max(radius)
+    capsule = jax.vmap(capsule_lower_bound, in_axes=(0, 0, 0, 0, None))(
+        segment[col_a], cap_radius[col_a], segment[col_b], cap_radius[col_b], scale
+    )
+    return rot, trans, jnp.maximum(sphere, capsule), upper
 
 
 def _reduce(pairs, owner, distance, collide, converged, dtype):
