@@ -24,6 +24,11 @@ from .gjk import DEFAULT_ITERATIONS, gjk, gjk_batch
 from .kinematics import forward_kinematics
 from .robot import Robot
 
+VERDICT_TOLERANCE_M = 1e-4
+"""`bench urdf` and the Pinocchio tests: verdicts may differ only where the reference
+distance is within this of zero (float32 poses and GJK tolerance; paths.py's
+DISTANCE_ABSOLUTE_ERROR)."""
+
 
 def _best_of(fn, repeats):
     times = []
@@ -670,3 +675,107 @@ def format_paper(res: dict) -> str:
         "   (paper: 2400 -> 496)",
     ]
     return "\n".join(lines)
+
+
+def bench_urdf(name: str = "baxter", *, states: int = 65_536, threads: int = 2, seed: int = 0):
+    """`exact_check` on an example-robot-data robot against Pinocchio + coal, same
+    colliders (our hulls), same collider pairs, same random states; returns figures.
+
+    Peers (one state per call unless stated, from Python): `computeDistances` (all
+    pair distances, like `exact_check`), `computeCollisions` (verdicts, all pairs), and
+    `computeCollisionsInParallel` over a GeometryPool of `threads` C++ threads (whole
+    batch in one call, stops at a state's first colliding pair).
+    """
+    from .pinocchio_ref import PinocchioReference
+    from .urdf import example_robot
+
+    robot = example_robot(name)
+    ref = PinocchioReference(robot)
+    rng = np.random.default_rng(seed)
+    lower = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+    upper = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+    q = rng.uniform(lower, upper, (states, robot.n_joints))
+    q32 = q.astype(np.float32)
+    chunk = collision.DEFAULT_CHUNK
+    start = time.perf_counter()
+    collision.exact_check(robot, q32[:chunk])  # compiles
+    compile_s = time.perf_counter() - start
+    t_ours = _best_of(lambda: collision.exact_check(robot, q32), 2)
+    ours = collision.exact_check(robot, q32)
+    configs = ref.configurations(q)
+    peer = min(states, 20_000)
+    t_dist = _best_of(lambda: ref.distance_loop(configs[:, :peer]), 2)
+    t_coll = _best_of(lambda: ref.collision_loop(configs[:, :peer]), 2)
+    t_par = _best_of(lambda: ref.collisions_parallel(configs, threads), 2)
+    par = ref.collisions_parallel(configs, threads)
+    check = min(states, 10_000)
+    dist = ref.distances(q[:check])
+    differ = np.flatnonzero(ours.collision != par)
+    near = np.abs(ref.distances(q[differ]).min(1)) <= VERDICT_TOLERANCE_M
+    unsafe = differ[~ours.collision[differ]]  # we say free, Pinocchio collides
+    n_pairs = sum(len(robot.collider_pairs(*p)) for p in robot.pairs)
+    rate = states / t_ours
+    return {
+        "robot": robot.name,
+        "device": str(jax.devices()[0]),
+        "n_devices": jax.device_count(),
+        "collider_pairs": n_pairs,
+        "states": states,
+        "colliding_fraction": float(np.mean(ours.collision)),
+        "exact_check_states_per_s": rate,
+        "exact_check_compile_s": compile_s,
+        "compute_distances_states_per_s": peer / t_dist,
+        "compute_collisions_states_per_s": peer / t_coll,
+        "collisions_parallel_states_per_s": states / t_par,
+        "threads": threads,
+        "over_compute_distances": rate / (peer / t_dist),
+        "over_compute_collisions": rate / (peer / t_coll),
+        "over_collisions_parallel": rate / (states / t_par),
+        "verdict_mismatches": int(np.sum(~near)),
+        "verdict_differences_near_contact": int(np.sum(near)),
+        "false_free": int(len(unsafe)),
+        "verdict_tolerance_m": VERDICT_TOLERANCE_M,
+        "max_distance_error_m": float(
+            np.max(np.abs(ours.distance[:check] - dist.min(1))[~ours.collision[:check]])
+        ),
+    }
+
+
+def format_urdf(res: dict) -> str:
+    rows = [
+        (
+            f"exact_check states/s (float32, {res['collider_pairs']} pairs)",
+            f"{res['exact_check_states_per_s']:,.0f}",
+        ),
+        (
+            "Pinocchio computeDistances states/s (loop)",
+            f"{res['compute_distances_states_per_s']:,.0f}",
+        ),
+        (
+            "Pinocchio computeCollisions states/s (loop)",
+            f"{res['compute_collisions_states_per_s']:,.0f}",
+        ),
+        (
+            f"Pinocchio computeCollisionsInParallel states/s ({res['threads']} threads)",
+            f"{res['collisions_parallel_states_per_s']:,.0f}",
+        ),
+        ("ratio exact_check / computeDistances", f"{res['over_compute_distances']:.2f}x"),
+        ("ratio exact_check / computeCollisions", f"{res['over_compute_collisions']:.2f}x"),
+        (
+            "ratio exact_check / computeCollisionsInParallel",
+            f"{res['over_collisions_parallel']:.2f}x",
+        ),
+        ("exact_check compile time (s)", f"{res['exact_check_compile_s']:.1f}"),
+        ("colliding states", f"{res['colliding_fraction']:.1%}"),
+        (
+            f"verdict mismatches (|d| > {res['verdict_tolerance_m']:g} m)",
+            f"{res['verdict_mismatches']}",
+        ),
+        ("max |distance - coal| on free states (m)", f"{res['max_distance_error_m']:.1e}"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    head = (
+        f"dlgjk bench urdf -- robot {res['robot']}, {res['states']:,} random states, "
+        f"{res['device']} x{res['n_devices']}"
+    )
+    return "\n".join([head] + [f"  {k:<{width}}  {v:>12}" for k, v in rows])

@@ -87,6 +87,14 @@ def cmd_bench(args) -> int:
     from . import load_robot
     from .bench import bench_gjk, format_gjk
 
+    if args.what == "urdf":
+        from .bench import bench_urdf, format_urdf
+
+        res = bench_urdf(
+            "baxter" if args.robot == "four_arm" else args.robot, states=args.states or 65_536
+        )
+        print(json.dumps(res, indent=2) if args.json else format_urdf(res))
+        return 1 if res["verdict_mismatches"] or res["false_free"] else 0
     robot = load_robot(args.robot)
     if args.what == "dlnet":
         from .bench import bench_dlnet, format_dlnet
@@ -387,9 +395,10 @@ def main(argv=None) -> int:
     bench = sub.add_parser("bench", help="benchmarks that print their figures")
     bench.add_argument(
         "what",
-        choices=["paper", "gjk", "dlnet", "guard"],
+        choices=["paper", "gjk", "dlnet", "guard", "urdf"],
         help="paper: Tables 3-8 and Fig. 18 with baselines; gjk: GJK vs coal; "
-        "dlnet: inference over the grid; guard: single-command latency",
+        "dlnet: inference over the grid; guard: single-command latency; urdf: an "
+        "example-robot-data robot (--robot baxter) against Pinocchio + coal",
     )
     bench.add_argument("--robot", default="four_arm")
     bench.add_argument(
@@ -401,7 +410,7 @@ def main(argv=None) -> int:
         type=int,
         default=None,
         help="paper: uniform sample of grid states per pair (default: the whole grid); "
-        "gjk: exact_check states (default 131072)",
+        "gjk: exact_check states (default 131072); urdf: random states (default 65536)",
     )
     bench.add_argument(
         "--data", default=None, help="paper: folder of DL-Train datasets (lookup-table baseline)"

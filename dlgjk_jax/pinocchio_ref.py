@@ -98,3 +98,31 @@ class PinocchioReference:
             hit = np.array([r.isCollision() for r in self.geometry_data.collisionResults])
             np.logical_or.at(out[s], self.pair_owner, hit)
         return out
+
+    def configurations(self, q: np.ndarray) -> np.ndarray:
+        """(nq, S) Pinocchio configurations for our (S, n_joints) states (column-major
+        batch, as `computeCollisionsInParallel` takes it)."""
+        return np.stack([self.pin_configuration(x) for x in q], 1)
+
+    def distance_loop(self, configurations: np.ndarray) -> None:
+        """`computeDistances` for each column of (nq, S) configurations; results are
+        left in `geometry_data` (the peer's fastest use from Python)."""
+        for x in configurations.T:
+            pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, x)
+
+    def collision_loop(self, configurations: np.ndarray) -> None:
+        """`computeCollisions` (every pair tested) for each column of (nq, S)."""
+        for x in configurations.T:
+            pin.computeCollisions(
+                self.model, self.data, self.geometry, self.geometry_data, x, False
+            )
+
+    def collisions_parallel(self, configurations: np.ndarray, threads: int) -> np.ndarray:
+        """(S,) bool, any pair colliding, from `computeCollisionsInParallel` over a
+        `GeometryPool` of `threads` (C++ threads; stops at a state's first collision)."""
+        if getattr(self, "_pool_threads", None) != threads:
+            self._pool = pin.GeometryPool(self.model, self.geometry, threads)
+            self._pool_threads = threads
+        return np.asarray(
+            pin.computeCollisionsInParallel(threads, self._pool, configurations, True, False)
+        )

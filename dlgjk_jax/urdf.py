@@ -497,3 +497,59 @@ def _limits(joint, path) -> tuple[float, float]:
     if not lo <= hi:
         raise RobotFileError(f"{path}: joint {joint.name!r}: lower limit {lo} exceeds upper {hi}")
     return lo, hi
+
+
+EXAMPLE_ROBOTS = {
+    "baxter": (
+        "baxter_description/urdf/baxter.urdf",
+        "baxter_description/srdf/baxter_manipulation.srdf",
+        {"left": "left_*", "right": "right_*"},
+    ),
+}
+"""Dual-arm robots of the `example-robot-data` package with arm groups: `{name: (URDF,
+SRDF, arms)}`. Baxter's `left_*` / `right_*` links with collision elements are the 11
+links of each arm from the shoulder to the gripper base (fingers not included):
+121 left-against-right collider pairs."""
+
+
+def example_robot_share() -> pathlib.Path:
+    """The `share` folder of the installed `example-robot-data` wheel (holds
+    `example-robot-data/robots/`; also the `package_dirs` its URDFs need).
+
+    Raises:
+      ImportError: the package is not installed (`pip install 'dlgjk_jax[robots]'`).
+    """
+    from importlib import metadata
+
+    try:
+        dist = metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError:
+        raise ImportError(
+            "example-robot-data is not installed: pip install 'dlgjk_jax[robots]'"
+        ) from None
+    share = pathlib.Path(str(dist.locate_file("cmeel.prefix/share")))
+    if not (share / "example-robot-data" / "robots").is_dir():
+        raise ImportError(f"example-robot-data is installed but {share} has no robots/")
+    return share
+
+
+def example_robot(name: str = "baxter", *, srdf: bool = False, **options) -> Robot:
+    """A robot of `EXAMPLE_ROBOTS` loaded from the installed `example-robot-data`.
+
+    Args:
+      name: key of `EXAMPLE_ROBOTS`.
+      srdf: also apply the package's SRDF disabled pairs.
+      **options: passed to `robot_from_urdf` (e.g. `self_collision=True`).
+    """
+    if name not in EXAMPLE_ROBOTS:
+        raise KeyError(f"no example robot {name!r}; known: {sorted(EXAMPLE_ROBOTS)}")
+    urdf, srdf_file, arms = EXAMPLE_ROBOTS[name]
+    share = example_robot_share()
+    robots = share / "example-robot-data" / "robots"
+    return robot_from_urdf(
+        robots / urdf,
+        arms=arms,
+        srdf=robots / srdf_file if srdf else None,
+        package_dirs=[share],
+        **options,
+    )
