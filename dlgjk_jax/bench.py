@@ -692,9 +692,7 @@ def bench_urdf(name: str = "baxter", *, states: int = 65_536, threads: int = 2, 
     robot = example_robot(name)
     ref = PinocchioReference(robot)
     rng = np.random.default_rng(seed)
-    lower = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
-    upper = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
-    q = rng.uniform(lower, upper, (states, robot.n_joints))
+    q = rng.uniform(*robot.sample_range, (states, robot.n_joints))
     q32 = q.astype(np.float32)
     chunk = collision.DEFAULT_CHUNK
     start = time.perf_counter()

@@ -499,4 +499,5 @@ def bucket_sizes(chunk_size: int = DEFAULT_CHUNK) -> list[int]:
 
 def robot_home(robot: Robot, dtype=np.float32) -> np.ndarray:
     """(n_joints,) a configuration inside the limits (mid-range; used for padding)."""
-    return ((robot.lower + robot.upper) / 2).astype(dtype)
+    lower, upper = robot.sample_range
+    return ((lower + upper) / 2).astype(dtype)

@@ -147,6 +147,14 @@ class Robot:
         """(n_joints,) True where the joint is prismatic (metres)."""
         return np.array([t == "prismatic" for t in self.joint_types])
 
+    @property
+    def sample_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper), each (n_joints,): the limits, with [-pi, pi] for continuous
+        joints (a full turn): where random or mid-range configurations are drawn."""
+        lower = np.where(np.isfinite(self.lower), self.lower, -np.pi)
+        upper = np.where(np.isfinite(self.upper), self.upper, np.pi)
+        return lower, upper
+
     def link_index(self, name: str) -> int:
         """Index into `links` (and into `forward_kinematics`' link axis), e.g. `"RF.T2"`."""
         for i, link in enumerate(self.links):

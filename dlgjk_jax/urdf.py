@@ -400,48 +400,53 @@ def robot_from_urdf(
     for p in pairs:
         if len(p) != 2 or any(a not in arm_names for a in p) or p[0] == p[1]:
             raise RobotFileError(f"{path}: pairs: {p!r} is not two different arms of {arm_names}")
-    if self_collision:
-        pairs += [(a, a) for a in arm_names]
     disabled = frozenset() if srdf is None else read_srdf_disabled(srdf, set(link_names))
 
-    content = {
-        "urdf": path.name,
-        "links": [
-            [
-                lk.name,
-                lk.parent,
-                lk.origin.tolist(),
-                lk.axis.tolist(),
-                lk.joint,
-                lk.prismatic,
-                lk.scale,
-                lk.offset,
-            ]
-            for lk in links
-        ],
-        "joints": [
-            [j.name, t, lo, hi] for j, t, lo, hi in zip(q_joints, types, lower, upper, strict=True)
-        ],
-        "colliders": [[c.arm, c.link, c.name, c.points.tolist()] for c in colliders],
-        "pairs": pairs,
-        "disabled": sorted(sorted(d) for d in disabled),
-    }
-    canonical = json.dumps(content, sort_keys=True, separators=(",", ":"), allow_nan=True)
-    robot_out = Robot(
-        name=name or robot.name,
-        source=str(path),
-        fingerprint=hashlib.sha256(canonical.encode()).hexdigest(),
-        arm_names=arm_names,
-        joint_names=tuple(j.name for j in q_joints),
-        joint_types=tuple(types),
-        lower=np.array(lower, float),
-        upper=np.array(upper, float),
-        step=np.zeros(len(q_joints)),
-        links=tuple(links),
-        pairs=tuple(pairs),
-        colliders=tuple(colliders),
-        disabled=disabled,
-    )
+    def build(pairs):
+        content = {
+            "urdf": path.name,
+            "links": [
+                [
+                    lk.name,
+                    lk.parent,
+                    lk.origin.tolist(),
+                    lk.axis.tolist(),
+                    lk.joint,
+                    lk.prismatic,
+                    lk.scale,
+                    lk.offset,
+                ]
+                for lk in links
+            ],
+            "joints": [
+                [j.name, t, lo, hi]
+                for j, t, lo, hi in zip(q_joints, types, lower, upper, strict=True)
+            ],
+            "colliders": [[c.arm, c.link, c.name, c.points.tolist()] for c in colliders],
+            "pairs": pairs,
+            "disabled": sorted(sorted(d) for d in disabled),
+        }
+        canonical = json.dumps(content, sort_keys=True, separators=(",", ":"), allow_nan=True)
+        return Robot(
+            name=name or robot.name,
+            source=str(path),
+            fingerprint=hashlib.sha256(canonical.encode()).hexdigest(),
+            arm_names=arm_names,
+            joint_names=tuple(j.name for j in q_joints),
+            joint_types=tuple(types),
+            lower=np.array(lower, float),
+            upper=np.array(upper, float),
+            step=np.zeros(len(q_joints)),
+            links=tuple(links),
+            pairs=tuple(pairs),
+            colliders=tuple(colliders),
+            disabled=disabled,
+        )
+
+    robot_out = build(pairs)
+    if self_collision:  # arms with checkable pairs within themselves
+        pairs += [(a, a) for a in arm_names if robot_out.collider_pairs(a, a)]
+        robot_out = build(pairs)
     for a, b in pairs:
         if not robot_out.collider_pairs(a, b):
             raise RobotFileError(f"{path}: arm pair {a}-{b}: every collider pair is disabled")

@@ -1,0 +1,218 @@
+"""URDF files become `Robot`s: a two-arm tree with a shared torso joint, a continuous,
+a prismatic and a mimic joint. References: yourdfpy's forward kinematics (its own
+parser and joint model) and coal's distances of the posed hulls."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("yourdfpy", reason="yourdfpy is in the 'test' extra")
+coal = pytest.importorskip("coal", reason="coal is in the 'test' extra")
+
+import yourdfpy  # noqa: E402
+
+import dlgjk_jax  # noqa: E402
+from dlgjk_jax import RobotFileError  # noqa: E402
+from dlgjk_jax.kinematics import motion_bounds  # noqa: E402
+
+TWO_ARMS = """<?xml version="1.0"?>
+<robot name="twin">
+  <link name="base"><collision><geometry><box size="0.3 0.3 0.1"/></geometry></collision></link>
+  <link name="torso"/>
+  <link name="l_upper"><collision><origin xyz="0 0 0.15"/>
+    <geometry><cylinder radius="0.04" length="0.3"/></geometry></collision></link>
+  <link name="l_fore"><collision><origin xyz="0.12 0 0" rpy="0 1.5707963 0"/>
+    <geometry><cylinder radius="0.03" length="0.25"/></geometry></collision></link>
+  <link name="l_hand"><collision><geometry><sphere radius="0.05"/></geometry></collision></link>
+  <link name="r_upper"><collision><origin xyz="0 0 0.15"/>
+    <geometry><cylinder radius="0.04" length="0.3"/></geometry></collision></link>
+  <link name="r_fore"><collision><origin xyz="0.1 0 0"/>
+    <geometry><box size="0.2 0.05 0.05"/></geometry></collision></link>
+  <link name="r_finger"><collision><geometry><box size="0.02 0.02 0.06"/></geometry>
+    </collision></link>
+  <link name="head"><collision><geometry><sphere radius="0.08"/></geometry></collision></link>
+  <joint name="waist" type="revolute"><parent link="base"/><child link="torso"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-0.5" upper="0.5"/></joint>
+  <joint name="head_pan" type="revolute"><parent link="torso"/><child link="head"/>
+    <origin xyz="0 0 0.6"/><axis xyz="0 0 1"/><limit lower="-1" upper="1"/></joint>
+  <joint name="l_shoulder" type="revolute"><parent link="torso"/><child link="l_upper"/>
+    <origin xyz="0 0.2 0.3" rpy="0 0.3 0"/><axis xyz="1 0 0"/>
+    <limit lower="-2" upper="2"/></joint>
+  <joint name="l_elbow" type="continuous"><parent link="l_upper"/><child link="l_fore"/>
+    <origin xyz="0 0 0.3"/><axis xyz="0.6 0 0.8"/></joint>
+  <joint name="l_wrist" type="fixed"><parent link="l_fore"/><child link="l_hand"/>
+    <origin xyz="0.26 0 0" rpy="0.1 0.2 0.3"/></joint>
+  <joint name="r_shoulder" type="revolute"><parent link="torso"/><child link="r_upper"/>
+    <origin xyz="0 -0.2 0.3" rpy="0 -0.3 0"/><axis xyz="1 0 0"/>
+    <limit lower="-2" upper="2"/></joint>
+  <joint name="r_slide" type="prismatic"><parent link="r_upper"/><child link="r_fore"/>
+    <origin xyz="0 0 0.3"/><axis xyz="1 0 0"/><limit lower="0" upper="0.15"/></joint>
+  <joint name="r_grip" type="revolute"><parent link="r_fore"/><child link="r_finger"/>
+    <origin xyz="0.22 0 0"/><axis xyz="0 0 1"/><limit lower="-3" upper="3"/>
+    <mimic joint="l_shoulder" multiplier="-0.5" offset="0.1"/></joint>
+</robot>
+"""
+
+SRDF = """<?xml version="1.0"?>
+<robot name="twin">
+  <disable_collisions link1="l_upper" link2="r_upper" reason="Never"/>
+  <disable_collisions link1="l_hand" link2="l_upper" reason="Default"/>
+</robot>
+"""
+
+ARMS = {"left": "l_*", "right": ["r_upper", "r_fore", "r_finger"]}
+
+
+@pytest.fixture
+def twin(tmp_path):
+    path = tmp_path / "twin.urdf"
+    path.write_text(TWO_ARMS)
+    return path
+
+
+def _random_q(robot, rng, n):
+    lower = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+    upper = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+    return rng.uniform(lower, upper, (n, robot.n_joints))
+
+
+def _yourdfpy_frames(path, robot, q):
+    """{link: (4, 4)} from yourdfpy for our q (its actuated joints are ours)."""
+    model = yourdfpy.URDF.load(str(path), load_meshes=False, load_collision_meshes=False)
+    model.update_cfg({name: v for name, v in zip(robot.joint_names, q, strict=True)})
+    return {lk.name: model.get_transform(lk.name, "base") for lk in robot.links}
+
+
+def test_loads_arms_joints_and_pairs(twin):
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    # the head moves no arm collider and the base is not in an arm: both left out
+    assert robot.joint_names == ("waist", "l_shoulder", "l_elbow", "r_shoulder", "r_slide")
+    assert robot.joint_types == ("revolute", "revolute", "continuous", "revolute", "prismatic")
+    assert robot.lower[2] == -np.inf and robot.upper[2] == np.inf
+    assert robot.pairs == (("left", "right"),)
+    assert [c.arm for c in robot.colliders] == ["left"] * 3 + ["right"] * 3
+    assert len(robot.collider_pairs("left", "right")) == 9
+    assert all(len(c.points) <= 64 for c in robot.colliders)
+    # the waist moves both arms; r_grip follows l_shoulder (mimic): l_shoulder moves both
+    moves = robot.arm_joints()
+    assert moves[:, 0].all() and moves[:, 1].all()
+    assert not moves[0, 4] and moves[1, 4]
+
+
+def test_forward_kinematics_equals_yourdfpy(twin, rng):
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    for q in _random_q(robot, rng, 20):
+        ours = np.asarray(dlgjk_jax.forward_kinematics(robot, q))
+        theirs = _yourdfpy_frames(twin, robot, q)
+        for i, link in enumerate(robot.links):
+            np.testing.assert_allclose(ours[i], theirs[link.name], atol=1e-12)
+
+
+def test_exact_check_equals_coal_on_posed_hulls(twin, rng):
+    """Verdicts and distances against coal on the hulls posed by yourdfpy."""
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    q = _random_q(robot, rng, 300)
+    q[:, robot.joint_names.index("waist")] = 0.0
+    q[:100, 1], q[:100, 3] = 1.2, -1.2  # arms swung towards each other: contacts
+    res = dlgjk_jax.exact_check(robot, q)
+
+    def hull(points):
+        v = coal.StdVec_Vec3s()
+        v.extend(points)
+        return coal.Convex.convexHull(v, False, "")
+
+    pairs = robot.collider_pairs("left", "right")
+    collided = 0
+    for s in range(len(q)):
+        frames = _yourdfpy_frames(twin, robot, q[s])
+        posed = []
+        for c in robot.colliders:
+            t = frames[robot.links[c.link].name]
+            posed.append(hull(c.points @ t[:3, :3].T + t[:3, 3]))
+        dists = [
+            coal.distance(posed[i], coal.Transform3s(), posed[j], coal.Transform3s(),
+                          coal.DistanceRequest(), coal.DistanceResult())
+            for i, j in pairs
+        ]  # fmt: skip
+        d = min(dists)
+        if abs(d) > 1e-6:
+            assert bool(res.collision[s]) == (d < 0), (s, d)
+        if d > 1e-6:
+            np.testing.assert_allclose(res.distance[s], d, atol=1e-9)
+        collided += d < 0
+    assert 10 < collided < 290  # both verdicts occur
+
+
+def test_srdf_disables_pairs_and_self_collision_skips_adjacent_links(twin, tmp_path):
+    srdf = tmp_path / "twin.srdf"
+    srdf.write_text(SRDF)
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS, srdf=srdf, self_collision=True)
+    names = {(robot.links[robot.colliders[i].link].name,
+              robot.links[robot.colliders[j].link].name)
+             for a, b in robot.pairs for i, j in robot.collider_pairs(a, b)}  # fmt: skip
+    assert ("l_upper", "r_upper") not in names
+    assert len([n for n in names if n[0].startswith("l") and n[1].startswith("r")]) == 8
+    # left: upper-fore adjacent, upper-hand disabled, fore-hand adjacent (fixed joint)
+    assert not any(n[0].startswith("l") and n[1].startswith("l") for n in names)
+    # right: upper-fore, fore-finger adjacent; upper-finger checked
+    assert [n for n in names if n[0].startswith("r")] == [("r_upper", "r_finger")]
+
+
+def test_motion_bound_holds_on_the_tree(twin, rng):
+    """No collider point moves more than sum_k |dq_k| rho_k over a straight segment."""
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    rho = motion_bounds(robot)
+    assert np.all(rho[[0, 1, 2, 3]] > 0) and rho[4] == 1.0
+    for _ in range(20):
+        qa, qb = _random_q(robot, rng, 2)
+        bound = np.abs(qb - qa) @ rho
+        fa = np.asarray(dlgjk_jax.forward_kinematics(robot, qa))
+        for t in np.linspace(0, 1, 11):
+            ft = np.asarray(dlgjk_jax.forward_kinematics(robot, qa + t * (qb - qa)))
+            for c in robot.colliders:
+                pa = c.points @ fa[c.link, :3, :3].T + fa[c.link, :3, 3]
+                pt = c.points @ ft[c.link, :3, :3].T + ft[c.link, :3, 3]
+                assert np.linalg.norm(pt - pa, axis=1).max() <= t * bound + 1e-9
+
+
+@pytest.mark.parametrize(
+    "options,message",
+    [
+        ({"arms": {"left": "x_*"}}, "no link matches 'x_\\*'"),
+        ({"arms": {"left": "l_*", "right": ["l_fore"]}}, "'l_fore' is in arms"),
+        ({"arms": {"left": "l_*", "right": ["torso"]}}, "no collision elements"),
+        ({"arms": {"left": "l_*", "right": "r_*"}, "pairs": [("left", "up")]}, "pairs"),
+    ],
+)
+def test_bad_arm_groups_name_the_problem(twin, options, message):
+    with pytest.raises(RobotFileError, match=message):
+        dlgjk_jax.load_robot(twin, **options)
+
+
+def test_bad_srdf_and_joints_are_errors(twin, tmp_path):
+    bad = tmp_path / "bad.srdf"
+    bad.write_text('<robot><disable_collisions link1="l_upper" link2="nope"/></robot>')
+    with pytest.raises(RobotFileError, match="no link 'nope'"):
+        dlgjk_jax.load_robot(twin, arms=ARMS, srdf=bad)
+    bad.write_text('<robot><disable_collisions link1="l_upper"')
+    with pytest.raises(RobotFileError, match="not well-formed"):
+        dlgjk_jax.load_robot(twin, arms=ARMS, srdf=bad)
+    floating = tmp_path / "floating.urdf"
+    floating.write_text(
+        TWO_ARMS.replace('name="waist" type="revolute"', 'name="waist" type="floating"')
+    )
+    with pytest.raises(RobotFileError, match="'waist': type 'floating'"):
+        dlgjk_jax.load_robot(floating, arms=ARMS)
+
+
+def test_out_of_range_and_nan_are_refused(twin):
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    q = np.zeros(robot.n_joints)
+    q[robot.joint_names.index("r_slide")] = 0.2  # above 0.15
+    with pytest.raises(ValueError, match="r_slide"):
+        dlgjk_jax.exact_check(robot, q)
+    assert dlgjk_jax.exact_check(robot, q, on_invalid="collision").collision
+    q[robot.joint_names.index("r_slide")] = 0.0
+    q[robot.joint_names.index("l_elbow")] = np.nan  # continuous: any finite value
+    assert dlgjk_jax.exact_check(robot, q, on_invalid="collision").collision
+    q[robot.joint_names.index("l_elbow")] = 40.0
+    assert dlgjk_jax.exact_check(robot, q).collision.shape == ()
