@@ -1,0 +1,103 @@
+"""A real dual-arm robot (Baxter, from example-robot-data) against Pinocchio + coal.
+
+Pinocchio reads the same URDF with its own parser and kinematics; its geometry model
+holds our hulls on the same links with the same collider pairs (`pinocchio_ref`).
+Needs the optional `robots` extra (pip install -e '.[robots]'); skipped without it.
+"""
+
+import numpy as np
+import pytest
+
+pin = pytest.importorskip(
+    "pinocchio", reason="the 'robots' extra is not installed: pip install -e '.[robots]'"
+)
+
+import dlgjk_jax  # noqa: E402
+from dlgjk_jax import urdf  # noqa: E402
+from dlgjk_jax.bench import VERDICT_TOLERANCE_M  # noqa: E402
+from dlgjk_jax.paths import DISTANCE_ABSOLUTE_ERROR, DISTANCE_RELATIVE_ERROR  # noqa: E402
+from dlgjk_jax.pinocchio_ref import PinocchioReference  # noqa: E402
+
+try:
+    urdf.example_robot_share()
+except ImportError as err:
+    pytest.skip(str(err), allow_module_level=True)
+
+STATES = 10_000
+
+
+@pytest.fixture(scope="module")
+def baxter():
+    return urdf.example_robot("baxter")
+
+
+@pytest.fixture(scope="module")
+def reference(baxter):
+    return PinocchioReference(baxter)
+
+
+def test_baxter_loads_with_its_arm_groups(baxter):
+    assert baxter.n_joints == 14
+    assert {n[:-3] for n in baxter.joint_names} == {"left", "right"}
+    assert len(baxter.colliders) == 22
+    assert len(baxter.collider_pairs("left", "right")) == 121
+    assert all(4 <= len(c.points) <= 64 for c in baxter.colliders)
+
+
+def test_forward_kinematics_equals_pinocchio(baxter, reference, rng):
+    q = rng.uniform(*baxter.sample_range, (30, baxter.n_joints))
+    ours = np.asarray(dlgjk_jax.forward_kinematics(baxter, q))
+    data = reference.model.createData()
+    for s in range(len(q)):
+        pin.framesForwardKinematics(reference.model, data, reference.pin_configuration(q[s]))
+        for i, link in enumerate(baxter.links):
+            placement = data.oMf[reference.model.getFrameId(link.name)]
+            np.testing.assert_allclose(ours[s, i, :3, :3], placement.rotation, atol=1e-12)
+            np.testing.assert_allclose(ours[s, i, :3, 3], placement.translation, atol=1e-12)
+
+
+def test_verdicts_equal_pinocchio_on_10000_random_states(baxter, reference, rng):
+    """float32 exact_check against computeDistances and computeCollisions: verdicts
+    equal wherever the reference distance is farther than VERDICT_TOLERANCE_M from
+    zero; free states' distances within GJK's relative gap + the absolute allowance."""
+    q = rng.uniform(*baxter.sample_range, (STATES, baxter.n_joints))
+    res = dlgjk_jax.exact_check(baxter, q.astype(np.float32))
+    dist = reference.distances(q).min(1)
+    coll = reference.collisions(q)[:, 0]
+    assert 100 < coll.sum() < STATES - 100  # both verdicts are exercised
+    clear = np.abs(dist) > VERDICT_TOLERANCE_M
+    np.testing.assert_array_equal(res.collision[clear], coll[clear])
+    np.testing.assert_array_equal(res.collision[clear], dist[clear] < 0)
+    assert not np.any(~res.collision & coll)  # no free verdict where coal collides
+    free = ~res.collision
+    err = np.abs(res.distance[free] - dist[free])
+    assert np.all(err <= DISTANCE_RELATIVE_ERROR * dist[free] + DISTANCE_ABSOLUTE_ERROR)
+
+
+def test_srdf_disables_the_pairs_pinocchio_removes(reference, tmp_path):
+    """Our SRDF reading against pinocchio.removeCollisionPairs on the same geometry."""
+    share = urdf.example_robot_share()
+    srdf = share / "example-robot-data/robots" / urdf.EXAMPLE_ROBOTS["baxter"][1]
+    ours = urdf.example_robot("baxter", srdf=True)
+    model, geometry = reference.model, reference.geometry.copy()
+    pin.removeCollisionPairs(model, geometry, str(srdf))
+    theirs = {
+        frozenset((geometry.geometryObjects[p.first].name, geometry.geometryObjects[p.second].name))
+        for p in geometry.collisionPairs
+    }
+    names = {
+        frozenset((f"{ours.colliders[i].arm}/{ours.colliders[i].name}",
+                   f"{ours.colliders[j].arm}/{ours.colliders[j].name}"))
+        for i, j in ours.collider_pairs("left", "right")
+    }  # fmt: skip
+    assert len(theirs) < 121
+    assert names == theirs
+
+
+def test_bench_urdf_runs_and_agrees(monkeypatch):
+    from dlgjk_jax.bench import bench_urdf
+
+    res = bench_urdf("baxter", states=2048)
+    assert res["collider_pairs"] == 121
+    assert res["verdict_mismatches"] == 0 and res["false_free"] == 0
+    assert res["exact_check_states_per_s"] > 0 and res["compute_distances_states_per_s"] > 0
