@@ -35,7 +35,8 @@ class DLNet(nn.Module):
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        """x: (..., 3) normalised reduced coordinates. Returns (...) logits of p_free."""
+        """x: (..., n_in) normalised inputs (the paper's 3 reduced coordinates, or a
+        sampled pair's joint values). Returns (...) logits of p_free."""
         for width in self.hidden:
             x = nn.relu(nn.Dense(width)(x))
         return nn.Dense(1)(x)[..., 0]
@@ -64,24 +65,25 @@ class Normaliser:
         return (reduced - center) / half
 
 
-def init_params(hidden: Sequence[int] = PAPER_HIDDEN, seed: int = 0):
-    """Initial parameters (Flax default initialisers, fixed seed)."""
-    return DLNet(tuple(hidden)).init(jax.random.PRNGKey(seed), jnp.zeros((1, 3), jnp.float32))
+def init_params(hidden: Sequence[int] = PAPER_HIDDEN, seed: int = 0, n_inputs: int = 3):
+    """Initial parameters (Flax default initialisers, fixed seed) for n_inputs inputs."""
+    x = jnp.zeros((1, n_inputs), jnp.float32)
+    return DLNet(tuple(hidden)).init(jax.random.PRNGKey(seed), x)
 
 
 def logit_free(params, x: jax.Array, hidden: Sequence[int] = PAPER_HIDDEN) -> jax.Array:
-    """Logit of `p_free` for normalised inputs x: (..., 3) -> (...)."""
+    """Logit of `p_free` for normalised inputs x: (..., n_in) -> (...)."""
     return DLNet(tuple(hidden)).apply(params, x)
 
 
 @functools.partial(jax.jit, static_argnames=("hidden",))
 def batched_logits(params, x: jax.Array, hidden: tuple[int, ...] = PAPER_HIDDEN) -> jax.Array:
-    """(N, 3) normalised inputs -> (N,) float32 logits (one state per row)."""
+    """(N, n_in) normalised inputs -> (N,) float32 logits (one state per row)."""
     return jax.vmap(lambda row: logit_free(params, row, hidden))(x)
 
 
 def evaluate(params, x: np.ndarray, hidden: Sequence[int] = PAPER_HIDDEN, chunk: int = 1 << 20):
-    """(N, 3) normalised inputs -> (N,) float32 logits, in fixed-size chunks (one
+    """(N, n_in) normalised inputs -> (N,) float32 logits, in fixed-size chunks (one
     compilation; the last chunk is padded)."""
     hidden = tuple(hidden)
     out = np.empty(len(x), np.float32)
@@ -89,7 +91,7 @@ def evaluate(params, x: np.ndarray, hidden: Sequence[int] = PAPER_HIDDEN, chunk:
         part = x[start : start + chunk]
         n = len(part)
         if n < chunk and len(x) > chunk:
-            part = np.concatenate([part, np.zeros((chunk - n, 3), part.dtype)])
+            part = np.concatenate([part, np.zeros((chunk - n, x.shape[1]), part.dtype)])
         out[start : start + n] = np.asarray(batched_logits(params, jnp.asarray(part), hidden))[:n]
     return out
 
@@ -123,7 +125,7 @@ def _train_epoch_fn(cfg: TrainConfig):
 
     @jax.jit
     def run(params, opt_state, xs, ys, ws):
-        """scan over minibatches: xs (steps, B, 3), ys, ws (steps, B)."""
+        """scan over minibatches: xs (steps, B, n_in), ys, ws (steps, B)."""
 
         def step(carry, batch):
             params, opt_state = carry
@@ -147,7 +149,7 @@ def train(
     """Fit DLNet to labelled states.
 
     Args:
-      x: (N, 3) float32 normalised reduced coordinates.
+      x: (N, n_in) float32 normalised inputs (reduced coordinates or joint values).
       free: (N,) bool target (True: free, p_free -> 1).
       cfg: training settings.
       progress: show a tqdm bar over epochs with the loss.
@@ -162,7 +164,7 @@ def train(
     y = np.asarray(free, np.float32)
     w = np.where(free, 1.0, cfg.unsafe_weight).astype(np.float32)
     rng = np.random.default_rng(cfg.seed)
-    params = init_params(cfg.hidden, cfg.seed)
+    params = init_params(cfg.hidden, cfg.seed, x.shape[1])
     steps_per_call = 512
     block = steps_per_call * cfg.batch_size
     tx, run = _train_epoch_fn(cfg)
@@ -186,7 +188,7 @@ def train(
                 params, opt_state, loss = run(
                     params,
                     opt_state,
-                    jnp.asarray(x[idx].reshape(*shape, 3)),
+                    jnp.asarray(x[idx].reshape(*shape, x.shape[1])),
                     jnp.asarray(y[idx].reshape(shape)),
                     jnp.asarray(weights[idx].reshape(shape)),
                 )

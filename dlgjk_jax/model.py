@@ -126,7 +126,7 @@ def load_model(path, robot: Robot | None = None, pair=None) -> PairModel:
         want = "-".join(robot.pairs[robot.pair_index(pair)]) if robot else "-".join(pair)
         if meta["pair"] != want:
             raise ModelError(f"{path}: a model for pair {meta['pair']}, not {want}")
-    template = init_params(tuple(meta["hidden"]))
+    template = init_params(tuple(meta["hidden"]), n_inputs=int(meta.get("n_inputs", 3)))
     try:
         params = flax.serialization.from_bytes(template, params_bytes)
     except Exception as err:

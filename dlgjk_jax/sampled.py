@@ -1,0 +1,205 @@
+"""DLNet for arm pairs moved by many joints: sampled training, a statistical bound.
+
+The paper's DLNet sees three reduced coordinates and its K is certified over an
+exhaustive grid (`model.py`, `threshold.py`). An arm pair of a URDF robot is moved by
+all the joints above its colliders (Baxter's left-right pair: 14), and a grid over
+them is out of reach. Here the network's input is those joints' values, normalised to
+[-1, 1] over `Robot.sample_range`, and three independent uniform samples do the rest:
+
+1. train: labels from `exact_check` (free or not), DLNet fitted as in `dlnet.train`;
+2. calibrate: K = the largest logit of a not-free calibration state, plus the slack
+   `threshold.GATE_SLACK_LOGIT` (the paper's K selection, on a sample);
+3. hold out: N states never used for fitting or for K. If none of them is not-free
+   with a logit above K, the false-"free" rate of the gate is below 3/N with 95 %
+   confidence (the rule of three: (1 - 3/N)^N < e^-3 < 0.05); with k > 0 such states
+   the bound is the one-sided 95 % Clopper-Pearson bound. Either way it is a
+   **statistical** bound on uniformly drawn configurations, not the certified,
+   every-configuration guarantee of `four_arm`'s models: the model metadata says so
+   (`mode = "sampled"`, `statistical_bound`), and `check_statistical` names it.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .collision import exact_check, validate_q
+from .dlnet import Normaliser, TrainConfig, evaluate, train
+from .model import PairModel
+from .robot import Robot
+from .threshold import GATE_SLACK_LOGIT
+
+SAMPLED_HIDDEN = (64, 64, 16)
+"""Default hidden layers for joint-space inputs (the paper's 12:24:6 is for three)."""
+SAMPLED_CONFIG = TrainConfig(hidden=SAMPLED_HIDDEN, epochs=30)
+CONFIDENCE = 0.95
+
+
+def pair_joints(robot: Robot, pair) -> np.ndarray:
+    """Indices of the joints that move the colliders of either arm of `pair`."""
+    a, b = robot.pairs[robot.pair_index(pair)]
+    moves = robot.arm_joints()
+    return np.flatnonzero(moves[robot.arm_index(a)] | moves[robot.arm_index(b)])
+
+
+def sample_states(robot: Robot, pair, n: int, seed: int) -> np.ndarray:
+    """(n, n_joints) uniform states over the pair's joints (`sample_range`), the other
+    joints at mid-range; float32."""
+    from .collision import robot_home
+
+    rng = np.random.default_rng(seed)
+    q = np.tile(robot_home(robot, np.float64), (n, 1))
+    joints = pair_joints(robot, pair)
+    lower, upper = robot.sample_range
+    q[:, joints] = rng.uniform(lower[joints], upper[joints], (n, len(joints)))
+    return q.astype(np.float32)
+
+
+def false_free_bound(false_free: int, n: int, confidence: float = CONFIDENCE) -> float:
+    """One-sided upper confidence bound on a rate from `false_free` events in n trials:
+    3/n for none (rule of three), else Clopper-Pearson."""
+    if false_free == 0:
+        return 3.0 / n
+    from scipy.stats import beta
+
+    return float(beta.ppf(confidence, false_free + 1, n - false_free))
+
+
+def _inputs(model_meta: dict, q: np.ndarray) -> np.ndarray:
+    joints = np.asarray(model_meta["joint_index"])
+    n = model_meta["normaliser"]
+    norm = Normaliser(tuple(n["center"]), tuple(n["half_range"]))
+    return norm(np.asarray(q, np.float32)[..., joints]).astype(np.float32)
+
+
+def sampled_logits(model: PairModel, q: np.ndarray) -> np.ndarray:
+    """(N,) float32 logits of p_free for (N, n_joints) states."""
+    return evaluate(model.params, _inputs(model.metadata, q), model.hidden)
+
+
+def fit_sampled_model(
+    robot: Robot,
+    pair,
+    *,
+    train_states: int = 200_000,
+    calibrate_states: int = 100_000,
+    holdout_states: int = 100_000,
+    cfg: TrainConfig = SAMPLED_CONFIG,
+    seed: int = 0,
+    progress: bool = True,
+) -> PairModel:
+    """Train DLNet on sampled states of a pair, select K, measure the held-out bound.
+
+    Returns:
+      A `PairModel` (mode "sampled"); `metadata["statistical_bound"]` holds the
+      held-out count, false "free" count and the 95 % upper bound on their rate, and
+      `metadata["threshold"]` K, K_min (calibration) and P on the held-out sample.
+    """
+    from . import __version__
+
+    a, b = robot.pairs[robot.pair_index(pair)]
+    pairs = ((a, b),)
+    joints = pair_joints(robot, pair)
+    lower, upper = robot.sample_range
+    center, half = (lower + upper) / 2, np.maximum((upper - lower) / 2, 1e-12)
+    meta = {
+        "robot": robot.name,
+        "robot_fingerprint": robot.fingerprint,
+        "pair": f"{a}-{b}",
+        "mode": "sampled",
+        "hidden": list(cfg.hidden),
+        "n_inputs": int(len(joints)),
+        "joints": [robot.joint_names[j] for j in joints],
+        "joint_index": [int(j) for j in joints],
+        "normaliser": {
+            "center": [float(v) for v in center[joints]],
+            "half_range": [float(v) for v in half[joints]],
+        },
+        "margin_m": 0.0,
+        "version": __version__,
+    }
+    sets = {}
+    start = time.perf_counter()
+    for k, (name, n) in enumerate(
+        (("train", train_states), ("calibrate", calibrate_states), ("holdout", holdout_states))
+    ):
+        q = sample_states(robot, pair, n, seed + 1000 * (k + 1))
+        free = ~exact_check(robot, q, pairs=pairs, progress=progress and f"label {name}").collision
+        sets[name] = (q, free)
+    label_s = time.perf_counter() - start
+    x_train = _inputs(meta, sets["train"][0])
+    params, losses, seconds, _ = train(x_train, sets["train"][1], cfg, progress=progress)
+    model = PairModel(params=params, metadata=meta)
+
+    logits_cal = sampled_logits(model, sets["calibrate"][0])
+    unsafe_cal = ~sets["calibrate"][1]
+    logit_k_min = float(logits_cal[unsafe_cal].max()) if unsafe_cal.any() else -np.inf
+    logit_k = logit_k_min + GATE_SLACK_LOGIT
+    q_h, free_h = sets["holdout"]
+    logits_h = sampled_logits(model, q_h)
+    false_free = int(np.sum(~free_h & (logits_h > logit_k)))
+    meta.update(
+        {
+            "threshold": {
+                "logit_k_min": logit_k_min,
+                "logit_k": logit_k,
+                "k_min": float(1 / (1 + np.exp(-logit_k_min))),
+                "k": float(1 / (1 + np.exp(-logit_k))),
+                "p": float(np.mean(logits_h <= logit_k)),
+                "p_unsafe": float(np.mean(~free_h)),
+            },
+            "statistical_bound": {
+                "kind": "statistical (uniform held-out sample), not certified",
+                "holdout_states": int(len(q_h)),
+                "false_free": false_free,
+                "confidence": CONFIDENCE,
+                "false_free_rate_upper": false_free_bound(false_free, len(q_h)),
+            },
+            "samples": {
+                "train": train_states,
+                "calibrate": calibrate_states,
+                "holdout": holdout_states,
+                "seed": seed,
+                "labelling_s": label_s,
+            },
+            "loss_curve": [float(v) for v in losses],
+            "training": {"seconds": seconds, "epochs": cfg.epochs, "lr": cfg.learning_rate},
+        }
+    )
+    return PairModel(params=params, metadata=meta)
+
+
+def check_statistical(robot: Robot, models, q, *, on_invalid: str = "raise"):
+    """Two-level check with sampled models: GJK (`exact_check`) only where some pair's
+    gate says "at risk" (logit <= K) or the state is invalid.
+
+    A "free" verdict here is as good as the models' statistical bound
+    (`metadata["statistical_bound"]`), not certified: use `exact_check` where every
+    verdict must be exact.
+
+    Args:
+      robot: the robot the models were trained for (checked by fingerprint).
+      models: `PairModel`s with mode "sampled", one per pair to check.
+      q: (S, n_joints) joint values, SI units.
+
+    Returns:
+      (collision, at_risk): (S,) bool verdicts and (S, n_models) bool gate decisions.
+    """
+    q = validate_q(robot, q, on_invalid=on_invalid).reshape(-1, robot.n_joints)
+    valid = np.all(np.isfinite(q) & (q >= robot.lower) & (q <= robot.upper), axis=-1)
+    collision = ~valid
+    at_risk = np.zeros((len(q), len(models)), bool)
+    for m, model in enumerate(models):
+        meta = model.metadata
+        if meta.get("mode") != "sampled" or meta["robot_fingerprint"] != robot.fingerprint:
+            raise ValueError(
+                f"model for {meta['robot']!r} {meta['pair']}: not a sampled model of this robot"
+            )
+        risk = ~valid | (sampled_logits(model, np.where(valid[:, None], q, 0)) <= model.logit_k)
+        at_risk[:, m] = risk
+        idx = np.flatnonzero(risk & valid)
+        if len(idx):
+            pair = (tuple(meta["pair"].split("-")),)
+            collision[idx] |= exact_check(robot, q[idx], pairs=pair).collision
+    return collision, at_risk
