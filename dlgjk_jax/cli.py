@@ -83,6 +83,33 @@ def cmd_demo(args) -> int:
     return 0 if all(r["verdicts_equal"] for r in rows) else 1
 
 
+def _load_robot(args):
+    """`--robot`: a shipped name, a .toml file, `example:NAME` (example-robot-data) or a
+    .urdf file with `--arms "left=left_*,right=right_*"` (and optional --srdf,
+    --package-dir)."""
+    from . import load_robot
+
+    name = args.robot
+    if name.startswith("example:"):
+        from .urdf import example_robot
+
+        return example_robot(name.split(":", 1)[1])
+    if name.lower().endswith(".urdf"):
+        if not getattr(args, "arms", None):
+            raise SystemExit(f"{name}: a URDF robot needs --arms 'left=left_*,right=right_*'")
+        arms = {}
+        for item in args.arms.split(","):
+            arm, _, pattern = item.partition("=")
+            arms.setdefault(arm.strip(), []).append(pattern.strip())
+        return load_robot(
+            name,
+            arms=arms,
+            srdf=getattr(args, "srdf", None),
+            package_dirs=getattr(args, "package_dir", None) or (),
+        )
+    return load_robot(name)
+
+
 def cmd_bench(args) -> int:
     from . import load_robot
     from .bench import bench_gjk, format_gjk
@@ -138,6 +165,14 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def _urdf_args(parser) -> None:
+    parser.add_argument("--arms", default=None, help="URDF: 'left=left_*,right=right_*'")
+    parser.add_argument("--srdf", default=None, help="URDF: SRDF with disabled pairs")
+    parser.add_argument(
+        "--package-dir", action="append", help="URDF: folder holding package:// packages"
+    )
+
+
 def cmd_figure(args) -> int:
     from . import load_robot
     from .plotting import save_home_figure
@@ -148,15 +183,33 @@ def cmd_figure(args) -> int:
 
 
 def cmd_dataset(args) -> int:
-    from . import load_robot
     from .dataset import build_dataset, load_dataset
 
     if args.distributed:
         import jax
 
         jax.distributed.initialize()
-    robot = load_robot(args.robot)
+    robot = _load_robot(args)
     pairs = _pairs_arg(robot, args.pair)
+    if robot.dh is None:  # URDF robot: uniform samples, not a motor grid
+        from .sampled import build_sampled_dataset
+
+        out = [
+            build_sampled_dataset(
+                robot, pair, args.samples, args.out, seed=args.seed, progress=not args.no_progress
+            )
+            for pair in pairs
+        ]
+        print(
+            json.dumps(out, indent=2)
+            if args.json
+            else "\n".join(
+                f"{o['path']}: {o['states']:,} sampled states of {o['pair']}, "
+                f"{o['collision_fraction']:.1%} colliding, {o['states_per_s']:,.0f} states/s"
+                for o in out
+            )
+        )
+        return 0
     summaries = []
     for pair in pairs:
         path = build_dataset(
@@ -213,8 +266,11 @@ def cmd_dataset(args) -> int:
     return 0
 
 
-def _pairs_arg(robot, pair: str) -> list[tuple[str, str]]:
-    """`--pair`: one arm pair such as "LF-RF", or "all" (the robot's pairs, its order)."""
+def _pairs_arg(robot, pair: str | None) -> list[tuple[str, str]]:
+    """`--pair`: one arm pair such as "LF-RF", "all" (the robot's pairs, its order), or
+    None (the robot's first pair)."""
+    if pair is None:
+        return [robot.pairs[0]]
     return list(robot.pairs) if pair == "all" else [robot.pairs[robot.pair_index(pair)]]
 
 
@@ -229,22 +285,30 @@ def _dataset_for(robot, pair, args):
 
 
 def cmd_train(args) -> int:
-    from . import load_robot
     from .dlnet import TrainConfig
     from .model import fit_pair_model, save_model, verify_model
 
-    robot = load_robot(args.robot)
+    robot = _load_robot(args)
     pairs = _pairs_arg(robot, args.pair)
+    sampled = robot.dh is None  # URDF robot: sampled training, statistical bound
+    defaults = (
+        {"hidden": "64,64,16", "unsafe_weight": 20.0, "hard_rounds": 3, "epochs": 40}
+        if sampled
+        else {"hidden": "12,24,6", "unsafe_weight": 1.0, "hard_rounds": 0, "epochs": 30}
+    )
+    opt = {k: defaults[k] if getattr(args, k) is None else getattr(args, k) for k in defaults}
     cfg = TrainConfig(
-        hidden=tuple(int(h) for h in args.hidden.split(",")),
-        epochs=args.epochs,
+        hidden=tuple(int(h) for h in opt["hidden"].split(",")),
+        epochs=opt["epochs"],
         batch_size=args.batch_size,
         learning_rate=args.lr,
-        unsafe_weight=args.unsafe_weight,
-        hard_rounds=args.hard_rounds,
+        unsafe_weight=opt["unsafe_weight"],
+        hard_rounds=opt["hard_rounds"],
         hard_weight=args.hard_weight,
         seed=args.seed,
     )
+    if sampled:
+        return _train_sampled(robot, pairs, cfg, args)
     reports = []
     for pair in pairs:
         data = _dataset_for(robot, pair, args)
@@ -261,6 +325,54 @@ def cmd_train(args) -> int:
         reports.append(report)
         if not args.json:
             print(_format_model(report))
+    if args.json:
+        print(json.dumps(reports, indent=2))
+    return 0
+
+
+def _train_sampled(robot, pairs, cfg, args) -> int:
+    from .model import save_model
+    from .sampled import fit_sampled_model
+
+    reports = []
+    for pair in pairs:
+        model = fit_sampled_model(
+            robot,
+            pair,
+            train_states=args.train_states,
+            calibrate_states=args.calibrate_states,
+            holdout_states=args.holdout_states,
+            cfg=cfg,
+            seed=args.seed,
+            progress=not args.no_progress,
+        )
+        out = pathlib.Path(args.out_dir) / f"{robot.name}_{'-'.join(pair)}.dlnet"
+        save_model(model, out)
+        meta = model.metadata
+        report = {
+            "model": str(out),
+            "pair": meta["pair"],
+            "mode": "sampled",
+            "inputs": meta["joints"],
+            **meta["threshold"],
+            **meta["statistical_bound"],
+            "final_loss": meta["loss_curve"][-1],
+            "training_s": meta["training"]["seconds"],
+            "labelling_s": meta["samples"]["labelling_s"],
+        }
+        reports.append(report)
+        if not args.json:
+            b = meta["statistical_bound"]
+            t = meta["threshold"]
+            print(
+                f"{meta['pair']} (sampled mode, {len(meta['joints'])} joint inputs): {out}\n"
+                f"  K {t['k']:.9f} (logit {t['logit_k']:.4f}) from {args.calibrate_states:,} "
+                f"calibration states\n"
+                f"  held out: {b['holdout_states']:,} states, {b['false_free']} false 'free'; "
+                f"GJK-call rate P {t['p']:.2%}, floor P_unsafe {t['p_unsafe']:.2%}\n"
+                f"  STATISTICAL bound (not certified): false-'free' rate < "
+                f"{b['false_free_rate_upper']:.2e} at {b['confidence']:.0%} confidence"
+            )
     if args.json:
         print(json.dumps(reports, indent=2))
     return 0
@@ -423,7 +535,9 @@ def main(argv=None) -> int:
         "dataset", help="check every motor-grid state of an arm pair (DL-Train / Space-Col)"
     )
     data.add_argument("--robot", default="four_arm")
-    data.add_argument("--pair", default="LF-RF", help="arm pair, e.g. LF-RF, or 'all'")
+    data.add_argument(
+        "--pair", default=None, help="arm pair, e.g. LF-RF, or 'all' (default: the first)"
+    )
     data.add_argument("--out", default="datasets", help="output folder")
     data.add_argument("--space-col", action="store_true", help="the full four-joint grid")
     data.add_argument("--chunk-size", type=int, default=65536, help="states per chunk")
@@ -439,27 +553,37 @@ def main(argv=None) -> int:
     data.add_argument(
         "--distributed", action="store_true", help="call jax.distributed.initialize() (multi-host)"
     )
+    data.add_argument(
+        "--samples", type=int, default=1_000_000, help="URDF robots: uniform sampled states"
+    )
+    data.add_argument("--seed", type=int, default=0, help="URDF robots: sampling seed")
+    _urdf_args(data)
     data.add_argument("--no-progress", action="store_true")
     data.add_argument("--json", action="store_true", help="machine-readable output")
     data.set_defaults(func=cmd_dataset)
     train = sub.add_parser("train", help="train a pair's DLNet and select its threshold K")
     train.add_argument("--robot", default="four_arm")
-    train.add_argument("--pair", default="LF-RF", help="arm pair, or 'all'")
+    train.add_argument("--pair", default=None, help="arm pair, or 'all' (default: the first)")
     train.add_argument("--data", default="datasets", help="folder of DL-Train datasets")
     train.add_argument("--out-dir", default="models", help="where the .dlnet file goes")
     train.add_argument("--mode", choices=["certified", "paper"], default="certified")
-    train.add_argument("--hidden", default="12,24,6", help="hidden layer sizes")
-    train.add_argument("--epochs", type=int, default=30)
+    train.add_argument(
+        "--hidden", default=None, help="hidden layer sizes (default 12,24,6; URDF 64,64,16)"
+    )
+    train.add_argument("--epochs", type=int, default=None, help="default 30 (URDF 40)")
     train.add_argument("--batch-size", type=int, default=1024)
     train.add_argument("--lr", type=float, default=0.05)
     train.add_argument(
-        "--unsafe-weight", type=float, default=1.0, help="loss weight of not-free states"
+        "--unsafe-weight",
+        type=float,
+        default=None,
+        help="loss weight of not-free states (default 1; URDF 20)",
     )
     train.add_argument(
         "--hard-rounds",
         type=int,
-        default=0,
-        help="hard-example fine-tuning rounds (not-free states called free)",
+        default=None,
+        help="hard-example fine-tuning rounds (not-free states called free; default 0, URDF 3)",
     )
     train.add_argument("--hard-weight", type=float, default=30.0)
     train.add_argument("--seed", type=int, default=0)
@@ -469,6 +593,10 @@ def main(argv=None) -> int:
         default=100_000,
         help="off-grid configurations checked by verification",
     )
+    for flag, n in (("--train-states", 400_000), ("--calibrate-states", 400_000),
+                    ("--holdout-states", 200_000)):  # fmt: skip
+        train.add_argument(flag, type=int, default=n, help=f"URDF robots (default {n:,})")
+    _urdf_args(train)
     train.add_argument("--no-progress", action="store_true")
     train.add_argument("--json", action="store_true")
     train.set_defaults(func=cmd_train)

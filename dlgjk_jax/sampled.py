@@ -170,6 +170,50 @@ def fit_sampled_model(
     return PairModel(params=params, metadata=meta)
 
 
+def build_sampled_dataset(robot: Robot, pair, n: int, out_dir, *, seed: int = 0, progress=True):
+    """Label n uniform states of a pair (`sample_states`) with `exact_check` and write
+    `OUT/ROBOT_PAIR_sampled.npz`: `q` (n, n_joints) float32 SI, `collision` (n,) bool,
+    `distance` (n,) float32 metres, `metadata` (JSON: robot, fingerprint, pair, seed,
+    joints sampled, SHA-256 of the arrays).
+
+    Returns:
+      A summary dict (path, pair, states, collision_fraction, states_per_s).
+    """
+    import hashlib
+    import json
+    import pathlib
+
+    a, b = robot.pairs[robot.pair_index(pair)]
+    q = sample_states(robot, pair, n, seed)
+    start = time.perf_counter()
+    res = exact_check(robot, q, pairs=((a, b),), progress=progress and "sampled dataset")
+    seconds = time.perf_counter() - start
+    arrays = {"q": q, "collision": res.collision, "distance": res.distance.astype(np.float32)}
+    digest = hashlib.sha256(b"".join(np.ascontiguousarray(v).tobytes() for v in arrays.values()))
+    meta = {
+        "kind": "sampled",
+        "robot": robot.name,
+        "robot_fingerprint": robot.fingerprint,
+        "pair": f"{a}-{b}",
+        "seed": seed,
+        "joints": [robot.joint_names[j] for j in pair_joints(robot, pair)],
+        "states": n,
+        "collision_fraction": float(np.mean(res.collision)),
+        "wall_time_s": seconds,
+        "sha256": digest.hexdigest(),
+    }
+    path = pathlib.Path(out_dir) / f"{robot.name}_{a}-{b}_sampled.npz"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, **arrays, metadata=json.dumps(meta))
+    return {
+        "path": str(path),
+        "pair": meta["pair"],
+        "states": n,
+        "collision_fraction": meta["collision_fraction"],
+        "states_per_s": n / seconds,
+    }
+
+
 def check_statistical(robot: Robot, models, q, *, on_invalid: str = "raise"):
     """Two-level check with sampled models: GJK (`exact_check`) only where some pair's
     gate says "at risk" (logit <= K) or the state is invalid.

@@ -1,0 +1,113 @@
+"""Sampled DLNet for URDF arm pairs: the statistical bound, the gate, files and CLI.
+
+References: scipy's binomial distribution for the bound, `exact_check` for labels and
+verdicts on fresh samples the model never saw."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("yourdfpy", reason="yourdfpy is in the 'test' extra")
+
+import dlgjk_jax  # noqa: E402
+from dlgjk_jax import cli, sampled  # noqa: E402
+from dlgjk_jax.dlnet import TrainConfig  # noqa: E402
+from dlgjk_jax.model import ModelError, load_model, save_model  # noqa: E402
+from tests.test_urdf_robot import ARMS, TWO_ARMS  # noqa: E402
+
+SMALL = TrainConfig(hidden=(32, 16), epochs=8, unsafe_weight=20.0, hard_rounds=1)
+
+
+@pytest.fixture(scope="module")
+def twin(tmp_path_factory):
+    path = tmp_path_factory.mktemp("twin") / "twin.urdf"
+    path.write_text(TWO_ARMS)
+    return path
+
+
+@pytest.fixture(scope="module")
+def robot(twin):
+    return dlgjk_jax.load_robot(twin, arms=ARMS)
+
+
+@pytest.fixture(scope="module")
+def model(robot):
+    return sampled.fit_sampled_model(
+        robot, "left-right", train_states=20_000, calibrate_states=20_000,
+        holdout_states=10_000, cfg=SMALL, progress=False,
+    )  # fmt: skip
+
+
+def test_bound_is_the_binomial_95_percent_bound():
+    from scipy.stats import binom
+
+    assert sampled.false_free_bound(0, 1000) == 3 / 1000
+    assert binom.pmf(0, 1000, 3 / 1000) < 0.05  # rule of three: (1 - 3/N)^N < e^-3
+    for k in (1, 4, 20):
+        upper = sampled.false_free_bound(k, 10_000)
+        np.testing.assert_allclose(binom.cdf(k, 10_000, upper), 0.05, rtol=1e-6)
+
+
+def test_inputs_are_the_joints_that_move_the_pair(robot, model):
+    assert model.metadata["joints"] == list(robot.joint_names)  # all five move an arm
+    q = sampled.sample_states(robot, "left-right", 500, seed=3)
+    lower, upper = robot.sample_range
+    assert np.all((q >= lower - 1e-6) & (q <= upper + 1e-6))
+    assert model.metadata["mode"] == "sampled"
+    assert "not certified" in model.metadata["statistical_bound"]["kind"]
+
+
+def test_fresh_sample_respects_the_held_out_bound(robot, model):
+    """States the model never saw (another seed): no collision is called free more
+    often than the held-out bound allows (a generous 3x on 20,000 states)."""
+    q = sampled.sample_states(robot, "left-right", 20_000, seed=777)
+    truth = dlgjk_jax.exact_check(robot, q).collision
+    free_by_gate = sampled.sampled_logits(model, q) > model.logit_k
+    assert 0.02 < truth.mean() < 0.98
+    bound = model.metadata["statistical_bound"]["false_free_rate_upper"]
+    assert np.sum(truth & free_by_gate) <= max(3, 3 * bound * len(q))
+    assert free_by_gate.mean() > 0.05  # the gate does skip GJK for some states
+
+
+def test_check_statistical_runs_gjk_on_every_at_risk_state(robot, model):
+    q = sampled.sample_states(robot, "left-right", 3000, seed=11)
+    q[0, 0] = np.nan
+    collision, at_risk = sampled.check_statistical(robot, [model], q, on_invalid="collision")
+    exact = dlgjk_jax.exact_check(robot, q, on_invalid="collision").collision
+    assert collision[0] and at_risk[0, 0]
+    np.testing.assert_array_equal(collision[at_risk[:, 0]], exact[at_risk[:, 0]])
+    assert not collision[~at_risk[:, 0]].any()  # the gate's "free": statistical only
+
+
+def test_model_file_round_trip_and_wrong_robot(robot, model, tmp_path, twin):
+    path = save_model(model, tmp_path / "twin.dlnet")
+    back = load_model(path, robot, "left-right")
+    q = sampled.sample_states(robot, "left-right", 256, seed=5)
+    np.testing.assert_array_equal(sampled.sampled_logits(back, q), sampled.sampled_logits(model, q))
+    other = dlgjk_jax.load_robot(twin, arms={"left": "l_*", "right": ["r_upper", "r_fore"]})
+    with pytest.raises(ModelError, match="trained for robot"):
+        load_model(path, other)
+    with pytest.raises(ValueError, match="not a sampled model of this robot"):
+        sampled.check_statistical(other, [model], sampled.sample_states(other, "left-right", 4, 0))
+
+
+def test_cli_dataset_and_train_for_a_urdf_robot(robot, twin, tmp_path, capsys):
+    arms = "left=l_*,right=r_upper,right=r_fore,right=r_finger"
+    rc = cli.main(["dataset", "--robot", str(twin), "--arms", arms, "--samples", "3000",
+                   "--out", str(tmp_path), "--no-progress", "--json"])  # fmt: skip
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)[0]
+    data = np.load(out["path"])
+    assert json.loads(str(data["metadata"]))["robot_fingerprint"] == robot.fingerprint
+    res = dlgjk_jax.exact_check(robot, data["q"])
+    np.testing.assert_array_equal(data["collision"], res.collision)
+    sizes = ["--train-states", "5000", "--calibrate-states", "5000", "--holdout-states", "5000"]
+    rest = ["--epochs", "2", "--hidden", "16", "--out-dir", str(tmp_path), "--no-progress"]
+    rc = cli.main(["train", "--robot", str(twin), "--arms", arms, *sizes, *rest, "--json"])
+    assert rc == 0
+    report = json.loads(capsys.readouterr().out)[0]
+    assert report["mode"] == "sampled" and report["holdout_states"] == 5000
+    assert (
+        load_model(report["model"], robot).metadata["statistical_bound"]["holdout_states"] == 5000
+    )
