@@ -766,9 +766,14 @@ def format_urdf(res: dict) -> str:
         ("exact_check compile time (s)", f"{res['exact_check_compile_s']:.1f}"),
         ("colliding states", f"{res['colliding_fraction']:.1%}"),
         (
-            f"verdict mismatches (|d| > {res['verdict_tolerance_m']:g} m)",
+            f"verdicts differing, |d| > {res['verdict_tolerance_m']:g} m (must be 0)",
             f"{res['verdict_mismatches']}",
         ),
+        (
+            f"verdicts differing, |d| <= {res['verdict_tolerance_m']:g} m",
+            f"{res['verdict_differences_near_contact']}",
+        ),
+        ("  of which ours free, Pinocchio colliding", f"{res['false_free']}"),
         ("max |distance - coal| on free states (m)", f"{res['max_distance_error_m']:.1e}"),
     ]
     width = max(len(r[0]) for r in rows)

@@ -216,3 +216,22 @@ def test_out_of_range_and_nan_are_refused(twin):
     assert dlgjk_jax.exact_check(robot, q, on_invalid="collision").collision
     q[robot.joint_names.index("l_elbow")] = 40.0
     assert dlgjk_jax.exact_check(robot, q).collision.shape == ()
+
+
+def test_check_path_segments_on_a_urdf_robot(twin, rng):
+    """Segment certification on the tree: no segment certified free holds a colliding
+    state (40 interior states of each, by exact_check), and some segments are not."""
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    start = _random_q(robot, rng, 1)[0]
+    steps = rng.normal(scale=0.08, size=(60, robot.n_joints))
+    path = np.clip(start + np.cumsum(steps, 0), *robot.sample_range)
+    path[:, 1] = np.linspace(-0.5, 1.6, 60)  # the left arm swings into the right one
+    path[:, 3] = -1.2
+    path = path.astype(np.float32)
+    res = dlgjk_jax.check_path(robot, path, segments=True)
+    np.testing.assert_array_equal(res.collision, dlgjk_jax.exact_check(robot, path).collision)
+    t = np.linspace(0, 1, 40, dtype=np.float32)[None, :, None]
+    done = np.flatnonzero(res.segment_certified)
+    inner = path[done, None] + t * (path[done + 1, None] - path[done, None])
+    assert not dlgjk_jax.exact_check(robot, inner).collision.any()
+    assert 0 < len(done) < len(path) - 1
