@@ -30,12 +30,17 @@ from .paths import check_path as check_path
 from .repair import RepairResult as RepairResult
 from .repair import repair_path as repair_path
 from .robot import Collider as Collider
+from .robot import Link as Link
 from .robot import Robot as Robot
 from .robot import RobotFileError as RobotFileError
 from .robot import load_robot as load_robot
+from .sampled import check_statistical as check_statistical
+from .sampled import fit_sampled_model as fit_sampled_model
 from .urdf import ChainJoint as ChainJoint
 from .urdf import LinkCollider as LinkCollider
 from .urdf import chain_arrays as chain_arrays
+from .urdf import example_robot as example_robot
+from .urdf import robot_from_urdf as robot_from_urdf
 from .urdf import urdf_chain as urdf_chain
 from .urdf import urdf_colliders as urdf_colliders
 from .workspace import ReductionError as ReductionError
