@@ -633,7 +633,7 @@ def format_paper(res: dict) -> str:
         ]
         s = b["sphere_first_level"]
         rows.append(
-            ("bounding spheres", s["p"], s["seconds"], s["speedup"], s["verdict_mismatches"])
+            ("spheres + capsules", s["p"], s["seconds"], s["speedup"], s["verdict_mismatches"])
         )
         if "lookup_first_level" in b:
             lk = b["lookup_first_level"]

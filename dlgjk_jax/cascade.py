@@ -193,10 +193,11 @@ class Guard:
     DLNets as one block-diagonal network (four small matrix products, no dispatch).
     Only when some pair is at risk does it make one jitted call, `_guard_exact`:
     forward kinematics and one GJK batch over the collider pairs of the at-risk arm
-    pairs whose bounding spheres touch. One dispatch and one GJK loop whatever the
-    number of at-risk pairs: on CPU the per-call and per-iteration overheads, not the
-    arithmetic, set the latency. Verdicts equal `DLGJK.check`'s (the same certified
-    models, the same certified sphere bound and GJK rule as `exact_check`).
+    pairs that the sphere-and-capsule bound does not certify. One dispatch and one GJK
+    loop whatever the number of at-risk pairs: on CPU the per-call and per-iteration
+    overheads, not the arithmetic, set the latency. Verdicts equal `DLGJK.check`'s
+    (the same certified models, the same certified sphere-and-capsule bound and GJK
+    rule as `exact_check`).
     """
 
     def __init__(self, robot: Robot, models: Sequence[PairModel]):
@@ -299,7 +300,7 @@ def _guard_exact(robot: Robot, pairs, q: jax.Array, risk: jax.Array) -> jax.Arra
     """() bool: some at-risk pair collides at the (n_joints,) float32 command `q`.
 
     Collider pair k is checked only if its arm pair is at risk (`risk`, (n_pairs,)
-    bool) and its sphere lower bound is <= `free_tolerance` (otherwise the sphere
+    bool) and its sphere/capsule lower bound is <= `free_tolerance` (otherwise the
     bound certifies it free, as in `exact_check`); unneeded lanes get two separated
     single points, which converge in one GJK iteration. All lanes iterate in one
     loop (`gjk.step`, the per-lane rule of `gjk`), which stops as soon as one needed
