@@ -54,22 +54,30 @@ class PinocchioReference:
         self.pair_owner = np.array(self.pair_owner)
         self.data = self.model.createData()
         self.geometry_data = pin.GeometryData(self.geometry)
-        self._slots = []  # (our joint index, pinocchio idx_q, nq)
+        self._slots = []  # (our joint index, scale, offset, pinocchio idx_q, nq)
         for k, name in enumerate(robot.joint_names):
             jid = self.model.getJointId(name)
             if jid >= self.model.njoints:
                 raise ValueError(f"Pinocchio has no joint {name!r}")
             joint = self.model.joints[jid]
-            self._slots.append((k, joint.idx_q, joint.nq))
+            self._slots.append((k, 1.0, 0.0, joint.idx_q, joint.nq))
+        for link in robot.links:  # mimic joints are joints of their own in Pinocchio
+            if link.joint < 0 or self.model.getFrameId(link.name) >= self.model.nframes:
+                continue
+            joint_id = self.model.frames[self.model.getFrameId(link.name)].parentJoint
+            if self.model.names[joint_id] not in robot.joint_names:
+                joint = self.model.joints[joint_id]
+                self._slots.append((link.joint, link.scale, link.offset, joint.idx_q, joint.nq))
 
     def pin_configuration(self, q: np.ndarray) -> np.ndarray:
         """(nq,) Pinocchio configuration for our (n_joints,) q (others at neutral)."""
         out = pin.neutral(self.model)
-        for k, idx, nq in self._slots:
+        for k, scale, offset, idx, nq in self._slots:
+            value = scale * q[k] + offset
             if nq == 1:
-                out[idx] = q[k]
+                out[idx] = value
             else:  # continuous joint: (cos, sin)
-                out[idx], out[idx + 1] = np.cos(q[k]), np.sin(q[k])
+                out[idx], out[idx + 1] = np.cos(value), np.sin(value)
         return out
 
     def distances(self, q: np.ndarray) -> np.ndarray:

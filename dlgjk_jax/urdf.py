@@ -510,11 +510,17 @@ EXAMPLE_ROBOTS = {
         "baxter_description/srdf/baxter_manipulation.srdf",
         {"left": "left_*", "right": "right_*"},
     ),
+    "pr2": (
+        "pr2_description/urdf/pr2.urdf",
+        "pr2_description/srdf/pr2.srdf",
+        {"left": "l_*", "right": "r_*"},
+    ),
 }
 """Dual-arm robots of the `example-robot-data` package with arm groups: `{name: (URDF,
 SRDF, arms)}`. Baxter's `left_*` / `right_*` links with collision elements are the 11
 links of each arm from the shoulder to the gripper base (fingers not included):
-121 left-against-right collider pairs."""
+121 left-against-right collider pairs. PR2's `l_*` / `r_*` are its arms with grippers
+(mesh colliders; mimic finger joints; both arms ride the shared torso lift)."""
 
 
 def example_robot_share() -> pathlib.Path:

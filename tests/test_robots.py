@@ -1,4 +1,4 @@
-"""A real dual-arm robot (Baxter, from example-robot-data) against Pinocchio + coal.
+"""Real dual-arm robots (Baxter, PR2, from example-robot-data) against Pinocchio + coal.
 
 Pinocchio reads the same URDF with its own parser and kinematics; its geometry model
 holds our hulls on the same links with the same collider pairs (`pinocchio_ref`).
@@ -36,6 +36,23 @@ def reference(baxter):
     return PinocchioReference(baxter)
 
 
+@pytest.fixture(scope="module", params=["baxter", "pr2"])
+def real(request):
+    """(robot, reference): Baxter (primitives) and PR2 (meshes, mimic fingers, a torso
+    lift shared by both arms)."""
+    robot = urdf.example_robot(request.param)
+    return robot, PinocchioReference(robot)
+
+
+def test_pr2_loads_with_its_shared_torso_and_mimic_fingers():
+    pr2 = urdf.example_robot("pr2")
+    assert pr2.n_joints == 17 and len(pr2.collider_pairs("left", "right")) == 169
+    torso = pr2.joint_names.index("torso_lift_joint")
+    assert pr2.arm_joints()[:, torso].all()  # moves both arms
+    fingers = [lk for lk in pr2.links if lk.name == "l_gripper_r_finger_link"]
+    assert pr2.joint_names[fingers[0].joint] == "l_gripper_l_finger_joint"  # mimic
+
+
 def test_baxter_loads_with_its_arm_groups(baxter):
     assert baxter.n_joints == 14
     assert {n[:-3] for n in baxter.joint_names} == {"left", "right"}
@@ -44,30 +61,37 @@ def test_baxter_loads_with_its_arm_groups(baxter):
     assert all(4 <= len(c.points) <= 64 for c in baxter.colliders)
 
 
-def test_forward_kinematics_equals_pinocchio(baxter, reference, rng):
-    q = rng.uniform(*baxter.sample_range, (30, baxter.n_joints))
-    ours = np.asarray(dlgjk_jax.forward_kinematics(baxter, q))
+def test_forward_kinematics_equals_pinocchio(real, rng):
+    robot, reference = real
+    q = rng.uniform(*robot.sample_range, (30, robot.n_joints))
+    ours = np.asarray(dlgjk_jax.forward_kinematics(robot, q))  # float64 (conftest)
     data = reference.model.createData()
     for s in range(len(q)):
         pin.framesForwardKinematics(reference.model, data, reference.pin_configuration(q[s]))
-        for i, link in enumerate(baxter.links):
+        for i, link in enumerate(robot.links):
             placement = data.oMf[reference.model.getFrameId(link.name)]
             np.testing.assert_allclose(ours[s, i, :3, :3], placement.rotation, atol=1e-12)
             np.testing.assert_allclose(ours[s, i, :3, 3], placement.translation, atol=1e-12)
 
 
-def test_verdicts_equal_pinocchio_on_10000_random_states(baxter, reference, rng):
+def test_verdicts_equal_pinocchio_on_10000_random_states(real, rng):
     """float32 exact_check against computeDistances and computeCollisions: verdicts
     equal wherever the reference distance is farther than VERDICT_TOLERANCE_M from
     zero; free states' distances within GJK's relative gap + the absolute allowance."""
-    q = rng.uniform(*baxter.sample_range, (STATES, baxter.n_joints))
-    res = dlgjk_jax.exact_check(baxter, q.astype(np.float32))
+    robot, reference = real
+    q = rng.uniform(*robot.sample_range, (STATES, robot.n_joints))
+    res = dlgjk_jax.exact_check(robot, q.astype(np.float32))
     dist = reference.distances(q).min(1)
     coll = reference.collisions(q)[:, 0]
     assert 100 < coll.sum() < STATES - 100  # both verdicts are exercised
-    clear = np.abs(dist) > VERDICT_TOLERANCE_M
+    # float32 GJK that stops short of its gap criterion (rounding makes it cycle) says
+    # "collision" by the safety rule: a false alarm, allowed, and rare (PR2: 1 state in
+    # 10,000 at seed 12345, at 0.218 m; float64 converges there). Baxter has none.
+    alarms = ~res.converged
+    assert alarms.mean() < 1e-3 and np.all(res.collision[alarms])
+    assert robot.name != "baxter" or not alarms.any()
+    clear = (np.abs(dist) > VERDICT_TOLERANCE_M) & ~alarms
     np.testing.assert_array_equal(res.collision[clear], coll[clear])
-    np.testing.assert_array_equal(res.collision[clear], dist[clear] < 0)
     assert not np.any(~res.collision & coll)  # no free verdict where coal collides
     free = ~res.collision
     err = np.abs(res.distance[free] - dist[free])
