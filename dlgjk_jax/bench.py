@@ -710,6 +710,7 @@ def bench_urdf(name: str = "baxter", *, states: int = 65_536, threads: int = 2, 
     dist = ref.distances(q[:check])
     differ = np.flatnonzero(ours.collision != par)
     near = np.abs(ref.distances(q[differ]).min(1)) <= VERDICT_TOLERANCE_M
+    alarm = ~ours.converged[differ] & ours.collision[differ]  # float32 GJK gave up: "collision"
     unsafe = differ[~ours.collision[differ]]  # we say free, Pinocchio collides
     n_pairs = sum(len(robot.collider_pairs(*p)) for p in robot.pairs)
     rate = states / t_ours
@@ -729,8 +730,9 @@ def bench_urdf(name: str = "baxter", *, states: int = 65_536, threads: int = 2, 
         "over_compute_distances": rate / (peer / t_dist),
         "over_compute_collisions": rate / (peer / t_coll),
         "over_collisions_parallel": rate / (states / t_par),
-        "verdict_mismatches": int(np.sum(~near)),
-        "verdict_differences_near_contact": int(np.sum(near)),
+        "verdict_mismatches": int(np.sum(~near & ~alarm)),
+        "verdict_differences_near_contact": int(np.sum(near & ~alarm)),
+        "false_alarms_not_converged": int(np.sum(alarm)),
         "false_free": int(len(unsafe)),
         "verdict_tolerance_m": VERDICT_TOLERANCE_M,
         "max_distance_error_m": float(
@@ -773,7 +775,11 @@ def format_urdf(res: dict) -> str:
             f"verdicts differing, |d| <= {res['verdict_tolerance_m']:g} m",
             f"{res['verdict_differences_near_contact']}",
         ),
-        ("  of which ours free, Pinocchio colliding", f"{res['false_free']}"),
+        (
+            "verdicts differing: float32 GJK not converged, so 'collision'",
+            f"{res['false_alarms_not_converged']}",
+        ),
+        ("of all differing: ours free, Pinocchio colliding", f"{res['false_free']}"),
         ("max |distance - coal| on free states (m)", f"{res['max_distance_error_m']:.1e}"),
     ]
     width = max(len(r[0]) for r in rows)
