@@ -197,19 +197,19 @@ def within_limits(robot: Robot, q: jax.Array) -> jax.Array:
 
 
 def sphere_bounds(robot, pairs, q):
-    """Posed colliders of one state and the sphere bounds of its collider pairs.
+    """Posed colliders of one state and the sphere-or-capsule bounds of its collider pairs.
 
     Returns:
       (points, lower, upper): (n_used, n_max, 3) metres; (K,) lower and upper bounds
       on each collider pair's distance, metres (see the module docstring).
     """
     used = used_colliders(robot, pairs)
-    rot, trans, lower, upper = _sphere_pose_bounds(robot, pairs, q)
+    rot, trans, lower, upper = _pose_bounds(robot, pairs, q)
     local = jnp.asarray(collider_tables(robot)["points"][list(used)], q.dtype)
     return pose_points(local, rot, trans), lower, upper
 
 
-def _sphere_pose_bounds(robot, pairs, q):
+def _pose_bounds(robot, pairs, q):
     """(rot, trans, lower, upper): the used colliders' poses (see `collider_poses`) and
     bounds (K,) on the distances of the collider pairs of one state, metres: the
     larger of the sphere and capsule lower bounds, the centre distance above."""
@@ -304,8 +304,8 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     """Broadphase + two GJK rounds for a (N, n_joints) chunk.
 
     Round 1 runs GJK, for every state and arm pair, on the collider pair with the
-    smallest sphere lower bound, giving an exact distance d1. Round 2 runs GJK
-    (compacted) only on the collider pairs whose sphere lower bound is <= d1 (or not
+    smallest (sphere or capsule) lower bound, giving an exact distance d1. Round 2 runs GJK
+    (compacted) only on the collider pairs whose lower bound is <= d1 (or not
     finite): every other pair is farther than d1 and certified free by its sphere
     bound, so the arm pair's minimum distance and verdict are those of a full check.
     Where d1 = 0 (overlap) round 2 is skipped for that arm pair: its minimum is 0 and
@@ -314,15 +314,15 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     col_a, col_b, owner, groups = pair_tables(robot, pairs)
     col_a, col_b = jnp.asarray(col_a), jnp.asarray(col_b)
     dtype = q.dtype
-    rot, trans, sphere_lower, _ = jax.vmap(lambda x: _sphere_pose_bounds(robot, pairs, x))(q)
+    rot, trans, bound_lower, _ = jax.vmap(lambda x: _pose_bounds(robot, pairs, x))(q)
     local = jnp.asarray(collider_tables(robot)["points"][list(used_colliders(robot, pairs))], dtype)
-    n, k = sphere_lower.shape
+    n, k = bound_lower.shape
     kernel = functools.partial(gjk_batch, iterations=iterations)
 
     def posed(state, col):  # vertices of colliders col (...) at states state (...)
         return pose_points(local[col], rot[state, col], trans[state, col])
 
-    padded = jnp.concatenate([sphere_lower, jnp.full((n, 1), jnp.inf, dtype)], 1)
+    padded = jnp.concatenate([bound_lower, jnp.full((n, 1), jnp.inf, dtype)], 1)
     first = jnp.asarray(groups)[jnp.arange(len(pairs)), jnp.argmin(padded[:, groups], -1)]
     rows = jnp.arange(n)[:, None]
     res1 = kernel(
@@ -332,7 +332,7 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     d1 = res1.distance.reshape(n, -1)
 
     is_first = jnp.zeros((n, k), bool).at[rows, first].set(True)
-    need = (~(sphere_lower > d1[:, owner]) | ~jnp.isfinite(sphere_lower)) & ~is_first
+    need = (~(bound_lower > d1[:, owner]) | ~jnp.isfinite(bound_lower)) & ~is_first
     # d1 == 0 (the first pair overlaps): the arm pair's minimum distance is 0 and it
     # collides whatever its other pairs do, so round 2 has nothing to add for it.
     need &= ~(d1[:, owner] == 0)
@@ -346,7 +346,7 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
 
     dist = jnp.where(need, dist, jnp.inf).at[rows, first].set(d1)  # skipped: not the minimum
     lower = (
-        jnp.where(need, lower, sphere_lower)
+        jnp.where(need, lower, bound_lower)
         .at[rows, first]
         .set(res1.distance_lower_bound.reshape(n, -1))
     )

@@ -66,7 +66,11 @@ def urdf_colliders(
         the message names the file and the link.
     """
     path = pathlib.Path(path)
-    model = _read(path)
+    return _model_colliders(_read(path), path, package_dirs, max_vertices)
+
+
+def _model_colliders(model, path: pathlib.Path, package_dirs, max_vertices) -> list[LinkCollider]:
+    """`urdf_colliders` of an already parsed yourdfpy model of the file `path`."""
     out = []
     for link in model.robot.links:
         for i, col in enumerate(link.collisions):
@@ -144,32 +148,24 @@ def urdf_chain(path, root: str, tip: str) -> list[ChainJoint]:
         if link not in by_child:
             raise RobotFileError(f"{path}: link {tip!r} is not below link {root!r}")
         joint = by_child[link]
-        where = f"{path}: joint {joint.name!r}"
-        if joint.type not in ("revolute", "continuous", "prismatic", "fixed"):
-            raise RobotFileError(f"{where}: joint type {joint.type!r} is not supported")
+        _check_type(joint, path)
         if joint.mimic is not None:
-            raise RobotFileError(f"{where}: mimic joints are not supported")
-        axis = np.array([1.0, 0, 0])  # URDF's default; a fixed joint's axis is unused
-        if joint.type != "fixed" and joint.axis is not None:
-            axis = np.asarray(joint.axis, float)
-            if not np.linalg.norm(axis) > 0:
-                raise RobotFileError(f"{where}: axis must be non-zero")
-        if joint.type == "continuous":
-            lower, upper = -np.pi, np.pi
-        elif joint.type == "fixed":
+            raise RobotFileError(f"{path}: joint {joint.name!r}: mimic joints are not supported")
+        axis = _axis(joint, path)
+        if joint.type == "fixed":
             lower = upper = 0.0
         else:
-            if joint.limit is None or joint.limit.lower is None or joint.limit.upper is None:
-                raise RobotFileError(f"{where}: a {joint.type} joint needs <limit lower upper>")
-            lower, upper = float(joint.limit.lower), float(joint.limit.upper)
-        origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, float)
+            lower, upper = _limits(joint, path)
+            if joint.type == "continuous":
+                lower, upper = -np.pi, np.pi
+        origin = _origin(joint)
         chain.append(
             ChainJoint(
                 joint.name,
                 joint.type,
                 joint.child,
                 origin,
-                axis / np.linalg.norm(axis),
+                axis,
                 lower,
                 upper,
             )
@@ -309,7 +305,7 @@ def robot_from_urdf(
                     raise RobotFileError(
                         f"{path}: link {link!r} is in arms {group[link]!r} and {arm!r}"
                     )
-    found = [c for c in urdf_colliders(path, package_dirs=package_dirs, max_vertices=max_vertices)]
+    found = _model_colliders(model, path, package_dirs, max_vertices)
     mine = [c for c in found if c.link in group]
     for arm in arms:
         if not any(group[c.link] == arm for c in mine):
@@ -326,34 +322,22 @@ def robot_from_urdf(
             link = by_child[link].parent
     order = sorted(needed, key=lambda n: (_depth(n, by_child), link_names.index(n)))
     joints = [by_child[n] for n in order if n in by_child]
-    for joint in joints:
-        if joint.type not in ("revolute", "continuous", "prismatic", "fixed"):
-            raise RobotFileError(
-                f"{path}: joint {joint.name!r}: type {joint.type!r} is not supported"
-            )
-    sources = {j.mimic.joint for j in joints if j.type != "fixed" and j.mimic is not None}
     by_name = {j.name: j for j in robot.joints}
+    sources = {j.mimic.joint for j in joints if j.type != "fixed" and j.mimic is not None}
+    for src in sources:
+        if src not in by_name or by_name[src].mimic is not None or by_name[src].type == "fixed":
+            raise RobotFileError(f"{path}: mimic joint source {src!r} is not a movable joint")
+    for joint in joints + [by_name[src] for src in sources]:
+        _check_type(joint, path)
     q_joints = [
         j
         for j in robot.joints
         if j.type != "fixed" and (j.mimic is None) and (j in joints or j.name in sources)
     ]
-    for src in sources:
-        if src not in by_name or by_name[src].mimic is not None or by_name[src].type == "fixed":
-            raise RobotFileError(f"{path}: mimic joint source {src!r} is not a movable joint")
     q_index = {j.name: i for i, j in enumerate(q_joints)}
-    lower, upper, types = [], [], []
-    for j in q_joints:
-        lo, hi = _limits(j, path)
-        lower.append(lo)
-        upper.append(hi)
-        types.append(
-            "prismatic"
-            if j.type == "prismatic"
-            else "revolute"
-            if j.type == "revolute"
-            else "continuous"
-        )
+    types = [j.type for j in q_joints]  # revolute, continuous or prismatic: Robot's names
+    limits = [_limits(j, path) for j in q_joints]
+    lower, upper = [lo for lo, _ in limits], [hi for _, hi in limits]
 
     index = {n: i for i, n in enumerate(order)}
     links = []
@@ -362,13 +346,10 @@ def robot_from_urdf(
         if joint is None:  # the tree's root: the base frame T0
             links.append(Link(n, -1, np.eye(4), np.array([1.0, 0, 0]), -1))
             continue
-        origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, float)
+        origin = _origin(joint)
         if joint.type == "fixed":
             links.append(Link(n, index[joint.parent], origin, np.array([1.0, 0, 0]), -1))
             continue
-        axis = np.array([1.0, 0, 0]) if joint.axis is None else np.asarray(joint.axis, float)
-        if not np.linalg.norm(axis) > 0:
-            raise RobotFileError(f"{path}: joint {joint.name!r}: axis must be non-zero")
         scale, offset, source = 1.0, 0.0, joint.name
         if joint.mimic is not None:
             source = joint.mimic.joint
@@ -379,7 +360,7 @@ def robot_from_urdf(
                 n,
                 index[joint.parent],
                 origin,
-                axis / np.linalg.norm(axis),
+                _axis(joint, path),
                 q_index[source],
                 prismatic=joint.type == "prismatic",
                 scale=scale,
@@ -487,6 +468,26 @@ def _depth(link: str, by_child) -> int:
         link = by_child[link].parent
         depth += 1
     return depth
+
+
+def _origin(joint) -> np.ndarray:
+    """(4, 4) parent link to joint frame at q = 0 (identity when absent), metres."""
+    return np.eye(4) if joint.origin is None else np.asarray(joint.origin, float)
+
+
+def _check_type(joint, path) -> None:
+    if joint.type not in ("revolute", "continuous", "prismatic", "fixed"):
+        raise RobotFileError(f"{path}: joint {joint.name!r}: type {joint.type!r} is not supported")
+
+
+def _axis(joint, path) -> np.ndarray:
+    """(3,) unit axis of a joint (URDF's default x; a fixed joint's axis is unused)."""
+    if joint.type == "fixed" or joint.axis is None:
+        return np.array([1.0, 0, 0])
+    axis = np.asarray(joint.axis, float)
+    if not np.linalg.norm(axis) > 0:
+        raise RobotFileError(f"{path}: joint {joint.name!r}: axis must be non-zero")
+    return axis / np.linalg.norm(axis)
 
 
 def _limits(joint, path) -> tuple[float, float]:
