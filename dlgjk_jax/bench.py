@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import collision
-from .gjk import DEFAULT_ITERATIONS, gjk, gjk_batch
+from .gjk import DEFAULT_ITERATIONS, RELATIVE_GAP_EPS, gjk, gjk_batch
 from .kinematics import forward_kinematics
 from .robot import Robot
 
@@ -56,6 +56,13 @@ def _posed_pairs(robot: Robot, q: np.ndarray, pair):
     return np.array(pa), np.array(pb), poses
 
 
+def _gjk_tolerance(distance) -> np.ndarray:
+    """Distance error GJK's float32 stopping rule allows (m): its relative gap
+    criterion times the distance, plus float32 rounding of metre-scale supports."""
+    rel = RELATIVE_GAP_EPS * float(np.finfo(np.float32).eps)
+    return rel * np.abs(np.asarray(distance, np.float64)) + collision.free_tolerance(np.float32)
+
+
 def bench_gjk(
     robot: Robot,
     *,
@@ -70,7 +77,7 @@ def bench_gjk(
     n_pairs = len(robot.collider_pairs(*pair))
     q = rng.uniform(robot.lower, robot.upper, (-(-queries // n_pairs), robot.n_joints))
     pa, pb, poses = _posed_pairs(robot, q, pair)
-    pa, pb = pa[:queries], pb[:queries]
+    pa, pb, poses = pa[:queries], pb[:queries], poses[:queries]
     a32, b32 = jnp.asarray(pa, jnp.float32), jnp.asarray(pb, jnp.float32)
     kernel = jax.jit(jax.vmap(lambda x, y: gjk(x, y, iterations=DEFAULT_ITERATIONS)))
     out = kernel(a32, b32)
@@ -111,6 +118,10 @@ def bench_gjk(
                 # coal answers one arm pair by querying all its collider pairs:
                 "coal_pair_states_per_s": coal_rate / n_pairs,
                 "max_abs_diff_vs_coal_m": float(np.max(np.abs(ours - np.maximum(coal_d, 0)))),
+                # <= 1: within GJK's stopping rule, RELATIVE_GAP_EPS * eps * d + 10 um
+                "max_diff_over_gjk_tolerance": float(
+                    np.max(np.abs(ours - np.maximum(coal_d, 0)) / _gjk_tolerance(coal_d))
+                ),
             }
         )
 

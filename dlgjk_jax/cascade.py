@@ -19,6 +19,7 @@ for checked states; for states judged "no risk" the pair distance is reported as
 from __future__ import annotations
 
 import functools
+import warnings
 from typing import NamedTuple, Sequence
 
 import jax
@@ -28,14 +29,17 @@ import numpy as np
 from .collision import (
     exact_check,
     free_tolerance,
+    invalid_values,
     pair_tables,
+    robot_home,
     sphere_bounds,
     validate_q,
     within_limits,
+    wrap_continuous,
 )
 from .dlnet import logit_free
 from .gjk import DEFAULT_ITERATIONS, constants, init, step
-from .model import PairModel, load_model, model_path, snap_to_grid
+from .model import PairModel, load_model, model_path, require_trusted, snap_to_grid
 from .robot import Robot
 from .workspace import pair_joints
 
@@ -57,6 +61,10 @@ class CascadeResult(NamedTuple):
     """(n_pairs,) int, number of states sent to GJK per pair."""
     at_risk: np.ndarray
     """(..., n_pairs) bool, the first level's verdict (True: GJK was called)."""
+    certified: bool = True
+    """Every "free" verdict holds for the configuration as given. False only for a
+    checker built with `trust="grid-only"`: its models' "no risk" was verified on the
+    grid states only, and an off-grid state it calls free may collide."""
 
 
 def first_level_logit(model: PairModel, joints, q: jax.Array) -> jax.Array:
@@ -75,11 +83,22 @@ class DLGJK:
         robot: Robot,
         models: Sequence[PairModel],
         pairs: Sequence[Sequence[str]] | None = None,
+        *,
+        trust: str = "certified",
     ):
         """Args:
         robot: the robot the models were trained for.
         models: one `PairModel` per checked pair (any order).
         pairs: arm pairs to check (default `robot.pairs`), like `exact_check`'s.
+        trust: `"certified"` (default) accepts certified models only, whose "free"
+          holds for every configuration; `"grid-only"` also accepts paper-mode
+          models (verified on grid states only), and every result then carries
+          `certified=False`.
+
+        Raises:
+          ModelError: a model fails `model.require_trusted` (another robot, a
+            paper-mode model without `trust="grid-only"`, a sampled model).
+          ValueError: a pair without a model.
         """
         self.robot = robot
         by_pair = {m.metadata["pair"]: m for m in models}
@@ -91,10 +110,15 @@ class DLGJK:
             raise ValueError(f"no DLNet model for pair(s) {missing} of robot {robot.name!r}")
         self.models = tuple(by_pair["-".join(p)] for p in self.pairs)
         for m in self.models:
-            if m.metadata["robot_fingerprint"] != robot.fingerprint:
-                raise ValueError(
-                    f"model for {m.metadata['pair']} was trained for another robot description"
-                )
+            require_trusted(m, robot, trust)
+        self.trust = trust
+        self.certified = all(m.metadata["mode"] == "certified" for m in self.models)
+        if not self.certified:
+            warnings.warn(
+                f"DLGJK for {robot.name!r} with trust='grid-only': paper-mode models can call "
+                f"off-grid colliding states free",
+                stacklevel=2,
+            )
         self._first_level = jax.jit(self._first_level_impl)
 
     @classmethod
@@ -103,8 +127,9 @@ class DLGJK:
         return cls(robot, [load_model(model_path(robot, p), robot, p) for p in robot.pairs])
 
     @classmethod
-    def from_files(cls, robot: Robot, paths) -> "DLGJK":
-        return cls(robot, [load_model(p, robot) for p in paths])
+    def from_files(cls, robot: Robot, paths, *, trust: str = "certified") -> "DLGJK":
+        """A checker from `.dlnet` files (one per pair; see `__init__` for `trust`)."""
+        return cls(robot, [load_model(p, robot) for p in paths], trust=trust)
 
     def _first_level_impl(self, q: jax.Array) -> jax.Array:
         """(N, n_joints) -> (N, n_pairs) bool at risk (GJK needed)."""
@@ -117,16 +142,24 @@ class DLGJK:
         return jnp.stack(risks, -1) | ~ok[:, None]
 
     def at_risk(self, q) -> np.ndarray:
-        """(..., n_pairs) bool: the first level's verdict per pair (True: GJK needed)."""
-        arr = np.asarray(q, np.float32)
-        flat = arr.reshape(-1, self.robot.n_joints)
-        n = len(flat)
-        size = max(64, 1 << max(n - 1, 0).bit_length())  # power-of-two buckets
-        padded = np.zeros((size, self.robot.n_joints), np.float32)
-        padded[:n] = flat
-        padded[n:] = (self.robot.lower + self.robot.upper) / 2
-        risk = np.asarray(self._first_level(jnp.asarray(padded)))[:n]
+        """(..., n_pairs) bool: the first level's verdict per pair (True: GJK needed).
+
+        Args:
+          q: (..., n_joints) joint values, SI units; invalid states are at risk.
+        """
+        arr = validate_q(self.robot, q, on_invalid="collision").astype(np.float32)
+        risk = self._risk(arr.reshape(-1, self.robot.n_joints))
         return risk.reshape(arr.shape[:-1] + (len(self.pairs),))
+
+    def _risk(self, flat: np.ndarray) -> np.ndarray:
+        """(N, n_joints) validated float32 -> (N, n_pairs) bool, padded to power-of-two
+        buckets (a fixed set of compilations)."""
+        n = len(flat)
+        size = max(64, 1 << max(n - 1, 0).bit_length())
+        padded = np.empty((size, self.robot.n_joints), np.float32)
+        padded[:n] = flat
+        padded[n:] = robot_home(self.robot)
+        return np.asarray(self._first_level(jnp.asarray(padded)))[:n]
 
     def check(self, q, *, on_invalid: str = "raise", progress: bool = False) -> CascadeResult:
         """Check a batch of configurations (Algorithm 2).
@@ -144,7 +177,7 @@ class DLGJK:
         batch = arr.shape[:-1]
         flat = arr.reshape(-1, self.robot.n_joints)
         n, n_pairs = len(flat), len(self.pairs)
-        risk = self.at_risk(flat)
+        risk = self._risk(flat)
         pair_collision = np.zeros((n, n_pairs), bool)
         pair_distance = np.full((n, n_pairs), np.inf, np.float32)
         converged = np.ones(n, bool)
@@ -170,6 +203,7 @@ class DLGJK:
             converged=converged,
             gjk_states=risk.sum(0),
             at_risk=risk,
+            certified=self.certified,
         )
         return out._replace(
             **{
@@ -200,16 +234,21 @@ class Guard:
     rule as `exact_check`).
     """
 
-    def __init__(self, robot: Robot, models: Sequence[PairModel]):
-        self._cascade = DLGJK(robot, models)
+    def __init__(self, robot: Robot, models: Sequence[PairModel], *, trust: str = "certified"):
+        """Args:
+        robot: the robot the models were trained for.
+        models: one `PairModel` per arm pair of the robot.
+        trust: as `DLGJK`'s (`"grid-only"` sets `certified` False).
+        """
+        self._cascade = DLGJK(robot, models, trust=trust)
         self.robot = robot
-        self._lower = robot.lower.astype(np.float32)
-        self._upper = robot.upper.astype(np.float32)
+        self.certified = self._cascade.certified
+        """Every True of `allow` holds for the command as given (see `DLGJK`)."""
         self._first = _BlockNetwork(robot, self._cascade.pairs, self._cascade.models)
         kernel = functools.partial(_guard_exact, robot, self._cascade.pairs)
         example = (jnp.zeros(robot.n_joints, jnp.float32), jnp.ones(len(models), bool))
         self._kernel = jax.jit(kernel).lower(*example).compile()
-        self._kernel(jnp.asarray((self._lower + self._upper) / 2), example[1])  # warm-up
+        self._kernel(jnp.asarray(robot_home(robot)), example[1])  # warm-up
 
     @classmethod
     def pretrained(cls, robot: Robot) -> "Guard":
@@ -217,22 +256,24 @@ class Guard:
 
     def at_risk(self, q) -> np.ndarray:
         """(n_pairs,) bool, the first level's verdict for one valid (n_joints,) command."""
-        return self._first(np.asarray(q, np.float32))
+        return self._first(wrap_continuous(self.robot, np.asarray(q)).astype(np.float32))
 
     def allow(self, q, *, on_invalid: str = "raise") -> bool:
         """Whether one command may be sent: True only if no arm pair collides.
 
         Args:
-          q: (n_joints,) joint values, SI units.
+          q: (n_joints,) joint values, SI units (continuous joints wrapped here, in
+            the command's own precision, as `validate_q` does).
           on_invalid: `"raise"` (ValueError for NaN, infinite, out-of-limit or
             wrongly shaped input) or `"collision"` (such input is refused: False).
         """
-        arr = np.asarray(q, np.float32)
+        arr = np.asarray(q)
         if arr.shape != (self.robot.n_joints,):
             raise ValueError(f"q must have shape ({self.robot.n_joints},), got {arr.shape}")
-        if not (
-            np.all(np.isfinite(arr)) and np.all(arr >= self._lower) and np.all(arr <= self._upper)
-        ):
+        if not np.issubdtype(arr.dtype, np.floating):
+            arr = arr.astype(np.float32)
+        arr = wrap_continuous(self.robot, arr).astype(np.float32)
+        if invalid_values(self.robot, arr).any():
             if on_invalid == "collision":
                 return False
             validate_q(self.robot, arr[None])  # raises, naming the joint

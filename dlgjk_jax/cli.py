@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import sys
 import time
@@ -132,7 +133,7 @@ def cmd_bench(args) -> int:
     if args.what == "guard":
         from .bench import bench_guard, format_guard
 
-        res = bench_guard(robot)
+        res = bench_guard(robot, commands=args.commands)
         print(json.dumps(res, indent=2) if args.json else format_guard(res))
         return 0
     if args.what == "paper":
@@ -177,6 +178,7 @@ def cmd_figure(args) -> int:
     from . import load_robot
     from .plotting import save_home_figure
 
+    pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     save_home_figure(load_robot(args.robot), args.out)
     print(f"wrote {args.out}")
     return 0
@@ -309,15 +311,20 @@ def cmd_train(args) -> int:
     )
     if sampled:
         return _train_sampled(robot, pairs, cfg, args)
-    reports = []
+    reports, failed = [], False
     for pair in pairs:
         data = _dataset_for(robot, pair, args)
         model = fit_pair_model(robot, data, cfg, mode=args.mode, progress=not args.no_progress)
         check = verify_model(robot, model, data, samples=args.samples)
-        if not check["ok"]:
-            print(f"verification FAILED for {'-'.join(pair)}: {check}", file=sys.stderr)
+        name = "-".join(pair)
+        if not check["ok"] and (args.mode == "certified" or check["grid_false_free"]):
+            print(
+                f"verification FAILED for {name}: {check['false_free']} false 'free' "
+                f"verdicts ({json.dumps(check)}); no model written",
+                file=sys.stderr,
+            )
             return 1
-        out = pathlib.Path(args.out_dir) / f"{robot.name}_{'-'.join(pair)}.dlnet"
+        out = pathlib.Path(args.out_dir) / f"{robot.name}_{name}.dlnet"
         save_model(model, out)
         report = _model_report(out, model, check)
         report["final_loss"] = model.metadata["loss_curve"][-1]
@@ -325,9 +332,16 @@ def cmd_train(args) -> int:
         reports.append(report)
         if not args.json:
             print(_format_model(report))
+        if not check["ok"]:  # paper mode: free on the grid, not off it
+            failed = True
+            print(
+                f"NOT CERTIFIED: {name} calls {check['false_free']} colliding off-grid "
+                f"state(s) free; {out} is for DLGJK(..., trust='grid-only') only",
+                file=sys.stderr,
+            )
     if args.json:
         print(json.dumps(reports, indent=2))
-    return 0
+    return 1 if failed else 0
 
 
 def _train_sampled(robot, pairs, cfg, args) -> int:
@@ -429,28 +443,68 @@ def cmd_verify(args) -> int:
     return 0 if ok else 1
 
 
+MOTOR_UNITS_SI_LOOKALIKE = (1.0, np.pi)
+"""With `--motor-units`, a path whose every prismatic value is within 1 (mm) and every
+revolute value within pi (degrees) in magnitude is refused as an SI file read in the
+wrong units (metres and radians read as mm and degrees shrink every motion to ~0)."""
+
+
 def read_path_csv(robot, path, *, motor_units: bool = False) -> np.ndarray:
-    """(T, n_joints) SI joint values from a CSV with a header of joint names (any
-    order, all joints); `motor_units`: prismatic joints in mm, revolute in degrees."""
+    """(T, n_joints) SI joint values from a CSV file.
+
+    The header names every joint of the robot once (any order; other columns are
+    ignored); each further line is one state with one cell per header column.
+
+    Args:
+      robot: the robot.
+      path: the CSV file (UTF-8, a byte-order mark allowed).
+      motor_units: prismatic joints in mm, revolute in degrees (else SI).
+
+    Raises:
+      ValueError: the file has no states, a column twice, a joint missing, a line
+        with more or fewer cells than the header, a cell that is not a number, or
+        (motor units) values that look like SI; the message names file and line.
+    """
     import csv
 
-    with open(path, newline="") as f:
+    with open(path, newline="", encoding="utf-8-sig") as f:
         rows = list(csv.reader(f))
+    while rows and not rows[-1]:  # trailing blank lines
+        rows.pop()
     if not rows:
         raise ValueError(f"{path}: empty file")
     header = [h.strip() for h in rows[0]]
+    twice = sorted({h for h in header if header.count(h) > 1})
+    if twice:
+        raise ValueError(f"{path}: line 1: column(s) {twice} appear more than once")
     missing = [n for n in robot.joint_names if n not in header]
     if missing:
         raise ValueError(f"{path}: header lacks joint columns {missing[:4]}...")
+    if len(rows) == 1:
+        raise ValueError(f"{path}: no states (a header and no rows): nothing to check")
     col = [header.index(n) for n in robot.joint_names]
     values = np.empty((len(rows) - 1, robot.n_joints))
     for r, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ValueError(
+                f"{path}: line {r}: {len(row)} cells where the header has {len(header)}"
+            )
         try:
             values[r - 2] = [float(row[c]) for c in col]
-        except (ValueError, IndexError) as err:
+        except ValueError as err:
             raise ValueError(f"{path}: line {r}: not a number in every joint column") from err
     if motor_units:
-        values = np.where(robot.is_prismatic.reshape(-1), values / 1000, np.radians(values))
+        prismatic = robot.is_prismatic.reshape(-1)
+        lin, ang = MOTOR_UNITS_SI_LOOKALIKE
+        if np.all(np.abs(values[:, prismatic]) <= lin) and np.all(
+            np.abs(values[:, ~prismatic]) <= ang
+        ):
+            raise ValueError(
+                f"{path}: --motor-units, but every value looks like SI (lifts within "
+                f"{lin:g} mm, angles within {ang:.4g} degrees): a metres-and-radians file "
+                f"read as mm and degrees; drop --motor-units for SI files"
+            )
+        values = np.where(prismatic, values / 1000, np.radians(values))
     return values
 
 
@@ -477,6 +531,7 @@ def cmd_check(args) -> int:
         "first_collision": res.first_collision,
         "gjk_calls": {"-".join(p): int(c) for p, c in zip(robot.pairs, res.gjk_calls, strict=True)},
         "collision": res.collision.astype(int).tolist(),
+        "certified": res.certified,
     }
     if args.segments:
         out["uncertified_segments"] = res.uncertified
@@ -516,7 +571,8 @@ def main(argv=None) -> int:
     bench.add_argument(
         "--pair", default=None, help="arm pair (gjk: default LF-RF; paper: default all)"
     )
-    bench.add_argument("--queries", type=int, default=200_000)
+    bench.add_argument("--queries", type=int, default=200_000, help="gjk: GJK queries")
+    bench.add_argument("--commands", type=int, default=2000, help="guard: commands per kind")
     bench.add_argument(
         "--states",
         type=int,
@@ -624,7 +680,14 @@ def main(argv=None) -> int:
     figure.add_argument("--out", default="docs/four_arm_home.png")
     figure.set_defaults(func=cmd_figure)
     args = parser.parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except (ValueError, KeyError, OSError) as err:  # bad input: one line, not a traceback
+        if os.environ.get("DLGJK_TRACEBACK"):
+            raise
+        message = err.args[0] if isinstance(err, KeyError) and err.args else err
+        print(f"dlgjk {args.command}: error: {message}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -189,11 +189,71 @@ def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | Non
     return pose_points(local, rot, trans), pose_points(center[:, None], rot, trans)[:, 0]
 
 
+@functools.lru_cache(maxsize=None)
+def checked_limits(robot: Robot, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """The range every joint value must lie in: the one limit rule of the package.
+
+    The robot's limits, with [-pi, pi] for continuous joints (`validate_q` wraps them
+    into it), rounded to `dtype` and widened by `LIMIT_TOLERANCE` in that dtype.
+
+    Returns:
+      (lower, upper), each (n_joints,) of `dtype`, metres or radians (read-only).
+    """
+    dtype = np.dtype(dtype)
+    lower, upper = robot.sample_range
+    tol = dtype.type(LIMIT_TOLERANCE)
+    out = (lower.astype(dtype) - tol, upper.astype(dtype) + tol)
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
 def within_limits(robot: Robot, q: jax.Array) -> jax.Array:
-    """(...) bool: all joint values finite and inside the robot's limits."""
-    lower = jnp.broadcast_to(jnp.asarray(robot.lower, q.dtype) - LIMIT_TOLERANCE, q.shape)
-    upper = jnp.broadcast_to(jnp.asarray(robot.upper, q.dtype) + LIMIT_TOLERANCE, q.shape)
+    """(...) bool: all joint values finite and inside `checked_limits` (traceable).
+
+    Continuous joints must already be wrapped into [-pi, pi] (`validate_q` does it on
+    the host); an unwrapped value counts as out of range, hence as a collision."""
+    lower, upper = (jnp.asarray(x) for x in checked_limits(robot, q.dtype))
+    lower, upper = jnp.broadcast_to(lower, q.shape), jnp.broadcast_to(upper, q.shape)
     return jnp.all(jnp.isfinite(q) & (q >= lower) & (q <= upper), axis=-1)
+
+
+def invalid_values(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """(..., n_joints) bool, host side: NaN, infinite or outside `checked_limits`.
+
+    Args:
+      q: (..., n_joints) floating joint values, SI units, continuous joints wrapped
+        (`wrap_continuous`).
+    """
+    lower, upper = checked_limits(robot, q.dtype)
+    return ~np.isfinite(q) | (q < lower) | (q > upper)
+
+
+def wrap_continuous(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """Continuous joints wrapped into [-pi, pi], computed in float64 (at least q's
+    own precision) and returned in q's dtype.
+
+    Wrapping before any cast to float32 keeps the angle: float32 cannot hold 1,000
+    turns plus a few millimetres of arc, float64 can; and the turns are removed with
+    float64's 2 pi, as float32's differs from 2 pi by 1.7e-7 rad.
+
+    Args:
+      q: (..., n_joints) floating joint values, SI units.
+
+    Returns:
+      (..., n_joints) of q's dtype; a new array where the robot has continuous joints.
+    """
+    continuous = _continuous_mask(robot)
+    if not continuous.any():
+        return q
+    wide = q.astype(np.promote_types(q.dtype, np.float64))  # float32(2 pi) != 2 pi
+    wrapped = (np.mod(wide + np.pi, 2 * np.pi) - np.pi).astype(q.dtype)
+    return np.where(continuous, wrapped, q)
+
+
+@functools.lru_cache(maxsize=None)
+def _continuous_mask(robot: Robot) -> np.ndarray:
+    return np.array([t == "continuous" for t in robot.joint_types], bool)
 
 
 def sphere_bounds(robot, pairs, q):
@@ -357,7 +417,11 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
 
 
 def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
-    """Check shape, finiteness and joint limits of host-side joint values.
+    """Check and normalise host-side joint values: the one entry of every checker.
+
+    Continuous joints are wrapped into [-pi, pi] in the input's own precision
+    (`wrap_continuous`), before any cast; then shape, finiteness and
+    `checked_limits` are checked.
 
     Args:
       q: (..., n_joints) joint values, SI units.
@@ -365,7 +429,8 @@ def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
         as colliding by the checkers).
 
     Returns:
-      q as a floating NumPy array.
+      q as a floating NumPy array of its own precision (integers: float32), continuous
+      joints wrapped.
 
     Raises:
       ValueError: wrong shape; or, with `on_invalid="raise"`, a NaN, infinite or
@@ -381,11 +446,10 @@ def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
             f"q must have shape (..., {robot.n_joints}) with joints "
             f"{robot.joint_names[:2]}...; got shape {arr.shape}"
         )
+    arr = wrap_continuous(robot, arr)
     if on_invalid == "raise":
         flat = arr.reshape(-1, robot.n_joints)
-        bad = ~np.isfinite(flat)
-        bad |= flat < robot.lower.astype(flat.dtype) - LIMIT_TOLERANCE
-        bad |= flat > robot.upper.astype(flat.dtype) + LIMIT_TOLERANCE
+        bad = invalid_values(robot, flat)
         if bad.any():
             state, joint = (int(i) for i in np.argwhere(bad)[0])
             value = float(flat[state, joint])

@@ -142,6 +142,62 @@ def load_model(path, robot: Robot | None = None, pair=None) -> PairModel:
     return PairModel(params=params, metadata=meta)
 
 
+MARGIN_ATOL_M = 1e-9
+"""A certified model's stored margin may fall this far short of the margin recomputed
+now: float rounding of the motion bound (0.1 nm seen), far inside the micrometre
+slack the margin already holds (`threshold.ROUNDING_SLACK_M`)."""
+TRUST_LEVELS = ("certified", "grid-only")
+"""What a first level may be trusted with: `"certified"` (the default: "no risk"
+implies free for every configuration within the limits) or `"grid-only"` (also
+paper-mode models, whose "no risk" is verified on the grid states only)."""
+
+
+def require_trusted(model: PairModel, robot: Robot, trust: str = "certified") -> None:
+    """Refuse a model that may not gate "free" verdicts of `robot` at level `trust`.
+
+    The one rule for every checker that skips GJK on a model's word (`DLGJK`,
+    `Guard`): the model was trained for this robot (fingerprint), is a grid model
+    (not `"sampled"`), and, unless `trust="grid-only"`, is in certified mode with a
+    margin no smaller than the certified margin of this robot's grid
+    (`threshold.certified_margin`).
+
+    Raises:
+      ValueError: unknown `trust`.
+      ModelError: the model fails the rule; the message says which part and how to
+        opt in where opting in is possible.
+    """
+    from .threshold import certified_margin
+    from .workspace import dl_train_grid
+
+    if trust not in TRUST_LEVELS:
+        raise ValueError(f"trust must be one of {TRUST_LEVELS}, got {trust!r}")
+    meta = model.metadata
+    name = f"model for {meta.get('robot')!r} pair {meta.get('pair')}"
+    if meta.get("robot_fingerprint") != robot.fingerprint:
+        raise ModelError(f"{name}: trained for another robot description than {robot.name!r}")
+    mode = meta.get("mode")
+    if mode == "certified":
+        required = certified_margin(robot, dl_train_grid(robot, model.pair))
+        if not float(meta.get("margin_m", -1.0)) >= required - MARGIN_ATOL_M:
+            raise ModelError(
+                f"{name}: certified mode with margin {meta.get('margin_m')!r} m, below the "
+                f"certified margin {required:.6g} m of this robot's grid"
+            )
+        return
+    if mode == "paper":
+        if trust == "grid-only":
+            return
+        raise ModelError(
+            f"{name}: a paper-mode model is verified on grid states only, and can call an "
+            f"off-grid colliding state free; train a certified one (`dlgjk train`), or opt "
+            f"in with trust='grid-only'"
+        )
+    raise ModelError(
+        f"{name}: mode {mode!r} is not a grid model; sampled models give statistical "
+        f"verdicts through `check_statistical`"
+    )
+
+
 def snap_to_grid(model: PairModel, reduced):
     """(..., 3) reduced coordinates -> the nearest DL-Train grid point's (certified
     mode) or unchanged (paper mode). NumPy or JAX arrays."""
@@ -241,8 +297,8 @@ def verify_model(
        judged "no risk" may collide.
 
     Returns:
-      dict of counts; `ok` is True when no false "free" verdict was found (off-grid
-      counts only bind in certified mode).
+      dict of counts; `false_free` sums them, and `ok` is True only when no false
+      "free" verdict was found anywhere (a paper-mode model fails off the grid).
     """
     from .collision import exact_check
     from .workspace import configuration_from_reduced, pair_joints, reduced_coordinates
@@ -288,6 +344,8 @@ def verify_model(
         out[f"{name}_min_distance_no_risk_m"] = (
             float(res.distance[judged].min()) if judged.any() else None
         )
-    off = out["uniform_false_free"] + out["near_contact_false_free"]
-    out["ok"] = out["grid_false_free"] == 0 and (off == 0 or model.metadata["mode"] != "certified")
+    out["false_free"] = (
+        out["grid_false_free"] + out["uniform_false_free"] + out["near_contact_false_free"]
+    )
+    out["ok"] = out["false_free"] == 0  # any false "free", on the grid or off it, fails
     return out

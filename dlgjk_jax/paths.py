@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 from tqdm.auto import tqdm
 
-from .collision import exact_check, validate_q
+from .collision import exact_check, validate_q, wrap_continuous
 from .gjk import RELATIVE_GAP_EPS
 from .kinematics import motion_bounds
 from .robot import Robot
@@ -48,6 +48,9 @@ class PathResult(NamedTuple):
     """(T - 1,) bool, segment mode: the motion from state i to i + 1 is certified free."""
     uncertified: list
     """Segment mode: (i, t0, t1) parameter intervals of segment i left uncertified."""
+    certified: bool = True
+    """Every "free" state verdict holds for the configuration as given (False only
+    with a `DLGJK` built with `trust="grid-only"`)."""
 
 
 def demo_path(robot: Robot, n_states: int = 800) -> np.ndarray:
@@ -104,38 +107,49 @@ def check_path(
     Returns:
       `PathResult`.
     """
-    q = validate_q(robot, path, on_invalid=on_invalid).astype(np.float32)
-    if q.ndim != 2:
-        raise ValueError(f"path must have shape (T, {robot.n_joints}), got {q.shape}")
+    states = validate_q(robot, path, on_invalid=on_invalid)  # continuous joints wrapped
+    if states.ndim != 2:
+        raise ValueError(f"path must have shape (T, {robot.n_joints}), got {states.shape}")
+    if len(states) == 0:
+        raise ValueError("the path has no states: nothing to check")
+    q = states.astype(np.float32)
     pairs = robot.pairs
     if checker is not None:
         res = checker.check(q, on_invalid=on_invalid, progress=progress)
         calls = np.asarray(res.gjk_states)
+        trusted = bool(res.certified)
     else:
         res = exact_check(robot, q, on_invalid=on_invalid, progress=progress)
         calls = np.full(len(pairs), len(q))
+        trusted = True
     hits = np.flatnonzero(res.collision)
     first = int(hits[0]) if len(hits) else None
-    if not segments or len(q) < 2:
-        return PathResult(res.collision, first, calls, None, [])
+    if not segments:
+        return PathResult(res.collision, first, calls, None, [], trusted)
 
     exact = (
         res if checker is None else exact_check(robot, q, on_invalid=on_invalid, progress=progress)
     )
     lower = certified_clearance(exact.pair_distance, exact.pair_collision)
+    # The motion between states is the straight line between the values as given
+    # (continuous joints unwrapped: 3.1 -> 3.2 rad is a short turn, not a long one),
+    # in float64; the midpoints are wrapped before they are cast to float32.
+    raw = np.asarray(path, np.float64)
     # work items: (segment index, t0, t1, q0, q1, d0, d1)
     seg = np.arange(len(q) - 1)
-    todo = (seg, np.zeros(len(seg)), np.ones(len(seg)), q[:-1], q[1:], lower[:-1], lower[1:])
+    todo = (seg, np.zeros(len(seg)), np.ones(len(seg)), raw[:-1], raw[1:], lower[:-1], lower[1:])
     certified = np.ones(len(seg), bool)
     uncertified = []
     bar = tqdm(desc="segments", unit="segment", disable=not progress, leave=False)
     while len(todo[0]):
         bar.update(len(todo[0]))
         s, t0, t1, q0, q1, d0, d1 = todo
-        motion = _pair_motion(robot, pairs, (q1 - q0).astype(np.float64))
+        motion = _pair_motion(robot, pairs, q1 - q0)
         ok = np.all(d0 + d1 > motion, axis=1)
         small = np.abs(q1 - q0).max(1) <= resolution
-        stuck = ~ok & small
+        # An end that collides (or is invalid) is never certified: splitting cannot help.
+        blocked = ~np.all(np.isfinite(d0) & np.isfinite(d1), axis=1)
+        stuck = ~ok & (small | blocked)
         for i in np.flatnonzero(stuck):
             certified[s[i]] = False
             uncertified.append((int(s[i]), float(t0[i]), float(t1[i])))
@@ -143,8 +157,9 @@ def check_path(
         if not split.any():
             break
         s, t0, t1, q0, q1, d0, d1 = (x[split] for x in (s, t0, t1, q0, q1, d0, d1))
-        mid = ((q0.astype(np.float64) + q1) / 2).astype(np.float32)
-        r = exact_check(robot, mid, on_invalid="collision")
+        mid = (q0 + q1) / 2
+        mid32 = wrap_continuous(robot, mid).astype(np.float32)  # wrap before the cast
+        r = exact_check(robot, mid32, on_invalid="collision")
         dm = certified_clearance(r.pair_distance, r.pair_collision)
         tm = (t0 + t1) / 2
         todo = tuple(
@@ -153,4 +168,4 @@ def check_path(
         )
     bar.close()
     certified &= ~res.collision[:-1] & ~res.collision[1:]
-    return PathResult(res.collision, first, calls, certified, sorted(uncertified))
+    return PathResult(res.collision, first, calls, certified, sorted(uncertified), trusted)

@@ -26,8 +26,8 @@ def plot_front_view(robot: Robot, q, ax=None, *, title: str | None = None):
 
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 5))
-    frames = np.asarray(forward_kinematics(robot, np.asarray(q, np.float64)))
-    hatches = {"LS": "//", "LF": "..", "RF": "\\\\", "RS": "xx"}
+    frames = np.asarray(forward_kinematics(robot, np.asarray(q, np.float64)))  # (n_links, 4, 4)
+    hatches = ("//", "..", "\\\\", "xx", "--", "++", "oo")
     for c in robot.colliders:
         t = frames[c.link]
         yz = (c.points @ t[:3, :3].T + t[:3, 3])[:, 1:] * 1000
@@ -37,21 +37,27 @@ def plot_front_view(robot: Robot, q, ax=None, *, title: str | None = None):
             hull[:, 1],
             facecolor="0.85",
             edgecolor="0.1",
-            hatch=hatches.get(c.arm, ""),
+            hatch=hatches[robot.arm_index(c.arm) % len(hatches)],
             linewidth=1.0,
         )
-    for a, arm in enumerate(robot.arm_names):
-        origin = frames[a, 1, :3, 3] * 1000
+    for arm in robot.arm_names:  # the arm's name above its colliders
+        t_points = [
+            c.points @ frames[c.link][:3, :3].T + frames[c.link][:3, 3]
+            for c in robot.colliders
+            if c.arm == arm
+        ]
+        if not t_points:
+            continue
+        yz = np.concatenate(t_points)[:, 1:] * 1000
         ax.annotate(
             arm,
-            (origin[1], origin[2]),
-            xytext=(0, 12),
+            (yz[:, 0].mean(), yz[:, 1].max()),
+            xytext=(0, 6),
             textcoords="offset points",
             ha="center",
             fontsize=11,
             fontweight="bold",
         )
-        ax.plot(frames[a, 1:3, 1, 3] * 1000, frames[a, 1:3, 2, 3] * 1000, "k-", lw=2)
     ax.set_aspect("equal")
     ax.set_xlabel("base y (mm)")
     ax.set_ylabel("base z (mm)")
@@ -60,18 +66,25 @@ def plot_front_view(robot: Robot, q, ax=None, *, title: str | None = None):
 
 
 def save_home_figure(robot: Robot, path: str) -> None:
-    """PNG of the robot at zero shoulder angles, lifts at 250 mm (README figure)."""
+    """PNG of the robot at zero joint values (clipped to the limits), lifts at 250 mm
+    (README figure for four_arm).
+
+    Args:
+      path: the PNG file to write (its folder must exist).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    q = np.zeros(robot.n_joints)
-    for arm in robot.arm_names:
-        q[robot.joint_index(arm, "lift")] = 0.25
-    ax = plot_front_view(
-        robot, q, title="four_arm at zero shoulder angles (Table 2 as printed: LF up, RF down)"
-    )
+    q = np.clip(np.zeros(robot.n_joints), *robot.sample_range)
+    lifts = [f"{arm}.lift" for arm in robot.arm_names if f"{arm}.lift" in robot.joint_names]
+    for name in lifts:
+        q[robot.joint_names.index(name)] = 0.25
+    title = f"{robot.name} at zero joint values" + (", lifts at 250 mm" if lifts else "")
+    if robot.name == "four_arm":
+        title = "four_arm at zero shoulder angles (Table 2 as printed: LF up, RF down)"
+    ax = plot_front_view(robot, q, title=title)
     ax.figure.tight_layout()
     ax.figure.savefig(path, dpi=110)
     plt.close(ax.figure)

@@ -331,6 +331,11 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
         for j, joint in enumerate(joints):
             jw = f"{where}.joints[{j}]"
             jname = rd.get(joint, "name", jw, str)
+            if f"{arm_name}.{jname}" in joint_names:
+                rd.fail(
+                    f"{jw}.name",
+                    f"duplicate joint name {jname!r}: joint {arm_name}.{jname} is defined twice",
+                )
             jtype = rd.get(joint, "type", jw, str)
             if jtype not in JOINT_TYPES:
                 rd.fail(f"{jw}.type", f"unknown joint type {jtype!r}; use one of {JOINT_TYPES}")

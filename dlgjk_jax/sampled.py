@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from .collision import exact_check, validate_q
+from .collision import exact_check, invalid_values, validate_q
 from .dlnet import Normaliser, TrainConfig, evaluate, train
 from .model import PairModel
 from .robot import Robot
@@ -231,7 +231,7 @@ def check_statistical(robot: Robot, models, q, *, on_invalid: str = "raise"):
       (collision, at_risk): (S,) bool verdicts and (S, n_models) bool gate decisions.
     """
     q = validate_q(robot, q, on_invalid=on_invalid).reshape(-1, robot.n_joints)
-    valid = np.all(np.isfinite(q) & (q >= robot.lower) & (q <= robot.upper), axis=-1)
+    valid = ~invalid_values(robot, q).any(-1)  # continuous joints are wrapped by now
     collision = ~valid
     at_risk = np.zeros((len(q), len(models)), bool)
     for m, model in enumerate(models):

@@ -4,13 +4,16 @@ The paper observes that for LF-RF only the difference of the two lift values
 matters (its Fig. 11): two arms lifted by the same height keep their relative
 pose. A pair's state is then `[Hvalue, shoulder_a, shoulder_b]` with
 `Hvalue = lift_a - lift_b` (metres; shoulders in radians). The property holds when
-both lift axes are parallel and no other collider moves with the lifts; it is
-verified by test for the three pairs of `four_arm`, not assumed.
+both lifts slide along the same direction and only the lifts and shoulders move the
+pair's colliders: `check_reducible` decides it from the kinematic tree for every
+pair that uses the reduction, and `check_reduction` also samples it before a
+dataset is built.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -19,15 +22,106 @@ from .robot import Robot
 REDUCED_NAMES = ("Hvalue", "shoulder_a", "shoulder_b")
 
 
+@functools.lru_cache(maxsize=None)
 def pair_joints(robot: Robot, pair) -> tuple[int, int, int, int]:
-    """Indices of `[lift_a, shoulder_a, lift_b, shoulder_b]` in the joint vector."""
+    """Indices of `[lift_a, shoulder_a, lift_b, shoulder_b]` in the joint vector.
+
+    Every use of the reduced coordinates goes through here, so the reduction's
+    structural conditions (`check_reducible`) are checked here, once per pair.
+
+    Raises:
+      KeyError: no such pair, or an arm without `lift` or `shoulder` joint.
+      ReductionError: the kinematic tree does not allow the reduction.
+    """
     arm_a, arm_b = robot.pairs[robot.pair_index(pair)]
-    return (
+    joints = (
         robot.joint_index(arm_a, "lift"),
         robot.joint_index(arm_a, "shoulder"),
         robot.joint_index(arm_b, "lift"),
         robot.joint_index(arm_b, "shoulder"),
     )
+    check_reducible(robot, (arm_a, arm_b), joints)
+    return joints
+
+
+def check_reducible(robot: Robot, pair: tuple[str, str], joints) -> None:
+    """Decide from the kinematic tree that `[Hvalue, shoulder_a, shoulder_b]` determines
+    the pair's relative pose (paper section 4.2.1, Fig. 11), for every configuration.
+
+    The conditions: the colliders of each arm move with exactly its lift and its
+    shoulder (no joint before the lift, none after the shoulder); the lift is
+    prismatic and comes before the shoulder on the way from the base; the shoulder is
+    revolute; neither is scaled or offset (mimic); and the two lifts slide along the
+    same base-frame direction. Lifting both arms by h then translates every collider
+    of the pair by the same vector, which keeps all distances: only the difference
+    of the lifts matters. Sampling (`check_reduction`) cannot show this: a joint held
+    still in the sample is invisible to it.
+
+    Args:
+      pair: (arm_a, arm_b).
+      joints: `[lift_a, shoulder_a, lift_b, shoulder_b]` joint indices.
+
+    Raises:
+      ReductionError: a condition fails; the message names the arm and the joint.
+    """
+    moving = robot.arm_joints()
+    directions = []
+    for arm, lift, shoulder in ((pair[0], joints[0], joints[1]), (pair[1], joints[2], joints[3])):
+        where = f"{robot.source}: arm pair {'-'.join(pair)}, arm {arm}"
+        moved = set(np.flatnonzero(moving[robot.arm_index(arm)]).tolist())
+        extra = sorted(moved - {lift, shoulder})
+        if extra or moved != {lift, shoulder}:
+            names = [robot.joint_names[j] for j in extra] or ["(lift or shoulder moves none)"]
+            raise ReductionError(
+                f"{where}: its colliders move with {names}, not with the lift and the shoulder "
+                f"alone: the DL-Train reduction [Hvalue, shoulder_a, shoulder_b] does not hold"
+            )
+        if robot.joint_types[lift] != "prismatic" or robot.joint_types[shoulder] != "revolute":
+            raise ReductionError(
+                f"{where}: the reduction needs a prismatic lift and a revolute shoulder, got "
+                f"{robot.joint_types[lift]} {robot.joint_names[lift]} and "
+                f"{robot.joint_types[shoulder]} {robot.joint_names[shoulder]}"
+            )
+        for i, link in enumerate(robot.links):
+            if link.joint in (lift, shoulder) and (link.scale != 1.0 or link.offset != 0.0):
+                raise ReductionError(f"{where}: link {link.name} follows a scaled (mimic) joint")
+            if link.joint == shoulder and not _has_ancestor_joint(robot, i, lift):
+                raise ReductionError(
+                    f"{where}: the shoulder {robot.joint_names[shoulder]} is not carried by "
+                    f"the lift {robot.joint_names[lift]}: the lift direction would turn with it"
+                )
+        directions.append(_lift_direction(robot, lift))
+    if not np.allclose(directions[0], directions[1], atol=1e-9):
+        raise ReductionError(
+            f"{robot.source}: arm pair {'-'.join(pair)}: the lifts are not parallel: they "
+            f"slide along the base-frame directions {np.round(directions[0], 9).tolist()} and "
+            f"{np.round(directions[1], 9).tolist()}: their difference is not a relative pose"
+        )
+
+
+def _has_ancestor_joint(robot: Robot, link: int, joint: int) -> bool:
+    """Whether a strict ancestor of link `link` is moved by joint `joint`."""
+    parent = robot.links[link].parent
+    while parent >= 0:
+        if robot.links[parent].joint == joint:
+            return True
+        parent = robot.links[parent].parent
+    return False
+
+
+def _lift_direction(robot: Robot, lift: int) -> np.ndarray:
+    """(3,) base-frame unit direction of a prismatic joint whose ancestors are fixed."""
+    link = next(i for i, lk in enumerate(robot.links) if lk.joint == lift)
+    chain, i = [], robot.links[link].parent
+    while i >= 0:
+        chain.append(robot.links[i])
+        i = robot.links[i].parent
+    frame = np.eye(4)
+    for lk in reversed(chain):  # no joint moves them (checked by the caller)
+        frame = frame @ lk.origin @ (np.eye(4) if lk.post is None else lk.post)
+    frame = frame @ robot.links[link].origin
+    direction = frame[:3, :3] @ robot.links[link].axis
+    return direction / np.linalg.norm(direction)
 
 
 def reduced_coordinates(robot: Robot, pair, q) -> np.ndarray:
@@ -197,23 +291,8 @@ def joint_axis(robot: Robot, joint: int) -> Axis:
     )
 
 
-def _check_reducible(robot: Robot, pair) -> None:
-    """The pair's colliders must move with the lift and shoulder joints only."""
-    for arm in robot.pairs[robot.pair_index(pair)]:
-        names = [n.split(".", 1)[1] for n in robot.joint_names if n.startswith(arm + ".")]
-        top = max(names.index("lift"), names.index("shoulder")) + 1
-        for c in robot.colliders:
-            if c.arm == arm and c.frame > top:
-                raise ValueError(
-                    f"{robot.source}: collider {arm}.{c.name} sits on frame {c.frame}, which "
-                    f"joints other than lift and shoulder move: the pair's workspace is not "
-                    f"spanned by [lift, shoulder] grids"
-                )
-
-
 def space_col_grid(robot: Robot, pair) -> PairGrid:
     """The paper's Space-Col grid `[lift_a, shoulder_a, lift_b, shoulder_b]` of a pair."""
-    _check_reducible(robot, pair)
     joints = pair_joints(robot, pair)
     axes = tuple(joint_axis(robot, j) for j in joints)
     return PairGrid(
@@ -236,7 +315,6 @@ def dl_train_grid(robot: Robot, pair) -> PairGrid:
       ValueError: the two lifts have different steps, or a collider moves with a
         joint other than lift and shoulder.
     """
-    _check_reducible(robot, pair)
     joints = pair_joints(robot, pair)
     lift_a, shoulder_a, lift_b, shoulder_b = (joint_axis(robot, j) for j in joints)
     if abs(lift_a.step - lift_b.step) > 1e-12:

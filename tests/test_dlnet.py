@@ -200,3 +200,31 @@ def test_shipped_models_verified_on_a_sample(robot, pair):
         assert not (judged & (res.collision | (res.distance <= margin))).any()
         assert judged.mean() > 0.3  # it does skip GJK
     assert pathlib.Path(path).stat().st_size < 100_000
+
+
+def test_paper_mode_fails_verification_off_the_grid(coarse, coarse_data, tmp_path):  # noqa: F811
+    """A paper-mode model is free on the grid only: `verify` counts its off-grid false
+    "free" verdicts against it, and `train --mode paper` exits non-zero."""
+    import contextlib
+    import io
+
+    from dlgjk_jax import cli
+
+    common = ["--robot", coarse.source, "--pair", "LF-RF", "--data", str(coarse_data.path.parent)]
+    common += ["--samples", "2000", "--no-progress", "--json"]
+    train = ["train", *common, "--mode", "paper", "--out-dir", str(tmp_path)]
+    train += ["--epochs", str(TRAIN.epochs), "--batch-size", str(TRAIN.batch_size)]
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = cli.main(train)
+    (report,) = json.loads(out.getvalue())
+    check = report["verification"]
+    assert check["grid_false_free"] == 0 and check["false_free"] > 0 and not check["ok"]
+    assert rc == 1 and "NOT CERTIFIED" in err.getvalue()
+    path = tmp_path / f"{coarse.name}_LF-RF.dlnet"
+    with pytest.raises(dlgjk_jax.ModelError, match="grid-only"):
+        dlgjk_jax.DLGJK.from_files(coarse, [path])
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        rc = cli.main(["verify", *common, "--model", str(path)])
+    assert rc == 1 and not json.loads(out.getvalue())[0]["verification"]["ok"]

@@ -119,9 +119,17 @@ def test_srdf_disables_the_pairs_pinocchio_removes(reference, tmp_path):
 
 
 def test_bench_urdf_runs_and_agrees(monkeypatch):
-    from dlgjk_jax.bench import bench_urdf
+    import contextlib
+    import io
+    import json
 
-    res = bench_urdf("baxter", states=2048)
+    from dlgjk_jax import cli
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        rc = cli.main(["bench", "urdf", "--robot", "baxter", "--states", "2048", "--json"])
+    res = json.loads(out.getvalue())
+    assert rc == 0
     assert res["collider_pairs"] == 121
     assert res["verdict_mismatches"] == 0 and res["false_free"] == 0
     assert res["exact_check_states_per_s"] > 0 and res["compute_distances_states_per_s"] > 0

@@ -80,6 +80,19 @@ def test_check_statistical_runs_gjk_on_every_at_risk_state(robot, model):
     assert not collision[~at_risk[:, 0]].any()  # the gate's "free": statistical only
 
 
+def test_check_statistical_wraps_continuous_joints_before_the_cast(robot, model):
+    """The continuous elbow 10,000 turns out, in float64: the same verdicts and gate
+    decisions as at the wrapped angle (a float32 cast first would move it by ~1e-3 rad)."""
+    q = sampled.sample_states(robot, "left-right", 2000, seed=13).astype(np.float64)
+    far = q.copy()
+    far[:, robot.joint_names.index("l_elbow")] += 2 * np.pi * 10_000
+    want = sampled.check_statistical(robot, [model], q)
+    got = sampled.check_statistical(robot, [model], far)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    assert want[0].any() and (~want[0]).any()
+
+
 def test_model_file_round_trip_and_wrong_robot(robot, model, tmp_path, twin):
     path = save_model(model, tmp_path / "twin.dlnet")
     back = load_model(path, robot, "left-right")
