@@ -1,7 +1,5 @@
 """Strict numerics for every test, and shared fixtures."""
 
-import os
-
 import jax
 import numpy as np
 import pytest
@@ -11,22 +9,42 @@ jax.config.update("jax_enable_x64", True)  # float64 available; tests pick dtype
 
 import dlgjk_jax  # noqa: E402
 
+from .robot_files import CHUNK, TWO_ARMS, coarse_toml  # noqa: E402
+
 
 @pytest.fixture(scope="session")
 def robot():
     return dlgjk_jax.load_robot("four_arm")
 
 
+@pytest.fixture(scope="session")
+def coarse(tmp_path_factory):
+    """four_arm on a coarse motor grid (11 x 19 x 19 DL-Train states)."""
+    path = tmp_path_factory.mktemp("robot") / "coarse.toml"
+    path.write_text(coarse_toml())
+    return dlgjk_jax.load_robot(path)
+
+
+@pytest.fixture(scope="session")
+def coarse_data(coarse, tmp_path_factory):
+    """The coarse robot's LF-RF DL-Train dataset, built once (an uninterrupted run)."""
+    from dlgjk_jax.learning import dataset
+
+    out = tmp_path_factory.mktemp("data")
+    path = dataset.build_dataset(
+        coarse, "LF-RF", out, chunk_size=CHUNK, check_samples=0, progress=False
+    )
+    return dataset.load_dataset(path, coarse)
+
+
+@pytest.fixture(scope="session")
+def twin(tmp_path_factory):
+    """Path of the two-arm test URDF (`robot_files.TWO_ARMS`)."""
+    path = tmp_path_factory.mktemp("twin") / "twin.urdf"
+    path.write_text(TWO_ARMS)
+    return path
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
-
-
-@pytest.fixture(scope="session", autouse=True)
-def compilation_cache(tmp_path_factory):
-    """One persistent XLA compilation cache for the session and the notebook kernels it
-    starts (they inherit the environment): identical kernels compile once."""
-    path = os.environ.get("JAX_COMPILATION_CACHE_DIR") or str(tmp_path_factory.mktemp("xla"))
-    os.environ["JAX_COMPILATION_CACHE_DIR"] = path
-    jax.config.update("jax_compilation_cache_dir", path)
-    return path

@@ -6,7 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dlgjk_jax import capsule
+from dlgjk_jax.geometry import capsule
+from dlgjk_jax.testing import coal_hull
 
 
 def _clouds(rng, n):
@@ -32,7 +33,7 @@ def test_fit_capsule_contains_hull(rng):
 def test_fit_capsule_is_tight_for_a_cylinder():
     """A cylinder along z (radius 0.05, length 0.4): the capsule's radius is the
     cylinder's (not the bounding sphere's 0.206)."""
-    from dlgjk_jax.hull import cylinder_points
+    from dlgjk_jax.geometry.hull import cylinder_points
 
     p0, p1, radius = capsule.fit_capsule(cylinder_points(0.05, 0.4))
     assert radius < 0.05 / np.cos(np.pi / 16) + 1e-9  # the prism's circumradius
@@ -74,11 +75,6 @@ def test_lower_bound_never_exceeds_coal_distance(rng):
     of the same hulls, including near contact."""
     coal = pytest.importorskip("coal")
 
-    def hull(p):
-        v = coal.StdVec_Vec3s()
-        v.extend(np.asarray(p, np.float64))
-        return coal.Convex.convexHull(v, False, "")
-
     clouds = _clouds(rng, 60)
     fitted = [capsule.fit_capsule(p) for p in clouds]
     bound = jax.jit(capsule.lower_bound)
@@ -95,9 +91,9 @@ def test_lower_bound_never_exceeds_coal_distance(rng):
             low = float(bound(seg_a, jnp.float32(ra), seg_b, jnp.float32(rb), scale))
             req = coal.DistanceRequest()
             exact = coal.distance(
-                hull(a),
+                coal_hull(a),
                 coal.Transform3s(),
-                hull(b_s),
+                coal_hull(b_s),
                 coal.Transform3s(),
                 req,
                 coal.DistanceResult(),

@@ -1,24 +1,36 @@
-"""Every `dlgjk` command that the other test files do not run: the benchmarks (their
-figures checked against coal and against the shipped models' own metadata) and the
-one-line errors. `demo` and `check` are run in test_cascade.py and test_false_free.py,
-`dataset` in test_dataset.py, `train` and `verify` in test_dlnet.py and
-test_sampled.py, `figure` in test_false_free.py, `bench urdf` in test_robots.py."""
+"""The `dlgjk` command line, every command run as a user runs it: exit codes, JSON
+output checked against the library (exact_check) and against independent references
+(coal's distances, Pinocchio for `bench urdf`), one-line errors."""
 
 import contextlib
 import io
 import json
+import pathlib
 
+import numpy as np
 import pytest
 
-from dlgjk_jax import cli
-from dlgjk_jax.model import load_model, model_path
+import dlgjk_jax
+from dlgjk_jax.learning.model_file import load_model, model_path
+from dlgjk_jax.tools import cli
+
+from .robot_files import ARMS, CHUNK
+from .test_cascade_and_guard import near_contact_states
+from .test_false_free import _path_file
+
+
+def run_cli(args):
+    """(exit code, stdout, stderr) of `dlgjk ARGS`."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = cli.main(args)
+    return rc, out.getvalue(), err.getvalue()
 
 
 def run_json(args):
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        rc = cli.main([*args, "--json"])
-    return rc, json.loads(out.getvalue())
+    """(exit code, parsed stdout) of `dlgjk ARGS --json`."""
+    rc, out, _ = run_cli([*args, "--json"])
+    return rc, json.loads(out)
 
 
 def test_bench_gjk_agrees_with_coal():
@@ -59,8 +71,120 @@ def test_bench_paper_on_a_sample_has_equal_verdicts():
 
 
 def test_cli_errors_are_one_line(tmp_path):
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err):
-        rc = cli.main(["check", str(tmp_path / "missing.csv"), "--exact"])
+    rc, _, err = run_cli(["check", str(tmp_path / "missing.csv"), "--exact"])
     assert rc == 2
-    assert err.getvalue().count("\n") == 1 and "missing.csv" in err.getvalue()
+    assert err.count("\n") == 1 and "missing.csv" in err
+
+
+def test_cli_check_reads_a_path_file(robot, rng, tmp_path):
+    q = np.concatenate(
+        [
+            rng.uniform(robot.lower, robot.upper, (40, robot.n_joints)),
+            near_contact_states(robot, rng, 20),
+        ]
+    )
+    path = tmp_path / "path.csv"
+    order = rng.permutation(robot.n_joints)  # columns in any order, motor units
+    motor = np.where(robot.is_prismatic.reshape(-1), q * 1000, np.degrees(q))
+    lines = [",".join(robot.joint_names[i] for i in order)]
+    lines += [",".join(f"{row[i]:.9g}" for i in order) for row in motor]
+    path.write_text("\n".join(lines) + "\n")
+    rc, out = run_json(["check", str(path), "--motor-units"])
+    want = dlgjk_jax.exact_check(robot, q.astype(np.float32)).collision
+    assert out["collision"] == want.astype(int).tolist()
+    assert rc == (3 if want.any() else 0)
+    assert sum(out["gjk_calls"].values()) < 3 * len(q)
+
+
+def test_demo_main_job(robot):
+    rc, out = run_json(["demo"])
+    assert rc == 0
+    lf_rf, whole = out["systems"]
+    assert lf_rf["pair_states"] == 800 and whole["pair_states"] == 2400
+    for row in (lf_rf, whole):
+        assert row["verdicts_equal"]
+        assert 0 < row["gjk_calls_dlgjk"] < row["gjk_calls_global"]
+
+
+def test_cli_dataset_json_and_plot(coarse, tmp_path):
+    out = tmp_path / "cli"
+    args = ["dataset", "--robot", coarse.source, "--pair", "LF-RF", "--out", str(out)]
+    args += ["--chunk-size", str(CHUNK), "--check-samples", "0", "--plot", "--json"]
+    args += ["--no-progress"]
+    rc, stdout, _ = run_cli(args)
+    assert rc == 0
+    (summary,) = json.loads(stdout)
+    assert summary["states"] == 11 * 19 * 19 and summary["states_per_s"] > 0
+    png = pathlib.Path(summary["plot"])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    import matplotlib.image
+
+    height, width, _ = matplotlib.image.imread(png).shape
+    assert width > 2 * height  # a row of maps per Hvalue
+
+
+def test_dataset_and_train_for_a_urdf_robot(twin, tmp_path, capsys):
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    arms = "left=l_*,right=r_upper,right=r_fore,right=r_finger"
+    rc = cli.main(["dataset", "--robot", str(twin), "--arms", arms, "--samples", "3000",
+                   "--out", str(tmp_path), "--no-progress", "--json"])  # fmt: skip
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)[0]
+    data = np.load(out["path"])
+    assert json.loads(str(data["metadata"]))["robot_fingerprint"] == robot.fingerprint
+    res = dlgjk_jax.exact_check(robot, data["q"])
+    np.testing.assert_array_equal(data["collision"], res.collision)
+    sizes = ["--train-states", "5000", "--calibrate-states", "5000", "--holdout-states", "5000"]
+    rest = ["--epochs", "2", "--hidden", "16", "--out-dir", str(tmp_path), "--no-progress"]
+    rc = cli.main(["train", "--robot", str(twin), "--arms", arms, *sizes, *rest, "--json"])
+    assert rc == 0
+    report = json.loads(capsys.readouterr().out)[0]
+    assert report["mode"] == "sampled" and report["holdout_states"] == 5000
+    assert (
+        load_model(report["model"], robot).metadata["statistical_bound"]["holdout_states"] == 5000
+    )
+
+
+def test_paper_mode_fails_verification_off_the_grid(coarse, coarse_data, tmp_path):
+    """A paper-mode model is free on the grid only: `verify` counts its off-grid false
+    "free" verdicts against it, and `train --mode paper` exits non-zero."""
+    common = ["--robot", coarse.source, "--pair", "LF-RF", "--data", str(coarse_data.path.parent)]
+    common += ["--samples", "2000", "--no-progress", "--json"]
+    train = ["train", *common, "--mode", "paper", "--out-dir", str(tmp_path)]
+    train += ["--epochs", "12", "--batch-size", "256"]
+    rc, stdout, stderr = run_cli(train)
+    (report,) = json.loads(stdout)
+    check = report["verification"]
+    assert check["grid_false_free"] == 0 and check["false_free"] > 0 and not check["ok"]
+    assert rc == 1 and "NOT CERTIFIED" in stderr
+    path = tmp_path / f"{coarse.name}_LF-RF.dlnet"
+    with pytest.raises(dlgjk_jax.ModelError, match="grid-only"):
+        dlgjk_jax.DLGJK.from_files(coarse, [path])
+    rc, stdout, _ = run_cli(["verify", *common, "--model", str(path)])
+    assert rc == 1 and not json.loads(stdout)[0]["verification"]["ok"]
+
+
+@pytest.mark.slow
+def test_bench_urdf_agrees_with_pinocchio():
+    pytest.importorskip("pinocchio", reason="Pinocchio is in the 'robots' extra")
+    rc, res = run_json(["bench", "urdf", "--robot", "baxter", "--states", "2048"])
+    assert rc == 0
+    assert res["collider_pairs"] == 121
+    assert res["verdict_mismatches"] == 0 and res["false_free"] == 0
+    assert res["exact_check_states_per_s"] > 0 and res["compute_distances_states_per_s"] > 0
+
+
+def test_segments_on_a_one_state_path(robot, tmp_path):
+    q = dlgjk_jax.demo_path(robot)[:1]
+    path = _path_file(tmp_path / "one.csv", robot, q)
+    rc, out, _ = run_cli(["check", str(path), "--segments", "--json", "--no-progress"])
+    res = json.loads(out)
+    assert res["states"] == 1 and res["segments_certified"] == 0
+    assert rc == (3 if res["colliding_states"] else 0)
+
+
+def test_figure_command_writes_a_png(tmp_path):
+    out = tmp_path / "fig" / "home.png"
+    rc, stdout, _ = run_cli(["figure", "--out", str(out)])
+    assert rc == 0 and str(out) in stdout
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

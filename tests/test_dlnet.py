@@ -5,16 +5,15 @@ files (round trip, wrong robot or pair, corruption) and the shipped models."""
 import json
 import pathlib
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax import dataset as ds
-from dlgjk_jax import dlnet, model, threshold, workspace
-
-from .test_dataset import CHUNK, coarse, coarse_toml  # noqa: F401 (fixture)
+from dlgjk_jax.learning import dlnet, grids, threshold
+from dlgjk_jax.learning import model_file as model
 
 TRAIN = dlnet.TrainConfig(epochs=12, batch_size=256, learning_rate=0.05)
 
@@ -45,6 +44,17 @@ def test_paper_topology_and_forward_pass(rng):
     )
     wide = dlnet.init_params((8, 8))
     assert [v["kernel"].shape for v in wide["params"].values()] == [(3, 8), (8, 8), (8, 1)]
+
+
+def test_evaluate_pads_batches_to_fixed_sizes(rng, monkeypatch):
+    """Any batch length up to 256 compiles once (`batching.padded_chunks`), with the
+    same logits as one unpadded call (chex counts the traces)."""
+    params = dlnet.init_params()
+    counted = chex.assert_max_traces(dlnet.batched_logits.__wrapped__, n=1)
+    monkeypatch.setattr(dlnet, "batched_logits", jax.jit(counted, static_argnames=("hidden",)))
+    for n in (70, 100, 199, 256):
+        x = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+        chex.assert_trees_all_close(dlnet.evaluate(params, x), numpy_forward(params, x), atol=1e-5)
 
 
 def test_training_lowers_bce_and_learns_a_boundary(rng):
@@ -84,12 +94,12 @@ def test_threshold_is_the_largest_unsafe_logit(rng):
 def test_certified_margin_bounds_collider_motion(robot, rng):
     """FK reference: moving a configuration to its nearest grid point moves no
     collider point, relative to the other arm, by more than delta."""
-    grid = workspace.dl_train_grid(robot, "LF-RF")
+    grid = grids.dl_train_grid(robot, "LF-RF")
     delta = threshold.certified_margin(robot, grid)
     rho = threshold.shoulder_radius(robot, "LF")
     assert 0.2 < rho < 1.5
     assert delta > 0.005 + rho * np.radians(0.5) / 2  # half a lift step and more
-    la, sa, lb, sb = workspace.pair_joints(robot, "LF-RF")
+    la, sa, lb, sb = grids.pair_joints(robot, "LF-RF")
     q = rng.uniform(robot.lower, robot.upper, (400, robot.n_joints))
     q[:, la] = rng.uniform(0.0, 0.25, 400)
     q[:, lb] = rng.uniform(0.0, 0.25, 400)
@@ -118,13 +128,6 @@ def test_certified_margin_bounds_collider_motion(robot, rng):
 
 
 @pytest.fixture(scope="module")
-def coarse_data(coarse, tmp_path_factory):  # noqa: F811
-    out = tmp_path_factory.mktemp("data")
-    path = ds.build_dataset(coarse, "LF-RF", out, chunk_size=CHUNK, check_samples=0, progress=False)
-    return ds.load_dataset(path, coarse)
-
-
-@pytest.fixture(scope="module")
 def coarse_model(coarse, coarse_data):  # noqa: F811
     return model.fit_pair_model(coarse, coarse_data, TRAIN, progress=False)
 
@@ -147,17 +150,17 @@ def test_fit_selects_a_safe_threshold(coarse, coarse_data, coarse_model):  # noq
 
 def test_verify_checks_off_grid_with_the_exact_checker(coarse, coarse_data, coarse_model):  # noqa: F811
     report = model.verify_model(coarse, coarse_model, coarse_data, samples=3000)
-    assert report["ok"] and report["grid_false_free"] == 0
-    assert report["uniform_false_free"] == 0 and report["near_contact_false_free"] == 0
-    assert report["near_contact_no_risk"] > 100  # states judged free near contact were checked
-    assert report["near_contact_min_distance_no_risk_m"] > 0
+    assert report.ok and report.grid_false_free == 0
+    assert report.uniform_false_free == 0 and report.near_contact_false_free == 0
+    assert report.near_contact_no_risk > 100  # states judged free near contact were checked
+    assert report.near_contact_min_distance_no_risk_m > 0
 
 
 def test_paper_mode_is_selectable(coarse, coarse_data):  # noqa: F811
     paper = model.fit_pair_model(coarse, coarse_data, TRAIN, mode="paper", progress=False)
     assert paper.metadata["margin_m"] == 0 and not paper.rounded
     report = model.verify_model(coarse, paper, coarse_data, samples=500)
-    assert report["grid_false_free"] == 0
+    assert report.grid_false_free == 0
 
 
 def test_model_file_round_trip_and_rejections(robot, coarse, coarse_model, tmp_path):  # noqa: F811
@@ -190,7 +193,7 @@ def test_shipped_models_verified_on_a_sample(robot, pair):
     m = model.load_model(path, robot, pair)
     assert m.rounded and m.metadata["margin_m"] > 0
     rng = np.random.default_rng(sum(map(ord, pair)))
-    grid = workspace.dl_train_grid(robot, pair)
+    grid = grids.dl_train_grid(robot, pair)
     flat = rng.integers(0, grid.size, 4096)
     q_grid = grid.configurations(robot, flat)
     q_off = rng.uniform(robot.lower, robot.upper, (4096, robot.n_joints)).astype(np.float32)
@@ -202,29 +205,3 @@ def test_shipped_models_verified_on_a_sample(robot, pair):
     assert pathlib.Path(path).stat().st_size < 100_000
 
 
-def test_paper_mode_fails_verification_off_the_grid(coarse, coarse_data, tmp_path):  # noqa: F811
-    """A paper-mode model is free on the grid only: `verify` counts its off-grid false
-    "free" verdicts against it, and `train --mode paper` exits non-zero."""
-    import contextlib
-    import io
-
-    from dlgjk_jax import cli
-
-    common = ["--robot", coarse.source, "--pair", "LF-RF", "--data", str(coarse_data.path.parent)]
-    common += ["--samples", "2000", "--no-progress", "--json"]
-    train = ["train", *common, "--mode", "paper", "--out-dir", str(tmp_path)]
-    train += ["--epochs", str(TRAIN.epochs), "--batch-size", str(TRAIN.batch_size)]
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = cli.main(train)
-    (report,) = json.loads(out.getvalue())
-    check = report["verification"]
-    assert check["grid_false_free"] == 0 and check["false_free"] > 0 and not check["ok"]
-    assert rc == 1 and "NOT CERTIFIED" in err.getvalue()
-    path = tmp_path / f"{coarse.name}_LF-RF.dlnet"
-    with pytest.raises(dlgjk_jax.ModelError, match="grid-only"):
-        dlgjk_jax.DLGJK.from_files(coarse, [path])
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        rc = cli.main(["verify", *common, "--model", str(path)])
-    assert rc == 1 and not json.loads(out.getvalue())[0]["verification"]["ok"]

@@ -17,17 +17,18 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax import RobotFileError, cli, workspace
-from dlgjk_jax.cascade import DLGJK, Guard
-from dlgjk_jax.model import PairModel
-from dlgjk_jax.robot import robot_from_dict
+from dlgjk_jax import DLGJK, Guard, RobotFileError
+from dlgjk_jax.learning import grids
+from dlgjk_jax.learning.model_file import PairModel
+from dlgjk_jax.robots.toml_reader import robot_from_dict
+from dlgjk_jax.testing import coal_hull
+from dlgjk_jax.tools import cli, commands
 
-from .test_dataset import SHIPPED
+from .robot_files import ARMS, SHIPPED, TWO_ARMS
 
 yourdfpy = pytest.importorskip("yourdfpy", reason="yourdfpy is in the 'test' extra")
 coal = pytest.importorskip("coal", reason="coal is in the 'test' extra")
 
-from .test_urdf_robot import ARMS, TWO_ARMS  # noqa: E402
 
 CONTACT_M = 1e-4  # judge's distances this close to 0 are neither clearly free nor overlapping
 TURNS = (1_000, 10_000, 100_000)
@@ -44,22 +45,10 @@ def run_cli(args):
 # -- continuous joints far from zero -------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def twin(tmp_path_factory):
-    path = tmp_path_factory.mktemp("twin") / "twin.urdf"
-    path.write_text(TWO_ARMS)
-    return path
-
-
 def judge_distances(path, robot, q):
     """(S,) float64 signed distance between the arms: yourdfpy frames of the values as
     given (no wrapping), coal on the posed hulls (negative: overlap)."""
     model = yourdfpy.URDF.load(str(path), load_meshes=False, load_collision_meshes=False)
-
-    def hull(points):
-        v = coal.StdVec_Vec3s()
-        v.extend(points)
-        return coal.Convex.convexHull(v, False, "")
 
     out = []
     for state in q:
@@ -67,7 +56,7 @@ def judge_distances(path, robot, q):
         posed = []
         for c in robot.colliders:
             t = model.get_transform(robot.links[c.link].name, "base")
-            posed.append(hull(c.points @ t[:3, :3].T + t[:3, 3]))
+            posed.append(coal_hull(c.points @ t[:3, :3].T + t[:3, 3]))
         out.append(
             min(
                 coal.distance(posed[i], coal.Transform3s(), posed[j], coal.Transform3s(),
@@ -170,7 +159,7 @@ def test_paper_mode_models_need_an_explicit_opt_in(robot):
         Guard(robot, paper)
     with pytest.warns(UserWarning, match="grid-only"):
         loose = DLGJK(robot, paper, trust="grid-only")
-    q = dlgjk_jax.paths.demo_path(robot)[:50]
+    q = dlgjk_jax.demo_path(robot)[:50]
     assert loose.check(q).certified is False
     assert dlgjk_jax.check_path(robot, q, checker=loose).certified is False
     assert DLGJK(robot, shipped).check(q).certified is True
@@ -217,11 +206,11 @@ def _write_csv(path, header, rows):
 )
 def test_malformed_path_csv_is_an_error(robot, tmp_path, edit, message):
     header = list(robot.joint_names)
-    rows = [[f"{v:.6f}" for v in q] for q in dlgjk_jax.paths.demo_path(robot)[:5]]
+    rows = [[f"{v:.6f}" for v in q] for q in dlgjk_jax.demo_path(robot)[:5]]
     header, rows = edit(header, rows)
     path = _write_csv(tmp_path / "p.csv", header, rows)
     with pytest.raises(ValueError, match=message):
-        cli.read_path_csv(robot, path)
+        commands.read_path_csv(robot, path)
     rc, _, err = run_cli(["check", str(path), "--exact", "--no-progress"])
     assert rc == 2 and message.split(":")[0] in err and "Traceback" not in err
 
@@ -233,7 +222,7 @@ def _path_file(path, robot, q):
 def test_check_refuses_zero_states_and_si_values_read_as_motor_units(robot, tmp_path):
     with pytest.raises(ValueError, match="no states"):
         dlgjk_jax.check_path(robot, np.zeros((0, robot.n_joints)))
-    q = dlgjk_jax.paths.demo_path(robot)[::20]  # 40 states, some colliding
+    q = dlgjk_jax.demo_path(robot)[::20]  # 40 states, some colliding
     si = _path_file(tmp_path / "si.csv", robot, q)
     rc, out, _ = run_cli(["check", str(si), "--exact", "--json", "--no-progress"])
     assert rc == 3 and json.loads(out)["colliding_states"] > 0
@@ -246,15 +235,6 @@ def test_check_refuses_zero_states_and_si_values_read_as_motor_units(robot, tmp_
         ["check", str(motor), "--exact", "--motor-units", "--json", "--no-progress"]
     )
     assert rc == 3 and json.loads(out)["colliding_states"] > 0
-
-
-def test_segments_on_a_one_state_path(robot, tmp_path):
-    q = dlgjk_jax.paths.demo_path(robot)[:1]
-    path = _path_file(tmp_path / "one.csv", robot, q)
-    rc, out, _ = run_cli(["check", str(path), "--segments", "--json", "--no-progress"])
-    res = json.loads(out)
-    assert res["states"] == 1 and res["segments_certified"] == 0
-    assert rc == (3 if res["colliding_states"] else 0)
 
 
 # -- the DL-Train reduction, decided from the tree ------------------------------------------
@@ -275,9 +255,9 @@ def test_a_joint_before_the_lift_breaks_the_reduction(tmp_path):
     path.write_text(waist_toml())
     robot = dlgjk_jax.load_robot(path)
     assert robot.joint_names[:3] == ("LS.waist", "LS.lift", "LS.shoulder")
-    with pytest.raises(workspace.ReductionError, match=r"LF\.waist"):
-        workspace.dl_train_grid(robot, "LF-RF")
-    with pytest.raises(workspace.ReductionError, match=r"waist"):
+    with pytest.raises(grids.ReductionError, match=r"LF\.waist"):
+        grids.dl_train_grid(robot, "LF-RF")
+    with pytest.raises(grids.ReductionError, match=r"waist"):
         dlgjk_jax.reduced_coordinates(robot, "LF-RF", np.zeros(robot.n_joints))
     rc, _, err = run_cli(["dataset", "--robot", str(path), "--pair", "LF-RF",
                           "--out", str(tmp_path / "data"), "--no-progress"])  # fmt: skip
@@ -286,13 +266,13 @@ def test_a_joint_before_the_lift_breaks_the_reduction(tmp_path):
 
 def test_the_tree_rule_accepts_the_shipped_pairs_and_refuses_crossed_lifts(robot):
     for pair in robot.pairs:
-        assert len(set(workspace.pair_joints(robot, pair))) == 4
+        assert len(set(grids.pair_joints(robot, pair))) == 4
     data = tomllib.loads(SHIPPED.read_text())
     lf = next(a for a in data["arms"] if a["name"] == "LF")
     lf["joints"][0]["type"], lf["joints"][1]["type"] = "revolute", "prismatic"
     crossed = robot_from_dict(data, source="crossed.toml")
-    with pytest.raises(workspace.ReductionError, match="prismatic lift"):
-        workspace.pair_joints(crossed, "LF-RF")
+    with pytest.raises(grids.ReductionError, match="prismatic lift"):
+        grids.pair_joints(crossed, "LF-RF")
 
 
 # -- URDF trees ------------------------------------------------------------------------------
@@ -337,8 +317,3 @@ def test_urdf_that_is_not_a_tree_is_refused_quickly(tmp_path, edit, message):
 # -- every command runs ----------------------------------------------------------------------
 
 
-def test_figure_command_writes_a_png(tmp_path):
-    out = tmp_path / "fig" / "home.png"
-    rc, stdout, _ = run_cli(["figure", "--out", str(out)])
-    assert rc == 0 and str(out) in stdout
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -2,7 +2,6 @@
 
 import importlib
 
-import coal
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -11,8 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dlgjk_jax
+from dlgjk_jax.testing import coal_distance
 
-gjk_mod = importlib.import_module("dlgjk_jax.gjk")
+gjk_mod = importlib.import_module("dlgjk_jax.geometry.gjk_distance")
 ATOL = {np.float32: 5e-5, np.float64: 1e-9}  # m; float32 rounding on metre-scale shapes
 FREE_TOL = {np.float32: 1e-5, np.float64: 1e-9}  # same as collision.free_tolerance
 
@@ -23,19 +23,6 @@ def rtol(dtype):
 
 
 batched = jax.jit(jax.vmap(dlgjk_jax.gjk))
-
-
-def coal_distance(a, b):
-    """Signed distance between convex hulls by coal (negative: penetration)."""
-
-    def hull(p):
-        v = coal.StdVec_Vec3s()
-        for x in np.asarray(p, np.float64):
-            v.append(x)
-        return coal.Convex.convexHull(v, False, "")
-
-    req, res = coal.DistanceRequest(), coal.DistanceResult()
-    return coal.distance(hull(a), coal.Transform3s(), hull(b), coal.Transform3s(), req, res)
 
 
 def random_pairs(rng, n, points=20):

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from dlgjk_jax import hull
+from dlgjk_jax.geometry import hull
+from dlgjk_jax.testing import coal_hull
 
 CONTAIN_ATOL_M = 1e-12  # rounding of Qhull's plane equations on ~0.1 m shapes
 
@@ -60,13 +61,7 @@ def test_distance_to_the_simplified_shape_never_exceeds_the_original():
     pts = link_mesh(rng, 2000)
     out = hull.bounded_hull(pts, max_vertices=32)
 
-    def shape(vertices):
-        v = coal.StdVec_Vec3s()
-        for x in vertices:
-            v.append(x)
-        return coal.Convex.convexHull(v, False, "")
-
-    original, simplified = shape(pts), shape(out)
+    original, simplified = coal_hull(pts), coal_hull(out)
     probe = coal.Sphere(0.005)
     outside = 0
     for center in pts.mean(0) + rng.normal(size=(200, 3)) * 0.2:
@@ -81,7 +76,7 @@ def test_distance_to_the_simplified_shape_never_exceeds_the_original():
     assert outside > 100  # most probes are outside, where the distances are compared
 
 
-def test_primitives_circumscribe_the_shape():
+def test_primitives_circumscribe_the_coal_hull():
     box = hull.box_points([0.1, 0.2, 0.3])
     np.testing.assert_allclose(np.abs(box).max(0), [0.05, 0.1, 0.15])
     cyl = hull.cylinder_points(0.05, 0.4, sides=16)

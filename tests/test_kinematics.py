@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
+from dlgjk_jax.robots.kinematics import robot_frames
 
 ATOL_M = 1e-12  # float64 closed forms
 
@@ -70,7 +71,7 @@ def test_batch_shapes_match_single(robot, rng, batch):
     assert frames.shape == batch + (20, 4, 4)
     flat = np.asarray(frames).reshape(-1, 20, 4, 4)
     for i, qi in enumerate(q.reshape(-1, 16)):
-        one = jax.jit(lambda x: dlgjk_jax.kinematics.robot_frames(robot, x))(jnp.asarray(qi))
+        one = jax.jit(lambda x: robot_frames(robot, x))(jnp.asarray(qi))
         np.testing.assert_allclose(flat[i], one, atol=1e-12)
 
 

@@ -4,7 +4,7 @@ catching a collision between two free states."""
 import numpy as np
 
 import dlgjk_jax
-from dlgjk_jax import paths
+from dlgjk_jax.checking import paths
 
 
 def collider_points(robot, q):

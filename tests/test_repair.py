@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.repair import repair_path
+from dlgjk_jax.checking.repair import repair_path
 
 CLEARANCE = 0.005
 

@@ -3,7 +3,6 @@
 References: scipy's binomial distribution for the bound, `exact_check` for labels and
 verdicts on fresh samples the model never saw."""
 
-import json
 
 import numpy as np
 import pytest
@@ -11,19 +10,13 @@ import pytest
 pytest.importorskip("yourdfpy", reason="yourdfpy is in the 'test' extra")
 
 import dlgjk_jax  # noqa: E402
-from dlgjk_jax import cli, sampled  # noqa: E402
-from dlgjk_jax.dlnet import TrainConfig  # noqa: E402
-from dlgjk_jax.model import ModelError, load_model, save_model  # noqa: E402
-from tests.test_urdf_robot import ARMS, TWO_ARMS  # noqa: E402
+from dlgjk_jax.learning import sampled
+from dlgjk_jax.learning.dlnet import TrainConfig  # noqa: E402
+from dlgjk_jax.learning.model_file import ModelError, load_model, save_model  # noqa: E402
+
+from .robot_files import ARMS  # noqa: E402
 
 SMALL = TrainConfig(hidden=(32, 16), epochs=8, unsafe_weight=20.0, hard_rounds=1)
-
-
-@pytest.fixture(scope="module")
-def twin(tmp_path_factory):
-    path = tmp_path_factory.mktemp("twin") / "twin.urdf"
-    path.write_text(TWO_ARMS)
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -105,22 +98,3 @@ def test_model_file_round_trip_and_wrong_robot(robot, model, tmp_path, twin):
         sampled.check_statistical(other, [model], sampled.sample_states(other, "left-right", 4, 0))
 
 
-def test_cli_dataset_and_train_for_a_urdf_robot(robot, twin, tmp_path, capsys):
-    arms = "left=l_*,right=r_upper,right=r_fore,right=r_finger"
-    rc = cli.main(["dataset", "--robot", str(twin), "--arms", arms, "--samples", "3000",
-                   "--out", str(tmp_path), "--no-progress", "--json"])  # fmt: skip
-    assert rc == 0
-    out = json.loads(capsys.readouterr().out)[0]
-    data = np.load(out["path"])
-    assert json.loads(str(data["metadata"]))["robot_fingerprint"] == robot.fingerprint
-    res = dlgjk_jax.exact_check(robot, data["q"])
-    np.testing.assert_array_equal(data["collision"], res.collision)
-    sizes = ["--train-states", "5000", "--calibrate-states", "5000", "--holdout-states", "5000"]
-    rest = ["--epochs", "2", "--hidden", "16", "--out-dir", str(tmp_path), "--no-progress"]
-    rc = cli.main(["train", "--robot", str(twin), "--arms", arms, *sizes, *rest, "--json"])
-    assert rc == 0
-    report = json.loads(capsys.readouterr().out)[0]
-    assert report["mode"] == "sampled" and report["holdout_states"] == 5000
-    assert (
-        load_model(report["model"], robot).metadata["statistical_bound"]["holdout_states"] == 5000
-    )

@@ -12,61 +12,10 @@ import yourdfpy  # noqa: E402
 
 import dlgjk_jax  # noqa: E402
 from dlgjk_jax import RobotFileError  # noqa: E402
-from dlgjk_jax.kinematics import motion_bounds  # noqa: E402
+from dlgjk_jax.robots.kinematics import motion_bounds  # noqa: E402
+from dlgjk_jax.testing import coal_hull  # noqa: E402
 
-TWO_ARMS = """<?xml version="1.0"?>
-<robot name="twin">
-  <link name="base"><collision><geometry><box size="0.3 0.3 0.1"/></geometry></collision></link>
-  <link name="torso"/>
-  <link name="l_upper"><collision><origin xyz="0 0 0.15"/>
-    <geometry><cylinder radius="0.04" length="0.3"/></geometry></collision></link>
-  <link name="l_fore"><collision><origin xyz="0.12 0 0" rpy="0 1.5707963 0"/>
-    <geometry><cylinder radius="0.03" length="0.25"/></geometry></collision></link>
-  <link name="l_hand"><collision><geometry><sphere radius="0.05"/></geometry></collision></link>
-  <link name="r_upper"><collision><origin xyz="0 0 0.15"/>
-    <geometry><cylinder radius="0.04" length="0.3"/></geometry></collision></link>
-  <link name="r_fore"><collision><origin xyz="0.1 0 0"/>
-    <geometry><box size="0.2 0.05 0.05"/></geometry></collision></link>
-  <link name="r_finger"><collision><geometry><box size="0.02 0.02 0.06"/></geometry>
-    </collision></link>
-  <link name="head"><collision><geometry><sphere radius="0.08"/></geometry></collision></link>
-  <joint name="waist" type="revolute"><parent link="base"/><child link="torso"/>
-    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-0.5" upper="0.5"/></joint>
-  <joint name="head_pan" type="revolute"><parent link="torso"/><child link="head"/>
-    <origin xyz="0 0 0.6"/><axis xyz="0 0 1"/><limit lower="-1" upper="1"/></joint>
-  <joint name="l_shoulder" type="revolute"><parent link="torso"/><child link="l_upper"/>
-    <origin xyz="0 0.2 0.3" rpy="0 0.3 0"/><axis xyz="1 0 0"/>
-    <limit lower="-2" upper="2"/></joint>
-  <joint name="l_elbow" type="continuous"><parent link="l_upper"/><child link="l_fore"/>
-    <origin xyz="0 0 0.3"/><axis xyz="0.6 0 0.8"/></joint>
-  <joint name="l_wrist" type="fixed"><parent link="l_fore"/><child link="l_hand"/>
-    <origin xyz="0.26 0 0" rpy="0.1 0.2 0.3"/></joint>
-  <joint name="r_shoulder" type="revolute"><parent link="torso"/><child link="r_upper"/>
-    <origin xyz="0 -0.2 0.3" rpy="0 -0.3 0"/><axis xyz="1 0 0"/>
-    <limit lower="-2" upper="2"/></joint>
-  <joint name="r_slide" type="prismatic"><parent link="r_upper"/><child link="r_fore"/>
-    <origin xyz="0 0 0.3"/><axis xyz="1 0 0"/><limit lower="0" upper="0.15"/></joint>
-  <joint name="r_grip" type="revolute"><parent link="r_fore"/><child link="r_finger"/>
-    <origin xyz="0.22 0 0"/><axis xyz="0 0 1"/><limit lower="-3" upper="3"/>
-    <mimic joint="l_shoulder" multiplier="-0.5" offset="0.1"/></joint>
-</robot>
-"""
-
-SRDF = """<?xml version="1.0"?>
-<robot name="twin">
-  <disable_collisions link1="l_upper" link2="r_upper" reason="Never"/>
-  <disable_collisions link1="l_hand" link2="l_upper" reason="Default"/>
-</robot>
-"""
-
-ARMS = {"left": "l_*", "right": ["r_upper", "r_fore", "r_finger"]}
-
-
-@pytest.fixture
-def twin(tmp_path):
-    path = tmp_path / "twin.urdf"
-    path.write_text(TWO_ARMS)
-    return path
+from .robot_files import ARMS, SRDF, TWO_ARMS  # noqa: E402
 
 
 def _random_q(robot, rng, n):
@@ -107,6 +56,37 @@ def test_forward_kinematics_equals_yourdfpy(twin, rng):
             np.testing.assert_allclose(ours[i], theirs[link.name], atol=1e-12)
 
 
+@pytest.mark.parametrize("batch", [(), (1,), (3, 2)])
+def test_forward_kinematics_jit_batches_and_gradient(twin, rng, batch):
+    """Jitted over batch shapes, equal to the single-state frames; the gradient of a
+    hand coordinate against central differences (prismatic, continuous, mimic)."""
+    import jax
+    import jax.numpy as jnp
+
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    q = _random_q(robot, rng, int(np.prod(batch))).reshape(batch + (robot.n_joints,))
+    got = np.asarray(jax.jit(lambda x: dlgjk_jax.forward_kinematics(robot, x))(q))
+    assert got.shape == batch + (len(robot.links), 4, 4)
+    for x, frames in zip(q.reshape(-1, robot.n_joints), got.reshape(-1, len(robot.links), 4, 4),
+                         strict=True):  # fmt: skip
+        np.testing.assert_allclose(frames, dlgjk_jax.forward_kinematics(robot, x), atol=1e-12)
+    hand, finger = robot.link_index("l_hand"), robot.link_index("r_finger")
+
+    def coordinate(x):
+        frames = dlgjk_jax.forward_kinematics(robot, x)
+        return frames[hand, 0, 3] + frames[finger, 1, 3]
+
+    x0 = jnp.asarray(q.reshape(-1, robot.n_joints)[0], jnp.float64)  # x64 is on (conftest)
+    grad = np.asarray(jax.grad(coordinate)(x0))
+    eps = 1e-6
+    fd = [
+        (coordinate(x0.at[i].add(eps)) - coordinate(x0.at[i].add(-eps))) / (2 * eps)
+        for i in range(robot.n_joints)
+    ]
+    np.testing.assert_allclose(grad, np.asarray(fd), atol=1e-8)
+    assert np.count_nonzero(grad) >= 4  # the gradient reaches most joints
+
+
 def test_exact_check_equals_coal_on_posed_hulls(twin, rng):
     """Verdicts and distances against coal on the hulls posed by yourdfpy."""
     robot = dlgjk_jax.load_robot(twin, arms=ARMS)
@@ -115,11 +95,6 @@ def test_exact_check_equals_coal_on_posed_hulls(twin, rng):
     q[:100, 1], q[:100, 3] = 1.2, -1.2  # arms swung towards each other: contacts
     res = dlgjk_jax.exact_check(robot, q)
 
-    def hull(points):
-        v = coal.StdVec_Vec3s()
-        v.extend(points)
-        return coal.Convex.convexHull(v, False, "")
-
     pairs = robot.collider_pairs("left", "right")
     collided = 0
     for s in range(len(q)):
@@ -127,7 +102,7 @@ def test_exact_check_equals_coal_on_posed_hulls(twin, rng):
         posed = []
         for c in robot.colliders:
             t = frames[robot.links[c.link].name]
-            posed.append(hull(c.points @ t[:3, :3].T + t[:3, 3]))
+            posed.append(coal_hull(c.points @ t[:3, :3].T + t[:3, 3]))
         dists = [
             coal.distance(posed[i], coal.Transform3s(), posed[j], coal.Transform3s(),
                           coal.DistanceRequest(), coal.DistanceResult())

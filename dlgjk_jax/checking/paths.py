@@ -26,10 +26,11 @@ from typing import NamedTuple
 import numpy as np
 from tqdm.auto import tqdm
 
-from .collision import exact_check, validate_q, wrap_continuous
-from .gjk import RELATIVE_GAP_EPS
-from .kinematics import motion_bounds
-from .robot import Robot
+from ..geometry.gjk_distance import RELATIVE_GAP_EPS
+from ..robots.kinematics import motion_bounds
+from ..robots.types import Robot
+from .exact import exact_check
+from .limits import robot_home, validate_q, wrap_continuous
 
 DISTANCE_RELATIVE_ERROR = RELATIVE_GAP_EPS * float(np.finfo(np.float32).eps)
 """GJK's relative gap criterion in float32 (gjk.RELATIVE_GAP_EPS * eps)."""
@@ -57,7 +58,7 @@ def demo_path(robot: Robot, n_states: int = 800) -> np.ndarray:
     """(n_states, n_joints) a smooth working path of the front arms: LF and RF swing their shoulders
     and lifts through the shared workspace (other joints at rest). SI units."""
     t = np.linspace(0.0, 1.0, n_states)
-    q = np.tile((robot.lower + robot.upper) / 2, (n_states, 1))
+    q = np.tile(robot_home(robot, np.float64), (n_states, 1))
     j = robot.joint_index
     q[:, j("LF", "lift")] = 0.35 + 0.14 * np.sin(2 * np.pi * t)
     q[:, j("RF", "lift")] = 0.2 - 0.15 * np.sin(2 * np.pi * t + 0.6)

@@ -6,8 +6,8 @@ import pathlib
 
 import numpy as np
 
-from .kinematics import forward_kinematics
-from .robot import Robot
+from ..robots.kinematics import forward_kinematics
+from ..robots.types import Robot
 
 
 def plot_front_view(robot: Robot, q, ax=None, *, title: str | None = None):

@@ -1,10 +1,10 @@
-"""The `dlgjk` command line: `demo`, `check`-style path checking and `bench`."""
+"""The `dlgjk` commands: one function per command, each taking the parsed arguments
+(`cli.build_parser`) and returning the exit code."""
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import json
-import os
 import pathlib
 import sys
 import time
@@ -28,11 +28,11 @@ def _timed(fn, repeats: int = 3):
 def cmd_demo(args) -> int:
     """The main job: an 800-state working path checked by global GJK and by DLGJK,
     for LF-RF alone and for the whole robot (paper section 5.3, Fig. 18)."""
-    from . import exact_check, load_robot
-    from .cascade import DLGJK
-    from .paths import demo_path
+    from .. import exact_check
+    from ..checking.paths import demo_path
+    from ..learning.cascade import DLGJK
 
-    robot = load_robot(args.robot)
+    robot = _load_robot(args)
     path = demo_path(robot).astype(np.float32)
     checker = DLGJK.pretrained(robot)
     front = [("LF", "RF")]
@@ -88,11 +88,11 @@ def _load_robot(args):
     """`--robot`: a shipped name, a .toml file, `example:NAME` (example-robot-data) or a
     .urdf file with `--arms "left=left_*,right=right_*"` (and optional --srdf,
     --package-dir)."""
-    from . import load_robot
+    from .. import load_robot
 
     name = args.robot
     if name.startswith("example:"):
-        from .urdf import example_robot
+        from ..robots.urdf_reader import example_robot
 
         return example_robot(name.split(":", 1)[1])
     if name.lower().endswith(".urdf"):
@@ -112,18 +112,16 @@ def _load_robot(args):
 
 
 def cmd_bench(args) -> int:
-    from . import load_robot
     from .bench import bench_gjk, format_gjk
 
     if args.what == "urdf":
         from .bench import bench_urdf, format_urdf
 
-        res = bench_urdf(
-            "baxter" if args.robot == "four_arm" else args.robot, states=args.states or 65_536
-        )
+        name = "baxter" if args.robot == "four_arm" else args.robot.removeprefix("example:")
+        res = bench_urdf(name, states=args.states or 65_536)
         print(json.dumps(res, indent=2) if args.json else format_urdf(res))
         return 1 if res["verdict_mismatches"] or res["false_free"] else 0
-    robot = load_robot(args.robot)
+    robot = _load_robot(args)
     if args.what == "dlnet":
         from .bench import bench_dlnet, format_dlnet
 
@@ -166,26 +164,17 @@ def cmd_bench(args) -> int:
     return 0
 
 
-def _urdf_args(parser) -> None:
-    parser.add_argument("--arms", default=None, help="URDF: 'left=left_*,right=right_*'")
-    parser.add_argument("--srdf", default=None, help="URDF: SRDF with disabled pairs")
-    parser.add_argument(
-        "--package-dir", action="append", help="URDF: folder holding package:// packages"
-    )
-
-
 def cmd_figure(args) -> int:
-    from . import load_robot
     from .plotting import save_home_figure
 
     pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    save_home_figure(load_robot(args.robot), args.out)
+    save_home_figure(_load_robot(args), args.out)
     print(f"wrote {args.out}")
     return 0
 
 
 def cmd_dataset(args) -> int:
-    from .dataset import build_dataset, load_dataset
+    from ..learning.dataset import build_dataset, load_dataset
 
     if args.distributed:
         import jax
@@ -194,7 +183,7 @@ def cmd_dataset(args) -> int:
     robot = _load_robot(args)
     pairs = _pairs_arg(robot, args.pair)
     if robot.dh is None:  # URDF robot: uniform samples, not a motor grid
-        from .sampled import build_sampled_dataset
+        from ..learning.sampled import build_sampled_dataset
 
         out = [
             build_sampled_dataset(
@@ -277,7 +266,7 @@ def _pairs_arg(robot, pair: str | None) -> list[tuple[str, str]]:
 
 
 def _dataset_for(robot, pair, args):
-    from .dataset import build_dataset, dataset_path, load_dataset
+    from ..learning.dataset import build_dataset, dataset_path, load_dataset
 
     path = dataset_path(args.data, robot, pair)
     if not path.exists():
@@ -287,28 +276,25 @@ def _dataset_for(robot, pair, args):
 
 
 def cmd_train(args) -> int:
-    from .dlnet import TrainConfig
-    from .model import fit_pair_model, save_model, verify_model
+    from ..learning.dlnet import TrainConfig
+    from ..learning.model_file import fit_pair_model, save_model, verify_model
+    from ..learning.sampled import SAMPLED_CONFIG
 
     robot = _load_robot(args)
     pairs = _pairs_arg(robot, args.pair)
     sampled = robot.dh is None  # URDF robot: sampled training, statistical bound
-    defaults = (
-        {"hidden": "64,64,16", "unsafe_weight": 20.0, "hard_rounds": 3, "epochs": 40}
-        if sampled
-        else {"hidden": "12,24,6", "unsafe_weight": 1.0, "hard_rounds": 0, "epochs": 30}
-    )
-    opt = {k: defaults[k] if getattr(args, k) is None else getattr(args, k) for k in defaults}
-    cfg = TrainConfig(
-        hidden=tuple(int(h) for h in opt["hidden"].split(",")),
-        epochs=opt["epochs"],
-        batch_size=args.batch_size,
-        learning_rate=args.lr,
-        unsafe_weight=opt["unsafe_weight"],
-        hard_rounds=opt["hard_rounds"],
-        hard_weight=args.hard_weight,
-        seed=args.seed,
-    )
+    base = SAMPLED_CONFIG if sampled else TrainConfig()  # the one set of defaults each
+    given = {
+        "hidden": args.hidden and tuple(int(h) for h in args.hidden.split(",")),
+        "epochs": args.epochs,
+        "batch_size": args.batch_size,
+        "learning_rate": args.lr,
+        "unsafe_weight": args.unsafe_weight,
+        "hard_rounds": args.hard_rounds,
+        "hard_weight": args.hard_weight,
+        "seed": args.seed,
+    }
+    cfg = dataclasses.replace(base, **{k: v for k, v in given.items() if v is not None})
     if sampled:
         return _train_sampled(robot, pairs, cfg, args)
     reports, failed = [], False
@@ -317,10 +303,10 @@ def cmd_train(args) -> int:
         model = fit_pair_model(robot, data, cfg, mode=args.mode, progress=not args.no_progress)
         check = verify_model(robot, model, data, samples=args.samples)
         name = "-".join(pair)
-        if not check["ok"] and (args.mode == "certified" or check["grid_false_free"]):
+        if not check.ok and (args.mode == "certified" or check.grid_false_free):
             print(
-                f"verification FAILED for {name}: {check['false_free']} false 'free' "
-                f"verdicts ({json.dumps(check)}); no model written",
+                f"verification FAILED for {name}: {check.false_free} false 'free' "
+                f"verdicts ({json.dumps(check._asdict())}); no model written",
                 file=sys.stderr,
             )
             return 1
@@ -332,10 +318,10 @@ def cmd_train(args) -> int:
         reports.append(report)
         if not args.json:
             print(_format_model(report))
-        if not check["ok"]:  # paper mode: free on the grid, not off it
+        if not check.ok:  # paper mode: free on the grid, not off it
             failed = True
             print(
-                f"NOT CERTIFIED: {name} calls {check['false_free']} colliding off-grid "
+                f"NOT CERTIFIED: {name} calls {check.false_free} colliding off-grid "
                 f"state(s) free; {out} is for DLGJK(..., trust='grid-only') only",
                 file=sys.stderr,
             )
@@ -345,8 +331,8 @@ def cmd_train(args) -> int:
 
 
 def _train_sampled(robot, pairs, cfg, args) -> int:
-    from .model import save_model
-    from .sampled import fit_sampled_model
+    from ..learning.model_file import save_model
+    from ..learning.sampled import fit_sampled_model
 
     reports = []
     for pair in pairs:
@@ -401,7 +387,7 @@ def _model_report(path, model, check) -> dict:
         "margin_m": meta["margin_m"],
         **meta["threshold"],
         "k_min_bisection": meta["k_min_bisection"],
-        "verification": check,
+        "verification": check._asdict(),
     }
 
 
@@ -422,10 +408,9 @@ def _format_model(r: dict) -> str:
 
 
 def cmd_verify(args) -> int:
-    from . import load_robot
-    from .model import load_model, model_path, verify_model
+    from ..learning.model_file import load_model, model_path, verify_model
 
-    robot = load_robot(args.robot)
+    robot = _load_robot(args)
     pairs = _pairs_arg(robot, args.pair)
     reports, ok = [], True
     for pair in pairs:
@@ -434,10 +419,10 @@ def cmd_verify(args) -> int:
         check = verify_model(robot, model, _dataset_for(robot, pair, args), samples=args.samples)
         report = _model_report(path, model, check)
         reports.append(report)
-        ok &= check["ok"]
+        ok &= check.ok
         if not args.json:
             print(_format_model(report))
-            print("  OK" if check["ok"] else "  FAILED: false 'free' verdicts found")
+            print("  OK" if check.ok else "  FAILED: false 'free' verdicts found")
     if args.json:
         print(json.dumps(reports, indent=2))
     return 0 if ok else 1
@@ -509,11 +494,10 @@ def read_path_csv(robot, path, *, motor_units: bool = False) -> np.ndarray:
 
 
 def cmd_check(args) -> int:
-    from . import load_robot
-    from .cascade import DLGJK
-    from .paths import check_path
+    from ..checking.paths import check_path
+    from ..learning.cascade import DLGJK
 
-    robot = load_robot(args.robot)
+    robot = _load_robot(args)
     q = read_path_csv(robot, args.path, motor_units=args.motor_units)
     checker = None if args.exact else DLGJK.pretrained(robot)
     res = check_path(
@@ -550,145 +534,3 @@ def cmd_check(args) -> int:
             )
     free = out["colliding_states"] == 0 and (not args.segments or not res.uncertified)
     return 0 if free else 3
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="dlgjk", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="check a planned 800-state path of four_arm")
-    demo.add_argument("--robot", default="four_arm")
-    demo.add_argument("--json", action="store_true", help="machine-readable output")
-    demo.set_defaults(func=cmd_demo)
-    bench = sub.add_parser("bench", help="benchmarks that print their figures")
-    bench.add_argument(
-        "what",
-        choices=["paper", "gjk", "dlnet", "guard", "urdf"],
-        help="paper: Tables 3-8 and Fig. 18 with baselines; gjk: GJK vs coal; "
-        "dlnet: inference over the grid; guard: single-command latency; urdf: an "
-        "example-robot-data robot (--robot baxter) against Pinocchio + coal",
-    )
-    bench.add_argument("--robot", default="four_arm")
-    bench.add_argument(
-        "--pair", default=None, help="arm pair (gjk: default LF-RF; paper: default all)"
-    )
-    bench.add_argument("--queries", type=int, default=200_000, help="gjk: GJK queries")
-    bench.add_argument("--commands", type=int, default=2000, help="guard: commands per kind")
-    bench.add_argument(
-        "--states",
-        type=int,
-        default=None,
-        help="paper: uniform sample of grid states per pair (default: the whole grid); "
-        "gjk: exact_check states (default 131072); urdf: random states (default 65536)",
-    )
-    bench.add_argument(
-        "--data", default=None, help="paper: folder of DL-Train datasets (lookup-table baseline)"
-    )
-    bench.add_argument("--plot", default=None, help="paper: folder for the Fig. 18 PNG")
-    bench.add_argument("--no-progress", action="store_true")
-    bench.add_argument("--json", action="store_true", help="machine-readable output")
-    bench.set_defaults(func=cmd_bench)
-    data = sub.add_parser(
-        "dataset", help="check every motor-grid state of an arm pair (DL-Train / Space-Col)"
-    )
-    data.add_argument("--robot", default="four_arm")
-    data.add_argument(
-        "--pair", default=None, help="arm pair, e.g. LF-RF, or 'all' (default: the first)"
-    )
-    data.add_argument("--out", default="datasets", help="output folder")
-    data.add_argument("--space-col", action="store_true", help="the full four-joint grid")
-    data.add_argument("--chunk-size", type=int, default=65536, help="states per chunk")
-    data.add_argument("--dtype", choices=["float32", "float16"], default="float32")
-    data.add_argument(
-        "--check-samples",
-        type=int,
-        default=100_000,
-        help="Space-Col states on which the DL-Train reduction is verified",
-    )
-    data.add_argument("--restart", action="store_true", help="discard a partial run")
-    data.add_argument("--plot", action="store_true", help="write collision maps (PNG)")
-    data.add_argument(
-        "--distributed", action="store_true", help="call jax.distributed.initialize() (multi-host)"
-    )
-    data.add_argument(
-        "--samples", type=int, default=1_000_000, help="URDF robots: uniform sampled states"
-    )
-    data.add_argument("--seed", type=int, default=0, help="URDF robots: sampling seed")
-    _urdf_args(data)
-    data.add_argument("--no-progress", action="store_true")
-    data.add_argument("--json", action="store_true", help="machine-readable output")
-    data.set_defaults(func=cmd_dataset)
-    train = sub.add_parser("train", help="train a pair's DLNet and select its threshold K")
-    train.add_argument("--robot", default="four_arm")
-    train.add_argument("--pair", default=None, help="arm pair, or 'all' (default: the first)")
-    train.add_argument("--data", default="datasets", help="folder of DL-Train datasets")
-    train.add_argument("--out-dir", default="models", help="where the .dlnet file goes")
-    train.add_argument("--mode", choices=["certified", "paper"], default="certified")
-    train.add_argument(
-        "--hidden", default=None, help="hidden layer sizes (default 12,24,6; URDF 64,64,16)"
-    )
-    train.add_argument("--epochs", type=int, default=None, help="default 30 (URDF 40)")
-    train.add_argument("--batch-size", type=int, default=1024)
-    train.add_argument("--lr", type=float, default=0.05)
-    train.add_argument(
-        "--unsafe-weight",
-        type=float,
-        default=None,
-        help="loss weight of not-free states (default 1; URDF 20)",
-    )
-    train.add_argument(
-        "--hard-rounds",
-        type=int,
-        default=None,
-        help="hard-example fine-tuning rounds (not-free states called free; default 0, URDF 3)",
-    )
-    train.add_argument("--hard-weight", type=float, default=30.0)
-    train.add_argument("--seed", type=int, default=0)
-    train.add_argument(
-        "--samples",
-        type=int,
-        default=100_000,
-        help="off-grid configurations checked by verification",
-    )
-    for flag, n in (("--train-states", 400_000), ("--calibrate-states", 400_000),
-                    ("--holdout-states", 200_000)):  # fmt: skip
-        train.add_argument(flag, type=int, default=n, help=f"URDF robots (default {n:,})")
-    _urdf_args(train)
-    train.add_argument("--no-progress", action="store_true")
-    train.add_argument("--json", action="store_true")
-    train.set_defaults(func=cmd_train)
-    verify = sub.add_parser("verify", help="re-check a model over the grid and off the grid")
-    verify.add_argument("--robot", default="four_arm")
-    verify.add_argument("--pair", default="LF-RF", help="arm pair, or 'all'")
-    verify.add_argument("--model", default=None, help="model file (default: the shipped one)")
-    verify.add_argument("--data", default="datasets", help="folder of DL-Train datasets")
-    verify.add_argument("--samples", type=int, default=100_000)
-    verify.add_argument("--no-progress", action="store_true")
-    verify.add_argument("--json", action="store_true")
-    verify.set_defaults(func=cmd_verify)
-    check = sub.add_parser("check", help="check a planned path from a CSV file")
-    check.add_argument("path", help="CSV, header of joint names, one row per state")
-    check.add_argument("--robot", default="four_arm")
-    check.add_argument("--motor-units", action="store_true", help="mm and degrees")
-    check.add_argument("--segments", action="store_true", help="certify between states")
-    check.add_argument("--exact", action="store_true", help="global GJK instead of DLGJK")
-    check.add_argument("--on-invalid", choices=["raise", "collision"], default="raise")
-    check.add_argument("--no-progress", action="store_true")
-    check.add_argument("--json", action="store_true")
-    check.set_defaults(func=cmd_check)
-    figure = sub.add_parser("figure", help="draw the robot's colliders (front view) to PNG")
-    figure.add_argument("--robot", default="four_arm")
-    figure.add_argument("--out", default="docs/four_arm_home.png")
-    figure.set_defaults(func=cmd_figure)
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ValueError, KeyError, OSError) as err:  # bad input: one line, not a traceback
-        if os.environ.get("DLGJK_TRACEBACK"):
-            raise
-        message = err.args[0] if isinstance(err, KeyError) and err.args else err
-        print(f"dlgjk {args.command}: error: {message}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -7,46 +7,22 @@ import subprocess
 import sys
 import textwrap
 
-import coal
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax import collision
+from dlgjk_jax.checking import exact, limits
+from dlgjk_jax.learning.grids import pair_joints
+from dlgjk_jax.testing import coal_pair_distances
 
 ATOL_M = 5e-5  # float32 GJK on metre-scale colliders
+STATIC = ("robot", "pairs", "iterations", "block")  # _check_chunk's static arguments
 LIFT_ATOL_M = 2e-5  # float32 rounding of poses 0.5 m apart
 
 
-def coal_pair_distances(robot, q):
-    """(n_pairs,) signed minimum distance per arm pair by coal, hulls posed by FK (float64)."""
-    frames = np.asarray(dlgjk_jax.forward_kinematics(robot, q.astype(np.float64)))
-    hulls = []
-    for c in robot.colliders:
-        t = frames[c.link]
-        v = coal.StdVec_Vec3s()
-        for p in c.points @ t[:3, :3].T + t[:3, 3]:
-            v.append(p)
-        hulls.append(coal.Convex.convexHull(v, False, ""))
-    out = []
-    req = coal.DistanceRequest()
-    for arm_a, arm_b in robot.pairs:
-        best = np.inf
-        for i, ci in enumerate(robot.colliders):
-            for j, cj in enumerate(robot.colliders):
-                if ci.arm == arm_a and cj.arm == arm_b:
-                    res = coal.DistanceResult()
-                    d = coal.distance(
-                        hulls[i], coal.Transform3s(), hulls[j], coal.Transform3s(), req, res
-                    )
-                    best = min(best, d)
-        out.append(best)
-    return np.array(out)
-
-
-@pytest.fixture(scope="module")
 def states(robot):
     """Uniform random states plus states near contact (shoulders swung together)."""
     rng = np.random.default_rng(7)
@@ -84,7 +60,7 @@ def test_lift_difference_property(robot, pair):
     h = rng.choice(np.arange(-50, 51), n) * 0.01
     shoulders = rng.uniform(-np.pi / 2, np.pi / 2, (n, 2))
     base = dlgjk_jax.configuration_from_reduced(robot, pair, np.column_stack([h, shoulders]))
-    la, _, lb, _ = dlgjk_jax.workspace.pair_joints(robot, pair)
+    la, _, lb, _ = pair_joints(robot, pair)
     room = 0.5 - np.maximum(base[:, la], base[:, lb])
     shifted = base.copy()
     lift = rng.uniform(0, 1, n) * room
@@ -104,7 +80,7 @@ def test_lift_difference_property(robot, pair):
 
 
 def test_invalid_input_raises_or_collides(robot):
-    q = np.tile(collision.robot_home(robot), (4, 1))
+    q = np.tile(limits.robot_home(robot), (4, 1))
     q[1, robot.joint_index("RF", "shoulder")] = np.nan
     q[2, robot.joint_index("LF", "lift")] = 0.75  # above the 0.5 m limit
     q[3, robot.joint_index("LS", "wrist")] = np.inf
@@ -134,15 +110,15 @@ def test_batch_shapes(robot, rng, batch):
     np.testing.assert_array_equal(res.collision.reshape(-1), flat.collision)
 
 
-def test_no_retrace_in_steady_state(robot, rng):
-    q = rng.uniform(robot.lower, robot.upper, (100, 16)).astype(np.float32)
-    dlgjk_jax.exact_check(robot, q)
-    before = collision._check_chunk._cache_size()
-    for _ in range(3):
-        dlgjk_jax.exact_check(
-            robot, rng.uniform(robot.lower, robot.upper, (100, 16)).astype(np.float32)
-        )
-    assert collision._check_chunk._cache_size() == before
+def test_no_retrace_in_steady_state(robot, rng, monkeypatch):
+    """Batches of 100 to 250 states pad to one size: one trace, then none (chex)."""
+    kernel = exact._check_chunk
+    counted = chex.assert_max_traces(kernel.__wrapped__, n=1)
+    monkeypatch.setattr(exact, "_check_chunk", jax.jit(counted, static_argnames=STATIC))
+    for n in (100, 150, 250, 100):
+        q = rng.uniform(robot.lower, robot.upper, (n, 16)).astype(np.float32)
+        res = dlgjk_jax.exact_check(robot, q)
+        chex.assert_shape(res.pair_distance, (n, 3))
 
 
 def test_sharded_over_two_host_devices(robot, rng):

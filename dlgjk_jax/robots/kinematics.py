@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .robot import Link, Robot
+from .types import Link, Robot
 
 
 def compose(first: jax.Array, second: jax.Array) -> jax.Array:
@@ -89,27 +89,6 @@ def link_frames(
             frame = compose(frame, jnp.asarray(link.post, dtype))
         frames[i] = frame
     return frames
-
-
-def chain_frames(origins, axes, is_prismatic, q: jax.Array) -> jax.Array:
-    """Link frames of one serial chain in URDF's joint model, for one configuration:
-    frame i+1 = frame i @ origins[i] @ joint_motion(axes[i], is_prismatic[i], q[i]).
-
-    Args:
-      origins: (n, 4, 4) parent link to joint frame at q = 0, metres (static).
-      axes: (n, 3) unit joint axes in the joint frames (static).
-      is_prismatic: (n,) True where joint i translates (static).
-      q: (n,) joint values, metres or radians (a fixed joint: pass 0).
-
-    Returns:
-      (n + 1, 4, 4) transforms from the chain's root link frame (index 0: identity).
-    """
-    origins, axes, is_prismatic = (np.asarray(a) for a in (origins, axes, is_prismatic))
-    links = [Link("root", -1, np.eye(4), np.array([0.0, 0, 1]), -1)]
-    for i in range(len(origins)):
-        links.append(Link(f"j{i}", i, origins[i], axes[i], i, bool(is_prismatic[i])))
-    frames = link_frames(links, jnp.asarray(q))
-    return jnp.stack([frames[i] for i in range(len(links))])
 
 
 def robot_frames(robot: Robot, q: jax.Array) -> jax.Array:

@@ -14,13 +14,15 @@ import dataclasses
 import hashlib
 import json
 import pathlib
+from typing import NamedTuple
 
 import flax.serialization
 import jax.numpy as jnp
 import numpy as np
 
+from ..robots.types import Robot
 from .dlnet import Normaliser, init_params
-from .robot import Robot
+from .grids import snap_to_axes
 
 FORMAT = "dlgjk-dlnet"
 FORMAT_VERSION = 1
@@ -166,8 +168,8 @@ def require_trusted(model: PairModel, robot: Robot, trust: str = "certified") ->
       ModelError: the model fails the rule; the message says which part and how to
         opt in where opting in is possible.
     """
+    from .grids import dl_train_grid
     from .threshold import certified_margin
-    from .workspace import dl_train_grid
 
     if trust not in TRUST_LEVELS:
         raise ValueError(f"trust must be one of {TRUST_LEVELS}, got {trust!r}")
@@ -204,11 +206,18 @@ def snap_to_grid(model: PairModel, reduced):
     if not model.rounded:
         return reduced
     xp = jnp if not isinstance(reduced, np.ndarray) else np
+    lower, step, top = (xp.asarray(a, reduced.dtype) for a in grid_axes(model))
+    return snap_to_axes(reduced, lower, step, top)
+
+
+def grid_axes(model: PairModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lower, step, top), each (3,) float64: first value, step and last index of the
+    model's DL-Train grid axes (from its metadata)."""
     axes = model.metadata["grid"]["axes"]
-    lower = xp.asarray([a["lower"] for a in axes], reduced.dtype)
-    step = xp.asarray([a["step"] for a in axes], reduced.dtype)
-    top = xp.asarray([a["count"] - 1 for a in axes], reduced.dtype)
-    return lower + xp.clip(xp.round((reduced - lower) / step), 0, top) * step
+    lower = np.array([a["lower"] for a in axes], float)
+    step = np.array([a["step"] for a in axes], float)
+    top = np.array([a["count"] - 1 for a in axes], float)
+    return lower, step, top
 
 
 def fit_pair_model(
@@ -228,7 +237,7 @@ def fit_pair_model(
       The `PairModel`, with K_min, K, P, P_unsafe, the loss curve and the P/K curve
       in its metadata.
     """
-    from . import __version__
+    from .. import __version__
     from .dlnet import TrainConfig, evaluate, train
     from .threshold import bisect_k_min, certified_margin, gate_curve, select_threshold
 
@@ -283,6 +292,32 @@ def pair_logits(model: PairModel, reduced: np.ndarray) -> np.ndarray:
     return evaluate(model.params, x.astype(np.float32), model.hidden)
 
 
+class VerifyReport(NamedTuple):
+    """Counts of `verify_model` (`._asdict()` for JSON). A "false free" is a state the
+    model judged "no risk" that is not free (grid: by the dataset with the model's
+    margin; off the grid: by `exact_check`)."""
+
+    pair: str
+    mode: str
+    grid_states: int
+    grid_no_risk: int
+    grid_false_free: int
+    grid_p: float
+    """Fraction of grid states sent to GJK."""
+    uniform_states: int
+    uniform_no_risk: int
+    uniform_false_free: int
+    uniform_min_distance_no_risk_m: float | None
+    near_contact_states: int
+    near_contact_no_risk: int
+    near_contact_false_free: int
+    near_contact_min_distance_no_risk_m: float | None
+    false_free: int
+    """Sum of the three false-"free" counts."""
+    ok: bool
+    """No false "free" anywhere."""
+
+
 def verify_model(
     robot: Robot, model: PairModel, dataset, *, samples: int = 100_000, seed: int = 0
 ) -> dict:
@@ -297,11 +332,11 @@ def verify_model(
        judged "no risk" may collide.
 
     Returns:
-      dict of counts; `false_free` sums them, and `ok` is True only when no false
-      "free" verdict was found anywhere (a paper-mode model fails off the grid).
+      `VerifyReport`; `ok` is True only when no false "free" verdict was found
+      anywhere (a paper-mode model fails off the grid).
     """
-    from .collision import exact_check
-    from .workspace import configuration_from_reduced, pair_joints, reduced_coordinates
+    from ..checking.exact import exact_check
+    from .grids import configuration_from_reduced, pair_joints, reduced_coordinates
 
     grid = dataset.grid
     margin = model.metadata["margin_m"]
@@ -348,4 +383,4 @@ def verify_model(
         out["grid_false_free"] + out["uniform_false_free"] + out["near_contact_false_free"]
     )
     out["ok"] = out["false_free"] == 0  # any false "free", on the grid or off it, fails
-    return out
+    return VerifyReport(**out)

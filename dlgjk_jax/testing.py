@@ -1,4 +1,7 @@
-"""Pinocchio + coal as an independent reference for URDF robots (tests and benchmarks).
+"""Independent references for tests and benchmarks: coal distances and Pinocchio + coal.
+
+`coal_hull`, `coal_distance` and `coal_pair_distances` give coal's float64 signed
+distances between convex point sets (the judge of every distance test).
 
 `PinocchioReference` builds Pinocchio's own model of the same URDF (its kinematics,
 not ours) and a geometry model holding *our* colliders (`Robot.colliders`, as
@@ -7,17 +10,50 @@ collider pairs `exact_check` checks. `distances` and `collisions` then run
 `pinocchio.computeDistances` / `computeCollisions` state by state: the verdicts and
 distances that `exact_check` must reproduce, and the peer of `dlgjk bench urdf`.
 
-Needs the optional `robots` extra (`pin`, `example-robot-data`); importing this module
-without it raises ImportError.
+coal is in the `test` extra; `PinocchioReference` needs the `robots` extra (`pin`,
+`example-robot-data`) and imports Pinocchio when built. Nothing in the package's core
+imports this module.
 """
 
 from __future__ import annotations
 
 import coal
 import numpy as np
-import pinocchio as pin
 
-from .robot import Robot
+from .robots.kinematics import forward_kinematics
+from .robots.types import Robot
+
+
+def coal_hull(points) -> "coal.Convex":
+    """coal's convex hull of an (n, 3) point set, float64, metres."""
+    v = coal.StdVec_Vec3s()
+    v.extend(np.asarray(points, np.float64))
+    return coal.Convex.convexHull(v, False, "")
+
+
+def coal_distance(a, b) -> float:
+    """Signed distance (m) between the convex hulls of two (n, 3) point sets by coal
+    (negative: penetration depth as coal reports it)."""
+    if not isinstance(a, coal.Convex):
+        a = coal_hull(a)
+    if not isinstance(b, coal.Convex):
+        b = coal_hull(b)
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    return coal.distance(a, coal.Transform3s(), b, coal.Transform3s(), req, res)
+
+
+def coal_pair_distances(robot: Robot, q) -> np.ndarray:
+    """(n_pairs,) coal's minimum signed distance per arm pair of `robot.pairs`, the
+    colliders posed by float64 forward kinematics of one (n_joints,) state."""
+    frames = np.asarray(forward_kinematics(robot, np.asarray(q, np.float64)))
+    hulls = [coal_hull(c.points @ frames[c.link][:3, :3].T + frames[c.link][:3, 3])
+             for c in robot.colliders]  # fmt: skip
+    return np.array(
+        [
+            min(coal_distance(hulls[i], hulls[j]) for i, j in robot.collider_pairs(a, b))
+            for a, b in robot.pairs
+        ]
+    )
 
 
 class PinocchioReference:
@@ -30,6 +66,9 @@ class PinocchioReference:
           package_dirs: folders for `package://` meshes (Pinocchio reads the URDF
             visuals/collisions too, though only our colliders are used).
         """
+        import pinocchio as pin
+
+        self._pin = pin
         self.robot = robot
         self.model = pin.buildModelFromUrdf(robot.source)
         self.geometry = pin.GeometryModel()
@@ -39,9 +78,7 @@ class PinocchioReference:
             if frame_id >= self.model.nframes:
                 raise ValueError(f"Pinocchio has no frame {robot.links[c.link].name!r}")
             frame = self.model.frames[frame_id]
-            points = coal.StdVec_Vec3s()
-            points.extend(np.asarray(c.points, np.float64))
-            shape = coal.Convex.convexHull(points, False, "")
+            shape = coal_hull(c.points)
             obj = pin.GeometryObject(
                 f"{c.arm}/{c.name}", frame.parentJoint, frame_id, frame.placement, shape
             )
@@ -71,7 +108,7 @@ class PinocchioReference:
 
     def pin_configuration(self, q: np.ndarray) -> np.ndarray:
         """(nq,) Pinocchio configuration for our (n_joints,) q (others at neutral)."""
-        out = pin.neutral(self.model)
+        out = self._pin.neutral(self.model)
         for k, scale, offset, idx, nq in self._slots:
             value = scale * q[k] + offset
             if nq == 1:
@@ -85,7 +122,7 @@ class PinocchioReference:
         depth as coal reports it), for (S, n_joints) states."""
         out = np.empty((len(q), len(self.pair_owner)))
         for s, qs in enumerate(q):
-            pin.computeDistances(
+            self._pin.computeDistances(
                 self.model, self.data, self.geometry, self.geometry_data, self.pin_configuration(qs)
             )
             out[s] = [r.min_distance for r in self.geometry_data.distanceResults]
@@ -95,7 +132,7 @@ class PinocchioReference:
         """(S, n_pairs) bool per arm pair from `computeCollisions` (all pairs tested)."""
         out = np.zeros((len(q), len(self.robot.pairs)), bool)
         for s, qs in enumerate(q):
-            pin.computeCollisions(
+            self._pin.computeCollisions(
                 self.model,
                 self.data,
                 self.geometry,
@@ -116,12 +153,12 @@ class PinocchioReference:
         """`computeDistances` for each column of (nq, S) configurations; results are
         left in `geometry_data` (the peer's fastest use from Python)."""
         for x in configurations.T:
-            pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, x)
+            self._pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, x)
 
     def collision_loop(self, configurations: np.ndarray) -> None:
         """`computeCollisions` (every pair tested) for each column of (nq, S)."""
         for x in configurations.T:
-            pin.computeCollisions(
+            self._pin.computeCollisions(
                 self.model, self.data, self.geometry, self.geometry_data, x, False
             )
 
@@ -129,8 +166,8 @@ class PinocchioReference:
         """(S,) bool, any pair colliding, from `computeCollisionsInParallel` over a
         `GeometryPool` of `threads` (C++ threads; stops at a state's first collision)."""
         if getattr(self, "_pool_threads", None) != threads:
-            self._pool = pin.GeometryPool(self.model, self.geometry, threads)
+            self._pool = self._pin.GeometryPool(self.model, self.geometry, threads)
             self._pool_threads = threads
         return np.asarray(
-            pin.computeCollisionsInParallel(threads, self._pool, configurations, True, False)
+            self._pin.computeCollisionsInParallel(threads, self._pool, configurations, True, False)
         )

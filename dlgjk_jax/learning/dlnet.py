@@ -24,6 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from ..batching import padded_chunks
+
 PAPER_HIDDEN = (12, 24, 6)
 """Hidden layer sizes of the paper's DLNet (Fig. 12)."""
 
@@ -82,17 +84,27 @@ def batched_logits(params, x: jax.Array, hidden: tuple[int, ...] = PAPER_HIDDEN)
     return jax.vmap(lambda row: logit_free(params, row, hidden))(x)
 
 
+def dense_layers(params) -> list[tuple[np.ndarray, np.ndarray]]:
+    """[(kernel (n_in, n_out), bias (n_out,)), ...] of a DLNet's parameters, input to
+    output: the one place that knows Flax's `Dense_i` names (for NumPy twins)."""
+    layers = params["params"]
+    return [
+        (np.asarray(layers[f"Dense_{i}"]["kernel"]), np.asarray(layers[f"Dense_{i}"]["bias"]))
+        for i in range(len(layers))
+    ]
+
+
 def evaluate(params, x: np.ndarray, hidden: Sequence[int] = PAPER_HIDDEN, chunk: int = 1 << 20):
-    """(N, n_in) normalised inputs -> (N,) float32 logits, in fixed-size chunks (one
-    compilation; the last chunk is padded)."""
+    """(N, n_in) normalised inputs -> (N,) float32 logits, in chunks padded by
+    `batching.padded_chunks` (a fixed set of compilations, none in steady state)."""
     hidden = tuple(hidden)
     out = np.empty(len(x), np.float32)
-    for start in range(0, len(x), chunk):
-        part = x[start : start + chunk]
-        n = len(part)
-        if n < chunk and len(x) > chunk:
-            part = np.concatenate([part, np.zeros((chunk - n, x.shape[1]), part.dtype)])
-        out[start : start + n] = np.asarray(batched_logits(params, jnp.asarray(part), hidden))[:n]
+    for start, stop, size in padded_chunks(len(x), chunk):
+        part = x[start:stop]
+        if len(part) < size:
+            part = np.concatenate([part, np.zeros((size - len(part), x.shape[1]), part.dtype)])
+        logits = batched_logits(params, jnp.asarray(part), hidden)
+        out[start:stop] = np.asarray(logits)[: stop - start]
     return out
 
 

@@ -19,17 +19,15 @@ link pairs.
 from __future__ import annotations
 
 import fnmatch
-import hashlib
 import itertools
-import json
 import pathlib
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
 import numpy as np
 
-from . import hull
-from .robot import Collider, Link, Robot, RobotFileError
+from ..geometry import hull
+from .types import Collider, Link, Robot, RobotFileError, fingerprint_of, pair_problem
 
 
 class LinkCollider(NamedTuple):
@@ -159,80 +157,6 @@ def _check_tree(robot, path: pathlib.Path) -> None:
     if len(reached) != len(links):
         loop = sorted(parent_joint[n] for n in links - reached)
         raise RobotFileError(f"{path}: the joints {loop[:6]} form a cycle: a URDF is a tree")
-
-
-class ChainJoint(NamedTuple):
-    """One joint of a serial chain read from a URDF (URDF's joint model)."""
-
-    name: str
-    type: str
-    """`"revolute"`, `"continuous"`, `"prismatic"` or `"fixed"`."""
-    child: str
-    """The link it moves."""
-    origin: np.ndarray
-    """(4, 4) parent link frame to joint frame at q = 0, metres."""
-    axis: np.ndarray
-    """(3,) unit axis in the joint frame (rotation or translation)."""
-    lower: float
-    """Lower limit, radians or metres (-pi for continuous joints, 0 for fixed)."""
-    upper: float
-
-
-def urdf_chain(path, root: str, tip: str) -> list[ChainJoint]:
-    """The joints from link `root` down to link `tip` of a URDF, in order.
-
-    The child link of joint i has the frame `T_{i-1} @ origin_i @ motion(axis_i, q_i)`
-    (URDF's joint model), with `T_{-1}` the root link's frame: `kinematics.chain_frames`
-    of `chain_arrays(chain)`.
-
-    Raises:
-      RobotFileError: unknown links, `tip` not below `root`, or a joint type other
-        than revolute, continuous, prismatic and fixed, or a mimic joint.
-    """
-    path = pathlib.Path(path)
-    model = _read(path)
-    links = {link.name for link in model.robot.links}
-    for name in (root, tip):
-        if name not in links:
-            raise RobotFileError(f"{path}: no link {name!r}")
-    by_child = {j.child: j for j in model.robot.joints}
-    chain, link = [], tip
-    while link != root:
-        if link not in by_child:
-            raise RobotFileError(f"{path}: link {tip!r} is not below link {root!r}")
-        joint = by_child[link]
-        _check_type(joint, path)
-        if joint.mimic is not None:
-            raise RobotFileError(f"{path}: joint {joint.name!r}: mimic joints are not supported")
-        axis = _axis(joint, path)
-        if joint.type == "fixed":
-            lower = upper = 0.0
-        else:
-            lower, upper = _limits(joint, path)
-            if joint.type == "continuous":
-                lower, upper = -np.pi, np.pi
-        origin = _origin(joint)
-        chain.append(
-            ChainJoint(
-                joint.name,
-                joint.type,
-                joint.child,
-                origin,
-                axis,
-                lower,
-                upper,
-            )
-        )
-        link = joint.parent
-    return chain[::-1]
-
-
-def chain_arrays(chain: list[ChainJoint]):
-    """The arrays `kinematics.chain_frames` takes, for a chain from `urdf_chain`:
-    (n, 4, 4) origins, (n, 3) unit axes and (n,) is_prismatic (fixed joints take q = 0)."""
-    origins = np.stack([j.origin for j in chain])
-    axes = np.stack([j.axis for j in chain])
-    return origins, axes, np.array([j.type == "prismatic" for j in chain])
 
 
 def _geometry_points(geometry, where, folder, package_dirs, max_vertices) -> np.ndarray:
@@ -432,8 +356,9 @@ def robot_from_urdf(
         pairs = list(itertools.combinations(arm_names, 2))
     pairs = [tuple(p) for p in pairs]
     for p in pairs:
-        if len(p) != 2 or any(a not in arm_names for a in p) or p[0] == p[1]:
-            raise RobotFileError(f"{path}: pairs: {p!r} is not two different arms of {arm_names}")
+        problem = pair_problem(p, arm_names, colliders)
+        if problem:
+            raise RobotFileError(f"{path}: pairs: {p!r}: {problem}")
     disabled = frozenset() if srdf is None else read_srdf_disabled(srdf, set(link_names))
 
     def build(pairs):
@@ -460,11 +385,10 @@ def robot_from_urdf(
             "pairs": pairs,
             "disabled": sorted(sorted(d) for d in disabled),
         }
-        canonical = json.dumps(content, sort_keys=True, separators=(",", ":"), allow_nan=True)
         return Robot(
             name=name or robot.name,
             source=str(path),
-            fingerprint=hashlib.sha256(canonical.encode()).hexdigest(),
+            fingerprint=fingerprint_of(content),
             arm_names=arm_names,
             joint_names=tuple(j.name for j in q_joints),
             joint_types=tuple(types),

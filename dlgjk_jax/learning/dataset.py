@@ -34,8 +34,8 @@ from typing import Callable
 
 import numpy as np
 
-from .robot import Robot
-from .workspace import Axis, PairGrid, check_reduction, dl_train_grid, space_col_grid
+from ..robots.types import Robot
+from .grids import Axis, PairGrid, check_reduction, dl_train_grid, space_col_grid
 
 FORMAT = "dlgjk-dataset"
 FORMAT_VERSION = 1
@@ -96,8 +96,8 @@ def _error_bound(robot: Robot, dtype: str, tolerance_eps: float) -> tuple[float,
     """(absolute m, relative) bound on the stored distance's error: GJK's duality-gap
     tolerance at the largest coordinate any collider point can reach plus its relative
     gap criterion, and float16 rounding if used."""
-    from .gjk import RELATIVE_GAP_EPS
-    from .kinematics import reach_bound
+    from ..geometry.gjk_distance import RELATIVE_GAP_EPS
+    from ..robots.kinematics import reach_bound
 
     eps32 = float(np.finfo(np.float32).eps)
     reach = reach_bound(robot)
@@ -110,9 +110,9 @@ def _error_bound(robot: Robot, dtype: str, tolerance_eps: float) -> tuple[float,
 
 
 def _config(robot: Robot, grid: PairGrid, chunk_size: int, dtype: str) -> dict:
-    from . import __version__
-    from .collision import free_tolerance
-    from .gjk import DEFAULT_ITERATIONS, RELATIVE_GAP_EPS, TOLERANCE_EPS
+    from .. import __version__
+    from ..checking.exact import free_tolerance
+    from ..geometry.gjk_distance import DEFAULT_ITERATIONS, RELATIVE_GAP_EPS, TOLERANCE_EPS
 
     absolute, relative = _error_bound(robot, dtype, TOLERANCE_EPS)
     return {
@@ -188,7 +188,7 @@ def build_dataset(
     import jax
     from tqdm.auto import tqdm
 
-    from .collision import exact_check
+    from ..checking.exact import exact_check
 
     if distance_dtype not in ("float32", "float16"):
         raise ValueError(f"distance_dtype must be 'float32' or 'float16', got {distance_dtype!r}")
@@ -223,7 +223,9 @@ def build_dataset(
     reduction_file = partial / "reduction.json"
     if check_samples and not reduction_file.exists() and proc == 0:
         reduction_file.write_text(
-            json.dumps(check_reduction(robot, pair, samples=check_samples, chunk_size=chunk_size))
+            json.dumps(
+                check_reduction(robot, pair, samples=check_samples, chunk_size=chunk_size)._asdict()
+            )
         )
     distance = _open(partial / "distance.npy", distance_dtype, (grid.size,), False)
     collision = _open(partial / "collision.npy", np.bool_, (grid.size,), False)

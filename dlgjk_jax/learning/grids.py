@@ -14,12 +14,35 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import NamedTuple
 
+import jax.numpy as jnp
 import numpy as np
 
-from .robot import Robot
+from ..checking.limits import robot_home
+from ..robots.types import Robot
 
-REDUCED_NAMES = ("Hvalue", "shoulder_a", "shoulder_b")
+
+def nearest_grid_index(reduced, lower, step, top):
+    """Index of the nearest grid point along each axis: the one grid rounding rule
+    (certified models' inputs, the guard's NumPy twin, the lookup-table baseline).
+
+    Args:
+      reduced: (..., n_axes) coordinates (m, rad), NumPy or JAX.
+      lower, step, top: (n_axes,) or broadcastable: first value, step and last index
+        of each axis.
+
+    Returns:
+      (..., n_axes) rounded, clipped indices as floats of `reduced`'s dtype (round
+      half to even), NumPy or JAX like `reduced`.
+    """
+    xp = np if isinstance(reduced, np.ndarray) else jnp
+    return xp.clip(xp.round((reduced - lower) / step), 0, top)
+
+
+def snap_to_axes(reduced, lower, step, top):
+    """(..., n_axes) coordinates moved to the nearest grid point (`nearest_grid_index`)."""
+    return lower + nearest_grid_index(reduced, lower, step, top) * step
 
 
 @functools.lru_cache(maxsize=None)
@@ -157,7 +180,7 @@ def configuration_from_reduced(robot: Robot, pair, reduced, *, rest=None) -> np.
     """
     reduced = np.asarray(reduced)
     la, sa, lb, sb = pair_joints(robot, pair)
-    rest = (robot.lower + robot.upper) / 2 if rest is None else np.asarray(rest)
+    rest = robot_home(robot, np.float64) if rest is None else np.asarray(rest)
     q = np.broadcast_to(rest, reduced.shape[:-1] + (robot.n_joints,)).astype(reduced.dtype)
     q = q.copy()
     h = reduced[..., 0]
@@ -234,7 +257,7 @@ class PairGrid:
         """
         idx = self.indices(flat)
         la, sa, lb, sb = self.joints
-        q = np.tile((robot.lower + robot.upper) / 2, (len(idx), 1))
+        q = np.tile(robot_home(robot, np.float64), (len(idx), 1))
         if self.kind == "dl-train":
             k = idx[:, 0] - (self.lift_counts[1] - 1)  # lift_a index - lift_b index
             i_b = np.maximum(0, -k)
@@ -348,6 +371,22 @@ by this much (GJK tolerance and rounding of metre-scale poses); a lift axis tilt
 by one degree gives millimetres over the lift stroke."""
 
 
+class ReductionReport(NamedTuple):
+    """What `check_reduction` measured (`._asdict()` for JSON)."""
+
+    samples: int
+    """Space-Col states compared with their DL-Train representatives."""
+    seed: int
+    max_abs_diff_m: float
+    """Largest |distance difference|, metres."""
+    max_diff_over_allowed: float
+    """Largest difference over its allowance (<= 1 when the check passes)."""
+    atol_m: float
+    """Absolute allowance, metres (`REDUCTION_ATOL_M`)."""
+    not_converged: int
+    """States where one of the two GJK runs did not converge (verdicts not compared)."""
+
+
 def check_reduction(
     robot: Robot, pair, *, samples: int = 100_000, seed: int = 0, chunk_size: int | None = None
 ) -> dict:
@@ -368,13 +407,13 @@ def check_reduction(
       chunk_size: `exact_check` chunk (pass the dataset's to share its compilation).
 
     Returns:
-      dict with `samples`, `seed`, `max_abs_diff_m`, `atol_m`.
+      `ReductionReport`.
 
     Raises:
       ReductionError: the reduction fails; the message names the worst state.
     """
-    from .collision import exact_check, free_tolerance
-    from .gjk import RELATIVE_GAP_EPS
+    from ..checking.exact import exact_check, free_tolerance
+    from ..geometry.gjk_distance import RELATIVE_GAP_EPS
 
     space = space_col_grid(robot, pair)
     train = dl_train_grid(robot, pair)
@@ -410,11 +449,11 @@ def check_reduction(
             f"{values}, SI units). The lift axes are not parallel, or something else moves "
             f"with the lifts: the DL-Train reduction does not apply to this robot"
         )
-    return {
-        "samples": int(samples),
-        "seed": int(seed),
-        "max_abs_diff_m": float(diff.max()) if samples else 0.0,
-        "max_diff_over_allowed": float((diff / allowed).max()) if samples else 0.0,
-        "atol_m": REDUCTION_ATOL_M,
-        "not_converged": int((~both).sum()),
-    }
+    return ReductionReport(
+        samples=int(samples),
+        seed=int(seed),
+        max_abs_diff_m=float(diff.max()) if samples else 0.0,
+        max_diff_over_allowed=float((diff / allowed).max()) if samples else 0.0,
+        atol_m=REDUCTION_ATOL_M,
+        not_converged=int((~both).sum()),
+    )

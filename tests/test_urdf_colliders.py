@@ -10,7 +10,7 @@ pytest.importorskip("yourdfpy", reason="yourdfpy is in the 'test' extra")
 trimesh = pytest.importorskip("trimesh", reason="trimesh is in the 'test' extra")
 
 from dlgjk_jax import RobotFileError  # noqa: E402
-from dlgjk_jax.urdf import urdf_colliders  # noqa: E402
+from dlgjk_jax.robots.urdf_reader import urdf_colliders  # noqa: E402
 
 CONTAIN_ATOL_M = 1e-9  # rounding of hull planes and of the origin transform
 
@@ -127,100 +127,3 @@ def test_missing_mesh_and_package_name_the_link(toy, tmp_path):
         urdf_colliders(empty)
     with pytest.raises(RobotFileError, match="no such URDF"):
         urdf_colliders(tmp_path / "none.urdf")
-
-
-CHAIN_URDF = """<?xml version="1.0"?>
-<robot name="chain">
-  <link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="tip"/>
-  <link name="other"/>
-  <joint name="j1" type="revolute">
-    <parent link="base"/><child link="l1"/>
-    <origin xyz="0.1 0 0.2" rpy="0 0 0.3"/><axis xyz="0 0 1"/>
-    <limit lower="-2" upper="2" effort="1" velocity="1"/>
-  </joint>
-  <joint name="j2" type="prismatic">
-    <parent link="l1"/><child link="l2"/>
-    <origin xyz="0 0.3 0" rpy="0.2 0.1 0"/><axis xyz="0.6 0 0.8"/>
-    <limit lower="0" upper="0.5" effort="1" velocity="1"/>
-  </joint>
-  <joint name="j3" type="fixed">
-    <parent link="l2"/><child link="l3"/>
-    <origin xyz="0 0 0.15" rpy="1.0 -0.5 0.25"/><axis xyz="0 0 0"/>
-  </joint>
-  <joint name="j4" type="continuous">
-    <parent link="l3"/><child link="tip"/>
-    <origin xyz="0.05 0.05 0"/><axis xyz="0 1 0"/>
-  </joint>
-  <joint name="j5" type="revolute">
-    <parent link="base"/><child link="other"/>
-    <axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/>
-  </joint>
-</robot>
-"""
-
-
-def chain_file(tmp_path):
-    path = tmp_path / "chain.urdf"
-    path.write_text(CHAIN_URDF)
-    return path
-
-
-def test_chain_reads_joints_in_order_and_names_bad_links(tmp_path):
-    from dlgjk_jax.urdf import urdf_chain
-
-    path = chain_file(tmp_path)
-    chain = urdf_chain(path, "base", "tip")
-    assert [j.name for j in chain] == ["j1", "j2", "j3", "j4"]
-    assert [j.type for j in chain] == ["revolute", "prismatic", "fixed", "continuous"]
-    assert (chain[1].lower, chain[1].upper) == (0.0, 0.5)
-    assert (chain[3].lower, chain[3].upper) == (-np.pi, np.pi)  # continuous
-    with pytest.raises(RobotFileError, match="not below"):
-        urdf_chain(path, "l1", "other")
-    with pytest.raises(RobotFileError, match="no link"):
-        urdf_chain(path, "base", "hand")
-
-
-@pytest.mark.parametrize("batch", [(), (1,), (3, 2)])
-def test_chain_frames_equal_yourdfpy(tmp_path, batch):
-    """`kinematics.chain_frames` (jitted, vmapped) against yourdfpy's forward kinematics;
-    its gradient against central differences."""
-    import jax
-    import jax.numpy as jnp
-    import yourdfpy
-
-    from dlgjk_jax.kinematics import chain_frames
-    from dlgjk_jax.urdf import chain_arrays, urdf_chain
-
-    path = chain_file(tmp_path)
-    chain = urdf_chain(path, "base", "tip")
-    origins, axes, prismatic = (jnp.asarray(a) for a in chain_arrays(chain))
-    moving = np.array([j.type != "fixed" for j in chain])
-    rng = np.random.default_rng(1)
-    q_moving = rng.uniform([-2, 0, -np.pi], [2, 0.5, np.pi], batch + (3,))
-    q = np.zeros(batch + (len(chain),))
-    q[..., moving] = q_moving
-
-    fn = jax.jit(lambda x: chain_frames(origins, axes, prismatic, x))
-    for _ in batch:
-        fn = jax.vmap(fn)
-    got = np.asarray(fn(jnp.asarray(q, jnp.float64)))  # x64 is on (conftest)
-    ref = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False)
-    flat_q, flat_got = q_moving.reshape(-1, 3), got.reshape(-1, len(chain) + 1, 4, 4)
-    for x, frames in zip(flat_q, flat_got, strict=True):
-        ref.update_cfg({"j1": x[0], "j2": x[1], "j4": x[2], "j5": 0.0})
-        np.testing.assert_allclose(frames[0], np.eye(4))
-        for link, frame in zip(["l1", "l2", "l3", "tip"], frames[1:], strict=True):
-            want = ref.get_transform(frame_to=link, frame_from="base")
-            np.testing.assert_allclose(frame, want, atol=1e-12)
-
-    def tip_x(x):
-        return chain_frames(origins, axes, prismatic, x)[-1, 0, 3]
-
-    x0 = jnp.asarray(q.reshape(-1, len(chain))[0], jnp.float64)
-    grad = np.asarray(jax.grad(tip_x)(x0))
-    eps = 1e-6
-    fd = [
-        (tip_x(x0.at[i].add(eps)) - tip_x(x0.at[i].add(-eps))) / (2 * eps)
-        for i in range(len(chain))
-    ]
-    np.testing.assert_allclose(grad[moving], np.asarray(fd)[moving], atol=1e-8)

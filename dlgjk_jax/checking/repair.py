@@ -30,17 +30,12 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .collision import (
-    collider_tables,
-    exact_check,
-    pair_tables,
-    posed_colliders,
-    used_colliders,
-    validate_q,
-)
-from .gjk import gjk
+from ..geometry.gjk_distance import gjk
+from ..robots.types import Robot
+from .colliders import collider_tables, pair_tables, posed_colliders, used_colliders
+from .exact import exact_check
+from .limits import validate_q
 from .paths import certified_clearance
-from .robot import Robot
 
 
 class RepairResult(NamedTuple):

@@ -19,10 +19,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import collision
-from .gjk import DEFAULT_ITERATIONS, RELATIVE_GAP_EPS, gjk, gjk_batch
-from .kinematics import forward_kinematics
-from .robot import Robot
+from ..checking import colliders, exact
+from ..geometry.gjk_distance import DEFAULT_ITERATIONS, RELATIVE_GAP_EPS, gjk, gjk_batch
+from ..learning.grids import nearest_grid_index
+from ..robots.kinematics import forward_kinematics
+from ..robots.types import Robot
 
 VERDICT_TOLERANCE_M = 1e-4
 """`bench urdf` and the Pinocchio tests: verdicts may differ only where the reference
@@ -42,7 +43,7 @@ def _best_of(fn, repeats):
 def _posed_pairs(robot: Robot, q: np.ndarray, pair):
     """World-frame vertex arrays of every collider pair of `pair` at each state."""
     frames = np.asarray(forward_kinematics(robot, q.astype(np.float64)))
-    tables = collision.collider_tables(robot)
+    tables = colliders.collider_tables(robot)
     arm_a, arm_b = pair
     checked = robot.collider_pairs(arm_a, arm_b)
     pa, pb, poses = [], [], []
@@ -60,7 +61,7 @@ def _gjk_tolerance(distance) -> np.ndarray:
     """Distance error GJK's float32 stopping rule allows (m): its relative gap
     criterion times the distance, plus float32 rounding of metre-scale supports."""
     rel = RELATIVE_GAP_EPS * float(np.finfo(np.float32).eps)
-    return rel * np.abs(np.asarray(distance, np.float64)) + collision.free_tolerance(np.float32)
+    return rel * np.abs(np.asarray(distance, np.float64)) + exact.free_tolerance(np.float32)
 
 
 def bench_gjk(
@@ -126,16 +127,16 @@ def bench_gjk(
         )
 
     qs = rng.uniform(robot.lower, robot.upper, (states, robot.n_joints)).astype(np.float32)
-    chunk = collision.DEFAULT_CHUNK
+    chunk = exact.DEFAULT_CHUNK
     pairs = (tuple(pair),)
     part = jnp.asarray(qs[:chunk])
     start = time.perf_counter()
-    collision._check_chunk.lower(
+    exact._check_chunk.lower(
         part, robot=robot, pairs=pairs, iterations=DEFAULT_ITERATIONS, block=chunk // 8
     ).compile()
     compile_s = time.perf_counter() - start
-    collision.exact_check(robot, qs[:chunk], pairs=pairs)  # warm the cache
-    t_check = _best_of(lambda: collision.exact_check(robot, qs, pairs=pairs), 2)
+    exact.exact_check(robot, qs[:chunk], pairs=pairs)  # warm the cache
+    t_check = _best_of(lambda: exact.exact_check(robot, qs, pairs=pairs), 2)
     result.update(
         {
             "exact_check_states": states,
@@ -182,8 +183,8 @@ def bench_guard(robot: Robot, *, commands: int = 2000, seed: int = 0) -> dict:
     """Latency of `Guard.allow` for single commands (the paper's 50 Hz mode), after
     warm-up, on uniformly random commands and on commands near contact (grid states
     of each pair moved off the grid), side by side with a single-state `exact_check`."""
-    from .cascade import Guard
-    from .workspace import dl_train_grid
+    from ..learning.grids import dl_train_grid
+    from ..learning.guard import Guard
 
     rng = np.random.default_rng(seed)
     guard = Guard.pretrained(robot)
@@ -216,11 +217,11 @@ def bench_guard(robot: Robot, *, commands: int = 2000, seed: int = 0) -> dict:
             "max_us": float(lat.max()),
             "allowed_fraction": allowed / len(q),
         }
-    collision.exact_check(robot, sets["uniform"][:1])
+    exact.exact_check(robot, sets["uniform"][:1])
     lat = []
     for x in sets["uniform"][:500]:
         start = time.perf_counter()
-        collision.exact_check(robot, x[None])
+        exact.exact_check(robot, x[None])
         lat.append(time.perf_counter() - start)
     lat = np.array(lat) * 1e6
     out["exact_check_single"] = {
@@ -252,8 +253,8 @@ def format_guard(res: dict) -> str:
 def _grid_inference(model, grid) -> tuple[float, np.ndarray]:
     """(best of 2 seconds, (grid.size,) logits) of DLNet over a pair's whole grid,
     batched, after a warm-up call; inputs (snapped, normalised) built before timing."""
-    from .dlnet import evaluate
-    from .model import snap_to_grid
+    from ..learning.dlnet import evaluate
+    from ..learning.model_file import snap_to_grid
 
     x = model.normaliser(snap_to_grid(model, grid.reduced(np.arange(grid.size))))
     x = x.astype(np.float32)
@@ -266,8 +267,8 @@ def bench_dlnet(robot: Robot) -> dict:
     """Inference time of each shipped DLNet over its pair's whole DL-Train grid
     (13.2 million states for `four_arm`), batched on the CPU, after a warm-up call;
     the inputs (grid coordinates, snapped and normalised) are built before timing."""
-    from .model import load_model, model_path
-    from .workspace import dl_train_grid
+    from ..learning.grids import dl_train_grid
+    from ..learning.model_file import load_model, model_path
 
     out = {"robot": robot.name, "device": str(jax.devices()[0]), "pairs": {}}
     for pair in robot.pairs:
@@ -371,11 +372,11 @@ def _lookup_table(model, dataset):
 
 def _lookup_at_risk(grid, table, reduced: np.ndarray) -> np.ndarray:
     """(N,) bool: nearest grid state of each (N, 3) reduced configuration not free."""
-    idx = [
-        np.clip(np.rint((reduced[:, i] - ax.lower) / ax.step), 0, ax.count - 1).astype(np.int64)
-        for i, ax in enumerate(grid.axes)
-    ]
-    return ~table[np.ravel_multi_index(idx, grid.shape)]
+    lower = np.array([a.lower for a in grid.axes])
+    step = np.array([a.step for a in grid.axes])
+    top = np.array([a.count - 1 for a in grid.axes], float)
+    idx = nearest_grid_index(np.asarray(reduced, np.float64), lower, step, top).astype(np.int64)
+    return ~table[np.ravel_multi_index(tuple(idx.T), grid.shape)]
 
 
 def bench_paper(
@@ -411,10 +412,11 @@ def bench_paper(
     """
     from tqdm.auto import tqdm
 
-    from .cascade import DLGJK, first_level_logit
-    from .collision import bucket_sizes, check_state, exact_check, free_tolerance, sphere_bounds
-    from .model import load_model, model_path
-    from .workspace import dl_train_grid, pair_joints, reduced_coordinates
+    from ..checking.colliders import sphere_bounds
+    from ..checking.exact import bucket_sizes, check_state, exact_check, free_tolerance
+    from ..learning.cascade import DLGJK, first_level_logit
+    from ..learning.grids import dl_train_grid, pair_joints, reduced_coordinates
+    from ..learning.model_file import load_model, model_path
 
     rng = np.random.default_rng(seed)
     pairs = list(robot.pairs) if pairs is None else [tuple(p) for p in pairs]
@@ -432,7 +434,7 @@ def bench_paper(
         grid = dl_train_grid(robot, pair)
         table = None
         if data_dir is not None:
-            from .dataset import dataset_path, load_dataset
+            from ..learning.dataset import dataset_path, load_dataset
 
             path = dataset_path(data_dir, robot, pair)
             if path.exists():
@@ -583,7 +585,7 @@ def bench_paper(
         out["pairs"][name] = row
 
     # Fig. 18: GJK calls on the demo's 800-state path, LF-RF and four-arm.
-    from .paths import demo_path
+    from ..checking.paths import demo_path
 
     path = demo_path(robot).astype(np.float32)
     two = DLGJK.pretrained(robot).check(path)
@@ -697,20 +699,20 @@ def bench_urdf(name: str = "baxter", *, states: int = 65_536, threads: int = 2, 
     `computeCollisionsInParallel` over a GeometryPool of `threads` C++ threads (whole
     batch in one call, stops at a state's first colliding pair).
     """
-    from .pinocchio_ref import PinocchioReference
-    from .urdf import example_robot
+    from ..robots.urdf_reader import example_robot
+    from ..testing import PinocchioReference
 
     robot = example_robot(name)
     ref = PinocchioReference(robot)
     rng = np.random.default_rng(seed)
     q = rng.uniform(*robot.sample_range, (states, robot.n_joints))
     q32 = q.astype(np.float32)
-    chunk = collision.DEFAULT_CHUNK
+    chunk = exact.DEFAULT_CHUNK
     start = time.perf_counter()
-    collision.exact_check(robot, q32[:chunk])  # compiles
+    exact.exact_check(robot, q32[:chunk])  # compiles
     compile_s = time.perf_counter() - start
-    t_ours = _best_of(lambda: collision.exact_check(robot, q32), 2)
-    ours = collision.exact_check(robot, q32)
+    t_ours = _best_of(lambda: exact.exact_check(robot, q32), 2)
+    ours = exact.exact_check(robot, q32)
     configs = ref.configurations(q)
     peer = min(states, 20_000)
     t_dist = _best_of(lambda: ref.distance_loop(configs[:, :peer]), 2)

@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import motion_bounds
-from .robot import Robot
+from ..robots.kinematics import motion_bounds
+from ..robots.types import Robot
 
 ROUNDING_SLACK_M = 1e-6
 """Added to delta: float32 rounding of the reduced coordinates may pick a grid

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax import workspace
-from dlgjk_jax.cascade import DLGJK
+from dlgjk_jax import DLGJK
+from dlgjk_jax.learning import grids
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +19,7 @@ def grid_states(robot, rng, n, *, off_grid=True):
     to half a motor step unless `off_grid` is False."""
     out = []
     for pair in robot.pairs:
-        grid = workspace.dl_train_grid(robot, pair)
+        grid = grids.dl_train_grid(robot, pair)
         q = grid.configurations(robot, rng.integers(0, grid.size, n), np.float64)
         if off_grid:
             q += rng.uniform(-0.5, 0.5, q.shape) * robot.step
@@ -84,7 +84,7 @@ def test_subset_of_pairs_equals_exact_check_of_those_pairs(robot, checker, rng):
 
 
 def test_guard_verdicts_equal_the_batched_checker(robot, checker, rng):
-    from dlgjk_jax.cascade import Guard
+    from dlgjk_jax import Guard
 
     guard = Guard(robot, checker.models)
     q = np.concatenate(
@@ -109,7 +109,7 @@ def test_guard_verdicts_equal_the_batched_checker(robot, checker, rng):
 def test_guard_first_level_equals_the_batched_first_level(robot, checker, rng):
     """The guard's NumPy block network (three DLNets in one) gives the jitted batched
     first level's at-risk verdict on every state, on and off the grid."""
-    from dlgjk_jax.cascade import Guard
+    from dlgjk_jax import Guard
 
     guard = Guard(robot, checker.models)
     q = np.concatenate(
@@ -125,44 +125,3 @@ def test_guard_first_level_equals_the_batched_first_level(robot, checker, rng):
     assert want.any() and (~want).any()
 
 
-def run_cli(args):
-    import contextlib
-    import io
-    import json
-
-    from dlgjk_jax import cli
-
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        rc = cli.main(args)
-    return rc, json.loads(buf.getvalue())
-
-
-def test_cli_check_reads_a_path_file(robot, rng, tmp_path):
-    q = np.concatenate(
-        [
-            rng.uniform(robot.lower, robot.upper, (40, robot.n_joints)),
-            near_contact_states(robot, rng, 20),
-        ]
-    )
-    path = tmp_path / "path.csv"
-    order = rng.permutation(robot.n_joints)  # columns in any order, motor units
-    motor = np.where(robot.is_prismatic.reshape(-1), q * 1000, np.degrees(q))
-    lines = [",".join(robot.joint_names[i] for i in order)]
-    lines += [",".join(f"{row[i]:.9g}" for i in order) for row in motor]
-    path.write_text("\n".join(lines) + "\n")
-    rc, out = run_cli(["check", str(path), "--motor-units", "--json"])
-    want = dlgjk_jax.exact_check(robot, q.astype(np.float32)).collision
-    assert out["collision"] == want.astype(int).tolist()
-    assert rc == (3 if want.any() else 0)
-    assert sum(out["gjk_calls"].values()) < 3 * len(q)
-
-
-def test_demo_main_job(robot):
-    rc, out = run_cli(["demo", "--json"])
-    assert rc == 0
-    lf_rf, whole = out["systems"]
-    assert lf_rf["pair_states"] == 800 and whole["pair_states"] == 2400
-    for row in (lf_rf, whole):
-        assert row["verdicts_equal"]
-        assert 0 < row["gjk_calls_dlgjk"] < row["gjk_calls_global"]

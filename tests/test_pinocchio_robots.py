@@ -13,10 +13,10 @@ pin = pytest.importorskip(
 )
 
 import dlgjk_jax  # noqa: E402
-from dlgjk_jax import urdf  # noqa: E402
-from dlgjk_jax.bench import VERDICT_TOLERANCE_M  # noqa: E402
-from dlgjk_jax.paths import DISTANCE_ABSOLUTE_ERROR, DISTANCE_RELATIVE_ERROR  # noqa: E402
-from dlgjk_jax.pinocchio_ref import PinocchioReference  # noqa: E402
+from dlgjk_jax.checking.paths import DISTANCE_ABSOLUTE_ERROR, DISTANCE_RELATIVE_ERROR  # noqa: E402
+from dlgjk_jax.robots import urdf_reader as urdf  # noqa: E402
+from dlgjk_jax.testing import PinocchioReference  # noqa: E402
+from dlgjk_jax.tools.bench import VERDICT_TOLERANCE_M  # noqa: E402
 
 try:
     urdf.example_robot_share()
@@ -118,18 +118,3 @@ def test_srdf_disables_the_pairs_pinocchio_removes(reference, tmp_path):
     assert names == theirs
 
 
-def test_bench_urdf_runs_and_agrees(monkeypatch):
-    import contextlib
-    import io
-    import json
-
-    from dlgjk_jax import cli
-
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        rc = cli.main(["bench", "urdf", "--robot", "baxter", "--states", "2048", "--json"])
-    res = json.loads(out.getvalue())
-    assert rc == 0
-    assert res["collider_pairs"] == 121
-    assert res["verdict_mismatches"] == 0 and res["false_free"] == 0
-    assert res["exact_check_states_per_s"] > 0 and res["compute_distances_states_per_s"] > 0

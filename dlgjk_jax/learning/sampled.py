@@ -21,22 +21,27 @@ them is out of reach. Here the network's input is those joints' values, normalis
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
-from .collision import exact_check, invalid_values, validate_q
+from ..checking.exact import exact_check
+from ..checking.limits import invalid_values, validate_q
+from ..robots.types import Robot
 from .dlnet import Normaliser, TrainConfig, evaluate, train
-from .model import PairModel
-from .robot import Robot
+from .model_file import PairModel
 from .threshold import GATE_SLACK_LOGIT
 
 SAMPLED_HIDDEN = (64, 64, 16)
 """Default hidden layers for joint-space inputs (the paper's 12:24:6 is for three)."""
-SAMPLED_CONFIG = TrainConfig(hidden=SAMPLED_HIDDEN, epochs=30)
+SAMPLED_CONFIG = TrainConfig(hidden=SAMPLED_HIDDEN, epochs=40, unsafe_weight=20.0, hard_rounds=3)
+"""Training defaults of sampled models (`dlgjk train` on a URDF robot uses them too)."""
+SAMPLED_STATES = {"train": 400_000, "calibrate": 400_000, "holdout": 200_000}
+"""Default sizes of the three independent uniform samples of `fit_sampled_model`."""
 CONFIDENCE = 0.95
 
 
-def pair_joints(robot: Robot, pair) -> np.ndarray:
+def moving_joints(robot: Robot, pair) -> np.ndarray:
     """Indices of the joints that move the colliders of either arm of `pair`."""
     a, b = robot.pairs[robot.pair_index(pair)]
     moves = robot.arm_joints()
@@ -46,11 +51,11 @@ def pair_joints(robot: Robot, pair) -> np.ndarray:
 def sample_states(robot: Robot, pair, n: int, seed: int) -> np.ndarray:
     """(n, n_joints) uniform states over the pair's joints (`sample_range`), the other
     joints at mid-range; float32."""
-    from .collision import robot_home
+    from ..checking.limits import robot_home
 
     rng = np.random.default_rng(seed)
     q = np.tile(robot_home(robot, np.float64), (n, 1))
-    joints = pair_joints(robot, pair)
+    joints = moving_joints(robot, pair)
     lower, upper = robot.sample_range
     q[:, joints] = rng.uniform(lower[joints], upper[joints], (n, len(joints)))
     return q.astype(np.float32)
@@ -82,9 +87,9 @@ def fit_sampled_model(
     robot: Robot,
     pair,
     *,
-    train_states: int = 200_000,
-    calibrate_states: int = 100_000,
-    holdout_states: int = 100_000,
+    train_states: int = SAMPLED_STATES["train"],
+    calibrate_states: int = SAMPLED_STATES["calibrate"],
+    holdout_states: int = SAMPLED_STATES["holdout"],
     cfg: TrainConfig = SAMPLED_CONFIG,
     seed: int = 0,
     progress: bool = True,
@@ -96,11 +101,11 @@ def fit_sampled_model(
       held-out count, false "free" count and the 95 % upper bound on their rate, and
       `metadata["threshold"]` K, K_min (calibration) and P on the held-out sample.
     """
-    from . import __version__
+    from .. import __version__
 
     a, b = robot.pairs[robot.pair_index(pair)]
     pairs = ((a, b),)
-    joints = pair_joints(robot, pair)
+    joints = moving_joints(robot, pair)
     lower, upper = robot.sample_range
     center, half = (lower + upper) / 2, np.maximum((upper - lower) / 2, 1e-12)
     meta = {
@@ -117,7 +122,7 @@ def fit_sampled_model(
             "half_range": [float(v) for v in half[joints]],
         },
         "margin_m": 0.0,
-        "version": __version__,
+        "dlgjk_version": __version__,
     }
     sets = {}
     start = time.perf_counter()
@@ -196,7 +201,7 @@ def build_sampled_dataset(robot: Robot, pair, n: int, out_dir, *, seed: int = 0,
         "robot_fingerprint": robot.fingerprint,
         "pair": f"{a}-{b}",
         "seed": seed,
-        "joints": [robot.joint_names[j] for j in pair_joints(robot, pair)],
+        "joints": [robot.joint_names[j] for j in moving_joints(robot, pair)],
         "states": n,
         "collision_fraction": float(np.mean(res.collision)),
         "wall_time_s": seconds,
@@ -214,6 +219,16 @@ def build_sampled_dataset(robot: Robot, pair, n: int, out_dir, *, seed: int = 0,
     }
 
 
+class StatisticalResult(NamedTuple):
+    """Verdicts of `check_statistical`; a "free" here carries the models' statistical
+    bound only."""
+
+    collision: np.ndarray
+    """(S,) bool."""
+    at_risk: np.ndarray
+    """(S, n_models) bool, the gate's decision per model (True: GJK was run)."""
+
+
 def check_statistical(robot: Robot, models, q, *, on_invalid: str = "raise"):
     """Two-level check with sampled models: GJK (`exact_check`) only where some pair's
     gate says "at risk" (logit <= K) or the state is invalid.
@@ -228,7 +243,7 @@ def check_statistical(robot: Robot, models, q, *, on_invalid: str = "raise"):
       q: (S, n_joints) joint values, SI units.
 
     Returns:
-      (collision, at_risk): (S,) bool verdicts and (S, n_models) bool gate decisions.
+      `StatisticalResult` (collision, at_risk).
     """
     q = validate_q(robot, q, on_invalid=on_invalid).reshape(-1, robot.n_joints)
     valid = ~invalid_values(robot, q).any(-1)  # continuous joints are wrapped by now
@@ -246,4 +261,4 @@ def check_statistical(robot: Robot, models, q, *, on_invalid: str = "raise"):
         if len(idx):
             pair = (tuple(meta["pair"].split("-")),)
             collision[idx] |= exact_check(robot, q[idx], pairs=pair).collision
-    return collision, at_risk
+    return StatisticalResult(collision, at_risk)

@@ -1,0 +1,280 @@
+"""Exact self-collision check: all collider pairs of all checked arm pairs, by GJK.
+
+The kernel `check_state` checks one configuration; `exact_check` validates the
+input, vmaps the kernel over any leading batch shape, streams large batches in
+fixed-size chunks (one compilation), and shards each chunk's batch axis over all
+`jax.devices()`.
+
+Safety rule: a collider pair is "free" only when its GJK converged *and* its
+certified distance lower bound exceeds `free_tolerance` (float rounding of the
+support computations); everything else -- overlap, touching, non-convergence,
+NaN -- is a collision.
+
+Broadphase (paper-independent, verdict-preserving): each collider is enclosed in
+a sphere about its vertex mean m (a point of the hull) and in a capsule
+(`capsule.py`). For a collider pair, |m_a - m_b| is an upper bound on its distance,
+and the larger of |m_a - m_b| - r_a - r_b and the capsule bound a lower bound. A
+pair whose lower bound exceeds the smallest upper bound of its arm pair cannot hold
+the arm pair's minimum distance, and its lower bound is positive, so it is free:
+GJK is skipped for it (computed on a compact batch of the remaining pairs, see
+`_compacted_gjk`). Verdicts and minimum distances are those of the full check; only
+the distances of pairs that cannot be the minimum are not computed.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..batching import padded_chunks, padded_sizes
+from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
+from ..robots.types import Robot
+from .colliders import (
+    _pose_bounds,
+    collider_tables,
+    pair_tables,
+    pose_points,
+    posed_colliders,
+    used_colliders,
+)
+from .limits import robot_home, validate_q, within_limits
+
+DEFAULT_CHUNK = 16384
+"""States per compiled chunk in `exact_check` (bounds memory; one compilation)."""
+
+
+def free_tolerance(dtype) -> float:
+    """Certified clearance (m) below which a pair counts as colliding: 1e-5 m in
+    float32, 1e-9 m in float64 (float rounding of metre-scale support points)."""
+    return 1e-5 if jnp.dtype(dtype) == jnp.float32 else 1e-9
+
+
+Array = jax.Array | np.ndarray
+
+
+class CheckResult(NamedTuple):
+    """Self-collision verdicts for a batch of configurations of shape (...).
+
+    `exact_check` returns NumPy arrays (host results of a batch); `check_state`, a
+    traceable kernel, returns JAX arrays."""
+
+    collision: Array
+    """(...) bool, True where any checked arm pair collides (or cannot be certified)."""
+    distance: Array
+    """(...) smallest distance over all checked collider pairs, metres (0 when colliding)."""
+    pair_collision: Array
+    """(..., n_pairs) bool per arm pair, in the order of the checked pairs."""
+    pair_distance: Array
+    """(..., n_pairs) smallest distance per arm pair, metres."""
+    converged: Array
+    """(...) bool, every GJK query that ran converged."""
+
+
+def _reduce(pairs, owner, distance, collide, converged, dtype):
+    n_pairs = len(pairs)
+    pair_distance = jnp.full(distance.shape[:-1] + (n_pairs,), jnp.inf, dtype)
+    pair_distance = pair_distance.at[..., owner].min(distance)
+    pair_collision = jnp.zeros(distance.shape[:-1] + (n_pairs,), bool).at[..., owner].max(collide)
+    return CheckResult(
+        collision=jnp.any(pair_collision, -1),
+        distance=jnp.min(pair_distance, -1),
+        pair_collision=pair_collision,
+        pair_distance=pair_distance,
+        converged=jnp.all(converged, -1),
+    )
+
+
+def check_state(
+    robot: Robot,
+    q: jax.Array,
+    *,
+    pairs: tuple[tuple[str, str], ...] | None = None,
+    iterations: int = DEFAULT_ITERATIONS,
+) -> CheckResult:
+    """Exact check of one configuration, GJK on every collider pair (no broadphase).
+
+    The reference kernel: differentiable through `distance`, usable inside user jit
+    and vmap. `exact_check` gives the same verdicts faster on batches.
+
+    Args:
+      robot: the robot (static).
+      q: (n_joints,) joint values, SI units.
+      pairs: arm pairs to check (default `robot.pairs`).
+      iterations: GJK iteration bound (static).
+
+    Returns:
+      `CheckResult` with scalar `collision` and (n_pairs,) per-pair fields.
+    """
+    pairs = robot.pairs if pairs is None else pairs
+    col_a, col_b, owner, _ = pair_tables(robot, pairs)
+    points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
+    res = jax.vmap(functools.partial(gjk, iterations=iterations))(points[col_a], points[col_b])
+    free = res.converged & (res.distance_lower_bound > free_tolerance(q.dtype))
+    collide = ~free | ~within_limits(robot, q)
+    return _reduce(pairs, owner, res.distance, collide, res.converged, q.dtype)
+
+
+def _compacted_gjk(gather, need, iterations, block):
+    """GJK on the entries where `need`, gathered into fixed-size blocks.
+
+    Args:
+      gather: maps (block,) flat query indices to ((block, n, 3), (block, n, 3))
+        collider vertices.
+      need: (M,) bool, queries to run; the others get distance +inf, free.
+      iterations: GJK iteration bound.
+      block: static block size.
+
+    Returns:
+      (distance, lower_bound, converged), each (M,).
+    """
+    m = need.shape[0]
+    dtype = gather(jnp.zeros(1, jnp.int32))[0].dtype
+    init = (jnp.full(m, jnp.inf, dtype), jnp.full(m, jnp.inf, dtype), jnp.ones(m, bool))
+
+    def run(idx, _):
+        res = gjk_batch(*gather(idx), iterations=iterations)
+        return res.distance, res.distance_lower_bound, res.converged
+
+    return compacted_update(need, block, init, run)
+
+
+@functools.partial(jax.jit, static_argnames=("robot", "pairs", "iterations", "block"))
+def _check_chunk(q, *, robot, pairs, iterations, block):
+    """Broadphase + two GJK rounds for a (N, n_joints) chunk.
+
+    Round 1 runs GJK, for every state and arm pair, on the collider pair with the
+    smallest (sphere or capsule) lower bound, giving an exact distance d1. Round 2 runs GJK
+    (compacted) only on the collider pairs whose lower bound is <= d1 (or not
+    finite): every other pair is farther than d1 and certified free by its sphere
+    bound, so the arm pair's minimum distance and verdict are those of a full check.
+    Where d1 = 0 (overlap) round 2 is skipped for that arm pair: its minimum is 0 and
+    it collides; the skipped pairs' distances are not computed (+inf).
+    """
+    col_a, col_b, owner, groups = pair_tables(robot, pairs)
+    col_a, col_b = jnp.asarray(col_a), jnp.asarray(col_b)
+    dtype = q.dtype
+    rot, trans, bound_lower, _ = jax.vmap(lambda x: _pose_bounds(robot, pairs, x))(q)
+    local = jnp.asarray(collider_tables(robot)["points"][list(used_colliders(robot, pairs))], dtype)
+    n, k = bound_lower.shape
+    kernel = functools.partial(gjk_batch, iterations=iterations)
+
+    def posed(state, col):  # vertices of colliders col (...) at states state (...)
+        return pose_points(local[col], rot[state, col], trans[state, col])
+
+    padded = jnp.concatenate([bound_lower, jnp.full((n, 1), jnp.inf, dtype)], 1)
+    first = jnp.asarray(groups)[jnp.arange(len(pairs)), jnp.argmin(padded[:, groups], -1)]
+    rows = jnp.arange(n)[:, None]
+    res1 = kernel(
+        posed(rows, col_a[first]).reshape(-1, *local.shape[1:]),
+        posed(rows, col_b[first]).reshape(-1, *local.shape[1:]),
+    )
+    d1 = res1.distance.reshape(n, -1)
+
+    is_first = jnp.zeros((n, k), bool).at[rows, first].set(True)
+    need = (~(bound_lower > d1[:, owner]) | ~jnp.isfinite(bound_lower)) & ~is_first
+    # d1 == 0 (the first pair overlaps): the arm pair's minimum distance is 0 and it
+    # collides whatever its other pairs do, so round 2 has nothing to add for it.
+    need &= ~(d1[:, owner] == 0)
+
+    def gather(idx):
+        state, pair = idx // k, idx % k
+        return posed(state, col_a[pair]), posed(state, col_b[pair])
+
+    dist, lower, conv = _compacted_gjk(gather, need.reshape(-1), iterations, block)
+    dist, lower, conv = dist.reshape(n, k), lower.reshape(n, k), conv.reshape(n, k)
+
+    dist = jnp.where(need, dist, jnp.inf).at[rows, first].set(d1)  # skipped: not the minimum
+    lower = (
+        jnp.where(need, lower, bound_lower)
+        .at[rows, first]
+        .set(res1.distance_lower_bound.reshape(n, -1))
+    )
+    conv = jnp.where(need, conv, True).at[rows, first].set(res1.converged.reshape(n, -1))
+    free = conv & (lower > free_tolerance(dtype))
+    collide = ~free | ~within_limits(robot, q)[:, None]
+    return _reduce(pairs, owner, dist, collide, conv, dtype)
+
+
+def _sharding(n_devices: int):
+    if n_devices == 1:
+        return None
+    mesh = jax.sharding.Mesh(np.array(jax.local_devices()), ("batch",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+
+def exact_check(
+    robot: Robot,
+    q,
+    *,
+    pairs: Sequence[Sequence[str]] | None = None,
+    iterations: int = DEFAULT_ITERATIONS,
+    chunk_size: int = DEFAULT_CHUNK,
+    on_invalid: str = "raise",
+    block: int | None = None,
+    progress: bool | str = False,
+) -> CheckResult:
+    """Exact GJK self-collision check of a batch of configurations.
+
+    Args:
+      robot: the robot.
+      q: (..., n_joints) joint values in `robot.joint_names` order: metres for
+        prismatic joints, radians for revolute ones. float32 or float64.
+      pairs: arm pairs to check, e.g. `[("LF", "RF")]`; default all `robot.pairs`.
+      iterations: GJK iteration bound.
+      chunk_size: states per compiled chunk (memory bound; the last chunk is padded).
+      on_invalid: `"raise"` or `"collision"`, see `validate_q`.
+      block: GJK compaction block of the second round (default: an eighth of a chunk).
+      progress: a progress bar over chunks on stderr (a string names it) for batches
+        of more than one chunk.
+
+    Returns:
+      `CheckResult` with leading shape `q.shape[:-1]`, as NumPy arrays.
+
+    Raises:
+      ValueError: bad shape, or invalid values with `on_invalid="raise"`.
+    """
+    arr = validate_q(robot, q, on_invalid=on_invalid)
+    pairs = robot.pairs if pairs is None else tuple(tuple(p) for p in pairs)
+    for p in pairs:
+        robot.pair_index(p)
+    batch = arr.shape[:-1]
+    flat = arr.reshape(-1, robot.n_joints)
+    n = flat.shape[0]
+    n_dev = jax.local_device_count()  # under jax.distributed each process checks its own batch
+    sharding = _sharding(n_dev)
+    outs = []
+    chunks = padded_chunks(n, chunk_size)
+    desc = progress if isinstance(progress, str) else "exact_check"
+    show = bool(progress) and len(chunks) > 1
+    for start, stop, size in tqdm(chunks, desc=desc, unit="chunk", disable=not show, leave=False):
+        part = flat[start:stop]
+        size = -(-size // n_dev) * n_dev  # whole shards
+        if len(part) < size:
+            part = np.concatenate(
+                [part, np.repeat(robot_home(robot, part.dtype)[None], size - len(part), 0)]
+            )
+        part = jax.device_put(part, sharding) if sharding else jnp.asarray(part)
+        outs.append(
+            jax.tree.map(
+                np.asarray,
+                _check_chunk(
+                    part,
+                    robot=robot,
+                    pairs=pairs,
+                    iterations=iterations,
+                    block=block or max(64, size // 8),
+                ),
+            )
+        )
+    res = jax.tree.map(lambda *xs: np.concatenate(xs)[:n], *outs)
+    return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), res)
+
+
+def bucket_sizes(chunk_size: int = DEFAULT_CHUNK) -> list[int]:
+    """Every padded chunk size `exact_check` can compile for (warm-up)."""
+    return padded_sizes(chunk_size)

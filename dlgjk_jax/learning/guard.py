@@ -1,0 +1,177 @@
+"""The real-time guard: one command at a time (the paper's 50 Hz control mode).
+
+The first level runs in NumPy (`_BlockNetwork`: the pairs' DLNets as one
+block-diagonal network, grid rounding by the same `snap_to_grid` as the jitted
+first level); only at-risk commands make one jitted call (`_guard_exact`).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..checking.colliders import pair_tables, sphere_bounds
+from ..checking.exact import free_tolerance
+from ..checking.limits import (
+    invalid_values,
+    robot_home,
+    validate_q,
+    within_limits,
+    wrap_continuous,
+)
+from ..geometry.gjk_distance import DEFAULT_ITERATIONS, constants, init, step
+from ..robots.types import Robot
+from .cascade import DLGJK
+from .dlnet import dense_layers
+from .grids import pair_joints, snap_to_axes
+from .model_file import PairModel, grid_axes
+
+
+class Guard:
+    """Real-time gate for one command at a time (the paper's 50 Hz control mode).
+
+    `allow(q)` validates the command and runs the first level in NumPy: the three
+    DLNets as one block-diagonal network (four small matrix products, no dispatch).
+    Only when some pair is at risk does it make one jitted call, `_guard_exact`:
+    forward kinematics and one GJK batch over the collider pairs of the at-risk arm
+    pairs that the sphere-and-capsule bound does not certify. One dispatch and one GJK
+    loop whatever the number of at-risk pairs: on CPU the per-call and per-iteration
+    overheads, not the arithmetic, set the latency. Verdicts equal `DLGJK.check`'s
+    (the same certified models, the same certified sphere-and-capsule bound and GJK
+    rule as `exact_check`).
+    """
+
+    def __init__(self, robot: Robot, models: Sequence[PairModel], *, trust: str = "certified"):
+        """Args:
+        robot: the robot the models were trained for.
+        models: one `PairModel` per arm pair of the robot.
+        trust: as `DLGJK`'s (`"grid-only"` sets `certified` False).
+        """
+        self._cascade = DLGJK(robot, models, trust=trust)
+        self.robot = robot
+        self.certified = self._cascade.certified
+        """Every True of `allow` holds for the command as given (see `DLGJK`)."""
+        self._first = _BlockNetwork(robot, self._cascade.pairs, self._cascade.models)
+        kernel = functools.partial(_guard_exact, robot, self._cascade.pairs)
+        example = (jnp.zeros(robot.n_joints, jnp.float32), jnp.ones(len(models), bool))
+        self._kernel = jax.jit(kernel).lower(*example).compile()
+        self._kernel(jnp.asarray(robot_home(robot)), example[1])  # warm-up
+
+    @classmethod
+    def pretrained(cls, robot: Robot) -> "Guard":
+        return cls(robot, DLGJK.pretrained(robot).models)
+
+    def at_risk(self, q) -> np.ndarray:
+        """(n_pairs,) bool, the first level's verdict for one valid (n_joints,) command."""
+        return self._first(wrap_continuous(self.robot, np.asarray(q)).astype(np.float32))
+
+    def allow(self, q, *, on_invalid: str = "raise") -> bool:
+        """Whether one command may be sent: True only if no arm pair collides.
+
+        Args:
+          q: (n_joints,) joint values, SI units (continuous joints wrapped here, in
+            the command's own precision, as `validate_q` does).
+          on_invalid: `"raise"` (ValueError for NaN, infinite, out-of-limit or
+            wrongly shaped input) or `"collision"` (such input is refused: False).
+        """
+        arr = np.asarray(q)
+        if arr.shape != (self.robot.n_joints,):
+            raise ValueError(f"q must have shape ({self.robot.n_joints},), got {arr.shape}")
+        if not np.issubdtype(arr.dtype, np.floating):
+            arr = arr.astype(np.float32)
+        arr = wrap_continuous(self.robot, arr)
+        if invalid_values(self.robot, arr).any():  # validate_q's rule, in q's precision
+            if on_invalid == "collision":
+                return False
+            validate_q(self.robot, arr[None])  # raises, naming the joint
+        arr = arr.astype(np.float32)
+        risk = self._first(arr)
+        if not risk.any():
+            return True  # DLNet: no risk for any pair (certified)
+        return not bool(self._kernel(arr, risk))
+
+
+class _BlockNetwork:
+    """The first level of all pairs for one float32 state, in NumPy (Algorithm 1,
+    steps 2-4): reduced coordinates, grid rounding (certified models), normalisation,
+    and the pairs' DLNets as one network with block-diagonal layers."""
+
+    def __init__(self, robot: Robot, pairs, models: Sequence[PairModel]):
+        joints = np.array([pair_joints(robot, p) for p in pairs])  # (n_pairs, 4)
+        self.la, self.sa, self.lb, self.sb = joints.T
+        f32 = np.float32
+        axes = [grid_axes(m) for m in models]  # (lower, step, top) per pair
+        self.lower, self.step, self.top = (np.array([a[k] for a in axes], f32) for k in range(3))
+        self.rounded = np.array([m.rounded for m in models])[:, None]
+        self.center = np.array([m.normaliser.center for m in models], f32)
+        self.half = np.array([m.normaliser.half_range for m in models], f32)
+        self.logit_k = np.array([m.logit_k for m in models])
+        per_model = [dense_layers(m.params) for m in models]
+        if len({len(layers) for layers in per_model}) != 1:
+            raise ValueError("the pairs' DLNets must have the same number of layers")
+        self.layers = []
+        for i in range(len(per_model[0])):
+            blocks = [layers[i] for layers in per_model]
+            w = np.zeros((sum(k.shape[0] for k, _ in blocks), sum(k.shape[1] for k, _ in blocks)))
+            r = c = 0
+            for k, _ in blocks:
+                w[r : r + k.shape[0], c : c + k.shape[1]] = k
+                r, c = r + k.shape[0], c + k.shape[1]
+            bias = np.concatenate([np.asarray(b) for _, b in blocks])
+            self.layers.append((w.astype(f32), bias.astype(f32)))
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """(n_joints,) float32 -> (n_pairs,) bool at risk (NaN logits are at risk)."""
+        reduced = np.stack([q[self.la] - q[self.lb], q[self.sa], q[self.sb]], -1)
+        snapped = snap_to_axes(reduced, self.lower, self.step, self.top)  # the jitted rule
+        x = ((np.where(self.rounded, snapped, reduced) - self.center) / self.half).reshape(-1)
+        for i, (w, b) in enumerate(self.layers):
+            x = x @ w + b
+            if i < len(self.layers) - 1:
+                x = np.maximum(x, 0)
+        return ~(x > self.logit_k)
+
+
+def _guard_exact(robot: Robot, pairs, q: jax.Array, risk: jax.Array) -> jax.Array:
+    """() bool: some at-risk pair collides at the (n_joints,) float32 command `q`.
+
+    Collider pair k is checked only if its arm pair is at risk (`risk`, (n_pairs,)
+    bool) and its sphere/capsule lower bound is <= `free_tolerance` (otherwise the
+    bound certifies it free, as in `exact_check`); unneeded lanes get two separated
+    single points, which converge in one GJK iteration. All lanes iterate in one
+    loop (`gjk.step`, the per-lane rule of `gjk`), which stops as soon as one needed
+    lane is done and not certified free: the command is refused whatever the other
+    lanes give, so a colliding command costs the iterations of its fastest overlap.
+    """
+    col_a, col_b, owner, _ = pair_tables(robot, pairs)
+    points, sphere_lower, _ = sphere_bounds(robot, pairs, q)
+    need = risk[owner] & ~(sphere_lower > free_tolerance(q.dtype))
+    far = jnp.zeros_like(points[0]).at[:, 0].set(1.0)
+    pa = jnp.where(need[:, None, None], points[col_a], jnp.zeros_like(far))
+    pb = jnp.where(need[:, None, None], points[col_b], far)
+    a, b, tol = jax.vmap(lambda x, y: constants(x, y, None))(pa, pb)
+
+    def free(st):  # `finish`'s rule on the loop state (the points are finite here)
+        return st.converged & ~st.overlap & (st.lower > free_tolerance(q.dtype))
+
+    def cond(carry):
+        i, st = carry
+        refused = need & st.done & ~free(st)
+        return (i < DEFAULT_ITERATIONS) & jnp.any(~st.done) & ~jnp.any(refused)
+
+    def body(carry):
+        i, st = carry
+        new = jax.vmap(step)(a, b, st, tol)
+        return i + 1, jax.tree.map(lambda n, o: jnp.where(_lanes(st.done, n), o, n), new, st)
+
+    _, st = jax.lax.while_loop(cond, body, (jnp.int32(0), jax.vmap(init)(a, b)))
+    return jnp.any(need & ~free(st)) | ~within_limits(robot, q)
+
+
+def _lanes(done: jax.Array, x: jax.Array) -> jax.Array:
+    """(n,) lane mask broadcast against a (n, ...) loop-state leaf."""
+    return done.reshape(done.shape + (1,) * (x.ndim - 1))

@@ -1,0 +1,237 @@
+"""The robot model: a `Robot` is a tree of links with convex colliders grouped into arms.
+
+A `Robot` is a tree of links (`Link`: a fixed origin, a joint motion about or along an
+axis, an optional fixed transform after it), convex colliders attached to links and
+grouped into named arms, and the arm pairs to check (the paper's dual-manipulator
+systems). The readers beside this module build it: `toml_reader` (serial D-H arms,
+paper Eq. 1) and `urdf_reader` (URDF/SRDF); `io.load_robot` dispatches between them.
+Everything a `Robot` holds is SI (metres, radians; ROS REP 103).
+
+`Robot` is static data: it is hashable (by the fingerprint of its description)
+so jitted functions take it as a static argument and fold its geometry into the
+compiled program.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from typing import Any
+
+import numpy as np
+
+
+class RobotFileError(ValueError):
+    """A robot description file is malformed; the message names the file and field."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Link:
+    """One link of the kinematic tree: its frame is
+    `T_parent @ origin @ motion(axis, scale * q[joint] + offset) @ post`."""
+
+    name: str
+    """`"ARM.Tf"` (frame f of a D-H arm) or the URDF link name."""
+    parent: int
+    """Index of the parent link in `Robot.links` (< own index), -1 for the base T0."""
+    origin: np.ndarray
+    """(4, 4) parent frame to joint frame at q = 0, metres."""
+    axis: np.ndarray
+    """(3,) unit joint axis in the joint frame."""
+    joint: int
+    """Index into q of the joint that moves it, -1 for a fixed link."""
+    prismatic: bool = False
+    """True: translation along `axis` (metres); False: rotation about it (radians)."""
+    scale: float = 1.0
+    """Joint value multiplier (URDF mimic joints; 1 otherwise)."""
+    offset: float = 0.0
+    """Joint value offset (URDF mimic joints; 0 otherwise), metres or radians."""
+    post: np.ndarray | None = None
+    """(4, 4) fixed transform after the motion (the D-H row's fixed part), or None."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Collider:
+    """One convex collider: the convex hull of `points`, rigidly attached to a link."""
+
+    arm: str
+    """Name of the arm (link group) that carries it."""
+    frame: int
+    """Position in its arm: the D-H frame index (0 = arm base, 2 = the paper's T2),
+    for URDF robots the index of its link among the arm's links."""
+    name: str
+    """Name from the description file, e.g. `"upper_arm"`."""
+    points: np.ndarray
+    """(n, 3) hull vertices in the link frame, metres (interior points are dropped)."""
+    link: int = -1
+    """Index of its link in `Robot.links`."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Robot:
+    """A multi-manipulator robot: a link tree with colliders grouped into arms; SI units.
+
+    Equality and hashing use `fingerprint`, the SHA-256 of the description's
+    canonical content, so two loads of the same file are interchangeable as jit
+    static arguments.
+    """
+
+    name: str
+    source: str
+    """Path of the description file it was read from."""
+    fingerprint: str
+    """SHA-256 hex digest of the canonical JSON form of the parsed description."""
+    arm_names: tuple[str, ...]
+    joint_names: tuple[str, ...]
+    """Joint names: `"ARM.joint"` in arm order (D-H files) or URDF joint names."""
+    joint_types: tuple[str, ...]
+    """`"revolute"`, `"prismatic"` or `"continuous"` per joint, `joint_names` order."""
+    lower: np.ndarray
+    """(n_joints,) lower joint limits, metres or radians (-inf: continuous)."""
+    upper: np.ndarray
+    """(n_joints,) upper joint limits, metres or radians (+inf: continuous)."""
+    step: np.ndarray
+    """(n_joints,) motor step of each joint (paper Table 1), metres or radians (0: none)."""
+    links: tuple[Link, ...]
+    """The kinematic tree, parents before children."""
+    pairs: tuple[tuple[str, str], ...]
+    """Arm pairs to check, e.g. `(("LF", "RF"), ...)`; `("A", "A")` checks arm A
+    against itself (links neither equal nor joined by one joint)."""
+    colliders: tuple[Collider, ...]
+    dh: np.ndarray | None = None
+    """(n_arms, n_arm_joints, 4) D-H rows [theta offset rad, d offset m, a m, alpha rad]
+    (robots from D-H files; None for URDF robots)."""
+    base: np.ndarray | None = None
+    """(n_arms, 4, 4) fixed transform from T0 to each D-H arm's frame 0 (or None)."""
+    disabled: frozenset = frozenset()
+    """Link-name pairs `frozenset({a, b})` never checked (an SRDF's disable_collisions)."""
+
+    def __hash__(self) -> int:
+        return hash(self.fingerprint)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Robot) and other.fingerprint == self.fingerprint
+
+    def __repr__(self) -> str:
+        return (
+            f"Robot({self.name!r}, arms={self.arm_names}, joints={len(self.joint_names)}, "
+            f"colliders={len(self.colliders)}, pairs={self.pairs})"
+        )
+
+    @property
+    def n_arms(self) -> int:
+        return len(self.arm_names)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def is_prismatic(self) -> np.ndarray:
+        """(n_joints,) True where the joint is prismatic (metres)."""
+        return np.array([t == "prismatic" for t in self.joint_types])
+
+    @property
+    def sample_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper), each (n_joints,): the limits, with [-pi, pi] for continuous
+        joints (a full turn): where random or mid-range configurations are drawn."""
+        lower = np.where(np.isfinite(self.lower), self.lower, -np.pi)
+        upper = np.where(np.isfinite(self.upper), self.upper, np.pi)
+        return lower, upper
+
+    def link_index(self, name: str) -> int:
+        """Index into `links` (and into `forward_kinematics`' link axis), e.g. `"RF.T2"`."""
+        for i, link in enumerate(self.links):
+            if link.name == name:
+                return i
+        raise KeyError(f"robot {self.name!r} has no link {name!r}")
+
+    def arm_joints(self) -> np.ndarray:
+        """(n_arms, n_joints) bool: joint j moves some collider of arm i."""
+        out = np.zeros((self.n_arms, self.n_joints), bool)
+        for c in self.colliders:
+            link = c.link
+            while link >= 0:
+                if self.links[link].joint >= 0:
+                    out[self.arm_index(c.arm), self.links[link].joint] = True
+                link = self.links[link].parent
+        return out
+
+    def collider_pairs(self, arm_a: str, arm_b: str) -> list[tuple[int, int]]:
+        """Collider index pairs checked for the arm pair (arm_a, arm_b).
+
+        Different arms: every collider of one against every collider of the other.
+        One arm against itself: pairs on different links not joined by one joint.
+        Both minus the link pairs in `disabled`.
+        """
+        out = []
+        for i, ci in enumerate(self.colliders):
+            if ci.arm != arm_a:
+                continue
+            for j, cj in enumerate(self.colliders):
+                if cj.arm != arm_b or (arm_a == arm_b and j <= i):
+                    continue
+                la, lb = self.links[ci.link], self.links[cj.link]
+                if arm_a == arm_b and (
+                    ci.link == cj.link or la.parent == cj.link or lb.parent == ci.link
+                ):
+                    continue
+                if frozenset((la.name, lb.name)) in self.disabled:
+                    continue
+                out.append((i, j))
+        return out
+
+    def arm_index(self, arm: str) -> int:
+        try:
+            return self.arm_names.index(arm)
+        except ValueError:
+            raise KeyError(
+                f"robot {self.name!r} has no arm {arm!r}; arms: {self.arm_names}"
+            ) from None
+
+    def joint_index(self, arm: str, joint: str) -> int:
+        """Index into the 16-vector of `"ARM.joint"`, e.g. `("LF", "lift")`."""
+        name = f"{arm}.{joint}"
+        try:
+            return self.joint_names.index(name)
+        except ValueError:
+            raise KeyError(f"robot {self.name!r} has no joint {name!r}") from None
+
+    def pair_index(self, pair: str | tuple[str, str]) -> int:
+        """Index of an arm pair given as `("LF", "RF")` or `"LF-RF"`."""
+        key = tuple(pair.split("-")) if isinstance(pair, str) else tuple(pair)
+        for i, p in enumerate(self.pairs):
+            if p == key:
+                return i
+        names = ", ".join("-".join(p) for p in self.pairs)
+        raise KeyError(f"robot {self.name!r} has no arm pair {pair!r}; pairs: {names}")
+
+
+def fingerprint_of(data: dict[str, Any]) -> str:
+    """SHA-256 of the canonical JSON form of a parsed description (comments and
+    formatting of the file do not change it)."""
+    canonical = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def pair_problem(pair, arm_names, colliders) -> str | None:
+    """Why `pair` is not an arm pair to check, or None: the one pair rule of both readers.
+
+    A pair names two different arms of `arm_names` (tuples of two strings), each
+    carrying some of `colliders`. (`("A", "A")` self-collision pairs are added by the
+    URDF reader itself, not given by the user.)
+    """
+    if not (
+        isinstance(pair, (list, tuple)) and len(pair) == 2 and all(isinstance(s, str) for s in pair)
+    ):
+        return f"expected two arm names, got {pair!r}"
+    for s in pair:
+        if s not in arm_names:
+            return f"unknown arm name {s!r}; arms are {list(arm_names)}"
+    if pair[0] == pair[1]:
+        return f"an arm pair needs two different arms, got {pair!r}"
+    for s in pair:
+        if not any(c.arm == s for c in colliders):
+            return f"arm {s!r} has no colliders"
+    return None

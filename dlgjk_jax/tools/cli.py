@@ -1,0 +1,165 @@
+"""The `dlgjk` command line: the parser and the entry point.
+
+Every command takes the same robot options (`--robot` with a shipped name, a `.toml`
+or `.urdf` file or `example:NAME`, and for URDF files `--arms`, `--srdf`,
+`--package-dir`) and the same output options (`--json`, `--no-progress`), from two
+parent parsers. The commands themselves are in `commands.py`. Bad input ends in one
+line on stderr and exit code 2 (`DLGJK_TRACEBACK=1` shows the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from . import commands
+
+
+def _robot_options() -> argparse.ArgumentParser:
+    parent = argparse.ArgumentParser(add_help=False)
+    group = parent.add_argument_group("robot")
+    group.add_argument(
+        "--robot", default="four_arm", help="shipped name, .toml, .urdf or example:NAME"
+    )
+    group.add_argument("--arms", default=None, help="URDF: 'left=left_*,right=right_*'")
+    group.add_argument("--srdf", default=None, help="URDF: SRDF with disabled pairs")
+    group.add_argument(
+        "--package-dir", action="append", help="URDF: folder holding package:// packages"
+    )
+    return parent
+
+
+def _output_options() -> argparse.ArgumentParser:
+    parent = argparse.ArgumentParser(add_help=False)
+    parent.add_argument("--json", action="store_true", help="machine-readable output")
+    parent.add_argument("--no-progress", action="store_true", help="no progress bars")
+    return parent
+
+
+def _add_bench(sub, parents) -> None:
+    bench = sub.add_parser("bench", parents=parents, help="benchmarks that print their figures")
+    bench.add_argument(
+        "what",
+        choices=["paper", "gjk", "dlnet", "guard", "urdf"],
+        help="paper: Tables 3-8 and Fig. 18 with baselines; gjk: GJK vs coal; "
+        "dlnet: inference over the grid; guard: single-command latency; urdf: an "
+        "example-robot-data robot (--robot baxter) against Pinocchio + coal",
+    )
+    bench.add_argument("--pair", help="arm pair (gjk: default LF-RF; paper: default all)")
+    bench.add_argument("--queries", type=int, default=200_000, help="gjk: GJK queries")
+    bench.add_argument("--commands", type=int, default=2000, help="guard: commands per kind")
+    bench.add_argument(
+        "--states",
+        type=int,
+        help="paper: uniform sample of grid states per pair (default: the whole grid); "
+        "gjk: exact_check states (default 131072); urdf: random states (default 65536)",
+    )
+    bench.add_argument("--data", help="paper: folder of DL-Train datasets (lookup table)")
+    bench.add_argument("--plot", help="paper: folder for the Fig. 18 PNG")
+    bench.set_defaults(func=commands.cmd_bench)
+
+
+def _add_dataset(sub, parents) -> None:
+    data = sub.add_parser(
+        "dataset", parents=parents, help="label every grid state of an arm pair (or a sample)"
+    )
+    data.add_argument("--pair", help="arm pair, e.g. LF-RF, or 'all' (default: the first)")
+    data.add_argument("--out", default="datasets", help="output folder")
+    data.add_argument("--space-col", action="store_true", help="the full four-joint grid")
+    data.add_argument("--chunk-size", type=int, default=65536, help="states per chunk")
+    data.add_argument("--dtype", choices=["float32", "float16"], default="float32")
+    data.add_argument(
+        "--check-samples",
+        type=int,
+        default=100_000,
+        help="Space-Col states on which the DL-Train reduction is verified",
+    )
+    data.add_argument("--restart", action="store_true", help="discard a partial run")
+    data.add_argument("--plot", action="store_true", help="write collision maps (PNG)")
+    data.add_argument(
+        "--distributed", action="store_true", help="call jax.distributed.initialize() (multi-host)"
+    )
+    data.add_argument("--samples", type=int, default=1_000_000, help="URDF: sampled states")
+    data.add_argument("--seed", type=int, default=0, help="URDF: sampling seed")
+    data.set_defaults(func=commands.cmd_dataset)
+
+
+def _add_train(sub, parents) -> None:
+    from ..learning.sampled import SAMPLED_CONFIG, SAMPLED_STATES
+
+    train = sub.add_parser(
+        "train", parents=parents, help="train a pair's DLNet and select its threshold K"
+    )
+    train.add_argument("--pair", help="arm pair, or 'all' (default: the first)")
+    train.add_argument("--data", default="datasets", help="folder of DL-Train datasets")
+    train.add_argument("--out-dir", default="models", help="where the .dlnet file goes")
+    train.add_argument("--mode", choices=["certified", "paper"], default="certified")
+    sampled = ",".join(map(str, SAMPLED_CONFIG.hidden))
+    train.add_argument("--hidden", help=f"hidden layer sizes (default 12,24,6; URDF {sampled})")
+    train.add_argument("--epochs", type=int, help=f"default 30 (URDF {SAMPLED_CONFIG.epochs})")
+    train.add_argument("--batch-size", type=int, help="default 1024")
+    train.add_argument("--lr", type=float, help="SGD learning rate (default 0.05)")
+    train.add_argument("--unsafe-weight", type=float, help="loss weight of not-free states")
+    train.add_argument(
+        "--hard-rounds", type=int, help="hard-example rounds (not-free states called free)"
+    )
+    train.add_argument("--hard-weight", type=float, help="weight of hard examples (default 30)")
+    train.add_argument("--seed", type=int, help="training seed (default 0)")
+    train.add_argument(
+        "--samples", type=int, default=100_000, help="off-grid states checked by verification"
+    )
+    for kind, n in SAMPLED_STATES.items():
+        train.add_argument(f"--{kind}-states", type=int, default=n, help=f"URDF (default {n:,})")
+    train.set_defaults(func=commands.cmd_train)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The `dlgjk` argument parser (one sub-command per job)."""
+    parser = argparse.ArgumentParser(prog="dlgjk", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    both = [_robot_options(), _output_options()]
+    demo = sub.add_parser("demo", parents=both, help="check a planned 800-state path of four_arm")
+    demo.set_defaults(func=commands.cmd_demo)
+    _add_bench(sub, both)
+    _add_dataset(sub, both)
+    _add_train(sub, both)
+    verify = sub.add_parser(
+        "verify", parents=both, help="re-check a model over the grid and off the grid"
+    )
+    verify.add_argument("--pair", default="LF-RF", help="arm pair, or 'all'")
+    verify.add_argument("--model", help="model file (default: the shipped one)")
+    verify.add_argument("--data", default="datasets", help="folder of DL-Train datasets")
+    verify.add_argument("--samples", type=int, default=100_000)
+    verify.set_defaults(func=commands.cmd_verify)
+    check = sub.add_parser("check", parents=both, help="check a planned path from a CSV file")
+    check.add_argument("path", help="CSV, header of joint names, one row per state")
+    check.add_argument("--motor-units", action="store_true", help="mm and degrees")
+    check.add_argument("--segments", action="store_true", help="certify between states")
+    check.add_argument("--exact", action="store_true", help="global GJK instead of DLGJK")
+    check.add_argument("--on-invalid", choices=["raise", "collision"], default="raise")
+    check.set_defaults(func=commands.cmd_check)
+    figure = sub.add_parser(
+        "figure", parents=[_robot_options()], help="draw the robot's colliders to PNG"
+    )
+    figure.add_argument("--out", default="docs/four_arm_home.png")
+    figure.set_defaults(func=commands.cmd_figure)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run `dlgjk ARGV`; returns the exit code (0 ok, 1 failed check, 2 bad input,
+    3 a path that collides or is not certified)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, KeyError, OSError) as err:  # bad input: one line, not a traceback
+        if os.environ.get("DLGJK_TRACEBACK"):
+            raise
+        message = err.args[0] if isinstance(err, KeyError) and err.args else err
+        print(f"dlgjk {args.command}: error: {message}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
