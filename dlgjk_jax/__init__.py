@@ -45,11 +45,11 @@ from .learning.dataset import Dataset as Dataset
 from .learning.dataset import DatasetError as DatasetError
 from .learning.dataset import build_dataset as build_dataset
 from .learning.dataset import load_dataset as load_dataset
-from .learning.grids import ReductionError as ReductionError
+from .learning.reduction import ReductionError as ReductionError
 from .learning.grids import check_reduction as check_reduction
-from .learning.grids import configuration_from_reduced as configuration_from_reduced
+from .learning.reduction import configuration_from_reduced as configuration_from_reduced
 from .learning.grids import dl_train_grid as dl_train_grid
-from .learning.grids import reduced_coordinates as reduced_coordinates
+from .learning.reduction import reduced_coordinates as reduced_coordinates
 from .learning.grids import space_col_grid as space_col_grid
 from .learning.guard import Guard as Guard
 from .learning.model_file import ModelError as ModelError

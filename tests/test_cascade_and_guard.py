@@ -123,5 +123,3 @@ def test_guard_first_level_equals_the_batched_first_level(robot, checker, rng):
     got = np.array([guard.at_risk(x) for x in q])
     np.testing.assert_array_equal(got, want)
     assert want.any() and (~want).any()
-
-

@@ -12,7 +12,7 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax.learning import dataset as ds
-from dlgjk_jax.learning import grids
+from dlgjk_jax.learning import grids, reduction
 from dlgjk_jax.robots.toml_reader import robot_from_dict
 from dlgjk_jax.testing import coal_pair_distances
 
@@ -54,7 +54,7 @@ def test_reduction_check_passes_and_catches_tilted_lift(coarse):
     data = tomllib.loads(coarse_toml())
     lf = next(a for a in data["arms"] if a["name"] == "LF")
     lf["base"] = {"rpy": [0.0, 3.0, 0.0]}  # LF's lift axis tilted by 3 degrees
-    with pytest.raises(grids.ReductionError, match="not parallel"):
+    with pytest.raises(reduction.ReductionError, match="not parallel"):
         grids.check_reduction(robot_from_dict(data), "LF-RF", samples=256)
 
 
@@ -176,5 +176,3 @@ def test_load_rejects_other_robot_and_corruption(robot, coarse, coarse_data, tmp
         ds.load_dataset(cut, coarse)
     with pytest.raises(ds.DatasetError, match="no such"):
         ds.load_dataset(tmp_path / "missing.npz")
-
-

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.learning import dlnet, grids, threshold
+from dlgjk_jax.learning import dlnet, grids, reduction, threshold
 from dlgjk_jax.learning import model_file as model
 
 TRAIN = dlnet.TrainConfig(epochs=12, batch_size=256, learning_rate=0.05)
@@ -99,7 +99,7 @@ def test_certified_margin_bounds_collider_motion(robot, rng):
     rho = threshold.shoulder_radius(robot, "LF")
     assert 0.2 < rho < 1.5
     assert delta > 0.005 + rho * np.radians(0.5) / 2  # half a lift step and more
-    la, sa, lb, sb = grids.pair_joints(robot, "LF-RF")
+    la, sa, lb, sb = reduction.pair_joints(robot, "LF-RF")
     q = rng.uniform(robot.lower, robot.upper, (400, robot.n_joints))
     q[:, la] = rng.uniform(0.0, 0.25, 400)
     q[:, lb] = rng.uniform(0.0, 0.25, 400)
@@ -203,5 +203,3 @@ def test_shipped_models_verified_on_a_sample(robot, pair):
         assert not (judged & (res.collision | (res.distance <= margin))).any()
         assert judged.mean() > 0.3  # it does skip GJK
     assert pathlib.Path(path).stat().st_size < 100_000
-
-

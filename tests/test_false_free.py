@@ -18,7 +18,7 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import DLGJK, Guard, RobotFileError
-from dlgjk_jax.learning import grids
+from dlgjk_jax.learning import grids, reduction
 from dlgjk_jax.learning.model_file import PairModel
 from dlgjk_jax.robots.toml_reader import robot_from_dict
 from dlgjk_jax.testing import coal_hull
@@ -255,9 +255,9 @@ def test_a_joint_before_the_lift_breaks_the_reduction(tmp_path):
     path.write_text(waist_toml())
     robot = dlgjk_jax.load_robot(path)
     assert robot.joint_names[:3] == ("LS.waist", "LS.lift", "LS.shoulder")
-    with pytest.raises(grids.ReductionError, match=r"LF\.waist"):
+    with pytest.raises(reduction.ReductionError, match=r"LF\.waist"):
         grids.dl_train_grid(robot, "LF-RF")
-    with pytest.raises(grids.ReductionError, match=r"waist"):
+    with pytest.raises(reduction.ReductionError, match=r"waist"):
         dlgjk_jax.reduced_coordinates(robot, "LF-RF", np.zeros(robot.n_joints))
     rc, _, err = run_cli(["dataset", "--robot", str(path), "--pair", "LF-RF",
                           "--out", str(tmp_path / "data"), "--no-progress"])  # fmt: skip
@@ -266,13 +266,13 @@ def test_a_joint_before_the_lift_breaks_the_reduction(tmp_path):
 
 def test_the_tree_rule_accepts_the_shipped_pairs_and_refuses_crossed_lifts(robot):
     for pair in robot.pairs:
-        assert len(set(grids.pair_joints(robot, pair))) == 4
+        assert len(set(reduction.pair_joints(robot, pair))) == 4
     data = tomllib.loads(SHIPPED.read_text())
     lf = next(a for a in data["arms"] if a["name"] == "LF")
     lf["joints"][0]["type"], lf["joints"][1]["type"] = "revolute", "prismatic"
     crossed = robot_from_dict(data, source="crossed.toml")
-    with pytest.raises(grids.ReductionError, match="prismatic lift"):
-        grids.pair_joints(crossed, "LF-RF")
+    with pytest.raises(reduction.ReductionError, match="prismatic lift"):
+        reduction.pair_joints(crossed, "LF-RF")
 
 
 # -- URDF trees ------------------------------------------------------------------------------
@@ -315,5 +315,3 @@ def test_urdf_that_is_not_a_tree_is_refused_quickly(tmp_path, edit, message):
 
 
 # -- every command runs ----------------------------------------------------------------------
-
-

@@ -116,5 +116,3 @@ def test_srdf_disables_the_pairs_pinocchio_removes(reference, tmp_path):
     }  # fmt: skip
     assert len(theirs) < 121
     assert names == theirs
-
-

@@ -170,3 +170,9 @@ def test_shipped_robot_file_is_generated_file():
         # the file holds all points; the robot keeps the hull vertices, a subset
         dists = np.linalg.norm(c.points[:, None] - want[None], axis=-1).min(1)
         assert dists.max() < 1e-9
+
+
+def test_a_boolean_is_not_a_number_or_an_index():
+    data = _base()
+    data["arms"][0]["colliders"][0]["frame"] = True  # not frame 1
+    _expect(data, "bad.toml", "arms[0].colliders[0].frame", "True")

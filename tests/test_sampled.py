@@ -3,7 +3,6 @@
 References: scipy's binomial distribution for the bound, `exact_check` for labels and
 verdicts on fresh samples the model never saw."""
 
-
 import numpy as np
 import pytest
 
@@ -96,5 +95,3 @@ def test_model_file_round_trip_and_wrong_robot(robot, model, tmp_path, twin):
         load_model(path, other)
     with pytest.raises(ValueError, match="not a sampled model of this robot"):
         sampled.check_statistical(other, [model], sampled.sample_states(other, "left-right", 4, 0))
-
-

@@ -128,7 +128,7 @@ def main():
     out = [
         "# The four-manipulator mobile handling robot of Sensors 23(1):523 (2023).",
         "# Written by tools/make_four_arm.py; edit that script, not this file.",
-        "# Format: see README.md, section 'Robot description files'.",
+        "# Format: see docs/robot-format.md.",
         'name = "four_arm"',
         'description = "Four-arm mobile handling robot (LS, LF, RF, RS), paper Tables 1 and 2"',
         'pairs = [["LF", "RF"], ["RF", "RS"], ["LF", "LS"]]',

@@ -1,7 +1,7 @@
 """A fixed-iteration, differentiable GJK distance for one pair of convex point sets.
 
 The kernel `gjk(points_a, points_b)` works on one pair; batch it with `jax.vmap`
-(as `collision.py` does). It follows Gilbert, Johnson and Keerthi (IEEE J.
+(as `checking/exact.py` does). It follows Gilbert, Johnson and Keerthi (IEEE J.
 Robotics and Automation 4(2), 1988) and the paper's section 3: the distance
 between convex hulls A and B is the norm of the point of the Minkowski difference
 C = A - B nearest the origin (paper Eqs. 7-10), found by growing simplices of

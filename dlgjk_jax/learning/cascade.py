@@ -6,7 +6,7 @@ collides where any pair collides. In a vmapped program both branches of a `cond`
 run, so skipping work needs the at-risk states gathered into a compact batch: the
 first level runs as one jitted, vmapped function over the whole batch; the
 flagged states of each pair are then gathered on the host and checked by
-`exact_check` for that pair alone, whose power-of-two buckets keep the number of
+`exact_check` for that pair alone, whose padded sizes (`batching.py`) keep the number of
 compilations small and fixed (no recompilation in steady state).
 
 Verdicts equal `exact_check`'s: with the shipped (certified) models, "no risk"
@@ -31,8 +31,8 @@ from ..checking.exact import exact_check
 from ..checking.limits import robot_home, validate_q, within_limits
 from ..robots.types import Robot
 from .dlnet import logit_free
-from .grids import pair_joints
 from .model_file import PairModel, load_model, model_path, require_trusted, snap_to_grid
+from .reduction import pair_joints
 
 FIRST_LEVEL_CHUNK = 1 << 20
 """States per compiled call of the first level (`batching.padded_size` below it)."""

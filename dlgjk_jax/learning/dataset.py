@@ -186,9 +186,6 @@ def build_dataset(
       DatasetError: a partial run with different settings exists (and not `restart`).
     """
     import jax
-    from tqdm.auto import tqdm
-
-    from ..checking.exact import exact_check
 
     if distance_dtype not in ("float32", "float16"):
         raise ValueError(f"distance_dtype must be 'float32' or 'float16', got {distance_dtype!r}")
@@ -199,25 +196,7 @@ def build_dataset(
     n_chunks = -(-grid.size // chunk_size)
     proc, n_proc = jax.process_index(), jax.process_count()
 
-    config_file = partial / "config.json"
-    fresh = not config_file.exists()
-    if not fresh:
-        old = json.loads(config_file.read_text())
-        changed = [k for k in config if old.get(k) != config[k]]
-        if changed and not restart:
-            raise DatasetError(
-                f"{partial}: a partial run with other settings exists (differs in "
-                f"{', '.join(changed)}); delete it or pass restart=True (--restart)"
-            )
-        if changed:
-            shutil.rmtree(partial)
-            fresh = True
-    if fresh and proc == 0:
-        partial.mkdir(parents=True, exist_ok=True)
-        _open(partial / "distance.npy", distance_dtype, (grid.size,), True)
-        _open(partial / "collision.npy", np.bool_, (grid.size,), True)
-        _open(partial / "done.npy", np.bool_, (n_chunks,), True)
-        config_file.write_text(json.dumps(config, indent=1))
+    _prepare_partial(partial, config, grid.size, n_chunks, restart=restart, writer=proc == 0)
     _barrier("dlgjk-dataset-open")
 
     reduction_file = partial / "reduction.json"
@@ -231,28 +210,72 @@ def build_dataset(
     collision = _open(partial / "collision.npy", np.bool_, (grid.size,), False)
     done = _open(partial / "done.npy", np.bool_, (n_chunks,), False)
     timing_file = partial / f"elapsed.{proc}.json"
-    elapsed = json.loads(timing_file.read_text())["s"] if timing_file.exists() else 0.0
 
     mine = [c for c in range(n_chunks) if c % n_proc == proc]
-    todo = [c for c in mine if not done[c]]
-    done_states = sum(min(chunk_size, grid.size - c * chunk_size) for c in mine if done[c])
+    arrays = (distance, collision, done)
+    _run_chunks(robot, grid, mine, arrays, chunk_size, timing_file, progress, on_chunk)
+    _barrier("dlgjk-dataset-done")
+    if proc != 0:
+        return final
+    if not done.all():
+        raise DatasetError(
+            f"{partial}: {int((~done).sum())} chunks were not computed by any process"
+        )
+
+    _write_final(final, partial, grid, config, distance, collision, n_proc)
+    return final
+
+
+def _prepare_partial(partial, config: dict, size: int, n_chunks: int, *, restart, writer):
+    """Create the `.partial` folder of a run (memory-mapped arrays and its settings),
+    or keep an existing one with the same settings (resume)."""
+    config_file = partial / "config.json"
+    fresh = not config_file.exists()
+    if not fresh:
+        old = json.loads(config_file.read_text())
+        changed = [k for k in config if old.get(k) != config[k]]
+        if changed and not restart:
+            raise DatasetError(
+                f"{partial}: a partial run with other settings exists (differs in "
+                f"{', '.join(changed)}); delete it or pass restart=True (--restart)"
+            )
+        if changed:
+            shutil.rmtree(partial)
+            fresh = True
+    if fresh and writer:
+        partial.mkdir(parents=True, exist_ok=True)
+        _open(partial / "distance.npy", config["distance_dtype"], (size,), True)
+        _open(partial / "collision.npy", np.bool_, (size,), True)
+        _open(partial / "done.npy", np.bool_, (n_chunks,), True)
+        config_file.write_text(json.dumps(config, indent=1))
+
+
+def _run_chunks(robot, grid, mine, arrays, chunk_size, timing_file, progress, on_chunk):
+    """Check this process's chunks not yet done, each written to disk before it is
+    marked done (a killed run resumes from the marks)."""
+    from tqdm.auto import tqdm
+
+    from ..checking.exact import exact_check
+
+    distance, collision, done = arrays
+    elapsed = json.loads(timing_file.read_text())["s"] if timing_file.exists() else 0.0
+    sizes = {c: min(chunk_size, grid.size - c * chunk_size) for c in mine}
     bar = tqdm(
-        total=sum(min(chunk_size, grid.size - c * chunk_size) for c in mine),
-        initial=done_states,
+        total=sum(sizes.values()),
+        initial=sum(sizes[c] for c in mine if done[c]),
         unit="state",
         unit_scale=True,
         desc=f"{grid.kind} {'-'.join(grid.pair)}",
         disable=not progress,
         smoothing=0.05,
     )
-    pairs = [grid.pair]
-    for c in todo:
+    for c in [c for c in mine if not done[c]]:
         start = time.perf_counter()
         flat = np.arange(c * chunk_size, min((c + 1) * chunk_size, grid.size))
         res = exact_check(
-            robot, grid.configurations(robot, flat), pairs=pairs, chunk_size=chunk_size
+            robot, grid.configurations(robot, flat), pairs=[grid.pair], chunk_size=chunk_size
         )
-        distance[flat[0] : flat[-1] + 1] = res.distance.astype(distance_dtype)
+        distance[flat[0] : flat[-1] + 1] = res.distance.astype(distance.dtype)
         collision[flat[0] : flat[-1] + 1] = res.collision
         distance.flush()
         collision.flush()
@@ -262,16 +285,15 @@ def build_dataset(
         timing_file.write_text(json.dumps({"s": elapsed}))
         bar.update(len(flat))
         if on_chunk is not None:
-            on_chunk(int(done.sum()), n_chunks)
+            on_chunk(int(done.sum()), len(done))
     bar.close()
-    _barrier("dlgjk-dataset-done")
-    if proc != 0:
-        return final
-    if not done.all():
-        raise DatasetError(
-            f"{partial}: {int((~done).sum())} chunks were not computed by any process"
-        )
 
+
+def _write_final(final, partial, grid, config, distance, collision, n_proc) -> None:
+    """Write the `.npz` (arrays, metadata with checksums) and remove the partial run."""
+    import jax
+
+    reduction_file = partial / "reduction.json"
     wall = sum(json.loads(f.read_text())["s"] for f in partial.glob("elapsed.*.json"))
     meta = dict(config)
     meta.update(
@@ -294,10 +316,8 @@ def build_dataset(
         collision=collision.reshape(grid.shape),
         metadata=np.array(json.dumps(meta)),
     )
-    del distance, collision, done
     os.replace(tmp, final)
     shutil.rmtree(partial)
-    return final
 
 
 def _barrier(name: str) -> None:

@@ -27,8 +27,9 @@ from ..geometry.gjk_distance import DEFAULT_ITERATIONS, constants, init, step
 from ..robots.types import Robot
 from .cascade import DLGJK
 from .dlnet import dense_layers
-from .grids import pair_joints, snap_to_axes
+from .grids import snap_to_axes
 from .model_file import PairModel, grid_axes
+from .reduction import pair_joints
 
 
 class Guard:

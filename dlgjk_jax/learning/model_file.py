@@ -336,7 +336,7 @@ def verify_model(
       anywhere (a paper-mode model fails off the grid).
     """
     from ..checking.exact import exact_check
-    from .grids import configuration_from_reduced, pair_joints, reduced_coordinates
+    from .reduction import configuration_from_reduced, pair_joints, reduced_coordinates
 
     grid = dataset.grid
     margin = model.metadata["margin_m"]

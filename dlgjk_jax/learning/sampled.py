@@ -1,7 +1,7 @@
 """DLNet for arm pairs moved by many joints: sampled training, a statistical bound.
 
 The paper's DLNet sees three reduced coordinates and its K is certified over an
-exhaustive grid (`model.py`, `threshold.py`). An arm pair of a URDF robot is moved by
+exhaustive grid (`model_file.py`, `threshold.py`). An arm pair of a URDF robot is moved by
 all the joints above its colliders (Baxter's left-right pair: 14), and a grid over
 them is out of reach. Here the network's input is those joints' values, normalised to
 [-1, 1] over `Robot.sample_range`, and three independent uniform samples do the rest:

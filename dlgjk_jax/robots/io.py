@@ -23,7 +23,7 @@ def load_robot(name_or_path: str | pathlib.Path, **urdf_options) -> Robot:
       name_or_path: a shipped robot's name (`"four_arm"`), a path to a `.toml` file,
         or a path to a `.urdf` file.
       **urdf_options: for a URDF: `arms` (required), `pairs`, `srdf`, `package_dirs`,
-        `self_collision`, `max_vertices`; see `dlgjk_jax.urdf.robot_from_urdf`.
+        `self_collision`, `max_vertices`; see `dlgjk_jax.robot_from_urdf`.
 
     Returns:
       The `Robot`, in SI units.

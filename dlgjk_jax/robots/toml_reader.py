@@ -42,6 +42,8 @@ class _Reader:
         value = table[key]
         if kind in (float, (float,)) and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
+        if isinstance(value, bool) and bool not in (kind if isinstance(kind, tuple) else (kind,)):
+            self.fail(f"{where}.{key}" if where else key, f"expected {kind}, got {value!r}")
         if not isinstance(value, kind):
             self.fail(f"{where}.{key}" if where else key, f"expected {kind}, got {value!r}")
         return value
@@ -57,14 +59,7 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
     """Build a `Robot` from a parsed description (see `load_robot`)."""
     rd = _Reader(source)
     name = rd.get(data, "name", "", str)
-    units = rd.get(data, "units", "", dict, {"length": "m", "angle": "rad"})
-    length_unit = rd.get(units, "length", "units", str)
-    angle_unit = rd.get(units, "angle", "units", str)
-    if length_unit not in LENGTH_TO_M:
-        rd.fail("units.length", f"unknown unit {length_unit!r}; use one of {list(LENGTH_TO_M)}")
-    if angle_unit not in ANGLE_TO_RAD:
-        rd.fail("units.angle", f"unknown unit {angle_unit!r}; use one of {list(ANGLE_TO_RAD)}")
-    to_m, to_rad = LENGTH_TO_M[length_unit], ANGLE_TO_RAD[angle_unit]
+    to_m, to_rad = _read_units(rd, data)
 
     arms = rd.get(data, "arms", "", list)
     if not arms:
@@ -90,48 +85,23 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
         rows = []
         for j, joint in enumerate(joints):
             jw = f"{where}.joints[{j}]"
-            jname = rd.get(joint, "name", jw, str)
+            jname, jtype, limits, row = _read_joint(rd, joint, jw, to_m, to_rad)
             if f"{arm_name}.{jname}" in joint_names:
                 rd.fail(
                     f"{jw}.name",
                     f"duplicate joint name {jname!r}: joint {arm_name}.{jname} is defined twice",
                 )
-            jtype = rd.get(joint, "type", jw, str)
-            if jtype not in JOINT_TYPES:
-                rd.fail(f"{jw}.type", f"unknown joint type {jtype!r}; use one of {JOINT_TYPES}")
-            scale = to_m if jtype == "prismatic" else to_rad
-            lo, hi = rd.number(joint, "lower", jw), rd.number(joint, "upper", jw)
-            if not lo <= hi:
-                rd.fail(f"{jw}.lower", f"lower limit {lo} exceeds upper limit {hi}")
-            st = rd.number(joint, "step", jw, 0.0)
-            if st < 0:
-                rd.fail(f"{jw}.step", f"motor step must be >= 0, got {st}")
             joint_names.append(f"{arm_name}.{jname}")
             joint_types.append(jtype)
-            lower.append(lo * scale)
-            upper.append(hi * scale)
-            step.append(st * scale)
-            rows.append(
-                [
-                    rd.number(joint, "theta", jw, 0.0) * to_rad,
-                    rd.number(joint, "d", jw, 0.0) * to_m,
-                    rd.number(joint, "a", jw, 0.0) * to_m,
-                    rd.number(joint, "alpha", jw, 0.0) * to_rad,
-                ]
-            )
+            for values, v in zip((lower, upper, step), limits, strict=True):
+                values.append(v)
+            rows.append(row)
         dh.append(rows)
         base.append(_read_base(rd, arm, where, to_m, to_rad))
         first = len(links)
         types = joint_types[-len(rows) :]
         links += _dh_links(arm_name, base[-1], rows, types, first, len(lower) - len(rows))
-        for k, col in enumerate(rd.get(arm, "colliders", where, list, [])):
-            cw = f"{where}.colliders[{k}]"
-            frame = rd.get(col, "frame", cw, int)
-            if not 0 <= frame <= n_arm_joints:
-                rd.fail(f"{cw}.frame", f"frame {frame} outside 0..{n_arm_joints}")
-            points = _read_points(rd, col, cw) * to_m
-            name_k = rd.get(col, "name", cw, str, f"c{k}")
-            colliders.append(Collider(arm_name, frame, name_k, points, first + frame))
+        colliders += _read_colliders(rd, arm, where, arm_name, n_arm_joints, first, to_m)
 
     pairs = []
     for p, pair in enumerate(rd.get(data, "pairs", "", list)):
@@ -156,6 +126,55 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
         dh=np.array(dh),
         base=np.array(base),
     )
+
+
+def _read_units(rd: _Reader, data: dict) -> tuple[float, float]:
+    """(metres per file length unit, radians per file angle unit)."""
+    units = rd.get(data, "units", "", dict, {"length": "m", "angle": "rad"})
+    length_unit = rd.get(units, "length", "units", str)
+    angle_unit = rd.get(units, "angle", "units", str)
+    if length_unit not in LENGTH_TO_M:
+        rd.fail("units.length", f"unknown unit {length_unit!r}; use one of {list(LENGTH_TO_M)}")
+    if angle_unit not in ANGLE_TO_RAD:
+        rd.fail("units.angle", f"unknown unit {angle_unit!r}; use one of {list(ANGLE_TO_RAD)}")
+    return LENGTH_TO_M[length_unit], ANGLE_TO_RAD[angle_unit]
+
+
+def _read_joint(rd: _Reader, joint: dict, jw: str, to_m: float, to_rad: float):
+    """(name, type, (lower, upper, step) in SI, D-H row [theta rad, d m, a m, alpha rad])
+    of one `[[arms.joints]]` table."""
+    jname = rd.get(joint, "name", jw, str)
+    jtype = rd.get(joint, "type", jw, str)
+    if jtype not in JOINT_TYPES:
+        rd.fail(f"{jw}.type", f"unknown joint type {jtype!r}; use one of {JOINT_TYPES}")
+    scale = to_m if jtype == "prismatic" else to_rad
+    lo, hi = rd.number(joint, "lower", jw), rd.number(joint, "upper", jw)
+    if not lo <= hi:
+        rd.fail(f"{jw}.lower", f"lower limit {lo} exceeds upper limit {hi}")
+    st = rd.number(joint, "step", jw, 0.0)
+    if st < 0:
+        rd.fail(f"{jw}.step", f"motor step must be >= 0, got {st}")
+    row = [
+        rd.number(joint, "theta", jw, 0.0) * to_rad,
+        rd.number(joint, "d", jw, 0.0) * to_m,
+        rd.number(joint, "a", jw, 0.0) * to_m,
+        rd.number(joint, "alpha", jw, 0.0) * to_rad,
+    ]
+    return jname, jtype, (lo * scale, hi * scale, st * scale), row
+
+
+def _read_colliders(rd, arm: dict, where: str, arm_name: str, n_frames: int, first: int, to_m):
+    """The arm's `[[arms.colliders]]`, on links `first + frame` of `Robot.links`."""
+    out = []
+    for k, col in enumerate(rd.get(arm, "colliders", where, list, [])):
+        cw = f"{where}.colliders[{k}]"
+        frame = rd.get(col, "frame", cw, int)
+        if not 0 <= frame <= n_frames:
+            rd.fail(f"{cw}.frame", f"frame {frame} outside 0..{n_frames}")
+        points = _read_points(rd, col, cw) * to_m
+        name_k = rd.get(col, "name", cw, str, f"c{k}")
+        out.append(Collider(arm_name, frame, name_k, points, first + frame))
+    return out
 
 
 def dh_fixed_part(theta: float, d: float, a: float, alpha: float) -> np.ndarray:

@@ -267,83 +267,20 @@ def robot_from_urdf(
     robot = model.robot
     by_child = {j.child: j for j in robot.joints}
     link_names = [link.name for link in robot.links]
-    if not arms:
-        raise RobotFileError(f"{path}: arms: name at least one arm (a group of links)")
-
-    group = {}  # link -> arm
-    for arm, patterns in arms.items():
-        patterns = [patterns] if isinstance(patterns, str) else list(patterns)
-        for pattern in patterns:
-            matched = fnmatch.filter(link_names, pattern)
-            if not matched:
-                raise RobotFileError(f"{path}: arms[{arm!r}]: no link matches {pattern!r}")
-            for link in matched:
-                if group.setdefault(link, arm) != arm:
-                    raise RobotFileError(
-                        f"{path}: link {link!r} is in arms {group[link]!r} and {arm!r}"
-                    )
+    group = _arm_groups(path, link_names, arms)
     found = _model_colliders(model, path, package_dirs, max_vertices)
     mine = [c for c in found if c.link in group]
     for arm in arms:
         if not any(group[c.link] == arm for c in mine):
             raise RobotFileError(f"{path}: arms[{arm!r}]: its links have no collision elements")
-
-    # links: colliders' links and their ancestors, parents first (URDF order breaks ties)
-    needed = set()
-    for c in mine:
-        link = c.link
-        while link not in needed:
-            needed.add(link)
-            if link not in by_child:
-                break
-            link = by_child[link].parent
-    order = sorted(needed, key=lambda n: (_depth(n, by_child), link_names.index(n)))
-    joints = [by_child[n] for n in order if n in by_child]
-    by_name = {j.name: j for j in robot.joints}
-    sources = {j.mimic.joint for j in joints if j.type != "fixed" and j.mimic is not None}
-    for src in sources:
-        if src not in by_name or by_name[src].mimic is not None or by_name[src].type == "fixed":
-            raise RobotFileError(f"{path}: mimic joint source {src!r} is not a movable joint")
-    for joint in joints + [by_name[src] for src in sources]:
-        _check_type(joint, path)
-    q_joints = [
-        j
-        for j in robot.joints
-        if j.type != "fixed" and (j.mimic is None) and (j in joints or j.name in sources)
-    ]
-    q_index = {j.name: i for i, j in enumerate(q_joints)}
+    order = _link_order([c.link for c in mine], by_child, link_names)
+    q_joints = _movable_joints(path, robot, [by_child[n] for n in order if n in by_child])
     types = [j.type for j in q_joints]  # revolute, continuous or prismatic: Robot's names
     limits = [_limits(j, path) for j in q_joints]
     lower, upper = [lo for lo, _ in limits], [hi for _, hi in limits]
-
     index = {n: i for i, n in enumerate(order)}
-    links = []
-    for n in order:
-        joint = by_child.get(n)
-        if joint is None:  # the tree's root: the base frame T0
-            links.append(Link(n, -1, np.eye(4), np.array([1.0, 0, 0]), -1))
-            continue
-        origin = _origin(joint)
-        if joint.type == "fixed":
-            links.append(Link(n, index[joint.parent], origin, np.array([1.0, 0, 0]), -1))
-            continue
-        scale, offset, source = 1.0, 0.0, joint.name
-        if joint.mimic is not None:
-            source = joint.mimic.joint
-            scale = 1.0 if joint.mimic.multiplier is None else float(joint.mimic.multiplier)
-            offset = 0.0 if joint.mimic.offset is None else float(joint.mimic.offset)
-        links.append(
-            Link(
-                n,
-                index[joint.parent],
-                origin,
-                _axis(joint, path),
-                q_index[source],
-                prismatic=joint.type == "prismatic",
-                scale=scale,
-                offset=offset,
-            )
-        )
+    q_index = {j.name: i for i, j in enumerate(q_joints)}
+    links = [_tree_link(path, n, by_child.get(n), index, q_index) for n in order]
 
     per_arm = {arm: 0 for arm in arms}
     colliders = []
@@ -409,6 +346,78 @@ def robot_from_urdf(
         if not robot_out.collider_pairs(a, b):
             raise RobotFileError(f"{path}: arm pair {a}-{b}: every collider pair is disabled")
     return robot_out
+
+
+def _arm_groups(path, link_names: list[str], arms) -> dict[str, str]:
+    """{link: arm} from `arms` ({arm: pattern or patterns}); each link in one arm."""
+    if not arms:
+        raise RobotFileError(f"{path}: arms: name at least one arm (a group of links)")
+    group = {}
+    for arm, patterns in arms.items():
+        patterns = [patterns] if isinstance(patterns, str) else list(patterns)
+        for pattern in patterns:
+            matched = fnmatch.filter(link_names, pattern)
+            if not matched:
+                raise RobotFileError(f"{path}: arms[{arm!r}]: no link matches {pattern!r}")
+            for link in matched:
+                if group.setdefault(link, arm) != arm:
+                    raise RobotFileError(
+                        f"{path}: link {link!r} is in arms {group[link]!r} and {arm!r}"
+                    )
+    return group
+
+
+def _link_order(collider_links: list[str], by_child, link_names: list[str]) -> list[str]:
+    """The colliders' links and their ancestors, parents first (URDF order breaks ties)."""
+    needed = set()
+    for link in collider_links:
+        while link not in needed:
+            needed.add(link)
+            if link not in by_child:
+                break
+            link = by_child[link].parent
+    return sorted(needed, key=lambda n: (_depth(n, by_child), link_names.index(n)))
+
+
+def _movable_joints(path, robot, joints) -> list:
+    """The joints that make q: movable, not mimic, on the tree or the source of a mimic
+    joint on it, in the URDF's order."""
+    by_name = {j.name: j for j in robot.joints}
+    sources = {j.mimic.joint for j in joints if j.type != "fixed" and j.mimic is not None}
+    for src in sources:
+        if src not in by_name or by_name[src].mimic is not None or by_name[src].type == "fixed":
+            raise RobotFileError(f"{path}: mimic joint source {src!r} is not a movable joint")
+    for joint in joints + [by_name[src] for src in sources]:
+        _check_type(joint, path)
+    return [
+        j
+        for j in robot.joints
+        if j.type != "fixed" and (j.mimic is None) and (j in joints or j.name in sources)
+    ]
+
+
+def _tree_link(path, name: str, joint, index: dict, q_index: dict) -> Link:
+    """The `Link` of URDF link `name`, moved by `joint` (None: the root, the base T0)."""
+    if joint is None:
+        return Link(name, -1, np.eye(4), np.array([1.0, 0, 0]), -1)
+    origin = _origin(joint)
+    if joint.type == "fixed":
+        return Link(name, index[joint.parent], origin, np.array([1.0, 0, 0]), -1)
+    scale, offset, source = 1.0, 0.0, joint.name
+    if joint.mimic is not None:
+        source = joint.mimic.joint
+        scale = 1.0 if joint.mimic.multiplier is None else float(joint.mimic.multiplier)
+        offset = 0.0 if joint.mimic.offset is None else float(joint.mimic.offset)
+    return Link(
+        name,
+        index[joint.parent],
+        origin,
+        _axis(joint, path),
+        q_index[source],
+        prismatic=joint.type == "prismatic",
+        scale=scale,
+        offset=offset,
+    )
 
 
 def read_srdf_disabled(srdf, links: set[str] | None = None) -> frozenset:

@@ -135,7 +135,7 @@ def cmd_bench(args) -> int:
         print(json.dumps(res, indent=2) if args.json else format_guard(res))
         return 0
     if args.what == "paper":
-        from .bench import bench_paper, format_paper
+        from .bench_paper import bench_paper, format_paper
 
         res = bench_paper(
             robot,

@@ -67,7 +67,7 @@ def plot_front_view(robot: Robot, q, ax=None, *, title: str | None = None):
 
 def save_home_figure(robot: Robot, path: str) -> None:
     """PNG of the robot at zero joint values (clipped to the limits), lifts at 250 mm
-    (README figure for four_arm).
+    (`docs/four_arm_home.png` for four_arm).
 
     Args:
       path: the PNG file to write (its folder must exist).
