@@ -24,7 +24,7 @@ from .robots.kinematics import forward_kinematics
 from .robots.types import Robot
 
 
-def coal_hull(points) -> "coal.Convex":
+def coal_hull(points) -> "coal.ConvexBase":
     """coal's convex hull of an (n, 3) point set, float64, metres."""
     v = coal.StdVec_Vec3s()
     v.extend(np.asarray(points, np.float64))
@@ -34,9 +34,9 @@ def coal_hull(points) -> "coal.Convex":
 def coal_distance(a, b) -> float:
     """Signed distance (m) between the convex hulls of two (n, 3) point sets by coal
     (negative: penetration depth as coal reports it)."""
-    if not isinstance(a, coal.Convex):
+    if not isinstance(a, coal.CollisionGeometry):
         a = coal_hull(a)
-    if not isinstance(b, coal.Convex):
+    if not isinstance(b, coal.CollisionGeometry):
         b = coal_hull(b)
     req, res = coal.DistanceRequest(), coal.DistanceResult()
     return coal.distance(a, coal.Transform3s(), b, coal.Transform3s(), req, res)

@@ -32,6 +32,7 @@ def near_contact_states(robot, rng, n):
     return grid_states(robot, rng, n)
 
 
+@pytest.mark.slow
 def test_verdicts_equal_exact_check(robot, checker, rng):
     q = np.concatenate(
         [
@@ -50,6 +51,7 @@ def test_verdicts_equal_exact_check(robot, checker, rng):
     assert exact.collision.any() and (~exact.collision).any()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("batch", [(), (1,), (3, 2)])
 def test_batch_shapes(robot, checker, rng, batch):
     q = rng.uniform(robot.lower, robot.upper, batch + (robot.n_joints,)).astype(np.float32)
@@ -70,6 +72,7 @@ def test_bad_input_is_never_free(robot, checker):
         checker.check(q[:, :5])
 
 
+@pytest.mark.slow
 def test_subset_of_pairs_equals_exact_check_of_those_pairs(robot, checker, rng):
     pair = ("RF", "RS")
     sub = DLGJK(robot, checker.models, pairs=[pair])

@@ -33,6 +33,7 @@ def run_json(args):
     return rc, json.loads(out)
 
 
+@pytest.mark.slow
 def test_bench_gjk_agrees_with_coal():
     rc, res = run_json(["bench", "gjk", "--queries", "3000", "--states", "2048"])
     assert rc == 0 and res["gjk_queries"] == 3000 and res["coal_queries"] == 3000
@@ -123,6 +124,7 @@ def test_cli_dataset_json_and_plot(coarse, tmp_path):
     assert width > 2 * height  # a row of maps per Hvalue
 
 
+@pytest.mark.slow
 def test_dataset_and_train_for_a_urdf_robot(twin, tmp_path, capsys):
     robot = dlgjk_jax.load_robot(twin, arms=ARMS)
     arms = "left=l_*,right=r_upper,right=r_fore,right=r_finger"
@@ -145,6 +147,7 @@ def test_dataset_and_train_for_a_urdf_robot(twin, tmp_path, capsys):
     )
 
 
+@pytest.mark.slow
 def test_paper_mode_fails_verification_off_the_grid(coarse, coarse_data, tmp_path):
     """A paper-mode model is free on the grid only: `verify` counts its off-grid false
     "free" verdicts against it, and `train --mode paper` exits non-zero."""
@@ -159,7 +162,7 @@ def test_paper_mode_fails_verification_off_the_grid(coarse, coarse_data, tmp_pat
     assert rc == 1 and "NOT CERTIFIED" in stderr
     path = tmp_path / f"{coarse.name}_LF-RF.dlnet"
     with pytest.raises(dlgjk_jax.ModelError, match="grid-only"):
-        dlgjk_jax.DLGJK.from_files(coarse, [path])
+        dlgjk_jax.DLGJK(coarse, [load_model(path, coarse)], pairs=[("LF", "RF")])
     rc, stdout, _ = run_cli(["verify", *common, "--model", str(path)])
     assert rc == 1 and not json.loads(stdout)[0]["verification"]["ok"]
 

@@ -48,6 +48,7 @@ def test_configurations_have_their_grid_coordinates(robot, kind, rng):
     np.testing.assert_allclose(steps, np.round(steps), atol=1e-9)  # on the motor grid
 
 
+@pytest.mark.slow
 def test_reduction_check_passes_and_catches_tilted_lift(coarse):
     report = grids.check_reduction(coarse, "LF-RF", samples=256)
     assert report.max_abs_diff_m <= grids.REDUCTION_ATOL_M
@@ -114,6 +115,7 @@ build_dataset(robot, "LF-RF", sys.argv[2], chunk_size=%d, check_samples=0, progr
 )
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_bit_for_bit(coarse, coarse_data, tmp_path):
     run = subprocess.run(
         [sys.executable, "-c", KILLED_RUN, coarse.source, str(tmp_path)],
@@ -137,6 +139,7 @@ def test_killed_run_resumes_bit_for_bit(coarse, coarse_data, tmp_path):
     assert not partial.exists()
 
 
+@pytest.mark.slow
 def test_two_host_devices_give_the_same_dataset(coarse, coarse_data, tmp_path):
     code = textwrap.dedent(f"""
         import sys, jax, dlgjk_jax

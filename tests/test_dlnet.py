@@ -132,6 +132,7 @@ def coarse_model(coarse, coarse_data):  # noqa: F811
     return model.fit_pair_model(coarse, coarse_data, TRAIN, progress=False)
 
 
+@pytest.mark.slow
 def test_fit_selects_a_safe_threshold(coarse, coarse_data, coarse_model):  # noqa: F811
     meta = coarse_model.metadata
     margin = meta["margin_m"]
@@ -148,6 +149,7 @@ def test_fit_selects_a_safe_threshold(coarse, coarse_data, coarse_model):  # noq
     assert len(meta["loss_curve"]) == TRAIN.epochs
 
 
+@pytest.mark.slow
 def test_verify_checks_off_grid_with_the_exact_checker(coarse, coarse_data, coarse_model):  # noqa: F811
     report = model.verify_model(coarse, coarse_model, coarse_data, samples=3000)
     assert report.ok and report.grid_false_free == 0
@@ -156,6 +158,7 @@ def test_verify_checks_off_grid_with_the_exact_checker(coarse, coarse_data, coar
     assert report.near_contact_min_distance_no_risk_m > 0
 
 
+@pytest.mark.slow
 def test_paper_mode_is_selectable(coarse, coarse_data):  # noqa: F811
     paper = model.fit_pair_model(coarse, coarse_data, TRAIN, mode="paper", progress=False)
     assert paper.metadata["margin_m"] == 0 and not paper.rounded

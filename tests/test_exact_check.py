@@ -23,6 +23,7 @@ STATIC = ("robot", "pairs", "iterations", "block")  # _check_chunk's static argu
 LIFT_ATOL_M = 2e-5  # float32 rounding of poses 0.5 m apart
 
 
+@pytest.fixture(scope="module")
 def states(robot):
     """Uniform random states plus states near contact (shoulders swung together)."""
     rng = np.random.default_rng(7)
@@ -52,6 +53,7 @@ def test_broadphase_preserves_verdicts_and_minimum(robot, rng):
     np.testing.assert_allclose(fast.pair_distance, np.asarray(full.pair_distance), atol=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("pair", ["LF-RF", "RF-RS", "LF-LS"])
 def test_lift_difference_property(robot, pair):
     """Paper section 4.2.1: equal Hvalue and shoulders give equal distances."""
@@ -94,6 +96,7 @@ def test_invalid_input_raises_or_collides(robot):
         dlgjk_jax.exact_check(robot, q[:, :8])
 
 
+@pytest.mark.slow
 def test_non_converged_counts_as_collision(robot, rng):
     q = rng.uniform(robot.lower, robot.upper, (500, 16)).astype(np.float32)
     res = dlgjk_jax.exact_check(robot, q, iterations=1)
@@ -110,6 +113,7 @@ def test_batch_shapes(robot, rng, batch):
     np.testing.assert_array_equal(res.collision.reshape(-1), flat.collision)
 
 
+@pytest.mark.slow
 def test_no_retrace_in_steady_state(robot, rng, monkeypatch):
     """Batches of 100 to 250 states pad to one size: one trace, then none (chex)."""
     kernel = exact._check_chunk
@@ -121,6 +125,7 @@ def test_no_retrace_in_steady_state(robot, rng, monkeypatch):
         chex.assert_shape(res.pair_distance, (n, 3))
 
 
+@pytest.mark.slow
 def test_sharded_over_two_host_devices(robot, rng):
     q = rng.uniform(robot.lower, robot.upper, (300, 16)).astype(np.float32)
     want = dlgjk_jax.exact_check(robot, q)
@@ -149,6 +154,7 @@ def test_sharded_over_two_host_devices(robot, rng):
     np.testing.assert_allclose(got["distance"], want.distance, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_gradient_through_kinematics(robot):
     """d(distance)/dq of the reference kernel matches central differences (float64)."""
     rng = np.random.default_rng(11)

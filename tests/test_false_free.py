@@ -67,6 +67,7 @@ def judge_distances(path, robot, q):
     return np.array(out)
 
 
+@pytest.mark.slow
 def test_continuous_joints_many_turns_out_keep_their_verdicts(twin):
     """States whose arms overlap, with the continuous elbow 1,000 to 100,000 turns out
     (float64): every checker entry says collision, and clearly free states stay free."""
@@ -91,6 +92,7 @@ def test_continuous_joints_many_turns_out_keep_their_verdicts(twin):
             assert not res[clear].any()
 
 
+@pytest.mark.slow
 def test_unwrapped_continuous_values_inside_jit_count_as_colliding(twin):
     """The jitted kernel gets no wrapping: a value beyond [-pi, pi] is out of range."""
     robot = dlgjk_jax.load_robot(twin, arms=ARMS)
@@ -133,6 +135,7 @@ def _continuous_elbows(robot):
     return variant, models
 
 
+@pytest.mark.slow
 def test_guard_wraps_continuous_joints_in_float64(robot):
     variant, models = _continuous_elbows(robot)
     guard = Guard(variant, models)
@@ -219,6 +222,7 @@ def _path_file(path, robot, q):
     return _write_csv(path, robot.joint_names, [[f"{v:.9g}" for v in s] for s in q])
 
 
+@pytest.mark.slow
 def test_check_refuses_zero_states_and_si_values_read_as_motor_units(robot, tmp_path):
     with pytest.raises(ValueError, match="no states"):
         dlgjk_jax.check_path(robot, np.zeros((0, robot.n_joints)))

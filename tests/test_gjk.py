@@ -217,6 +217,7 @@ def test_gjk_batch_matches_coal_and_reports_like_gjk(dtype):
     assert not (free & (ref <= 0)).any(), "a false 'free' verdict"
 
 
+@pytest.mark.slow
 def test_gjk_batch_non_convergence_and_gradient():
     rng = np.random.default_rng(6)
     a, b = (jnp.asarray(x) for x in random_pairs(rng, 300))

@@ -47,21 +47,20 @@ def _accepts(robot, checkers, q):
     return out
 
 
-@pytest.mark.parametrize("side", ["lower", "upper"])
-@pytest.mark.parametrize("joint", ["LF.lift", "RF.shoulder", "LS.wrist"])
-def test_checkers_agree_at_a_limit(robot, checkers, side, joint):
-    j = robot.joint_names.index(joint)
-    limit = getattr(robot, side)[j]
-    sign = 1.0 if side == "upper" else -1.0
+@pytest.mark.slow
+def test_checkers_agree_at_the_limits(robot, checkers):
     assert INSIDE < LIMIT_TOLERANCE < OUTSIDE
-    for beyond, want in ((INSIDE, True), (OUTSIDE, False)):
-        q = robot_home(robot, np.float64)
-        q[j] = limit + sign * beyond
-        got = _accepts(robot, checkers, q)
-        assert got == dict.fromkeys(got, want), (joint, side, beyond, got)
-        if not want:  # refused states are collisions under on_invalid="collision"
-            assert dlgjk_jax.exact_check(robot, q, on_invalid="collision").collision
-            assert not checkers[1].allow(q, on_invalid="collision")
+    for joint in ("LF.lift", "RF.shoulder", "LS.wrist"):
+        j = robot.joint_names.index(joint)
+        for side, sign in (("lower", -1.0), ("upper", 1.0)):
+            for beyond, want in ((INSIDE, True), (OUTSIDE, False)):
+                q = robot_home(robot, np.float64)
+                q[j] = getattr(robot, side)[j] + sign * beyond
+                got = _accepts(robot, checkers, q)
+                assert got == dict.fromkeys(got, want), (joint, side, beyond, got)
+                if not want:  # refused states are collisions under on_invalid="collision"
+                    assert dlgjk_jax.exact_check(robot, q, on_invalid="collision").collision
+                    assert not checkers[1].allow(q, on_invalid="collision")
 
 
 def test_a_robot_with_continuous_joints_has_a_finite_home(twin):

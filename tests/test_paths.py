@@ -2,6 +2,7 @@
 catching a collision between two free states."""
 
 import numpy as np
+import pytest
 
 import dlgjk_jax
 from dlgjk_jax.checking import paths
@@ -32,6 +33,7 @@ def test_motion_bound_holds_along_segments(robot, rng):
                 assert moved <= per_arm[robot.arm_index(c.arm)] * t + 1e-9
 
 
+@pytest.mark.slow
 def test_segment_mode_catches_a_collision_between_free_states(robot, rng):
     q = rng.uniform(robot.lower, robot.upper, (4000, robot.n_joints)).astype(np.float32)
     q0, q1 = q[:2000], q[2000:]

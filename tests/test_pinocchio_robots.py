@@ -1,7 +1,7 @@
 """Real dual-arm robots (Baxter, PR2, from example-robot-data) against Pinocchio + coal.
 
 Pinocchio reads the same URDF with its own parser and kinematics; its geometry model
-holds our hulls on the same links with the same collider pairs (`pinocchio_ref`).
+holds our hulls on the same links with the same collider pairs (`dlgjk_jax.testing.PinocchioReference`).
 Needs the optional `robots` extra (pip install -e '.[robots]'); skipped without it.
 """
 
@@ -17,6 +17,8 @@ from dlgjk_jax.checking.paths import DISTANCE_ABSOLUTE_ERROR, DISTANCE_RELATIVE_
 from dlgjk_jax.robots import urdf_reader as urdf  # noqa: E402
 from dlgjk_jax.testing import PinocchioReference  # noqa: E402
 from dlgjk_jax.tools.bench import VERDICT_TOLERANCE_M  # noqa: E402
+
+pytestmark = pytest.mark.slow  # minutes of compilation or training
 
 try:
     urdf.example_robot_share()

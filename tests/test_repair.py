@@ -7,6 +7,8 @@ import pytest
 import dlgjk_jax
 from dlgjk_jax.checking.repair import repair_path
 
+pytestmark = pytest.mark.slow  # minutes of compilation or training
+
 CLEARANCE = 0.005
 
 

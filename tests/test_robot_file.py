@@ -114,6 +114,7 @@ def test_error_missing_file(tmp_path):
         dlgjk_jax.load_robot(bad)
 
 
+@pytest.mark.slow
 def test_collider_on_other_frame_and_metres(tmp_path):
     """The format takes colliders on any frame and SI units."""
     text = """

@@ -15,6 +15,8 @@ from dlgjk_jax.learning.model_file import ModelError, load_model, save_model  # 
 
 from .robot_files import ARMS  # noqa: E402
 
+pytestmark = pytest.mark.slow  # minutes of compilation or training
+
 SMALL = TrainConfig(hidden=(32, 16), epochs=8, unsafe_weight=20.0, hard_rounds=1)
 
 

@@ -87,6 +87,7 @@ def test_forward_kinematics_jit_batches_and_gradient(twin, rng, batch):
     assert np.count_nonzero(grad) >= 4  # the gradient reaches most joints
 
 
+@pytest.mark.slow
 def test_exact_check_equals_coal_on_posed_hulls(twin, rng):
     """Verdicts and distances against coal on the hulls posed by yourdfpy."""
     robot = dlgjk_jax.load_robot(twin, arms=ARMS)
@@ -179,6 +180,7 @@ def test_bad_srdf_and_joints_are_errors(twin, tmp_path):
         dlgjk_jax.load_robot(floating, arms=ARMS)
 
 
+@pytest.mark.slow
 def test_out_of_range_and_nan_are_refused(twin):
     robot = dlgjk_jax.load_robot(twin, arms=ARMS)
     q = np.zeros(robot.n_joints)
@@ -193,6 +195,7 @@ def test_out_of_range_and_nan_are_refused(twin):
     assert dlgjk_jax.exact_check(robot, q).collision.shape == ()
 
 
+@pytest.mark.slow
 def test_check_path_segments_on_a_urdf_robot(twin, rng):
     """Segment certification on the tree: no segment certified free holds a colliding
     state (40 interior states of each, by exact_check), and some segments are not."""

@@ -343,7 +343,7 @@ def _train_sampled(robot, pairs, cfg, args) -> int:
             calibrate_states=args.calibrate_states,
             holdout_states=args.holdout_states,
             cfg=cfg,
-            seed=args.seed,
+            seed=cfg.seed,
             progress=not args.no_progress,
         )
         out = pathlib.Path(args.out_dir) / f"{robot.name}_{'-'.join(pair)}.dlnet"
