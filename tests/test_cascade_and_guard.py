@@ -60,6 +60,7 @@ def test_batch_shapes(robot, checker, rng, batch):
     np.testing.assert_array_equal(res.collision, dlgjk_jax.exact_check(robot, q).collision)
 
 
+@pytest.mark.slow
 def test_bad_input_is_never_free(robot, checker):
     q = np.tile(((robot.lower + robot.upper) / 2).astype(np.float32), (3, 1))
     q[0, 2] = np.nan
@@ -86,6 +87,7 @@ def test_subset_of_pairs_equals_exact_check_of_those_pairs(robot, checker, rng):
         DLGJK(robot, checker.models, pairs=[("LF", "RS")])
 
 
+@pytest.mark.slow
 def test_guard_verdicts_equal_the_batched_checker(robot, checker, rng):
     from dlgjk_jax import Guard
 
@@ -109,6 +111,7 @@ def test_guard_verdicts_equal_the_batched_checker(robot, checker, rng):
         guard.allow(q[:2])
 
 
+@pytest.mark.slow
 def test_guard_first_level_equals_the_batched_first_level(robot, checker, rng):
     """The guard's NumPy block network (three DLNets in one) gives the jitted batched
     first level's at-risk verdict on every state, on and off the grid."""

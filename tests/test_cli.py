@@ -77,6 +77,7 @@ def test_cli_errors_are_one_line(tmp_path):
     assert err.count("\n") == 1 and "missing.csv" in err
 
 
+@pytest.mark.slow
 def test_cli_check_reads_a_path_file(robot, rng, tmp_path):
     q = np.concatenate(
         [
@@ -97,6 +98,7 @@ def test_cli_check_reads_a_path_file(robot, rng, tmp_path):
     assert sum(out["gjk_calls"].values()) < 3 * len(q)
 
 
+@pytest.mark.slow
 def test_demo_main_job(robot):
     rc, out = run_json(["demo"])
     assert rc == 0
@@ -107,6 +109,7 @@ def test_demo_main_job(robot):
         assert 0 < row["gjk_calls_dlgjk"] < row["gjk_calls_global"]
 
 
+@pytest.mark.slow
 def test_cli_dataset_json_and_plot(coarse, tmp_path):
     out = tmp_path / "cli"
     args = ["dataset", "--robot", coarse.source, "--pair", "LF-RF", "--out", str(out)]
@@ -177,6 +180,7 @@ def test_bench_urdf_agrees_with_pinocchio():
     assert res["exact_check_states_per_s"] > 0 and res["compute_distances_states_per_s"] > 0
 
 
+@pytest.mark.slow
 def test_segments_on_a_one_state_path(robot, tmp_path):
     q = dlgjk_jax.demo_path(robot)[:1]
     path = _path_file(tmp_path / "one.csv", robot, q)

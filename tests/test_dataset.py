@@ -84,6 +84,7 @@ def test_metadata(coarse, coarse_data):
     assert 0 < meta["distance_error_bound_m"] < 1e-4
 
 
+@pytest.mark.slow
 def test_space_col_reduces_to_dl_train(coarse, coarse_data, tmp_path):
     """Over the whole coarse Space-Col grid, each state's distance equals the DL-Train
     distance of its [Hvalue, shoulder_a, shoulder_b]."""

@@ -188,6 +188,7 @@ def test_model_file_round_trip_and_rejections(robot, coarse, coarse_model, tmp_p
         model.load_model(tmp_path / "cut.dlnet", coarse)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("pair", ["LF-RF", "RF-RS", "LF-LS"])
 def test_shipped_models_verified_on_a_sample(robot, pair):
     """Reduced `dlgjk verify`: grid states and off-grid configurations, checked by

@@ -45,6 +45,7 @@ def test_exact_check_matches_coal(robot, states):
     assert res.converged.all()
 
 
+@pytest.mark.slow
 def test_broadphase_preserves_verdicts_and_minimum(robot, rng):
     q = rng.uniform(robot.lower, robot.upper, (3000, 16)).astype(np.float32)
     fast = dlgjk_jax.exact_check(robot, q)

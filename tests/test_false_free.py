@@ -101,6 +101,7 @@ def test_unwrapped_continuous_values_inside_jit_count_as_colliding(twin):
     assert bool(dlgjk_jax.check_state(robot, q).collision)
 
 
+@pytest.mark.slow
 def test_path_segments_follow_the_unwrapped_motion(twin):
     """3.1 -> 3.2 rad on a continuous joint is a short turn: the segment is judged on
     the short turn, whatever the wrapped states look like."""

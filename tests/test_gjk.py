@@ -94,6 +94,7 @@ def pad(points, n):
     return np.vstack([points, np.repeat(points[:1], n - len(points), 0)])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_adversarial_shapes(dtype):
     cases = adversarial_cases(np.random.default_rng(1))
@@ -128,6 +129,7 @@ def test_witness_points_on_hulls():
             assert (eq[:, :3] @ w + eq[:, 3] <= 1e-9).all()
 
 
+@pytest.mark.slow
 def test_gradient_matches_finite_differences():
     rng = np.random.default_rng(3)
     a, b = random_pairs(rng, 40, points=8)
@@ -198,6 +200,7 @@ def test_module_constants():
     assert gjk_mod.DEFAULT_ITERATIONS >= 16
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_gjk_batch_matches_coal_and_reports_like_gjk(dtype):
     """The compacted batch gives coal's distances, and the per-query iteration counts

@@ -1,7 +1,8 @@
 """Real dual-arm robots (Baxter, PR2, from example-robot-data) against Pinocchio + coal.
 
 Pinocchio reads the same URDF with its own parser and kinematics; its geometry model
-holds our hulls on the same links with the same collider pairs (`dlgjk_jax.testing.PinocchioReference`).
+holds our hulls on the same links with the same collider pairs
+(`dlgjk_jax.testing.PinocchioReference`).
 Needs the optional `robots` extra (pip install -e '.[robots]'); skipped without it.
 """
 
