@@ -74,8 +74,8 @@ class Guard:
         """Whether one command may be sent: True only if no arm pair collides.
 
         Args:
-          q: (n_joints,) joint values, SI units (continuous joints wrapped here, in
-            the command's own precision, as `validate_q` does).
+          q: (n_joints,) joint values, SI units (continuous joints wrapped in float64
+            and limits checked before the float32 cast, as `validate_q` does).
           on_invalid: `"raise"` (ValueError for NaN, infinite, out-of-limit or
             wrongly shaped input) or `"collision"` (such input is refused: False).
         """
