@@ -69,21 +69,27 @@ def judge_distances(path, robot, q):
 
 @pytest.mark.slow
 def test_continuous_joints_many_turns_out_keep_their_verdicts(twin):
-    """States whose arms overlap, with the continuous elbow 1,000 to 100,000 turns out
-    (float64): every checker entry says collision, and clearly free states stay free."""
+    """States whose verdict hangs on the continuous elbow's angle (it flips when the
+    elbow turns by 0.03 rad, float32's spacing at 100,000 turns), with the elbow 1,000
+    to 100,000 turns out in float64: every checker entry says collision where the judge
+    sees overlap, and free where it sees clearance."""
     robot = dlgjk_jax.load_robot(twin, arms=ARMS)
     elbow = robot.joint_names.index("l_elbow")
     rng = np.random.default_rng(7)
-    q = rng.uniform(*robot.sample_range, (80, robot.n_joints))
+    q = rng.uniform(*robot.sample_range, (6000, robot.n_joints))
     q[:, 0] = 0.0
-    q[:, 1], q[:, 3] = rng.uniform(0, 1.4, 80), rng.uniform(-1.4, 0, 80)  # arms turned inwards
-    q[:, elbow] = rng.uniform(-np.pi, np.pi, 80)
+    q[:, 1], q[:, 3] = rng.uniform(0, 1.4, len(q)), rng.uniform(-1.4, 0, len(q))
+    turned = q.copy()
+    turned[:, elbow] += 0.03
+    base = dlgjk_jax.exact_check(robot, q).collision  # float64: x64 is on (conftest)
+    q = q[base != dlgjk_jax.exact_check(robot, turned).collision][:80]
+    assert len(q) >= 20  # pre-selected by the product; the judge decides below
     for turns in TURNS:
         far = q.copy()
         far[:, elbow] += 2 * np.pi * turns
         d = judge_distances(twin, robot, far)
         overlap, clear = d < -CONTACT_M, d > CONTACT_M
-        assert overlap.sum() >= 10 and clear.sum() >= 10  # both verdicts are exercised
+        assert overlap.sum() >= 5 and clear.sum() >= 5  # both verdicts are exercised
         for res in (
             dlgjk_jax.exact_check(robot, far).collision,
             dlgjk_jax.check_path(robot, far).collision,
