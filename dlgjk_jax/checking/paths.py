@@ -102,7 +102,7 @@ def check_path(
       checker: a `DLGJK` for state mode (default: `exact_check`).
       segments: also certify the motion between consecutive states.
       resolution: smallest segment (max joint change, m or rad) to split further.
-      on_invalid: `"raise"` or `"collision"` (see `collision.validate_q`).
+      on_invalid: `"raise"` or `"collision"` (see `checking.limits.validate_q`).
       progress: progress bars on stderr (long paths; segment subdivision rounds).
 
     Returns:

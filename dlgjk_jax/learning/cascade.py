@@ -39,7 +39,7 @@ FIRST_LEVEL_CHUNK = 1 << 20
 
 
 class CascadeResult(NamedTuple):
-    """`collision.CheckResult`'s fields plus how much work the first level saved."""
+    """`checking.exact.CheckResult`'s fields plus how much work the first level saved."""
 
     collision: np.ndarray
     """(...) bool, True where any arm pair collides (or cannot be certified)."""
@@ -161,7 +161,7 @@ class DLGJK:
 
         Args:
           q: (..., n_joints) joint values, SI units.
-          on_invalid: `"raise"` or `"collision"` (see `collision.validate_q`).
+          on_invalid: `"raise"` or `"collision"` (see `checking.limits.validate_q`).
           progress: progress bars (stderr) over each pair's GJK chunks.
 
         Returns:

@@ -4,7 +4,7 @@ The paper's section 4.2.1 builds two sets per dual-manipulator system: Space-Col
 the full four-joint grid `[lift_a, shoulder_a, lift_b, shoulder_b]`, and DL-Train,
 its reduction to `[Hvalue, shoulder_a, shoulder_b]` (every distinct lift
 difference; 13,162,421 states per pair of `four_arm`). `build_dataset` enumerates
-either grid (`workspace.PairGrid`, integer motor-step indices), runs `exact_check`
+either grid (`grids.PairGrid`, integer motor-step indices), runs `exact_check`
 on every state and stores, per state, the minimum distance and the collision verdict.
 
 Long runs behave: chunks of states are written to memory-mapped `.npy` files in a
@@ -173,7 +173,7 @@ def build_dataset(
       chunk_size: states per chunk (resume unit, memory bound).
       distance_dtype: `"float32"` or `"float16"` (smaller; error bound in metadata).
       check_samples: random Space-Col states on which the DL-Train reduction is
-        verified before the run (`workspace.check_reduction`); 0 skips it.
+        verified before the run (`grids.check_reduction`); 0 skips it.
       restart: discard a partial run with other settings instead of failing.
       progress: show a tqdm progress bar.
       on_chunk: called as `on_chunk(done_chunks, total_chunks)` after each chunk.

@@ -2,7 +2,7 @@
 
 `urdf_colliders` reads a URDF with yourdfpy and turns every `<collision>` element of
 every link into a convex point set in that link's frame: URDF's primitives become the
-circumscribed polytopes of `hull.py` (a box exactly, a cylinder as a prism, a sphere as
+circumscribed polytopes of `geometry/hull.py` (a box exactly, a cylinder as a prism, a sphere as
 a tangent-plane polytope), meshes are loaded with trimesh, scaled, and simplified by
 `hull.bounded_hull`, which never shrinks a shape. The `<origin>` of the collision
 element is applied last (a rigid motion keeps containment). Mesh paths with
