@@ -17,6 +17,8 @@ imports this module.
 
 from __future__ import annotations
 
+import itertools
+
 import coal
 import numpy as np
 
@@ -59,36 +61,28 @@ def coal_pair_distances(robot: Robot, q) -> np.ndarray:
 class PinocchioReference:
     """Pinocchio's model of a URDF robot with the robot's own colliders and pairs."""
 
-    def __init__(self, robot: Robot, package_dirs=()):
+    def __init__(self, robot: Robot, package_dirs=(), *, geometry: str = "ours"):
         """
         Args:
           robot: a robot from `robot_from_urdf` (its `source` is the URDF).
-          package_dirs: folders for `package://` meshes (Pinocchio reads the URDF
-            visuals/collisions too, though only our colliders are used).
+          package_dirs: folders for `package://` meshes (`geometry="original"`; the
+            installed example-robot-data is always added).
+          geometry: `"ours"`: our hulls (`Robot.colliders`) on their links, exactly
+            our collider pairs; `"original"`: the URDF's own collision geometry as
+            Pinocchio builds it (boxes, cylinders, spheres, triangle meshes), every
+            pair of elements on the link pairs we check.
         """
         import pinocchio as pin
 
         self._pin = pin
         self.robot = robot
         self.model = pin.buildModelFromUrdf(robot.source)
-        self.geometry = pin.GeometryModel()
-        ids = []
-        for c in robot.colliders:
-            frame_id = self.model.getFrameId(robot.links[c.link].name)
-            if frame_id >= self.model.nframes:
-                raise ValueError(f"Pinocchio has no frame {robot.links[c.link].name!r}")
-            frame = self.model.frames[frame_id]
-            shape = coal_hull(c.points)
-            obj = pin.GeometryObject(
-                f"{c.arm}/{c.name}", frame.parentJoint, frame_id, frame.placement, shape
-            )
-            ids.append(self.geometry.addGeometryObject(obj))
-        self.pair_owner = []
-        for p, (arm_a, arm_b) in enumerate(robot.pairs):
-            for i, j in robot.collider_pairs(arm_a, arm_b):
-                self.geometry.addCollisionPair(pin.CollisionPair(ids[i], ids[j]))
-                self.pair_owner.append(p)
-        self.pair_owner = np.array(self.pair_owner)
+        if geometry == "ours":
+            self.geometry, self.pair_owner = self._our_geometry()
+        elif geometry == "original":
+            self.geometry, self.pair_owner = self._original_geometry(package_dirs)
+        else:
+            raise ValueError(f"geometry must be 'ours' or 'original', got {geometry!r}")
         self.data = self.model.createData()
         self.geometry_data = pin.GeometryData(self.geometry)
         self._slots = []  # (our joint index, scale, offset, pinocchio idx_q, nq)
@@ -105,6 +99,56 @@ class PinocchioReference:
             if self.model.names[joint_id] not in robot.joint_names:
                 joint = self.model.joints[joint_id]
                 self._slots.append((link.joint, link.scale, link.offset, joint.idx_q, joint.nq))
+
+    def _our_geometry(self):
+        """(GeometryModel of our hulls, (K,) arm pair index of each collision pair)."""
+        pin, robot = self._pin, self.robot
+        geometry = pin.GeometryModel()
+        ids = []
+        for c in robot.colliders:
+            frame_id = self.model.getFrameId(robot.links[c.link].name)
+            if frame_id >= self.model.nframes:
+                raise ValueError(f"Pinocchio has no frame {robot.links[c.link].name!r}")
+            frame = self.model.frames[frame_id]
+            shape = coal_hull(c.points)
+            obj = pin.GeometryObject(
+                f"{c.arm}/{c.name}", frame.parentJoint, frame_id, frame.placement, shape
+            )
+            ids.append(geometry.addGeometryObject(obj))
+        owner = []
+        for p, (arm_a, arm_b) in enumerate(robot.pairs):
+            for i, j in robot.collider_pairs(arm_a, arm_b):
+                geometry.addCollisionPair(pin.CollisionPair(ids[i], ids[j]))
+                owner.append(p)
+        return geometry, np.array(owner)
+
+    def _original_geometry(self, package_dirs):
+        """(the URDF's GeometryModel, (K,) arm pair index of each collision pair): a
+        pair of elements for every link pair that one of our collider pairs joins."""
+        from .robots.examples import example_robot_share
+
+        pin, robot = self._pin, self.robot
+        dirs = [str(d) for d in package_dirs]
+        try:
+            dirs.append(str(example_robot_share()))
+        except ImportError:
+            pass
+        geometry = pin.buildGeomFromUrdf(
+            self.model, robot.source, pin.COLLISION, package_dirs=dirs
+        )
+        link_of = [self.model.frames[o.parentFrame].name for o in geometry.geometryObjects]
+        owner_of = {}
+        for p, (arm_a, arm_b) in enumerate(robot.pairs):
+            for i, j in robot.collider_pairs(arm_a, arm_b):
+                a, b = (robot.links[robot.colliders[k].link].name for k in (i, j))
+                owner_of.setdefault(frozenset((a, b)), p)
+        owner = []
+        for i, j in itertools.combinations(range(len(link_of)), 2):
+            key = frozenset((link_of[i], link_of[j]))
+            if len(key) == 2 and key in owner_of:
+                geometry.addCollisionPair(pin.CollisionPair(i, j))
+                owner.append(owner_of[key])
+        return geometry, np.array(owner)
 
     def pin_configuration(self, q: np.ndarray) -> np.ndarray:
         """(nq,) Pinocchio configuration for our (n_joints,) q (others at neutral)."""

@@ -15,14 +15,14 @@ pin = pytest.importorskip(
 
 import dlgjk_jax  # noqa: E402
 from dlgjk_jax.checking.paths import DISTANCE_ABSOLUTE_ERROR, DISTANCE_RELATIVE_ERROR  # noqa: E402
-from dlgjk_jax.robots import urdf_reader as urdf  # noqa: E402
+from dlgjk_jax.robots import examples  # noqa: E402
 from dlgjk_jax.testing import PinocchioReference  # noqa: E402
 from dlgjk_jax.tools.bench import VERDICT_TOLERANCE_M  # noqa: E402
 
 pytestmark = pytest.mark.slow  # minutes of compilation or training
 
 try:
-    urdf.example_robot_share()
+    examples.example_robot_share()
 except ImportError as err:
     pytest.skip(str(err), allow_module_level=True)
 
@@ -31,7 +31,7 @@ STATES = 10_000
 
 @pytest.fixture(scope="module")
 def baxter():
-    return urdf.example_robot("baxter")
+    return examples.example_robot("baxter")
 
 
 @pytest.fixture(scope="module")
@@ -43,12 +43,12 @@ def reference(baxter):
 def real(request):
     """(robot, reference): Baxter (primitives) and PR2 (meshes, mimic fingers, a torso
     lift shared by both arms)."""
-    robot = urdf.example_robot(request.param)
+    robot = examples.example_robot(request.param)
     return robot, PinocchioReference(robot)
 
 
 def test_pr2_loads_with_its_shared_torso_and_mimic_fingers():
-    pr2 = urdf.example_robot("pr2")
+    pr2 = examples.example_robot("pr2")
     assert pr2.n_joints == 17 and len(pr2.collider_pairs("left", "right")) == 169
     torso = pr2.joint_names.index("torso_lift_joint")
     assert pr2.arm_joints()[:, torso].all()  # moves both arms
@@ -103,9 +103,9 @@ def test_verdicts_equal_pinocchio_on_10000_random_states(real, rng):
 
 def test_srdf_disables_the_pairs_pinocchio_removes(reference, tmp_path):
     """Our SRDF reading against pinocchio.removeCollisionPairs on the same geometry."""
-    share = urdf.example_robot_share()
-    srdf = share / "example-robot-data/robots" / urdf.EXAMPLE_ROBOTS["baxter"][1]
-    ours = urdf.example_robot("baxter", srdf=True)
+    share = examples.example_robot_share()
+    srdf = share / "example-robot-data/robots" / examples.EXAMPLE_ROBOTS["baxter"].srdf
+    ours = examples.example_robot("baxter", srdf=True)
     model, geometry = reference.model, reference.geometry.copy()
     pin.removeCollisionPairs(model, geometry, str(srdf))
     theirs = {

@@ -21,29 +21,52 @@ def load_robot(name_or_path: str | pathlib.Path, **urdf_options) -> Robot:
 
     Args:
       name_or_path: a shipped robot's name (`"four_arm"`), a path to a `.toml` file,
-        or a path to a `.urdf` file.
-      **urdf_options: for a URDF: `arms` (required), `pairs`, `srdf`, `package_dirs`,
-        `self_collision`, `max_vertices`; see `dlgjk_jax.robot_from_urdf`.
+        a path to a `.urdf` file, or `"example:NAME"` for a robot of
+        example-robot-data (`dlgjk_jax.robots.examples.EXAMPLE_ROBOTS`).
+      **urdf_options: for a URDF: `arms` (required for a file, optional for an
+        example robot), `pairs`, `srdf`, `package_dirs`, `self_collision`,
+        `max_vertices`; see `dlgjk_jax.robot_from_urdf`.
 
     Returns:
       The `Robot`, in SI units.
 
     Raises:
-      RobotFileError: the file is missing or malformed; the message names the file
-        and the offending field.
+      RobotFileError: the file is missing or malformed, or URDF options are given
+        for a TOML robot; the message names the file and the offending field.
+      KeyError: an unknown example robot. ImportError: example-robot-data (the
+        `robots` extra) is not installed.
     """
+    text = str(name_or_path)
+    if text.startswith("example:"):
+        from .examples import example_robot
+
+        return example_robot(text.split(":", 1)[1], **urdf_options)
     path = pathlib.Path(name_or_path)
     if path.suffix.lower() == ".urdf":
         from .urdf_reader import robot_from_urdf  # yourdfpy is an optional extra
 
+        if urdf_options.get("arms") is None:
+            raise RobotFileError(
+                f"{path}: a URDF robot needs arms, e.g. arms={{'left': 'left_*', "
+                f"'right': 'right_*'}} (--arms left=left_*,right=right_*)"
+            )
         return robot_from_urdf(path, **urdf_options)
-    if urdf_options:
-        raise TypeError(f"options {sorted(urdf_options)} apply to URDF files only")
+    given = sorted(k for k, v in urdf_options.items() if v not in (None, False, (), []))
+    if given:
+        raise RobotFileError(f"{name_or_path}: options {given} apply to URDF robots only")
     if not path.suffix and not path.exists():
         path = ROBOTS_DIR / f"{name_or_path}.toml"
     if not path.is_file():
         shipped = sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
-        raise RobotFileError(f"{name_or_path}: no such robot file (shipped robots: {shipped})")
+        hint = ""
+        if not pathlib.Path(text).suffix:
+            from .examples import EXAMPLE_ROBOTS
+
+            if text in EXAMPLE_ROBOTS:
+                hint = f"; example-robot-data's is example:{text}"
+        raise RobotFileError(
+            f"{name_or_path}: no such robot file (shipped robots: {shipped}{hint})"
+        )
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:

@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import fnmatch
 import itertools
+import os
 import pathlib
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
@@ -67,10 +69,15 @@ def urdf_colliders(
     return _model_colliders(_read(path), path, package_dirs, max_vertices)
 
 
-def _model_colliders(model, path: pathlib.Path, package_dirs, max_vertices) -> list[LinkCollider]:
-    """`urdf_colliders` of an already parsed yourdfpy model of the file `path`."""
+def _model_colliders(
+    model, path: pathlib.Path, package_dirs, max_vertices, links=None
+) -> list[LinkCollider]:
+    """`urdf_colliders` of an already parsed yourdfpy model of the file `path`, for the
+    links named in `links` only (default: all; meshes of other links are not read)."""
     out = []
     for link in model.robot.links:
+        if links is not None and link.name not in links:
+            continue
         for i, col in enumerate(link.collisions):
             where = f"{path}: link {link.name!r} collision[{i}]"
             name = col.name or f"{link.name}/collision[{i}]"
@@ -174,30 +181,48 @@ def _geometry_points(geometry, where, folder, package_dirs, max_vertices) -> np.
             vertices = _mesh_vertices(file, where)
             scale = 1.0 if geometry.mesh.scale is None else geometry.mesh.scale
             return hull.bounded_hull(vertices * np.asarray(scale), max_vertices=max_vertices)
+    except RobotFileError:  # already names the file and the link
+        raise
     except ValueError as err:
         raise RobotFileError(f"{where}: {err}") from err
     raise RobotFileError(f"{where}: no box, cylinder, sphere or mesh geometry")
 
 
+def package_folders(package_dirs) -> Mapping[str, pathlib.Path] | list[pathlib.Path]:
+    """`package_dirs` in one form: a `{package: folder}` mapping, or a list of folders
+    that contain packages, from a str, a path, a sequence of them or None (no folders).
+    The installed `example-robot-data` share folder is always searched last."""
+    if isinstance(package_dirs, Mapping):
+        return {str(k): pathlib.Path(v) for k, v in package_dirs.items()}
+    if package_dirs is None:
+        return []
+    if isinstance(package_dirs, str | os.PathLike):
+        return [pathlib.Path(package_dirs)]
+    return [pathlib.Path(d) for d in package_dirs]
+
+
 def resolve_mesh(filename: str, folder, package_dirs, where: str = "") -> pathlib.Path:
-    """The file a URDF mesh reference names (`package://`, `file://` or a relative path).
+    """The file a URDF mesh reference names.
+
+    `package://PKG/rest` and `package:///PKG/rest` (as ROS and Pinocchio read them:
+    the first path element is the package) are looked up in `package_dirs` (see
+    `package_folders`), then in the installed example-robot-data; `file://` paths and
+    absolute paths as given; other paths relative to the URDF's `folder`.
 
     Raises:
       RobotFileError: no such file; the message lists the places tried.
     """
     tried = []
     if filename.startswith("package://"):
-        package, _, rest = filename[len("package://") :].partition("/")
-        if isinstance(package_dirs, Mapping):
-            if package in package_dirs:
-                tried.append(pathlib.Path(package_dirs[package]) / rest)
+        package, _, rest = filename[len("package://") :].lstrip("/").partition("/")
+        dirs = package_folders(package_dirs)
+        if isinstance(dirs, Mapping):
+            tried += [dirs[package] / rest] if package in dirs else []
         else:
-            tried += [pathlib.Path(d) / package / rest for d in package_dirs or ()]
-        if not tried:
-            raise RobotFileError(
-                f"{where}: mesh {filename!r} is in package {package!r}: "
-                "give its folder in package_dirs"
-            )
+            tried += [d / package / rest for d in dirs]
+        share = _installed_share()
+        if share is not None:
+            tried.append(share / package / rest)
     elif filename.startswith("file://"):
         tried.append(pathlib.Path(filename[len("file://") :]))
     else:
@@ -205,9 +230,22 @@ def resolve_mesh(filename: str, folder, package_dirs, where: str = "") -> pathli
     for candidate in tried:
         if candidate.is_file():
             return candidate
+    hint = ""
+    if filename.startswith("package://"):
+        hint = f"; give the folder that holds {package}/ in package_dirs (--package-dir)"
     raise RobotFileError(
-        f"{where}: mesh {filename!r} not found (tried {', '.join(map(str, tried))})"
+        f"{where}: mesh {filename!r} not found (tried {', '.join(map(str, tried))}){hint}"
     )
+
+
+def _installed_share() -> pathlib.Path | None:
+    """The installed example-robot-data share folder, or None."""
+    from .examples import example_robot_share
+
+    try:
+        return example_robot_share()
+    except ImportError:
+        return None
 
 
 def _mesh_vertices(file: pathlib.Path, where: str) -> np.ndarray:
@@ -268,8 +306,8 @@ def robot_from_urdf(
     by_child = {j.child: j for j in robot.joints}
     link_names = [link.name for link in robot.links]
     group = _arm_groups(path, link_names, arms)
-    found = _model_colliders(model, path, package_dirs, max_vertices)
-    mine = [c for c in found if c.link in group]
+    _warn_unclaimed(path, robot, group)
+    mine = _model_colliders(model, path, package_dirs, max_vertices, links=set(group))
     for arm in arms:
         if not any(group[c.link] == arm for c in mine):
             raise RobotFileError(f"{path}: arms[{arm!r}]: its links have no collision elements")
@@ -365,6 +403,45 @@ def _arm_groups(path, link_names: list[str], arms) -> dict[str, str]:
                         f"{path}: link {link!r} is in arms {group[link]!r} and {arm!r}"
                     )
     return group
+
+
+class UnclaimedLinksWarning(UserWarning):
+    """Collision links hang below an arm's links but belong to no arm: they are not
+    checked (a hand left out of `arms`, say)."""
+
+
+def unclaimed_links(robot, group: Mapping[str, str]) -> list[str]:
+    """Links with collision elements below some arm's links (descendants in the tree)
+    that no arm claims, in the file's link order.
+
+    Args:
+      robot: a yourdfpy `Robot` (the parsed URDF).
+      group: `{link: arm}` of the claimed links.
+    """
+    children = {}
+    for j in robot.joints:
+        children.setdefault(j.parent, []).append(j.child)
+    below, todo = set(), list(group)
+    while todo:
+        for child in children.get(todo.pop(), []):
+            if child not in below:
+                below.add(child)
+                todo.append(child)
+    return [k.name for k in robot.links if k.name in below - set(group) and k.collisions]
+
+
+def _warn_unclaimed(path, robot, group) -> None:
+    left_out = unclaimed_links(robot, group)
+    if left_out:
+        shown = ", ".join(left_out[:6]) + (
+            f" and {len(left_out) - 6} more" if len(left_out) > 6 else ""
+        )
+        warnings.warn(
+            f"{path}: {len(left_out)} collision link(s) below the arms belong to no arm and "
+            f"are not checked: {shown} (add patterns to arms; list them with `dlgjk robot`)",
+            UnclaimedLinksWarning,
+            stacklevel=3,
+        )
 
 
 def _link_order(collider_links: list[str], by_child, link_names: list[str]) -> list[str]:
@@ -489,65 +566,3 @@ def _limits(joint, path) -> tuple[float, float]:
     if not lo <= hi:
         raise RobotFileError(f"{path}: joint {joint.name!r}: lower limit {lo} exceeds upper {hi}")
     return lo, hi
-
-
-EXAMPLE_ROBOTS = {
-    "baxter": (
-        "baxter_description/urdf/baxter.urdf",
-        "baxter_description/srdf/baxter_manipulation.srdf",
-        {"left": "left_*", "right": "right_*"},
-    ),
-    "pr2": (
-        "pr2_description/urdf/pr2.urdf",
-        "pr2_description/srdf/pr2.srdf",
-        {"left": "l_*", "right": "r_*"},
-    ),
-}
-"""Dual-arm robots of the `example-robot-data` package with arm groups: `{name: (URDF,
-SRDF, arms)}`. Baxter's `left_*` / `right_*` links with collision elements are the 11
-links of each arm from the shoulder to the gripper base (fingers not included):
-121 left-against-right collider pairs. PR2's `l_*` / `r_*` are its arms with grippers
-(mesh colliders; mimic finger joints; both arms ride the shared torso lift)."""
-
-
-def example_robot_share() -> pathlib.Path:
-    """The `share` folder of the installed `example-robot-data` wheel (holds
-    `example-robot-data/robots/`; also the `package_dirs` its URDFs need).
-
-    Raises:
-      ImportError: the package is not installed (`pip install 'dlgjk_jax[robots]'`).
-    """
-    from importlib import metadata
-
-    try:
-        dist = metadata.distribution("example-robot-data")
-    except metadata.PackageNotFoundError:
-        raise ImportError(
-            "example-robot-data is not installed: pip install 'dlgjk_jax[robots]'"
-        ) from None
-    share = pathlib.Path(str(dist.locate_file("cmeel.prefix/share")))
-    if not (share / "example-robot-data" / "robots").is_dir():
-        raise ImportError(f"example-robot-data is installed but {share} has no robots/")
-    return share
-
-
-def example_robot(name: str = "baxter", *, srdf: bool = False, **options) -> Robot:
-    """A robot of `EXAMPLE_ROBOTS` loaded from the installed `example-robot-data`.
-
-    Args:
-      name: key of `EXAMPLE_ROBOTS`.
-      srdf: also apply the package's SRDF disabled pairs.
-      **options: passed to `robot_from_urdf` (e.g. `self_collision=True`).
-    """
-    if name not in EXAMPLE_ROBOTS:
-        raise KeyError(f"no example robot {name!r}; known: {sorted(EXAMPLE_ROBOTS)}")
-    urdf, srdf_file, arms = EXAMPLE_ROBOTS[name]
-    share = example_robot_share()
-    robots = share / "example-robot-data" / "robots"
-    return robot_from_urdf(
-        robots / urdf,
-        arms=arms,
-        srdf=robots / srdf_file if srdf else None,
-        package_dirs=[share],
-        **options,
-    )

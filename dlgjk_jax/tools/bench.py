@@ -74,7 +74,7 @@ def bench_gjk(
     """Run the GJK and exact-check benchmark; returns a dict of figures."""
     rng = np.random.default_rng(seed)
     n_pairs = len(robot.collider_pairs(*pair))
-    q = rng.uniform(robot.lower, robot.upper, (-(-queries // n_pairs), robot.n_joints))
+    q = rng.uniform(*robot.sample_range, (-(-queries // n_pairs), robot.n_joints))
     pa, pb, poses = _posed_pairs(robot, q, pair)
     pa, pb, poses = pa[:queries], pb[:queries], poses[:queries]
     a32, b32 = jnp.asarray(pa, jnp.float32), jnp.asarray(pb, jnp.float32)
@@ -124,7 +124,7 @@ def bench_gjk(
             }
         )
 
-    qs = rng.uniform(robot.lower, robot.upper, (states, robot.n_joints)).astype(np.float32)
+    qs = rng.uniform(*robot.sample_range, (states, robot.n_joints)).astype(np.float32)
     chunk = exact.DEFAULT_CHUNK
     pairs = (tuple(pair),)
     part = jnp.asarray(qs[:chunk])
@@ -361,19 +361,18 @@ def _latency_us(fn, qs) -> float:
     return float(np.median(lat) * 1e6)
 
 
-def bench_urdf(name: str = "baxter", *, states: int = 65_536, threads: int = 2, seed: int = 0):
-    """`exact_check` on an example-robot-data robot against Pinocchio + coal, same
-    colliders (our hulls), same collider pairs, same random states; returns figures.
+def bench_urdf(robot: Robot, *, states: int = 65_536, threads: int = 2, seed: int = 0):
+    """`exact_check` on a URDF robot (`robot_from_urdf`, `example_robot`) against
+    Pinocchio + coal, same colliders (our hulls), same collider pairs, same random
+    states; returns figures.
 
     Peers (one state per call unless stated, from Python): `computeDistances` (all
     pair distances, like `exact_check`), `computeCollisions` (verdicts, all pairs), and
     `computeCollisionsInParallel` over a GeometryPool of `threads` C++ threads (whole
     batch in one call, stops at a state's first colliding pair).
     """
-    from ..robots.urdf_reader import example_robot
     from ..testing import PinocchioReference
 
-    robot = example_robot(name)
     ref = PinocchioReference(robot)
     rng = np.random.default_rng(seed)
     q = rng.uniform(*robot.sample_range, (states, robot.n_joints))

@@ -1,39 +1,29 @@
 """The `dlgjk` command line: the parser and the entry point.
 
-Every command takes the same robot options (`--robot` with a shipped name, a `.toml`
-or `.urdf` file or `example:NAME`, and for URDF files `--arms`, `--srdf`,
-`--package-dir`) and the same output options (`--json`, `--no-progress`), from two
-parent parsers. The commands themselves are in `commands.py`. Bad input ends in one
-line on stderr and exit code 2 (`DLGJK_TRACEBACK=1` shows the traceback).
+Every command takes the same robot options (`robot_options.py`: `--robot`, `--arms`,
+`--srdf`, `--package-dir`, `--self-collision`) and the same output options (`--json`,
+`--no-progress`, `--debug`), from two parent parsers. The commands themselves are in
+`commands.py`. Bad input ends in one line on stderr and exit code 2 (`--debug` or
+`DLGJK_TRACEBACK=1` shows the traceback); warnings are one line each.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
+import warnings
 
 from . import commands
-
-
-def _robot_options() -> argparse.ArgumentParser:
-    parent = argparse.ArgumentParser(add_help=False)
-    group = parent.add_argument_group("robot")
-    group.add_argument(
-        "--robot", default="four_arm", help="shipped name, .toml, .urdf or example:NAME"
-    )
-    group.add_argument("--arms", default=None, help="URDF: 'left=left_*,right=right_*'")
-    group.add_argument("--srdf", default=None, help="URDF: SRDF with disabled pairs")
-    group.add_argument(
-        "--package-dir", action="append", help="URDF: folder holding package:// packages"
-    )
-    return parent
+from .robot_options import robot_parser
 
 
 def _output_options() -> argparse.ArgumentParser:
     parent = argparse.ArgumentParser(add_help=False)
     parent.add_argument("--json", action="store_true", help="machine-readable output")
     parent.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parent.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     return parent
 
 
@@ -109,6 +99,12 @@ def _add_train(sub, parents) -> None:
     train.add_argument(
         "--samples", type=int, default=100_000, help="off-grid states checked by verification"
     )
+    train.add_argument(
+        "--max-false-free-rate",
+        type=float,
+        help="URDF: exit 3 when the held-out 95%% bound on the false-'free' rate exceeds it "
+        "(any held-out false 'free' always exits 3)",
+    )
     for kind, n in SAMPLED_STATES.items():
         train.add_argument(f"--{kind}-states", type=int, default=n, help=f"URDF (default {n:,})")
     train.set_defaults(func=commands.cmd_train)
@@ -118,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The `dlgjk` argument parser (one sub-command per job)."""
     parser = argparse.ArgumentParser(prog="dlgjk", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    both = [_robot_options(), _output_options()]
+    both = [robot_parser(), _output_options()]
     demo = sub.add_parser("demo", parents=both, help="check a planned 800-state path of four_arm")
     demo.set_defaults(func=commands.cmd_demo)
     _add_bench(sub, both)
@@ -136,29 +132,43 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("path", help="CSV, header of joint names, one row per state")
     check.add_argument("--motor-units", action="store_true", help="mm and degrees")
     check.add_argument("--segments", action="store_true", help="certify between states")
-    check.add_argument("--exact", action="store_true", help="global GJK instead of DLGJK")
+    check.add_argument(
+        "--exact", action="store_true", help="global GJK instead of DLGJK (always for URDF robots)"
+    )
     check.add_argument("--on-invalid", choices=["raise", "collision"], default="raise")
     check.set_defaults(func=commands.cmd_check)
-    figure = sub.add_parser(
-        "figure", parents=[_robot_options()], help="draw the robot's colliders to PNG"
-    )
-    figure.add_argument("--out", default="docs/four_arm_home.png")
+    figure = sub.add_parser("figure", parents=both, help="draw the robot's colliders to PNG")
+    figure.add_argument("--out", help="PNG file (default: ROBOT_home.png)")
     figure.set_defaults(func=commands.cmd_figure)
+    robot = sub.add_parser(
+        "robot",
+        parents=both,
+        help="list a robot's collision links: chain from the root, joint, arm",
+    )
+    robot.add_argument("file", nargs="?", help="a .urdf file (same as --robot FILE)")
+    robot.set_defaults(func=commands.cmd_robot)
     return parser
 
 
 def main(argv=None) -> int:
     """Run `dlgjk ARGV`; returns the exit code (0 ok, 1 failed check, 2 bad input,
-    3 a path that collides or is not certified)."""
+    3 a path that collides or is not certified, or a model that misses its bound)."""
     args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except (ValueError, KeyError, OSError) as err:  # bad input: one line, not a traceback
-        if os.environ.get("DLGJK_TRACEBACK"):
-            raise
-        message = err.args[0] if isinstance(err, KeyError) and err.args else err
-        print(f"dlgjk {args.command}: error: {message}", file=sys.stderr)
-        return 2
+    debug = args.debug or bool(os.environ.get("DLGJK_TRACEBACK"))
+    with warnings.catch_warnings():
+        warnings.showwarning = functools.partial(_one_line_warning, args.command)
+        try:
+            return args.func(args)
+        except (ValueError, KeyError, OSError, ImportError) as err:  # bad input: one line
+            if debug:
+                raise
+            message = err.args[0] if isinstance(err, KeyError) and err.args else err
+            print(f"dlgjk {args.command}: error: {message}", file=sys.stderr)
+            return 2
+
+
+def _one_line_warning(command, message, category, *_args, **_kwargs) -> None:
+    print(f"dlgjk {command}: warning: {message}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,8 @@ import time
 
 import numpy as np
 
+from .robot_options import require_grid_robot, robot_from_args
+
 
 def _timed(fn, repeats: int = 3):
     """(result, first call s, best steady-state s)."""
@@ -32,7 +34,12 @@ def cmd_demo(args) -> int:
     from ..checking.paths import demo_path
     from ..learning.cascade import DLGJK
 
-    robot = _load_robot(args)
+    robot = robot_from_args(args)
+    if robot.name != "four_arm" or robot.dh is None:
+        raise ValueError(
+            f"the demo's working path is four_arm's; for robot {robot.name!r} check a "
+            f"path of your own: dlgjk check PATH.csv --robot {args.robot}"
+        )
     path = demo_path(robot).astype(np.float32)
     checker = DLGJK.pretrained(robot)
     front = [("LF", "RF")]
@@ -84,44 +91,34 @@ def cmd_demo(args) -> int:
     return 0 if all(r["verdicts_equal"] for r in rows) else 1
 
 
-def _load_robot(args):
-    """`--robot`: a shipped name, a .toml file, `example:NAME` (example-robot-data) or a
-    .urdf file with `--arms "left=left_*,right=right_*"` (and optional --srdf,
-    --package-dir)."""
-    from .. import load_robot
-
-    name = args.robot
-    if name.startswith("example:"):
-        from ..robots.urdf_reader import example_robot
-
-        return example_robot(name.split(":", 1)[1])
-    if name.lower().endswith(".urdf"):
-        if not getattr(args, "arms", None):
-            raise SystemExit(f"{name}: a URDF robot needs --arms 'left=left_*,right=right_*'")
-        arms = {}
-        for item in args.arms.split(","):
-            arm, _, pattern = item.partition("=")
-            arms.setdefault(arm.strip(), []).append(pattern.strip())
-        return load_robot(
-            name,
-            arms=arms,
-            srdf=getattr(args, "srdf", None),
-            package_dirs=getattr(args, "package_dir", None) or (),
-        )
-    return load_robot(name)
-
-
 def cmd_bench(args) -> int:
     from .bench import bench_gjk, format_gjk
 
     if args.what == "urdf":
         from .bench import bench_urdf, format_urdf
 
-        name = "baxter" if args.robot == "four_arm" else args.robot.removeprefix("example:")
-        res = bench_urdf(name, states=args.states or 65_536)
+        if args.robot == "four_arm" and not args.arms:  # the default: a URDF robot is needed
+            args.robot = "example:baxter"
+        robot = robot_from_args(args)
+        if robot.dh is not None:
+            raise ValueError(f"robot {robot.name!r} has no URDF for Pinocchio to read")
+        res = bench_urdf(robot, states=args.states or 65_536)
         print(json.dumps(res, indent=2) if args.json else format_urdf(res))
         return 1 if res["verdict_mismatches"] or res["false_free"] else 0
-    robot = _load_robot(args)
+    robot = robot_from_args(args)
+    if args.what == "gjk":
+        res = bench_gjk(
+            robot,
+            pair=robot.pairs[robot.pair_index(args.pair)] if args.pair else robot.pairs[0],
+            queries=args.queries,
+            states=args.states or 131_072,
+        )
+        print(json.dumps(res, indent=2) if args.json else format_gjk(res))
+        return 0
+    require_grid_robot(
+        robot,
+        f"bench {args.what} times the shipped certified models (use bench gjk or bench urdf)",
+    )
     if args.what == "dlnet":
         from .bench import bench_dlnet, format_dlnet
 
@@ -134,42 +131,78 @@ def cmd_bench(args) -> int:
         res = bench_guard(robot, commands=args.commands)
         print(json.dumps(res, indent=2) if args.json else format_guard(res))
         return 0
-    if args.what == "paper":
-        from .bench_paper import bench_paper, format_paper
+    from .bench_paper import bench_paper, format_paper
 
-        res = bench_paper(
-            robot,
-            pairs=_pairs_arg(robot, args.pair or "all"),
-            states=args.states,
-            data_dir=args.data,
-            progress=not args.no_progress,
-        )
-        if args.plot:
-            from .plotting import plot_fig18
+    res = bench_paper(
+        robot,
+        pairs=_pairs_arg(robot, args.pair or "all"),
+        states=args.states,
+        data_dir=args.data,
+        progress=not args.no_progress,
+    )
+    if args.plot:
+        from .plotting import plot_fig18
 
-            res["fig18"]["plot"] = str(plot_fig18(res["fig18"], robot, args.plot))
-        if not args.json:
-            del res["fig18"]["at_risk"]
-        print(json.dumps(res, indent=2) if args.json else format_paper(res))
-        bad = sum(r["verdict_mismatches"] for r in res["pairs"].values())
-        return 1 if bad else 0
-    if args.what == "gjk":
-        res = bench_gjk(
-            robot,
-            pair=tuple((args.pair or "LF-RF").split("-")),
-            queries=args.queries,
-            states=args.states or 131_072,
-        )
-        print(json.dumps(res, indent=2) if args.json else format_gjk(res))
-    return 0
+        res["fig18"]["plot"] = str(plot_fig18(res["fig18"], robot, args.plot))
+    if not args.json:
+        del res["fig18"]["at_risk"]
+    print(json.dumps(res, indent=2) if args.json else format_paper(res))
+    bad = sum(r["verdict_mismatches"] for r in res["pairs"].values())
+    return 1 if bad else 0
 
 
 def cmd_figure(args) -> int:
     from .plotting import save_home_figure
 
-    pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    save_home_figure(_load_robot(args), args.out)
-    print(f"wrote {args.out}")
+    robot = robot_from_args(args)
+    out = pathlib.Path(args.out or f"{robot.name}_home.png")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_home_figure(robot, str(out))
+    print(json.dumps({"figure": str(out)}) if args.json else f"wrote {out}")
+    return 0
+
+
+def cmd_robot(args) -> int:
+    """List a robot's collision links (URDF: every one, with chain, joint and arm)."""
+    from ..robots.link_survey import survey_links
+
+    if args.file:
+        args.robot = args.file
+    if str(args.robot).lower().endswith(".urdf") or args.robot.startswith("example:"):
+        from .robot_options import parse_arms
+
+        arms = parse_arms(args.arms)
+        path = args.robot
+        if args.robot.startswith("example:"):
+            from ..robots.examples import EXAMPLE_ROBOTS, example_urdf
+
+            name = args.robot.split(":", 1)[1]
+            path = example_urdf(name)
+            arms = arms or EXAMPLE_ROBOTS[name].arms
+        rows = [r._asdict() for r in survey_links(path, arms)]
+    else:
+        robot = robot_from_args(args)
+        rows = [
+            {"link": c.name, "chain": None, "joint": None, "geometry": ["hull"], "arm": c.arm,
+             "below": None}
+            for c in robot.colliders
+        ]  # fmt: skip
+        path = robot.source
+    if args.json:
+        print(json.dumps({"robot": str(path), "links": rows}, indent=2))
+        return 0
+    print(f"{path}: {len(rows)} link(s) with collision geometry")
+    print(f"  {'link':<28} {'arm':<10} {'joint':<36} geometry / chain from the root")
+    for r in rows:
+        arm = r["arm"] or (f"NONE<{r['below']}" if r["below"] else "none")
+        chain = " > ".join(r["chain"]) if r["chain"] else ""
+        print(
+            f"  {r['link']:<28} {arm:<10} {r['joint'] or '(root)':<36} "
+            f"{','.join(r['geometry'])}  {chain}"
+        )
+    left_out = [r["link"] for r in rows if r["below"]]
+    if left_out:
+        print(f"  NONE<ARM: {len(left_out)} collision link(s) below an arm that no arm claims")
     return 0
 
 
@@ -180,7 +213,7 @@ def cmd_dataset(args) -> int:
         import jax
 
         jax.distributed.initialize()
-    robot = _load_robot(args)
+    robot = robot_from_args(args)
     pairs = _pairs_arg(robot, args.pair)
     if robot.dh is None:  # URDF robot: uniform samples, not a motor grid
         from ..learning.sampled import build_sampled_dataset
@@ -280,7 +313,7 @@ def cmd_train(args) -> int:
     from ..learning.model_file import fit_pair_model, save_model, verify_model
     from ..learning.sampled import SAMPLED_CONFIG
 
-    robot = _load_robot(args)
+    robot = robot_from_args(args)
     pairs = _pairs_arg(robot, args.pair)
     sampled = robot.dh is None  # URDF robot: sampled training, statistical bound
     base = SAMPLED_CONFIG if sampled else TrainConfig()  # the one set of defaults each
@@ -334,7 +367,7 @@ def _train_sampled(robot, pairs, cfg, args) -> int:
     from ..learning.model_file import save_model
     from ..learning.sampled import fit_sampled_model
 
-    reports = []
+    reports, missed = [], []
     for pair in pairs:
         model = fit_sampled_model(
             robot,
@@ -346,11 +379,15 @@ def _train_sampled(robot, pairs, cfg, args) -> int:
             seed=cfg.seed,
             progress=not args.no_progress,
         )
-        out = pathlib.Path(args.out_dir) / f"{robot.name}_{'-'.join(pair)}.dlnet"
-        save_model(model, out)
         meta = model.metadata
+        problem = _sampled_problem(meta["statistical_bound"], args.max_false_free_rate)
+        out = pathlib.Path(args.out_dir) / f"{robot.name}_{'-'.join(pair)}.dlnet"
+        if problem:  # a model that fails its own held-out check is not written
+            missed.append(f"{meta['pair']}: {problem}")
+        else:
+            save_model(model, out)
         report = {
-            "model": str(out),
+            "model": None if problem else str(out),
             "pair": meta["pair"],
             "mode": "sampled",
             "inputs": meta["joints"],
@@ -365,7 +402,8 @@ def _train_sampled(robot, pairs, cfg, args) -> int:
             b = meta["statistical_bound"]
             t = meta["threshold"]
             print(
-                f"{meta['pair']} (sampled mode, {len(meta['joints'])} joint inputs): {out}\n"
+                f"{meta['pair']} (sampled mode, {len(meta['joints'])} joint inputs): "
+                f"{'NOT WRITTEN' if problem else out}\n"
                 f"  K {t['k']:.9f} (logit {t['logit_k']:.4f}) from {args.calibrate_states:,} "
                 f"calibration states\n"
                 f"  held out: {b['holdout_states']:,} states, {b['false_free']} false 'free'; "
@@ -375,7 +413,30 @@ def _train_sampled(robot, pairs, cfg, args) -> int:
             )
     if args.json:
         print(json.dumps(reports, indent=2))
-    return 0
+    for line in missed:
+        print(
+            f"NOT SAFE TO USE, no model written: {line}; train again with more samples "
+            f"(--train-states, --calibrate-states) or more hard-example rounds (--hard-rounds)",
+            file=sys.stderr,
+        )
+    return 3 if missed else 0
+
+
+def _sampled_problem(bound: dict, max_rate: float | None) -> str | None:
+    """Why a sampled model's held-out check fails (None: it passes): any held-out
+    false "free", or an upper bound above `max_rate`."""
+    if bound["false_free"]:
+        return (
+            f"{bound['false_free']} of {bound['holdout_states']:,} held-out colliding "
+            f"states called free"
+        )
+    if max_rate is not None and bound["false_free_rate_upper"] > max_rate:
+        return (
+            f"false-'free' rate bound {bound['false_free_rate_upper']:.2e} exceeds "
+            f"--max-false-free-rate {max_rate:.2e} (it is 3 / held-out states: raise "
+            f"--holdout-states)"
+        )
+    return None
 
 
 def _model_report(path, model, check) -> dict:
@@ -410,7 +471,12 @@ def _format_model(r: dict) -> str:
 def cmd_verify(args) -> int:
     from ..learning.model_file import load_model, model_path, verify_model
 
-    robot = _load_robot(args)
+    robot = robot_from_args(args)
+    require_grid_robot(
+        robot,
+        "verify re-checks certified grid models; a URDF robot's models are sampled, "
+        "and dlgjk train checks their statistical bound on held-out states",
+    )
     pairs = _pairs_arg(robot, args.pair)
     reports, ok = [], True
     for pair in pairs:
@@ -497,9 +563,17 @@ def cmd_check(args) -> int:
     from ..checking.paths import check_path
     from ..learning.cascade import DLGJK
 
-    robot = _load_robot(args)
+    robot = robot_from_args(args)
     q = read_path_csv(robot, args.path, motor_units=args.motor_units)
-    checker = None if args.exact else DLGJK.pretrained(robot)
+    from ..learning.model_file import model_path
+
+    shipped = robot.dh is not None and all(model_path(robot, p).is_file() for p in robot.pairs)
+    checker = DLGJK.pretrained(robot) if shipped and not args.exact else None
+    if not shipped and not args.exact and not args.json:
+        print(
+            f"(robot {robot.name!r} has no shipped certified DLNet models: "
+            "exact GJK on every state)"
+        )
     res = check_path(
         robot,
         q,
@@ -516,6 +590,7 @@ def cmd_check(args) -> int:
         "gjk_calls": {"-".join(p): int(c) for p, c in zip(robot.pairs, res.gjk_calls, strict=True)},
         "collision": res.collision.astype(int).tolist(),
         "certified": res.certified,
+        "checker": "dlgjk" if checker is not None else "exact",
     }
     if args.segments:
         out["uncertified_segments"] = res.uncertified

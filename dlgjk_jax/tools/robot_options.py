@@ -1,0 +1,122 @@
+"""The robot options every `dlgjk` command takes, and the one loader behind them.
+
+    --robot NAME | FILE.toml | FILE.urdf | example:NAME
+    --arms NAME=PATTERN[,PATTERN...][,NAME=PATTERN...]   (repeatable)
+    --srdf FILE | package
+    --package-dir FOLDER                                  (repeatable)
+    --self-collision
+
+`--arms` groups a URDF's links into arms by shell-style patterns over link names: an
+item `NAME=PATTERN` starts the arm NAME, a following item without `=` adds a pattern
+to it, and `--arms` may be repeated (`--arms left=arm_left_*,hand_left_* --arms
+right=arm_right_*,hand_right_*`). An example robot has its own arms; `--arms`
+replaces them. `--srdf package` takes an example robot's own SRDF.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+ARMS_HELP = (
+    "URDF arm groups: NAME=PATTERN[,PATTERN...], shell-style patterns over link names; "
+    "an item without '=' adds a pattern to the arm before it; repeatable. "
+    "Example: --arms left=arm_left_*,hand_left_* --arms right=arm_right_*,hand_right_*"
+)
+
+
+def robot_parser() -> argparse.ArgumentParser:
+    """A parent parser holding the robot options (`argparse` `parents=[...]`)."""
+    parent = argparse.ArgumentParser(add_help=False)
+    group = parent.add_argument_group("robot")
+    group.add_argument(
+        "--robot",
+        default="four_arm",
+        help="a shipped name (four_arm), FILE.toml, FILE.urdf (with --arms) or "
+        "example:NAME (example-robot-data: baxter, pr2, tiago_dual, talos, ...)",
+    )
+    group.add_argument("--arms", action="append", metavar="NAME=PATTERN,...", help=ARMS_HELP)
+    group.add_argument(
+        "--srdf",
+        metavar="FILE",
+        help="URDF: SRDF whose <disable_collisions> pairs are skipped "
+        "('package': an example robot's own)",
+    )
+    group.add_argument(
+        "--package-dir",
+        action="append",
+        metavar="FOLDER",
+        help="URDF: a folder holding the packages of package:// meshes (repeatable; the "
+        "installed example-robot-data is always searched)",
+    )
+    group.add_argument(
+        "--self-collision", action="store_true", help="URDF: also check each arm against itself"
+    )
+    return parent
+
+
+def parse_arms(values: list[str] | None) -> dict[str, list[str]] | None:
+    """`{arm: [patterns]}` from the `--arms` values (see the module docstring).
+
+    Raises:
+      ValueError: an empty pattern, or a pattern before any `NAME=`.
+    """
+    if not values:
+        return None
+    arms: dict[str, list[str]] = {}
+    arm = None
+    for value in values:
+        for item in value.split(","):
+            name, eq, pattern = item.partition("=")
+            if not eq:
+                pattern = name
+            else:
+                arm = name.strip()
+                if not arm:
+                    raise ValueError(f"--arms {value!r}: an arm name is empty")
+            if arm is None:
+                raise ValueError(f"--arms {value!r}: {item!r} comes before any NAME=PATTERN")
+            pattern = pattern.strip()
+            if not pattern:
+                raise ValueError(f"--arms {value!r}: arm {arm!r} has an empty pattern")
+            arms.setdefault(arm, []).append(pattern)
+    return arms
+
+
+def robot_from_args(args):
+    """The `Robot` the robot options of `args` name (one loader for every command).
+
+    Raises:
+      ValueError (RobotFileError), KeyError, ImportError: bad options or files; the
+        message names the option or file.
+    """
+    from ..robots.io import load_robot
+
+    options = {
+        "arms": parse_arms(getattr(args, "arms", None)),
+        "srdf": getattr(args, "srdf", None),
+        "package_dirs": getattr(args, "package_dir", None),
+        "self_collision": getattr(args, "self_collision", False),
+    }
+    is_example = str(args.robot).startswith("example:")
+    if options["srdf"] == "package":
+        if not is_example:
+            raise ValueError("--srdf package: only an example:NAME robot has its own SRDF")
+        options["srdf"] = True
+    if is_example or str(args.robot).lower().endswith(".urdf"):
+        return load_robot(args.robot, **{k: v for k, v in options.items() if v is not None})
+    flags = {"arms": "--arms", "srdf": "--srdf", "package_dirs": "--package-dir"}
+    given = [flags.get(k, "--self-collision") for k, v in options.items() if v]
+    if given:
+        raise ValueError(f"--robot {args.robot}: {', '.join(given)} apply to URDF robots only")
+    return load_robot(args.robot)
+
+
+def require_grid_robot(robot, why: str) -> None:
+    """Refuse, in one line, a command that serves robots with a motor grid and shipped
+    certified models (four_arm and TOML robots like it) only.
+
+    Raises:
+      ValueError: naming the robot, why and what to use instead.
+    """
+    if robot.dh is None:
+        raise ValueError(f"robot {robot.name!r} is a URDF robot: {why}")
