@@ -25,6 +25,7 @@ from .robots.types import Link as Link
 from .robots.types import Robot as Robot
 from .robots.types import RobotFileError as RobotFileError
 from .robots.examples import example_robot as example_robot
+from .robots.examples import example_urdf as example_urdf
 from .robots.urdf_reader import robot_from_urdf as robot_from_urdf
 
 # checking

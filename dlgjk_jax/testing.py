@@ -133,9 +133,7 @@ class PinocchioReference:
             dirs.append(str(example_robot_share()))
         except ImportError:
             pass
-        geometry = pin.buildGeomFromUrdf(
-            self.model, robot.source, pin.COLLISION, package_dirs=dirs
-        )
+        geometry = pin.buildGeomFromUrdf(self.model, robot.source, pin.COLLISION, package_dirs=dirs)
         link_of = [self.model.frames[o.parentFrame].name for o in geometry.geometryObjects]
         owner_of = {}
         for p, (arm_a, arm_b) in enumerate(robot.pairs):

@@ -26,22 +26,95 @@ class ExampleRobot(NamedTuple):
     """`{arm: [link name patterns]}` (`fnmatch`), as `robot_from_urdf` takes them."""
 
 
+def _arms(left: list[str], right: list[str]) -> dict:
+    return {"left": left, "right": right}
+
+
 EXAMPLE_ROBOTS = {
     "baxter": ExampleRobot(
         "baxter_description/urdf/baxter.urdf",
         "baxter_description/srdf/baxter_manipulation.srdf",
-        {"left": ["left_*"], "right": ["right_*"]},
+        _arms(["left_*", "l_gripper_*"], ["right_*", "r_gripper_*"]),
     ),
     "pr2": ExampleRobot(
         "pr2_description/urdf/pr2.urdf",
         "pr2_description/srdf/pr2.srdf",
-        {"left": ["l_*"], "right": ["r_*"]},
+        _arms(["l_*"], ["r_*"]),
+    ),
+    "tiago_dual": ExampleRobot(
+        "tiago_description/robots/tiago_dual.urdf",
+        None,
+        _arms(
+            ["arm_left_*", "wrist_left_*", "hand_left_*"],
+            ["arm_right_*", "wrist_right_*", "hand_right_*"],
+        ),
+    ),
+    "talos": ExampleRobot(
+        "talos_data/robots/talos_reduced.urdf",
+        "talos_data/srdf/talos.srdf",
+        _arms(
+            ["arm_left_*", "wrist_left_*", "gripper_left_*"],
+            ["arm_right_*", "wrist_right_*", "gripper_right_*"],
+        ),
+    ),
+    "talos_full": ExampleRobot(
+        "talos_data/robots/talos_full_v2.urdf",
+        "talos_data/srdf/talos.srdf",
+        _arms(
+            ["arm_left_*", "wrist_left_*", "gripper_left_*"],
+            ["arm_right_*", "wrist_right_*", "gripper_right_*"],
+        ),
+    ),
+    "romeo": ExampleRobot(
+        "romeo_description/urdf/romeo.urdf",
+        "romeo_description/srdf/romeo.srdf",
+        _arms(
+            ["LShoulder*", "LElbow*", "LWrist*", "l_wrist", "LFinger*", "LThumb*"],
+            ["RShoulder*", "RElbow*", "RWrist*", "r_wrist", "RFinger*", "RThumb*"],
+        ),
+    ),
+    "icub": ExampleRobot(
+        "icub_description/robots/icub.urdf",
+        "icub_description/srdf/icub.srdf",
+        _arms(
+            ["l_shoulder_*", "l_upper_arm", "l_elbow_*", "l_forearm", "l_wrist_*", "l_hand"],
+            ["r_shoulder_*", "r_upper_arm", "r_elbow_*", "r_forearm", "r_wrist_*", "r_hand"],
+        ),
+    ),
+    "g1": ExampleRobot(
+        "g1_description/urdf/g1_29dof_with_hand_rev_1_0.urdf",
+        None,
+        _arms(
+            ["left_shoulder_*", "left_elbow_*", "left_wrist_*", "left_hand_*"],
+            ["right_shoulder_*", "right_elbow_*", "right_wrist_*", "right_hand_*"],
+        ),
+    ),
+    "centauro": ExampleRobot(
+        "centauro_description/urdf/centauro.urdf",
+        "centauro_description/srdf/centauro.srdf",
+        _arms(["arm1_*", "ball1"], ["arm2_*", "ball2"]),
+    ),
+    "tiago_pro": ExampleRobot(
+        "tiago_pro_description/robots/tiago_pro.urdf",
+        None,
+        _arms(["arm_left_*", "gripper_left_*"], ["arm_right_*", "gripper_right_*"]),
+    ),
+    "alex": ExampleRobot(
+        "alex_description/urdf/alex_sake_hands.urdf",
+        "alex_description/srdf/alex_sake_hands.srdf",
+        _arms(["Left*"], ["Right*"]),
     ),
 }
-"""Example robots by name. Baxter: `left_*` / `right_*` are the 11 links of each arm
-with collision elements, shoulder to gripper base (121 left-against-right collider
-pairs). PR2: `l_*` / `r_*` are its arms with grippers (mesh colliders; mimic finger
-joints; both arms ride the shared torso lift)."""
+"""Example robots by name; each arm runs from the shoulder to the fingertips (every
+collision link below the arm's first joint; `dlgjk robot --robot example:NAME` lists
+them). Colliders per arm and left-against-right collider pairs (without an SRDF):
+baxter 17, 289 (cylinders, finger boxes; prismatic mimic fingers); pr2 13, 169 (meshes;
+a torso lift both arms ride; mimic fingers); tiago_dual 47, 2,209 (hands of 36 joints;
+a shared torso lift; 87 joints in q); talos 17, 289 (meshes; the grippers' joints are
+fixed in this reduced model); talos_full the same with mimic gripper joints and
+`package:///` mesh URIs; romeo 17, 289 (DAE meshes; mimic fingers); icub 5, 25; g1 15,
+225 (hands); centauro 7, 49 (mm meshes scaled 0.001); tiago_pro 14, 196 (mimic
+grippers); alex 12, 144 (OBJ meshes, two-finger grippers)."""
 
 
 def example_robot_share() -> pathlib.Path:
@@ -85,7 +158,8 @@ def example_robot(name: str = "baxter", *, srdf=False, arms=None, **options) -> 
       srdf: True: apply the package's SRDF disabled pairs; a path: that SRDF; False:
         none.
       arms: arm groups to use instead of the robot's own (`robot_from_urdf`'s `arms`).
-      **options: passed to `robot_from_urdf` (`self_collision=True`, `package_dirs`).
+      **options: passed to `robot_from_urdf` (`self_collision=True`, `package_dirs`;
+        `name` defaults to the key).
 
     Raises:
       KeyError: an unknown name. ImportError: example-robot-data is not installed.
@@ -100,4 +174,5 @@ def example_robot(name: str = "baxter", *, srdf=False, arms=None, **options) -> 
         if entry.srdf is None:
             raise RobotFileError(f"example robot {name!r} ships no SRDF")
         srdf = example_robot_share() / "example-robot-data" / "robots" / entry.srdf
+    options.setdefault("name", name)  # the key, not the URDF's <robot name>
     return robot_from_urdf(urdf, arms=arms or entry.arms, srdf=srdf or None, **options)

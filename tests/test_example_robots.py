@@ -1,0 +1,74 @@
+"""Every example robot by name, judged by Pinocchio + coal on the URDF's original
+collision geometry (boxes, cylinders, spheres, triangle meshes as Pinocchio builds
+them), not on our hulls.
+
+Our hulls contain the original shapes, so every state in which the original geometry
+of two arms collides must be "collision" for us: on uniform states, and on states
+bisected (by the judge) to within a few tenths of a millimetre of contact.
+Needs the `robots` extra; skipped without it.
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pinocchio", reason="the 'robots' extra is not installed")
+
+import dlgjk_jax  # noqa: E402
+from dlgjk_jax.robots import examples  # noqa: E402
+from dlgjk_jax.testing import PinocchioReference  # noqa: E402
+from dlgjk_jax.tools import cli  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+try:
+    examples.example_robot_share()
+except ImportError as err:
+    pytest.skip(str(err), allow_module_level=True)
+
+UNIFORM = 3000  # judged uniform states (our check sees the first CHECKED of them)
+CHECKED = 600
+NEAR = 120  # segments bisected towards contact
+BISECTIONS = 14
+
+
+def near_contact(ref, q_free, q_hit, steps: int = BISECTIONS):
+    """(colliding side, free side), each (n, n_joints): the judge's own contact
+    bracketed along each segment from a free to a colliding state."""
+    lo, hi = q_free.copy(), q_hit.copy()
+    for _ in range(steps):
+        mid = (lo + hi) / 2
+        hit = ref.collisions(mid).any(1)
+        hi = np.where(hit[:, None], mid, hi)
+        lo = np.where(hit[:, None], lo, mid)
+    return hi, lo
+
+
+@pytest.mark.parametrize("name", sorted(examples.EXAMPLE_ROBOTS))
+def test_example_robot_never_calls_a_colliding_state_free(name):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the arms cover the hands: nothing unclaimed
+        robot = examples.example_robot(name)
+    ref = PinocchioReference(robot, geometry="original")
+    assert len(ref.pair_owner) >= sum(len(robot.collider_pairs(*p)) for p in robot.pairs)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(*robot.sample_range, (UNIFORM, robot.n_joints))
+    hit = ref.collisions(q).any(1)
+    free_q, hit_q = q[~hit], q[hit]
+    assert len(hit_q) >= 3, f"{name}: too few colliding uniform states to bracket contact"
+    k = min(NEAR, len(hit_q), len(free_q))
+    sides = near_contact(ref, free_q[:k], hit_q[rng.integers(0, len(hit_q), k)])
+    states = np.concatenate([q[:CHECKED], *sides])
+    theirs = ref.collisions(states)
+    ours = dlgjk_jax.exact_check(robot, states.astype(np.float32))
+    false_free = theirs & ~ours.pair_collision
+    assert not false_free.any(), f"{name}: {false_free.any(1).sum()} colliding states called free"
+    assert theirs[CHECKED : CHECKED + k].any(1).all()  # the bracket's colliding side
+
+
+def test_every_example_robot_is_listed_by_the_cli(capsys):
+    for name in examples.EXAMPLE_ROBOTS:
+        assert cli.main(["robot", "--robot", f"example:{name}", "--json"]) == 0
+        out = capsys.readouterr().out
+        assert '"below": "left"' not in out and '"below": "right"' not in out, name

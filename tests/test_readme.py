@@ -1,0 +1,28 @@
+"""The snippets of the README and of docs/urdf.md run as written, in order, one
+namespace per file (as a reader pastes them into one session)."""
+
+import importlib.util
+import pathlib
+import re
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+ROOT = pathlib.Path(__file__).parent.parent
+
+
+def python_blocks(path: pathlib.Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+
+
+@pytest.mark.parametrize("doc", ["README.md", "docs/urdf.md"])
+def test_snippets_run_as_written(doc):
+    blocks = python_blocks(ROOT / doc)
+    assert blocks, f"{doc} has no python snippets"
+    urdf = [("load_robot(urdf" in b or "example" in b) for b in blocks]
+    if any(urdf) and importlib.util.find_spec("pinocchio") is None:
+        pytest.skip("URDF snippets need the 'robots' extra (example-robot-data)")
+    namespace: dict = {}
+    for block in blocks:
+        exec(compile(block, doc, "exec"), namespace)  # noqa: S102
