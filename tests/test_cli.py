@@ -173,9 +173,9 @@ def test_paper_mode_fails_verification_off_the_grid(coarse, coarse_data, tmp_pat
 @pytest.mark.slow
 def test_bench_urdf_agrees_with_pinocchio():
     pytest.importorskip("pinocchio", reason="Pinocchio is in the 'robots' extra")
-    rc, res = run_json(["bench", "urdf", "--robot", "baxter", "--states", "2048"])
+    rc, res = run_json(["bench", "urdf", "--robot", "example:baxter", "--states", "2048"])
     assert rc == 0
-    assert res["collider_pairs"] == 121
+    assert res["collider_pairs"] == 289
     assert res["verdict_mismatches"] == 0 and res["false_free"] == 0
     assert res["exact_check_states_per_s"] > 0 and res["compute_distances_states_per_s"] > 0
 

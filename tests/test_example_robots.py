@@ -8,6 +8,7 @@ bisected (by the judge) to within a few tenths of a millimetre of contact.
 Needs the `robots` extra; skipped without it.
 """
 
+import json
 import warnings
 
 import numpy as np
@@ -19,6 +20,9 @@ import dlgjk_jax  # noqa: E402
 from dlgjk_jax.robots import examples  # noqa: E402
 from dlgjk_jax.testing import PinocchioReference  # noqa: E402
 from dlgjk_jax.tools import cli  # noqa: E402
+
+from .test_cli import run_cli  # noqa: E402
+from .test_false_free import _path_file  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -64,7 +68,10 @@ def test_example_robot_never_calls_a_colliding_state_free(name):
     ours = dlgjk_jax.exact_check(robot, states.astype(np.float32))
     false_free = theirs & ~ours.pair_collision
     assert not false_free.any(), f"{name}: {false_free.any(1).sum()} colliding states called free"
-    assert theirs[CHECKED : CHECKED + k].any(1).all()  # the bracket's colliding side
+    # The bracket's colliding side collided when the bisection judged it; coal's GJK
+    # warm-starts from the previous query, so micrometres from contact a second look
+    # in another order may differ: the first verdict counts as well.
+    assert ours.collision[CHECKED : CHECKED + k].all(), f"{name}: a bracketed contact called free"
 
 
 def test_every_example_robot_is_listed_by_the_cli(capsys):
@@ -72,3 +79,37 @@ def test_every_example_robot_is_listed_by_the_cli(capsys):
         assert cli.main(["robot", "--robot", f"example:{name}", "--json"]) == 0
         out = capsys.readouterr().out
         assert '"below": "left"' not in out and '"below": "right"' not in out, name
+
+
+def test_every_command_takes_example_talos(tmp_path):
+    """`--robot example:talos` on every command: it runs, or says in one line why not.
+    `check`'s verdicts are judged by Pinocchio on the original geometry."""
+    talos = ["--robot", "example:talos", "--no-progress"]
+    robot = examples.example_robot("talos")
+    ref = PinocchioReference(robot, geometry="original")
+    rng = np.random.default_rng(1)
+    q = rng.uniform(*robot.sample_range, (400, robot.n_joints))
+    hit = ref.collisions(q).any(1)
+    q = np.concatenate([q[hit][:20], q[~hit][:20]])
+    csv = _path_file(tmp_path / "talos.csv", robot, q)
+    rc, out, _ = run_cli(["check", str(csv), *talos, "--json"])
+    res = json.loads(out)
+    assert res["checker"] == "exact" and rc == (3 if hit.any() else 0)
+    ours = np.array(res["collision"], bool)
+    assert not (ref.collisions(q).any(1) & ~ours).any()  # no false "free"
+    runs = {
+        "robot": ["robot"],
+        "figure": ["figure", "--out", str(tmp_path / "talos.png")],
+        "dataset": ["dataset", "--samples", "2000", "--out", str(tmp_path)],
+        "bench gjk": ["bench", "gjk", "--queries", "500", "--states", "512"],
+        "bench urdf": ["bench", "urdf", "--states", "512"],
+    }
+    for name, args in runs.items():
+        rc, _, err = run_cli([*args, *talos, "--json"])
+        assert rc == 0, (name, err)
+    sizes = ["--train-states", "3000", "--calibrate-states", "3000", "--holdout-states", "3000"]
+    rc, out, err = run_cli(["train", *sizes, "--epochs", "1", "--out-dir", str(tmp_path), *talos])
+    assert rc in (0, 3), err
+    for args in (["demo"], ["verify"], ["bench", "paper"], ["bench", "guard"], ["bench", "dlnet"]):
+        rc, _, err = run_cli([*args, *talos])
+        assert rc == 2 and err.count("\n") == 1 and "'talos'" in err, (args, err)

@@ -1,4 +1,6 @@
-"""Real dual-arm robots (Baxter, PR2, from example-robot-data) against Pinocchio + coal.
+"""Real dual-arm robots (Baxter, PR2, from example-robot-data) against Pinocchio + coal
+on our hulls (tests/test_example_robots.py judges every example robot on its original
+geometry).
 
 Pinocchio reads the same URDF with its own parser and kinematics; its geometry model
 holds our hulls on the same links with the same collider pairs
@@ -57,10 +59,14 @@ def test_pr2_loads_with_its_shared_torso_and_mimic_fingers():
 
 
 def test_baxter_loads_with_its_arm_groups(baxter):
-    assert baxter.n_joints == 14
-    assert {n[:-3] for n in baxter.joint_names} == {"left", "right"}
-    assert len(baxter.colliders) == 22
-    assert len(baxter.collider_pairs("left", "right")) == 121
+    """Each arm from the shoulder to the fingertips: 7 joints and a prismatic finger
+    (its twin is a mimic joint), 17 colliders."""
+    assert baxter.n_joints == 16
+    arms = {n[:-3] for n in baxter.joint_names[:14]}
+    assert arms == {"left", "right"}
+    assert baxter.joint_names[14:] == ("l_gripper_l_finger_joint", "r_gripper_l_finger_joint")
+    assert len(baxter.colliders) == 34
+    assert len(baxter.collider_pairs("left", "right")) == 289
     assert all(4 <= len(c.points) <= 64 for c in baxter.colliders)
 
 
@@ -117,5 +123,5 @@ def test_srdf_disables_the_pairs_pinocchio_removes(reference, tmp_path):
                    f"{ours.colliders[j].arm}/{ours.colliders[j].name}"))
         for i, j in ours.collider_pairs("left", "right")
     }  # fmt: skip
-    assert len(theirs) < 121
+    assert len(theirs) < 289
     assert names == theirs

@@ -11,6 +11,7 @@ import dlgjk_jax
 from dlgjk_jax.robots.link_survey import survey_links
 from dlgjk_jax.robots.types import RobotFileError
 from dlgjk_jax.robots.urdf_reader import UnclaimedLinksWarning, urdf_colliders
+from dlgjk_jax.tools import cli
 from dlgjk_jax.tools.robot_options import parse_arms
 
 from .robot_files import ARMS, TWO_ARMS
@@ -157,3 +158,23 @@ def test_the_link_lister_shows_chain_joint_and_arm(twin_file):
     assert rc == 0
     listed = {r["link"]: r for r in json.loads(out)["links"]}
     assert listed["l_hand"]["below"] == "left" and listed["r_finger"]["geometry"] == ["box"]
+
+
+@pytest.mark.parametrize("command", COMMANDS, ids=lambda c: "-".join(c))
+def test_every_command_refuses_bad_options_in_one_line(command, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main([*command, "--no-such-option"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--no-such-option" in err, err
+
+
+@pytest.mark.parametrize(
+    "args", [["dataset", "--chunk-size", "0"], ["bench", "gjk", "--states", "-3"],
+             ["train", "--epochs", "x"]], ids=lambda a: a[0]
+)  # fmt: skip
+def test_counts_must_be_positive(args, capsys):
+    with pytest.raises(SystemExit):
+        cli.main(args)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and args[-2] in err, err

@@ -19,6 +19,24 @@ from . import commands
 from .robot_options import robot_parser
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: `dlgjk CMD: error: ... (see dlgjk CMD --help)`."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def positive(text: str) -> int:
+    """An argparse type: an integer > 0 (a count of states, queries, epochs...)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{value} must be positive")
+    return value
+
+
 def _output_options() -> argparse.ArgumentParser:
     parent = argparse.ArgumentParser(add_help=False)
     parent.add_argument("--json", action="store_true", help="machine-readable output")
@@ -33,15 +51,17 @@ def _add_bench(sub, parents) -> None:
         "what",
         choices=["paper", "gjk", "dlnet", "guard", "urdf"],
         help="paper: Tables 3-8 and Fig. 18 with baselines; gjk: GJK vs coal; "
-        "dlnet: inference over the grid; guard: single-command latency; urdf: an "
-        "example-robot-data robot (--robot baxter) against Pinocchio + coal",
+        "dlnet: inference over the grid; guard: single-command latency; urdf: a "
+        "URDF robot (default --robot example:baxter) against Pinocchio + coal",
     )
-    bench.add_argument("--pair", help="arm pair (gjk: default LF-RF; paper: default all)")
-    bench.add_argument("--queries", type=int, default=200_000, help="gjk: GJK queries")
-    bench.add_argument("--commands", type=int, default=2000, help="guard: commands per kind")
+    bench.add_argument(
+        "--pair", help="arm pair (gjk: default the first, LF-RF; paper: default all)"
+    )
+    bench.add_argument("--queries", type=positive, default=200_000, help="gjk: GJK queries")
+    bench.add_argument("--commands", type=positive, default=2000, help="guard: commands per kind")
     bench.add_argument(
         "--states",
-        type=int,
+        type=positive,
         help="paper: uniform sample of grid states per pair (default: the whole grid); "
         "gjk: exact_check states (default 131072); urdf: random states (default 65536)",
     )
@@ -57,7 +77,7 @@ def _add_dataset(sub, parents) -> None:
     data.add_argument("--pair", help="arm pair, e.g. LF-RF, or 'all' (default: the first)")
     data.add_argument("--out", default="datasets", help="output folder")
     data.add_argument("--space-col", action="store_true", help="the full four-joint grid")
-    data.add_argument("--chunk-size", type=int, default=65536, help="states per chunk")
+    data.add_argument("--chunk-size", type=positive, default=65536, help="states per chunk")
     data.add_argument("--dtype", choices=["float32", "float16"], default="float32")
     data.add_argument(
         "--check-samples",
@@ -70,7 +90,7 @@ def _add_dataset(sub, parents) -> None:
     data.add_argument(
         "--distributed", action="store_true", help="call jax.distributed.initialize() (multi-host)"
     )
-    data.add_argument("--samples", type=int, default=1_000_000, help="URDF: sampled states")
+    data.add_argument("--samples", type=positive, default=1_000_000, help="URDF: sampled states")
     data.add_argument("--seed", type=int, default=0, help="URDF: sampling seed")
     data.set_defaults(func=commands.cmd_dataset)
 
@@ -87,8 +107,8 @@ def _add_train(sub, parents) -> None:
     train.add_argument("--mode", choices=["certified", "paper"], default="certified")
     sampled = ",".join(map(str, SAMPLED_CONFIG.hidden))
     train.add_argument("--hidden", help=f"hidden layer sizes (default 12,24,6; URDF {sampled})")
-    train.add_argument("--epochs", type=int, help=f"default 30 (URDF {SAMPLED_CONFIG.epochs})")
-    train.add_argument("--batch-size", type=int, help="default 1024")
+    train.add_argument("--epochs", type=positive, help=f"default 30 (URDF {SAMPLED_CONFIG.epochs})")
+    train.add_argument("--batch-size", type=positive, help="default 1024")
     train.add_argument("--lr", type=float, help="SGD learning rate (default 0.05)")
     train.add_argument("--unsafe-weight", type=float, help="loss weight of not-free states")
     train.add_argument(
@@ -106,14 +126,16 @@ def _add_train(sub, parents) -> None:
         "(any held-out false 'free' always exits 3)",
     )
     for kind, n in SAMPLED_STATES.items():
-        train.add_argument(f"--{kind}-states", type=int, default=n, help=f"URDF (default {n:,})")
+        train.add_argument(
+            f"--{kind}-states", type=positive, default=n, help=f"URDF (default {n:,})"
+        )
     train.set_defaults(func=commands.cmd_train)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The `dlgjk` argument parser (one sub-command per job)."""
-    parser = argparse.ArgumentParser(prog="dlgjk", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="dlgjk", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     both = [robot_parser(), _output_options()]
     demo = sub.add_parser("demo", parents=both, help="check a planned 800-state path of four_arm")
     demo.set_defaults(func=commands.cmd_demo)
