@@ -177,6 +177,7 @@ def test_bench_urdf_agrees_with_pinocchio():
     assert rc == 0
     assert res["collider_pairs"] == 289
     assert res["verdict_mismatches"] == 0 and res["false_free"] == 0
+    assert res["original_false_free"] == 0 and res["original_geometry_pairs"] >= 289
     assert res["exact_check_states_per_s"] > 0 and res["compute_distances_states_per_s"] > 0
 
 

@@ -178,3 +178,24 @@ def test_counts_must_be_positive(args, capsys):
         cli.main(args)
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and args[-2] in err, err
+
+
+@pytest.mark.slow
+def test_check_takes_a_urdf_file_with_arms(twin_file, tmp_path, rng):
+    """`dlgjk check --robot FILE.urdf --arms ...` checks by exact GJK; its verdicts
+    against coal's float64 distances wherever they are clear of contact."""
+    from dlgjk_jax.testing import coal_pair_distances
+
+    from .test_false_free import _path_file
+
+    robot = dlgjk_jax.load_robot(twin_file, arms=ARMS)
+    q = rng.uniform(*robot.sample_range, (60, robot.n_joints))
+    csv = _path_file(tmp_path / "twin.csv", robot, q)
+    arms = ["--arms", "left=l_*", "--arms", "right=r_upper,r_fore,r_finger"]
+    rc, out, err = run_cli(["check", str(csv), "--robot", twin_file, *arms, "--json"])
+    res = json.loads(out)
+    assert res["checker"] == "exact" and res["states"] == 60, err
+    d = np.array([coal_pair_distances(robot, s).min() for s in q])
+    clear = np.abs(d) > 1e-3
+    np.testing.assert_array_equal(np.array(res["collision"], bool)[clear], d[clear] <= 0)
+    assert rc == (3 if any(res["collision"]) else 0)

@@ -162,6 +162,17 @@ def format_gjk(res: dict) -> str:
         ]
     rows += [
         (f"exact_check states/s ({res['pair']})", f"{res['exact_check_states_per_s']:,.0f}"),
+        (
+            f"Pinocchio computeCollisions, original geometry "
+            f"({res['original_geometry_pairs']} pairs), states/s",
+            f"{res['original_collisions_states_per_s']:,.0f}",
+        ),
+        ("ratio exact_check / original-geometry loop", f"{res['over_original_collisions']:.2f}x"),
+        (
+            f"original geometry colliding, ours free ({res['original_checked_states']:,} "
+            f"states; must be 0)",
+            f"{res['original_false_free']}",
+        ),
         ("exact_check compile time (s)", f"{res['exact_check_compile_s']:.1f}"),
     ]
     if "exact_check_over_coal" in res:
@@ -369,7 +380,9 @@ def bench_urdf(robot: Robot, *, states: int = 65_536, threads: int = 2, seed: in
     Peers (one state per call unless stated, from Python): `computeDistances` (all
     pair distances, like `exact_check`), `computeCollisions` (verdicts, all pairs), and
     `computeCollisionsInParallel` over a GeometryPool of `threads` C++ threads (whole
-    batch in one call, stops at a state's first colliding pair).
+    batch in one call, stops at a state's first colliding pair); and `computeCollisions`
+    on the URDF's original collision geometry (what a user would run without our
+    hulls), which also judges our verdicts: no state it calls colliding may be free.
     """
     from ..testing import PinocchioReference
 
@@ -397,7 +410,16 @@ def bench_urdf(robot: Robot, *, states: int = 65_536, threads: int = 2, seed: in
     unsafe = differ[~ours.collision[differ]]  # we say free, Pinocchio collides
     n_pairs = sum(len(robot.collider_pairs(*p)) for p in robot.pairs)
     rate = states / t_ours
+    orig = PinocchioReference(robot, geometry="original")  # what a user would run
+    orig_configs = configs[:, : min(states, 5_000)]
+    t_orig = _best_of(lambda: orig.collision_loop(orig_configs), 2)
+    orig_hit = orig.collisions(q[:check]).any(1)
     return {
+        "original_geometry_pairs": len(orig.pair_owner),
+        "original_collisions_states_per_s": orig_configs.shape[1] / t_orig,
+        "over_original_collisions": rate / (orig_configs.shape[1] / t_orig),
+        "original_false_free": int(np.sum(orig_hit & ~ours.collision[:check])),
+        "original_checked_states": check,
         "robot": robot.name,
         "device": str(jax.devices()[0]),
         "n_devices": jax.device_count(),
@@ -447,6 +469,17 @@ def format_urdf(res: dict) -> str:
         (
             "ratio exact_check / computeCollisionsInParallel",
             f"{res['over_collisions_parallel']:.2f}x",
+        ),
+        (
+            f"Pinocchio computeCollisions, original geometry "
+            f"({res['original_geometry_pairs']} pairs), states/s",
+            f"{res['original_collisions_states_per_s']:,.0f}",
+        ),
+        ("ratio exact_check / original-geometry loop", f"{res['over_original_collisions']:.2f}x"),
+        (
+            f"original geometry colliding, ours free ({res['original_checked_states']:,} "
+            f"states; must be 0)",
+            f"{res['original_false_free']}",
         ),
         ("exact_check compile time (s)", f"{res['exact_check_compile_s']:.1f}"),
         ("colliding states", f"{res['colliding_fraction']:.1%}"),

@@ -104,7 +104,9 @@ def cmd_bench(args) -> int:
             raise ValueError(f"robot {robot.name!r} has no URDF for Pinocchio to read")
         res = bench_urdf(robot, states=args.states or 65_536)
         print(json.dumps(res, indent=2) if args.json else format_urdf(res))
-        return 1 if res["verdict_mismatches"] or res["false_free"] else 0
+        return (
+            1 if res["verdict_mismatches"] or res["false_free"] or res["original_false_free"] else 0
+        )
     robot = robot_from_args(args)
     if args.what == "gjk":
         res = bench_gjk(
