@@ -148,6 +148,23 @@ def test_dataset_and_train_for_a_urdf_robot(twin, tmp_path, capsys):
     assert (
         load_model(report["model"], robot).metadata["statistical_bound"]["holdout_states"] == 5000
     )
+    # A bound that misses --max-false-free-rate: exit 3, what to do, and no model.
+    out_dir = tmp_path / "strict"
+    rest[rest.index("--out-dir") + 1] = str(out_dir)
+    strict = ["--max-false-free-rate", "1e-5"]  # 3 / 5000 held-out states is 6e-4
+    rc = cli.main(["train", "--robot", str(twin), "--arms", arms, *sizes, *rest, *strict])
+    err = capsys.readouterr().err
+    assert rc == 3 and "--holdout-states" in err and "no model written" in err
+    assert not list(out_dir.glob("*.dlnet"))
+
+
+def test_train_names_held_out_false_free_verdicts():
+    from dlgjk_jax.tools.commands import _sampled_problem
+
+    bound = {"false_free": 2, "holdout_states": 200_000, "false_free_rate_upper": 3e-5}
+    assert "2 of 200,000 held-out" in _sampled_problem(bound, None)
+    assert _sampled_problem({**bound, "false_free": 0}, None) is None
+    assert "exceeds" in _sampled_problem({**bound, "false_free": 0}, 1e-5)
 
 
 @pytest.mark.slow

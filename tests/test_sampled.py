@@ -97,3 +97,15 @@ def test_model_file_round_trip_and_wrong_robot(robot, model, tmp_path, twin):
         load_model(path, other)
     with pytest.raises(ValueError, match="not a sampled model of this robot"):
         sampled.check_statistical(other, [model], sampled.sample_states(other, "left-right", 4, 0))
+
+
+def test_tail_scale_recovers_an_exponential_tail():
+    """The mean excess of the top k over the (k+1)-th of an exponential sample is the
+    exponential's scale (memorylessness), with standard error scale / sqrt(k)."""
+    from dlgjk_jax.learning.sampled import TAIL_ORDER, tail_scale
+
+    rng = np.random.default_rng(3)
+    for scale in (0.3, 2.0):
+        est = tail_scale(rng.normal(size=5000).clip(max=0) + rng.exponential(scale, 5000))
+        assert abs(est - scale) < 4 * scale / np.sqrt(TAIL_ORDER)
+    assert tail_scale(np.array([1.0])) == 0.0 and tail_scale(np.array([])) == 0.0

@@ -7,8 +7,11 @@ them is out of reach. Here the network's input is those joints' values, normalis
 [-1, 1] over `Robot.sample_range`, and three independent uniform samples do the rest:
 
 1. train: labels from `exact_check` (free or not), DLNet fitted as in `dlnet.train`;
-2. calibrate: K = the largest logit of a not-free calibration state, plus the slack
-   `threshold.GATE_SLACK_LOGIT` (the paper's K selection, on a sample);
+2. calibrate: K = the largest logit of a not-free calibration state (the paper's K
+   selection, on a sample), raised by `TAIL_SCALES` times the scale of those logits'
+   upper tail (`tail_scale`) and the slack `threshold.GATE_SLACK_LOGIT`: the maximum of
+   a sample is exceeded by about one fresh state in as many as were sampled, and the
+   raise makes that rare;
 3. hold out: N states never used for fitting or for K. If none of them is not-free
    with a logit above K, the false-"free" rate of the gate is below 3/N with 95 %
    confidence (the rule of three: (1 - 3/N)^N < e^-3 < 0.05); with k > 0 such states
@@ -39,6 +42,13 @@ SAMPLED_CONFIG = TrainConfig(hidden=SAMPLED_HIDDEN, epochs=40, unsafe_weight=20.
 SAMPLED_STATES = {"train": 400_000, "calibrate": 400_000, "holdout": 200_000}
 """Default sizes of the three independent uniform samples of `fit_sampled_model`."""
 CONFIDENCE = 0.95
+TAIL_ORDER = 50
+"""Order statistics of the unsafe calibration logits that estimate their tail scale."""
+TAIL_SCALES = 4.0
+"""K sits this many tail scales above the largest unsafe calibration logit. For an
+exponential tail, a fresh unsafe state exceeds the maximum of n calibration ones with
+probability ~1/n, and exceeds it by t scales with probability ~e^-t/n: 4 scales
+divide the expected held-out false "free" count by ~55 (e^4)."""
 
 
 def moving_joints(robot: Robot, pair) -> np.ndarray:
@@ -59,6 +69,17 @@ def sample_states(robot: Robot, pair, n: int, seed: int) -> np.ndarray:
     lower, upper = robot.sample_range
     q[:, joints] = rng.uniform(lower[joints], upper[joints], (n, len(joints)))
     return q.astype(np.float32)
+
+
+def tail_scale(unsafe_logits: np.ndarray, k: int = TAIL_ORDER) -> float:
+    """Scale (logits) of the upper tail of the unsafe calibration logits: the mean
+    excess of the k largest over the (k+1)-th (the maximum-likelihood scale of an
+    exponential tail above it; 0 with fewer than two values)."""
+    top = np.sort(np.asarray(unsafe_logits, np.float64))[::-1]
+    k = min(k, len(top) - 1)
+    if k < 1 or not np.all(np.isfinite(top[: k + 1])):
+        return 0.0 if k < 1 else float("inf")
+    return float(np.mean(top[:k] - top[k]))
 
 
 def false_free_bound(false_free: int, n: int, confidence: float = CONFIDENCE) -> float:
@@ -138,9 +159,10 @@ def fit_sampled_model(
     model = PairModel(params=params, metadata=meta)
 
     logits_cal = sampled_logits(model, sets["calibrate"][0])
-    unsafe_cal = ~sets["calibrate"][1]
-    logit_k_min = float(logits_cal[unsafe_cal].max()) if unsafe_cal.any() else -np.inf
-    logit_k = logit_k_min + GATE_SLACK_LOGIT
+    unsafe_cal = np.asarray(logits_cal[~sets["calibrate"][1]], np.float64)
+    logit_k_min = float(unsafe_cal.max()) if len(unsafe_cal) else -np.inf
+    tail = tail_scale(unsafe_cal)
+    logit_k = logit_k_min + TAIL_SCALES * tail + GATE_SLACK_LOGIT
     q_h, free_h = sets["holdout"]
     logits_h = sampled_logits(model, q_h)
     false_free = int(np.sum(~free_h & (logits_h > logit_k)))
@@ -148,6 +170,7 @@ def fit_sampled_model(
         {
             "threshold": {
                 "logit_k_min": logit_k_min,
+                "tail_scale_logit": tail,
                 "logit_k": logit_k,
                 "k_min": float(1 / (1 + np.exp(-logit_k_min))),
                 "k": float(1 / (1 + np.exp(-logit_k))),

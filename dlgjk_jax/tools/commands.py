@@ -367,7 +367,7 @@ def cmd_train(args) -> int:
 
 def _train_sampled(robot, pairs, cfg, args) -> int:
     from ..learning.model_file import save_model
-    from ..learning.sampled import fit_sampled_model
+    from ..learning.sampled import TAIL_SCALES, fit_sampled_model
 
     reports, missed = [], []
     for pair in pairs:
@@ -406,8 +406,9 @@ def _train_sampled(robot, pairs, cfg, args) -> int:
             print(
                 f"{meta['pair']} (sampled mode, {len(meta['joints'])} joint inputs): "
                 f"{'NOT WRITTEN' if problem else out}\n"
-                f"  K {t['k']:.9f} (logit {t['logit_k']:.4f}) from {args.calibrate_states:,} "
-                f"calibration states\n"
+                f"  K {t['k']:.9f} (logit {t['logit_k']:.4f}: largest unsafe logit "
+                f"{t['logit_k_min']:.4f} + {TAIL_SCALES:g} x tail scale "
+                f"{t['tail_scale_logit']:.4f}) from {args.calibrate_states:,} calibration states\n"
                 f"  held out: {b['holdout_states']:,} states, {b['false_free']} false 'free'; "
                 f"GJK-call rate P {t['p']:.2%}, floor P_unsafe {t['p_unsafe']:.2%}\n"
                 f"  STATISTICAL bound (not certified): false-'free' rate < "
