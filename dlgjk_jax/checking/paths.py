@@ -16,7 +16,12 @@ configuration (`motion_bounds`). Distances are 1-Lipschitz in such motions, so f
 pair (a, b) and t in [0, 1], d(t) >= max(d0 - M t, d1 - M (1 - t)) >= (d0 + d1 - M) / 2
 with M = M_a + M_b. A segment is certified free when d0 + d1 > M (with the distances'
 error bounds subtracted); otherwise it is split at its midpoint (checked exactly),
-down to `resolution`, and segments that still cannot be certified are reported.
+down to `resolution`, and segments that still cannot be certified are reported. A
+segment with a colliding end state or midpoint is not free: it is reported at once,
+with what was left of it uncertified, and not split further. Each round checks the
+midpoints of all segments in one `exact_check`, padded to the fixed sizes of
+`batching.padded_chunks` and streamed in chunks no larger than the path's own batch:
+each size compiles once, and no round compiles one larger than the path did.
 """
 
 from __future__ import annotations
@@ -26,10 +31,11 @@ from typing import NamedTuple
 import numpy as np
 from tqdm.auto import tqdm
 
+from ..batching import padded_size
 from ..geometry.gjk_distance import RELATIVE_GAP_EPS
 from ..robots.kinematics import motion_bounds
 from ..robots.types import Robot
-from .exact import exact_check
+from .exact import DEFAULT_CHUNK, exact_check
 from .limits import robot_home, validate_q, wrap_continuous
 
 DISTANCE_RELATIVE_ERROR = RELATIVE_GAP_EPS * float(np.finfo(np.float32).eps)
@@ -48,7 +54,8 @@ class PathResult(NamedTuple):
     segment_certified: np.ndarray | None
     """(T - 1,) bool, segment mode: the motion from state i to i + 1 is certified free."""
     uncertified: list
-    """Segment mode: (i, t0, t1) parameter intervals of segment i left uncertified."""
+    """Segment mode: (i, t0, t1) parameter intervals of segment i left uncertified,
+    sorted; touching intervals of one segment are merged."""
     certified: bool = True
     """Every "free" state verdict holds for the configuration as given (False only
     with a `DLGJK` built with `trust="grid-only"`)."""
@@ -82,6 +89,75 @@ def certified_clearance(distance, collision) -> np.ndarray:
     `distance` (..., any shape) and `collision`: -inf where colliding."""
     d = np.where(collision, -np.inf, distance.astype(np.float64))
     return d * (1 - DISTANCE_RELATIVE_ERROR) - DISTANCE_ABSOLUTE_ERROR
+
+
+def _merged(intervals) -> list:
+    """(i, t0, t1) intervals sorted, those of one segment i that touch or overlap merged."""
+    out = []
+    for i, t0, t1 in sorted(intervals):
+        if out and out[-1][0] == i and t0 <= out[-1][2]:
+            out[-1] = (i, out[-1][1], max(out[-1][2], t1))
+        else:
+            out.append((i, t0, t1))
+    return out
+
+
+def _certify_segments(
+    robot: Robot, raw: np.ndarray, lower: np.ndarray, *, resolution: float, size: int, bar
+) -> tuple[np.ndarray, list]:
+    """Bisection of every segment of a path at once, one `exact_check` per round.
+
+    Args:
+      robot: the robot.
+      raw: (T, n_joints) float64 states as given (continuous joints unwrapped), SI units.
+      lower: (T, n_pairs) float64 `certified_clearance` of the states, metres.
+      resolution: smallest segment (max joint change, m or rad) to split further.
+      size: the largest `exact_check` chunk of a round (`batching.padded_chunks`).
+      bar: a tqdm bar counting the work items of each round.
+
+    Returns:
+      (certified, uncertified): (T - 1,) bool, and the (i, t0, t1) intervals of the
+      segments not certified, merged and sorted.
+    """
+    pairs = robot.pairs
+    seg = np.arange(len(raw) - 1)
+    # work items: (segment index, t0, t1, q0, q1, d0, d1)
+    todo = (seg, np.zeros(len(seg)), np.ones(len(seg)), raw[:-1], raw[1:], lower[:-1], lower[1:])
+    certified = np.ones(len(seg), bool)
+    uncertified = []
+
+    def report(items):  # the items' segments are not certified; their intervals are listed
+        s, t0, t1 = items[:3]
+        certified[s] = False
+        uncertified.extend(zip(s.tolist(), t0.tolist(), t1.tolist(), strict=True))
+
+    while len(todo[0]):
+        bar.update(len(todo[0]))
+        s, t0, t1, q0, q1, d0, d1 = todo
+        ok = np.all(d0 + d1 > _pair_motion(robot, pairs, q1 - q0), axis=1)
+        small = np.abs(q1 - q0).max(1) <= resolution
+        # An end that collides (or is invalid) is never certified: splitting cannot help.
+        blocked = ~np.all(np.isfinite(d0) & np.isfinite(d1), axis=1)
+        split = ~ok & ~small & ~blocked
+        report([x[~ok & ~split] for x in todo])
+        if not split.any():
+            break
+        s, t0, t1, q0, q1, d0, d1 = todo = tuple(x[split] for x in todo)
+        mid = (q0 + q1) / 2
+        mid32 = wrap_continuous(robot, mid).astype(np.float32)  # wrap before the cast
+        r = exact_check(robot, mid32, on_invalid="collision", chunk_size=size)
+        dm = certified_clearance(r.pair_distance, r.pair_collision)
+        # A midpoint that collides shows its segment is not free: what is left of the
+        # segment is reported, and none of it is split further.
+        dead = np.isin(s, s[~np.all(np.isfinite(dm), axis=1)])
+        report([x[dead] for x in todo])
+        s, t0, t1, q0, q1, d0, d1, mid, dm = (x[~dead] for x in (*todo, mid, dm))
+        tm = (t0 + t1) / 2
+        todo = tuple(
+            np.concatenate(pair)
+            for pair in ((s, s), (t0, tm), (tm, t1), (q0, mid), (mid, q1), (d0, dm), (dm, d1))
+        )
+    return certified, _merged(uncertified)
 
 
 def check_path(
@@ -136,37 +212,10 @@ def check_path(
     # (continuous joints unwrapped: 3.1 -> 3.2 rad is a short turn, not a long one),
     # in float64; the midpoints are wrapped before they are cast to float32.
     raw = np.asarray(path, np.float64)
-    # work items: (segment index, t0, t1, q0, q1, d0, d1)
-    seg = np.arange(len(q) - 1)
-    todo = (seg, np.zeros(len(seg)), np.ones(len(seg)), raw[:-1], raw[1:], lower[:-1], lower[1:])
-    certified = np.ones(len(seg), bool)
-    uncertified = []
     bar = tqdm(desc="segments", unit="segment", disable=not progress, leave=False)
-    while len(todo[0]):
-        bar.update(len(todo[0]))
-        s, t0, t1, q0, q1, d0, d1 = todo
-        motion = _pair_motion(robot, pairs, q1 - q0)
-        ok = np.all(d0 + d1 > motion, axis=1)
-        small = np.abs(q1 - q0).max(1) <= resolution
-        # An end that collides (or is invalid) is never certified: splitting cannot help.
-        blocked = ~np.all(np.isfinite(d0) & np.isfinite(d1), axis=1)
-        stuck = ~ok & (small | blocked)
-        for i in np.flatnonzero(stuck):
-            certified[s[i]] = False
-            uncertified.append((int(s[i]), float(t0[i]), float(t1[i])))
-        split = ~ok & ~stuck
-        if not split.any():
-            break
-        s, t0, t1, q0, q1, d0, d1 = (x[split] for x in (s, t0, t1, q0, q1, d0, d1))
-        mid = (q0 + q1) / 2
-        mid32 = wrap_continuous(robot, mid).astype(np.float32)  # wrap before the cast
-        r = exact_check(robot, mid32, on_invalid="collision")
-        dm = certified_clearance(r.pair_distance, r.pair_collision)
-        tm = (t0 + t1) / 2
-        todo = tuple(
-            np.concatenate(pair)
-            for pair in ((s, s), (t0, tm), (tm, t1), (q0, mid), (mid, q1), (d0, dm), (dm, d1))
-        )
+    certified, uncertified = _certify_segments(
+        robot, raw, lower, resolution=resolution, size=padded_size(len(q), DEFAULT_CHUNK), bar=bar
+    )
     bar.close()
     certified &= ~res.collision[:-1] & ~res.collision[1:]
-    return PathResult(res.collision, first, calls, certified, sorted(uncertified), trusted)
+    return PathResult(res.collision, first, calls, certified, uncertified, trusted)
