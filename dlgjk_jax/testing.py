@@ -61,7 +61,7 @@ def coal_pair_distances(robot: Robot, q) -> np.ndarray:
 class PinocchioReference:
     """Pinocchio's model of a URDF robot with the robot's own colliders and pairs."""
 
-    def __init__(self, robot: Robot, package_dirs=(), *, geometry: str = "ours"):
+    def __init__(self, robot: Robot, package_dirs=None, *, geometry: str = "ours"):
         """
         Args:
           robot: a robot from `robot_from_urdf` (its `source` is the URDF).
@@ -126,9 +126,13 @@ class PinocchioReference:
         """(the URDF's GeometryModel, (K,) arm pair index of each collision pair): a
         pair of elements for every link pair that one of our collider pairs joins."""
         from .robots.examples import example_robot_share
+        from .robots.urdf_reader import package_folders
 
         pin, robot = self._pin, self.robot
-        dirs = [str(d) for d in package_dirs]
+        folders = package_folders(package_dirs)
+        if isinstance(folders, dict):  # {package: its folder}: Pinocchio wants the parent
+            folders = [f.parent for f in folders.values()]
+        dirs = [str(d) for d in folders]
         try:
             dirs.append(str(example_robot_share()))
         except ImportError:

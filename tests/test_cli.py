@@ -139,7 +139,7 @@ def test_dataset_and_train_for_a_urdf_robot(twin, tmp_path, capsys):
     assert json.loads(str(data["metadata"]))["robot_fingerprint"] == robot.fingerprint
     res = dlgjk_jax.exact_check(robot, data["q"])
     np.testing.assert_array_equal(data["collision"], res.collision)
-    sizes = ["--train-states", "5000", "--calibrate-states", "5000", "--holdout-states", "5000"]
+    sizes = ["--train-states", "5000", "--calibrate-states", "20000", "--holdout-states", "5000"]
     rest = ["--epochs", "2", "--hidden", "16", "--out-dir", str(tmp_path), "--no-progress"]
     rc = cli.main(["train", "--robot", str(twin), "--arms", arms, *sizes, *rest, "--json"])
     assert rc == 0

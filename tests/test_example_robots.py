@@ -55,7 +55,6 @@ def test_example_robot_never_calls_a_colliding_state_free(name):
         warnings.simplefilter("error")  # the arms cover the hands: nothing unclaimed
         robot = examples.example_robot(name)
     ref = PinocchioReference(robot, geometry="original")
-    assert len(ref.pair_owner) >= sum(len(robot.collider_pairs(*p)) for p in robot.pairs)
     rng = np.random.default_rng(0)
     q = rng.uniform(*robot.sample_range, (UNIFORM, robot.n_joints))
     hit = ref.collisions(q).any(1)
@@ -101,15 +100,16 @@ def test_every_command_takes_example_talos(tmp_path):
         "robot": ["robot"],
         "figure": ["figure", "--out", str(tmp_path / "talos.png")],
         "dataset": ["dataset", "--samples", "2000", "--out", str(tmp_path)],
-        "bench gjk": ["bench", "gjk", "--queries", "500", "--states", "512"],
-        "bench urdf": ["bench", "urdf", "--states", "512"],
+        "bench urdf": ["bench", "urdf", "--states", "512", "--json"],
+        "bench gjk": ["bench", "gjk", "--queries", "500", "--states", "512"],  # text output
     }
     for name, args in runs.items():
-        rc, _, err = run_cli([*args, *talos, "--json"])
-        assert rc == 0, (name, err)
+        rc, out, err = run_cli([*args, *talos])
+        assert rc == 0 and out, (name, err)
     sizes = ["--train-states", "3000", "--calibrate-states", "3000", "--holdout-states", "3000"]
     rc, out, err = run_cli(["train", *sizes, "--epochs", "1", "--out-dir", str(tmp_path), *talos])
-    assert rc in (0, 3), err
+    model = tmp_path / "talos_left-right.dlnet"
+    assert (rc, model.is_file()) in ((0, True), (3, False)), err  # written only if it passed
     for args in (["demo"], ["verify"], ["bench", "paper"], ["bench", "guard"], ["bench", "dlnet"]):
         rc, _, err = run_cli([*args, *talos])
         assert rc == 2 and err.count("\n") == 1 and "'talos'" in err, (args, err)

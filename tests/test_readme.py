@@ -1,7 +1,7 @@
 """The snippets of the README and of docs/urdf.md run as written, in order, one
 namespace per file (as a reader pastes them into one session)."""
 
-import importlib.util
+import importlib.metadata
 import pathlib
 import re
 
@@ -21,8 +21,11 @@ def test_snippets_run_as_written(doc):
     blocks = python_blocks(ROOT / doc)
     assert blocks, f"{doc} has no python snippets"
     urdf = [("load_robot(urdf" in b or "example" in b) for b in blocks]
-    if any(urdf) and importlib.util.find_spec("pinocchio") is None:
-        pytest.skip("URDF snippets need the 'robots' extra (example-robot-data)")
+    if any(urdf):
+        try:
+            importlib.metadata.distribution("example-robot-data")
+        except importlib.metadata.PackageNotFoundError:
+            pytest.skip("URDF snippets need the 'robots' extra (example-robot-data)")
     namespace: dict = {}
     for block in blocks:
         exec(compile(block, doc, "exec"), namespace)  # noqa: S102

@@ -62,8 +62,10 @@ def test_arms_syntax_groups_patterns_by_arm():
         "left": ["l_*"],
         "right": ["r_upper", "r_fore", "r_finger"],
     }
-    with pytest.raises(ValueError, match="before any NAME=PATTERN"):
+    with pytest.raises(ValueError, match="before any NAME="):
         parse_arms(["l_*"])
+    with pytest.raises(ValueError, match="before any NAME="):  # never joins the arm before
+        parse_arms(["left=l_*", "r_*"])
     with pytest.raises(ValueError, match="empty pattern"):
         parse_arms(["left="])
 
@@ -140,9 +142,11 @@ def test_meshes_of_links_outside_the_arms_are_not_read(tmp_path):
 def test_collision_links_below_an_arm_that_no_arm_claims_are_warned_about(twin_file):
     with pytest.warns(UnclaimedLinksWarning, match=r"1 collision link.*l_hand"):
         dlgjk_jax.load_robot(twin_file, arms={"left": ["l_upper", "l_fore"], "right": "r_*"})
+    with pytest.warns(UnclaimedLinksWarning, match=r"4 collision link.*l_upper, l_fore, r_upper"):
+        dlgjk_jax.load_robot(twin_file, arms={"left": "l_hand", "right": "r_finger"})  # above
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        dlgjk_jax.load_robot(twin_file, arms=ARMS)  # hands claimed: no warning
+        dlgjk_jax.load_robot(twin_file, arms=ARMS)  # whole arms claimed: no warning
 
 
 def test_the_link_lister_shows_chain_joint_and_arm(twin_file):
@@ -199,3 +203,9 @@ def test_check_takes_a_urdf_file_with_arms(twin_file, tmp_path, rng):
     clear = np.abs(d) > 1e-3
     np.testing.assert_array_equal(np.array(res["collision"], bool)[clear], d[clear] <= 0)
     assert rc == (3 if any(res["collision"]) else 0)
+
+
+def test_a_forgotten_arm_name_is_an_error_not_one_merged_arm(twin_file):
+    """`--arms left=l_*,r_*` (the `right=` forgotten) is one arm: no pair to check."""
+    rc, _, err = run_cli(["check", "x.csv", "--robot", twin_file, "--arms", "left=l_*,r_*"])
+    assert rc == 2 and err.count("\n") == 1 and "make no pair to check" in err, err

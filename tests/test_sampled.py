@@ -108,4 +108,4 @@ def test_tail_scale_recovers_an_exponential_tail():
     for scale in (0.3, 2.0):
         est = tail_scale(rng.normal(size=5000).clip(max=0) + rng.exponential(scale, 5000))
         assert abs(est - scale) < 4 * scale / np.sqrt(TAIL_ORDER)
-    assert tail_scale(np.array([1.0])) == 0.0 and tail_scale(np.array([])) == 0.0
+    assert tail_scale(np.array([1.0])) == np.inf and tail_scale(np.array([])) == np.inf

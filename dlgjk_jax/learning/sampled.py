@@ -74,11 +74,12 @@ def sample_states(robot: Robot, pair, n: int, seed: int) -> np.ndarray:
 def tail_scale(unsafe_logits: np.ndarray, k: int = TAIL_ORDER) -> float:
     """Scale (logits) of the upper tail of the unsafe calibration logits: the mean
     excess of the k largest over the (k+1)-th (the maximum-likelihood scale of an
-    exponential tail above it; 0 with fewer than two values)."""
+    exponential tail above it; +inf with fewer than two values, which puts K at +inf:
+    every state goes to GJK)."""
     top = np.sort(np.asarray(unsafe_logits, np.float64))[::-1]
     k = min(k, len(top) - 1)
     if k < 1 or not np.all(np.isfinite(top[: k + 1])):
-        return 0.0 if k < 1 else float("inf")
+        return float("inf")  # no tail to measure: K at +inf, every state at risk
     return float(np.mean(top[:k] - top[k]))
 
 
@@ -162,7 +163,8 @@ def fit_sampled_model(
     unsafe_cal = np.asarray(logits_cal[~sets["calibrate"][1]], np.float64)
     logit_k_min = float(unsafe_cal.max()) if len(unsafe_cal) else -np.inf
     tail = tail_scale(unsafe_cal)
-    logit_k = logit_k_min + TAIL_SCALES * tail + GATE_SLACK_LOGIT
+    # too few unsafe calibration states to measure a tail: K = +inf (all at risk)
+    logit_k = np.inf if np.isinf(tail) else logit_k_min + TAIL_SCALES * tail + GATE_SLACK_LOGIT
     q_h, free_h = sets["holdout"]
     logits_h = sampled_logits(model, q_h)
     false_free = int(np.sum(~free_h & (logits_h > logit_k)))

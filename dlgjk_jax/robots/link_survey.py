@@ -2,8 +2,8 @@
 
 `survey_links` answers the question a user has before choosing `arms`: which links
 carry collision geometry, on which chain from the root, moved by which joint, and in
-which arm a given set of patterns puts them (or none, flagged when the link hangs
-below an arm and is left out). No mesh is read.
+which arm a given set of patterns puts them (or none, flagged when the link moves with
+an arm and is left out). No mesh is read.
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ class LinkRow(NamedTuple):
     arm: str | None
     """The arm whose patterns match the link, or None."""
     below: str | None
-    """For an unclaimed link: the arm it hangs below (it is then not checked)."""
+    """For an unclaimed link that moves with one arm (below one of its links, or moved
+    by a joint of that arm alone): that arm. Such a link is not checked."""
 
 
 def survey_links(path, arms: Mapping | None = None) -> list[LinkRow]:
@@ -46,7 +47,7 @@ def survey_links(path, arms: Mapping | None = None) -> list[LinkRow]:
     robot = _read(path).robot
     group = _arm_groups(path, [k.name for k in robot.links], arms) if arms else {}
     by_child = {j.child: j for j in robot.joints}
-    left_out = set(unclaimed_links(robot, group))
+    left_out = unclaimed_links(robot, group)
     rows = []
     for link in robot.links:
         if not link.collisions:
@@ -55,9 +56,7 @@ def survey_links(path, arms: Mapping | None = None) -> list[LinkRow]:
         while chain[-1] in by_child:
             chain.append(by_child[chain[-1]].parent)
         joint = by_child.get(link.name)
-        below = None
-        if link.name in left_out:
-            below = next(group[n] for n in chain[1:] if n in group)
+        below = left_out.get(link.name)
         rows.append(
             LinkRow(
                 link.name,

@@ -183,7 +183,7 @@ def _geometry_points(geometry, where, folder, package_dirs, max_vertices) -> np.
             return hull.bounded_hull(vertices * np.asarray(scale), max_vertices=max_vertices)
     except RobotFileError:  # already names the file and the link
         raise
-    except ValueError as err:
+    except (ValueError, RuntimeError) as err:  # RuntimeError: Qhull on a degenerate mesh
         raise RobotFileError(f"{where}: {err}") from err
     raise RobotFileError(f"{where}: no box, cylinder, sphere or mesh geometry")
 
@@ -206,7 +206,8 @@ def resolve_mesh(filename: str, folder, package_dirs, where: str = "") -> pathli
 
     `package://PKG/rest` and `package:///PKG/rest` (as ROS and Pinocchio read them:
     the first path element is the package) are looked up in `package_dirs` (see
-    `package_folders`), then in the installed example-robot-data; `file://` paths and
+    `package_folders`); a package found in none of them, in the installed
+    example-robot-data; `file://` paths and
     absolute paths as given; other paths relative to the URDF's `folder`.
 
     Raises:
@@ -220,8 +221,10 @@ def resolve_mesh(filename: str, folder, package_dirs, where: str = "") -> pathli
             tried += [dirs[package] / rest] if package in dirs else []
         else:
             tried += [d / package / rest for d in dirs]
+        depth = len(pathlib.PurePosixPath(rest).parts)  # c.parents[depth - 1]: the package
+        given = any(c.parents[depth - 1].is_dir() for c in tried)
         share = _installed_share()
-        if share is not None:
+        if not given and share is not None:  # only for packages the caller did not give
             tried.append(share / package / rest)
     elif filename.startswith("file://"):
         tried.append(pathlib.Path(filename[len("file://") :]))
@@ -232,7 +235,10 @@ def resolve_mesh(filename: str, folder, package_dirs, where: str = "") -> pathli
             return candidate
     hint = ""
     if filename.startswith("package://"):
-        hint = f"; give the folder that holds {package}/ in package_dirs (--package-dir)"
+        hint = (
+            f"; give the folder that holds {package}/ in package_dirs (--package-dir), "
+            f"or {{{package!r}: its folder}}"
+        )
     raise RobotFileError(
         f"{where}: mesh {filename!r} not found (tried {', '.join(map(str, tried))}){hint}"
     )
@@ -330,6 +336,11 @@ def robot_from_urdf(
     if pairs is None:
         pairs = list(itertools.combinations(arm_names, 2))
     pairs = [tuple(p) for p in pairs]
+    if not pairs and not self_collision:
+        raise RobotFileError(
+            f"{path}: arms: {list(arm_names)} make no pair to check: name two arms or more "
+            f"(or set self_collision)"
+        )
     for p in pairs:
         problem = pair_problem(p, arm_names, colliders)
         if problem:
@@ -406,39 +417,65 @@ def _arm_groups(path, link_names: list[str], arms) -> dict[str, str]:
 
 
 class UnclaimedLinksWarning(UserWarning):
-    """Collision links hang below an arm's links but belong to no arm: they are not
-    checked (a hand left out of `arms`, say)."""
+    """Collision links that move with one arm belong to no arm: they are not checked
+    (a hand or an upper arm left out of `arms`, say)."""
 
 
-def unclaimed_links(robot, group: Mapping[str, str]) -> list[str]:
-    """Links with collision elements below some arm's links (descendants in the tree)
-    that no arm claims, in the file's link order.
+def unclaimed_links(robot, group: Mapping[str, str]) -> dict[str, str]:
+    """`{link: arm}` of the collision links that no arm claims but that move with one
+    arm: below one of its links in the tree, or moved by a joint (the first movable one
+    above the link) that moves that arm's links and no other arm's. In the file's link
+    order.
 
     Args:
       robot: a yourdfpy `Robot` (the parsed URDF).
       group: `{link: arm}` of the claimed links.
     """
+    by_child = {j.child: j for j in robot.joints}
     children = {}
     for j in robot.joints:
         children.setdefault(j.parent, []).append(j.child)
-    below, todo = set(), list(group)
-    while todo:
-        for child in children.get(todo.pop(), []):
-            if child not in below:
-                below.add(child)
-                todo.append(child)
-    return [k.name for k in robot.links if k.name in below - set(group) and k.collisions]
+    arms_below = {}  # link -> arms of the claimed links in its subtree (itself included)
+
+    def subtree_arms(link):
+        if link not in arms_below:
+            found = {group[link]} if link in group else set()
+            for child in children.get(link, []):
+                found |= subtree_arms(child)
+            arms_below[link] = found
+        return arms_below[link]
+
+    for root in {k.name for k in robot.links} - set(by_child):
+        subtree_arms(root)
+    out = {}
+    for link in robot.links:
+        if link.name in group or not link.collisions:
+            continue
+        node, moved = link.name, False
+        while node in by_child:  # up the chain: a claimed ancestor, or the arms below
+            joint = by_child[node]  # the first movable joint that moves the link
+            node = joint.parent
+            if node in group:
+                out[link.name] = group[node]
+                break
+            if joint.type != "fixed" and not moved:
+                moved = True
+                if len(arms_below[joint.child]) == 1:
+                    out[link.name] = next(iter(arms_below[joint.child]))
+                    break
+    return out
 
 
 def _warn_unclaimed(path, robot, group) -> None:
-    left_out = unclaimed_links(robot, group)
+    left_out = list(unclaimed_links(robot, group))
     if left_out:
-        shown = ", ".join(left_out[:6]) + (
-            f" and {len(left_out) - 6} more" if len(left_out) > 6 else ""
-        )
+        shown = ", ".join(left_out[:6])
+        if len(left_out) > 6:
+            shown += f" and {len(left_out) - 6} more"
         warnings.warn(
-            f"{path}: {len(left_out)} collision link(s) below the arms belong to no arm and "
-            f"are not checked: {shown} (add patterns to arms; list them with `dlgjk robot`)",
+            f"{path}: {len(left_out)} collision link(s) that move with an arm belong to no "
+            f"arm and are not checked: {shown} (add patterns to arms; list them with "
+            f"`dlgjk robot`)",
             UnclaimedLinksWarning,
             stacklevel=3,
         )

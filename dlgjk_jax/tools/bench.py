@@ -162,17 +162,6 @@ def format_gjk(res: dict) -> str:
         ]
     rows += [
         (f"exact_check states/s ({res['pair']})", f"{res['exact_check_states_per_s']:,.0f}"),
-        (
-            f"Pinocchio computeCollisions, original geometry "
-            f"({res['original_geometry_pairs']} pairs), states/s",
-            f"{res['original_collisions_states_per_s']:,.0f}",
-        ),
-        ("ratio exact_check / original-geometry loop", f"{res['over_original_collisions']:.2f}x"),
-        (
-            f"original geometry colliding, ours free ({res['original_checked_states']:,} "
-            f"states; must be 0)",
-            f"{res['original_false_free']}",
-        ),
         ("exact_check compile time (s)", f"{res['exact_check_compile_s']:.1f}"),
     ]
     if "exact_check_over_coal" in res:
@@ -372,10 +361,13 @@ def _latency_us(fn, qs) -> float:
     return float(np.median(lat) * 1e6)
 
 
-def bench_urdf(robot: Robot, *, states: int = 65_536, threads: int = 2, seed: int = 0):
+def bench_urdf(
+    robot: Robot, *, states: int = 65_536, threads: int = 2, seed: int = 0, package_dirs=None
+):
     """`exact_check` on a URDF robot (`robot_from_urdf`, `example_robot`) against
     Pinocchio + coal, same colliders (our hulls), same collider pairs, same random
-    states; returns figures.
+    states; returns figures. `package_dirs`: as for `robot_from_urdf`, for Pinocchio's
+    reading of the original meshes.
 
     Peers (one state per call unless stated, from Python): `computeDistances` (all
     pair distances, like `exact_check`), `computeCollisions` (verdicts, all pairs), and
@@ -410,7 +402,7 @@ def bench_urdf(robot: Robot, *, states: int = 65_536, threads: int = 2, seed: in
     unsafe = differ[~ours.collision[differ]]  # we say free, Pinocchio collides
     n_pairs = sum(len(robot.collider_pairs(*p)) for p in robot.pairs)
     rate = states / t_ours
-    orig = PinocchioReference(robot, geometry="original")  # what a user would run
+    orig = PinocchioReference(robot, package_dirs, geometry="original")  # what a user runs
     orig_configs = configs[:, : min(states, 5_000)]
     t_orig = _best_of(lambda: orig.collision_loop(orig_configs), 2)
     orig_hit = orig.collisions(q[:check]).any(1)

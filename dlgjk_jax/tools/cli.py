@@ -37,6 +37,28 @@ def positive(text: str) -> int:
     return value
 
 
+def non_negative(text: str) -> int:
+    """An argparse type: an integer >= 0 (0: skip that check)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
+    return value
+
+
+def rate(text: str) -> float:
+    """An argparse type: a probability in (0, 1]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 < value <= 1:
+        raise argparse.ArgumentTypeError(f"{value} is not in (0, 1]")
+    return value
+
+
 def _output_options() -> argparse.ArgumentParser:
     parent = argparse.ArgumentParser(add_help=False)
     parent.add_argument("--json", action="store_true", help="machine-readable output")
@@ -81,7 +103,7 @@ def _add_dataset(sub, parents) -> None:
     data.add_argument("--dtype", choices=["float32", "float16"], default="float32")
     data.add_argument(
         "--check-samples",
-        type=int,
+        type=non_negative,
         default=100_000,
         help="Space-Col states on which the DL-Train reduction is verified",
     )
@@ -117,11 +139,14 @@ def _add_train(sub, parents) -> None:
     train.add_argument("--hard-weight", type=float, help="weight of hard examples (default 30)")
     train.add_argument("--seed", type=int, help="training seed (default 0)")
     train.add_argument(
-        "--samples", type=int, default=100_000, help="off-grid states checked by verification"
+        "--samples",
+        type=non_negative,
+        default=100_000,
+        help="off-grid states checked by verification",
     )
     train.add_argument(
         "--max-false-free-rate",
-        type=float,
+        type=rate,
         help="URDF: exit 3 when the held-out 95%% bound on the false-'free' rate exceeds it "
         "(any held-out false 'free' always exits 3)",
     )
@@ -148,7 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
     verify.add_argument("--pair", default="LF-RF", help="arm pair, or 'all'")
     verify.add_argument("--model", help="model file (default: the shipped one)")
     verify.add_argument("--data", default="datasets", help="folder of DL-Train datasets")
-    verify.add_argument("--samples", type=int, default=100_000)
+    verify.add_argument("--samples", type=non_negative, default=100_000)
     verify.set_defaults(func=commands.cmd_verify)
     check = sub.add_parser("check", parents=both, help="check a planned path from a CSV file")
     check.add_argument("path", help="CSV, header of joint names, one row per state")

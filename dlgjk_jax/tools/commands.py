@@ -102,7 +102,7 @@ def cmd_bench(args) -> int:
         robot = robot_from_args(args)
         if robot.dh is not None:
             raise ValueError(f"robot {robot.name!r} has no URDF for Pinocchio to read")
-        res = bench_urdf(robot, states=args.states or 65_536)
+        res = bench_urdf(robot, states=args.states or 65_536, package_dirs=args.package_dir)
         print(json.dumps(res, indent=2) if args.json else format_urdf(res))
         return (
             1 if res["verdict_mismatches"] or res["false_free"] or res["original_false_free"] else 0
@@ -158,7 +158,10 @@ def cmd_figure(args) -> int:
 
     robot = robot_from_args(args)
     out = pathlib.Path(args.out or f"{robot.name}_home.png")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OSError(f"--out {out}: cannot create its folder: {err}") from err
     save_home_figure(robot, str(out))
     print(json.dumps({"figure": str(out)}) if args.json else f"wrote {out}")
     return 0
@@ -169,6 +172,8 @@ def cmd_robot(args) -> int:
     from ..robots.link_survey import survey_links
 
     if args.file:
+        if args.robot != "four_arm":
+            raise ValueError(f"give the robot once: {args.file} or --robot {args.robot}")
         args.robot = args.file
     if str(args.robot).lower().endswith(".urdf") or args.robot.startswith("example:"):
         from .robot_options import parse_arms
@@ -184,16 +189,13 @@ def cmd_robot(args) -> int:
         rows = [r._asdict() for r in survey_links(path, arms)]
     else:
         robot = robot_from_args(args)
-        rows = [
-            {"link": c.name, "chain": None, "joint": None, "geometry": ["hull"], "arm": c.arm,
-             "below": None}
-            for c in robot.colliders
-        ]  # fmt: skip
+        rows = [_collider_row(robot, c) for c in robot.colliders]
         path = robot.source
     if args.json:
         print(json.dumps({"robot": str(path), "links": rows}, indent=2))
         return 0
-    print(f"{path}: {len(rows)} link(s) with collision geometry")
+    kind = "collider(s)" if rows and rows[0]["geometry"] == ["hull"] else "collision link(s)"
+    print(f"{path}: {len(rows)} {kind}")
     print(f"  {'link':<28} {'arm':<10} {'joint':<36} geometry / chain from the root")
     for r in rows:
         arm = r["arm"] or (f"NONE<{r['below']}" if r["below"] else "none")
@@ -204,8 +206,29 @@ def cmd_robot(args) -> int:
         )
     left_out = [r["link"] for r in rows if r["below"]]
     if left_out:
-        print(f"  NONE<ARM: {len(left_out)} collision link(s) below an arm that no arm claims")
+        print(
+            f"  NONE<ARM: {len(left_out)} collision link(s) that move with an arm and that "
+            f"no arm claims: not checked"
+        )
     return 0
+
+
+def _collider_row(robot, collider) -> dict:
+    """A `dlgjk robot` row for a collider of a loaded robot (TOML robots: D-H links)."""
+    chain, k = [], collider.link
+    while k >= 0:
+        chain.append(robot.links[k].name)
+        k = robot.links[k].parent
+    link = robot.links[collider.link]
+    joint = robot.joint_names[link.joint] if link.joint >= 0 else None
+    return {
+        "link": f"{link.name}: {collider.name}",
+        "chain": list(reversed(chain)),
+        "joint": joint,
+        "geometry": ["hull"],
+        "arm": collider.arm,
+        "below": None,
+    }
 
 
 def cmd_dataset(args) -> int:
@@ -384,8 +407,9 @@ def _train_sampled(robot, pairs, cfg, args) -> int:
         meta = model.metadata
         problem = _sampled_problem(meta["statistical_bound"], args.max_false_free_rate)
         out = pathlib.Path(args.out_dir) / f"{robot.name}_{'-'.join(pair)}.dlnet"
-        if problem:  # a model that fails its own held-out check is not written
+        if problem:  # a model that fails its own held-out check is not written,
             missed.append(f"{meta['pair']}: {problem}")
+            out.unlink(missing_ok=True)  # and an older one in its place is removed
         else:
             save_model(model, out)
         report = {

@@ -8,7 +8,8 @@
 
 `--arms` groups a URDF's links into arms by shell-style patterns over link names: an
 item `NAME=PATTERN` starts the arm NAME, a following item without `=` adds a pattern
-to it, and `--arms` may be repeated (`--arms left=arm_left_*,hand_left_* --arms
+to it (within the same `--arms` value, which must start with `NAME=`), and `--arms`
+may be repeated (`--arms left=arm_left_*,hand_left_* --arms
 right=arm_right_*,hand_right_*`). An example robot has its own arms; `--arms`
 replaces them. `--srdf package` takes an example robot's own SRDF.
 """
@@ -19,7 +20,8 @@ import argparse
 
 ARMS_HELP = (
     "URDF arm groups: NAME=PATTERN[,PATTERN...], shell-style patterns over link names; "
-    "an item without '=' adds a pattern to the arm before it; repeatable. "
+    "an item without '=' adds a pattern to the arm before it in the same value; "
+    "repeatable. "
     "Example: --arms left=arm_left_*,hand_left_* --arms right=arm_right_*,hand_right_*"
 )
 
@@ -63,8 +65,8 @@ def parse_arms(values: list[str] | None) -> dict[str, list[str]] | None:
     if not values:
         return None
     arms: dict[str, list[str]] = {}
-    arm = None
     for value in values:
+        arm = None  # each value starts with NAME=: a forgotten NAME never merges two arms
         for item in value.split(","):
             name, eq, pattern = item.partition("=")
             if not eq:
@@ -74,7 +76,9 @@ def parse_arms(values: list[str] | None) -> dict[str, list[str]] | None:
                 if not arm:
                     raise ValueError(f"--arms {value!r}: an arm name is empty")
             if arm is None:
-                raise ValueError(f"--arms {value!r}: {item!r} comes before any NAME=PATTERN")
+                raise ValueError(
+                    f"--arms {value!r}: {item!r} comes before any NAME= in this --arms value"
+                )
             pattern = pattern.strip()
             if not pattern:
                 raise ValueError(f"--arms {value!r}: arm {arm!r} has an empty pattern")
