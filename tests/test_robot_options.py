@@ -209,3 +209,10 @@ def test_a_forgotten_arm_name_is_an_error_not_one_merged_arm(twin_file):
     """`--arms left=l_*,r_*` (the `right=` forgotten) is one arm: no pair to check."""
     rc, _, err = run_cli(["check", "x.csv", "--robot", twin_file, "--arms", "left=l_*,r_*"])
     assert rc == 2 and err.count("\n") == 1 and "make no pair to check" in err, err
+
+
+def test_a_flat_mesh_is_a_one_line_error(tmp_path):
+    (tmp_path / "flat.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 3 4\n")
+    urdf = _mesh_urdf(tmp_path, "flat.obj")
+    rc, _, err = run_cli(["check", "x.csv", "--robot", urdf, "--arms", "left=l_*,right=r_*"])
+    assert rc == 2 and err.count("\n") == 1 and "link 'l_hand' collision[0]" in err, err
