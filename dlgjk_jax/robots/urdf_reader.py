@@ -184,7 +184,8 @@ def _geometry_points(geometry, where, folder, package_dirs, max_vertices) -> np.
     except RobotFileError:  # already names the file and the link
         raise
     except (ValueError, RuntimeError) as err:  # RuntimeError: Qhull on a degenerate mesh
-        raise RobotFileError(f"{where}: {err}") from err
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise RobotFileError(f"{where}: {first}") from err
     raise RobotFileError(f"{where}: no box, cylinder, sphere or mesh geometry")
 
 

@@ -209,8 +209,10 @@ def main(argv=None) -> int:
         except (ValueError, KeyError, OSError, ImportError) as err:  # bad input: one line
             if debug:
                 raise
-            message = err.args[0] if isinstance(err, KeyError) and err.args else err
-            print(f"dlgjk {args.command}: error: {message}", file=sys.stderr)
+            message = str(err.args[0] if isinstance(err, KeyError) and err.args else err)
+            lines = message.strip().splitlines() or [type(err).__name__]
+            more = " (more with --debug)" if len(lines) > 1 else ""
+            print(f"dlgjk {args.command}: error: {lines[0]}{more}", file=sys.stderr)
             return 2
 
 
