@@ -26,26 +26,24 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def positive(text: str) -> int:
-    """An argparse type: an integer > 0 (a count of states, queries, epochs...)."""
+def _integer(text: str, minimum: int) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"{value} must be positive")
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"{value} must be >= {minimum}")
     return value
+
+
+def positive(text: str) -> int:
+    """An argparse type: an integer > 0 (a count of states, queries, epochs...)."""
+    return _integer(text, 1)
 
 
 def non_negative(text: str) -> int:
     """An argparse type: an integer >= 0 (0: skip that check)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
-    return value
+    return _integer(text, 0)
 
 
 def rate(text: str) -> float:
