@@ -126,7 +126,7 @@ class PinocchioReference:
         """(the URDF's GeometryModel, (K,) arm pair index of each collision pair): a
         pair of elements for every link pair that one of our collider pairs joins."""
         from .robots.examples import example_robot_share
-        from .robots.urdf_reader import package_folders
+        from .robots.urdf_geometry import package_folders
 
         pin, robot = self._pin, self.robot
         folders = package_folders(package_dirs)

@@ -1,13 +1,11 @@
-"""Collision geometry of URDF robots as bounded convex colliders.
+"""URDF robots: their tree, their collision elements, and `Robot`s built from them.
 
 `urdf_colliders` reads a URDF with yourdfpy and turns every `<collision>` element of
-every link into a convex point set in that link's frame: URDF's primitives become the
-circumscribed polytopes of `geometry/hull.py` (a box exactly, a cylinder as a prism, a sphere as
-a tangent-plane polytope), meshes are loaded with trimesh, scaled, and simplified by
-`hull.bounded_hull`, which never shrinks a shape. The `<origin>` of the collision
-element is applied last (a rigid motion keeps containment). Mesh paths with
-`package://PKG/...` are resolved against the directories the caller gives; relative
-paths against the URDF's folder. Lengths in metres (URDF's unit).
+every link into a convex point set in that link's frame (`urdf_geometry.py`: URDF's
+primitives as circumscribed polytopes, meshes loaded with trimesh and simplified by
+`hull.bounded_hull`, which never shrinks a shape; `package://` resolution). The
+`<origin>` of the collision element is applied last (a rigid motion keeps
+containment). Lengths in metres (URDF's unit).
 
 `robot_from_urdf` (also `dlgjk_jax.load_robot("x.urdf", arms=...)`) builds a `Robot`:
 the links that carry colliders of the named arms and their ancestors become the link
@@ -20,7 +18,6 @@ from __future__ import annotations
 
 import fnmatch
 import itertools
-import os
 import pathlib
 import warnings
 from collections.abc import Mapping, Sequence
@@ -30,6 +27,7 @@ import numpy as np
 
 from ..geometry import hull
 from .types import Collider, Link, Robot, RobotFileError, fingerprint_of, pair_problem
+from .urdf_geometry import geometry_points
 
 
 class LinkCollider(NamedTuple):
@@ -81,7 +79,7 @@ def _model_colliders(
         for i, col in enumerate(link.collisions):
             where = f"{path}: link {link.name!r} collision[{i}]"
             name = col.name or f"{link.name}/collision[{i}]"
-            local = _geometry_points(col.geometry, where, path.parent, package_dirs, max_vertices)
+            local = geometry_points(col.geometry, where, path.parent, package_dirs, max_vertices)
             origin = np.eye(4) if col.origin is None else np.asarray(col.origin, np.float64)
             points = local @ origin[:3, :3].T + origin[:3, 3]
             out.append(LinkCollider(link.name, name, points))
@@ -164,109 +162,6 @@ def _check_tree(robot, path: pathlib.Path) -> None:
     if len(reached) != len(links):
         loop = sorted(parent_joint[n] for n in links - reached)
         raise RobotFileError(f"{path}: the joints {loop[:6]} form a cycle: a URDF is a tree")
-
-
-def _geometry_points(geometry, where, folder, package_dirs, max_vertices) -> np.ndarray:
-    """(n, 3) vertices of one URDF `<geometry>` in its own frame."""
-    try:
-        if geometry.box is not None:
-            return hull.box_points(geometry.box.size)
-        if geometry.cylinder is not None:
-            c = geometry.cylinder
-            return hull.cylinder_points(float(c.radius), float(c.length))
-        if geometry.sphere is not None:
-            return hull.sphere_points(float(geometry.sphere.radius), max_vertices=max_vertices)
-        if geometry.mesh is not None:
-            file = resolve_mesh(geometry.mesh.filename, folder, package_dirs, where)
-            vertices = _mesh_vertices(file, where)
-            scale = 1.0 if geometry.mesh.scale is None else geometry.mesh.scale
-            return hull.bounded_hull(vertices * np.asarray(scale), max_vertices=max_vertices)
-    except RobotFileError:  # already names the file and the link
-        raise
-    except (ValueError, RuntimeError) as err:  # RuntimeError: Qhull on a degenerate mesh
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise RobotFileError(f"{where}: {first}") from err
-    raise RobotFileError(f"{where}: no box, cylinder, sphere or mesh geometry")
-
-
-def package_folders(package_dirs) -> Mapping[str, pathlib.Path] | list[pathlib.Path]:
-    """`package_dirs` in one form: a `{package: folder}` mapping, or a list of folders
-    that contain packages, from a str, a path, a sequence of them or None (no folders).
-    The installed `example-robot-data` share folder is always searched last."""
-    if isinstance(package_dirs, Mapping):
-        return {str(k): pathlib.Path(v) for k, v in package_dirs.items()}
-    if package_dirs is None:
-        return []
-    if isinstance(package_dirs, str | os.PathLike):
-        return [pathlib.Path(package_dirs)]
-    return [pathlib.Path(d) for d in package_dirs]
-
-
-def resolve_mesh(filename: str, folder, package_dirs, where: str = "") -> pathlib.Path:
-    """The file a URDF mesh reference names.
-
-    `package://PKG/rest` and `package:///PKG/rest` (as ROS and Pinocchio read them:
-    the first path element is the package) are looked up in `package_dirs` (see
-    `package_folders`); a package found in none of them, in the installed
-    example-robot-data; `file://` paths and
-    absolute paths as given; other paths relative to the URDF's `folder`.
-
-    Raises:
-      RobotFileError: no such file; the message lists the places tried.
-    """
-    tried = []
-    if filename.startswith("package://"):
-        package, _, rest = filename[len("package://") :].lstrip("/").partition("/")
-        dirs = package_folders(package_dirs)
-        if isinstance(dirs, Mapping):
-            tried += [dirs[package] / rest] if package in dirs else []
-        else:
-            tried += [d / package / rest for d in dirs]
-        depth = len(pathlib.PurePosixPath(rest).parts)  # c.parents[depth - 1]: the package
-        given = any(c.parents[depth - 1].is_dir() for c in tried)
-        share = _installed_share()
-        if not given and share is not None:  # only for packages the caller did not give
-            tried.append(share / package / rest)
-    elif filename.startswith("file://"):
-        tried.append(pathlib.Path(filename[len("file://") :]))
-    else:
-        tried.append(pathlib.Path(folder) / filename)
-    for candidate in tried:
-        if candidate.is_file():
-            return candidate
-    hint = ""
-    if filename.startswith("package://"):
-        hint = (
-            f"; give the folder that holds {package}/ in package_dirs (--package-dir), "
-            f"or {{{package!r}: its folder}}"
-        )
-    raise RobotFileError(
-        f"{where}: mesh {filename!r} not found (tried {', '.join(map(str, tried))}){hint}"
-    )
-
-
-def _installed_share() -> pathlib.Path | None:
-    """The installed example-robot-data share folder, or None."""
-    from .examples import example_robot_share
-
-    try:
-        return example_robot_share()
-    except ImportError:
-        return None
-
-
-def _mesh_vertices(file: pathlib.Path, where: str) -> np.ndarray:
-    """(n, 3) vertices of a mesh file (any format trimesh reads: STL, OBJ, DAE, ...)."""
-    import trimesh
-
-    try:
-        mesh = trimesh.load(str(file), force="mesh")
-    except Exception as err:  # trimesh raises many kinds
-        raise RobotFileError(f"{where}: cannot read mesh {file}: {err}") from err
-    vertices = np.asarray(getattr(mesh, "vertices", ()), np.float64).reshape(-1, 3)
-    if len(vertices) < 4:
-        raise RobotFileError(f"{where}: mesh {file} has {len(vertices)} vertices (< 4)")
-    return vertices
 
 
 def robot_from_urdf(
