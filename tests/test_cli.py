@@ -159,7 +159,7 @@ def test_dataset_and_train_for_a_urdf_robot(twin, tmp_path, capsys):
 
 
 def test_train_names_held_out_false_free_verdicts():
-    from dlgjk_jax.tools.commands import _sampled_problem
+    from dlgjk_jax.tools.model_commands import _sampled_problem
 
     bound = {"false_free": 2, "holdout_states": 200_000, "false_free_rate_upper": 3e-5}
     assert "2 of 200,000 held-out" in _sampled_problem(bound, None)

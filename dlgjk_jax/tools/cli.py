@@ -3,8 +3,9 @@
 Every command takes the same robot options (`robot_options.py`: `--robot`, `--arms`,
 `--srdf`, `--package-dir`, `--self-collision`) and the same output options (`--json`,
 `--no-progress`, `--debug`), from two parent parsers. The commands themselves are in
-`commands.py`. Bad input ends in one line on stderr and exit code 2 (`--debug` or
-`DLGJK_TRACEBACK=1` shows the traceback); warnings are one line each.
+`commands.py`, `model_commands.py` (train, verify) and `check_command.py`. Bad input
+ends in one line on stderr and exit code 2 (`--debug` or `DLGJK_TRACEBACK=1` shows the
+traceback); warnings are one line each.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import os
 import sys
 import warnings
 
-from . import commands
+from . import check_command, commands, model_commands
 from .robot_options import robot_parser
 
 
@@ -152,7 +153,7 @@ def _add_train(sub, parents) -> None:
         train.add_argument(
             f"--{kind}-states", type=positive, default=n, help=f"URDF (default {n:,})"
         )
-    train.set_defaults(func=commands.cmd_train)
+    train.set_defaults(func=model_commands.cmd_train)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -172,7 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
     verify.add_argument("--model", help="model file (default: the shipped one)")
     verify.add_argument("--data", default="datasets", help="folder of DL-Train datasets")
     verify.add_argument("--samples", type=non_negative, default=100_000)
-    verify.set_defaults(func=commands.cmd_verify)
+    verify.set_defaults(func=model_commands.cmd_verify)
     check = sub.add_parser("check", parents=both, help="check a planned path from a CSV file")
     check.add_argument("path", help="CSV, header of joint names, one row per state")
     check.add_argument("--motor-units", action="store_true", help="mm and degrees")
@@ -181,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--exact", action="store_true", help="global GJK instead of DLGJK (always for URDF robots)"
     )
     check.add_argument("--on-invalid", choices=["raise", "collision"], default="raise")
-    check.set_defaults(func=commands.cmd_check)
+    check.set_defaults(func=check_command.cmd_check)
     figure = sub.add_parser("figure", parents=both, help="draw the robot's colliders to PNG")
     figure.add_argument("--out", help="PNG file (default: ROBOT_home.png)")
     figure.set_defaults(func=commands.cmd_figure)
