@@ -113,3 +113,25 @@ def test_every_command_takes_example_talos(tmp_path):
     for args in (["demo"], ["verify"], ["bench", "paper"], ["bench", "guard"], ["bench", "dlnet"]):
         rc, _, err = run_cli([*args, *talos])
         assert rc == 2 and err.count("\n") == 1 and "'talos'" in err, (args, err)
+
+
+@pytest.mark.parametrize("name", sorted(examples.EXAMPLE_ROBOTS))
+def test_arms_hold_every_collision_element_their_own_joints_move(name):
+    """Coverage judged by Pinocchio's tree, not by our unclaimed-link rule: every
+    original collision element moved by a joint that moves one arm's colliders and no
+    other arm's lies on a link of that arm."""
+    robot = examples.example_robot(name)
+    ref = PinocchioReference(robot, geometry="original")
+    model = ref.model
+    joint_of = {lk.name: model.frames[model.getFrameId(lk.name)].parentJoint for lk in robot.links}
+    supports = {}
+    for c in robot.colliders:
+        supports.setdefault(c.arm, set()).update(model.supports[joint_of[robot.links[c.link].name]])
+    links = {a: {robot.links[c.link].name for c in robot.colliders if c.arm == a} for a in supports}
+    for arm, joints in supports.items():
+        own = joints - set().union(*(j for a, j in supports.items() if a != arm)) - {0}
+        moved = set().union(*(set(model.subtrees[j]) for j in own))
+        for obj in ref.geometry.geometryObjects:
+            if obj.parentJoint in moved:
+                link = model.frames[obj.parentFrame].name
+                assert link in links[arm], f"{name}: {obj.name} on {link} moves with {arm}"
