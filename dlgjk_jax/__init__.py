@@ -11,6 +11,8 @@ public API; everything else may change.
 
 __version__ = "0.1.0"
 
+from .compilation_cache import enable_compilation_cache as enable_compilation_cache
+
 # geometry
 from .geometry.gjk_distance import GJKResult as GJKResult
 from .geometry.gjk_distance import gjk as gjk

@@ -1,5 +1,8 @@
 """Strict numerics for every test, and shared fixtures."""
 
+import os
+import tempfile
+
 import jax
 import numpy as np
 import pytest
@@ -8,6 +11,12 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update("jax_enable_x64", True)  # float64 available; tests pick dtypes explicitly
 
 import dlgjk_jax  # noqa: E402
+
+# One persistent compilation cache per test session, fresh (so every kernel is still
+# compiled once per run), shared with the `dlgjk` subprocesses the tests start.
+if not os.environ.get("DLGJK_CACHE_DIR"):
+    os.environ["DLGJK_CACHE_DIR"] = tempfile.mkdtemp(prefix="dlgjk-test-xla-")
+dlgjk_jax.enable_compilation_cache()
 
 from .robot_files import CHUNK, TWO_ARMS, coarse_toml  # noqa: E402
 

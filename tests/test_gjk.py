@@ -230,3 +230,22 @@ def test_gjk_batch_non_convergence_and_gradient():
     grad_plain = jax.vmap(jax.grad(lambda x, y: dlgjk_jax.gjk(x, y).distance, argnums=(0, 1)))
     for g1, g2 in zip(jax.jit(grad_batch)(a, b), jax.jit(grad_plain)(a, b), strict=True):
         np.testing.assert_allclose(np.asarray(g1), np.asarray(g2), atol=1e-9)
+
+
+def test_separated_distances_within_5e5_plus_1e4_d_of_coal():
+    """Separated pairs from touching to 8 m apart: float32 distances within 5e-5 m +
+    1e-4 d of coal's float64 ones (a far pair must not stop at a loose relative gap)."""
+    rng = np.random.default_rng(7)
+    a, b = random_pairs(rng, 600)
+    direction = rng.normal(size=(600, 1, 3))
+    direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
+    b = b + direction * rng.uniform(0.0, 8.0, (600, 1, 1))
+    res = jax.tree.map(
+        np.asarray, batched(jnp.asarray(a, jnp.float32), jnp.asarray(b, jnp.float32))
+    )
+    ref = np.array([coal_distance(x, y) for x, y in zip(a, b, strict=True)])
+    sep = ref > 1e-3
+    assert sep.sum() > 400 and ref.max() > 6.0
+    err = np.abs(res.distance - ref)[sep]
+    assert (err <= 5e-5 + 1e-4 * ref[sep]).all(), err.max()
+    assert (res.distance_lower_bound[sep] <= ref[sep] + 5e-5).all()

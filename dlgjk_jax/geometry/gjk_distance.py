@@ -46,7 +46,7 @@ DEFAULT_ITERATIONS = 32
 """Upper bound on GJK iterations; polytopes of a few dozen vertices need < 15."""
 TOLERANCE_EPS = 64.0
 """Default `tolerance` = TOLERANCE_EPS * machine epsilon * largest |coordinate|."""
-RELATIVE_GAP_EPS = 4096.0
+RELATIVE_GAP_EPS = 512.0
 """The gap may also be RELATIVE_GAP_EPS * eps * |v| (4.9e-4 |v| in float32, 9.1e-13 |v|
 in float64): distances are then within that fraction, and the lower bound stays
 certified whatever the gap."""
@@ -93,14 +93,16 @@ def _safe_div(num, den, ok):
 
 
 def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
-    """Point nearest the origin on the convex hull of a simplex's active vertices.
+    """Point nearest the origin on the faces of a simplex that hold its vertex 0.
 
-    All 15 faces are tried, unrolled component by component (XLA fuses the
+    The 8 faces holding vertex 0 -- the vertex, 3 edges, 3 triangles and the
+    tetrahedron -- are tried, unrolled component by component (XLA fuses the
     arithmetic into a few loops over the batch); see the module docstring.
 
     Args:
-      vertices: (4, 3) simplex vertices (points of C = A - B).
-      mask: (4,) bool, which vertices are active (at least one).
+      vertices: (4, 3) simplex vertices (points of C = A - B); vertex 0 is the newest
+        support point (or the first vertex of the final face) and is always active.
+      mask: (4,) bool, which vertices are active (`mask[0]` is True).
 
     Returns:
       (lam, v, member): (4,) barycentric weights (0 for inactive vertices), (3,) the
@@ -111,59 +113,44 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     rtol = 16 * eps
     p = [tuple(vertices[i, c] for c in range(3)) for i in range(4)]
     m = [mask[i] for i in range(4)]
-    zero = jnp.zeros((), dtype)
-    lams, d2s, oks, dims = [], [], [], []
+    zero, one = jnp.zeros((), dtype), jnp.ones((), dtype)
     sq = [_dot(pi, pi) for pi in p]
-    for i in range(4):
-        lam = [zero] * 4
-        lam[i] = jnp.ones((), dtype)
-        lams.append(lam)
-        d2s.append(sq[i])
-        oks.append(m[i])
-        dims.append(0)
-    for i, j in combinations(range(4), 2):
-        e = _sub(p[j], p[i])
-        ee = _dot(e, e)
-        ok = m[i] & m[j] & (ee > rtol * (sq[i] + sq[j]))
-        t = _safe_div(-_dot(p[i], e), ee, ok)
+    e = [None] + [_sub(p[j], p[0]) for j in range(1, 4)]  # edges from vertex 0
+    ee = [None] + [_dot(e[j], e[j]) for j in range(1, 4)]
+    r = tuple(-x for x in p[0])  # vertex 0 -> origin
+    lams, d2s, oks, dims = [[one, zero, zero, zero]], [sq[0]], [m[0]], [0]
+    for j in range(1, 4):  # edges (0, j): origin projected onto the line
+        ok = m[j] & (ee[j] > rtol * (sq[0] + sq[j]))
+        t = _safe_div(_dot(r, e[j]), ee[j], ok)
         ok = ok & (t > 0) & (t < 1)
-        pt = tuple(p[i][c] + t * e[c] for c in range(3))
-        lam = [zero] * 4
-        lam[i] = 1 - t
+        pt = tuple(p[0][c] + t * e[j][c] for c in range(3))
+        lam = [1 - t, zero, zero, zero]
         lam[j] = t
         lams.append(lam)
         d2s.append(_dot(pt, pt))
         oks.append(ok)
         dims.append(1)
-    for i, j, k in combinations(range(4), 3):
-        e1, e2 = _sub(p[j], p[i]), _sub(p[k], p[i])
-        n = _cross(e1, e2)
+    for j, k in combinations(range(1, 4), 2):  # triangles (0, j, k): onto the plane
+        n = _cross(e[j], e[k])
         nn = _dot(n, n)
-        ok = m[i] & m[j] & m[k] & (nn > rtol * _dot(e1, e1) * _dot(e2, e2))
-        f = _safe_div(_dot(p[i], n), nn, ok)
-        s = tuple(n[c] * f for c in range(3))
-        pi, pj, pk = _sub(p[i], s), _sub(p[j], s), _sub(p[k], s)
-        li = _safe_div(_dot(n, _cross(pj, pk)), nn, ok)
-        lj = _safe_div(_dot(n, _cross(pk, pi)), nn, ok)
-        lk = _safe_div(_dot(n, _cross(pi, pj)), nn, ok)
-        ok = ok & (li > 0) & (lj > 0) & (lk > 0)
-        lam = [zero] * 4
-        lam[i] = li
-        lam[j] = lj
-        lam[k] = lk
+        ok = m[j] & m[k] & (nn > rtol * ee[j] * ee[k])
+        # Cramer's rule with signed areas: (n . (r x e_k), n . (e_j x r)) / |n|^2.
+        lj = _safe_div(_dot(n, _cross(r, e[k])), nn, ok)
+        lk = _safe_div(_dot(n, _cross(e[j], r)), nn, ok)
+        ok = ok & (lj > 0) & (lk > 0) & (lj + lk < 1)
+        h = _safe_div(_dot(p[0], n), nn, ok)  # plane distance^2 = <p0, n>^2 / |n|^2
+        lam = [1 - lj - lk, zero, zero, zero]
+        lam[j], lam[k] = lj, lk
         lams.append(lam)
-        d2s.append(_dot(s, s))
+        d2s.append(h * _dot(p[0], n))
         oks.append(ok)
         dims.append(2)
-    e1, e2, e3 = _sub(p[1], p[0]), _sub(p[2], p[0]), _sub(p[3], p[0])
-    c23 = _cross(e2, e3)
-    vol = _dot(e1, c23)
-    size2 = _dot(e1, e1) * _dot(e2, e2) * _dot(e3, e3)
-    ok = m[0] & m[1] & m[2] & m[3] & (vol * vol > rtol * rtol * size2)
-    r = tuple(-x for x in p[0])
+    c23 = _cross(e[2], e[3])
+    vol = _dot(e[1], c23)
+    ok = m[1] & m[2] & m[3] & (vol * vol > rtol * rtol * ee[1] * ee[2] * ee[3])
     mu1 = _safe_div(_dot(r, c23), vol, ok)
-    mu2 = _safe_div(_dot(e1, _cross(r, e3)), vol, ok)
-    mu3 = _safe_div(_dot(e1, _cross(e2, r)), vol, ok)
+    mu2 = _safe_div(_dot(e[1], _cross(r, e[3])), vol, ok)
+    mu3 = _safe_div(_dot(e[1], _cross(e[2], r)), vol, ok)
     ok = ok & (mu1 > 0) & (mu2 > 0) & (mu3 > 0) & (mu1 + mu2 + mu3 < 1)
     lams.append([1 - mu1 - mu2 - mu3, mu1, mu2, mu3])
     d2s.append(zero)
@@ -182,19 +169,29 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     return lam, lam @ vertices, member
 
 
-def _support(points: jax.Array, direction: jax.Array) -> jax.Array:
-    """Index of the support point of a point set in `direction` (paper Eq. 11)."""
+def _support(points: jax.Array, direction: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(index, (3,) point) of the support point of a point set in `direction`
+    (paper Eq. 11); the point is selected by a one-hot sum, not a gather."""
     score = points[:, 0] * direction[0] + points[:, 1] * direction[1] + points[:, 2] * direction[2]
-    return jnp.argmax(score).astype(jnp.int32)
+    j = jnp.argmax(score).astype(jnp.int32)
+    pick = jnp.arange(points.shape[0]) == j
+    return j, jnp.sum(jnp.where(pick[:, None], points, 0.0), 0)
 
 
 class State(NamedTuple):
-    """Loop state of one GJK query (vertex indices, so it can be gathered and resumed)."""
+    """Loop state of one GJK query (it can be gathered and resumed).
+
+    The simplex is kept in order: vertex 0 is the newest support point while the
+    query runs, then the active vertices follow; once done, the active vertices are
+    the final face, first.
+    """
 
     i: jax.Array  # () int32 iterations done
     ia: jax.Array  # (4,) int32 simplex vertex indices into A
     ib: jax.Array  # (4,) int32 simplex vertex indices into B
+    simplex: jax.Array  # (4, 3) simplex vertices a[ia] - b[ib]
     mask: jax.Array  # (4,) bool active simplex vertices
+    lam: jax.Array  # (4,) barycentric weights of the nearest point found so far
     lower: jax.Array  # () running certified lower bound, metres
     overlap: jax.Array  # () bool origin enclosed / touching
     converged: jax.Array  # () bool
@@ -204,12 +201,16 @@ class State(NamedTuple):
 def init(a: jax.Array, b: jax.Array) -> State:
     """Loop state of one query: the support point of the centroid difference."""
     v0 = jnp.mean(a, 0) - jnp.mean(b, 0)
+    (ja, pa), (jb, pb) = _support(a, -v0), _support(b, v0)
     false = jnp.bool_(False)
+    first = jnp.arange(4) == 0
     return State(
         i=jnp.int32(0),
-        ia=jnp.zeros(4, jnp.int32).at[0].set(_support(a, -v0)),
-        ib=jnp.zeros(4, jnp.int32).at[0].set(_support(b, v0)),
-        mask=jnp.array([True, False, False, False]),
+        ia=jnp.where(first, ja, 0),
+        ib=jnp.where(first, jb, 0),
+        simplex=jnp.where(first[:, None], pa - pb, 0.0),
+        mask=first,
+        lam=first.astype(a.dtype),
         lower=jnp.zeros((), a.dtype),
         overlap=false,
         converged=false,
@@ -217,14 +218,21 @@ def init(a: jax.Array, b: jax.Array) -> State:
     )
 
 
+def _reorder(x: jax.Array, to: jax.Array) -> jax.Array:
+    """(4, ...) simplex entries moved by the (4, 4) bool matrix `to` (entry i goes to
+    slot j where to[i, j]; slots nothing goes to get 0)."""
+    to = to.reshape(to.shape + (1,) * (x.ndim - 1))
+    return jnp.sum(jnp.where(to, x[:, None], 0), 0).astype(x.dtype)
+
+
 def step(a: jax.Array, b: jax.Array, st: State, tol: jax.Array) -> State:
     """One GJK iteration (paper Eqs. 11-12) of one query on constant points
     (`constants`); callers stop iterating once `st.done`."""
-    _, v, member = nearest_on_simplex(a[st.ia] - b[st.ib], st.mask)
+    lam, v, member = nearest_on_simplex(st.simplex, st.mask)
     vv = jnp.dot(v, v)
     norm_v = jnp.sqrt(vv)
-    ja, jb = _support(a, -v), _support(b, v)
-    w = a[ja] - b[jb]
+    (ja, pa), (jb, pb) = _support(a, -v), _support(b, v)
+    w = pa - pb
     vw = jnp.dot(v, w)
     lower = jnp.maximum(st.lower, _safe_div(vw, norm_v, vv > 0))
     overlap = vv <= tol * tol
@@ -238,12 +246,18 @@ def step(a: jax.Array, b: jax.Array, st: State, tol: jax.Array) -> State:
     # sub-algorithm cycle. Stop; `converged` stays False (the bound still holds).
     cycling = jnp.any(st.mask & (st.ia == ja) & (st.ib == jb))
     done = converged | cycling
-    slot = jnp.argmin(member)  # first free slot (a face of < 4 vertices unless enclosed)
+    # Next simplex: the new point w first (unless done), then the face's vertices.
+    slot = jnp.cumsum(member) - 1 + jnp.where(done, 0, 1)
+    to = member[:, None] & (slot[:, None] == jnp.arange(4)[None, :])
+    grow = ~done
+    new = grow & (jnp.arange(4) == 0)
     return State(
         i=st.i + 1,
-        ia=jnp.where(done, st.ia, st.ia.at[slot].set(ja)),
-        ib=jnp.where(done, st.ib, st.ib.at[slot].set(jb)),
-        mask=jnp.where(done, member, member | (jnp.arange(4) == slot)),
+        ia=jnp.where(new, ja, _reorder(st.ia, to)),
+        ib=jnp.where(new, jb, _reorder(st.ib, to)),
+        simplex=jnp.where(new[:, None], w, _reorder(st.simplex, to)),
+        mask=jnp.arange(4) < jnp.sum(member) + grow,
+        lam=_reorder(lam, to),
         lower=lower,
         overlap=overlap,
         converged=converged,
@@ -262,9 +276,12 @@ def _iterate(a: jax.Array, b: jax.Array, state: State, tol: jax.Array, until: in
 
 
 def finish(points_a: jax.Array, points_b: jax.Array, st: State) -> GJKResult:
-    """Differentiable recomputation on the final simplex (indices fixed)."""
-    sa, sb = points_a[st.ia], points_b[st.ib]
-    lam, v, _ = nearest_on_simplex(sa - sb, st.mask)
+    """Result from the final state, differentiable in the points: the nearest point
+    is recomputed from the input coordinates with the final weights fixed (the
+    envelope theorem: the weights' own derivative does not change the distance)."""
+    lam = jax.lax.stop_gradient(st.lam)
+    point_a, point_b = lam @ points_a[st.ia], lam @ points_b[st.ib]
+    v = point_a - point_b
     vv = jnp.dot(v, v)
     positive = (vv > 0) & ~st.overlap
     distance = jnp.where(positive, jnp.sqrt(jnp.where(positive, vv, 1.0)), 0.0)
@@ -274,8 +291,8 @@ def finish(points_a: jax.Array, points_b: jax.Array, st: State) -> GJKResult:
     return GJKResult(
         distance=jnp.where(finite, distance, jnp.nan),
         distance_lower_bound=jnp.where(finite, jax.lax.stop_gradient(lower), 0.0),
-        point_a=lam @ sa,
-        point_b=lam @ sb,
+        point_a=point_a,
+        point_b=point_b,
         converged=st.converged & finite,
         iterations=st.i,
     )

@@ -2,10 +2,11 @@
 
 Every command takes the same robot options (`robot_options.py`: `--robot`, `--arms`,
 `--srdf`, `--package-dir`, `--self-collision`) and the same output options (`--json`,
-`--no-progress`, `--debug`), from two parent parsers. The commands themselves are in
-`commands.py`, `model_commands.py` (train, verify) and `check_command.py`. Bad input
-ends in one line on stderr and exit code 2 (`--debug` or `DLGJK_TRACEBACK=1` shows the
-traceback); warnings are one line each.
+`--no-progress`, `--debug`, `--no-compilation-cache`), from two parent parsers; every
+command uses the persistent compilation cache (`compilation_cache.py`) unless told not
+to. The commands themselves are in `commands.py`, `model_commands.py` (train, verify)
+and `check_command.py`. Bad input ends in one line on stderr and exit code 2
+(`--debug` or `DLGJK_TRACEBACK=1` shows the traceback); warnings are one line each.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import os
 import sys
 import warnings
 
+from ..compilation_cache import enable_compilation_cache
 from . import check_command, commands, model_commands
 from .robot_options import robot_parser
 
@@ -63,6 +65,12 @@ def _output_options() -> argparse.ArgumentParser:
     parent.add_argument("--json", action="store_true", help="machine-readable output")
     parent.add_argument("--no-progress", action="store_true", help="no progress bars")
     parent.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    parent.add_argument(
+        "--no-compilation-cache",
+        action="store_true",
+        help="do not use the persistent XLA compilation cache (see dlgjk_jax.compilation_cache; "
+        "or set DLGJK_COMPILATION_CACHE=0)",
+    )
     return parent
 
 
@@ -200,6 +208,8 @@ def main(argv=None) -> int:
     """Run `dlgjk ARGV`; returns the exit code (0 ok, 1 failed check, 2 bad input,
     3 a path that collides or is not certified, or a model that misses its bound)."""
     args = build_parser().parse_args(argv)
+    if not args.no_compilation_cache:
+        enable_compilation_cache()
     debug = args.debug or bool(os.environ.get("DLGJK_TRACEBACK"))
     with warnings.catch_warnings():
         warnings.showwarning = functools.partial(_one_line_warning, args.command)
