@@ -18,6 +18,7 @@ freshly compiled one: it is the same executable.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import pathlib
 
@@ -70,3 +71,98 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> pathlib.P
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return folder
+
+
+# -- Exported kernels: the trace as well as the compilation, cached ------------------
+#
+# The XLA cache skips compilation, but every process still traces and lowers its
+# kernels in Python (about a second each for `exact_check`'s). `persistent_kernel`
+# also keeps the lowered program (`jax.export`) in the cache folder, keyed on the
+# package's own source, the JAX version and configuration, the static arguments and
+# the input shapes, so a later process loads it instead of tracing.
+
+_SOURCE_DIGEST: str | None = None
+_MEMO: dict[str, object] = {}
+
+
+def _source_digest() -> str:
+    """SHA-256 of every .py file of the package (a changed kernel never loads a stale
+    exported one)."""
+    global _SOURCE_DIGEST
+    if _SOURCE_DIGEST is None:
+        digest = hashlib.sha256()
+        root = pathlib.Path(__file__).parent
+        for path in sorted(root.rglob("*.py")):
+            digest.update(str(path.relative_to(root)).encode())
+            digest.update(path.read_bytes())
+        _SOURCE_DIGEST = digest.hexdigest()
+    return _SOURCE_DIGEST
+
+
+def _kernel_key(name: str, args, static: dict) -> str:
+    import jaxlib
+
+    avals = [(tuple(a.shape), str(a.dtype)) for a in args]
+    config = [
+        jax.__version__,
+        jaxlib.__version__,
+        jax.config.jax_enable_x64,
+        jax.config.jax_numpy_rank_promotion,
+        jax.config.jax_default_matmul_precision,
+        jax.default_backend(),
+        os.environ.get("XLA_FLAGS", ""),
+    ]
+    ids = sorted((k, getattr(v, "fingerprint", None) or repr(v)) for k, v in static.items())
+    text = repr((name, _source_digest(), config, avals, ids))
+    return f"{name}-{hashlib.sha256(text.encode()).hexdigest()}"
+
+
+def persistent_kernel(jitted, name: str, *args, **static):
+    """Call `jitted(*args, **static)` through an exported program cached on disk.
+
+    Args:
+      jitted: a `jax.jit` function whose keyword arguments `static` are static.
+      name: the kernel's name (the cache file's prefix).
+      *args: arrays (positional, not static).
+      **static: static arguments, identified by their `fingerprint` (a `Robot`) or
+        their `repr`.
+
+    Returns:
+      What `jitted(*args, **static)` returns. Without a cache folder (cache off),
+      with several devices (sharded inputs), or when the cached program cannot be
+      read, `jitted` is simply called.
+    """
+    folder = jax.config.jax_compilation_cache_dir
+    if not folder or cache_disabled() or jax.local_device_count() != 1:
+        return jitted(*args, **static)
+    key = _kernel_key(name, args, static)
+    call = _MEMO.get(key)
+    if call is None:
+        call = _load_or_export(pathlib.Path(folder) / "exported" / key, jitted, args, static)
+        _MEMO[key] = call
+    return call(*args)
+
+
+def _load_or_export(path: pathlib.Path, jitted, args, static):
+    from jax import export
+
+    try:
+        blob = path.read_bytes()
+        payload = blob[64:]
+        if blob[:64].decode() != hashlib.sha256(payload).hexdigest():
+            raise ValueError("checksum")  # a damaged file is never loaded
+        exported = export.deserialize(bytearray(payload))
+    except Exception:  # absent, damaged or from another JAX: export it again
+        try:
+            exported = export.export(jitted)(*args, **static)
+            payload = bytes(exported.serialize())
+        except Exception:  # not exportable here: trace it as usual (an error re-raises)
+            return lambda *a: jitted(*a, **static)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_bytes(hashlib.sha256(payload).hexdigest().encode() + payload)
+            os.replace(tmp, path)  # atomic: readers see the old file or the whole new one
+        except OSError:
+            pass
+    return jax.jit(exported.call)

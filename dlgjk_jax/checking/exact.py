@@ -32,6 +32,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..batching import padded_chunks, padded_sizes
+from ..compilation_cache import persistent_kernel
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
 from ..robots.types import Robot
 from .colliders import (
@@ -73,6 +74,9 @@ class CheckResult(NamedTuple):
     """(..., n_pairs) smallest distance per arm pair, metres."""
     converged: Array
     """(...) bool, every GJK query that ran converged."""
+
+
+jax.export.register_namedtuple_serialization(CheckResult, serialized_name="dlgjk_jax.CheckResult")
 
 
 def _reduce(pairs, owner, distance, collide, converged, dtype):
@@ -153,7 +157,8 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     finite): every other pair is farther than d1 and certified free by its sphere
     bound, so the arm pair's minimum distance and verdict are those of a full check.
     Where d1 = 0 (overlap) round 2 is skipped for that arm pair: its minimum is 0 and
-    it collides; the skipped pairs' distances are not computed (+inf).
+    it collides; the skipped pairs' distances are not computed (+inf). Both rounds are
+    one loop over the same compacted GJK, so its program is compiled once.
     """
     col_a, col_b, owner, groups = pair_tables(robot, pairs)
     col_a, col_b = jnp.asarray(col_a), jnp.asarray(col_b)
@@ -161,40 +166,39 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     rot, trans, bound_lower, _ = jax.vmap(lambda x: _pose_bounds(robot, pairs, x))(q)
     local = jnp.asarray(collider_tables(robot)["points"][list(used_colliders(robot, pairs))], dtype)
     n, k = bound_lower.shape
-    kernel = functools.partial(gjk_batch, iterations=iterations)
 
-    def posed(state, col):  # vertices of colliders col (...) at states state (...)
-        return pose_points(local[col], rot[state, col], trans[state, col])
+    def gather(idx):  # vertices of the (state, collider pair) queries idx (block,)
+        state, pair = idx // k, idx % k
+        return tuple(
+            pose_points(local[col[pair]], rot[state, col[pair]], trans[state, col[pair]])
+            for col in (col_a, col_b)
+        )
 
     padded = jnp.concatenate([bound_lower, jnp.full((n, 1), jnp.inf, dtype)], 1)
     first = jnp.asarray(groups)[jnp.arange(len(pairs)), jnp.argmin(padded[:, groups], -1)]
     rows = jnp.arange(n)[:, None]
-    res1 = kernel(
-        posed(rows, col_a[first]).reshape(-1, *local.shape[1:]),
-        posed(rows, col_b[first]).reshape(-1, *local.shape[1:]),
-    )
-    d1 = res1.distance.reshape(n, -1)
-
     is_first = jnp.zeros((n, k), bool).at[rows, first].set(True)
-    need = (~(bound_lower > d1[:, owner]) | ~jnp.isfinite(bound_lower)) & ~is_first
-    # d1 == 0 (the first pair overlaps): the arm pair's minimum distance is 0 and it
-    # collides whatever its other pairs do, so round 2 has nothing to add for it.
-    need &= ~(d1[:, owner] == 0)
 
-    def gather(idx):
-        state, pair = idx // k, idx % k
-        return posed(state, col_a[pair]), posed(state, col_b[pair])
+    def round_need(r, dist):  # (n, k) bool: the queries of round r (0 or 1)
+        d1 = dist[rows, first][:, owner]  # (n, k): d1 of each collider pair's arm pair
+        need = (~(bound_lower > d1) | ~jnp.isfinite(bound_lower)) & ~is_first
+        # d1 == 0 (the first pair overlaps): the arm pair's minimum distance is 0 and it
+        # collides whatever its other pairs do, so round 2 has nothing to add for it.
+        return jnp.where(r == 0, is_first, need & ~(d1 == 0))
 
-    dist, lower, conv = _compacted_gjk(gather, need.reshape(-1), iterations, block)
-    dist, lower, conv = dist.reshape(n, k), lower.reshape(n, k), conv.reshape(n, k)
+    def round_(r, carry):
+        dist, lower, conv, ran = carry
+        need = round_need(r, dist)
+        d, lo, c = _compacted_gjk(gather, need.reshape(-1), iterations, block)
+        keep = need.reshape(-1)
+        dist = jnp.where(keep, d, dist.reshape(-1)).reshape(n, k)
+        lower = jnp.where(keep, lo, lower.reshape(-1)).reshape(n, k)
+        conv = jnp.where(keep, c, conv.reshape(-1)).reshape(n, k)
+        return dist, lower, conv, ran | need
 
-    dist = jnp.where(need, dist, jnp.inf).at[rows, first].set(d1)  # skipped: not the minimum
-    lower = (
-        jnp.where(need, lower, bound_lower)
-        .at[rows, first]
-        .set(res1.distance_lower_bound.reshape(n, -1))
-    )
-    conv = jnp.where(need, conv, True).at[rows, first].set(res1.converged.reshape(n, -1))
+    start = (jnp.full((n, k), jnp.inf, dtype), bound_lower, jnp.ones((n, k), bool))
+    dist, lower, conv, ran = jax.lax.fori_loop(0, 2, round_, start + (jnp.zeros((n, k), bool),))
+    dist = jnp.where(ran, dist, jnp.inf)  # skipped: not the minimum
     free = conv & (lower > free_tolerance(dtype))
     collide = ~free | ~within_limits(robot, q)[:, None]
     return _reduce(pairs, owner, dist, collide, conv, dtype)
@@ -262,7 +266,9 @@ def exact_check(
         outs.append(
             jax.tree.map(
                 np.asarray,
-                _check_chunk(
+                persistent_kernel(
+                    _check_chunk,
+                    "exact_check",
                     part,
                     robot=robot,
                     pairs=pairs,

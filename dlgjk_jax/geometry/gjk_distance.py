@@ -7,29 +7,35 @@ between convex hulls A and B is the norm of the point of the Minkowski differenc
 C = A - B nearest the origin (paper Eqs. 7-10), found by growing simplices of
 support points (Eqs. 11-12).
 
-Sub-algorithm. The nearest point of the current simplex (at most four vertices)
-is found by enumerating all of its 15 faces -- 4 vertices, 6 edges, 4 triangles
-and the tetrahedron -- projecting the origin onto each face's affine hull with
+Sub-algorithm. The simplex (at most four vertices) keeps the newest support point
+as vertex 0. In exact arithmetic the point of the grown simplex nearest the origin
+lies on a face holding that point (Gilbert et al. 1988), so only the 8 faces
+holding vertex 0 -- the vertex, 3 edges, 3 triangles and the tetrahedron -- are
+tried (not all 15): the origin is projected onto each face's affine hull with
 closed-form barycentric coordinates (Cramer's rule, i.e. ratios of signed
 lengths, areas and volumes, as in Montanari, Petrinic and Barbieri, ACM TOG
-36(3), 2017), and keeping the nearest projection whose barycentric coordinates are
-all positive. Faces whose Gram determinant is tiny relative to their edge lengths
-(duplicate, collinear or coplanar vertices) are skipped rather than solved; the
-vertices are always valid candidates, so a degenerate simplex never yields NaN.
-Branch-free, so it vmaps without divergence.
+36(3), 2017), and the nearest projection whose barycentric coordinates are all
+positive is kept. Faces whose Gram determinant is tiny relative to their edge
+lengths (duplicate, collinear or coplanar vertices) are skipped rather than
+solved; vertex 0 is always a valid candidate, so a degenerate simplex never yields
+NaN. Where rounding puts the true nearest point on a face without vertex 0, the
+point found is still a point of C: the certificate below holds, and a stall ends
+as "not converged". Branch-free, so it vmaps without divergence.
 
 Certificate. For any v in C and the support point w of C in direction -v,
 every c in C has |c| >= <v, c>/|v| >= <v, w>/|v|. The running maximum of that
 quantity is returned as `distance_lower_bound`; it is valid whatever the
 sub-algorithm did, so a positive lower bound proves separation. `converged` is
 set when the duality gap |v| - <v, w>/|v| is within `tolerance` plus
-`RELATIVE_GAP_EPS * eps * |v|` (GJK 1988's relative criterion; float32 rounding of
-the support products stalls the gap near 1e-5 m on metre-scale shapes), or the
-origin is enclosed. Non-convergence within `iterations` is reported, never hidden.
+`RELATIVE_GAP_EPS * eps * |v|` (GJK 1988's relative criterion, 6.1e-5 in float32,
+so distances are within 5e-5 m + 1e-4 d of the true ones), when the support point
+is already on the nearest face (float32 rounding of the support products would
+otherwise stall the gap near 1e-5 m on metre-scale shapes), or when the origin is
+enclosed. Non-convergence within `iterations` is reported, never hidden.
 
-Gradients. The iteration picks vertex *indices* under `stop_gradient`; the
-nearest point of the final simplex is then recomputed from the input
-coordinates, so `jax.grad` of `distance` is the envelope-theorem gradient
+Gradients. The iteration picks vertex *indices* and weights under
+`stop_gradient`; the nearest point is then recomputed from the input coordinates
+with the final weights, so `jax.grad` of `distance` is the envelope-theorem gradient
 (lambda_i * v / |v| on the support points) wherever the closest points are unique,
 and finite (zero) where the shapes overlap.
 """
@@ -43,11 +49,13 @@ import jax
 import jax.numpy as jnp
 
 DEFAULT_ITERATIONS = 32
+MIN_BLOCK = 256
+"""Smallest compaction block of `gjk_batch` (per-block overhead on small batches)."""
 """Upper bound on GJK iterations; polytopes of a few dozen vertices need < 15."""
 TOLERANCE_EPS = 64.0
 """Default `tolerance` = TOLERANCE_EPS * machine epsilon * largest |coordinate|."""
 RELATIVE_GAP_EPS = 512.0
-"""The gap may also be RELATIVE_GAP_EPS * eps * |v| (4.9e-4 |v| in float32, 9.1e-13 |v|
+"""The gap may also be RELATIVE_GAP_EPS * eps * |v| (6.1e-5 |v| in float32, 1.1e-13 |v|
 in float64): distances are then within that fraction, and the lower bound stays
 certified whatever the gap."""
 
@@ -265,7 +273,7 @@ def step(a: jax.Array, b: jax.Array, st: State, tol: jax.Array) -> State:
     )
 
 
-def _iterate(a: jax.Array, b: jax.Array, state: State, tol: jax.Array, until: int) -> State:
+def _iterate(a: jax.Array, b: jax.Array, state: State, tol: jax.Array, until) -> State:
     """GJK iterations (paper Eqs. 11-12) on constant points until `state.i == until`
     or the query is done."""
 
@@ -343,22 +351,24 @@ def gjk_batch(
     first_stage: int = 5,
     bucket_divisor: int = 16,
 ) -> GJKResult:
-    """`jax.vmap(gjk)` over a batch, with the slow queries compacted.
+    """`jax.vmap(gjk)` over a batch, in rounds over compact blocks of unfinished queries.
 
     A vmapped `while_loop` runs every lane until the slowest one is done, but most
-    queries finish in a few iterations (mean about 3.5 on `four_arm`, maximum 10 to
-    13 per batch). So all queries first run `first_stage` iterations; the unfinished
-    ones are then gathered into blocks of `M // bucket_divisor` (static size, as
-    many blocks as needed) and continue from their saved state up to `iterations`.
-    Each query performs the same iterations as under `vmap(gjk)`, so the results
-    are the same (up to float reassociation by the compiler).
+    queries finish in a few iterations (mean about 3.2 on `four_arm`, maximum 10 to
+    13 per batch). So the queries run in rounds: each round gathers the unfinished
+    ones into blocks of `max(M // bucket_divisor, min(M, MIN_BLOCK))` (static size,
+    as many blocks as needed; small enough to stay in cache) and gives each up to
+    `first_stage` more iterations. One GJK loop body serves every round, so it is
+    compiled once. Each query performs the same iterations as under `vmap(gjk)`, so
+    the results are the same (up to float reassociation by the compiler).
 
     Args:
       points_a: (M, n_a, 3) points of the A shapes, metres.
       points_b: (M, n_b, 3) points of the B shapes, metres.
       iterations: static maximum number of GJK iterations per query.
-      first_stage: static number of iterations every query runs before compaction.
-      bucket_divisor: static; compaction blocks hold `ceil(M / bucket_divisor)` queries.
+      first_stage: static number of iterations per round.
+      bucket_divisor: static; blocks hold `ceil(M / bucket_divisor)` queries (at least
+        `min(M, MIN_BLOCK)`).
 
     Returns:
       `GJKResult` with a leading (M,) axis; differentiable like `gjk`.
@@ -367,16 +377,26 @@ def gjk_batch(
     points_b = jnp.asarray(points_b, points_a.dtype)
     m = points_a.shape[0]
     a, b, tol = jax.vmap(lambda x, y: constants(x, y, None))(points_a, points_b)
-    first = min(first_stage, iterations)
-    state = jax.vmap(lambda x, y, t: _iterate(x, y, init(x, y), t, first))(a, b, tol)
-    if first < iterations and m > 1:
-        resume = jax.vmap(lambda x, y, s, t: _iterate(x, y, s, t, iterations))
-        state = compacted_update(
-            ~state.done,
-            -(-m // bucket_divisor),
-            state,
-            lambda idx, st: resume(a[idx], b[idx], jax.tree.map(lambda x: x[idx], st), tol[idx]),
+    stage = max(1, min(first_stage, iterations))
+    block = max(-(-m // bucket_divisor), min(m, MIN_BLOCK))
+
+    def more(x, y, st, t):  # up to `stage` more iterations of one query
+        return _iterate(x, y, st, t, jnp.minimum(st.i + stage, iterations))
+
+    resume = jax.vmap(more)
+
+    def unfinished(st):
+        return ~st.done & (st.i < iterations)
+
+    def round_(st):
+        return compacted_update(
+            unfinished(st),
+            block,
+            st,
+            lambda idx, s: resume(a[idx], b[idx], jax.tree.map(lambda x: x[idx], s), tol[idx]),
         )
+
+    state = jax.lax.while_loop(lambda st: jnp.any(unfinished(st)), round_, jax.vmap(init)(a, b))
     return jax.vmap(finish)(points_a, points_b, state)
 
 

@@ -17,6 +17,7 @@ import pathlib
 from typing import NamedTuple
 
 import flax.serialization
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -128,9 +129,13 @@ def load_model(path, robot: Robot | None = None, pair=None) -> PairModel:
         want = "-".join(robot.pairs[robot.pair_index(pair)]) if robot else "-".join(pair)
         if meta["pair"] != want:
             raise ModelError(f"{path}: a model for pair {meta['pair']}, not {want}")
-    template = init_params(tuple(meta["hidden"]), n_inputs=int(meta.get("n_inputs", 3)))
+    hidden, n_inputs = tuple(meta["hidden"]), int(meta.get("n_inputs", 3))
+    template = jax.eval_shape(lambda: init_params(hidden, n_inputs=n_inputs))  # no compute
     try:
         params = flax.serialization.from_bytes(template, params_bytes)
+        shapes = jax.tree.map(lambda t, v: t.shape == np.shape(v), template, params)
+        if not all(jax.tree.leaves(shapes)):
+            raise ValueError("an array has the wrong shape")
     except Exception as err:
         raise ModelError(
             f"{path}: parameters do not match topology {meta['hidden']}: {err}"
