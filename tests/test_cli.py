@@ -189,7 +189,7 @@ def test_paper_mode_fails_verification_off_the_grid(coarse, coarse_data, tmp_pat
 
 @pytest.mark.slow
 def test_bench_urdf_agrees_with_pinocchio():
-    pytest.importorskip("pinocchio", reason="Pinocchio is in the 'robots' extra")
+    pytest.importorskip("pinocchio", reason="Pinocchio is in the 'test' extra")
     rc, res = run_json(["bench", "urdf", "--robot", "example:baxter", "--states", "2048"])
     assert rc == 0
     assert res["collider_pairs"] == 289

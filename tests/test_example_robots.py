@@ -14,7 +14,7 @@ import warnings
 import numpy as np
 import pytest
 
-pytest.importorskip("pinocchio", reason="the 'robots' extra is not installed")
+pytest.importorskip("pinocchio", reason="Pinocchio and example-robot-data are in the 'test' extra")
 
 import dlgjk_jax  # noqa: E402
 from dlgjk_jax.robots import examples  # noqa: E402
@@ -99,14 +99,15 @@ def test_every_command_takes_example_talos(tmp_path):
     runs = {
         "robot": ["robot"],
         "figure": ["figure", "--out", str(tmp_path / "talos.png")],
-        "dataset": ["dataset", "--samples", "2000", "--out", str(tmp_path)],
-        "bench urdf": ["bench", "urdf", "--states", "512", "--json"],
-        "bench gjk": ["bench", "gjk", "--queries", "500", "--states", "512"],  # text output
+        # sizes in one padded batch size (1,024), so the commands share compiled kernels
+        "dataset": ["dataset", "--samples", "1000", "--out", str(tmp_path)],
+        "bench urdf": ["bench", "urdf", "--states", "1000", "--json"],
+        "bench gjk": ["bench", "gjk", "--queries", "500", "--states", "1000"],  # text output
     }
     for name, args in runs.items():
         rc, out, err = run_cli([*args, *talos])
         assert rc == 0 and out, (name, err)
-    sizes = ["--train-states", "3000", "--calibrate-states", "3000", "--holdout-states", "3000"]
+    sizes = ["--train-states", "1000", "--calibrate-states", "1000", "--holdout-states", "1000"]
     rc, out, err = run_cli(["train", *sizes, "--epochs", "1", "--out-dir", str(tmp_path), *talos])
     model = tmp_path / "talos_left-right.dlnet"
     assert (rc, model.is_file()) in ((0, True), (3, False)), err  # written only if it passed

@@ -5,14 +5,14 @@ geometry).
 Pinocchio reads the same URDF with its own parser and kinematics; its geometry model
 holds our hulls on the same links with the same collider pairs
 (`dlgjk_jax.testing.PinocchioReference`).
-Needs the optional `robots` extra (pip install -e '.[robots]'); skipped without it.
+Needs Pinocchio (in the `test` and `robots` extras); skipped without it.
 """
 
 import numpy as np
 import pytest
 
 pin = pytest.importorskip(
-    "pinocchio", reason="the 'robots' extra is not installed: pip install -e '.[robots]'"
+    "pinocchio", reason="Pinocchio is in the 'test' extra: pip install -e '.[test]'"
 )
 
 import dlgjk_jax  # noqa: E402
