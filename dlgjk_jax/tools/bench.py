@@ -96,7 +96,10 @@ def bench_gjk(
         "gjk_queries_per_s": gjk_rate,
         "gjk_vmap_queries_per_s": len(pa) / t_vmap,
         "gjk_converged_fraction": float(np.mean(np.asarray(out.converged))),
+        "gjk_mean_iterations": float(np.mean(np.asarray(out.iterations))),
     }
+    # the profile's unit: one GJK iteration of one query (support points, sub-algorithm)
+    result["gjk_ns_per_query_iteration"] = 1e9 / (gjk_rate * result["gjk_mean_iterations"])
     shapes = _coal_shapes(robot)
     if shapes is not None:
         coal = shapes[0]
@@ -128,11 +131,10 @@ def bench_gjk(
     chunk = exact.DEFAULT_CHUNK
     pairs = (tuple(pair),)
     part = jnp.asarray(qs[:chunk])
-    start = time.perf_counter()
-    exact._check_chunk.lower(
+    lowered = exact._check_chunk.lower(
         part, robot=robot, pairs=pairs, iterations=DEFAULT_ITERATIONS, block=chunk // 8
-    ).compile()
-    compile_s = time.perf_counter() - start
+    )
+    compile_s = _cold_compile_seconds(lowered)
     exact.exact_check(robot, qs[:chunk], pairs=pairs)  # warm the cache
     t_check = _best_of(lambda: exact.exact_check(robot, qs, pairs=pairs), 2)
     result.update(
@@ -149,10 +151,30 @@ def bench_gjk(
     return result
 
 
+def _cold_compile_seconds(lowered) -> float:
+    """Seconds to compile `lowered` with the persistent compilation cache bypassed (a
+    cold compile, whatever the cache holds; JAX decides once per process whether the
+    cache is used, so the decision is reset around the compile)."""
+    from jax._src import compilation_cache as xla_cache
+
+    was = jax.config.jax_enable_compilation_cache
+    jax.config.update("jax_enable_compilation_cache", False)
+    xla_cache.reset_cache()
+    try:
+        start = time.perf_counter()
+        lowered.compile()
+        return time.perf_counter() - start
+    finally:
+        jax.config.update("jax_enable_compilation_cache", was)
+        xla_cache.reset_cache()
+
+
 def format_gjk(res: dict) -> str:
     rows = [
         ("GJK queries/s, vmap(gjk) (float32)", f"{res['gjk_vmap_queries_per_s']:,.0f}"),
         ("GJK queries/s, gjk_batch (compacted)", f"{res['gjk_queries_per_s']:,.0f}"),
+        ("GJK iterations per query, mean", f"{res['gjk_mean_iterations']:.2f}"),
+        ("gjk_batch ns per query-iteration", f"{res['gjk_ns_per_query_iteration']:,.0f}"),
     ]
     if "coal_queries_per_s" in res:
         rows += [
@@ -162,7 +184,7 @@ def format_gjk(res: dict) -> str:
         ]
     rows += [
         (f"exact_check states/s ({res['pair']})", f"{res['exact_check_states_per_s']:,.0f}"),
-        ("exact_check compile time (s)", f"{res['exact_check_compile_s']:.1f}"),
+        ("exact_check compile time, cold (s)", f"{res['exact_check_compile_s']:.1f}"),
     ]
     if "exact_check_over_coal" in res:
         rows += [
@@ -384,8 +406,8 @@ def bench_urdf(
     q32 = q.astype(np.float32)
     chunk = exact.DEFAULT_CHUNK
     start = time.perf_counter()
-    exact.exact_check(robot, q32[:chunk])  # compiles
-    compile_s = time.perf_counter() - start
+    exact.exact_check(robot, q32[:chunk])  # traces and compiles, or loads from the cache
+    first_s = time.perf_counter() - start
     t_ours = _best_of(lambda: exact.exact_check(robot, q32), 2)
     ours = exact.exact_check(robot, q32)
     configs = ref.configurations(q)
@@ -419,7 +441,7 @@ def bench_urdf(
         "states": states,
         "colliding_fraction": float(np.mean(ours.collision)),
         "exact_check_states_per_s": rate,
-        "exact_check_compile_s": compile_s,
+        "exact_check_first_call_s": first_s,
         "compute_distances_states_per_s": peer / t_dist,
         "compute_collisions_states_per_s": peer / t_coll,
         "collisions_parallel_states_per_s": states / t_par,
@@ -473,7 +495,10 @@ def format_urdf(res: dict) -> str:
             f"states; must be 0)",
             f"{res['original_false_free']}",
         ),
-        ("exact_check compile time (s)", f"{res['exact_check_compile_s']:.1f}"),
+        (
+            f"exact_check first call, {exact.DEFAULT_CHUNK:,} states (s)",
+            f"{res['exact_check_first_call_s']:.1f}",
+        ),
         ("colliding states", f"{res['colliding_fraction']:.1%}"),
         (
             f"verdicts differing, |d| > {res['verdict_tolerance_m']:g} m (must be 0)",
