@@ -53,6 +53,7 @@ def test_bench_guard_reports_latency_quantiles():
 
 
 @pytest.mark.slow
+@pytest.mark.slow
 def test_bench_dlnet_recomputes_the_shipped_models_gjk_rate(robot):
     rc, res = run_json(["bench", "dlnet"])
     assert rc == 0

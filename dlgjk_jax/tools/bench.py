@@ -266,7 +266,7 @@ def format_guard(res: dict) -> str:
     lines.append(
         f"  {'exact_check, one state (uniform)':<34} {r['p50_us']:>9.0f} {r['p99_us']:>9.0f}"
     )
-    lines.append("  (bound: p99 < 1000 us, inside the 20 ms period of 50 Hz control)")
+    lines.append("  (bounds: p99 < 500 us, p50 < 200 us; the 50 Hz control period is 20 ms)")
     return "\n".join(lines)
 
 
