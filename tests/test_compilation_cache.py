@@ -2,6 +2,7 @@
 damaged entry is never loaded, and that processes sharing it get the verdicts of an
 uncached run (coal judges those verdicts in test_exact_check.py)."""
 
+import json
 import os
 import pathlib
 import subprocess
@@ -89,6 +90,6 @@ def test_processes_sharing_a_cold_cache_agree_with_an_uncached_run(robot, tmp_pa
     outs.append(subprocess.run(cmd, env=env, stdout=subprocess.PIPE, text=True).stdout)
     off = dict(os.environ, DLGJK_COMPILATION_CACHE="0")
     reference = subprocess.run(cmd, env=off, stdout=subprocess.PIPE, text=True).stdout
-    assert '"collision"' in reference or '"colliding' in reference
+    assert len(json.loads(reference)["collision"]) == 300
     assert all(o == reference for o in outs)
     assert list((tmp_path / "shared" / "exported").glob("exact_check-*"))
