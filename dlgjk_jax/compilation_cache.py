@@ -13,7 +13,10 @@ options and the device, so a stale entry is never loaded for another program. Wi
 size limit set (`MAX_BYTES`), JAX takes a file lock around every read and write, so
 processes sharing the folder never read a half-written entry; an entry that fails
 to load is recompiled (JAX warns). A cached kernel computes the same verdicts as a
-freshly compiled one: it is the same executable.
+freshly compiled one: it is the same executable. Exported programs
+(`persistent_kernel`) are written to a temporary file and renamed (never torn), carry
+a SHA-256 checksum of their bytes (a damaged one is exported again, never loaded),
+and are keyed on everything their program depends on (see `_kernel_key`).
 """
 
 from __future__ import annotations
@@ -78,8 +81,8 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> pathlib.P
 # The XLA cache skips compilation, but every process still traces and lowers its
 # kernels in Python (about a second each for `exact_check`'s). `persistent_kernel`
 # also keeps the lowered program (`jax.export`) in the cache folder, keyed on the
-# package's own source, the JAX version and configuration, the static arguments and
-# the input shapes, so a later process loads it instead of tracing.
+# package's own source, the JAX, NumPy and SciPy versions, the JAX configuration, the
+# static arguments and the input shapes, so a later process loads it instead of tracing.
 
 _SOURCE_DIGEST: str | None = None
 _MEMO: dict[str, object] = {}
@@ -103,9 +106,14 @@ def _kernel_key(name: str, args, static: dict) -> str:
     import jaxlib
 
     avals = [(tuple(a.shape), str(a.dtype)) for a in args]
+    import numpy
+    import scipy
+
     config = [
         jax.__version__,
         jaxlib.__version__,
+        numpy.__version__,  # the robot's tables (hulls, padding) are baked into the program
+        scipy.__version__,
         jax.config.jax_enable_x64,
         jax.config.jax_numpy_rank_promotion,
         jax.config.jax_default_matmul_precision,
