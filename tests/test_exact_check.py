@@ -19,7 +19,7 @@ from dlgjk_jax.learning.reduction import pair_joints
 from dlgjk_jax.testing import coal_pair_distances
 
 ATOL_M = 5e-5  # float32 GJK on metre-scale colliders
-STATIC = ("robot", "pairs", "iterations", "block")  # _check_chunk's static arguments
+STATIC = ("robot", "iterations", "block")  # _check_chunk's static arguments
 LIFT_ATOL_M = 2e-5  # float32 rounding of poses 0.5 m apart
 
 

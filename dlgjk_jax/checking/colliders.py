@@ -158,19 +158,35 @@ def _pose_bounds(robot, pairs, q):
     """(rot, trans, lower, upper): the used colliders' poses (see `collider_poses`) and
     bounds (K,) on the distances of the collider pairs of one state, metres: the
     larger of the sphere and capsule lower bounds, the centre distance above."""
-    used = list(used_colliders(robot, pairs))
-    tables = collider_tables(robot)
+    used = used_colliders(robot, pairs)
     col_a, col_b, _, _ = pair_tables(robot, pairs)
-    rot, trans = collider_poses(robot, q, tuple(used))
-    center = jnp.asarray(tables["center"][used], q.dtype)
+    rot, trans = collider_poses(robot, q, used)
+    return (rot, trans) + pair_bounds(robot, used, rot, trans, col_a, col_b)
+
+
+def pair_bounds(robot, colliders, rot, trans, col_a, col_b):
+    """(lower, upper), each (K,): bounds on the distances of collider pairs of one
+    state, metres: the larger of the sphere and capsule lower bounds, the centre
+    distance above.
+
+    Args:
+      robot: the robot (static).
+      colliders: static collider indices that `rot`, `trans`, `col_a`, `col_b` refer to.
+      rot, trans: (n_sel, 3, 3) and (n_sel, 3) poses of those colliders.
+      col_a, col_b: (K,) int, positions in `colliders` (may be traced).
+    """
+    used = list(colliders)
+    tables = collider_tables(robot)
+    dtype = trans.dtype
+    center = jnp.asarray(tables["center"][used], dtype)
     centers = pose_points(center[:, None], rot, trans)[:, 0]
     upper = jnp.linalg.norm(centers[col_a] - centers[col_b], axis=-1)
-    radius = jnp.asarray(tables["radius"][used], q.dtype)
+    radius = jnp.asarray(tables["radius"][used], dtype)
     sphere = upper - radius[col_a] - radius[col_b]
-    segment = pose_points(jnp.asarray(tables["segment"][used], q.dtype), rot, trans)
-    cap_radius = jnp.asarray(tables["capsule_radius"][used], q.dtype)
+    segment = pose_points(jnp.asarray(tables["segment"][used], dtype), rot, trans)
+    cap_radius = jnp.asarray(tables["capsule_radius"][used], dtype)
     scale = jnp.max(jnp.abs(centers)) + jnp.max(radius)
     capsule = jax.vmap(capsule_lower_bound, in_axes=(0, 0, 0, 0, None))(
         segment[col_a], cap_radius[col_a], segment[col_b], cap_radius[col_b], scale
     )
-    return rot, trans, jnp.maximum(sphere, capsule), upper
+    return jnp.maximum(sphere, capsule), upper

@@ -36,8 +36,9 @@ from ..compilation_cache import persistent_kernel
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
 from ..robots.types import Robot
 from .colliders import (
-    _pose_bounds,
+    collider_poses,
     collider_tables,
+    pair_bounds,
     pair_tables,
     pose_points,
     posed_colliders,
@@ -79,8 +80,7 @@ class CheckResult(NamedTuple):
 jax.export.register_namedtuple_serialization(CheckResult, serialized_name="dlgjk_jax.CheckResult")
 
 
-def _reduce(pairs, owner, distance, collide, converged, dtype):
-    n_pairs = len(pairs)
+def _reduce(n_pairs, owner, distance, collide, converged, dtype):
     pair_distance = jnp.full(distance.shape[:-1] + (n_pairs,), jnp.inf, dtype)
     pair_distance = pair_distance.at[..., owner].min(distance)
     pair_collision = jnp.zeros(distance.shape[:-1] + (n_pairs,), bool).at[..., owner].max(collide)
@@ -120,7 +120,7 @@ def check_state(
     res = jax.vmap(functools.partial(gjk, iterations=iterations))(points[col_a], points[col_b])
     free = res.converged & (res.distance_lower_bound > free_tolerance(q.dtype))
     collide = ~free | ~within_limits(robot, q)
-    return _reduce(pairs, owner, res.distance, collide, res.converged, q.dtype)
+    return _reduce(len(pairs), owner, res.distance, collide, res.converged, q.dtype)
 
 
 def _compacted_gjk(gather, need, iterations, block):
@@ -147,8 +147,8 @@ def _compacted_gjk(gather, need, iterations, block):
     return compacted_update(need, block, init, run)
 
 
-@functools.partial(jax.jit, static_argnames=("robot", "pairs", "iterations", "block"))
-def _check_chunk(q, *, robot, pairs, iterations, block):
+@functools.partial(jax.jit, static_argnames=("robot", "iterations", "block"))
+def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block):
     """Broadphase + two GJK rounds for a (N, n_joints) chunk.
 
     Round 1 runs GJK, for every state and arm pair, on the collider pair with the
@@ -159,13 +159,23 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     Where d1 = 0 (overlap) round 2 is skipped for that arm pair: its minimum is 0 and
     it collides; the skipped pairs' distances are not computed (+inf). Both rounds are
     one loop over the same compacted GJK, so its program is compiled once.
+
+    The arm pairs come as traced tables (`_chunk_tables`: (K,) collider indices
+    `col_a`, `col_b` into all the robot's colliders, (K,) arm-pair `owner`, and the
+    (n_pairs, G) `groups`), so every choice of pairs with the same table shapes (each
+    single arm pair of `four_arm`) shares one compiled program.
     """
-    col_a, col_b, owner, groups = pair_tables(robot, pairs)
-    col_a, col_b = jnp.asarray(col_a), jnp.asarray(col_b)
     dtype = q.dtype
-    rot, trans, bound_lower, _ = jax.vmap(lambda x: _pose_bounds(robot, pairs, x))(q)
-    local = jnp.asarray(collider_tables(robot)["points"][list(used_colliders(robot, pairs))], dtype)
+    everything = tuple(range(len(robot.colliders)))
+
+    def poses_and_bounds(x):
+        rot, trans = collider_poses(robot, x, everything)
+        return (rot, trans) + pair_bounds(robot, everything, rot, trans, col_a, col_b)
+
+    rot, trans, bound_lower, _ = jax.vmap(poses_and_bounds)(q)
+    local = jnp.asarray(collider_tables(robot)["points"], dtype)
     n, k = bound_lower.shape
+    n_pairs = groups.shape[0]
 
     def gather(idx):  # vertices of the (state, collider pair) queries idx (block,)
         state, pair = idx // k, idx % k
@@ -175,7 +185,7 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
         )
 
     padded = jnp.concatenate([bound_lower, jnp.full((n, 1), jnp.inf, dtype)], 1)
-    first = jnp.asarray(groups)[jnp.arange(len(pairs)), jnp.argmin(padded[:, groups], -1)]
+    first = groups[jnp.arange(n_pairs), jnp.argmin(padded[:, groups], -1)]
     rows = jnp.arange(n)[:, None]
     is_first = jnp.zeros((n, k), bool).at[rows, first].set(True)
 
@@ -201,7 +211,15 @@ def _check_chunk(q, *, robot, pairs, iterations, block):
     dist = jnp.where(ran, dist, jnp.inf)  # skipped: not the minimum
     free = conv & (lower > free_tolerance(dtype))
     collide = ~free | ~within_limits(robot, q)[:, None]
-    return _reduce(pairs, owner, dist, collide, conv, dtype)
+    return _reduce(n_pairs, owner, dist, collide, conv, dtype)
+
+
+def _chunk_tables(robot: Robot, pairs) -> tuple[jax.Array, ...]:
+    """`_check_chunk`'s traced pair tables: (col_a, col_b, owner, groups) as int32
+    arrays, the collider indices into all of `robot.colliders`."""
+    col_a, col_b, owner, groups = pair_tables(robot, pairs)
+    used = np.asarray(used_colliders(robot, pairs))
+    return tuple(jnp.asarray(t, jnp.int32) for t in (used[col_a], used[col_b], owner, groups))
 
 
 def _sharding(n_devices: int):
@@ -252,6 +270,7 @@ def exact_check(
     n_dev = jax.local_device_count()  # under jax.distributed each process checks its own batch
     sharding = _sharding(n_dev)
     outs = []
+    tables = _chunk_tables(robot, pairs)
     chunks = padded_chunks(n, chunk_size)
     desc = progress if isinstance(progress, str) else "exact_check"
     show = bool(progress) and len(chunks) > 1
@@ -270,8 +289,8 @@ def exact_check(
                     _check_chunk,
                     "exact_check",
                     part,
+                    *tables,
                     robot=robot,
-                    pairs=pairs,
                     iterations=iterations,
                     block=block or max(64, size // 8),
                 ),

@@ -131,8 +131,9 @@ def bench_gjk(
     chunk = exact.DEFAULT_CHUNK
     pairs = (tuple(pair),)
     part = jnp.asarray(qs[:chunk])
+    tables = exact._chunk_tables(robot, pairs)
     lowered = exact._check_chunk.lower(
-        part, robot=robot, pairs=pairs, iterations=DEFAULT_ITERATIONS, block=chunk // 8
+        part, *tables, robot=robot, iterations=DEFAULT_ITERATIONS, block=chunk // 8
     )
     compile_s = _cold_compile_seconds(lowered)
     exact.exact_check(robot, qs[:chunk], pairs=pairs)  # warm the cache
