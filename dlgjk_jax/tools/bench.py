@@ -428,11 +428,15 @@ def bench_urdf(
     orig = PinocchioReference(robot, package_dirs, geometry="original")  # what a user runs
     orig_configs = configs[:, : min(states, 5_000)]
     t_orig = _best_of(lambda: orig.collision_loop(orig_configs), 2)
+    all_orig = orig.configurations(q)
+    t_orig_par = _best_of(lambda: orig.collisions_parallel(all_orig, threads), 2)
     orig_hit = orig.collisions(q[:check]).any(1)
     return {
         "original_geometry_pairs": len(orig.pair_owner),
         "original_collisions_states_per_s": orig_configs.shape[1] / t_orig,
         "over_original_collisions": rate / (orig_configs.shape[1] / t_orig),
+        "original_parallel_states_per_s": states / t_orig_par,
+        "over_original_parallel": rate / (states / t_orig_par),
         "original_false_free": int(np.sum(orig_hit & ~ours.collision[:check])),
         "original_checked_states": check,
         "robot": robot.name,
@@ -491,6 +495,15 @@ def format_urdf(res: dict) -> str:
             f"{res['original_collisions_states_per_s']:,.0f}",
         ),
         ("ratio exact_check / original-geometry loop", f"{res['over_original_collisions']:.2f}x"),
+        (
+            f"Pinocchio computeCollisionsInParallel, original geometry ({res['threads']} "
+            "threads), states/s",
+            f"{res['original_parallel_states_per_s']:,.0f}",
+        ),
+        (
+            "ratio exact_check / original-geometry parallel",
+            f"{res['over_original_parallel']:.2f}x",
+        ),
         (
             f"original geometry colliding, ours free ({res['original_checked_states']:,} "
             f"states; must be 0)",
