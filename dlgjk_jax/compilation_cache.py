@@ -26,6 +26,9 @@ import os
 import pathlib
 
 import jax
+import jaxlib
+import numpy
+import scipy
 
 MAX_BYTES = 2 * 1024**3
 """Size limit of the cache folder (least recently used entries are evicted)."""
@@ -103,12 +106,9 @@ def _source_digest() -> str:
 
 
 def _kernel_key(name: str, args, static: dict) -> str:
-    import jaxlib
-
+    """The cache file name of one kernel: its name and a SHA-256 of everything its
+    program depends on."""
     avals = [(tuple(a.shape), str(a.dtype)) for a in args]
-    import numpy
-    import scipy
-
     config = [
         jax.__version__,
         jaxlib.__version__,
