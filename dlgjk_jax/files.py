@@ -1,0 +1,121 @@
+"""Safe file writes: atomic replacement and one-writer locks.
+
+Every file the package writes (models, datasets, figures, reports, partial-run
+records) goes through `atomic_write` or `atomic_path`: the bytes go to a temporary
+file in the same folder, are flushed to disk (`fsync`), and the temporary file is
+renamed over the target (`os.replace`, atomic on POSIX and Windows). A process killed
+at any point leaves either the old file or the complete new one, never a torn file.
+
+`exclusive_lock` guards outputs that one process at a time may write (a model path,
+a dataset folder). It uses an OS file lock (`filelock`, `fcntl.flock` on POSIX),
+which the kernel releases when the holder dies, so a killed run never leaves a
+stale lock behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import pathlib
+import tempfile
+from collections.abc import Iterator
+
+
+class LockedError(OSError):
+    """Another process holds the lock of an output file or folder."""
+
+
+def _fsync_folder(folder: pathlib.Path) -> None:
+    """Make a rename in `folder` durable (POSIX; a no-op where folders cannot be opened)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_path(path, *, suffix: str | None = None) -> Iterator[pathlib.Path]:
+    """Yield a temporary path beside `path`; on success rename it over `path`.
+
+    For writers that want a file name (`np.savez`, `savefig`). The temporary file
+    keeps `path`'s suffix (or `suffix`), so writers that pick a format from the
+    name still do. On an exception the temporary file is removed and `path` is
+    untouched.
+
+    Args:
+      path: the final file.
+      suffix: the temporary file's suffix (default: `path`'s).
+    """
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(
+        prefix=f".{path.name}.",
+        suffix=(path.suffix if suffix is None else suffix) + ".tmp",
+        dir=path.parent,
+    )
+    os.close(fd)
+    tmp = pathlib.Path(name)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_folder(path.parent)
+
+
+def atomic_write(path, data: bytes | str) -> pathlib.Path:
+    """Write `data` to `path` atomically (old file or complete new one, never torn).
+
+    Args:
+      path: the file; its folder is created.
+      data: bytes, or text (written as UTF-8).
+
+    Returns:
+      `path` as a `pathlib.Path`.
+    """
+    path = pathlib.Path(path)
+    payload = data.encode() if isinstance(data, str) else bytes(data)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(payload)
+    return path
+
+
+@contextlib.contextmanager
+def exclusive_lock(target, what: str) -> Iterator[pathlib.Path]:
+    """Hold `TARGET.lock` for the block, or refuse at once if another process holds it.
+
+    Args:
+      target: the output the lock guards (a file or a folder); the lock file is
+        `target` with `.lock` appended, beside it.
+      what: how the error names the output ("model file", "dataset").
+
+    Raises:
+      LockedError: another process holds the lock; the message names the output
+        and the lock file.
+    """
+    from filelock import FileLock, Timeout
+
+    target = pathlib.Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    lock_file = target.with_name(target.name + ".lock")
+    lock = FileLock(lock_file)
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        raise LockedError(
+            f"{target}: another process is writing this {what} (it holds {lock_file}); "
+            f"wait for it to finish, or write to another path"
+        ) from None
+    try:
+        yield lock_file
+    finally:
+        lock.release()
