@@ -44,7 +44,7 @@ from .colliders import (
     posed_colliders,
     used_colliders,
 )
-from .limits import robot_home, validate_q, within_limits
+from .limits import joint_dtype, robot_home, validate_q, within_limits
 
 DEFAULT_CHUNK = 16384
 """States per compiled chunk in `exact_check` (bounds memory; one compilation)."""
@@ -107,13 +107,24 @@ def check_state(
 
     Args:
       robot: the robot (static).
-      q: (n_joints,) joint values, SI units.
+      q: (n_joints,) joint values, SI units (integers are read as float32).
       pairs: arm pairs to check (default `robot.pairs`).
       iterations: GJK iteration bound (static).
 
     Returns:
       `CheckResult` with scalar `collision` and (n_pairs,) per-pair fields.
+
+    Raises:
+      ValueError: q is not one configuration of shape (n_joints,), or not real
+        (`limits.joint_dtype`).
     """
+    q = jnp.asarray(q)
+    q = q.astype(joint_dtype(q.dtype))
+    if q.shape != (robot.n_joints,):
+        raise ValueError(
+            f"check_state checks one configuration: q must have shape ({robot.n_joints},), "
+            f"got {q.shape}; use exact_check (or jax.vmap(check_state)) for batches"
+        )
     pairs = robot.pairs if pairs is None else pairs
     col_a, col_b, owner, _ = pair_tables(robot, pairs)
     points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))

@@ -92,6 +92,26 @@ def _continuous_mask(robot: Robot) -> np.ndarray:
     return np.array([t == "continuous" for t in robot.joint_types], bool)
 
 
+def joint_dtype(dtype) -> np.dtype:
+    """The floating dtype joint values of `dtype` are checked in: the one dtype rule.
+
+    Floating dtypes stay; integers (and NumPy's default for Python numbers) become
+    float32.
+
+    Raises:
+      ValueError: complex, boolean, text or object values (a complex q would lose its
+        imaginary part silently; booleans and text are not joint values).
+    """
+    dtype = np.dtype(dtype)
+    if np.issubdtype(dtype, np.floating):
+        return dtype
+    if np.issubdtype(dtype, np.integer):
+        return np.dtype(np.float32)
+    raise ValueError(
+        f"joint values must be real numbers (float or int, SI units), got dtype {dtype}"
+    )
+
+
 def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
     """Check and normalise host-side joint values: the one entry of every checker.
 
@@ -109,14 +129,16 @@ def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
       joints wrapped.
 
     Raises:
-      ValueError: wrong shape; or, with `on_invalid="raise"`, a NaN, infinite or
-        out-of-limit value (the message names the joint and the state index).
+      ValueError: wrong shape or dtype (`joint_dtype`); or, with `on_invalid="raise"`,
+        a NaN, infinite or out-of-limit value (the message names the joint and the state index).
     """
     if on_invalid not in ("raise", "collision"):
         raise ValueError(f"on_invalid must be 'raise' or 'collision', got {on_invalid!r}")
-    arr = np.asarray(q)
-    if not np.issubdtype(arr.dtype, np.floating):
-        arr = arr.astype(np.float32)
+    try:
+        arr = np.asarray(q)
+    except ValueError as err:  # ragged nested lists
+        raise ValueError(f"q must be an array of shape (..., {robot.n_joints}): {err}") from None
+    arr = arr.astype(joint_dtype(arr.dtype), copy=False)
     if arr.ndim < 1 or arr.shape[-1] != robot.n_joints:
         raise ValueError(
             f"q must have shape (..., {robot.n_joints}) with joints "

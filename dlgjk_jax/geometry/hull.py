@@ -30,6 +30,44 @@ MAX_VERTICES = 64
 OUTWARD_REL = 1e-9
 """Supporting planes are pushed out by this fraction of the shape's diameter, so that
 floating-point rounding of the polytope's vertices cannot cut an original point off."""
+FLAT_RTOL = 1e-6
+"""A point set whose smallest principal extent is below this fraction of its largest is
+flat (coplanar, collinear, or scaled to zero): it has no volume and no 3-D hull."""
+MAX_LENGTH_M = 1e3
+"""No collider dimension or coordinate of a robot exceeds 1 km: larger values are an
+error of the file (a wrong unit, a typo), and float32 GJK loses its resolution there."""
+
+
+def check_lengths(values, what: str) -> np.ndarray:
+    """`values` as float64, if all finite and within +-`MAX_LENGTH_M`, else ValueError.
+
+    Args:
+      values: lengths or coordinates, metres (any shape).
+      what: how the error names them ("box size", "collider points").
+    """
+    arr = np.asarray(values, np.float64)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what} must be finite numbers, got {_first_bad(arr, ~np.isfinite(arr))}")
+    if np.any(np.abs(arr) > MAX_LENGTH_M):
+        bad = _first_bad(arr, np.abs(arr) > MAX_LENGTH_M)
+        raise ValueError(f"{what}: {bad} m exceeds {MAX_LENGTH_M:g} m (wrong unit?)")
+    return arr
+
+
+def _first_bad(arr: np.ndarray, bad: np.ndarray) -> str:
+    return repr(float(arr.reshape(-1)[np.flatnonzero(bad.reshape(-1))[0]]))
+
+
+def check_solid(points: np.ndarray) -> None:
+    """Raise ValueError if (n, 3) `points` are fewer than 4 or flat (`FLAT_RTOL`)."""
+    if len(points) < 4:
+        raise ValueError(f"a 3-D convex collider needs at least 4 points, got {len(points)}")
+    singular = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
+    if not singular[-1] > FLAT_RTOL * singular[0]:
+        raise ValueError(
+            "the points are flat (coplanar or collinear, or scaled to zero): "
+            "the collider has no volume"
+        )
 
 
 def bounded_hull(points, *, max_vertices: int = MAX_VERTICES) -> np.ndarray:
@@ -45,14 +83,14 @@ def bounded_hull(points, *, max_vertices: int = MAX_VERTICES) -> np.ndarray:
       in the module docstring.
 
     Raises:
-      ValueError: `max_vertices` < 8, or the points are flat or not finite.
+      ValueError: `max_vertices` < 8, or the points are too few, flat, not finite or
+        beyond `MAX_LENGTH_M`.
     """
     if max_vertices < 8:
         raise ValueError(f"max_vertices must be >= 8 (the bounding box), got {max_vertices}")
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
-    if not np.all(np.isfinite(pts)):
-        raise ValueError("collider points must be finite")
-    hull = ConvexHull(pts)  # raises QhullError on flat input
+    pts = check_lengths(points, "collider points").reshape(-1, 3)
+    check_solid(pts)
+    hull = ConvexHull(pts)
     vertices = pts[np.sort(hull.vertices)]
     if len(vertices) <= max_vertices:
         return vertices
@@ -97,7 +135,7 @@ def _unique_normals(normals: np.ndarray, *, decimals: int = 9) -> np.ndarray:
 
 def box_points(size) -> np.ndarray:
     """(8, 3) corners of a box centred at the origin; `size` (3,) edge lengths, metres."""
-    half = np.asarray(size, np.float64).reshape(3) / 2
+    half = check_lengths(size, "box size").reshape(3) / 2
     if not np.all(half > 0):
         raise ValueError(f"box size must be positive, got {size}")
     return np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]) * half
@@ -106,6 +144,7 @@ def box_points(size) -> np.ndarray:
 def cylinder_points(radius: float, length: float, *, sides: int = 16) -> np.ndarray:
     """(2 * sides, 3) vertices of a prism circumscribing a cylinder along z, centred at
     the origin (URDF's convention): a regular `sides`-gon whose edges touch the circle."""
+    check_lengths([radius, length], "cylinder radius and length")
     if not (radius > 0 and length > 0):
         raise ValueError(f"cylinder radius and length must be positive, got {radius}, {length}")
     angle = 2 * np.pi * (np.arange(sides) + 0.5) / sides
@@ -120,6 +159,7 @@ def sphere_points(radius: float, *, max_vertices: int = MAX_VERTICES) -> np.ndar
     """(m, 3) vertices, m <= max_vertices, of a polytope circumscribing a sphere centred
     at the origin: the intersection of the tangent half-spaces at near-uniform
     (Fibonacci) directions, whose number keeps the vertex count within the bound."""
+    check_lengths(radius, "sphere radius")
     if not radius > 0:
         raise ValueError(f"sphere radius must be positive, got {radius}")
     n = (max_vertices + 4) // 2  # a simple polytope with n faces has 2n - 4 vertices

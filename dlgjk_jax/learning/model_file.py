@@ -65,14 +65,60 @@ class PairModel:
         return self.metadata["mode"] == "certified"
 
 
+REQUIRED_METADATA = {
+    "robot": str,
+    "robot_fingerprint": str,
+    "pair": str,
+    "mode": str,
+    "hidden": list,
+    "normaliser": dict,
+    "threshold": dict,
+}
+"""Metadata fields every model file holds, with their JSON types."""
+REQUIRED_BY_MODE = {
+    "certified": {"grid": dict, "margin_m": float},
+    "paper": {"grid": dict},
+    "sampled": {"joint_index": list, "statistical_bound": dict},
+}
+"""Further fields by `mode`."""
+
+
+def _check_metadata(meta, path: pathlib.Path) -> None:
+    """Raise ModelError naming the first missing or mistyped metadata field."""
+    if not isinstance(meta, dict):
+        raise ModelError(f"{path}: metadata is not a JSON object")
+    mode = meta.get("mode")
+    if mode not in REQUIRED_BY_MODE:
+        raise ModelError(f"{path}: metadata.mode: unknown mode {mode!r}")
+    fields = {**REQUIRED_METADATA, **REQUIRED_BY_MODE[mode]}
+    for key, kind in fields.items():
+        value = meta.get(key)
+        ok = isinstance(value, kind) and not isinstance(value, bool)
+        if kind is float:
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not ok:
+            raise ModelError(
+                f"{path}: metadata.{key}: missing or not a {kind.__name__} (got {value!r:.40})"
+            )
+    if not all(isinstance(h, int) and h > 0 for h in meta["hidden"]):
+        raise ModelError(f"{path}: metadata.hidden: expected positive layer sizes")
+    if not isinstance(meta["threshold"].get("logit_k"), (int, float)):
+        raise ModelError(f"{path}: metadata.threshold.logit_k: missing or not a number")
+    norm = meta["normaliser"]
+    if not all(isinstance(norm.get(k), list) for k in ("center", "half_range")):
+        raise ModelError(f"{path}: metadata.normaliser: needs center and half_range lists")
+
+
 def _digest(params_bytes: bytes, meta_json: str) -> str:
     return hashlib.sha256(params_bytes + meta_json.encode()).hexdigest()
 
 
 def save_model(model: PairModel, path) -> pathlib.Path:
-    """Write a model file (msgpack, see module docstring)."""
+    """Write a model file (msgpack, see module docstring), atomically: a reader or a
+    killed writer sees the old file or the complete new one (`files.atomic_write`)."""
+    from ..files import atomic_write
+
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     params_bytes = flax.serialization.to_bytes(model.params)
     meta_json = json.dumps(model.metadata, sort_keys=True)
     doc = {
@@ -82,8 +128,7 @@ def save_model(model: PairModel, path) -> pathlib.Path:
         "params": params_bytes,
         "sha256": _digest(params_bytes, meta_json),
     }
-    path.write_bytes(flax.serialization.msgpack_serialize(doc))
-    return path
+    return atomic_write(path, flax.serialization.msgpack_serialize(doc))
 
 
 def model_path(robot: Robot, pair) -> pathlib.Path:
@@ -115,10 +160,22 @@ def load_model(path, robot: Robot | None = None, pair=None) -> PairModel:
             f"{path}: not a readable model file ({type(err).__name__}: {err})"
         ) from err
     if not ok:
+        version = doc.get("format_version")
+        if doc.get("format") == FORMAT and isinstance(version, int) and version > FORMAT_VERSION:
+            raise ModelError(
+                f"{path}: format version {version} is newer than this dlgjk_jax reads "
+                f"({FORMAT_VERSION}): upgrade dlgjk_jax"
+            )
         raise ModelError(f"{path}: not a {FORMAT} v{FORMAT_VERSION} file")
+    if not isinstance(meta_json, str) or not isinstance(params_bytes, bytes):
+        raise ModelError(f"{path}: not a readable model file (metadata or params of wrong type)")
     if _digest(params_bytes, meta_json) != doc.get("sha256"):
         raise ModelError(f"{path}: checksum mismatch: the file is corrupted")
-    meta = json.loads(meta_json)
+    try:
+        meta = json.loads(meta_json)
+    except json.JSONDecodeError as err:
+        raise ModelError(f"{path}: metadata is not valid JSON: {err}") from None
+    _check_metadata(meta, path)
     if robot is not None and meta["robot_fingerprint"] != robot.fingerprint:
         raise ModelError(
             f"{path}: trained for robot {meta['robot']!r} (fingerprint "

@@ -17,12 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from ..geometry import hull
 from .types import Collider, Link, Robot, RobotFileError, fingerprint_of, pair_problem
 
 LENGTH_TO_M = {"mm": 1e-3, "m": 1.0}
 ANGLE_TO_RAD = {"deg": math.pi / 180.0, "rad": 1.0}
 JOINT_TYPES = ("revolute", "prismatic")
-COPLANAR_RTOL = 1e-6  # smallest/largest principal extent below this: a flat point set
 
 
 class _Reader:
@@ -48,6 +48,17 @@ class _Reader:
             self.fail(f"{where}.{key}" if where else key, f"expected {kind}, got {value!r}")
         return value
 
+    def tables(self, table: dict, key: str, where: str, default=...) -> list[dict]:
+        """A list of tables (`[[key]]`), each entry checked to be a table."""
+        items = self.get(table, key, where, list, default)
+        for i, item in enumerate(items):
+            if not isinstance(item, dict):
+                self.fail(
+                    f"{where}.{key}[{i}]" if where else f"{key}[{i}]",
+                    f"expected a table ([[{key}]]), got {item!r}",
+                )
+        return items
+
     def number(self, table: dict, key: str, where: str, default=...) -> float:
         value = self.get(table, key, where, float, default)
         if not math.isfinite(value):
@@ -61,7 +72,7 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
     name = rd.get(data, "name", "", str)
     to_m, to_rad = _read_units(rd, data)
 
-    arms = rd.get(data, "arms", "", list)
+    arms = rd.tables(data, "arms", "")
     if not arms:
         rd.fail("arms", "at least one arm is required")
     arm_names, joint_names, joint_types = [], [], []
@@ -73,7 +84,7 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
         if arm_name in arm_names:
             rd.fail(f"{where}.name", f"duplicate arm name {arm_name!r}")
         arm_names.append(arm_name)
-        joints = rd.get(arm, "joints", where, list)
+        joints = rd.tables(arm, "joints", where)
         if n_arm_joints is None:
             n_arm_joints = len(joints)
         if not joints or len(joints) != n_arm_joints:
@@ -104,7 +115,10 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
         colliders += _read_colliders(rd, arm, where, arm_name, n_arm_joints, first, to_m)
 
     pairs = []
-    for p, pair in enumerate(rd.get(data, "pairs", "", list)):
+    listed = rd.get(data, "pairs", "", list)
+    if not listed:
+        rd.fail("pairs", 'name at least one arm pair to check, e.g. pairs = [["LF", "RF"]]')
+    for p, pair in enumerate(listed):
         problem = pair_problem(pair, arm_names, colliders)
         if problem:
             rd.fail(f"pairs[{p}]", problem)
@@ -166,12 +180,12 @@ def _read_joint(rd: _Reader, joint: dict, jw: str, to_m: float, to_rad: float):
 def _read_colliders(rd, arm: dict, where: str, arm_name: str, n_frames: int, first: int, to_m):
     """The arm's `[[arms.colliders]]`, on links `first + frame` of `Robot.links`."""
     out = []
-    for k, col in enumerate(rd.get(arm, "colliders", where, list, [])):
+    for k, col in enumerate(rd.tables(arm, "colliders", where, [])):
         cw = f"{where}.colliders[{k}]"
         frame = rd.get(col, "frame", cw, int)
         if not 0 <= frame <= n_frames:
             rd.fail(f"{cw}.frame", f"frame {frame} outside 0..{n_frames}")
-        points = _read_points(rd, col, cw) * to_m
+        points = _read_points(rd, col, cw, to_m)
         name_k = rd.get(col, "name", cw, str, f"c{k}")
         out.append(Collider(arm_name, frame, name_k, points, first + frame))
     return out
@@ -242,8 +256,10 @@ def _read_base(rd: _Reader, arm: dict, where: str, to_m: float, to_rad: float) -
     return transform
 
 
-def _read_points(rd: _Reader, col: dict, where: str) -> np.ndarray:
-    """Collider points as an (n, 3) array of hull vertices; rejects flat or short sets."""
+def _read_points(rd: _Reader, col: dict, where: str, to_m: float) -> np.ndarray:
+    """Collider points in metres as an (n, 3) array of convex polytope vertices, n <=
+    `hull.MAX_VERTICES`: the hull vertices themselves, or a containing polytope
+    (`hull.bounded_hull`, never smaller) for larger point sets; rejects flat or short sets."""
     raw = rd.get(col, "points", where, list)
     for r, row in enumerate(raw):
         if not (isinstance(row, list) and len(row) == 3):
@@ -251,17 +267,8 @@ def _read_points(rd: _Reader, col: dict, where: str) -> np.ndarray:
         for v in row:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 rd.fail(f"{where}.points[{r}]", f"not a finite number: {v!r}")
-    points = np.array(raw, dtype=float).reshape(-1, 3)
-    if len(points) < 4:
-        rd.fail(
-            f"{where}.points", f"a 3-D convex collider needs at least 4 points, got {len(points)}"
-        )
-    centered = points - points.mean(axis=0)
-    singular = np.linalg.svd(centered, compute_uv=False)
-    if singular[-1] <= COPLANAR_RTOL * singular[0]:
-        rd.fail(
-            f"{where}.points", "all points are coplanar (or collinear): the collider has no volume"
-        )
-    from scipy.spatial import ConvexHull  # Qhull
-
-    return points[np.sort(ConvexHull(points).vertices)]
+    points = np.array(raw, dtype=float).reshape(-1, 3) * to_m
+    try:
+        return hull.bounded_hull(points)
+    except ValueError as err:
+        rd.fail(f"{where}.points", str(err))

@@ -31,10 +31,13 @@ def geometry_points(geometry, where, folder, package_dirs, max_vertices) -> np.n
         if geometry.sphere is not None:
             return hull.sphere_points(float(geometry.sphere.radius), max_vertices=max_vertices)
         if geometry.mesh is not None:
+            if not geometry.mesh.filename:
+                raise RobotFileError(f"{where}: <mesh> needs a filename attribute")
             file = resolve_mesh(geometry.mesh.filename, folder, package_dirs, where)
             vertices = _mesh_vertices(file, where)
             scale = 1.0 if geometry.mesh.scale is None else geometry.mesh.scale
-            return hull.bounded_hull(vertices * np.asarray(scale), max_vertices=max_vertices)
+            scale = hull.check_lengths(scale, "mesh scale")
+            return hull.bounded_hull(vertices * scale, max_vertices=max_vertices)
     except RobotFileError:  # already names the file and the link
         raise
     except (ValueError, RuntimeError) as err:  # RuntimeError: Qhull on a degenerate mesh
@@ -110,14 +113,26 @@ def _installed_share() -> pathlib.Path | None:
 
 
 def _mesh_vertices(file: pathlib.Path, where: str) -> np.ndarray:
-    """(n, 3) vertices of a mesh file (any format trimesh reads: STL, OBJ, DAE, ...)."""
+    """(n, 3) vertices of a mesh file (any format trimesh reads: STL, OBJ, DAE, ...): the
+    vertices its faces use (all of them for a point cloud), as written in the file.
+
+    Read unprocessed, so that a NaN or infinite vertex is an error rather than
+    silently dropped (trimesh's processing removes it, shrinking the shape)."""
     import trimesh
 
     try:
-        mesh = trimesh.load(str(file), force="mesh")
+        mesh = trimesh.load(str(file), force="mesh", process=False)
     except Exception as err:  # trimesh raises many kinds
         raise RobotFileError(f"{where}: cannot read mesh {file}: {err}") from err
     vertices = np.asarray(getattr(mesh, "vertices", ()), np.float64).reshape(-1, 3)
+    faces = np.asarray(getattr(mesh, "faces", ()), np.int64).reshape(-1)
+    if not np.all(np.isfinite(vertices)):
+        bad = int(np.flatnonzero(~np.isfinite(vertices).all(1))[0])
+        raise RobotFileError(f"{where}: mesh {file}: vertex {bad} is not finite: {vertices[bad]}")
+    if faces.size:
+        if faces.min() < 0 or faces.max() >= len(vertices):
+            raise RobotFileError(f"{where}: mesh {file}: a face names a vertex it does not have")
+        vertices = vertices[np.unique(faces)]
     if len(vertices) < 4:
         raise RobotFileError(f"{where}: mesh {file} has {len(vertices)} vertices (< 4)")
     return vertices

@@ -80,7 +80,7 @@ def _model_colliders(
             where = f"{path}: link {link.name!r} collision[{i}]"
             name = col.name or f"{link.name}/collision[{i}]"
             local = geometry_points(col.geometry, where, path.parent, package_dirs, max_vertices)
-            origin = np.eye(4) if col.origin is None else np.asarray(col.origin, np.float64)
+            origin = _pose(col.origin, f"{where}: <origin>")
             points = local @ origin[:3, :3].T + origin[:3, 3]
             out.append(LinkCollider(link.name, name, points))
     if not out:
@@ -410,14 +410,15 @@ def _tree_link(path, name: str, joint, index: dict, q_index: dict) -> Link:
     """The `Link` of URDF link `name`, moved by `joint` (None: the root, the base T0)."""
     if joint is None:
         return Link(name, -1, np.eye(4), np.array([1.0, 0, 0]), -1)
-    origin = _origin(joint)
+    origin = _pose(joint.origin, f"{path}: joint {joint.name!r}: <origin>")
     if joint.type == "fixed":
         return Link(name, index[joint.parent], origin, np.array([1.0, 0, 0]), -1)
     scale, offset, source = 1.0, 0.0, joint.name
     if joint.mimic is not None:
         source = joint.mimic.joint
-        scale = 1.0 if joint.mimic.multiplier is None else float(joint.mimic.multiplier)
-        offset = 0.0 if joint.mimic.offset is None else float(joint.mimic.offset)
+        where = f"{path}: joint {joint.name!r}: <mimic>"
+        scale = _number(joint.mimic.multiplier, 1.0, f"{where} multiplier")
+        offset = _number(joint.mimic.offset, 0.0, f"{where} offset")
     return Link(
         name,
         index[joint.parent],
@@ -466,9 +467,23 @@ def _depth(link: str, by_child) -> int:
     return depth
 
 
-def _origin(joint) -> np.ndarray:
-    """(4, 4) parent link to joint frame at q = 0 (identity when absent), metres."""
-    return np.eye(4) if joint.origin is None else np.asarray(joint.origin, float)
+def _pose(origin, where: str) -> np.ndarray:
+    """(4, 4) float64 transform of an `<origin>` (identity when absent), metres; its
+    numbers finite and within `hull.MAX_LENGTH_M`."""
+    if origin is None:
+        return np.eye(4)
+    try:
+        return hull.check_lengths(origin, where).reshape(4, 4)
+    except ValueError as err:
+        raise RobotFileError(str(err)) from None
+
+
+def _number(value, default: float, where: str) -> float:
+    """A finite float attribute (`default` when absent)."""
+    value = default if value is None else float(value)
+    if not np.isfinite(value):
+        raise RobotFileError(f"{where} must be a finite number, got {value!r}")
+    return value
 
 
 def _check_type(joint, path) -> None:
@@ -481,6 +496,8 @@ def _axis(joint, path) -> np.ndarray:
     if joint.type == "fixed" or joint.axis is None:
         return np.array([1.0, 0, 0])
     axis = np.asarray(joint.axis, float)
+    if not np.all(np.isfinite(axis)):
+        raise RobotFileError(f"{path}: joint {joint.name!r}: axis must be finite, got {axis}")
     if not np.linalg.norm(axis) > 0:
         raise RobotFileError(f"{path}: joint {joint.name!r}: axis must be non-zero")
     return axis / np.linalg.norm(axis)
@@ -495,7 +512,11 @@ def _limits(joint, path) -> tuple[float, float]:
         raise RobotFileError(
             f"{path}: joint {joint.name!r}: a {joint.type} joint needs <limit lower upper>"
         )
-    lo, hi = float(limit.lower), float(limit.upper)
+    where = f"{path}: joint {joint.name!r}: <limit>"
+    lo, hi = (
+        _number(limit.lower, 0.0, f"{where} lower"),
+        _number(limit.upper, 0.0, f"{where} upper"),
+    )
     if not lo <= hi:
         raise RobotFileError(f"{path}: joint {joint.name!r}: lower limit {lo} exceeds upper {hi}")
     return lo, hi

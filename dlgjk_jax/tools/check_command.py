@@ -23,7 +23,8 @@ def read_path_csv(robot, path, *, motor_units: bool = False) -> np.ndarray:
 
     Args:
       robot: the robot.
-      path: the CSV file (UTF-8, a byte-order mark allowed).
+      path: the CSV file: UTF-8 (a byte-order mark allowed), or UTF-16 with its
+        byte-order mark (as some spreadsheet programs write).
       motor_units: prismatic joints in mm, revolute in degrees (else SI).
 
     Raises:
@@ -32,9 +33,9 @@ def read_path_csv(robot, path, *, motor_units: bool = False) -> np.ndarray:
         (motor units) values that look like SI; the message names file and line.
     """
     import csv
+    import io
 
-    with open(path, newline="", encoding="utf-8-sig") as f:
-        rows = list(csv.reader(f))
+    rows = list(csv.reader(io.StringIO(_read_text(path), newline="")))
     while rows and not rows[-1]:  # trailing blank lines
         rows.pop()
     if not rows:
@@ -72,6 +73,24 @@ def read_path_csv(robot, path, *, motor_units: bool = False) -> np.ndarray:
             )
         values = np.where(prismatic, values / 1000, np.radians(values))
     return values
+
+
+UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
+
+
+def _read_text(path) -> str:
+    """The text of a CSV file: UTF-16 if it starts with a UTF-16 byte-order mark, else
+    UTF-8 (with or without one)."""
+    with open(path, "rb") as f:
+        data = f.read()
+    encoding = "utf-16" if data[:2] in UTF16_BOMS else "utf-8-sig"
+    try:
+        return data.decode(encoding)
+    except UnicodeDecodeError as err:
+        raise ValueError(
+            f"{path}: not {encoding.upper().removesuffix('-SIG')} text (byte {err.start}): save "
+            f"the CSV as UTF-8"
+        ) from None
 
 
 def cmd_check(args) -> int:

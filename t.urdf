@@ -1,0 +1,36 @@
+<?xml version="1.0"?>
+<robot name="twin">
+  <link name="base"><collision><geometry><box size="0.3 0.3 0.1"/></geometry></collision></link>
+  <link name="torso"/>
+  <link name="l_upper"><collision><origin xyz="0 0 0.15"/>
+    <geometry><cylinder radius="0.04" length="0.3"/></geometry></collision></link>
+  <link name="l_fore"><collision><origin xyz="0.12 0 0" rpy="0 1.5707963 0"/>
+    <geometry><cylinder radius="0.03" length="0.25"/></geometry></collision></link>
+  <link name="l_hand"><collision><geometry><mesh filename="good.obj" scale="0 0 0"/></geometry></collision></link>
+  <link name="r_upper"><collision><origin xyz="0 0 0.15"/>
+    <geometry><cylinder radius="0.04" length="0.3"/></geometry></collision></link>
+  <link name="r_fore"><collision><origin xyz="0.1 0 0"/>
+    <geometry><box size="0.2 0.05 0.05"/></geometry></collision></link>
+  <link name="r_finger"><collision><geometry><box size="0.02 0.02 0.06"/></geometry>
+    </collision></link>
+  <link name="head"><collision><geometry><sphere radius="0.08"/></geometry></collision></link>
+  <joint name="waist" type="revolute"><parent link="base"/><child link="torso"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-0.5" upper="0.5"/></joint>
+  <joint name="head_pan" type="revolute"><parent link="torso"/><child link="head"/>
+    <origin xyz="0 0 0.6"/><axis xyz="0 0 1"/><limit lower="-1" upper="1"/></joint>
+  <joint name="l_shoulder" type="revolute"><parent link="torso"/><child link="l_upper"/>
+    <origin xyz="0 0.2 0.3" rpy="0 0.3 0"/><axis xyz="1 0 0"/>
+    <limit lower="-2" upper="2"/></joint>
+  <joint name="l_elbow" type="continuous"><parent link="l_upper"/><child link="l_fore"/>
+    <origin xyz="0 0 0.3"/><axis xyz="0.6 0 0.8"/></joint>
+  <joint name="l_wrist" type="fixed"><parent link="l_fore"/><child link="l_hand"/>
+    <origin xyz="0.26 0 0" rpy="0.1 0.2 0.3"/></joint>
+  <joint name="r_shoulder" type="revolute"><parent link="torso"/><child link="r_upper"/>
+    <origin xyz="0 -0.2 0.3" rpy="0 -0.3 0"/><axis xyz="1 0 0"/>
+    <limit lower="-2" upper="2"/></joint>
+  <joint name="r_slide" type="prismatic"><parent link="r_upper"/><child link="r_fore"/>
+    <origin xyz="0 0 0.3"/><axis xyz="1 0 0"/><limit lower="0" upper="0.15"/></joint>
+  <joint name="r_grip" type="revolute"><parent link="r_fore"/><child link="r_finger"/>
+    <origin xyz="0.22 0 0"/><axis xyz="0 0 1"/><limit lower="-3" upper="3"/>
+    <mimic joint="l_shoulder" multiplier="-0.5" offset="0.1"/></joint>
+</robot>
