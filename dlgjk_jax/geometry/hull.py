@@ -102,8 +102,12 @@ def bounded_hull(points, *, max_vertices: int = MAX_VERTICES) -> np.ndarray:
     def support(normals):
         return (local @ normals.T).max(0) + pad
 
-    facets = _unique_normals(hull.equations[:, :3])
-    facet_support = support(facets)  # constant: computed once
+    # Candidate planes: the hull's facets, at most MAX_CANDIDATE_FACETS of them (a
+    # million-triangle mesh has a million). Their offsets come from Qhull's facet
+    # equations and serve only to pick planes; every plane of the result gets its
+    # exact support over all points (`support`), which alone makes containment.
+    facets, offsets = _candidate_facets(hull.equations)
+    facet_support = -offsets - facets @ center + pad
     axes = np.linalg.svd(local, full_matrices=False)[2]  # principal axes (rows)
     normals = np.concatenate([axes, -axes])  # the oriented bounding box
     best = _polytope(normals, support(normals))
@@ -121,16 +125,25 @@ def bounded_hull(points, *, max_vertices: int = MAX_VERTICES) -> np.ndarray:
     return best + center
 
 
+MAX_CANDIDATE_FACETS = 20_000
+"""Hull facets the greedy construction chooses planes from (evenly spaced beyond it)."""
+
+
+def _candidate_facets(equations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(unit normals (f, 3), offsets (f,)) of distinct facet planes of a Qhull hull
+    (`normal @ x + offset <= 0` inside), f <= `MAX_CANDIDATE_FACETS`."""
+    _, first = np.unique(np.round(equations[:, :3], 9), axis=0, return_index=True)
+    first = np.sort(first)
+    if len(first) > MAX_CANDIDATE_FACETS:
+        first = first[np.linspace(0, len(first) - 1, MAX_CANDIDATE_FACETS).astype(int)]
+    return equations[first, :3], equations[first, 3]
+
+
 def _polytope(normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """Vertices of {x : normals @ x <= offsets}, a bounded polytope around the origin."""
     halfspaces = np.concatenate([normals, -offsets[:, None]], axis=1)
     corners = HalfspaceIntersection(halfspaces, np.zeros(3)).intersections
     return corners[ConvexHull(corners).vertices]
-
-
-def _unique_normals(normals: np.ndarray, *, decimals: int = 9) -> np.ndarray:
-    """Qhull splits coplanar faces into triangles: one normal per distinct plane."""
-    return np.unique(np.round(normals, decimals), axis=0)
 
 
 def box_points(size) -> np.ndarray:

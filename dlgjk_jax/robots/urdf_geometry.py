@@ -21,28 +21,35 @@ from .types import RobotFileError
 
 
 def geometry_points(geometry, where, folder, package_dirs, max_vertices) -> np.ndarray:
-    """(n, 3) vertices of one URDF `<geometry>` in its own frame."""
+    """(n, 3) vertices of one URDF `<geometry>` in its own frame, metres; a solid
+    (`hull.check_solid`: at least 4 points, not flat)."""
     try:
-        if geometry.box is not None:
-            return hull.box_points(geometry.box.size)
-        if geometry.cylinder is not None:
-            c = geometry.cylinder
-            return hull.cylinder_points(float(c.radius), float(c.length))
-        if geometry.sphere is not None:
-            return hull.sphere_points(float(geometry.sphere.radius), max_vertices=max_vertices)
-        if geometry.mesh is not None:
-            if not geometry.mesh.filename:
-                raise RobotFileError(f"{where}: <mesh> needs a filename attribute")
-            file = resolve_mesh(geometry.mesh.filename, folder, package_dirs, where)
-            vertices = _mesh_vertices(file, where)
-            scale = 1.0 if geometry.mesh.scale is None else geometry.mesh.scale
-            scale = hull.check_lengths(scale, "mesh scale")
-            return hull.bounded_hull(vertices * scale, max_vertices=max_vertices)
+        points = _points(geometry, where, folder, package_dirs, max_vertices)
+        hull.check_solid(points)
+        return points
     except RobotFileError:  # already names the file and the link
         raise
     except (ValueError, RuntimeError) as err:  # RuntimeError: Qhull on a degenerate mesh
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise RobotFileError(f"{where}: {first}") from err
+
+
+def _points(geometry, where, folder, package_dirs, max_vertices) -> np.ndarray:
+    if geometry.box is not None:
+        return hull.box_points(geometry.box.size)
+    if geometry.cylinder is not None:
+        c = geometry.cylinder
+        return hull.cylinder_points(float(c.radius), float(c.length))
+    if geometry.sphere is not None:
+        return hull.sphere_points(float(geometry.sphere.radius), max_vertices=max_vertices)
+    if geometry.mesh is not None:
+        if not geometry.mesh.filename:
+            raise RobotFileError(f"{where}: <mesh> needs a filename attribute")
+        file = resolve_mesh(geometry.mesh.filename, folder, package_dirs, where)
+        vertices = _mesh_vertices(file, where)
+        scale = 1.0 if geometry.mesh.scale is None else geometry.mesh.scale
+        scale = hull.check_lengths(scale, "mesh scale")
+        return hull.bounded_hull(vertices * scale, max_vertices=max_vertices)
     raise RobotFileError(f"{where}: no box, cylinder, sphere or mesh geometry")
 
 

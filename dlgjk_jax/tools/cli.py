@@ -7,6 +7,7 @@ command uses the persistent compilation cache (`compilation_cache.py`) unless to
 to. The commands themselves are in `commands.py`, `model_commands.py` (train, verify)
 and `check_command.py`. Bad input ends in one line on stderr and exit code 2
 (`--debug` or `DLGJK_TRACEBACK=1` shows the traceback); warnings are one line each.
+Any other exception is a bug of the package: one line, exit code 70 (`EX_SOFTWARE`).
 """
 
 from __future__ import annotations
@@ -204,9 +205,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_INTERNAL_ERROR = 70
+"""Exit code of an exception that is not bad input: a bug (sysexits' EX_SOFTWARE)."""
+
+
 def main(argv=None) -> int:
     """Run `dlgjk ARGV`; returns the exit code (0 ok, 1 failed check, 2 bad input,
-    3 a path that collides or is not certified, or a model that misses its bound)."""
+    3 a path that collides or is not certified, or a model that misses its bound,
+    70 an internal error)."""
     args = build_parser().parse_args(argv)
     if not args.no_compilation_cache:
         enable_compilation_cache()
@@ -223,6 +229,16 @@ def main(argv=None) -> int:
             more = " (more with --debug)" if len(lines) > 1 else ""
             print(f"dlgjk {args.command}: error: {lines[0]}{more}", file=sys.stderr)
             return 2
+        except Exception as err:  # a bug: still one line, and no verdict
+            if debug:
+                raise
+            first = (str(err).strip().splitlines() or [""])[0]
+            print(
+                f"dlgjk {args.command}: internal error: {type(err).__name__}: {first} "
+                f"(a bug; rerun with --debug for the traceback and report it)",
+                file=sys.stderr,
+            )
+            return EXIT_INTERNAL_ERROR
 
 
 def _one_line_warning(command, message, category, *_args, **_kwargs) -> None:
