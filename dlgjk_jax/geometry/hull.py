@@ -90,10 +90,14 @@ def bounded_hull(points, *, max_vertices: int = MAX_VERTICES) -> np.ndarray:
         raise ValueError(f"max_vertices must be >= 8 (the bounding box), got {max_vertices}")
     pts = check_lengths(points, "collider points").reshape(-1, 3)
     check_solid(pts)
-    hull = ConvexHull(pts)
-    vertices = pts[np.sort(hull.vertices)]
-    if len(vertices) <= max_vertices:
-        return vertices
+    if len(pts) > MAX_QHULL_POINTS:  # a huge mesh: planes from a sample's hull
+        hull = ConvexHull(_sample_with_extremes(pts, MAX_QHULL_POINTS))
+        vertices = pts
+    else:
+        hull = ConvexHull(pts)
+        vertices = pts[np.sort(hull.vertices)]
+        if len(vertices) <= max_vertices:
+            return vertices
     center = vertices.mean(0)
     local = vertices - center
     diameter = 2 * np.linalg.norm(local, axis=1).max()
@@ -110,23 +114,40 @@ def bounded_hull(points, *, max_vertices: int = MAX_VERTICES) -> np.ndarray:
     facet_support = -offsets - facets @ center + pad
     axes = np.linalg.svd(local, full_matrices=False)[2]  # principal axes (rows)
     normals = np.concatenate([axes, -axes])  # the oriented bounding box
-    best = _polytope(normals, support(normals))
+    offsets = support(normals)  # one matrix product per plane, never repeated
+    best = _polytope(normals, offsets)
     while True:
         # Distance of each polytope vertex outside the original hull (its worst facet).
         outside = best @ facets.T - facet_support[None]
         worst = np.unravel_index(np.argmax(outside), outside.shape)
         if outside[worst] <= pad:
             break  # the polytope is the original hull (up to the padding)
-        trial = np.concatenate([normals, facets[worst[1]][None]])
-        candidate = _polytope(trial, support(trial))
+        plane = facets[worst[1]][None]
+        trial, trial_offsets = np.concatenate([normals, plane]), np.append(offsets, support(plane))
+        candidate = _polytope(trial, trial_offsets)
         if len(candidate) > max_vertices:
             break
-        normals, best = trial, candidate
+        normals, offsets, best = trial, trial_offsets, candidate
     return best + center
 
 
+MAX_QHULL_POINTS = 50_000
+"""Above this many points (a million-triangle mesh), the candidate planes come from the
+hull of a sample of them (and their extreme points); each plane still gets its exact
+support over all points, so the result still contains every point."""
 MAX_CANDIDATE_FACETS = 20_000
 """Hull facets the greedy construction chooses planes from (evenly spaced beyond it)."""
+
+
+def _sample_with_extremes(points: np.ndarray, n: int) -> np.ndarray:
+    """(<= n + 26, 3): a fixed-seed sample of `points` and their extreme points in the
+    26 directions of a cube's faces, edges and corners."""
+    rng = np.random.default_rng(0)
+    dirs = np.array([[i, j, k] for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)])
+    dirs = dirs[np.any(dirs != 0, axis=1)]
+    extremes = np.argmax(points @ dirs.T, axis=0)
+    picked = rng.choice(len(points), n, replace=False)
+    return points[np.union1d(picked, extremes)]
 
 
 def _candidate_facets(equations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -139,7 +139,9 @@ def _mesh_vertices(file: pathlib.Path, where: str) -> np.ndarray:
     if faces.size:
         if faces.min() < 0 or faces.max() >= len(vertices):
             raise RobotFileError(f"{where}: mesh {file}: a face names a vertex it does not have")
-        vertices = vertices[np.unique(faces)]
+        used = np.zeros(len(vertices), bool)
+        used[faces] = True
+        vertices = vertices[used]
     if len(vertices) < 4:
         raise RobotFileError(f"{where}: mesh {file} has {len(vertices)} vertices (< 4)")
     return vertices
