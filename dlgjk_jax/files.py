@@ -25,6 +25,12 @@ class LockedError(OSError):
     """Another process holds the lock of an output file or folder."""
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _fsync_folder(folder: pathlib.Path) -> None:
     """Make a rename in `folder` durable (POSIX; a no-op where folders cannot be opened)."""
     try:
@@ -65,6 +71,7 @@ def atomic_path(path, *, suffix: str | None = None) -> Iterator[pathlib.Path]:
         yield tmp
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
+            os.fchmod(f.fileno(), 0o666 & ~_umask())  # mkstemp's 0o600: as open() would
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -93,6 +100,10 @@ def atomic_write(path, data: bytes | str) -> pathlib.Path:
 def exclusive_lock(target, what: str) -> Iterator[pathlib.Path]:
     """Hold `TARGET.lock` for the block, or refuse at once if another process holds it.
 
+    Holding it, no other writer of `target` runs, so temporary files a killed writer
+    left beside `target` (`atomic_path`) are removed. The lock file itself stays (an
+    empty file; removing it would race with the next writer).
+
     Args:
       target: the output the lock guards (a file or a folder); the lock file is
         `target` with `.lock` appended, beside it.
@@ -116,6 +127,8 @@ def exclusive_lock(target, what: str) -> Iterator[pathlib.Path]:
             f"wait for it to finish, or write to another path"
         ) from None
     try:
+        for stale in target.parent.glob(f".{target.name}.*.tmp"):  # of a killed writer
+            stale.unlink(missing_ok=True)
         yield lock_file
     finally:
         lock.release()

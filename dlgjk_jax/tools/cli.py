@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import math
 import os
 import sys
 import warnings
@@ -48,6 +49,17 @@ def positive(text: str) -> int:
 def non_negative(text: str) -> int:
     """An argparse type: an integer >= 0 (0: skip that check)."""
     return _integer(text, 0)
+
+
+def positive_number(text: str) -> float:
+    """An argparse type: a finite number > 0 (a learning rate, a loss weight)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{value} is not a finite number > 0")
+    return value
 
 
 def rate(text: str) -> float:
@@ -139,12 +151,16 @@ def _add_train(sub, parents) -> None:
     train.add_argument("--hidden", help=f"hidden layer sizes (default 12,24,6; URDF {sampled})")
     train.add_argument("--epochs", type=positive, help=f"default 30 (URDF {SAMPLED_CONFIG.epochs})")
     train.add_argument("--batch-size", type=positive, help="default 1024")
-    train.add_argument("--lr", type=float, help="SGD learning rate (default 0.05)")
-    train.add_argument("--unsafe-weight", type=float, help="loss weight of not-free states")
+    train.add_argument("--lr", type=positive_number, help="SGD learning rate (default 0.05)")
+    train.add_argument(
+        "--unsafe-weight", type=positive_number, help="loss weight of not-free states"
+    )
     train.add_argument(
         "--hard-rounds", type=int, help="hard-example rounds (not-free states called free)"
     )
-    train.add_argument("--hard-weight", type=float, help="weight of hard examples (default 30)")
+    train.add_argument(
+        "--hard-weight", type=positive_number, help="weight of hard examples (default 30)"
+    )
     train.add_argument("--seed", type=int, help="training seed (default 0)")
     train.add_argument(
         "--samples",

@@ -3,11 +3,13 @@ arguments, `cli.build_parser`, and returns the exit code)."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import pathlib
 import sys
 
+from ..files import exclusive_lock
 from .commands import _pairs_arg
 from .robot_options import require_grid_robot, robot_from_args
 
@@ -24,7 +26,6 @@ def _dataset_for(robot, pair, args):
 
 def cmd_train(args) -> int:
     from ..learning.dlnet import TrainConfig
-    from ..learning.model_file import fit_pair_model, save_model, verify_model
     from ..learning.sampled import SAMPLED_CONFIG
 
     robot = robot_from_args(args)
@@ -42,8 +43,21 @@ def cmd_train(args) -> int:
         "seed": args.seed,
     }
     cfg = dataclasses.replace(base, **{k: v for k, v in given.items() if v is not None})
-    if sampled:
-        return _train_sampled(robot, pairs, cfg, args)
+    with contextlib.ExitStack() as locks:  # one trainer per model file, or a clear refusal
+        for pair in pairs:
+            locks.enter_context(exclusive_lock(_model_out(robot, pair, args), "model file"))
+        if sampled:
+            return _train_sampled(robot, pairs, cfg, args)
+        return _train_grid(robot, pairs, cfg, args)
+
+
+def _model_out(robot, pair, args) -> pathlib.Path:
+    return pathlib.Path(args.out_dir) / f"{robot.name}_{'-'.join(pair)}.dlnet"
+
+
+def _train_grid(robot, pairs, cfg, args) -> int:
+    from ..learning.model_file import fit_pair_model, save_model, verify_model
+
     reports, failed = [], False
     for pair in pairs:
         data = _dataset_for(robot, pair, args)
@@ -57,7 +71,7 @@ def cmd_train(args) -> int:
                 file=sys.stderr,
             )
             return 1
-        out = pathlib.Path(args.out_dir) / f"{robot.name}_{name}.dlnet"
+        out = _model_out(robot, pair, args)
         save_model(model, out)
         report = _model_report(out, model, check)
         report["final_loss"] = model.metadata["loss_curve"][-1]
@@ -95,7 +109,7 @@ def _train_sampled(robot, pairs, cfg, args) -> int:
         )
         meta = model.metadata
         problem = _sampled_problem(meta["statistical_bound"], args.max_false_free_rate)
-        out = pathlib.Path(args.out_dir) / f"{robot.name}_{'-'.join(pair)}.dlnet"
+        out = _model_out(robot, pair, args)
         if problem:  # a model that fails its own held-out check is not written,
             missed.append(f"{meta['pair']}: {problem}")
             out.unlink(missing_ok=True)  # and an older one in its place is removed
