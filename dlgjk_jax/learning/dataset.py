@@ -7,13 +7,14 @@ difference; 13,162,421 states per pair of `four_arm`). `build_dataset` enumerate
 either grid (`grids.PairGrid`, integer motor-step indices), runs `exact_check`
 on every state and stores, per state, the minimum distance and the collision verdict.
 
-Long runs behave: chunks of states are written to memory-mapped `.npy` files in a
-`*.partial` folder as they finish, with a per-chunk done flag, so a killed run
-resumes where it stopped and produces the same bytes as an uninterrupted one
-(each chunk is computed by the same compiled program on the same input). Memory is
-bounded by the chunk size. Chunks are spread over JAX processes (`jax.distributed`,
-chunk c goes to process c mod process_count; the output folder must be shared) and
-each chunk's batch is sharded over the process's local devices.
+Long runs behave: each chunk of states is written, as it finishes, to its own file
+in a `*.partial` folder (`partial_run`: atomic writes, one lock per process index),
+so a killed run resumes where it stopped and produces the same bytes as an
+uninterrupted one (each chunk is computed by the same compiled program on the same
+input). Memory is bounded by the chunk size. Chunks are spread over JAX processes
+(`jax.distributed`, chunk c goes to process c mod process_count; the output folder
+must be shared; see docs/distributed.md) and each chunk's batch is sharded over the
+process's local devices.
 
 The finished dataset is one `.npz` file (NumPy's zip of `.npy` arrays) holding
 `distance` (grid shape, float32 or float16, metres), `collision` (grid shape, bool)
@@ -26,7 +27,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 import pathlib
 import shutil
 import time
@@ -35,7 +35,9 @@ from typing import Callable
 import numpy as np
 
 from ..robots.types import Robot
+from . import partial_run
 from .grids import Axis, PairGrid, check_reduction, dl_train_grid, space_col_grid
+from .partial_run import DatasetError
 
 FORMAT = "dlgjk-dataset"
 FORMAT_VERSION = 1
@@ -43,10 +45,6 @@ DEFAULT_CHUNK = 65536
 """States per chunk (a resume unit and the memory bound: a few MB per chunk)."""
 FLOAT16_RELATIVE_ERROR = 2.0**-11
 """float16 rounding to nearest: |d16 - d| <= 2^-11 |d| (normal range), <= 2^-25 m below."""
-
-
-class DatasetError(ValueError):
-    """A dataset file is missing, corrupted, or does not belong to the given robot."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,17 +137,6 @@ def _config(robot: Robot, grid: PairGrid, chunk_size: int, dtype: str) -> dict:
     }
 
 
-def _open(path: pathlib.Path, dtype, shape, create: bool):
-    if create:
-        return np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
-    arr = np.load(path, mmap_mode="r+")
-    if arr.dtype != np.dtype(dtype) or arr.shape != tuple(shape):
-        raise DatasetError(
-            f"{path}: partial file has {arr.dtype} {arr.shape}, expected {dtype} {shape}"
-        )
-    return arr
-
-
 def build_dataset(
     robot: Robot,
     pair,
@@ -165,6 +152,9 @@ def build_dataset(
 ) -> pathlib.Path:
     """Check every grid state of an arm pair exactly and write the dataset.
 
+    Under `jax.distributed` every process calls it with the same arguments (the output
+    folder shared); chunk c is computed by process c mod process_count.
+
     Args:
       robot: the robot; its joint limits and steps define the grid.
       pair: the arm pair, `"LF-RF"` or `("LF", "RF")`.
@@ -174,153 +164,131 @@ def build_dataset(
       distance_dtype: `"float32"` or `"float16"` (smaller; error bound in metadata).
       check_samples: random Space-Col states on which the DL-Train reduction is
         verified before the run (`grids.check_reduction`); 0 skips it.
-      restart: discard a partial run with other settings instead of failing.
+      restart: discard the partial run a killed run left (any settings) and start over.
       progress: show a tqdm progress bar.
-      on_chunk: called as `on_chunk(done_chunks, total_chunks)` after each chunk.
+      on_chunk: called as `on_chunk(done_chunks, total_chunks)` after each chunk this
+        process computes.
 
     Returns:
-      Path of the `.npz` file (written by process 0 once every chunk is done).
+      Path of the `.npz` file (written by process 0 once every chunk is done; it
+      exists when any process returns).
 
     Raises:
       ReductionError: the reduction check fails.
-      DatasetError: a partial run with different settings exists (and not `restart`).
+      DatasetError: a partial run with different settings, or a damaged one, exists
+        (and not `restart`).
+      LockedError: another run with this process index builds the dataset now.
     """
     import jax
 
     if distance_dtype not in ("float32", "float16"):
         raise ValueError(f"distance_dtype must be 'float32' or 'float16', got {distance_dtype!r}")
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
     grid = (space_col_grid if space_col else dl_train_grid)(robot, pair)
     final = dataset_path(out_dir, robot, pair, space_col=space_col)
-    partial = final.with_suffix(".partial")
+    partial = partial_run.partial_folder(final)
     config = _config(robot, grid, chunk_size, distance_dtype)
-    n_chunks = -(-grid.size // chunk_size)
     proc, n_proc = jax.process_index(), jax.process_count()
+    sizes = [min(chunk_size, grid.size - start) for start in range(0, grid.size, chunk_size)]
 
-    _prepare_partial(partial, config, grid.size, n_chunks, restart=restart, writer=proc == 0)
-    _barrier("dlgjk-dataset-open")
-
-    reduction_file = partial / "reduction.json"
-    if check_samples and not reduction_file.exists() and proc == 0:
-        reduction_file.write_text(
-            json.dumps(
-                check_reduction(robot, pair, samples=check_samples, chunk_size=chunk_size)._asdict()
-            )
-        )
-    distance = _open(partial / "distance.npy", distance_dtype, (grid.size,), False)
-    collision = _open(partial / "collision.npy", np.bool_, (grid.size,), False)
-    done = _open(partial / "done.npy", np.bool_, (n_chunks,), False)
-    timing_file = partial / f"elapsed.{proc}.json"
-
-    mine = [c for c in range(n_chunks) if c % n_proc == proc]
-    arrays = (distance, collision, done)
-    _run_chunks(robot, grid, mine, arrays, chunk_size, timing_file, progress, on_chunk)
-    _barrier("dlgjk-dataset-done")
-    if proc != 0:
-        return final
-    if not done.all():
-        raise DatasetError(
-            f"{partial}: {int((~done).sum())} chunks were not computed by any process"
-        )
-
-    _write_final(final, partial, grid, config, distance, collision, n_proc)
+    with partial_run.process_lock(final, proc):
+        if proc == 0:
+            partial_run.prepare(partial, config, restart=restart)
+            _check_reduction(robot, pair, partial, check_samples, chunk_size)
+        _barrier("dlgjk-dataset-open")
+        if proc != 0:
+            partial_run.check_config(partial, config)
+        mine = [c for c in range(len(sizes)) if c % n_proc == proc]
+        _run_chunks(robot, grid, partial, mine, sizes, distance_dtype, progress, on_chunk)
+        _barrier("dlgjk-dataset-done")
+        if proc == 0:
+            _write_final(final, partial, grid, config, sizes)
+        _barrier("dlgjk-dataset-written")
     return final
 
 
-def _prepare_partial(partial, config: dict, size: int, n_chunks: int, *, restart, writer):
-    """Create the `.partial` folder of a run (memory-mapped arrays and its settings),
-    or keep an existing one with the same settings (resume)."""
-    config_file = partial / "config.json"
-    fresh = not config_file.exists()
-    if not fresh:
-        old = json.loads(config_file.read_text())
-        changed = [k for k in config if old.get(k) != config[k]]
-        if changed and not restart:
-            raise DatasetError(
-                f"{partial}: a partial run with other settings exists (differs in "
-                f"{', '.join(changed)}); delete it or pass restart=True (--restart)"
-            )
-        if changed:
-            shutil.rmtree(partial)
-            fresh = True
-    if fresh and writer:
-        partial.mkdir(parents=True, exist_ok=True)
-        _open(partial / "distance.npy", config["distance_dtype"], (size,), True)
-        _open(partial / "collision.npy", np.bool_, (size,), True)
-        _open(partial / "done.npy", np.bool_, (n_chunks,), True)
-        config_file.write_text(json.dumps(config, indent=1))
+def _check_reduction(robot, pair, partial, samples: int, chunk_size: int) -> None:
+    """Run the DL-Train reduction check once per partial run (`reduction.json`)."""
+    record = partial / "reduction.json"
+    if samples and partial_run.read_record(record) is None:
+        report = check_reduction(robot, pair, samples=samples, chunk_size=chunk_size)
+        partial_run.write_record(record, report._asdict())
 
 
-def _run_chunks(robot, grid, mine, arrays, chunk_size, timing_file, progress, on_chunk):
-    """Check this process's chunks not yet done, each written to disk before it is
-    marked done (a killed run resumes from the marks)."""
+def _run_chunks(robot, grid, partial, mine, sizes, dtype, progress, on_chunk) -> None:
+    """Check this process's chunks not yet done; each chunk's file appears only once
+    its data is on disk (a killed run resumes from the files)."""
+    import jax
     from tqdm.auto import tqdm
 
     from ..checking.exact import exact_check
 
-    distance, collision, done = arrays
-    elapsed = json.loads(timing_file.read_text())["s"] if timing_file.exists() else 0.0
-    sizes = {c: min(chunk_size, grid.size - c * chunk_size) for c in mine}
+    chunk_size = sizes[0]
+    files = [partial_run.chunk_file(partial, c) for c in range(len(sizes))]
+    todo = [c for c in mine if not partial_run.chunk_done(files[c], sizes[c], dtype)]
+    done = sum(f.exists() for f in files) - sum(files[c].exists() for c in todo)
+    timing_file = partial / f"elapsed.{jax.process_index()}.json"
+    elapsed = (partial_run.read_record(timing_file) or {}).get("s", 0.0)
     bar = tqdm(
-        total=sum(sizes.values()),
-        initial=sum(sizes[c] for c in mine if done[c]),
+        total=sum(sizes[c] for c in mine),
+        initial=sum(sizes[c] for c in mine) - sum(sizes[c] for c in todo),
         unit="state",
         unit_scale=True,
         desc=f"{grid.kind} {'-'.join(grid.pair)}",
         disable=not progress,
         smoothing=0.05,
     )
-    for c in [c for c in mine if not done[c]]:
+    for c in todo:
         start = time.perf_counter()
-        flat = np.arange(c * chunk_size, min((c + 1) * chunk_size, grid.size))
+        flat = np.arange(c * chunk_size, c * chunk_size + sizes[c])
         res = exact_check(
             robot, grid.configurations(robot, flat), pairs=[grid.pair], chunk_size=chunk_size
         )
-        distance[flat[0] : flat[-1] + 1] = res.distance.astype(distance.dtype)
-        collision[flat[0] : flat[-1] + 1] = res.collision
-        distance.flush()
-        collision.flush()
-        done[c] = True  # only after the chunk's data is on disk
-        done.flush()
+        partial_run.write_chunk(files[c], res.distance.astype(dtype), res.collision)
         elapsed += time.perf_counter() - start
-        timing_file.write_text(json.dumps({"s": elapsed}))
-        bar.update(len(flat))
+        partial_run.write_record(timing_file, {"s": elapsed})
+        done += 1
+        bar.update(sizes[c])
         if on_chunk is not None:
-            on_chunk(int(done.sum()), len(done))
+            on_chunk(done, len(sizes))
     bar.close()
 
 
-def _write_final(final, partial, grid, config, distance, collision, n_proc) -> None:
-    """Write the `.npz` (arrays, metadata with checksums) and remove the partial run."""
+def _write_final(final, partial, grid, config, sizes) -> None:
+    """Process 0: write the `.npz` (arrays, metadata with checksums) from the chunk
+    files, then remove the partial run."""
     import jax
 
-    reduction_file = partial / "reduction.json"
-    wall = sum(json.loads(f.read_text())["s"] for f in partial.glob("elapsed.*.json"))
+    files = [partial_run.chunk_file(partial, c) for c in range(len(sizes))]
+    missing = [c for c, f in enumerate(files) if not f.exists()]
+    if missing:
+        raise DatasetError(
+            f"{partial}: {len(missing)} chunks (first: {missing[0]}) were not computed by any "
+            "process (did every process of the job run?)"
+        )
+    wall = 0.0
+    for record in partial.glob("elapsed.*.json"):
+        wall += (partial_run.read_record(record) or {}).get("s", 0.0)
     meta = dict(config)
     meta.update(
         {
             "wall_time_s": wall,
             "states_per_s": grid.size / wall if wall > 0 else None,
-            "processes": n_proc,
+            "processes": jax.process_count(),
             "devices": jax.device_count(),
-            "reduction_check": json.loads(reduction_file.read_text())
-            if reduction_file.exists()
-            else None,
-            "collision_fraction": float(np.mean(collision)),
-            "sha256": {"distance": _sha256(distance), "collision": _sha256(collision)},
+            "devices_per_process": jax.local_device_count(),
+            "reduction_check": partial_run.read_record(partial / "reduction.json"),
         }
     )
-    tmp = final.with_suffix(".tmp.npz")
-    np.savez(
-        tmp,
-        distance=distance.reshape(grid.shape),
-        collision=collision.reshape(grid.shape),
-        metadata=np.array(json.dumps(meta)),
+    partial_run.write_dataset_npz(
+        final, grid.shape, list(zip(files, sizes, strict=True)), config["distance_dtype"], meta
     )
-    os.replace(tmp, final)
     shutil.rmtree(partial)
 
 
 def _barrier(name: str) -> None:
+    """Wait until every JAX process reaches the barrier `name` (no-op for one process)."""
     import jax
 
     if jax.process_count() > 1:

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..checking.exact import exact_check
 from ..checking.limits import invalid_values, validate_q
+from ..files import atomic_path
 from ..robots.types import Robot
 from .dlnet import Normaliser, TrainConfig, evaluate, train
 from .model_file import PairModel
@@ -233,8 +234,8 @@ def build_sampled_dataset(robot: Robot, pair, n: int, out_dir, *, seed: int = 0,
         "sha256": digest.hexdigest(),
     }
     path = pathlib.Path(out_dir) / f"{robot.name}_{a}-{b}_sampled.npz"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, **arrays, metadata=json.dumps(meta))
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:  # never a torn file
+        np.savez(f, **arrays, metadata=json.dumps(meta))
     return {
         "path": str(path),
         "pair": meta["pair"],

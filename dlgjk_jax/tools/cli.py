@@ -117,7 +117,21 @@ def _add_dataset(sub, parents) -> None:
     data.add_argument("--restart", action="store_true", help="discard a partial run")
     data.add_argument("--plot", action="store_true", help="write collision maps (PNG)")
     data.add_argument(
-        "--distributed", action="store_true", help="call jax.distributed.initialize() (multi-host)"
+        "--distributed",
+        action="store_true",
+        help="share the chunks among the processes of a jax.distributed job: call "
+        "jax.distributed.initialize() (Slurm, Open MPI... detected; see docs/distributed.md)",
+    )
+    data.add_argument(
+        "--coordinator", metavar="HOST:PORT", help="process 0's address (implies --distributed)"
+    )
+    data.add_argument(
+        "--num-processes", type=positive, help="processes of the job (implies --distributed)"
+    )
+    data.add_argument(
+        "--process-id",
+        type=non_negative,
+        help="this process's index, 0 to N-1 (implies --distributed)",
     )
     data.add_argument("--samples", type=positive, default=1_000_000, help="URDF: sampled states")
     data.add_argument("--seed", type=int, default=0, help="URDF: sampling seed")

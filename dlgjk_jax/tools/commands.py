@@ -232,14 +232,17 @@ def _collider_row(robot, collider) -> dict:
 def cmd_dataset(args) -> int:
     from ..learning.dataset import build_dataset, load_dataset
 
-    if args.distributed:
-        import jax
-
-        jax.distributed.initialize()
+    _init_distributed(args)
     robot = robot_from_args(args)
     pairs = _pairs_arg(robot, args.pair)
     if robot.dh is None:  # URDF robot: uniform samples, not a motor grid
         from ..learning.sampled import build_sampled_dataset
+
+        if _process_count() > 1:
+            raise ValueError(
+                f"robot {robot.name!r} has no motor grid: its sampled dataset is built by "
+                "one process (drop --distributed)"
+            )
 
         out = [
             build_sampled_dataset(
@@ -270,7 +273,7 @@ def cmd_dataset(args) -> int:
             restart=args.restart,
             progress=not args.no_progress,
         )
-        if not path.exists():  # not process 0 under jax.distributed
+        if _process_index() != 0:  # under jax.distributed process 0 reports
             continue
         ds = load_dataset(path, robot)
         meta = ds.metadata
@@ -311,6 +314,38 @@ def cmd_dataset(args) -> int:
     if args.json:
         print(json.dumps(summaries, indent=2))
     return 0
+
+
+def _init_distributed(args) -> None:
+    """`--distributed`, `--coordinator`, `--num-processes`, `--process-id`: join a
+    `jax.distributed` job (before any JAX computation); what is not given is detected
+    from the cluster's environment (Slurm, Open MPI, ...)."""
+    explicit = {
+        "coordinator_address": args.coordinator,
+        "num_processes": args.num_processes,
+        "process_id": args.process_id,
+    }
+    if not args.distributed and all(v is None for v in explicit.values()):
+        return
+    if None not in (args.num_processes, args.process_id) and args.process_id >= args.num_processes:
+        raise ValueError(
+            f"--process-id {args.process_id} must be below --num-processes {args.num_processes}"
+        )
+    import jax
+
+    jax.distributed.initialize(**{k: v for k, v in explicit.items() if v is not None})
+
+
+def _process_index() -> int:
+    import jax
+
+    return jax.process_index()
+
+
+def _process_count() -> int:
+    import jax
+
+    return jax.process_count()
 
 
 def _pairs_arg(robot, pair: str | None) -> list[tuple[str, str]]:
