@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 import tomllib
 
 import numpy as np
@@ -98,46 +99,211 @@ def test_space_col_reduces_to_dl_train(coarse, coarse_data, tmp_path):
     np.testing.assert_allclose(space.distance, train, atol=ATOL_M)
 
 
-KILLED_RUN = (
-    """
-import os, signal, sys
-import dlgjk_jax
-from dlgjk_jax.learning.dataset import build_dataset
+RUN_CLI = """
+import os, signal, sys, time
+from dlgjk_jax.learning import partial_run
+from dlgjk_jax.tools import cli
 
-def stop_half_way(done, total):
-    if done >= total // 2:
+kill_after, wait_for, argv = int(sys.argv[1]), sys.argv[2], sys.argv[3:]
+write_chunk, written = partial_run.write_chunk, []
+
+
+def hooked_write_chunk(path, distance, collision):
+    while wait_for and not os.path.exists(wait_for):  # hold the run (and its lock)
+        time.sleep(0.05)
+    write_chunk(path, distance, collision)
+    written.append(path)
+    if len(written) == kill_after:  # SIGKILL right after the k-th chunk file appeared
         os.kill(os.getpid(), signal.SIGKILL)
 
-robot = dlgjk_jax.load_robot(sys.argv[1])
-build_dataset(robot, "LF-RF", sys.argv[2], chunk_size=%d, check_samples=0, progress=False,
-              on_chunk=stop_half_way)
+
+class DyingList(list):
+    def __iter__(self):  # SIGKILL half way through streaming the final .npz
+        for i, item in enumerate(list.__iter__(self)):
+            if i == len(self) // 2:
+                os.kill(os.getpid(), signal.SIGKILL)
+            yield item
+
+
+write_npz = partial_run.write_dataset_npz
+if kill_after == 0:
+    partial_run.write_dataset_npz = lambda f, s, chunks, *a: write_npz(f, s, DyingList(chunks), *a)
+partial_run.write_chunk = hooked_write_chunk
+sys.exit(cli.main(argv))
 """
-    % CHUNK
-)
+"""`python -c RUN_CLI KILL_AFTER WAIT_FOR DLGJK_ARGS...`: the `dlgjk` command, SIGKILLed
+after its KILL_AFTER-th chunk file (0: half way through the final .npz; -1: never),
+its chunk writes held until the file WAIT_FOR exists (empty: not held)."""
+ENV = dict(os.environ, JAX_PLATFORMS="cpu")
+
+
+def dataset_args(robot, out, *more) -> list[str]:
+    """`dlgjk dataset` arguments for the coarse LF-RF dataset, chunks of CHUNK states."""
+    return ["dataset", "--robot", robot.source, "--out", str(out), "--chunk-size", str(CHUNK),
+            "--check-samples", "0", "--no-progress", *map(str, more)]  # fmt: skip
+
+
+def run_cli(kill_after: int, args, wait_for="", **popen):
+    """Start `RUN_CLI` in a subprocess (a `subprocess.Popen`)."""
+    return subprocess.Popen(
+        [sys.executable, "-c", RUN_CLI, str(kill_after), str(wait_for), *args], env=ENV, **popen
+    )
+
+
+def assert_same_data(path, robot, reference):
+    """The dataset at `path` loads and is bit for bit `reference`'s."""
+    got = ds.load_dataset(path, robot)
+    assert np.array_equal(got.distance, reference.distance)
+    assert np.array_equal(got.collision, reference.collision)
+    assert got.distance.tobytes() == reference.distance.tobytes()
+    assert got.metadata["sha256"] == reference.metadata["sha256"]
+    return got
 
 
 @pytest.mark.slow
-def test_killed_run_resumes_bit_for_bit(coarse, coarse_data, tmp_path):
-    run = subprocess.run(
-        [sys.executable, "-c", KILLED_RUN, coarse.source, str(tmp_path)],
-        env=dict(os.environ, JAX_PLATFORMS="cpu"),
-        capture_output=True,
-        timeout=600,
-    )
-    assert run.returncode == -9, run.stderr.decode()[-2000:]
-    partial = ds.dataset_path(tmp_path, coarse, "LF-RF").with_suffix(".partial")
-    done = np.load(partial / "done.npy")
-    assert 0 < done.sum() < len(done)
+def test_killed_cli_resumes_bit_for_bit(coarse, coarse_data, tmp_path):
+    """SIGKILL `dlgjk dataset` after 1, 3 and 5 of its 8 chunks and half way through
+    writing the .npz; no torn dataset is ever loadable, the resumed one is exact."""
+    final = ds.dataset_path(tmp_path, coarse, "LF-RF")
+    chunks = final.with_suffix(".partial") / "chunks"
+    for kill_after, done in ((1, 1), (2, 3), (2, 5), (0, 8)):
+        run = run_cli(kill_after, dataset_args(coarse, tmp_path), stderr=subprocess.PIPE)
+        _, err = run.communicate(timeout=600)
+        assert run.returncode == -9, err.decode()[-2000:]
+        assert len(list(chunks.glob("*.npz"))) == done
+        with pytest.raises(ds.DatasetError, match="no such dataset"):
+            ds.load_dataset(final, coarse)
+    (torn,) = tmp_path.glob(f".{final.name}.*.tmp")  # the half-written .npz
+    with pytest.raises(ds.DatasetError, match="not a readable dataset"):
+        ds.load_dataset(torn, coarse)
     with pytest.raises(ds.DatasetError, match="chunk_size"):
         ds.build_dataset(coarse, "LF-RF", tmp_path, chunk_size=CHUNK * 2, progress=False)
     path = ds.build_dataset(
         coarse, "LF-RF", tmp_path, chunk_size=CHUNK, check_samples=0, progress=False
     )
-    resumed = ds.load_dataset(path, coarse)
-    assert resumed.distance.tobytes() == coarse_data.distance.tobytes()
-    assert resumed.collision.tobytes() == coarse_data.collision.tobytes()
-    assert resumed.metadata["sha256"] == coarse_data.metadata["sha256"]
+    assert_same_data(path, coarse, coarse_data)
+    assert not final.with_suffix(".partial").exists() and not torn.exists()
+
+
+def _interrupted_build(robot, out, chunks: int, **kw):
+    """Build until `chunks` chunk files exist, then stop (an exception, in process)."""
+
+    def stop(done, total):
+        if done >= chunks:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        ds.build_dataset(robot, "LF-RF", out, chunk_size=CHUNK, progress=False, on_chunk=stop, **kw)
+
+
+def _truncate(path):
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+DAMAGE = {  # file in the .partial folder -> what resume says (None: recomputed, a warning)
+    "config.json": r"config\.json: damaged \(JSONDecodeError",
+    "elapsed.0.json": None,
+    "reduction.json": None,  # slow: the reduction check is run again
+    "chunks/000001.npz": None,
+    "no config.json": r"config\.json: missing, but .* holds files",
+}
+
+
+@pytest.mark.parametrize(
+    "damaged",
+    [pytest.param(k, marks=pytest.mark.slow) if k == "reduction.json" else k for k in DAMAGE],
+)
+def test_damaged_partial_run(coarse, coarse_data, tmp_path, damaged):
+    """A damaged file in a killed run's folder: a clear error naming it or a warning and
+    a recomputation, and --restart always succeeds; the dataset stays exact."""
+    samples = 64 if damaged == "reduction.json" else 0
+    _interrupted_build(coarse, tmp_path, 3, check_samples=samples)
+    partial = ds.dataset_path(tmp_path, coarse, "LF-RF").with_suffix(".partial")
+    if damaged == "no config.json":
+        (partial / "config.json").unlink()
+    else:
+        _truncate(partial / damaged)
+    resume = dict(chunk_size=CHUNK, check_samples=samples, progress=False)
+    if DAMAGE[damaged] is None:
+        with pytest.warns(UserWarning, match=damaged.split("/")[-1].replace(".", r"\.")):
+            path = ds.build_dataset(coarse, "LF-RF", tmp_path, **resume)
+    else:
+        with pytest.raises(ds.DatasetError, match=DAMAGE[damaged]):
+            ds.build_dataset(coarse, "LF-RF", tmp_path, **resume)
+        path = ds.build_dataset(coarse, "LF-RF", tmp_path, restart=True, **resume)
+    data = assert_same_data(path, coarse, coarse_data)
+    if samples:
+        assert data.metadata["reduction_check"]["samples"] == samples
     assert not partial.exists()
+
+
+@pytest.mark.slow
+def test_two_runs_into_one_out(coarse, coarse_data, tmp_path):
+    """A second `dlgjk dataset` on a dataset being built refuses at once with one line
+    (exit code 2) and leaves the first to finish a good dataset."""
+    go = tmp_path / "go"
+    out = tmp_path / "out"
+    first = run_cli(-1, dataset_args(coarse, out), wait_for=go, stderr=subprocess.PIPE)
+    config = ds.dataset_path(out, coarse, "LF-RF").with_suffix(".partial") / "config.json"
+    deadline = time.monotonic() + 300
+    while not config.exists() and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert config.exists(), first.communicate()[1].decode()[-2000:]
+    second = subprocess.run(
+        [sys.executable, "-m", "dlgjk_jax.tools.cli", *dataset_args(coarse, out)],
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert second.returncode == 2
+    (line,) = second.stderr.strip().splitlines()
+    assert "another dlgjk dataset run (process index 0) is building" in line
+    go.touch()
+    _, err = first.communicate(timeout=600)
+    assert first.returncode == 0, err.decode()[-2000:]
+    assert_same_data(ds.dataset_path(out, coarse, "LF-RF"), coarse, coarse_data)
+
+
+def test_lock_is_per_process_index(coarse, tmp_path):
+    """Another process holding index 1's lock (`NAME.partial.1.lock`) refuses index 1,
+    not index 0."""
+    from dlgjk_jax.files import LockedError
+    from dlgjk_jax.learning.partial_run import process_lock
+
+    final = ds.dataset_path(tmp_path, coarse, "LF-RF")
+    lock_file = final.with_suffix(".partial.1.lock")
+    hold = textwrap.dedent(f"""
+        import sys
+        from filelock import FileLock
+        with FileLock({str(lock_file)!r}, timeout=0):
+            print("held", flush=True)
+            sys.stdin.read()
+    """)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", hold], stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=ENV
+    )
+    try:
+        assert holder.stdout.readline() == b"held\n"
+        with pytest.raises(LockedError, match=r"process index 1\) is building"):
+            with process_lock(final, 1):
+                pass
+        with process_lock(final, 0):
+            pass
+    finally:
+        holder.communicate(b"", timeout=60)
+    with process_lock(final, 1):  # released when its holder ended
+        pass
+
+
+def test_dataset_refuses_zero_samples_and_chunks(capsys):
+    from dlgjk_jax.tools.cli import build_parser
+
+    for option in ("--samples", "--chunk-size", "--num-processes"):
+        with pytest.raises(SystemExit) as stop:
+            build_parser().parse_args(["dataset", option, "0"])
+        assert stop.value.code == 2
+        assert "0 must be >= 1" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -294,7 +294,14 @@ def _barrier(name: str) -> None:
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils
 
-        multihost_utils.sync_global_devices(name)
+        try:
+            multihost_utils.sync_global_devices(name)
+        except jax.errors.JaxRuntimeError as err:
+            raise ConnectionError(
+                f"process {jax.process_index()} of {jax.process_count()}: not every process of "
+                f"the job reached {name!r} ({str(err).splitlines()[0][:300]}); the chunks done "
+                "so far are kept: rerun the whole job to resume"
+            ) from err
 
 
 def _sha256(arr: np.ndarray) -> str:
