@@ -296,7 +296,7 @@ def _barrier(name: str) -> None:
 
         try:
             multihost_utils.sync_global_devices(name)
-        except jax.errors.JaxRuntimeError as err:
+        except Exception as err:  # a peer died: Gloo or the coordination service fails
             raise ConnectionError(
                 f"process {jax.process_index()} of {jax.process_count()}: not every process of "
                 f"the job reached {name!r} ({str(err).splitlines()[0][:300]}); the chunks done "
