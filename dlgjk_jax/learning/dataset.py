@@ -178,6 +178,7 @@ def build_dataset(
       DatasetError: a partial run with different settings, or a damaged one, exists
         (and not `restart`).
       LockedError: another run with this process index builds the dataset now.
+      ConnectionError: under `jax.distributed`, another process of the job failed.
     """
     import jax
 
