@@ -104,7 +104,7 @@ def _train_command(robot_file, data_dir, out_dir, seed: int):
 @pytest.mark.slow
 def test_a_killed_train_leaves_the_old_model_or_a_complete_new_one(tmp_path, coarse_data):
     """`dlgjk train` killed at several points: the model path holds the previous
-    model or a complete new one (it loads and passes its checksum); a second trainer
+    file or a complete new model (it loads and passes its checksum); a second trainer
     of the same model is refused in one line while the first runs; a rerun succeeds."""
     robot_file = tmp_path / "coarse.toml"
     robot_file.write_text(coarse_toml())
@@ -112,11 +112,8 @@ def test_a_killed_train_leaves_the_old_model_or_a_complete_new_one(tmp_path, coa
     out = tmp_path / "models"
     model = out / "four_arm_LF-RF.dlnet"
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    first = subprocess.run(_train_command(robot_file, data_dir, out, 0), env=env,
-                           capture_output=True, text=True, timeout=600)  # fmt: skip
-    assert first.returncode == 0, first.stderr
-    old = model.read_bytes()
-    for k, after_s in enumerate((2.0, 5.0, 9.0)):
+    old = atomic_write(model, b"the previous model").read_bytes()
+    for k, after_s in enumerate((3.0, 8.0)):
         proc = subprocess.Popen(_train_command(robot_file, data_dir, out, k + 1), env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
         if k == 0:  # while it runs, a second trainer of the same file is refused

@@ -57,7 +57,7 @@ def _wait(procs) -> list[tuple[int, str, str]]:
     return out
 
 
-@pytest.mark.parametrize("n", [2, 3])
+@pytest.mark.parametrize("n", [3])  # 2 processes: the rerun job below
 def test_processes_build_the_one_process_dataset(coarse, coarse_data, tmp_path, n):
     results = _wait(_job(coarse, tmp_path, n))
     assert [rc for rc, _, _ in results] == [0] * n, [err[-2000:] for _, _, err in results]

@@ -10,6 +10,16 @@ from ..robots.kinematics import forward_kinematics
 from ..robots.types import Robot
 
 
+def save_figure(fig, path) -> None:
+    """Write `fig` to `path` atomically (`files.atomic_path`), in the format its suffix
+    names (PNG, SVG, PDF), at 110 dpi."""
+    from ..files import atomic_path
+
+    path = pathlib.Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png")
+
+
 def plot_front_view(robot: Robot, q, ax=None, *, title: str | None = None):
     """Front view (base y-z plane, looking along -x) of all colliders at one pose.
 
@@ -86,7 +96,7 @@ def save_home_figure(robot: Robot, path: str) -> None:
         title = "four_arm at zero shoulder angles (Table 2 as printed: LF up, RF down)"
     ax = plot_front_view(robot, q, title=title)
     ax.figure.tight_layout()
-    ax.figure.savefig(path, dpi=110)
+    save_figure(ax.figure, path)
     plt.close(ax.figure)
 
 
@@ -154,7 +164,7 @@ def plot_collision_maps(dataset, hvalues=None, *, path=None):
         f"\n(top: colliding in black; bottom: minimum distance)"
     )
     if path is not None:
-        fig.savefig(path, dpi=110)
+        save_figure(fig, path)
     return fig
 
 
@@ -192,6 +202,6 @@ def plot_fig18(fig18: dict, robot: Robot, out_dir) -> pathlib.Path:
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "fig18_gjk_calls.png"
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     plt.close(fig)
     return path
