@@ -275,6 +275,16 @@ def test_a_hundred_thousand_point_toml_collider_is_bounded(tmp_path):
 # --- model and dataset files ------------------------------------------------------------
 
 
+@st.composite
+def damaged(draw, raw: bytes) -> bytes:
+    """`raw` truncated at a random offset, or with one random bit flipped."""
+    if draw(st.booleans()):
+        return raw[: draw(st.integers(0, len(raw) - 1))]
+    out = bytearray(raw)
+    out[draw(st.integers(0, len(out) - 1))] ^= 1 << draw(st.integers(0, 7))
+    return bytes(out)
+
+
 @pytest.fixture(scope="module")
 def model_bytes(robot):
     return model_path(robot, ("LF", "RF")).read_bytes()
@@ -285,14 +295,8 @@ def model_bytes(robot):
 def test_damaged_model_files_are_refused(tmp_path, data, robot, model_bytes):
     """A truncated file or one flipped bit anywhere: refused (msgpack, format or the
     checksum over parameters and metadata)."""
-    raw = bytearray(model_bytes)
-    if data.draw(st.booleans()):
-        raw = raw[: data.draw(st.integers(0, len(raw) - 1))]
-    else:
-        k = data.draw(st.integers(0, len(raw) - 1))
-        raw[k] ^= 1 << data.draw(st.integers(0, 7))
     path = tmp_path / "damaged.dlnet"
-    path.write_bytes(bytes(raw))
+    path.write_bytes(data.draw(damaged(model_bytes)))
     with pytest.raises(ModelError, match="damaged.dlnet"):
         load_model(path, robot, ("LF", "RF"))
 
@@ -349,14 +353,8 @@ def test_model_files_of_another_robot_pair_version_or_schema_are_refused(
 def test_damaged_dataset_files_are_refused_or_load_the_same_content(tmp_path, data, coarse_data):
     """A truncated or bit-flipped .npz: refused, or (a flip in a zip field nothing
     reads, such as a timestamp) loads the very same arrays and metadata."""
-    raw = bytearray(coarse_data.path.read_bytes())
-    if data.draw(st.booleans()):
-        raw = raw[: data.draw(st.integers(0, len(raw) - 1))]
-    else:
-        k = data.draw(st.integers(0, len(raw) - 1))
-        raw[k] ^= 1 << data.draw(st.integers(0, 7))
     path = tmp_path / "damaged.npz"
-    path.write_bytes(bytes(raw))
+    path.write_bytes(data.draw(damaged(coarse_data.path.read_bytes())))
     try:
         got = load_dataset(path)
     except Exception as err:
