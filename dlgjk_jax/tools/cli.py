@@ -49,6 +49,17 @@ def non_negative(text: str) -> int:
     return _integer(text, 0)
 
 
+def seconds(text: str) -> float:
+    """An argparse type: a duration in seconds, a finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"{value} is not a duration >= 0 s")
+    return value
+
+
 def rate(text: str) -> float:
     """An argparse type: a probability in (0, 1]."""
     try:
@@ -95,7 +106,31 @@ def _add_bench(sub, parents) -> None:
         "gjk: exact_check states (default 131072); urdf: random states (default 65536)",
     )
     bench.add_argument("--data", help="paper: folder of DL-Train datasets (lookup table)")
-    bench.add_argument("--plot", help="paper: folder for the Fig. 18 PNG")
+    bench.add_argument(
+        "--plot", help="paper: folder for the Fig. 18 PNG; guard --soak: folder for its PNG"
+    )
+    bench.add_argument(
+        "--soak",
+        type=seconds,
+        metavar="SECONDS",
+        help="guard: a soak instead: 50 Hz commands along a moving path for SECONDS, "
+        "bounds on missed deadlines, memory growth and verdicts (exit 1 if one fails)",
+    )
+    bench.add_argument(
+        "--warmup", type=seconds, default=5.0, help="guard --soak: warm-up seconds (default 5)"
+    )
+    bench.add_argument(
+        "--verdict-every",
+        type=positive,
+        default=50,
+        help="guard --soak: check every Nth command against exact_check (default 50)",
+    )
+    bench.add_argument(
+        "--rt-priority",
+        type=positive,
+        help="guard --soak: SCHED_FIFO priority (1-99) of the process's threads during the "
+        "loop (root or CAP_SYS_NICE; default: the scheduling it was started with)",
+    )
     bench.set_defaults(func=commands.cmd_bench)
 
 

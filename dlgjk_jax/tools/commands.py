@@ -125,6 +125,21 @@ def cmd_bench(args) -> int:
         res = bench_dlnet(robot)
         print(json.dumps(res, indent=2) if args.json else format_dlnet(res))
         return 0
+    if args.what == "guard" and args.soak is not None:
+        from .bench_soak import format_soak, plot_soak, soak_guard
+
+        res = soak_guard(
+            robot,
+            args.soak,
+            warmup_s=args.warmup,
+            verdict_every=args.verdict_every,
+            rt_priority=args.rt_priority,
+        )
+        if args.plot:
+            res["plot"] = str(plot_soak(res, args.plot))
+        del res["series"]
+        print(json.dumps(res, indent=2) if args.json else format_soak(res))
+        return 0 if res["passed"] else 1
     if args.what == "guard":
         from .bench import bench_guard, format_guard
 

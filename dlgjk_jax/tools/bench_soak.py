@@ -1,0 +1,476 @@
+"""`dlgjk bench guard --soak SECONDS`: the real-time gate under sustained 50 Hz load.
+
+`soak_guard` sends `Guard.allow` one command every 20 ms (absolute release times
+`start + k * period`, sleeping until each), for SECONDS after a warm-up, along a
+smooth path through the robot's joint space: cubic (smoothstep) joint motions
+between random waypoints inside the joint limits, each segment as slow as the
+slowest joint needs to stay under its velocity limit (0.5 rad/s revolute, 0.2 m/s
+prismatic). Uniform waypoints of `four_arm` collide often, so the path keeps
+passing close to contact and into collision. The whole path is generated before
+timing starts.
+
+It reports, and bounds: missed deadlines (a command whose decision comes later
+than its release plus one period, be it from its own latency or a late start;
+bound 0), resident memory growth after the warm-up (VmRSS; bound < 10 MB),
+latency percentiles overall and per tenth of the run, and the verdicts of a
+sample of the commands against `exact_check` (the independent judge; bounds: no
+command the guard let through that `exact_check` calls colliding, and no
+disagreement at all, since `Guard` claims `exact_check`'s verdicts).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import gc
+import os
+import time
+
+import numpy as np
+
+from ..checking.exact import exact_check
+from ..robots.types import Robot
+
+PERIOD_S = 0.02
+"""The control period of the paper's 50 Hz mode (s)."""
+REVOLUTE_SPEED = 0.5
+"""Velocity limit of a revolute joint along the soak path (rad/s)."""
+PRISMATIC_SPEED = 0.2
+"""Velocity limit of a prismatic joint along the soak path (m/s)."""
+RSS_BOUND_MB = 10.0
+"""Bound on resident memory growth after the warm-up (MB, 10^6 bytes)."""
+WINDOWS = 10
+"""Latency windows: the run is reported per tenth."""
+
+
+def soak_path(
+    robot: Robot,
+    seconds: float,
+    *,
+    seed: int = 0,
+    rate_hz: float = 1 / PERIOD_S,
+    colliding_share: float = 0.25,
+) -> np.ndarray:
+    """Commands along a smooth random path, sampled at `rate_hz`.
+
+    Waypoints are uniform inside the joint limits (`robot.sample_range`), a share
+    `colliding_share` of them drawn among colliding states and the rest among free
+    ones (`exact_check` sorts the candidates), so the path moves mostly through free
+    space, passes close to contact and now and then into collision. Between two
+    waypoints every joint follows the cubic `3 s^2 - 2 s^3` (zero velocity at both
+    ends, peak velocity 1.5 x mean); the segment lasts as long as the joint that moves
+    furthest relative to its velocity limit needs (`REVOLUTE_SPEED`,
+    `PRISMATIC_SPEED`), at least 0.2 s. Continuous joints move within [-pi, pi].
+
+    Args:
+      robot: the robot.
+      seconds: length of the path (s).
+      seed: waypoint seed.
+      rate_hz: commands per second.
+      colliding_share: probability that a waypoint collides (0: all free).
+
+    Returns:
+      (n, n_joints) float32 commands, SI units, n = round(seconds * rate_hz); every
+      command within the float32 limits.
+    """
+    rng = np.random.default_rng(seed)
+    lower, upper = robot.sample_range
+    speed = np.where(robot.is_prismatic, PRISMATIC_SPEED, REVOLUTE_SPEED)
+    n = int(round(seconds * rate_hz))
+    if n == 0:
+        return np.zeros((0, robot.n_joints), np.float32)
+    pools = {True: [], False: []}
+
+    def waypoint() -> np.ndarray:
+        kind = bool(rng.random() < colliding_share)
+        while not pools[kind]:  # 1024 candidates at a time, sorted by the exact checker
+            cand = rng.uniform(lower, upper, (1024, robot.n_joints)).astype(np.float32)
+            hit = exact_check(robot, cand).collision
+            for c, h in zip(cand.astype(np.float64), hit, strict=True):
+                pools[bool(h)].append(c)
+        return pools[kind].pop()
+
+    t = np.arange(n) / rate_hz
+    knots, points = [0.0], [waypoint()]
+    while knots[-1] <= t[-1]:
+        nxt = waypoint()
+        knots.append(knots[-1] + max(0.2, float(np.max(1.5 * np.abs(nxt - points[-1]) / speed))))
+        points.append(nxt)
+    knots, points = np.array(knots), np.array(points)
+    seg = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)
+    s = ((t - knots[seg]) / (knots[seg + 1] - knots[seg]))[:, None]
+    q = points[seg] + (points[seg + 1] - points[seg]) * (3 * s**2 - 2 * s**3)
+    # float32 rounding must not push a command past a limit: keep it in float32 limits
+    lo32 = np.nextafter(lower.astype(np.float32), np.float32(np.inf))
+    hi32 = np.nextafter(upper.astype(np.float32), np.float32(-np.inf))
+    return np.clip(q.astype(np.float32), lo32, hi32)
+
+
+def _rss_bytes() -> int:
+    """Resident set size of this process (bytes): VmRSS of /proc/self/status, else the
+    peak from `resource` (non-Linux)."""
+    try:
+        with open("/proc/self/status", "rb") as f:
+            for line in f:
+                if line.startswith(b"VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def scheduling() -> str:
+    """This process's CPU scheduling, e.g. `"SCHED_FIFO priority 50"` or
+    `"SCHED_OTHER nice 0"`."""
+    try:
+        policy = os.sched_getscheduler(0)
+    except (AttributeError, OSError):
+        return "unknown"
+    names = {getattr(os, k): k for k in ("SCHED_OTHER", "SCHED_FIFO", "SCHED_RR", "SCHED_BATCH")}
+    name = names.get(policy, str(policy))
+    if policy in (getattr(os, "SCHED_FIFO", -1), getattr(os, "SCHED_RR", -1)):
+        return f"{name} priority {os.sched_getparam(0).sched_priority}"
+    return f"{name} nice {os.getpriority(os.PRIO_PROCESS, 0)}"
+
+
+@contextlib.contextmanager
+def realtime(priority: int | None):
+    """Run the block with every thread of this process (the caller's and JAX's
+    runtime threads) under SCHED_FIFO at `priority` (1-99; root or CAP_SYS_NICE),
+    then restore each thread's policy; None: leave the scheduling as it is.
+
+    Raises:
+      OSError: the system refuses real-time scheduling (one line, naming the option).
+    """
+    if priority is None:
+        yield
+        return
+    if not 1 <= priority <= 99:
+        raise ValueError(f"--rt-priority {priority}: SCHED_FIFO priorities are 1 to 99")
+    if not hasattr(os, "SCHED_FIFO"):
+        raise OSError("--rt-priority: this system has no SCHED_FIFO")
+    saved = {}
+    try:
+        for tid in map(int, os.listdir("/proc/self/task")):
+            try:
+                saved[tid] = (os.sched_getscheduler(tid), os.sched_getparam(tid))
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:  # the thread ended meanwhile
+                saved.pop(tid, None)
+            except PermissionError as err:
+                raise OSError(
+                    f"--rt-priority {priority}: SCHED_FIFO refused ({err.strerror}; needs root "
+                    "or CAP_SYS_NICE)"
+                ) from None
+        yield
+    finally:
+        for tid, (policy, param) in saved.items():
+            try:
+                os.sched_setscheduler(tid, policy, param)
+            except OSError:
+                pass
+
+
+class _GcTimer:
+    """Counts the garbage collector's passes and their time while installed."""
+
+    def __init__(self):
+        self.passes, self.seconds, self.longest, self._t = 0, 0.0, 0.0, 0.0
+
+    def __call__(self, phase, _info):
+        if phase == "start":
+            self._t = time.perf_counter()
+        else:
+            dt = time.perf_counter() - self._t
+            self.passes, self.seconds, self.longest = (
+                self.passes + 1,
+                self.seconds + dt,
+                max(self.longest, dt),
+            )
+
+
+def _run(allow, q, period, t0, lat, late, verdict, rss=None, rss_every=0):
+    """Send `q[k]` at `t0 + k * period` (absolute; sleep until then), recording into the
+    preallocated arrays: latency (s), lateness of the start (s), verdict; and every
+    `rss_every` commands the RSS into `rss` (after the decision, in the slack)."""
+    perf, sleep = time.perf_counter, time.sleep
+    for k in range(len(q)):
+        release = t0 + k * period
+        wait = release - perf()
+        if wait > 0:
+            sleep(wait)
+        start = perf()
+        verdict[k] = allow(q[k])
+        end = perf()
+        lat[k] = end - start
+        late[k] = start - release
+        if rss_every and k % rss_every == 0:
+            rss[k // rss_every] = _rss_bytes()
+
+
+def _percentiles_us(lat: np.ndarray) -> dict:
+    if len(lat) == 0:
+        return {"p50_us": 0.0, "p99_us": 0.0, "p999_us": 0.0, "max_us": 0.0}
+    p = np.percentile(lat, [50, 99, 99.9]) * 1e6
+    return {
+        "p50_us": float(p[0]),
+        "p99_us": float(p[1]),
+        "p999_us": float(p[2]),
+        "max_us": float(lat.max() * 1e6),
+    }
+
+
+def soak_guard(
+    robot: Robot,
+    seconds: float,
+    *,
+    warmup_s: float = 5.0,
+    verdict_every: int = 50,
+    period_s: float = PERIOD_S,
+    seed: int = 0,
+    guard=None,
+    freeze_gc: bool = True,
+    rt_priority: int | None = None,
+) -> dict:
+    """Run the soak; returns a dict of figures (and, under `"series"`, the per-command
+    arrays for `plot_soak`).
+
+    Args:
+      robot: a robot with shipped certified models (`Guard.pretrained`).
+      seconds: length of the measured run (s), after `warmup_s` of the same load.
+      warmup_s: seconds of 50 Hz commands before measuring (the RSS baseline is taken
+        at its end).
+      verdict_every: every this many commands (of the measured run) is checked
+        against `exact_check`, in one batch after the loop.
+      period_s: the control period (s).
+      seed: path seed.
+      guard: a `Guard` to soak (default `Guard.pretrained(robot)`).
+      freeze_gc: `gc.freeze()` after the warm-up (what is alive then is never
+        scanned again), so collections during the run only scan new objects.
+      rt_priority: SCHED_FIFO priority of all the process's threads during the
+        warm-up and the run (`realtime`); None: the scheduling it was started with.
+    """
+    from ..learning.guard import Guard
+
+    guard = Guard.pretrained(robot) if guard is None else guard
+    n_warm = int(round(warmup_s / period_s))
+    n = int(round(seconds / period_s))
+    if n < 1:
+        raise ValueError(f"--soak {seconds:g}: shorter than one {period_s * 1e3:g} ms period")
+    q = soak_path(robot, (n_warm + n) * period_s, seed=seed, rate_hz=1 / period_s)
+    warm, q = q[:n_warm], q[n_warm:]
+    lat, late = np.zeros(n), np.zeros(n)
+    verdict = np.zeros(n, bool)
+    rss_every = max(1, int(round(1.0 / period_s)))  # once a second
+    rss = np.zeros(n // rss_every + 1, np.int64)
+    buf = np.zeros(max(n_warm, 1)), np.zeros(max(n_warm, 1)), np.zeros(max(n_warm, 1), bool)
+    allow = guard.allow
+    allow(warm[0] if n_warm else q[0])
+    timer = _GcTimer()
+    with realtime(rt_priority):
+        _run(allow, warm, period_s, time.perf_counter() + period_s, *buf)
+        gc.collect()
+        if freeze_gc:
+            gc.freeze()
+        gc.callbacks.append(timer)
+        try:
+            policy = scheduling()
+            rss_start = _rss_bytes()
+            t0 = time.perf_counter() + period_s
+            _run(allow, q, period_s, t0, lat, late, verdict, rss, rss_every)
+            wall = time.perf_counter() - t0
+            rss_end = _rss_bytes()
+        finally:
+            gc.callbacks.remove(timer)
+            if freeze_gc:
+                gc.unfreeze()
+    missed = late + lat > period_s
+    # after the loop: which commands took the exact fallback, and the judge's verdicts
+    risky = np.array([guard.at_risk(x).any() for x in q]) if n else np.zeros(0, bool)
+    idx = np.arange(0, n, verdict_every)
+    judge = exact_check(robot, q[idx]) if n else None
+    truth = judge.collision if n else np.zeros(0, bool)
+    windows = []
+    edges = np.linspace(0, n, WINDOWS + 1).astype(int)
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        windows.append(
+            {
+                "from_s": a * period_s,
+                "to_s": b * period_s,
+                "commands": int(b - a),
+                "missed": int(missed[a:b].sum()),
+                **_percentiles_us(lat[a:b]),
+                "rss_mb": float(rss[max(b - 1, 0) // rss_every] / 1e6),
+            }
+        )
+    rss_mb = rss[: (n - 1) // rss_every + 1 if n else 0] / 1e6
+    growth_mb = (rss_end - rss_start) / 1e6
+    free_sample = ~truth
+    out = {
+        "robot": robot.name,
+        "seconds": seconds,
+        "warmup_s": warmup_s,
+        "period_ms": period_s * 1e3,
+        "rate_hz": 1 / period_s,
+        "scheduling": policy,
+        "gc_frozen": freeze_gc,
+        "commands_sent": int(n),
+        "wall_s": wall,
+        "achieved_hz": n / wall if wall > 0 else 0.0,
+        "missed_deadlines": int(missed.sum()),
+        "late_starts": int((late > period_s).sum()),
+        "start_lateness_us": {
+            "p50_us": float(np.percentile(late, 50) * 1e6) if n else 0.0,
+            "p99_us": float(np.percentile(late, 99) * 1e6) if n else 0.0,
+            "max_us": float(late.max() * 1e6) if n else 0.0,
+        },
+        "latency": _percentiles_us(lat),
+        "latency_first_level_only": _percentiles_us(lat[~risky]),
+        "latency_exact_fallback": _percentiles_us(lat[risky]),
+        "exact_fallback_fraction": float(risky.mean()) if n else 0.0,
+        "allowed_fraction": float(verdict.mean()) if n else 0.0,
+        "windows": windows,
+        "rss_start_mb": rss_start / 1e6,
+        "rss_end_mb": rss_end / 1e6,
+        "rss_growth_mb": growth_mb,
+        "rss_max_growth_mb": float(rss_mb.max() - rss_start / 1e6) if n else 0.0,
+        "gc_passes": timer.passes,
+        "gc_seconds": timer.seconds,
+        "gc_longest_us": timer.longest * 1e6,
+        "verdict_every": verdict_every,
+        "verdicts_checked": int(len(idx)),
+        "verdicts_colliding": int(truth.sum()),
+        "verdicts_near_contact": int(np.sum(free_sample & (judge.distance < 0.005))) if n else 0,
+        "verdict_mismatches": int(np.sum(verdict[idx] == truth)),  # allowed == collides
+        "false_free": int(np.sum(verdict[idx] & truth)),
+        "false_alarms": int(np.sum(~verdict[idx] & ~truth)),
+    }
+    out["bounds"] = {
+        "missed_deadlines": {"value": out["missed_deadlines"], "bound": "== 0"},
+        "rss_growth_mb": {"value": growth_mb, "bound": f"< {RSS_BOUND_MB:g}"},
+        "false_free": {"value": out["false_free"], "bound": "== 0"},
+        "verdict_mismatches": {"value": out["verdict_mismatches"], "bound": "== 0"},
+    }
+    for name, b in out["bounds"].items():
+        b["pass"] = bool(b["value"] < RSS_BOUND_MB if name == "rss_growth_mb" else b["value"] == 0)
+    out["passed"] = all(b["pass"] for b in out["bounds"].values())
+    out["series"] = {
+        "latency_s": lat,
+        "late_s": late,
+        "exact_fallback": risky,
+        "rss_bytes": rss[: len(rss_mb)],
+        "rss_every": rss_every,
+    }
+    return out
+
+
+def format_soak(res: dict) -> str:
+    """Human-readable lines of `soak_guard`'s figures."""
+    lat = res["latency"]
+    lines = [
+        f"dlgjk bench guard --soak {res['seconds']:g} -- robot {res['robot']}, "
+        f"{res['rate_hz']:g} Hz ({res['period_ms']:g} ms period, absolute deadlines), "
+        f"after {res['warmup_s']:g} s warm-up",
+        f"  scheduling: {res['scheduling']}; gc frozen after warm-up: "
+        f"{'yes' if res['gc_frozen'] else 'no'}",
+        f"  commands sent {res['commands_sent']:,} in {res['wall_s']:.1f} s "
+        f"({res['achieved_hz']:.2f} Hz); allowed {res['allowed_fraction']:.1%}; exact "
+        f"fallback {res['exact_fallback_fraction']:.1%}",
+        f"  {'latency (us)':<30} {'p50':>8} {'p99':>8} {'p99.9':>8} {'max':>8}",
+    ]
+    for label, r in (
+        ("all commands", lat),
+        ("first level only", res["latency_first_level_only"]),
+        ("exact fallback", res["latency_exact_fallback"]),
+    ):
+        lines.append(
+            f"  {label:<30} {r['p50_us']:>8.0f} {r['p99_us']:>8.0f} {r['p999_us']:>8.0f} "
+            f"{r['max_us']:>8.0f}"
+        )
+    s = res["start_lateness_us"]
+    lines.append(
+        f"  {'start lateness (wake-up)':<30} {s['p50_us']:>8.0f} {s['p99_us']:>8.0f} "
+        f"{'':>8} {s['max_us']:>8.0f}"
+    )
+    lines.append(
+        f"  {'window (s)':<16} {'commands':>8} {'missed':>7} {'p50':>7} {'p99':>7} "
+        f"{'p99.9':>7} {'max':>7} {'RSS MB':>8}"
+    )
+    for w in res["windows"]:
+        lines.append(
+            f"  {w['from_s']:>6.0f} - {w['to_s']:<7.0f} {w['commands']:>8,} {w['missed']:>7} "
+            f"{w['p50_us']:>7.0f} {w['p99_us']:>7.0f} {w['p999_us']:>7.0f} {w['max_us']:>7.0f} "
+            f"{w['rss_mb']:>8.1f}"
+        )
+    lines.append(
+        f"  RSS {res['rss_start_mb']:.1f} MB after warm-up -> {res['rss_end_mb']:.1f} MB at "
+        f"the end (largest growth {res['rss_max_growth_mb']:+.2f} MB); gc passes "
+        f"{res['gc_passes']}, {res['gc_seconds'] * 1e3:.1f} ms, longest "
+        f"{res['gc_longest_us']:.0f} us"
+    )
+    lines.append(
+        f"  verdicts: 1 command in {res['verdict_every']}, {res['verdicts_checked']:,} "
+        f"checked by exact_check ({res['verdicts_colliding']:,} colliding, "
+        f"{res['verdicts_near_contact']:,} free within 5 mm); false alarms "
+        f"{res['false_alarms']}"
+    )
+    for name, b in res["bounds"].items():
+        value = f"{b['value']:+.2f}" if isinstance(b["value"], float) else f"{b['value']}"
+        lines.append(f"  {'PASS' if b['pass'] else 'FAIL'}  {name} = {value} (bound {b['bound']})")
+    if "plot" in res:
+        lines.append(f"  plot: {res['plot']}")
+    return "\n".join(lines)
+
+
+def plot_soak(res: dict, out_dir) -> "os.PathLike":
+    """Latency of every command over the run (log scale, the exact-fallback commands
+    marked, the deadline drawn) and RSS over the run; written to
+    `out_dir/guard_soak_latency.png`.
+
+    Args:
+      res: `soak_guard`'s result (with its `"series"`).
+      out_dir: folder (created).
+
+    Returns:
+      The PNG path.
+    """
+    import pathlib
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..files import atomic_path
+
+    s = res["series"]
+    period = res["period_ms"] / 1e3
+    lat = np.asarray(s["latency_s"]) * 1e3
+    t = np.arange(len(lat)) * period
+    risky = np.asarray(s["exact_fallback"], bool)
+    fig, (ax, bx) = plt.subplots(
+        2, 1, figsize=(10, 6), sharex=True, layout="constrained", height_ratios=(3, 1)
+    )
+    ax.scatter(t[~risky], lat[~risky], s=1, color="0.55", label="first level only")
+    ax.scatter(t[risky], lat[risky], s=1, color="k", label="exact fallback")
+    deadline = f"{res['period_ms']:g} ms deadline"
+    ax.axhline(res["period_ms"], color="r", ls="--", lw=1, label=deadline)
+    ax.set_yscale("log")
+    ax.set_ylabel("Guard.allow latency (ms)")
+    ax.set_title(
+        f"{res['robot']}: {res['commands_sent']:,} commands at {res['rate_hz']:g} Hz, "
+        f"{res['missed_deadlines']} missed; {res['scheduling']}"
+    )
+    ax.legend(loc="upper right", markerscale=6)
+    rss = np.asarray(s["rss_bytes"]) / 1e6
+    bx.plot(np.arange(len(rss)) * s["rss_every"] * period, rss, color="k")
+    bx.set_ylabel("RSS (MB)")
+    bx.set_xlabel("time since warm-up (s)")
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "guard_soak_latency.png"
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return path
