@@ -233,8 +233,10 @@ def soak_guard(
     freeze_gc: bool = True,
     rt_priority: int | None = None,
 ) -> dict:
-    """Run the soak; returns a dict of figures (and, under `"series"`, the per-command
-    arrays for `plot_soak`).
+    """Run the soak; returns a dict of figures and, under `"series"`, the per-command
+    arrays of the measured run (`commands` (n, n_joints) float32, `allowed` (n,) bool,
+    `latency_s` and `late_s` (n,) s, `exact_fallback` (n,) bool, `rss_bytes` once a
+    second) for `plot_soak` and for tests.
 
     Args:
       robot: a robot with shipped certified models (`Guard.pretrained`).
@@ -253,11 +255,13 @@ def soak_guard(
     """
     from ..learning.guard import Guard
 
-    guard = Guard.pretrained(robot) if guard is None else guard
     n_warm = int(round(warmup_s / period_s))
     n = int(round(seconds / period_s))
     if n < 1:
         raise ValueError(f"--soak {seconds:g}: shorter than one {period_s * 1e3:g} ms period")
+    if rt_priority is not None and not 1 <= rt_priority <= 99:
+        raise ValueError(f"--rt-priority {rt_priority}: SCHED_FIFO priorities are 1 to 99")
+    guard = Guard.pretrained(robot) if guard is None else guard
     q = soak_path(robot, (n_warm + n) * period_s, seed=seed, rate_hz=1 / period_s)
     warm, q = q[:n_warm], q[n_warm:]
     lat, late = np.zeros(n), np.zeros(n)
@@ -356,6 +360,8 @@ def soak_guard(
         b["pass"] = bool(b["value"] < RSS_BOUND_MB if name == "rss_growth_mb" else b["value"] == 0)
     out["passed"] = all(b["pass"] for b in out["bounds"].values())
     out["series"] = {
+        "commands": q,
+        "allowed": verdict,
         "latency_s": lat,
         "late_s": late,
         "exact_fallback": risky,
