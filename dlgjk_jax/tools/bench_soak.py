@@ -190,23 +190,61 @@ class _GcTimer:
             )
 
 
-def _run(allow, q, period, t0, lat, late, verdict, rss=None, rss_every=0):
-    """Send `q[k]` at `t0 + k * period` (absolute; sleep until then), recording into the
-    preallocated arrays: latency (s), lateness of the start (s), verdict; and every
-    `rss_every` commands the RSS into `rss` (after the decision, in the slack)."""
-    perf, sleep = time.perf_counter, time.sleep
+def _steal_ticks() -> int:
+    """Host steal time of this machine so far, all CPUs (clock ticks, `/proc/stat`): time
+    a virtual CPU wanted to run and the hypervisor ran something else; 0 where unknown."""
+    try:
+        with open("/proc/stat", "rb") as f:
+            return int(f.readline().split()[8])
+    except (OSError, IndexError, ValueError):
+        return 0
+
+
+def _thread_usage() -> tuple[int, int, int]:
+    """(involuntary context switches, minor page faults, major page faults) of the
+    calling thread so far (zeros where the system cannot tell)."""
+    import resource
+
+    try:
+        r = resource.getrusage(resource.RUSAGE_THREAD)
+    except (AttributeError, OSError):
+        return 0, 0, 0
+    return r.ru_nivcsw, r.ru_minflt, r.ru_majflt
+
+
+class _Record:
+    """Preallocated per-command arrays of one loop (nothing grows while it runs)."""
+
+    def __init__(self, n: int, rss_every: int = 0):
+        self.latency = np.zeros(n)  # s
+        self.late = np.zeros(n)  # s, start minus release
+        self.allowed = np.zeros(n, bool)
+        self.steal = np.zeros(n + 1, np.int64)  # cumulative ticks; [0] before the loop
+        self.usage = np.zeros((n + 1, 3), np.int64)  # cumulative, `_thread_usage`
+        self.rss_every = rss_every
+        self.rss = np.zeros((n - 1) // rss_every + 1 if rss_every and n else 0, np.int64)
+
+
+def _run(allow, q, period, t0, rec: _Record) -> None:
+    """Send `q[k]` at `t0 + k * period` (absolute; sleep until then), recording into
+    `rec`: latency, lateness of the start, verdict, and after each decision (in the
+    slack, outside the timed call) host steal and this thread's context switches and
+    page faults; every `rec.rss_every` commands the RSS."""
+    perf, sleep, every = time.perf_counter, time.sleep, rec.rss_every
+    rec.steal[0], rec.usage[0] = _steal_ticks(), _thread_usage()
     for k in range(len(q)):
         release = t0 + k * period
         wait = release - perf()
         if wait > 0:
             sleep(wait)
         start = perf()
-        verdict[k] = allow(q[k])
+        rec.allowed[k] = allow(q[k])
         end = perf()
-        lat[k] = end - start
-        late[k] = start - release
-        if rss_every and k % rss_every == 0:
-            rss[k // rss_every] = _rss_bytes()
+        rec.latency[k] = end - start
+        rec.late[k] = start - release
+        rec.steal[k + 1], rec.usage[k + 1] = _steal_ticks(), _thread_usage()
+        if every and k % every == 0:
+            rec.rss[k // every] = _rss_bytes()
 
 
 def _percentiles_us(lat: np.ndarray) -> dict:
@@ -264,16 +302,13 @@ def soak_guard(
     guard = Guard.pretrained(robot) if guard is None else guard
     q = soak_path(robot, (n_warm + n) * period_s, seed=seed, rate_hz=1 / period_s)
     warm, q = q[:n_warm], q[n_warm:]
-    lat, late = np.zeros(n), np.zeros(n)
-    verdict = np.zeros(n, bool)
     rss_every = max(1, int(round(1.0 / period_s)))  # once a second
-    rss = np.zeros(n // rss_every + 1, np.int64)
-    buf = np.zeros(max(n_warm, 1)), np.zeros(max(n_warm, 1)), np.zeros(max(n_warm, 1), bool)
+    rec, warm_rec = _Record(n, rss_every), _Record(n_warm)
     allow = guard.allow
     allow(warm[0] if n_warm else q[0])
     timer = _GcTimer()
     with realtime(rt_priority):
-        _run(allow, warm, period_s, time.perf_counter() + period_s, *buf)
+        _run(allow, warm, period_s, time.perf_counter() + period_s, warm_rec)
         gc.collect()
         if freeze_gc:
             gc.freeze()
@@ -282,14 +317,18 @@ def soak_guard(
             policy = scheduling()
             rss_start = _rss_bytes()
             t0 = time.perf_counter() + period_s
-            _run(allow, q, period_s, t0, lat, late, verdict, rss, rss_every)
+            _run(allow, q, period_s, t0, rec)
             wall = time.perf_counter() - t0
             rss_end = _rss_bytes()
         finally:
             gc.callbacks.remove(timer)
             if freeze_gc:
                 gc.unfreeze()
+    lat, late, verdict, rss = rec.latency, rec.late, rec.allowed, rec.rss
     missed = late + lat > period_s
+    steal = np.diff(rec.steal)  # ticks since the previous decision
+    usage = np.diff(rec.usage, axis=0)
+    tick = 1 / os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 0.01
     # after the loop: which commands took the exact fallback, and the judge's verdicts
     risky = np.array([guard.at_risk(x).any() for x in q]) if n else np.zeros(0, bool)
     idx = np.arange(0, n, verdict_every)
@@ -308,7 +347,19 @@ def soak_guard(
                 "rss_mb": float(rss[max(b - 1, 0) // rss_every] / 1e6),
             }
         )
-    rss_mb = rss[: (n - 1) // rss_every + 1 if n else 0] / 1e6
+    rss_mb = rss / 1e6
+    misses = [
+        {
+            "t_s": float(k * period_s),
+            "latency_us": float(lat[k] * 1e6),
+            "late_us": float(late[k] * 1e6),
+            "exact_fallback": bool(risky[k]),
+            "host_steal_ticks": int(steal[k]),
+            "involuntary_switches": int(usage[k, 0]),
+            "page_faults": int(usage[k, 1] + usage[k, 2]),
+        }
+        for k in np.flatnonzero(missed)[:100]
+    ]
     growth_mb = (rss_end - rss_start) / 1e6
     free_sample = ~truth
     out = {
@@ -339,6 +390,12 @@ def soak_guard(
         "rss_end_mb": rss_end / 1e6,
         "rss_growth_mb": growth_mb,
         "rss_max_growth_mb": float(rss_mb.max() - rss_start / 1e6) if n else 0.0,
+        "host_steal_s": float((rec.steal[-1] - rec.steal[0]) * tick),
+        "involuntary_switches": int(usage[:, 0].sum()),
+        "minor_page_faults": int(usage[:, 1].sum()),
+        "major_page_faults": int(usage[:, 2].sum()),
+        "missed_with_host_steal": int(np.sum(missed & (steal > 0))),
+        "misses": misses,
         "gc_passes": timer.passes,
         "gc_seconds": timer.seconds,
         "gc_longest_us": timer.longest * 1e6,
@@ -365,7 +422,7 @@ def soak_guard(
         "latency_s": lat,
         "late_s": late,
         "exact_fallback": risky,
-        "rss_bytes": rss[: len(rss_mb)],
+        "rss_bytes": rss,
         "rss_every": rss_every,
     }
     return out
@@ -415,6 +472,26 @@ def format_soak(res: dict) -> str:
         f"{res['gc_passes']}, {res['gc_seconds'] * 1e3:.1f} ms, longest "
         f"{res['gc_longest_us']:.0f} us"
     )
+    lines.append(
+        f"  host steal {res['host_steal_s']:.2f} s (all CPUs); loop thread: "
+        f"{res['involuntary_switches']} involuntary context switches, page faults "
+        f"{res['minor_page_faults']} minor, {res['major_page_faults']} major"
+    )
+    if res["misses"]:
+        lines.append(
+            f"  missed deadlines with host steal during them: {res['missed_with_host_steal']} "
+            f"of {res['missed_deadlines']}; the first ones:"
+        )
+        lines.append(
+            f"    {'t (s)':>8} {'latency us':>10} {'late us':>8} {'fallback':>8} "
+            f"{'steal ticks':>11} {'invol. sw':>9} {'faults':>6}"
+        )
+        for m in res["misses"][:10]:
+            lines.append(
+                f"    {m['t_s']:>8.2f} {m['latency_us']:>10.0f} {m['late_us']:>8.0f} "
+                f"{'yes' if m['exact_fallback'] else 'no':>8} {m['host_steal_ticks']:>11} "
+                f"{m['involuntary_switches']:>9} {m['page_faults']:>6}"
+            )
     lines.append(
         f"  verdicts: 1 command in {res['verdict_every']}, {res['verdicts_checked']:,} "
         f"checked by exact_check ({res['verdicts_colliding']:,} colliding, "
@@ -469,9 +546,11 @@ def plot_soak(res: dict, out_dir) -> "os.PathLike":
         f"{res['missed_deadlines']} missed; {res['scheduling']}"
     )
     ax.legend(loc="upper right", markerscale=6)
-    rss = np.asarray(s["rss_bytes"]) / 1e6
+    rss = (np.asarray(s["rss_bytes"]) - s["rss_bytes"][0]) / 1e6
     bx.plot(np.arange(len(rss)) * s["rss_every"] * period, rss, color="k")
-    bx.set_ylabel("RSS (MB)")
+    bx.axhline(RSS_BOUND_MB, color="r", ls="--", lw=1)
+    bx.set_ylim(min(rss.min(), 0) - 0.5, RSS_BOUND_MB * 1.1)
+    bx.set_ylabel("RSS growth (MB)")
     bx.set_xlabel("time since warm-up (s)")
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
