@@ -70,6 +70,11 @@ def test_a_guard_slower_than_the_period_misses_deadlines(robot, guard, monkeypat
     res = soak_guard(robot, 2.0, warmup_s=0, verdict_every=1, seed=5, guard=guard)
     assert res["commands_sent"] == 100 and res["missed_deadlines"] == 100
     assert res["latency"]["p50_us"] > 30_000 and res["achieved_hz"] < 34
+    assert len(res["misses"]) == 100 and min(m["latency_us"] for m in res["misses"]) > 30_000
+    # absolute release times: the schedule falls behind by >= 10 ms a command, and says so
+    assert res["missed_long_call"] + res["missed_late_start"] == 100
+    assert res["misses"][0]["late_us"] < res["misses"][0]["latency_us"]
+    assert res["misses"][-1]["late_us"] > 99 * 10_000
     assert not res["bounds"]["missed_deadlines"]["pass"] and not res["passed"]
 
 

@@ -395,6 +395,8 @@ def soak_guard(
         "minor_page_faults": int(usage[:, 1].sum()),
         "major_page_faults": int(usage[:, 2].sum()),
         "missed_with_host_steal": int(np.sum(missed & (steal > 0))),
+        "missed_late_start": int(np.sum(missed & (late > lat))),
+        "missed_long_call": int(np.sum(missed & (late <= lat))),
         "misses": misses,
         "gc_passes": timer.passes,
         "gc_seconds": timer.seconds,
@@ -479,14 +481,16 @@ def format_soak(res: dict) -> str:
     )
     if res["misses"]:
         lines.append(
-            f"  missed deadlines with host steal during them: {res['missed_with_host_steal']} "
-            f"of {res['missed_deadlines']}; the first ones:"
+            f"  missed deadlines: {res['missed_late_start']} started late (lateness > "
+            f"latency), {res['missed_long_call']} ran long; {res['missed_with_host_steal']} "
+            "with host steal during them; the worst:"
         )
         lines.append(
             f"    {'t (s)':>8} {'latency us':>10} {'late us':>8} {'fallback':>8} "
             f"{'steal ticks':>11} {'invol. sw':>9} {'faults':>6}"
         )
-        for m in res["misses"][:10]:
+        worst = sorted(res["misses"], key=lambda m: -(m["latency_us"] + m["late_us"]))
+        for m in worst[:10]:
             lines.append(
                 f"    {m['t_s']:>8.2f} {m['latency_us']:>10.0f} {m['late_us']:>8.0f} "
                 f"{'yes' if m['exact_fallback'] else 'no':>8} {m['host_steal_ticks']:>11} "
@@ -508,7 +512,8 @@ def format_soak(res: dict) -> str:
 
 def plot_soak(res: dict, out_dir) -> "os.PathLike":
     """Latency of every command over the run (log scale, the exact-fallback commands
-    marked, the deadline drawn) and RSS over the run; written to
+    marked, the deadline drawn, each missed deadline at its decision time since its
+    release) and RSS growth over the run; written to
     `out_dir/guard_soak_latency.png`.
 
     Args:
@@ -538,6 +543,15 @@ def plot_soak(res: dict, out_dir) -> "os.PathLike":
     ax.scatter(t[~risky], lat[~risky], s=1, color="0.55", label="first level only")
     ax.scatter(t[risky], lat[risky], s=1, color="k", label="exact fallback")
     deadline = f"{res['period_ms']:g} ms deadline"
+    miss = (np.asarray(s["late_s"]) * 1e3 + lat) > res["period_ms"]
+    ax.scatter(
+        t[miss],
+        (np.asarray(s["late_s"]) * 1e3 + lat)[miss],
+        s=12,
+        marker="x",
+        color="r",
+        label="missed: decision after release (ms)",
+    )
     ax.axhline(res["period_ms"], color="r", ls="--", lw=1, label=deadline)
     ax.set_yscale("log")
     ax.set_ylabel("Guard.allow latency (ms)")
