@@ -105,10 +105,11 @@ def test_cli_soak_json_and_exit_code(tmp_path):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--soak", "0.001"], "shorter than one 20 ms period"),
-        (["--soak", "1", "--rt-priority", "100"], "priorities are 1 to 99"),
+        (["guard", "--soak", "0.001"], "shorter than one 20 ms period"),
+        (["guard", "--soak", "1", "--rt-priority", "100"], "priorities are 1 to 99"),
+        (["gjk", "--soak", "1"], "--soak is for bench guard, not bench gjk"),
     ],
 )
 def test_cli_soak_bad_options_are_one_line_errors(args, message):
-    rc, out, err = run_cli(["bench", "guard", *args])
+    rc, out, err = run_cli(["bench", *args])
     assert rc == 2 and out == "" and message in err and len(err.strip().splitlines()) == 1

@@ -547,14 +547,14 @@ def plot_soak(res: dict, out_dir) -> "os.PathLike":
     ax.scatter(
         t[miss],
         (np.asarray(s["late_s"]) * 1e3 + lat)[miss],
-        s=12,
+        s=3,
         marker="x",
         color="r",
-        label="missed: decision after release (ms)",
+        label="missed: decision time after release",
     )
     ax.axhline(res["period_ms"], color="r", ls="--", lw=1, label=deadline)
     ax.set_yscale("log")
-    ax.set_ylabel("Guard.allow latency (ms)")
+    ax.set_ylabel("Guard.allow latency (ms)")  # misses: time since release
     ax.set_title(
         f"{res['robot']}: {res['commands_sent']:,} commands at {res['rate_hz']:g} Hz, "
         f"{res['missed_deadlines']} missed; {res['scheduling']}"

@@ -92,6 +92,8 @@ def cmd_demo(args) -> int:
 def cmd_bench(args) -> int:
     from .bench import bench_gjk, format_gjk
 
+    if args.soak is not None and args.what != "guard":
+        raise ValueError(f"--soak is for bench guard, not bench {args.what}")
     if args.what == "urdf":
         from .bench import bench_urdf, format_urdf
 
