@@ -92,6 +92,8 @@ def cmd_demo(args) -> int:
 def cmd_bench(args) -> int:
     from .bench import bench_gjk, format_gjk
 
+    if args.soak is not None and args.what != "guard":
+        raise ValueError(f"--soak is for bench guard, not bench {args.what}")
     if args.what == "urdf":
         from .bench import bench_urdf, format_urdf
 
@@ -125,6 +127,21 @@ def cmd_bench(args) -> int:
         res = bench_dlnet(robot)
         print(json.dumps(res, indent=2) if args.json else format_dlnet(res))
         return 0
+    if args.what == "guard" and args.soak is not None:
+        from .bench_soak import format_soak, plot_soak, soak_guard
+
+        res = soak_guard(
+            robot,
+            args.soak,
+            warmup_s=args.warmup,
+            verdict_every=args.verdict_every,
+            rt_priority=args.rt_priority,
+        )
+        if args.plot:
+            res["plot"] = str(plot_soak(res, args.plot))
+        del res["series"]
+        print(json.dumps(res, indent=2) if args.json else format_soak(res))
+        return 0 if res["passed"] else 1
     if args.what == "guard":
         from .bench import bench_guard, format_guard
 
