@@ -225,18 +225,27 @@ class _Record:
         self.rss = np.zeros((n - 1) // rss_every + 1 if rss_every and n else 0, np.int64)
 
 
-def _run(allow, q, period, t0, rec: _Record) -> None:
-    """Send `q[k]` at `t0 + k * period` (absolute; sleep until then), recording into
-    `rec`: latency, lateness of the start, verdict, and after each decision (in the
-    slack, outside the timed call) host steal and this thread's context switches and
-    page faults; every `rec.rss_every` commands the RSS."""
+WAITS = ("sleep", "spin")
+"""How the loop waits for the next release: `sleep` (the OS wakes it; the CPU may idle,
+and a virtual machine's host may wake it late) or `spin` (busy-waits the slack on its
+core, as a real-time loop on a reserved core does; one core at 100 %)."""
+
+
+def _run(allow, q, period, t0, rec: _Record, wait: str = "sleep") -> None:
+    """Send `q[k]` at `t0 + k * period` (absolute; sleep or spin until then, `WAITS`),
+    recording into `rec`: latency, lateness of the start, verdict, and after each
+    decision (in the slack, outside the timed call) host steal and this thread's
+    context switches and page faults; every `rec.rss_every` commands the RSS."""
     perf, sleep, every = time.perf_counter, time.sleep, rec.rss_every
+    spin = wait == "spin"
     rec.steal[0], rec.usage[0] = _steal_ticks(), _thread_usage()
     for k in range(len(q)):
         release = t0 + k * period
-        wait = release - perf()
-        if wait > 0:
-            sleep(wait)
+        if spin:
+            while perf() < release:
+                pass
+        elif release > perf():
+            sleep(release - perf())
         start = perf()
         rec.allowed[k] = allow(q[k])
         end = perf()
@@ -270,6 +279,7 @@ def soak_guard(
     guard=None,
     freeze_gc: bool = True,
     rt_priority: int | None = None,
+    wait: str = "sleep",
 ) -> dict:
     """Run the soak; returns a dict of figures and, under `"series"`, the per-command
     arrays of the measured run (`commands` (n, n_joints) float32, `allowed` (n,) bool,
@@ -290,6 +300,7 @@ def soak_guard(
         scanned again), so collections during the run only scan new objects.
       rt_priority: SCHED_FIFO priority of all the process's threads during the
         warm-up and the run (`realtime`); None: the scheduling it was started with.
+      wait: `"sleep"` or `"spin"` between commands (`WAITS`).
     """
     from ..learning.guard import Guard
 
@@ -297,6 +308,8 @@ def soak_guard(
     n = int(round(seconds / period_s))
     if n < 1:
         raise ValueError(f"--soak {seconds:g}: shorter than one {period_s * 1e3:g} ms period")
+    if wait not in WAITS:
+        raise ValueError(f"--wait {wait!r}: use one of {WAITS}")
     if rt_priority is not None and not 1 <= rt_priority <= 99:
         raise ValueError(f"--rt-priority {rt_priority}: SCHED_FIFO priorities are 1 to 99")
     guard = Guard.pretrained(robot) if guard is None else guard
@@ -308,7 +321,7 @@ def soak_guard(
     allow(warm[0] if n_warm else q[0])
     timer = _GcTimer()
     with realtime(rt_priority):
-        _run(allow, warm, period_s, time.perf_counter() + period_s, warm_rec)
+        _run(allow, warm, period_s, time.perf_counter() + period_s, warm_rec, wait)
         gc.collect()
         if freeze_gc:
             gc.freeze()
@@ -317,7 +330,7 @@ def soak_guard(
             policy = scheduling()
             rss_start = _rss_bytes()
             t0 = time.perf_counter() + period_s
-            _run(allow, q, period_s, t0, rec)
+            _run(allow, q, period_s, t0, rec, wait)
             wall = time.perf_counter() - t0
             rss_end = _rss_bytes()
         finally:
@@ -370,6 +383,7 @@ def soak_guard(
         "rate_hz": 1 / period_s,
         "scheduling": policy,
         "gc_frozen": freeze_gc,
+        "wait": wait,
         "commands_sent": int(n),
         "wall_s": wall,
         "achieved_hz": n / wall if wall > 0 else 0.0,
@@ -437,8 +451,8 @@ def format_soak(res: dict) -> str:
         f"dlgjk bench guard --soak {res['seconds']:g} -- robot {res['robot']}, "
         f"{res['rate_hz']:g} Hz ({res['period_ms']:g} ms period, absolute deadlines), "
         f"after {res['warmup_s']:g} s warm-up",
-        f"  scheduling: {res['scheduling']}; gc frozen after warm-up: "
-        f"{'yes' if res['gc_frozen'] else 'no'}",
+        f"  scheduling: {res['scheduling']}; waits by {res['wait']}; gc frozen after "
+        f"warm-up: {'yes' if res['gc_frozen'] else 'no'}",
         f"  commands sent {res['commands_sent']:,} in {res['wall_s']:.1f} s "
         f"({res['achieved_hz']:.2f} Hz); allowed {res['allowed_fraction']:.1%}; exact "
         f"fallback {res['exact_fallback_fraction']:.1%}",

@@ -142,6 +142,12 @@ def _add_bench(sub, parents) -> None:
         help="guard --soak: SCHED_FIFO priority (1-99) of the process's threads during the "
         "loop (root or CAP_SYS_NICE; default: the scheduling it was started with)",
     )
+    bench.add_argument(
+        "--wait",
+        choices=["sleep", "spin"],
+        default="sleep",
+        help="guard --soak: sleep between commands, or busy-wait (a reserved real-time core)",
+    )
     bench.set_defaults(func=commands.cmd_bench)
 
 

@@ -136,6 +136,7 @@ def cmd_bench(args) -> int:
             warmup_s=args.warmup,
             verdict_every=args.verdict_every,
             rt_priority=args.rt_priority,
+            wait=args.wait,
         )
         if args.plot:
             res["plot"] = str(plot_soak(res, args.plot))
