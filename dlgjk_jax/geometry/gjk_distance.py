@@ -127,11 +127,16 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     ee = [None] + [_dot(e[j], e[j]) for j in range(1, 4)]
     r = tuple(-x for x in p[0])  # vertex 0 -> origin
     lams, d2s, oks, dims = [[one, zero, zero, zero]], [sq[0]], [m[0]], [0]
+    dirs = [p[0]]
     for j in range(1, 4):  # edges (0, j): origin projected onto the line
         ok = m[j] & (ee[j] > rtol * (sq[0] + sq[j]))
         t = _safe_div(_dot(r, e[j]), ee[j], ok)
         ok = ok & (t > 0) & (t < 1)
         pt = tuple(p[0][c] + t * e[j][c] for c in range(3))
+        # pt has the rounding of p0 (eps |p0|, large against |pt| near contact); one
+        # projection step makes the search direction perpendicular to the edge again.
+        s = _safe_div(_dot(pt, e[j]), ee[j], ok)
+        dirs.append(tuple(pt[c] - s * e[j][c] for c in range(3)))
         lam = [1 - t, zero, zero, zero]
         lam[j] = t
         lams.append(lam)
@@ -147,6 +152,10 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
         lk = _safe_div(_dot(n, _cross(e[j], r)), nn, ok)
         ok = ok & (lj > 0) & (lk > 0) & (lj + lk < 1)
         h = _safe_div(_dot(p[0], n), nn, ok)  # plane distance^2 = <p0, n>^2 / |n|^2
+        # The search direction is the plane's normal (relative error eps / sin of the
+        # angle at vertex 0), not lam @ vertices (error eps |p0|, which near contact
+        # tilts it by eps |p0| / d and, times the face's size, opens the duality gap).
+        dirs.append(tuple(h * n[c] for c in range(3)))
         lam = [1 - lj - lk, zero, zero, zero]
         lam[j], lam[k] = lj, lk
         lams.append(lam)
@@ -162,6 +171,7 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     ok = ok & (mu1 > 0) & (mu2 > 0) & (mu3 > 0) & (mu1 + mu2 + mu3 < 1)
     lams.append([1 - mu1 - mu2 - mu3, mu1, mu2, mu3])
     d2s.append(zero)
+    dirs.append((zero, zero, zero))
     oks.append(ok)
     dims.append(3)
 
@@ -172,9 +182,10 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     scale2 = jnp.max(jnp.stack(sq) * mask)
     best = jnp.argmin(d2 - jnp.asarray(dims, dtype) * (8 * eps) * scale2)
     lam = jnp.stack([jnp.stack(face) for face in lams])[best]
+    direction = jnp.stack([jnp.stack(d) for d in dirs])[best]
     member = lam > 0
     member = jnp.where(jnp.any(member), member, mask)
-    return lam, lam @ vertices, member
+    return lam, lam @ vertices, member, direction
 
 
 def _support(points: jax.Array, direction: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -236,20 +247,23 @@ def _reorder(x: jax.Array, to: jax.Array) -> jax.Array:
 def step(a: jax.Array, b: jax.Array, st: State, tol: jax.Array) -> State:
     """One GJK iteration (paper Eqs. 11-12) of one query on constant points
     (`constants`); callers stop iterating once `st.done`."""
-    lam, v, member = nearest_on_simplex(st.simplex, st.mask)
+    lam, v, member, u = nearest_on_simplex(st.simplex, st.mask)
     vv = jnp.dot(v, v)
     norm_v = jnp.sqrt(vv)
-    (ja, pa), (jb, pb) = _support(a, -v), _support(b, v)
+    uu = jnp.dot(u, u)
+    u = jnp.where(uu > 0, u, v)  # the face's search direction (v in exact arithmetic)
+    norm_u = jnp.sqrt(jnp.where(uu > 0, uu, vv))
+    (ja, pa), (jb, pb) = _support(a, -u), _support(b, u)
     w = pa - pb
-    vw = jnp.dot(v, w)
-    lower = jnp.maximum(st.lower, _safe_div(vw, norm_v, vv > 0))
+    uw = _safe_div(jnp.dot(u, w), norm_u, norm_u > 0)  # <u, w> / |u|: certified bound
+    lower = jnp.maximum(st.lower, uw)
     overlap = vv <= tol * tol
     # v is the projection of the origin on the affine hull of the face `member`, so
     # <v, s> = |v|^2 for every s on it: a support point already on that face closes
     # the duality gap exactly (what is left of it is rounding).
     repeated = jnp.any(member & (st.ia == ja) & (st.ib == jb))
     rel = RELATIVE_GAP_EPS * jnp.finfo(vv.dtype).eps
-    converged = overlap | repeated | (vv - vw <= (tol + rel * norm_v) * norm_v)
+    converged = overlap | repeated | (norm_v - uw <= tol + rel * norm_v)
     # A support point on the simplex but off the chosen face: rounding made the
     # sub-algorithm cycle. Stop; `converged` stays False (the bound still holds).
     cycling = jnp.any(st.mask & (st.ia == ja) & (st.ib == jb))
