@@ -7,6 +7,7 @@ It is a false alarm (a safe "collision" that costs) when coal's distance exceeds
 `--margin` (default: the free tolerance plus GJK's duality-gap tolerance at 1 m).
 
 Run: python tools/profile_convergence.py [--robot example:pr2] [--states 65536] [--seed 0]
+[--save verdicts.npz]
 Prints the counts and the joint vectors of the uncertain states (to replay in tests).
 """
 
@@ -25,6 +26,7 @@ parser.add_argument("--robot", default="example:pr2")
 parser.add_argument("--states", type=int, default=65536)
 parser.add_argument("--seed", type=int, default=0)
 parser.add_argument("--margin", type=float, default=None)
+parser.add_argument("--save", help="write the verdicts (collision, distance, converged) here")
 args = parser.parse_args()
 tol = free_tolerance(np.float32)
 margin = tol + TOLERANCE_EPS * np.finfo(np.float32).eps if args.margin is None else args.margin
@@ -37,6 +39,8 @@ exact_check(robot, states[:16])  # compile
 start = time.perf_counter()
 res = exact_check(robot, states)
 elapsed = time.perf_counter() - start
+if args.save:
+    np.savez(args.save, collision=res.collision, distance=res.distance, converged=res.converged)
 stuck = ~res.converged
 assert np.all(res.collision[stuck]), "a non-converged state came back free"
 uncertain = np.flatnonzero(res.collision & (res.distance > 0))

@@ -47,6 +47,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 DEFAULT_ITERATIONS = 32
 MIN_BLOCK = 256
@@ -257,7 +258,7 @@ def step(a: jax.Array, b: jax.Array, st: State, tol: jax.Array) -> State:
     w = pa - pb
     uw = _safe_div(jnp.dot(u, w), norm_u, norm_u > 0)  # <u, w> / |u|: certified bound
     lower = jnp.maximum(st.lower, uw)
-    overlap = vv <= tol * tol
+    overlap = norm_v <= tol  # (not vv <= tol**2, which overflows for tol > 1.8e19)
     # v is the projection of the origin on the affine hull of the face `member`, so
     # <v, s> = |v|^2 for every s on it: a support point already on that face closes
     # the duality gap exactly (what is left of it is rounding).
@@ -300,22 +301,26 @@ def _iterate(a: jax.Array, b: jax.Array, state: State, tol: jax.Array, until) ->
 def finish(points_a: jax.Array, points_b: jax.Array, st: State) -> GJKResult:
     """Result from the final state, differentiable in the points: the nearest point
     is recomputed from the input coordinates with the final weights fixed (the
-    envelope theorem: the weights' own derivative does not change the distance)."""
+    envelope theorem: the weights' own derivative does not change the distance), in
+    the pair's recentred frame (`centre`, as the iterations ran)."""
     lam = jax.lax.stop_gradient(st.lam)
-    point_a, point_b = lam @ points_a[st.ia], lam @ points_b[st.ib]
-    v = point_a - point_b
+    c = centre(points_a, points_b)
+    near_a, near_b = lam @ (points_a[st.ia] - c), lam @ (points_b[st.ib] - c)
+    v = near_a - near_b
     vv = jnp.dot(v, v)
     positive = (vv > 0) & ~st.overlap
     distance = jnp.where(positive, jnp.sqrt(jnp.where(positive, vv, 1.0)), 0.0)
     lower = jnp.where(st.overlap, 0.0, jnp.clip(st.lower, 0.0, None))
-    # NaN or infinite input: nothing is certified.
+    # NaN or infinite input, or an overflow on the way (shapes some 1e19 m apart in
+    # float32): nothing is certified.
     finite = jnp.all(jnp.isfinite(points_a)) & jnp.all(jnp.isfinite(points_b))
+    certain = finite & jnp.isfinite(vv) & jnp.isfinite(st.lower)
     return GJKResult(
         distance=jnp.where(finite, distance, jnp.nan),
-        distance_lower_bound=jnp.where(finite, jax.lax.stop_gradient(lower), 0.0),
-        point_a=point_a,
-        point_b=point_b,
-        converged=st.converged & finite,
+        distance_lower_bound=jnp.where(certain, jax.lax.stop_gradient(lower), 0.0),
+        point_a=near_a + c,
+        point_b=near_b + c,
+        converged=st.converged & certain,
         iterations=st.i,
     )
 
@@ -330,31 +335,93 @@ def gjk(
     """Distance between the convex hulls of two point sets (one pair; vmap to batch).
 
     Args:
-      points_a: (n_a, 3) points of shape A, metres. Duplicates and interior points
-        are allowed (padding by repeating a point is harmless).
-      points_b: (n_b, 3) points of shape B, metres, same dtype.
-      iterations: static maximum number of GJK iterations.
-      tolerance: duality-gap tolerance in metres; default `default_tolerance`.
+      points_a: (n_a, 3) points of shape A, metres, n_a >= 1. Duplicates and interior
+        points are allowed (padding by repeating a point is harmless).
+      points_b: (n_b, 3) points of shape B, metres, cast to the dtype of `points_a`.
+      iterations: static maximum number of GJK iterations, >= 1.
+      tolerance: duality-gap tolerance in metres, finite and >= 0; default
+        `default_tolerance`. A traced value that is negative or not finite gives
+        `converged=False` and a zero lower bound.
 
     Returns:
       `GJKResult`; `distance` is differentiable w.r.t. both point sets.
 
+    Raises:
+      ValueError: a point array that is not (n, 3) with n >= 1, `iterations` < 1, or a
+        concrete `tolerance` that is negative or not finite.
+
     References:
       Gilbert, Johnson, Keerthi 1988; Montanari et al. 2017 (see module docstring).
     """
-    points_a = jnp.asarray(points_a)
-    points_b = jnp.asarray(points_b, points_a.dtype)
+    points_a, points_b = _points(points_a, points_b, batched=False)
+    _check_iterations(iterations)
+    valid = _tolerance_ok(tolerance)
     a, b, tol = constants(points_a, points_b, tolerance)
-    return finish(points_a, points_b, _iterate(a, b, init(a, b), tol, iterations))
+    res = finish(points_a, points_b, _iterate(a, b, init(a, b), tol, iterations))
+    return res._replace(
+        distance_lower_bound=jnp.where(valid, res.distance_lower_bound, 0.0),
+        converged=res.converged & valid,
+    )
+
+
+def _points(points_a, points_b, *, batched: bool) -> tuple[jax.Array, jax.Array]:
+    """The two point arrays as float arrays of one dtype, shapes checked: (n, 3) each,
+    or (M, n, 3) with one M when `batched`."""
+    points_a = jnp.asarray(points_a)
+    if not jnp.issubdtype(points_a.dtype, jnp.floating):
+        points_a = points_a.astype(jnp.result_type(float))
+    points_b = jnp.asarray(points_b, points_a.dtype)
+    want = "(M, n, 3)" if batched else "(n, 3)"
+    for name, x in (("points_a", points_a), ("points_b", points_b)):
+        if x.ndim != 2 + batched or x.shape[-1] != 3 or x.shape[-2] < 1:
+            raise ValueError(
+                f"{name} must be a {want} array of points with n >= 1, got shape {x.shape}"
+            )
+    if batched and points_a.shape[0] != points_b.shape[0]:
+        raise ValueError(
+            f"points_a and points_b must hold the same number of shapes M, got "
+            f"{points_a.shape[0]} and {points_b.shape[0]}"
+        )
+    return points_a, points_b
+
+
+def _check_iterations(iterations) -> None:
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
+        raise ValueError(f"iterations must be an int >= 1, got {iterations!r}")
+
+
+def _tolerance_ok(tolerance) -> jax.Array:
+    """() bool: `tolerance` is None or finite and >= 0 (a concrete bad one raises)."""
+    if tolerance is None:
+        return jnp.bool_(True)
+    if not isinstance(tolerance, jax.core.Tracer):
+        value = np.asarray(tolerance)
+        if value.shape != () or not np.isfinite(value) or value < 0:
+            raise ValueError(f"tolerance must be a finite number >= 0 (metres), got {tolerance!r}")
+    tol = jnp.asarray(tolerance)
+    return jnp.isfinite(tol) & (tol >= 0)
+
+
+def centre(points_a: jax.Array, points_b: jax.Array) -> jax.Array:
+    """(3,) midpoint of the two point sets' vertex means, metres, gradient stopped: the
+    origin of the frame GJK iterates in. Float rounding of the support points then
+    scales with the pair's size and gap, not with its distance from the world origin
+    (a pair about 1 m out would otherwise carry eps * 1 m in every coordinate)."""
+    mid = 0.5 * (jnp.mean(points_a, 0) + jnp.mean(points_b, 0))
+    return jax.lax.stop_gradient(mid)
 
 
 def constants(points_a, points_b, tolerance):
-    """(points_a, points_b, tol) with gradients stopped: what `init` and `step` read
-    (the differentiable distance is recomputed by `finish`)."""
+    """(a, b, tol): the points moved to the pair's frame (`centre`) and the tolerance,
+    gradients stopped: what `init` and `step` read (the differentiable distance is
+    recomputed by `finish`). The default tolerance is taken at the input (world)
+    coordinates, so the stopping rule and the distance error bound stated from it
+    are those of an un-moved pair."""
     if tolerance is None:
         tolerance = default_tolerance(points_a, points_b)
     tol = jax.lax.stop_gradient(jnp.asarray(tolerance, points_a.dtype))
-    return jax.lax.stop_gradient(points_a), jax.lax.stop_gradient(points_b), tol
+    c = centre(points_a, points_b)
+    return jax.lax.stop_gradient(points_a - c), jax.lax.stop_gradient(points_b - c), tol
 
 
 def gjk_batch(
@@ -387,8 +454,8 @@ def gjk_batch(
     Returns:
       `GJKResult` with a leading (M,) axis; differentiable like `gjk`.
     """
-    points_a = jnp.asarray(points_a)
-    points_b = jnp.asarray(points_b, points_a.dtype)
+    points_a, points_b = _points(points_a, points_b, batched=True)
+    _check_iterations(iterations)
     m = points_a.shape[0]
     a, b, tol = jax.vmap(lambda x, y: constants(x, y, None))(points_a, points_b)
     stage = max(1, min(first_stage, iterations))
