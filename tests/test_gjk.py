@@ -249,3 +249,118 @@ def test_separated_distances_within_5e5_plus_1e4_d_of_coal():
     err = np.abs(res.distance - ref)[sep]
     assert (err <= 5e-5 + 1e-4 * ref[sep]).all(), err.max()
     assert (res.distance_lower_bound[sep] <= ref[sep] + 5e-5).all()
+
+
+def near_contact_pairs(rng, n):
+    """(A, B), float32 (n, 16, 3) each: a slab B (0.6 x 0.6 x 0.05 m, top face at z = 0)
+    and a small polytope A whose lowest vertex is 2e-5 to 2e-4 m above that face's
+    plane (half of them with a flattened, nearly parallel bottom face), the pair then
+    rotated and moved 0.5 to 1 m from the origin: float32 contact at metre scale."""
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    out_a, out_b = [], []
+    for _ in range(n):
+        b = corners * [0.3, 0.3, 0.025] - [0, 0, 0.025]
+        a = rng.normal(size=(16, 3)) * rng.uniform(0.02, 0.15)
+        if rng.uniform() < 0.5:
+            a[:, 2] = np.abs(a[:, 2]) * rng.uniform(0.2, 1.0)
+            low = a[:, 2] < np.quantile(a[:, 2], 0.3)
+            a[low, 2] = rng.uniform(0, 1e-6, low.sum())
+        a[:, :2] += rng.uniform(-0.25, 0.25, 2)
+        a[:, 2] += rng.uniform(2e-5, 2e-4) - a[:, 2].min()
+        r, t = rotation(rng), rng.normal(size=3)
+        t *= rng.uniform(0.5, 1.0) / np.linalg.norm(t)
+        out_a.append(a @ r.T + t)
+        out_b.append(pad(b @ r.T + t, 16))
+    return np.stack(out_a).astype(np.float32), np.stack(out_b).astype(np.float32)
+
+
+def test_near_contact_faces_are_certified_free():
+    """A vertex or a nearly parallel face 2e-5 to 2e-4 m from a large face, at metre
+    scale in float32: GJK converges and certifies every pair free that coal puts more
+    than free tolerance + gap tolerance apart, with distances within 2 um of coal's.
+    (A search direction taken as lam @ vertices, off by eps |vertex| / d near contact,
+    left a third of these uncertified and some not converged.)"""
+    a, b = near_contact_pairs(np.random.default_rng(8), 200)
+    res = jax.tree.map(np.asarray, batched(jnp.asarray(a), jnp.asarray(b)))
+    ref = np.array([coal_distance(x, y) for x, y in zip(a, b, strict=True)])
+    assert ref.min() > 2e-5
+    assert res.converged.all()
+    assert (res.distance_lower_bound > FREE_TOL[np.float32]).all()
+    assert (res.distance_lower_bound <= ref + 1e-7).all()
+    np.testing.assert_allclose(res.distance, ref, atol=2e-6)
+
+
+@pytest.mark.slow
+def test_pairs_far_from_the_origin_keep_a_valid_certificate():
+    """The same near-contact pairs moved about 1.8 km from the origin (coordinates on a
+    2^-13 m grid, so the float32 inputs are exact): GJK works in the pair's own frame,
+    so at a metre-scale tolerance every pair converges, no lower bound exceeds coal's
+    distance, and the verdicts are coal's. (In world coordinates the support products
+    carry eps * 1 km of rounding: a quarter of these bounds exceeded the distance.)"""
+    a, b = near_contact_pairs(np.random.default_rng(9), 150)
+    grid, offset = 2.0**-13, np.array([1024.0, -1024.0, 1024.0])
+    a = (np.round(a / grid) * grid + offset).astype(np.float32)
+    b = (np.round(b / grid) * grid + offset).astype(np.float32)
+    tol = gjk_mod.TOLERANCE_EPS * np.finfo(np.float32).eps  # default_tolerance at 1 m
+    far = jax.jit(jax.vmap(lambda x, y: dlgjk_jax.gjk(x, y, tolerance=tol)))
+    res = jax.tree.map(np.asarray, far(jnp.asarray(a), jnp.asarray(b)))
+    ref = np.array([coal_distance(x, y) for x, y in zip(a, b, strict=True)])
+    assert res.converged.all()
+    assert (res.distance_lower_bound <= np.maximum(ref, 0) + 1e-7).all()
+    free = res.distance_lower_bound > FREE_TOL[np.float32]
+    assert not (free & (ref <= 0)).any() and free[ref > 2e-5].all()
+    np.testing.assert_allclose(res.distance, np.maximum(ref, 0), atol=1e-5)
+
+
+def test_bad_arguments_raise_naming_them():
+    good = cube()
+    for bad in (np.zeros((4, 2)), np.zeros((4, 4)), np.zeros((0, 3)), np.zeros(3)):
+        with pytest.raises(ValueError, match="points_b must be a"):
+            dlgjk_jax.gjk(good, bad)
+    with pytest.raises(ValueError, match=r"points_a must be a \(M, n, 3\)"):
+        dlgjk_jax.gjk_batch(np.zeros((2, 4, 2)), np.zeros((2, 4, 3)))
+    with pytest.raises(ValueError, match="same number of shapes"):
+        dlgjk_jax.gjk_batch(np.zeros((2, 4, 3)), np.zeros((3, 4, 3)))
+    for tol in (-1.0, float("nan"), float("inf"), np.array([1e-6, 1e-6])):
+        with pytest.raises(ValueError, match="tolerance must be"):
+            dlgjk_jax.gjk(good, good + 3.0, tolerance=tol)
+    for iterations in (0, -3, 2.5):
+        with pytest.raises(ValueError, match="iterations must be"):
+            dlgjk_jax.gjk(good, good + 3.0, iterations=iterations)
+
+
+def test_traced_bad_tolerance_is_not_converged():
+    a, b = jnp.asarray(cube(), jnp.float32), jnp.asarray(cube((3.0, 0, 0)), jnp.float32)
+    with_tol = jax.jit(lambda t: dlgjk_jax.gjk(a, b, tolerance=t))
+    for tol in (-1.0, np.nan, np.inf):
+        res = with_tol(jnp.float32(tol))
+        assert not bool(res.converged) and float(res.distance_lower_bound) == 0.0, tol
+    res = with_tol(jnp.float32(1e-6))
+    assert bool(res.converged) and abs(float(res.distance_lower_bound) - 2.0) < 1e-5
+
+
+def overflowing_pairs():
+    """float32 cubes whose distance (or tolerance squared) overflows float32."""
+    c = cube().astype(np.float32)
+    return [
+        (c + np.float32(off_a), c + np.float32(off_b))
+        for off_a, off_b in (((1e19, 0, 0), (-1e19, 0, 0)), ((3e38, 0, 0), (-3e38, 0, 0)))
+    ]
+
+
+def test_overflow_is_not_certified():
+    """Never a NaN bound or a converged result where the arithmetic overflows: the
+    lower bound is 0 (>= 0 as documented); shapes together at 1e19 m touch."""
+    for a, b in overflowing_pairs():
+        res = single(jnp.asarray(a), jnp.asarray(b))
+        assert not bool(res.converged) and float(res.distance_lower_bound) == 0.0
+    c = cube().astype(np.float32) + np.float32(1e19)
+    res = single(jnp.asarray(c), jnp.asarray(c))
+    assert float(res.distance_lower_bound) == 0.0 and float(res.distance) == 0.0
+
+
+@pytest.mark.slow
+def test_gjk_batch_overflow_is_not_certified():
+    for a, b in overflowing_pairs():
+        res = gjk_mod.gjk_batch(jnp.asarray(a)[None], jnp.asarray(b)[None])
+        assert not bool(res.converged[0]) and float(res.distance_lower_bound[0]) == 0.0

@@ -305,7 +305,7 @@ def finish(points_a: jax.Array, points_b: jax.Array, st: State) -> GJKResult:
     the pair's recentred frame (`centre`, as the iterations ran)."""
     lam = jax.lax.stop_gradient(st.lam)
     c = centre(points_a, points_b)
-    near_a, near_b = lam @ (points_a[st.ia] - c), lam @ (points_b[st.ib] - c)
+    near_a, near_b = lam @ (points_a[st.ia] - c[None]), lam @ (points_b[st.ib] - c[None])
     v = near_a - near_b
     vv = jnp.dot(v, v)
     positive = (vv > 0) & ~st.overlap
@@ -421,7 +421,8 @@ def constants(points_a, points_b, tolerance):
         tolerance = default_tolerance(points_a, points_b)
     tol = jax.lax.stop_gradient(jnp.asarray(tolerance, points_a.dtype))
     c = centre(points_a, points_b)
-    return jax.lax.stop_gradient(points_a - c), jax.lax.stop_gradient(points_b - c), tol
+    a, b = jax.lax.stop_gradient(points_a - c[None]), jax.lax.stop_gradient(points_b - c[None])
+    return a, b, tol
 
 
 def gjk_batch(
