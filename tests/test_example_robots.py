@@ -136,3 +136,82 @@ def test_arms_hold_every_collision_element_their_own_joints_move(name):
             if obj.parentJoint in moved:
                 link = model.frames[obj.parentFrame].name
                 assert link in links[arm], f"{name}: {obj.name} on {link} moves with {arm}"
+
+
+# PR2 states (float32) where a GJK whose search direction was lam @ vertices did not
+# converge, or converged with its lower bound opened by that direction's rounding:
+# "collision" although coal puts the arms 2.4e-5 to 1.5e-3 m apart (the first ten), and
+# two overlapping states where it did not converge (the last two).
+PR2_HARD_STATES = np.array(
+    """
+    0.1871074 -0.49065378 1.027211 -3.2900176 -3.0116878 -1.1612252
+    -1.2798218 -2.3377802 0.01904375 -0.41397506 0.8563003 2.4022932
+    2.6388876 -2.2813027 -1.9561251 1.1509292 0.05966964
+
+    0.06435483 -1.2628038 1.3234086 -2.8007004 -1.5025239 -2.3163009
+    -0.45345703 0.8173709 0.2991842 1.402773 -0.29907107 -0.3777758
+    -2.0401351 -0.038544726 -0.14823431 2.6866913 0.03618882
+
+    0.09306643 -0.032274585 0.16818419 -3.4122322 -1.5330756 -0.6081275
+    -2.0576463 -0.5861975 0.061320085 0.38167056 1.2715336 2.415509
+    -1.4214728 -1.9417415 -2.0251741 -1.0696043 0.46058452
+
+    0.0739691 -0.9020706 1.1656723 -2.5749998 2.3840818 -2.2113361
+    -0.40724376 -1.2129344 0.42598778 1.8138845 1.3218713 0.36698353
+    -1.6227996 -1.4959376 -1.920368 2.0700703 0.4475481
+
+    0.042258374 -0.7963779 -0.09779145 -3.4284773 2.3951406 -1.9969488
+    -1.9627705 -0.5154366 0.037652884 -0.7126486 0.28494802 2.7440164
+    1.8825345 -2.2012541 -1.8148115 -0.7712735 0.26614094
+
+    0.07217756 0.11578664 0.72565067 0.49720582 1.0948559 -0.11780907
+    -0.28372753 3.1101015 0.323605 -0.7130241 1.395456 -0.3785308
+    1.4221413 -0.9232964 -1.2895033 2.2457998 0.21246873
+
+    0.014939194 0.61805224 1.2158285 -3.159306 2.1625733 -2.2905054
+    -0.6971906 -0.5850665 0.40085888 -0.15370959 0.2784445 0.60562044
+    0.51894844 -1.2712678 -1.3799576 0.799394 0.2638231
+
+    0.29072568 -2.1574433 0.53105843 -2.5653212 -0.8720461 -0.8877483
+    -1.2565458 0.4579644 0.0533506 -0.39942953 -0.30570334 2.5176656
+    -0.39760348 -2.317038 -1.1859473 3.1095572 0.5115687
+
+    0.02199547 0.53881127 0.9719861 -0.96386194 -1.8735365 -1.8038365
+    -1.0731071 2.570274 0.24108195 1.9509058 1.094185 2.4035583
+    -0.6693442 -1.0707988 -0.94670814 -0.043234557 0.44509047
+
+    0.283414 -1.8397115 -0.013337818 -3.6993394 0.80265164 -1.4550862
+    -1.094581 1.9424046 0.111785516 0.06705687 0.453526 2.075185
+    1.7407339 -2.1210084 -0.23933661 -0.20352045 0.033637706
+
+    0.23812439 0.157932 -0.19518079 -1.8347766 -2.0918915 -0.88831234
+    -1.6497355 -2.8870347 0.29733017 -0.64953834 0.23647009 0.5274824
+    2.305504 -1.540672 -0.88082576 0.10814768 0.5116349
+
+    0.076090336 0.11549525 0.40939808 -2.2413957 -0.73840016 -1.564501
+    -0.26771432 1.2091955 0.23172532 -0.69990176 -0.43100503 2.3754723
+    -1.9668695 -0.97243506 -0.107588276 0.7392868 0.45637926
+    """.split(),
+    np.float32,
+).reshape(-1, 17)
+
+
+def test_pr2_near_contact_states_are_certified_free():
+    """On PR2's mesh hulls, the replayed hard states plus 256 uniform ones, judged by coal
+    (float64, our hulls, Pinocchio's kinematics): every state coal puts more than the free
+    tolerance plus GJK's gap tolerance apart comes back free and converged, every overlap
+    comes back "collision", and no state that did not converge is free."""
+    robot = examples.example_robot("pr2")
+    rng = np.random.default_rng(2)
+    sample = rng.uniform(*robot.sample_range, (256, robot.n_joints))
+    states = np.concatenate([PR2_HARD_STATES, sample]).astype(np.float32)
+    coal_min = PinocchioReference(robot).distances(states.astype(np.float64)).min(1)
+    ours = dlgjk_jax.exact_check(robot, states)
+    margin = 1e-5 + 64 * np.finfo(np.float32).eps  # free tolerance + gap tolerance at 1 m
+    hard = len(PR2_HARD_STATES)
+    assert (coal_min[:10] > margin).all() and (coal_min[10:hard] < 0).all()  # the judge agrees
+    apart = coal_min > margin
+    assert (~ours.collision & ours.converged)[apart].all(), np.flatnonzero(apart & ours.collision)
+    assert ours.collision[coal_min <= 0].all()
+    assert ours.collision[~ours.converged].all()
+    assert ours.converged[:hard].all()
