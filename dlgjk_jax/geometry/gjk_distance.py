@@ -22,16 +22,32 @@ NaN. Where rounding puts the true nearest point on a face without vertex 0, the
 point found is still a point of C: the certificate below holds, and a stall ends
 as "not converged". Branch-free, so it vmaps without divergence.
 
-Certificate. For any v in C and the support point w of C in direction -v,
-every c in C has |c| >= <v, c>/|v| >= <v, w>/|v|. The running maximum of that
+Search direction. In exact arithmetic the next support point is sought in -v, v the
+nearest point found. In float32, v = lam @ vertices carries the rounding of the
+vertices (eps * |vertex|, vertices ~0.5 m from the origin of C), which near contact
+(|v| ~ 1e-5 m) tilts its direction by eps |vertex| / |v| ~ 1e-3 rad; times the size of
+a face of C that opens the duality gap by ~1e-4 m, so such pairs cycled or stopped
+without a usable bound. The direction u is therefore taken from the face itself: the
+plane's normal for a triangle (relative error eps / sin of its angle at vertex 0), v
+projected once more off the edge for an edge, the vertex for a vertex; u equals v in
+exact arithmetic, so GJK's iteration is unchanged.
+
+Frame. The iterations run on the points minus `centre` (the midpoint of the two sets'
+first points), so float rounding of the support products scales with the pair's size
+and gap, not with its distance from the world origin; `finish` adds it back to the
+witness points. The default tolerance is still taken at the input coordinates.
+
+Certificate. For any direction u and the support point w of C in direction -u,
+every c in C has |c| >= <u, c>/|u| >= <u, w>/|u|. The running maximum of that
 quantity is returned as `distance_lower_bound`; it is valid whatever the
 sub-algorithm did, so a positive lower bound proves separation. `converged` is
-set when the duality gap |v| - <v, w>/|v| is within `tolerance` plus
+set when the duality gap |v| - <u, w>/|u| is within `tolerance` plus
 `RELATIVE_GAP_EPS * eps * |v|` (GJK 1988's relative criterion, 6.1e-5 in float32,
 so distances are within 5e-5 m + 1e-4 d of the true ones), when the support point
 is already on the nearest face (float32 rounding of the support products would
 otherwise stall the gap near 1e-5 m on metre-scale shapes), or when the origin is
-enclosed. Non-convergence within `iterations` is reported, never hidden.
+enclosed. Non-convergence within `iterations` is reported, never hidden, and so is
+an overflow (shapes some 1e19 m apart in float32): `converged` False, bound 0.
 
 Gradients. The iteration picks vertex *indices* and weights under
 `stop_gradient`; the nearest point is then recomputed from the input coordinates
@@ -50,9 +66,9 @@ import jax.numpy as jnp
 import numpy as np
 
 DEFAULT_ITERATIONS = 32
+"""Upper bound on GJK iterations; polytopes of a few dozen vertices need < 15."""
 MIN_BLOCK = 256
 """Smallest compaction block of `gjk_batch` (per-block overhead on small batches)."""
-"""Upper bound on GJK iterations; polytopes of a few dozen vertices need < 15."""
 TOLERANCE_EPS = 64.0
 """Default `tolerance` = TOLERANCE_EPS * machine epsilon * largest |coordinate|."""
 RELATIVE_GAP_EPS = 512.0
@@ -403,11 +419,13 @@ def _tolerance_ok(tolerance) -> jax.Array:
 
 
 def centre(points_a: jax.Array, points_b: jax.Array) -> jax.Array:
-    """(3,) midpoint of the two point sets' vertex means, metres, gradient stopped: the
-    origin of the frame GJK iterates in. Float rounding of the support points then
-    scales with the pair's size and gap, not with its distance from the world origin
-    (a pair about 1 m out would otherwise carry eps * 1 m in every coordinate)."""
-    mid = 0.5 * (jnp.mean(points_a, 0) + jnp.mean(points_b, 0))
+    """(3,) midpoint of the two point sets' first points (a point of each hull), metres,
+    gradient stopped: the origin of the frame GJK iterates in. Float rounding of the
+    support points then scales with the pair's size and gap, not with its distance from
+    the world origin (a pair 1 km out would otherwise carry eps * 1 km in every support
+    product). Elementwise, not a mean: no reduction whose order a compiler may change,
+    so every caller that poses the same points iterates on the same numbers."""
+    mid = 0.5 * points_a[0] + 0.5 * points_b[0]
     return jax.lax.stop_gradient(mid)
 
 
