@@ -22,16 +22,32 @@ NaN. Where rounding puts the true nearest point on a face without vertex 0, the
 point found is still a point of C: the certificate below holds, and a stall ends
 as "not converged". Branch-free, so it vmaps without divergence.
 
-Certificate. For any v in C and the support point w of C in direction -v,
-every c in C has |c| >= <v, c>/|v| >= <v, w>/|v|. The running maximum of that
+Search direction. In exact arithmetic the next support point is sought in -v, v the
+nearest point found. In float32, v = lam @ vertices carries the rounding of the
+vertices (eps * |vertex|, vertices ~0.5 m from the origin of C), which near contact
+(|v| ~ 1e-5 m) tilts its direction by eps |vertex| / |v| ~ 1e-3 rad; times the size of
+a face of C that opens the duality gap by ~1e-4 m, so such pairs cycled or stopped
+without a usable bound. The direction u is therefore taken from the face itself: the
+plane's normal for a triangle (relative error eps / sin of its angle at vertex 0), v
+projected once more off the edge for an edge, the vertex for a vertex; u equals v in
+exact arithmetic, so GJK's iteration is unchanged.
+
+Frame. The iterations run on the points minus `centre` (the midpoint of the two sets'
+first points), so float rounding of the support products scales with the pair's size
+and gap, not with its distance from the world origin; `finish` adds it back to the
+witness points. The default tolerance is still taken at the input coordinates.
+
+Certificate. For any direction u and the support point w of C in direction -u,
+every c in C has |c| >= <u, c>/|u| >= <u, w>/|u|. The running maximum of that
 quantity is returned as `distance_lower_bound`; it is valid whatever the
 sub-algorithm did, so a positive lower bound proves separation. `converged` is
-set when the duality gap |v| - <v, w>/|v| is within `tolerance` plus
+set when the duality gap |v| - <u, w>/|u| is within `tolerance` plus
 `RELATIVE_GAP_EPS * eps * |v|` (GJK 1988's relative criterion, 6.1e-5 in float32,
 so distances are within 5e-5 m + 1e-4 d of the true ones), when the support point
 is already on the nearest face (float32 rounding of the support products would
 otherwise stall the gap near 1e-5 m on metre-scale shapes), or when the origin is
-enclosed. Non-convergence within `iterations` is reported, never hidden.
+enclosed. Non-convergence within `iterations` is reported, never hidden, and so is
+an overflow (shapes some 1e19 m apart in float32): `converged` False, bound 0.
 
 Gradients. The iteration picks vertex *indices* and weights under
 `stop_gradient`; the nearest point is then recomputed from the input coordinates
@@ -47,11 +63,12 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 DEFAULT_ITERATIONS = 32
+"""Upper bound on GJK iterations; polytopes of a few dozen vertices need < 15."""
 MIN_BLOCK = 256
 """Smallest compaction block of `gjk_batch` (per-block overhead on small batches)."""
-"""Upper bound on GJK iterations; polytopes of a few dozen vertices need < 15."""
 TOLERANCE_EPS = 64.0
 """Default `tolerance` = TOLERANCE_EPS * machine epsilon * largest |coordinate|."""
 RELATIVE_GAP_EPS = 512.0
@@ -127,11 +144,16 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     ee = [None] + [_dot(e[j], e[j]) for j in range(1, 4)]
     r = tuple(-x for x in p[0])  # vertex 0 -> origin
     lams, d2s, oks, dims = [[one, zero, zero, zero]], [sq[0]], [m[0]], [0]
+    dirs = [p[0]]
     for j in range(1, 4):  # edges (0, j): origin projected onto the line
         ok = m[j] & (ee[j] > rtol * (sq[0] + sq[j]))
         t = _safe_div(_dot(r, e[j]), ee[j], ok)
         ok = ok & (t > 0) & (t < 1)
         pt = tuple(p[0][c] + t * e[j][c] for c in range(3))
+        # pt has the rounding of p0 (eps |p0|, large against |pt| near contact); one
+        # projection step makes the search direction perpendicular to the edge again.
+        s = _safe_div(_dot(pt, e[j]), ee[j], ok)
+        dirs.append(tuple(pt[c] - s * e[j][c] for c in range(3)))
         lam = [1 - t, zero, zero, zero]
         lam[j] = t
         lams.append(lam)
@@ -147,6 +169,10 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
         lk = _safe_div(_dot(n, _cross(e[j], r)), nn, ok)
         ok = ok & (lj > 0) & (lk > 0) & (lj + lk < 1)
         h = _safe_div(_dot(p[0], n), nn, ok)  # plane distance^2 = <p0, n>^2 / |n|^2
+        # The search direction is the plane's normal (relative error eps / sin of the
+        # angle at vertex 0), not lam @ vertices (error eps |p0|, which near contact
+        # tilts it by eps |p0| / d and, times the face's size, opens the duality gap).
+        dirs.append(tuple(h * n[c] for c in range(3)))
         lam = [1 - lj - lk, zero, zero, zero]
         lam[j], lam[k] = lj, lk
         lams.append(lam)
@@ -162,6 +188,7 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     ok = ok & (mu1 > 0) & (mu2 > 0) & (mu3 > 0) & (mu1 + mu2 + mu3 < 1)
     lams.append([1 - mu1 - mu2 - mu3, mu1, mu2, mu3])
     d2s.append(zero)
+    dirs.append((zero, zero, zero))
     oks.append(ok)
     dims.append(3)
 
@@ -172,9 +199,10 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     scale2 = jnp.max(jnp.stack(sq) * mask)
     best = jnp.argmin(d2 - jnp.asarray(dims, dtype) * (8 * eps) * scale2)
     lam = jnp.stack([jnp.stack(face) for face in lams])[best]
+    direction = jnp.stack([jnp.stack(d) for d in dirs])[best]
     member = lam > 0
     member = jnp.where(jnp.any(member), member, mask)
-    return lam, lam @ vertices, member
+    return lam, lam @ vertices, member, direction
 
 
 def _support(points: jax.Array, direction: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -236,20 +264,23 @@ def _reorder(x: jax.Array, to: jax.Array) -> jax.Array:
 def step(a: jax.Array, b: jax.Array, st: State, tol: jax.Array) -> State:
     """One GJK iteration (paper Eqs. 11-12) of one query on constant points
     (`constants`); callers stop iterating once `st.done`."""
-    lam, v, member = nearest_on_simplex(st.simplex, st.mask)
+    lam, v, member, u = nearest_on_simplex(st.simplex, st.mask)
     vv = jnp.dot(v, v)
     norm_v = jnp.sqrt(vv)
-    (ja, pa), (jb, pb) = _support(a, -v), _support(b, v)
+    uu = jnp.dot(u, u)
+    u = jnp.where(uu > 0, u, v)  # the face's search direction (v in exact arithmetic)
+    norm_u = jnp.sqrt(jnp.where(uu > 0, uu, vv))
+    (ja, pa), (jb, pb) = _support(a, -u), _support(b, u)
     w = pa - pb
-    vw = jnp.dot(v, w)
-    lower = jnp.maximum(st.lower, _safe_div(vw, norm_v, vv > 0))
-    overlap = vv <= tol * tol
+    uw = _safe_div(jnp.dot(u, w), norm_u, norm_u > 0)  # <u, w> / |u|: certified bound
+    lower = jnp.maximum(st.lower, uw)
+    overlap = norm_v <= tol  # (not vv <= tol**2, which overflows for tol > 1.8e19)
     # v is the projection of the origin on the affine hull of the face `member`, so
     # <v, s> = |v|^2 for every s on it: a support point already on that face closes
     # the duality gap exactly (what is left of it is rounding).
     repeated = jnp.any(member & (st.ia == ja) & (st.ib == jb))
     rel = RELATIVE_GAP_EPS * jnp.finfo(vv.dtype).eps
-    converged = overlap | repeated | (vv - vw <= (tol + rel * norm_v) * norm_v)
+    converged = overlap | repeated | (norm_v - uw <= tol + rel * norm_v)
     # A support point on the simplex but off the chosen face: rounding made the
     # sub-algorithm cycle. Stop; `converged` stays False (the bound still holds).
     cycling = jnp.any(st.mask & (st.ia == ja) & (st.ib == jb))
@@ -286,22 +317,26 @@ def _iterate(a: jax.Array, b: jax.Array, state: State, tol: jax.Array, until) ->
 def finish(points_a: jax.Array, points_b: jax.Array, st: State) -> GJKResult:
     """Result from the final state, differentiable in the points: the nearest point
     is recomputed from the input coordinates with the final weights fixed (the
-    envelope theorem: the weights' own derivative does not change the distance)."""
+    envelope theorem: the weights' own derivative does not change the distance), in
+    the pair's recentred frame (`centre`, as the iterations ran)."""
     lam = jax.lax.stop_gradient(st.lam)
-    point_a, point_b = lam @ points_a[st.ia], lam @ points_b[st.ib]
-    v = point_a - point_b
+    c = centre(points_a, points_b)
+    near_a, near_b = lam @ (points_a[st.ia] - c[None]), lam @ (points_b[st.ib] - c[None])
+    v = near_a - near_b
     vv = jnp.dot(v, v)
     positive = (vv > 0) & ~st.overlap
     distance = jnp.where(positive, jnp.sqrt(jnp.where(positive, vv, 1.0)), 0.0)
     lower = jnp.where(st.overlap, 0.0, jnp.clip(st.lower, 0.0, None))
-    # NaN or infinite input: nothing is certified.
+    # NaN or infinite input, or an overflow on the way (shapes some 1e19 m apart in
+    # float32): nothing is certified.
     finite = jnp.all(jnp.isfinite(points_a)) & jnp.all(jnp.isfinite(points_b))
+    certain = finite & jnp.isfinite(vv) & jnp.isfinite(st.lower)
     return GJKResult(
         distance=jnp.where(finite, distance, jnp.nan),
-        distance_lower_bound=jnp.where(finite, jax.lax.stop_gradient(lower), 0.0),
-        point_a=point_a,
-        point_b=point_b,
-        converged=st.converged & finite,
+        distance_lower_bound=jnp.where(certain, jax.lax.stop_gradient(lower), 0.0),
+        point_a=near_a + c,
+        point_b=near_b + c,
+        converged=st.converged & certain,
         iterations=st.i,
     )
 
@@ -316,31 +351,96 @@ def gjk(
     """Distance between the convex hulls of two point sets (one pair; vmap to batch).
 
     Args:
-      points_a: (n_a, 3) points of shape A, metres. Duplicates and interior points
-        are allowed (padding by repeating a point is harmless).
-      points_b: (n_b, 3) points of shape B, metres, same dtype.
-      iterations: static maximum number of GJK iterations.
-      tolerance: duality-gap tolerance in metres; default `default_tolerance`.
+      points_a: (n_a, 3) points of shape A, metres, n_a >= 1. Duplicates and interior
+        points are allowed (padding by repeating a point is harmless).
+      points_b: (n_b, 3) points of shape B, metres, cast to the dtype of `points_a`.
+      iterations: static maximum number of GJK iterations, >= 1.
+      tolerance: duality-gap tolerance in metres, finite and >= 0; default
+        `default_tolerance`. A traced value that is negative or not finite gives
+        `converged=False` and a zero lower bound.
 
     Returns:
       `GJKResult`; `distance` is differentiable w.r.t. both point sets.
 
+    Raises:
+      ValueError: a point array that is not (n, 3) with n >= 1, `iterations` < 1, or a
+        concrete `tolerance` that is negative or not finite.
+
     References:
       Gilbert, Johnson, Keerthi 1988; Montanari et al. 2017 (see module docstring).
     """
-    points_a = jnp.asarray(points_a)
-    points_b = jnp.asarray(points_b, points_a.dtype)
+    points_a, points_b = _points(points_a, points_b, batched=False)
+    _check_iterations(iterations)
+    valid = _tolerance_ok(tolerance)
     a, b, tol = constants(points_a, points_b, tolerance)
-    return finish(points_a, points_b, _iterate(a, b, init(a, b), tol, iterations))
+    res = finish(points_a, points_b, _iterate(a, b, init(a, b), tol, iterations))
+    return res._replace(
+        distance_lower_bound=jnp.where(valid, res.distance_lower_bound, 0.0),
+        converged=res.converged & valid,
+    )
+
+
+def _points(points_a, points_b, *, batched: bool) -> tuple[jax.Array, jax.Array]:
+    """The two point arrays as float arrays of one dtype, shapes checked: (n, 3) each,
+    or (M, n, 3) with one M when `batched`."""
+    points_a = jnp.asarray(points_a)
+    if not jnp.issubdtype(points_a.dtype, jnp.floating):
+        points_a = points_a.astype(jnp.result_type(float))
+    points_b = jnp.asarray(points_b, points_a.dtype)
+    want = "(M, n, 3)" if batched else "(n, 3)"
+    for name, x in (("points_a", points_a), ("points_b", points_b)):
+        if x.ndim != 2 + batched or x.shape[-1] != 3 or x.shape[-2] < 1:
+            raise ValueError(
+                f"{name} must be a {want} array of points with n >= 1, got shape {x.shape}"
+            )
+    if batched and points_a.shape[0] != points_b.shape[0]:
+        raise ValueError(
+            f"points_a and points_b must hold the same number of shapes M, got "
+            f"{points_a.shape[0]} and {points_b.shape[0]}"
+        )
+    return points_a, points_b
+
+
+def _check_iterations(iterations) -> None:
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
+        raise ValueError(f"iterations must be an int >= 1, got {iterations!r}")
+
+
+def _tolerance_ok(tolerance) -> jax.Array:
+    """() bool: `tolerance` is None or finite and >= 0 (a concrete bad one raises)."""
+    if tolerance is None:
+        return jnp.bool_(True)
+    if not isinstance(tolerance, jax.core.Tracer):
+        value = np.asarray(tolerance)
+        if value.shape != () or not np.isfinite(value) or value < 0:
+            raise ValueError(f"tolerance must be a finite number >= 0 (metres), got {tolerance!r}")
+    tol = jnp.asarray(tolerance)
+    return jnp.isfinite(tol) & (tol >= 0)
+
+
+def centre(points_a: jax.Array, points_b: jax.Array) -> jax.Array:
+    """(3,) midpoint of the two point sets' first points (a point of each hull), metres,
+    gradient stopped: the origin of the frame GJK iterates in. Float rounding of the
+    support points then scales with the pair's size and gap, not with its distance from
+    the world origin (a pair 1 km out would otherwise carry eps * 1 km in every support
+    product). Elementwise, not a mean: no reduction whose order a compiler may change,
+    so every caller that poses the same points iterates on the same numbers."""
+    mid = 0.5 * points_a[0] + 0.5 * points_b[0]
+    return jax.lax.stop_gradient(mid)
 
 
 def constants(points_a, points_b, tolerance):
-    """(points_a, points_b, tol) with gradients stopped: what `init` and `step` read
-    (the differentiable distance is recomputed by `finish`)."""
+    """(a, b, tol): the points moved to the pair's frame (`centre`) and the tolerance,
+    gradients stopped: what `init` and `step` read (the differentiable distance is
+    recomputed by `finish`). The default tolerance is taken at the input (world)
+    coordinates, so the stopping rule and the distance error bound stated from it
+    are those of an un-moved pair."""
     if tolerance is None:
         tolerance = default_tolerance(points_a, points_b)
     tol = jax.lax.stop_gradient(jnp.asarray(tolerance, points_a.dtype))
-    return jax.lax.stop_gradient(points_a), jax.lax.stop_gradient(points_b), tol
+    c = centre(points_a, points_b)
+    a, b = jax.lax.stop_gradient(points_a - c[None]), jax.lax.stop_gradient(points_b - c[None])
+    return a, b, tol
 
 
 def gjk_batch(
@@ -373,8 +473,8 @@ def gjk_batch(
     Returns:
       `GJKResult` with a leading (M,) axis; differentiable like `gjk`.
     """
-    points_a = jnp.asarray(points_a)
-    points_b = jnp.asarray(points_b, points_a.dtype)
+    points_a, points_b = _points(points_a, points_b, batched=True)
+    _check_iterations(iterations)
     m = points_a.shape[0]
     a, b, tol = jax.vmap(lambda x, y: constants(x, y, None))(points_a, points_b)
     stage = max(1, min(first_stage, iterations))
