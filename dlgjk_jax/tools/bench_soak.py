@@ -225,6 +225,8 @@ class _Record:
         self.rss = np.zeros((n - 1) // rss_every + 1 if rss_every and n else 0, np.int64)
 
 
+THREAD_VARIABLES = ("XLA_FLAGS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+"""Environment variables that set the threads XLA and NumPy hand work to (reported)."""
 WAITS = ("sleep", "spin")
 """How the loop waits for the next release: `sleep` (the OS wakes it; the CPU may idle,
 and a virtual machine's host may wake it late) or `spin` (busy-waits the slack on its
@@ -384,6 +386,7 @@ def soak_guard(
         "scheduling": policy,
         "gc_frozen": freeze_gc,
         "wait": wait,
+        "environment": {k: os.environ.get(k, "") for k in THREAD_VARIABLES},
         "commands_sent": int(n),
         "wall_s": wall,
         "achieved_hz": n / wall if wall > 0 else 0.0,
@@ -453,6 +456,8 @@ def format_soak(res: dict) -> str:
         f"after {res['warmup_s']:g} s warm-up",
         f"  scheduling: {res['scheduling']}; waits by {res['wait']}; gc frozen after "
         f"warm-up: {'yes' if res['gc_frozen'] else 'no'}",
+        "  environment: "
+        + (", ".join(f"{k}={v}" for k, v in res["environment"].items() if v) or "default"),
         f"  commands sent {res['commands_sent']:,} in {res['wall_s']:.1f} s "
         f"({res['achieved_hz']:.2f} Hz); allowed {res['allowed_fraction']:.1%}; exact "
         f"fallback {res['exact_fallback_fraction']:.1%}",
