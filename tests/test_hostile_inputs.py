@@ -143,13 +143,19 @@ def test_check_state_takes_lists_and_integers_with_verdicts_coal_agrees_with(rob
             assert bool(got.collision) == (d <= 0), (s, d)
 
 
-def test_complex_and_boolean_q_are_refused_by_every_batch_checker(robot):
+def test_complex_and_boolean_q_are_refused_by_every_checker(robot):
+    """A complex q lost its imaginary part in every checker (the guard too)."""
     home = robot_home(robot)[None]
+    guard = dlgjk_jax.Guard.pretrained(robot)
     for bad in (home + 0.5j, home > 0, np.array([["a"] * robot.n_joints])):
         with pytest.raises(ValueError, match="real numbers"):
             exact_check(robot, bad)
         with pytest.raises(ValueError, match="real numbers"):
             dlgjk_jax.check_path(robot, np.repeat(bad, 2, axis=0))
+        with pytest.raises(ValueError, match="real numbers"):
+            guard.allow(bad[0])
+    with pytest.raises(ValueError, match="real numbers"):
+        dlgjk_jax.forward_kinematics(robot, home + 0.5j)
 
 
 def test_train_on_a_one_arm_urdf_is_a_one_line_error(twin):

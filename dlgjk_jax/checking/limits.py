@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..robots.types import Robot
+from ..robots.types import Robot, joint_dtype
 
 LIMIT_TOLERANCE = 1e-7
 """Joint values this far (m or rad) outside a limit still count as inside: rounding of
@@ -90,26 +90,6 @@ def wrap_continuous(robot: Robot, q: np.ndarray) -> np.ndarray:
 @functools.lru_cache(maxsize=None)
 def _continuous_mask(robot: Robot) -> np.ndarray:
     return np.array([t == "continuous" for t in robot.joint_types], bool)
-
-
-def joint_dtype(dtype) -> np.dtype:
-    """The floating dtype joint values of `dtype` are checked in: the one dtype rule.
-
-    Floating dtypes stay; integers (and NumPy's default for Python numbers) become
-    float32.
-
-    Raises:
-      ValueError: complex, boolean, text or object values (a complex q would lose its
-        imaginary part silently; booleans and text are not joint values).
-    """
-    dtype = np.dtype(dtype)
-    if np.issubdtype(dtype, np.floating):
-        return dtype
-    if np.issubdtype(dtype, np.integer):
-        return np.dtype(np.float32)
-    raise ValueError(
-        f"joint values must be real numbers (float or int, SI units), got dtype {dtype}"
-    )
 
 
 def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:

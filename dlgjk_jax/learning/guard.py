@@ -24,7 +24,7 @@ from ..checking.limits import (
     wrap_continuous,
 )
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, constants, init, step
-from ..robots.types import Robot
+from ..robots.types import Robot, joint_dtype
 from .cascade import DLGJK
 from .dlnet import dense_layers
 from .grids import snap_to_axes
@@ -82,8 +82,7 @@ class Guard:
         arr = np.asarray(q)
         if arr.shape != (self.robot.n_joints,):
             raise ValueError(f"q must have shape ({self.robot.n_joints},), got {arr.shape}")
-        if not np.issubdtype(arr.dtype, np.floating):
-            arr = arr.astype(np.float32)
+        arr = arr.astype(joint_dtype(arr.dtype), copy=False)  # refuses complex q
         arr = wrap_continuous(self.robot, arr)
         if invalid_values(self.robot, arr).any():  # validate_q's rule, in q's precision
             if on_invalid == "collision":

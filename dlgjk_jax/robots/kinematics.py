@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .types import Link, Robot
+from .types import Link, Robot, joint_dtype
 
 
 def compose(first: jax.Array, second: jax.Array) -> jax.Array:
@@ -123,6 +123,7 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
     """
     q = jnp.asarray(q)
     if not jnp.issubdtype(q.dtype, jnp.floating):
+        joint_dtype(q.dtype)  # refuses complex, boolean or text values
         q = q.astype(jnp.result_type(float))
     if q.shape[-1:] != (robot.n_joints,):
         raise ValueError(f"q must have shape (..., {robot.n_joints}), got {q.shape}")

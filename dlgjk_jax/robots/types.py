@@ -235,3 +235,23 @@ def pair_problem(pair, arm_names, colliders) -> str | None:
         if not any(c.arm == s for c in colliders):
             return f"arm {s!r} has no colliders"
     return None
+
+
+def joint_dtype(dtype) -> np.dtype:
+    """The floating dtype joint values of `dtype` are checked in: the one dtype rule.
+
+    Floating dtypes stay; integers (and NumPy's default for Python numbers) become
+    float32.
+
+    Raises:
+      ValueError: complex, boolean, text or object values (a complex q would lose its
+        imaginary part silently; booleans and text are not joint values).
+    """
+    dtype = np.dtype(dtype)
+    if np.issubdtype(dtype, np.floating):
+        return dtype
+    if np.issubdtype(dtype, np.integer):
+        return np.dtype(np.float32)
+    raise ValueError(
+        f"joint values must be real numbers (float or int, SI units), got dtype {dtype}"
+    )
