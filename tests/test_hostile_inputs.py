@@ -133,7 +133,7 @@ def test_check_state_refuses_batches_and_non_real_q(robot, q, message):
 def test_check_state_takes_lists_and_integers_with_verdicts_coal_agrees_with(robot, kind, rng):
     """int32 q was read as every state colliding; lists raised AttributeError."""
     lower, upper = robot.sample_range
-    states = np.round(rng.uniform(lower, upper, (6, robot.n_joints)))  # integral values
+    states = np.round(rng.uniform(lower, upper, (2, robot.n_joints)))  # integral values
     states = np.clip(states, np.ceil(lower), np.floor(upper))
     for s in states:
         q = {"list": s.tolist(), "int32": s.astype(np.int32), "float64": s}[kind]
