@@ -34,7 +34,7 @@ from tqdm.auto import tqdm
 from ..batching import padded_chunks, padded_sizes
 from ..compilation_cache import persistent_kernel
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
-from ..robots.types import Robot
+from ..robots.types import Robot, joint_dtype
 from .colliders import (
     collider_poses,
     collider_tables,
@@ -44,7 +44,7 @@ from .colliders import (
     posed_colliders,
     used_colliders,
 )
-from .limits import joint_dtype, robot_home, validate_q, within_limits
+from .limits import robot_home, validate_q, within_limits
 
 DEFAULT_CHUNK = 16384
 """States per compiled chunk in `exact_check` (bounds memory; one compilation)."""
