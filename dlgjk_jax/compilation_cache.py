@@ -167,10 +167,9 @@ def _load_or_export(path: pathlib.Path, jitted, args, static):
         except Exception:  # not exportable here: trace it as usual (an error re-raises)
             return lambda *a: jitted(*a, **static)
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_bytes(hashlib.sha256(payload).hexdigest().encode() + payload)
-            os.replace(tmp, path)  # atomic: readers see the old file or the whole new one
+            from .files import atomic_write  # readers see the old file or the whole new one
+
+            atomic_write(path, hashlib.sha256(payload).hexdigest().encode() + payload)
         except OSError:
             pass
     return jax.jit(exported.call)

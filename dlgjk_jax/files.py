@@ -45,6 +45,13 @@ def _fsync_folder(folder: pathlib.Path) -> None:
         os.close(fd)
 
 
+def temporaries(path) -> list[pathlib.Path]:
+    """Temporary files `atomic_path` made for `path` that a killed writer left beside
+    it (remove them only while holding `path`'s lock: a live writer may own one)."""
+    path = pathlib.Path(path)
+    return sorted(path.parent.glob(f".{path.name}.*.tmp"))
+
+
 @contextlib.contextmanager
 def atomic_path(path, *, suffix: str | None = None) -> Iterator[pathlib.Path]:
     """Yield a temporary path beside `path`; on success rename it over `path`.
@@ -127,7 +134,7 @@ def exclusive_lock(target, what: str) -> Iterator[pathlib.Path]:
             f"wait for it to finish, or write to another path"
         ) from None
     try:
-        for stale in target.parent.glob(f".{target.name}.*.tmp"):  # of a killed writer
+        for stale in temporaries(target):  # of a killed writer
             stale.unlink(missing_ok=True)
         yield lock_file
     finally:

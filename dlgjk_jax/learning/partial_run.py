@@ -37,7 +37,7 @@ import zipfile
 
 import numpy as np
 
-from ..files import LockedError, atomic_path, atomic_write, exclusive_lock
+from ..files import LockedError, atomic_path, atomic_write, exclusive_lock, temporaries
 
 
 class DatasetError(ValueError):
@@ -81,7 +81,7 @@ def prepare(partial: pathlib.Path, config: dict, *, restart: bool) -> None:
       DatasetError: the folder holds a run with other settings, a damaged
         `config.json`, or files but no `config.json` (and not `restart`).
     """
-    for stale in final_temporaries(partial):  # left by a run killed while writing it
+    for stale in temporaries(partial.with_suffix(".npz")):  # of a run killed writing it
         stale.unlink(missing_ok=True)
     if restart and partial.exists():
         shutil.rmtree(partial)
@@ -96,13 +96,6 @@ def prepare(partial: pathlib.Path, config: dict, *, restart: bool) -> None:
         )
     (partial / "chunks").mkdir(parents=True, exist_ok=True)
     atomic_write(config_file, json.dumps(config, indent=1))
-
-
-def final_temporaries(partial: pathlib.Path) -> list[pathlib.Path]:
-    """Temporary files of the final `.npz` (`files.atomic_path`) that a killed run left
-    beside it (only the lock holder of process index 0 writes, or removes, them)."""
-    name = partial.with_suffix(".npz").name
-    return sorted(partial.parent.glob(f".{name}.*.tmp"))
 
 
 def check_config(partial: pathlib.Path, config: dict) -> None:
