@@ -265,6 +265,25 @@ def test_two_runs_into_one_out(coarse, coarse_data, tmp_path):
     assert_same_data(ds.dataset_path(out, coarse, "LF-RF"), coarse, coarse_data)
 
 
+def hold_locks(paths) -> subprocess.Popen:
+    """A process that holds the file locks `paths` until its stdin closes (returned
+    once it holds them)."""
+    hold = textwrap.dedent(f"""
+        import sys
+        from filelock import FileLock
+        locks = [FileLock(path, timeout=0) for path in {[str(p) for p in paths]!r}]
+        for lock in locks:
+            lock.acquire()
+        print("held", flush=True)
+        sys.stdin.read()
+    """)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", hold], stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=ENV
+    )
+    assert holder.stdout.readline() == b"held\n"
+    return holder
+
+
 def test_lock_is_per_process_index(coarse, tmp_path):
     """Another process holding index 1's lock (`NAME.partial.1.lock`) refuses index 1,
     not index 0."""
@@ -272,19 +291,8 @@ def test_lock_is_per_process_index(coarse, tmp_path):
     from dlgjk_jax.learning.partial_run import process_lock
 
     final = ds.dataset_path(tmp_path, coarse, "LF-RF")
-    lock_file = final.with_suffix(".partial.1.lock")
-    hold = textwrap.dedent(f"""
-        import sys
-        from filelock import FileLock
-        with FileLock({str(lock_file)!r}, timeout=0):
-            print("held", flush=True)
-            sys.stdin.read()
-    """)
-    holder = subprocess.Popen(
-        [sys.executable, "-c", hold], stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=ENV
-    )
+    holder = hold_locks([final.with_suffix(".partial.1.lock")])
     try:
-        assert holder.stdout.readline() == b"held\n"
         with pytest.raises(LockedError, match=r"process index 1\) is building"):
             with process_lock(final, 1):
                 pass

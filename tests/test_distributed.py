@@ -4,15 +4,13 @@ build, also after a process is SIGKILLed and the job rerun; one lock per index."
 
 import socket
 import subprocess
-import sys
-import textwrap
 
 import numpy as np
 import pytest
 
 from dlgjk_jax.learning import dataset as ds
 
-from .test_dataset import ENV, assert_same_data, dataset_args, run_cli
+from .test_dataset import assert_same_data, dataset_args, hold_locks, run_cli
 
 pytestmark = pytest.mark.slow
 TIMEOUT_S = 600
@@ -90,21 +88,8 @@ def test_copies_of_a_process_index_refuse(coarse, tmp_path):
     """A job whose process indices are all held by another run: every process refuses
     at once with one line and exit code 2."""
     final = ds.dataset_path(tmp_path, coarse, "LF-RF")
-    locks = [str(final.with_suffix(f".partial.{i}.lock")) for i in (0, 1)]
-    hold = textwrap.dedent(f"""
-        import sys
-        from filelock import FileLock
-        locks = [FileLock(path, timeout=0) for path in {locks!r}]
-        for lock in locks:
-            lock.acquire()
-        print("held", flush=True)
-        sys.stdin.read()
-    """)
-    holder = subprocess.Popen(
-        [sys.executable, "-c", hold], stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=ENV
-    )
+    holder = hold_locks([final.with_suffix(f".partial.{i}.lock") for i in (0, 1)])
     try:
-        assert holder.stdout.readline() == b"held\n"
         results = _wait(_job(coarse, tmp_path, 2))
     finally:
         holder.communicate(b"", timeout=60)
