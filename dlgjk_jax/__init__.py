@@ -35,8 +35,12 @@ from .checking.exact import CheckResult as CheckResult
 from .checking.exact import check_state as check_state
 from .checking.exact import exact_check as exact_check
 from .checking.limits import validate_q as validate_q
+from .checking.motions import MotionResult as MotionResult
+from .checking.motions import check_motions as check_motions
 from .checking.paths import PathResult as PathResult
+from .checking.paths import PathsResult as PathsResult
 from .checking.paths import check_path as check_path
+from .checking.paths import check_paths as check_paths
 from .checking.paths import demo_path as demo_path
 from .checking.repair import RepairResult as RepairResult
 from .checking.repair import repair_path as repair_path

@@ -4,7 +4,7 @@ interval per uncertified stretch, and every certified segment free by coal."""
 import numpy as np
 import pytest
 
-from dlgjk_jax.checking import paths
+from dlgjk_jax.checking import motions, paths
 from dlgjk_jax.testing import coal_pair_distances
 
 ON_SEGMENT_M = 1e-5  # a float32 midpoint lies this close (m or rad) to its float64 segment
@@ -25,12 +25,14 @@ ROUND_BOUND = 3  # exact_check calls on midpoints
 
 
 class CountingCheck:
-    """Wraps `exact_check`: records the states and verdicts of every call."""
+    """Wraps `exact_check` where paths and motions call it: records the states and
+    verdicts of every call."""
 
     def __init__(self, monkeypatch):
         self.exact_check = paths.exact_check
         self.calls = []  # (states (n, n_joints), collision (n,))
         monkeypatch.setattr(paths, "exact_check", self)
+        monkeypatch.setattr(motions, "exact_check", self)
 
     def __call__(self, robot, q, **kwargs):
         res = self.exact_check(robot, q, **kwargs)

@@ -6,6 +6,7 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax.checking import paths
+from dlgjk_jax.robots.kinematics import motion_bounds
 
 
 def collider_points(robot, q):
@@ -19,7 +20,7 @@ def collider_points(robot, q):
 
 
 def test_motion_bound_holds_along_segments(robot, rng):
-    rho = paths.motion_bounds(robot)
+    rho = motion_bounds(robot)
     for _ in range(20):
         q0 = rng.uniform(robot.lower, robot.upper)
         q1 = np.clip(q0 + rng.normal(scale=0.05, size=q0.shape), robot.lower, robot.upper)

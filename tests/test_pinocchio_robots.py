@@ -16,7 +16,7 @@ pin = pytest.importorskip(
 )
 
 import dlgjk_jax  # noqa: E402
-from dlgjk_jax.checking.paths import DISTANCE_ABSOLUTE_ERROR, DISTANCE_RELATIVE_ERROR  # noqa: E402
+from dlgjk_jax.checking.motions import DISTANCE_ABSOLUTE_ERROR, DISTANCE_RELATIVE_ERROR  # noqa: E402
 from dlgjk_jax.robots import examples  # noqa: E402
 from dlgjk_jax.testing import PinocchioReference  # noqa: E402
 from dlgjk_jax.tools.bench import VERDICT_TOLERANCE_M  # noqa: E402

@@ -1,27 +1,16 @@
-"""Checks of planned paths `(T, n_joints)`: per state, and certified between states.
+"""Checks of planned paths: one `(T, n_joints)` path, or a batch `(B, T, n_joints)`.
 
 State mode (the paper's Fig. 18): every state is checked (by `DLGJK` when given,
 else by `exact_check`), reporting per-state verdicts, the first colliding index and
 the GJK calls per pair.
 
 Segment mode (beyond the paper): a planned path moves continuously, here linearly in
-joint space, between its states. Along a segment from q0 to q1 no collider point of
-arm x moves by more than
-
-    M_x = sum_k |q1_k - q0_k| * rho_k,
-
-over the joints k of arm x, with rho_k = 1 for a prismatic joint and, for a revolute
-joint, a bound on the distance of the arm's collider points from its axis at any
-configuration (`motion_bounds`). Distances are 1-Lipschitz in such motions, so for the
-pair (a, b) and t in [0, 1], d(t) >= max(d0 - M t, d1 - M (1 - t)) >= (d0 + d1 - M) / 2
-with M = M_a + M_b. A segment is certified free when d0 + d1 > M (with the distances'
-error bounds subtracted); otherwise it is split at its midpoint (checked exactly),
-down to `resolution`, and segments that still cannot be certified are reported. A
-segment with a colliding end state or midpoint is not free: it is reported at once,
-with what was left of it uncertified, and not split further. Each round checks the
-midpoints of all segments in one `exact_check`, padded to the fixed sizes of
-`batching.padded_chunks` and streamed in chunks no larger than the path's own batch:
-each size compiles once, and no round compiles one larger than the path did.
+joint space, between its states, and each segment is a motion certified by
+`motions.certify_motions` (the motion bound and bisection). The segments of every
+path of a batch are certified together: one `exact_check` of all states, then one per
+bisection round over all open pieces of all paths, padded to the fixed sizes of
+`batching.padded_chunks` and streamed in chunks no larger than the batch's own: each
+size compiles once, and no round compiles one larger than the states did.
 """
 
 from __future__ import annotations
@@ -32,19 +21,16 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..batching import padded_size
-from ..geometry.gjk_distance import RELATIVE_GAP_EPS
-from ..robots.kinematics import motion_bounds
 from ..robots.types import Robot
 from .exact import DEFAULT_CHUNK, exact_check
-from .limits import robot_home, validate_q, wrap_continuous
+from .limits import robot_home, validate_q
+from .motions import DEFAULT_RESOLUTION, certified_clearance, certify_motions, check_resolution
 
-DISTANCE_RELATIVE_ERROR = RELATIVE_GAP_EPS * float(np.finfo(np.float32).eps)
-"""GJK's relative gap criterion in float32 (gjk.RELATIVE_GAP_EPS * eps)."""
-DISTANCE_ABSOLUTE_ERROR = 1e-4
-"""Absolute allowance (m) for float32 GJK tolerance and pose rounding."""
 
 
 class PathResult(NamedTuple):
+    """Verdicts for one path of T states (`check_path`)."""
+
     collision: np.ndarray
     """(T,) bool per state."""
     first_collision: int | None
@@ -59,6 +45,27 @@ class PathResult(NamedTuple):
     certified: bool = True
     """Every "free" state verdict holds for the configuration as given (False only
     with a `DLGJK` built with `trust="grid-only"`)."""
+
+
+class PathsResult(NamedTuple):
+    """Verdicts for a batch of B paths of T states each (`check_paths`)."""
+
+    collision: np.ndarray
+    """(B, T) bool per state."""
+    first_collision: np.ndarray
+    """(B,) int index of each path's first colliding state, -1 where none collides."""
+    gjk_calls: np.ndarray
+    """(n_pairs,) states sent to GJK per pair, all paths together."""
+    segment_certified: np.ndarray | None
+    """(B, T - 1) bool, segment mode: the motion from state i to i + 1 of path b is
+    certified free."""
+    uncertified: list
+    """Segment mode: (b, i, t0, t1) parameter intervals of segment i of path b left
+    uncertified, sorted; touching intervals of one segment are merged."""
+    free: np.ndarray
+    """(B,) bool: no state collides and, in segment mode, every segment is certified."""
+    certified: bool = True
+    """As `PathResult.certified`."""
 
 
 def demo_path(robot: Robot, n_states: int = 800) -> np.ndarray:
@@ -76,88 +83,90 @@ def demo_path(robot: Robot, n_states: int = 800) -> np.ndarray:
     return np.clip(q, robot.lower, robot.upper)
 
 
-def _pair_motion(robot: Robot, pairs, dq: np.ndarray) -> np.ndarray:
-    """(S, n_pairs) bound M on relative collider motion of each pair over segments dq (S, n)."""
-    moved = np.abs(dq) * motion_bounds(robot)
-    per_arm = moved @ robot.arm_joints().T.astype(moved.dtype)
-    idx = np.array([[robot.arm_index(a), robot.arm_index(b)] for a, b in pairs])
-    return per_arm[:, idx[:, 0]] + per_arm[:, idx[:, 1]]
+def check_paths(
+    robot: Robot,
+    paths,
+    *,
+    checker=None,
+    segments: bool = True,
+    resolution: float = DEFAULT_RESOLUTION,
+    on_invalid: str = "raise",
+    progress: bool = False,
+) -> PathsResult:
+    """Check a batch of planned paths in one call (a planner's candidate set, the
+    rollouts of sampling-based MPC).
 
-
-def certified_clearance(distance, collision) -> np.ndarray:
-    """float64 lower bound (m) on the true distance from `exact_check`'s float32
-    `distance` (..., any shape) and `collision`: -inf where colliding."""
-    d = np.where(collision, -np.inf, distance.astype(np.float64))
-    return d * (1 - DISTANCE_RELATIVE_ERROR) - DISTANCE_ABSOLUTE_ERROR
-
-
-def _merged(intervals) -> list:
-    """(i, t0, t1) intervals sorted, those of one segment i that touch or overlap merged."""
-    out = []
-    for i, t0, t1 in sorted(intervals):
-        if out and out[-1][0] == i and t0 <= out[-1][2]:
-            out[-1] = (i, out[-1][1], max(out[-1][2], t1))
-        else:
-            out.append((i, t0, t1))
-    return out
-
-
-def _certify_segments(
-    robot: Robot, raw: np.ndarray, lower: np.ndarray, *, resolution: float, size: int, bar
-) -> tuple[np.ndarray, list]:
-    """Bisection of every segment of a path at once, one `exact_check` per round.
+    All B * T states go to one `exact_check` (or `checker.check`), and in segment mode
+    all B * (T - 1) segments are certified together (`motions.certify_motions`): no
+    Python loop over paths.
 
     Args:
       robot: the robot.
-      raw: (T, n_joints) float64 states as given (continuous joints unwrapped), SI units.
-      lower: (T, n_pairs) float64 `certified_clearance` of the states, metres.
-      resolution: smallest segment (max joint change, m or rad) to split further.
-      size: the largest `exact_check` chunk of a round (`batching.padded_chunks`).
-      bar: a tqdm bar counting the work items of each round.
+      paths: (B, T, n_joints) joint values, SI units (m, rad), T >= 1.
+      checker: a `DLGJK` for the state verdicts (default: `exact_check`).
+      segments: certify the motion between consecutive states (default True).
+      resolution: smallest segment piece (largest joint change, m or rad) to split.
+      on_invalid: `"raise"` or `"collision"` (see `checking.limits.validate_q`).
+      progress: progress bars on stderr.
 
     Returns:
-      (certified, uncertified): (T - 1,) bool, and the (i, t0, t1) intervals of the
-      segments not certified, merged and sorted.
+      `PathsResult`.
+
+    Raises:
+      ValueError: a shape other than (B, T, n_joints), no states, a bad resolution, or
+        invalid values with `on_invalid="raise"`.
     """
-    pairs = robot.pairs
-    seg = np.arange(len(raw) - 1)
-    # work items: (segment index, t0, t1, q0, q1, d0, d1)
-    todo = (seg, np.zeros(len(seg)), np.ones(len(seg)), raw[:-1], raw[1:], lower[:-1], lower[1:])
-    certified = np.ones(len(seg), bool)
-    uncertified = []
+    states = validate_q(robot, paths, on_invalid=on_invalid)  # continuous joints wrapped
+    if states.ndim != 3:
+        raise ValueError(f"paths must have shape (B, T, {robot.n_joints}), got {states.shape}")
+    if states.shape[0] == 0 or states.shape[1] == 0:
+        raise ValueError(f"paths of shape {states.shape} hold no states: nothing to check")
+    check_resolution(resolution)
+    n_paths, n_states = states.shape[:2]
+    flat = states.reshape(-1, robot.n_joints).astype(np.float32)
+    if checker is not None:
+        res = checker.check(flat, on_invalid=on_invalid, progress=progress)
+        calls = np.asarray(res.gjk_states)
+        trusted = bool(res.certified)
+    else:
+        res = exact_check(robot, flat, on_invalid=on_invalid, progress=progress)
+        calls = np.full(len(robot.pairs), len(flat))
+        trusted = True
+    collision = np.asarray(res.collision).reshape(n_paths, n_states)
+    first = np.where(collision.any(1), collision.argmax(1), -1)
+    if not segments:
+        return PathsResult(collision, first, calls, None, [], ~collision.any(1), trusted)
 
-    def report(items):  # the items' segments are not certified; their intervals are listed
-        s, t0, t1 = items[:3]
-        certified[s] = False
-        uncertified.extend(zip(s.tolist(), t0.tolist(), t1.tolist(), strict=True))
+    if checker is not None:
+        res = exact_check(robot, flat, on_invalid=on_invalid, progress=progress)
+    lower = certified_clearance(res.pair_distance, res.pair_collision)
+    lower = lower.reshape(n_paths, n_states, -1)
+    # The motion between states is the straight line between the values as given
+    # (continuous joints unwrapped: 3.1 -> 3.2 rad is a short turn, not a long one),
+    # in float64; the midpoints are wrapped before they are cast to float32.
+    raw = np.asarray(paths, np.float64)
 
-    while len(todo[0]):
-        bar.update(len(todo[0]))
-        s, t0, t1, q0, q1, d0, d1 = todo
-        ok = np.all(d0 + d1 > _pair_motion(robot, pairs, q1 - q0), axis=1)
-        small = np.abs(q1 - q0).max(1) <= resolution
-        # An end that collides (or is invalid) is never certified: splitting cannot help.
-        blocked = ~np.all(np.isfinite(d0) & np.isfinite(d1), axis=1)
-        split = ~ok & ~small & ~blocked
-        report([x[~ok & ~split] for x in todo])
-        if not split.any():
-            break
-        s, t0, t1, q0, q1, d0, d1 = todo = tuple(x[split] for x in todo)
-        mid = (q0 + q1) / 2
-        mid32 = wrap_continuous(robot, mid).astype(np.float32)  # wrap before the cast
-        r = exact_check(robot, mid32, on_invalid="collision", chunk_size=size)
-        dm = certified_clearance(r.pair_distance, r.pair_collision)
-        # A midpoint that collides shows its segment is not free: what is left of the
-        # segment is reported, and none of it is split further.
-        dead = np.isin(s, s[~np.all(np.isfinite(dm), axis=1)])
-        report([x[dead] for x in todo])
-        s, t0, t1, q0, q1, d0, d1, mid, dm = (x[~dead] for x in (*todo, mid, dm))
-        tm = (t0 + t1) / 2
-        todo = tuple(
-            np.concatenate(pair)
-            for pair in ((s, s), (t0, tm), (tm, t1), (q0, mid), (mid, q1), (d0, dm), (dm, d1))
-        )
-    return certified, _merged(uncertified)
+    def segment_ends(x, end):  # (B, T, ...) -> (B * (T - 1), ...): starts or ends
+        x = x[:, 1:] if end else x[:, :-1]
+        return x.reshape((-1,) + x.shape[2:])
+
+    bar = tqdm(desc="segments", unit="segment", disable=not progress, leave=False)
+    ok, pieces = certify_motions(
+        robot,
+        segment_ends(raw, False),
+        segment_ends(raw, True),
+        segment_ends(lower, False),
+        segment_ends(lower, True),
+        resolution=resolution,
+        size=padded_size(len(flat), DEFAULT_CHUNK),
+        bar=bar,
+    )
+    bar.close()
+    per_path = max(n_states - 1, 1)
+    ok = ok.reshape(n_paths, n_states - 1) & ~collision[:, :-1] & ~collision[:, 1:]
+    uncertified = [(k // per_path, k % per_path, t0, t1) for k, t0, t1 in pieces]
+    free = ~collision.any(1) & ok.all(1)
+    return PathsResult(collision, first, calls, ok, uncertified, free, trusted)
 
 
 def check_path(
@@ -166,11 +175,11 @@ def check_path(
     *,
     checker=None,
     segments: bool = False,
-    resolution: float = 1e-3,
+    resolution: float = DEFAULT_RESOLUTION,
     on_invalid: str = "raise",
     progress: bool = False,
 ) -> PathResult:
-    """Check a planned path.
+    """Check one planned path (`check_paths` for a batch of one).
 
     Args:
       robot: the robot.
@@ -184,38 +193,26 @@ def check_path(
     Returns:
       `PathResult`.
     """
-    states = validate_q(robot, path, on_invalid=on_invalid)  # continuous joints wrapped
-    if states.ndim != 2:
-        raise ValueError(f"path must have shape (T, {robot.n_joints}), got {states.shape}")
-    if len(states) == 0:
+    shape = np.shape(path)
+    if len(shape) != 2:
+        raise ValueError(f"path must have shape (T, {robot.n_joints}), got {shape}")
+    if shape[0] == 0:
         raise ValueError("the path has no states: nothing to check")
-    q = states.astype(np.float32)
-    pairs = robot.pairs
-    if checker is not None:
-        res = checker.check(q, on_invalid=on_invalid, progress=progress)
-        calls = np.asarray(res.gjk_states)
-        trusted = bool(res.certified)
-    else:
-        res = exact_check(robot, q, on_invalid=on_invalid, progress=progress)
-        calls = np.full(len(pairs), len(q))
-        trusted = True
-    hits = np.flatnonzero(res.collision)
-    first = int(hits[0]) if len(hits) else None
-    if not segments:
-        return PathResult(res.collision, first, calls, None, [], trusted)
-
-    exact = (
-        res if checker is None else exact_check(robot, q, on_invalid=on_invalid, progress=progress)
+    res = check_paths(
+        robot,
+        np.asarray(path)[None],
+        checker=checker,
+        segments=segments,
+        resolution=resolution,
+        on_invalid=on_invalid,
+        progress=progress,
     )
-    lower = certified_clearance(exact.pair_distance, exact.pair_collision)
-    # The motion between states is the straight line between the values as given
-    # (continuous joints unwrapped: 3.1 -> 3.2 rad is a short turn, not a long one),
-    # in float64; the midpoints are wrapped before they are cast to float32.
-    raw = np.asarray(path, np.float64)
-    bar = tqdm(desc="segments", unit="segment", disable=not progress, leave=False)
-    certified, uncertified = _certify_segments(
-        robot, raw, lower, resolution=resolution, size=padded_size(len(q), DEFAULT_CHUNK), bar=bar
+    first = int(res.first_collision[0])
+    return PathResult(
+        res.collision[0],
+        None if first < 0 else first,
+        res.gjk_calls,
+        None if res.segment_certified is None else res.segment_certified[0],
+        [(i, t0, t1) for _, i, t0, t1 in res.uncertified],
+        res.certified,
     )
-    bar.close()
-    certified &= ~res.collision[:-1] & ~res.collision[1:]
-    return PathResult(res.collision, first, calls, certified, uncertified, trusted)

@@ -35,7 +35,7 @@ from ..robots.types import Robot
 from .colliders import collider_tables, pair_tables, posed_colliders, used_colliders
 from .exact import exact_check
 from .limits import validate_q
-from .paths import certified_clearance
+from .motions import certified_clearance
 
 
 class RepairResult(NamedTuple):

@@ -1,0 +1,186 @@
+"""Batched motion and path checks: `check_motions` (N motions) and `check_paths`
+(B paths), judged by coal on four_arm and by Pinocchio + coal on Baxter's original
+geometry, and batched end to end (the number of `exact_check` calls does not grow with
+the batch)."""
+
+import numpy as np
+import pytest
+
+from dlgjk_jax.checking import motions, paths
+from dlgjk_jax.checking.limits import robot_home
+from dlgjk_jax.robots import examples
+from dlgjk_jax.testing import PinocchioReference, coal_pair_distances
+
+JUDGE_STATES = 40  # interpolated states per certified motion that the reference checks
+STEP_RAD = 0.25  # largest joint change of the random motions (a planner's step)
+CONTACT_M = 2e-3  # coal distances within this of 0 are too close to call either way
+
+# A motion between two free four_arm states whose middle collides (RF and RS
+# penetrate by 5 cm at t = 0.2, by coal), from tests/test_path_segments.py.
+START = [0.242, -0.147, -0.887, -1.371, 0.49, 1.397, 1.19, 0.653,
+         0.388, 1.21, 0.428, 0.991, 0.171, -1.253, 0.003, -0.017]  # fmt: skip
+END = [0.376, -1.306, -1.182, 1.448, 0.437, 0.981, -0.99, -1.31,
+       0.136, -0.196, -0.906, 0.753, 0.448, 0.842, -1.366, -0.67]  # fmt: skip
+
+
+def random_motions(robot, rng, n):
+    """(n, n_joints) starts and ends: uniform starts, ends a step away, within limits."""
+    lo, hi = robot.sample_range
+    q0 = rng.uniform(lo, hi, (n, robot.n_joints))
+    q1 = np.clip(q0 + rng.uniform(-STEP_RAD, STEP_RAD, q0.shape), lo, hi)
+    return q0, q1
+
+
+def along(q0, q1, n=JUDGE_STATES):
+    """(n, n_joints) states on the straight motion q0 -> q1, ends included."""
+    t = np.linspace(0, 1, n)[:, None]
+    return q0 + t * (q1 - q0)
+
+
+class CountingCheck:
+    """Counts `exact_check` calls where motions and paths make them."""
+
+    def __init__(self, monkeypatch):
+        self.exact_check, self.calls = motions.exact_check, 0
+        monkeypatch.setattr(motions, "exact_check", self)
+        monkeypatch.setattr(paths, "exact_check", self)
+
+    def __call__(self, robot, q, **kwargs):
+        self.calls += 1
+        return self.exact_check(robot, q, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def four_arm_motions(robot):
+    q0, q1 = random_motions(robot, np.random.default_rng(3), 48)
+    return q0, q1, motions.check_motions(robot, q0, q1)
+
+
+def test_certified_motions_are_free_by_coal(robot, four_arm_motions):
+    q0, q1, res = four_arm_motions
+    done = np.flatnonzero(res.certified)
+    assert 0 < len(done) < len(q0)  # some certified, some not: the test can fail
+    for i in done:
+        clearance = [coal_pair_distances(robot, s).min() for s in along(q0[i], q1[i])]
+        assert min(clearance) > 0, i
+
+
+def test_motions_with_a_colliding_end_are_not_certified_and_named(robot, four_arm_motions):
+    q0, q1, res = four_arm_motions
+    ends = np.array([[coal_pair_distances(robot, s).min() for s in (a, b)] for a, b in zip(q0, q1)])
+    hit = (ends < -CONTACT_M).any(1)
+    assert hit.any()
+    assert not res.certified[hit].any()
+    assert res.collision[ends < -CONTACT_M].all()  # the end states' own verdicts
+    listed = {i for i, _, _ in res.uncertified}
+    assert listed == set(np.flatnonzero(~res.certified).tolist())
+    assert all(0 <= t0 < t1 <= 1 for _, t0, t1 in res.uncertified)
+
+
+def test_a_motion_colliding_between_free_ends_is_not_certified(robot):
+    q0, q1 = np.array([START]), np.array([END])
+    assert coal_pair_distances(robot, q0[0] + 0.2 * (q1[0] - q0[0])).min() < 0
+    assert max(coal_pair_distances(robot, q).min() for q in (q0[0], q1[0])) > 0
+    res = motions.check_motions(robot, q0, q1)
+    assert not res.collision.any() and not res.certified[0]
+    (i, t0, t1), *_ = res.uncertified
+    assert i == 0 and t0 <= 0.2 <= t1
+
+
+def test_the_rounds_do_not_grow_with_the_batch(robot, monkeypatch):
+    """Batched end to end: one exact_check for the ends and one per bisection round,
+    for one motion or for 64 copies of it."""
+    q0, q1 = np.array([START]), np.array([END])
+    counter = CountingCheck(monkeypatch)
+    one = motions.check_motions(robot, q0, q1)
+    single = counter.calls
+    counter.calls = 0
+    many = motions.check_motions(robot, np.repeat(q0, 64, 0), np.repeat(q1, 64, 0))
+    assert counter.calls == single
+    assert not many.certified.any()
+    assert [t for _, *t in many.uncertified if _ == 63] == [t for _, *t in one.uncertified]
+
+
+def test_check_paths_judged_by_coal(robot):
+    """Three paths of 12 states: first collisions equal coal's, wherever coal is clear
+    of contact, and every certified segment free by coal at dense samples."""
+    rng = np.random.default_rng(5)
+    starts, ends = random_motions(robot, rng, 3)
+    ends = np.clip(starts + 4 * (ends - starts), robot.lower, robot.upper)  # longer paths
+    batch = np.stack([along(a, b, 12) for a, b in zip(starts, ends)])
+    res = paths.check_paths(robot, batch)
+    assert res.collision.shape == (3, 12) and res.segment_certified.shape == (3, 11)
+    coal = np.array([[coal_pair_distances(robot, s).min() for s in p] for p in batch])
+    clear = np.abs(coal) > CONTACT_M
+    assert (res.collision[clear] == (coal[clear] < 0)).all()
+    for b in range(3):
+        hits = np.flatnonzero(res.collision[b])
+        assert res.first_collision[b] == (hits[0] if len(hits) else -1)
+        assert res.free[b] == (not hits.size and res.segment_certified[b].all())
+        for i in np.flatnonzero(res.segment_certified[b]):
+            assert min(coal_pair_distances(robot, s).min() for s in along(*batch[b, i : i + 2])) > 0
+    assert {(b, i) for b, i, _, _ in res.uncertified} == set(
+        zip(*np.nonzero(~res.segment_certified), strict=True)
+    )
+
+
+def test_check_paths_agrees_with_check_path_per_path(robot):
+    """The batch gives each path what it gets alone (the same bisection, batched)."""
+    rng = np.random.default_rng(6)
+    starts, ends = random_motions(robot, rng, 4)
+    batch = np.stack([along(a, b, 6) for a, b in zip(starts, ends)])
+    res = paths.check_paths(robot, batch)
+    for b in range(4):
+        one = paths.check_path(robot, batch[b], segments=True)
+        assert (one.segment_certified == res.segment_certified[b]).all()
+        assert one.uncertified == [(i, t0, t1) for k, i, t0, t1 in res.uncertified if k == b]
+
+
+@pytest.mark.parametrize(
+    "q0, q1, match",
+    [
+        (np.zeros((3, 16)), np.zeros((2, 16)), "shape"),
+        (np.zeros(16), np.zeros(16), "shape"),
+        (np.zeros((1, 15)), np.zeros((1, 15)), "joint"),
+    ],
+)
+def test_check_motions_refuses_bad_shapes(robot, q0, q1, match):
+    with pytest.raises(ValueError, match=match):
+        motions.check_motions(robot, q0, q1)
+
+
+@pytest.mark.parametrize("resolution", [0, -1e-3, float("nan"), float("inf"), "fine"])
+def test_a_bad_resolution_is_refused(robot, resolution):
+    q = robot_home(robot)[None]
+    with pytest.raises(ValueError, match="resolution"):
+        motions.check_motions(robot, q, q, resolution=resolution)
+    with pytest.raises(ValueError, match="resolution"):
+        paths.check_paths(robot, q[None], resolution=resolution)
+
+
+def test_nan_motions_raise_or_are_not_certified(robot):
+    q0 = np.array([START, START])
+    q1 = np.array([START, END])
+    q1[1, 3] = np.nan
+    with pytest.raises(ValueError, match="invalid joint value nan for LS.wrist"):
+        motions.check_motions(robot, q0, q1)
+    res = motions.check_motions(robot, q0, q1, on_invalid="collision")
+    assert res.certified[0] and not res.certified[1] and res.collision[1, 1]
+    with pytest.raises(ValueError, match="hold no states"):
+        paths.check_paths(robot, np.zeros((2, 0, 16)))
+
+
+@pytest.mark.slow
+def test_baxter_certified_motions_are_free_on_the_original_geometry():
+    """The independent judge of a URDF robot: Pinocchio's kinematics and coal on the
+    URDF's own collision meshes (our hulls enclose them: what we certify, they clear)."""
+    baxter = examples.example_robot("baxter")
+    judge = PinocchioReference(baxter, geometry="original")
+    q0, q1 = random_motions(baxter, np.random.default_rng(7), 64)
+    res = motions.check_motions(baxter, q0, q1)
+    done = np.flatnonzero(res.certified)
+    assert 0 < len(done) < len(q0)
+    dense = np.concatenate([along(q0[i], q1[i], 20) for i in done])
+    assert not judge.collisions(dense).any()
+    ends = judge.collisions(np.concatenate([q0, q1])).any(1).reshape(2, -1).T
+    assert not res.certified[ends.any(1)].any()
