@@ -67,7 +67,8 @@ def test_certified_motions_are_free_by_coal(robot, four_arm_motions):
 
 def test_motions_with_a_colliding_end_are_not_certified_and_named(robot, four_arm_motions):
     q0, q1, res = four_arm_motions
-    ends = np.array([[coal_pair_distances(robot, s).min() for s in (a, b)] for a, b in zip(q0, q1)])
+    pairs = zip(q0, q1, strict=True)
+    ends = np.array([[coal_pair_distances(robot, s).min() for s in (a, b)] for a, b in pairs])
     hit = (ends < -CONTACT_M).any(1)
     assert hit.any()
     assert not res.certified[hit].any()
@@ -107,7 +108,7 @@ def test_check_paths_judged_by_coal(robot):
     rng = np.random.default_rng(5)
     starts, ends = random_motions(robot, rng, 3)
     ends = np.clip(starts + 4 * (ends - starts), robot.lower, robot.upper)  # longer paths
-    batch = np.stack([along(a, b, 12) for a, b in zip(starts, ends)])
+    batch = np.stack([along(a, b, 12) for a, b in zip(starts, ends, strict=True)])
     res = paths.check_paths(robot, batch)
     assert res.collision.shape == (3, 12) and res.segment_certified.shape == (3, 11)
     coal = np.array([[coal_pair_distances(robot, s).min() for s in p] for p in batch])
@@ -128,7 +129,7 @@ def test_check_paths_agrees_with_check_path_per_path(robot):
     """The batch gives each path what it gets alone (the same bisection, batched)."""
     rng = np.random.default_rng(6)
     starts, ends = random_motions(robot, rng, 4)
-    batch = np.stack([along(a, b, 6) for a, b in zip(starts, ends)])
+    batch = np.stack([along(a, b, 6) for a, b in zip(starts, ends, strict=True)])
     res = paths.check_paths(robot, batch)
     for b in range(4):
         one = paths.check_path(robot, batch[b], segments=True)

@@ -27,7 +27,6 @@ from .limits import robot_home, validate_q
 from .motions import DEFAULT_RESOLUTION, certified_clearance, certify_motions, check_resolution
 
 
-
 class PathResult(NamedTuple):
     """Verdicts for one path of T states (`check_path`)."""
 
