@@ -60,6 +60,7 @@ def test_certified_motions_are_free_by_coal(robot, four_arm_motions):
     q0, q1, res = four_arm_motions
     done = np.flatnonzero(res.certified)
     assert 0 < len(done) < len(q0)  # some certified, some not: the test can fail
+    assert not res.colliding[done].any()
     for i in done:
         clearance = [coal_pair_distances(robot, s).min() for s in along(q0[i], q1[i])]
         assert min(clearance) > 0, i
@@ -84,6 +85,7 @@ def test_a_motion_colliding_between_free_ends_is_not_certified(robot):
     assert max(coal_pair_distances(robot, q).min() for q in (q0[0], q1[0])) > 0
     res = motions.check_motions(robot, q0, q1)
     assert not res.collision.any() and not res.certified[0]
+    assert res.colliding[0]  # a midpoint was found colliding, not only uncertified
     (i, t0, t1), *_ = res.uncertified
     assert i == 0 and t0 <= 0.2 <= t1
 

@@ -56,6 +56,9 @@ class MotionResult(NamedTuple):
     """(N,) bool: the whole motion, both ends included, is certified free."""
     collision: np.ndarray
     """(N, 2) bool: exact verdict of the start and the end state."""
+    colliding: np.ndarray
+    """(N,) bool: an end or a checked point between them collides (`exact_check`): the
+    motion is known to collide, not only uncertified."""
     uncertified: list
     """(i, t0, t1) parameter intervals of motion i left uncertified, sorted; touching
     intervals of one motion are merged. Empty for every certified motion."""
@@ -111,13 +114,15 @@ def certify_motions(
       bar: a tqdm bar counting the pieces of each round, or None.
 
     Returns:
-      (certified, uncertified): (N,) bool, and the (i, t0, t1) intervals of the
-      motions not certified, merged and sorted.
+      (certified, uncertified, colliding): (N,) bool; the (i, t0, t1) intervals of
+      the motions not certified, merged and sorted; (N,) bool, an end or a midpoint of
+      the motion collides.
     """
     n = len(q0)
     # work items: (motion index, t0, t1, q0, q1, d0, d1)
     todo = (np.arange(n), np.zeros(n), np.ones(n), q0, q1, d0, d1)
     certified = np.ones(n, bool)
+    colliding = np.zeros(n, bool)
     uncertified = []
 
     def report(items):  # the items' motions are not certified; their intervals are listed
@@ -134,6 +139,7 @@ def certify_motions(
         # An end that collides (or is invalid) is never certified: splitting cannot help.
         blocked = ~np.all(np.isfinite(da) & np.isfinite(db), axis=1)
         split = ~ok & ~small & ~blocked
+        colliding[s[blocked]] = True
         report([x[~ok & ~split] for x in todo])
         if not split.any():
             break
@@ -145,6 +151,7 @@ def certify_motions(
         # A midpoint that collides shows its motion is not free: what is left of the
         # motion is reported, and none of it is split further.
         dead = np.isin(s, s[~np.all(np.isfinite(dm), axis=1)])
+        colliding[s[dead]] = True
         report([x[dead] for x in todo])
         s, t0, t1, a, b, da, db, mid, dm = (x[~dead] for x in (*todo, mid, dm))
         tm = (t0 + t1) / 2
@@ -152,7 +159,7 @@ def certify_motions(
             np.concatenate(halves)
             for halves in ((s, s), (t0, tm), (tm, t1), (a, mid), (mid, b), (da, dm), (dm, db))
         )
-    return certified, _merged(uncertified)
+    return certified, _merged(uncertified), colliding
 
 
 def end_clearances(robot: Robot, states: np.ndarray, *, on_invalid: str, progress=False):
@@ -214,7 +221,7 @@ def check_motions(
     )
     raw0, raw1 = (np.asarray(x, np.float64) for x in (q0, q1))
     bar = tqdm(desc="motions", unit="piece", disable=not progress, leave=False)
-    certified, uncertified = certify_motions(
+    certified, uncertified, colliding = certify_motions(
         robot,
         raw0,
         raw1,
@@ -226,7 +233,7 @@ def check_motions(
     )
     bar.close()
     ends = np.stack([collision[:n], collision[n:]], axis=1)
-    return MotionResult(certified & ~ends.any(1), ends, uncertified)
+    return MotionResult(certified & ~ends.any(1), ends, colliding | ends.any(1), uncertified)
 
 
 def check_resolution(resolution) -> None:

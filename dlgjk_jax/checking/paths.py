@@ -150,7 +150,7 @@ def check_paths(
         return x.reshape((-1,) + x.shape[2:])
 
     bar = tqdm(desc="segments", unit="segment", disable=not progress, leave=False)
-    ok, pieces = certify_motions(
+    ok, pieces, _ = certify_motions(
         robot,
         segment_ends(raw, False),
         segment_ends(raw, True),
