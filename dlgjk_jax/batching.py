@@ -5,6 +5,10 @@ sizes: the smallest `64 * 4**k` at or above the batch, capped at the caller's ch
 Within a chunk of 16,384 that is five sizes (64, 256, 1,024, 4,096, 16,384), so each
 kernel compiles at most five times and never again in steady state. Bigger batches
 are streamed in full chunks, the last one padded.
+
+Latency-bound callers that check a handful of items at a time (a planner asking
+about one motion) may pad to `TINY` instead (`latency_chunk`): one more compiled
+size, used only by them.
 """
 
 from __future__ import annotations
@@ -13,6 +17,8 @@ SMALLEST = 64
 """The smallest padded batch."""
 GROWTH = 4
 """Ratio between consecutive padded sizes."""
+TINY = 8
+"""The padded batch of `latency_chunk` for at most this many items."""
 
 
 def padded_size(n: int, chunk: int) -> int:
@@ -47,3 +53,9 @@ def padded_chunks(n: int, chunk: int) -> list[tuple[int, int, int]]:
     if n <= chunk:
         return [(0, n, padded_size(n, chunk))]
     return [(start, min(start + chunk, n), chunk) for start in range(0, n, chunk)]
+
+
+def latency_chunk(n: int, chunk: int) -> int:
+    """The chunk a latency-bound caller passes for a batch of `n` items: `TINY` when
+    n <= TINY (padding one item to 64 costs 64 items of work), else `chunk`."""
+    return min(TINY, chunk) if n <= TINY else chunk

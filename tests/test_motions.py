@@ -91,17 +91,18 @@ def test_a_motion_colliding_between_free_ends_is_not_certified(robot):
 
 
 def test_the_rounds_do_not_grow_with_the_batch(robot, monkeypatch):
-    """Batched end to end: one exact_check for the ends and one per bisection round,
-    for one motion or for 64 copies of it."""
+    """Batched end to end: one exact_check for the ends and one per round, for 64
+    copies of a motion or for 256 (both bisected: the pieces fill the padded batch)."""
     q0, q1 = np.array([START]), np.array([END])
     counter = CountingCheck(monkeypatch)
-    one = motions.check_motions(robot, q0, q1)
-    single = counter.calls
+    few = motions.check_motions(robot, np.repeat(q0, 64, 0), np.repeat(q1, 64, 0))
+    rounds = counter.calls
     counter.calls = 0
-    many = motions.check_motions(robot, np.repeat(q0, 64, 0), np.repeat(q1, 64, 0))
-    assert counter.calls == single
-    assert not many.certified.any()
-    assert [t for _, *t in many.uncertified if _ == 63] == [t for _, *t in one.uncertified]
+    many = motions.check_motions(robot, np.repeat(q0, 256, 0), np.repeat(q1, 256, 0))
+    assert counter.calls == rounds
+    assert not many.certified.any() and many.colliding.all()
+    first = [t for i, *t in few.uncertified if i == 0]
+    assert [t for i, *t in many.uncertified if i == 255] == first
 
 
 def test_check_paths_judged_by_coal(robot):

@@ -20,8 +20,9 @@ START = [0.242, -0.147, -0.887, -1.371, 0.49, 1.397, 1.19, 0.653,
 END = [0.376, -1.306, -1.182, 1.448, 0.437, 0.981, -0.99, -1.31,
        0.136, -0.196, -0.906, 0.753, 0.448, 0.842, -1.366, -0.67]  # fmt: skip
 COLLIDING_T = 0.2  # coal: RF and RS penetrate by 5 cm here
-MIDPOINT_BOUND = 8  # 1 + 2 + 4: at most three rounds of splitting before the stop
-ROUND_BOUND = 3  # exact_check calls on midpoints
+MIDPOINT_BOUND = 8  # inner points checked before the stop (bisection: 1 + 2 + 4 = 7;
+# one round cutting the one piece at batching.TINY = 8 points, as the code does: 8)
+ROUND_BOUND = 3  # exact_check calls on inner points
 
 
 class CountingCheck:

@@ -14,17 +14,20 @@ motions, so for the arm pair (a, b) and t in [0, 1],
 
 A motion is certified free when d0 + d1 > M for every arm pair, with d0 and d1 the
 certified clearances of its ends (`certified_clearance`: the float32 distances less
-their error bounds). Otherwise it is split at its midpoint (checked exactly) and both
-halves are tried again, down to `resolution`; what still cannot be certified is
+their error bounds). Otherwise it is cut at inner points (checked exactly) and the
+pieces are tried again, down to `resolution`; what still cannot be certified is
 reported as (motion, t0, t1) parameter intervals. A motion with a colliding end or
-midpoint is not free: it is reported at once, with what was left of it uncertified,
-and not split further.
+inner point is not free: it is reported at once, with what was left of it
+uncertified, and not cut further.
 
-All motions are bisected together: each round checks the midpoints of every open
-piece of every motion in one `exact_check` (fixed padded sizes of
-`batching.padded_chunks`, so each size compiles once). `check_motions` is the
-planner's primitive (N motions in one call); `paths.check_path` and
-`paths.check_paths` certify the segments of paths with the same function.
+All motions are cut together: each round checks the inner points of every open piece
+of every motion in one `exact_check`, padded to the fixed sizes of
+`batching.padded_chunks` (each size compiles once). A round cuts each piece at k
+points, k filling the round's padded batch: bisection (k = 1) when the pieces alone
+fill it, more points for few pieces, so one motion takes few rounds (and pads to
+`batching.TINY`, not 64). `check_motions` is the planner's primitive (N motions in one
+call); `paths.check_path` and `paths.check_paths` certify the segments of paths with
+the same function.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from typing import NamedTuple
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..batching import padded_size
+from ..batching import latency_chunk, padded_size
 from ..geometry.gjk_distance import RELATIVE_GAP_EPS
 from ..robots.kinematics import motion_bounds
 from ..robots.types import Robot
@@ -102,7 +105,7 @@ def certify_motions(
     size: int,
     bar=None,
 ) -> tuple[np.ndarray, list]:
-    """Bisection of every motion at once, one `exact_check` per round.
+    """Subdivision of every motion at once, one `exact_check` per round.
 
     Args:
       robot: the robot.
@@ -115,7 +118,7 @@ def certify_motions(
 
     Returns:
       (certified, uncertified, colliding): (N,) bool; the (i, t0, t1) intervals of
-      the motions not certified, merged and sorted; (N,) bool, an end or a midpoint of
+      the motions not certified, merged and sorted; (N,) bool, an end or an inner point of
       the motion collides.
     """
     n = len(q0)
@@ -144,20 +147,41 @@ def certify_motions(
         if not split.any():
             break
         s, t0, t1, a, b, da, db = todo = tuple(x[split] for x in todo)
-        mid = (a + b) / 2
-        mid32 = wrap_continuous(robot, mid).astype(np.float32)  # wrap before the cast
-        r = exact_check(robot, mid32, on_invalid="collision", chunk_size=size)
-        dm = certified_clearance(r.pair_distance, r.pair_collision)
-        # A midpoint that collides shows its motion is not free: what is left of the
-        # motion is reported, and none of it is split further.
-        dead = np.isin(s, s[~np.all(np.isfinite(dm), axis=1)])
+        # Each open piece is cut at k interior points, k filling the round's padded
+        # batch (bisection, k = 1, once the pieces alone fill it): the same work per
+        # round, and few rounds for few motions.
+        chunk = latency_chunk(len(s), size)
+        k = max(1, padded_size(len(s), chunk) // len(s))
+        frac = np.arange(1, k + 1) / (k + 1)  # (k,)
+        inner = a[:, None] + frac[:, None] * (b - a)[:, None]  # (P, k, n_joints)
+        flat = wrap_continuous(robot, inner.reshape(-1, a.shape[1])).astype(np.float32)
+        r = exact_check(robot, flat, on_invalid="collision", chunk_size=chunk)
+        dm = certified_clearance(r.pair_distance, r.pair_collision).reshape(len(s), k, -1)
+        # An inner point that collides shows its motion is not free: what is left of
+        # the motion is reported, and none of it is split further.
+        dead = np.isin(s, s[~np.all(np.isfinite(dm), axis=(1, 2))])
         colliding[s[dead]] = True
         report([x[dead] for x in todo])
-        s, t0, t1, a, b, da, db, mid, dm = (x[~dead] for x in (*todo, mid, dm))
-        tm = (t0 + t1) / 2
-        todo = tuple(
-            np.concatenate(halves)
-            for halves in ((s, s), (t0, tm), (tm, t1), (a, mid), (mid, b), (da, dm), (dm, db))
+        keep = ~dead
+        s, t0, t1, a, b, da, db, inner, dm = (x[keep] for x in (*todo, inner, dm))
+        nodes_q = np.concatenate([a[:, None], inner, b[:, None]], 1)  # (P, k + 2, n_joints)
+        nodes_d = np.concatenate([da[:, None], dm, db[:, None]], 1)
+        nodes_t = np.concatenate(
+            [t0[:, None], t0[:, None] + frac * (t1 - t0)[:, None], t1[:, None]], 1
+        )
+
+        def pieces(x, end):  # (P, k + 2, ...) nodes -> (P * (k + 1), ...) piece ends
+            x = x[:, 1:] if end else x[:, :-1]
+            return x.reshape((-1,) + x.shape[2:])
+
+        todo = (
+            np.repeat(s, k + 1),
+            pieces(nodes_t, False),
+            pieces(nodes_t, True),
+            pieces(nodes_q, False),
+            pieces(nodes_q, True),
+            pieces(nodes_d, False),
+            pieces(nodes_d, True),
         )
     return certified, _merged(uncertified), colliding
 
@@ -176,7 +200,13 @@ def end_clearances(robot: Robot, states: np.ndarray, *, on_invalid: str, progres
       (collision (S,) bool, clearance (S, n_pairs) float64 metres, -inf where the pair
       collides), and the `CheckResult`.
     """
-    res = exact_check(robot, states.astype(np.float32), on_invalid=on_invalid, progress=progress)
+    res = exact_check(
+        robot,
+        states.astype(np.float32),
+        on_invalid=on_invalid,
+        progress=progress,
+        chunk_size=latency_chunk(len(states), DEFAULT_CHUNK),
+    )
     return res.collision, certified_clearance(res.pair_distance, res.pair_collision), res
 
 

@@ -100,16 +100,20 @@ def _add_bench(sub, parents) -> None:
     bench = sub.add_parser("bench", parents=parents, help="benchmarks that print their figures")
     bench.add_argument(
         "what",
-        choices=["paper", "gjk", "dlnet", "guard", "urdf"],
+        choices=["paper", "gjk", "dlnet", "guard", "urdf", "motions"],
         help="paper: Tables 3-8 and Fig. 18 with baselines; gjk: GJK vs coal; "
         "dlnet: inference over the grid; guard: single-command latency; urdf: a "
-        "URDF robot (default --robot example:baxter) against Pinocchio + coal",
+        "URDF robot (default --robot example:baxter) against Pinocchio + coal; motions: "
+        "certified motion checks against discrete checking at OMPL's resolution",
     )
     bench.add_argument(
         "--pair", help="arm pair (gjk: default the first, LF-RF; paper: default all)"
     )
     bench.add_argument("--queries", type=positive, default=200_000, help="gjk: GJK queries")
     bench.add_argument("--commands", type=positive, default=2000, help="guard: commands per kind")
+    bench.add_argument(
+        "--motions", type=positive, default=4096, help="motions: planner motions (default 4096)"
+    )
     bench.add_argument(
         "--states",
         type=positive,

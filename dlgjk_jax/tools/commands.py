@@ -108,6 +108,12 @@ def cmd_bench(args) -> int:
             1 if res["verdict_mismatches"] or res["false_free"] or res["original_false_free"] else 0
         )
     robot = robot_from_args(args)
+    if args.what == "motions":
+        from .bench_motions import bench_motions, format_motions
+
+        res = bench_motions(robot, motions=args.motions, package_dirs=args.package_dir)
+        print(json.dumps(res, indent=2) if args.json else format_motions(res))
+        return 1 if any(p["false_free"] for p in res["peers"]) else 0
     if args.what == "gjk":
         res = bench_gjk(
             robot,
