@@ -216,9 +216,9 @@ def format_motions(res: dict) -> str:
         f"step of {res['step']:.3g} in a random direction); discrete checking at OMPL's "
         f"default resolution {res['discrete_resolution']:.3g} "
         f"({res['discrete_states_per_motion']:.1f} states per motion)",
-        f"  check_motions (certified), batch       {res['certified_motions_per_s']:12,.0f} motions/s",
-        f"  check_motions, one motion per call      {res['single_motion_latency_ms']:12.2f} ms",
-        f"  first call (compiles or loads)          {res['first_call_s']:12.2f} s",
+        f"  check_motions (certified), batch   {res['certified_motions_per_s']:12,.0f} motions/s",
+        f"  check_motions, one motion per call  {res['single_motion_latency_ms']:12.2f} ms",
+        f"  first call (compiles or loads)      {res['first_call_s']:12.2f} s",
         f"  certified free {res['certified']}, known to collide {res['known_colliding']}, "
         f"the rest uncertified",
     ]
