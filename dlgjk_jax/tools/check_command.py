@@ -1,104 +1,25 @@
-"""`dlgjk check`: a planned path from a CSV file (`read_path_csv`), checked state by
-state and, with `--segments`, between states."""
+"""`dlgjk check`: a planned path from a CSV or ROS trajectory file
+(`checking.path_files`), checked state by state and, with `--segments`, between
+states."""
 
 from __future__ import annotations
 
 import json
 
-import numpy as np
-
+from ..checking.path_files import parse_fixed, path_format, read_path_file
+from ..checking.path_files import read_path_csv as read_path_csv  # where tests import it
 from .robot_options import robot_from_args
-
-MOTOR_UNITS_SI_LOOKALIKE = (1.0, np.pi)
-"""With `--motor-units`, a path whose every prismatic value is within 1 (mm) and every
-revolute value within pi (degrees) in magnitude is refused as an SI file read in the
-wrong units (metres and radians read as mm and degrees shrink every motion to ~0)."""
-
-
-def read_path_csv(robot, path, *, motor_units: bool = False) -> np.ndarray:
-    """(T, n_joints) SI joint values from a CSV file.
-
-    The header names every joint of the robot once (any order; other columns are
-    ignored); each further line is one state with one cell per header column.
-
-    Args:
-      robot: the robot.
-      path: the CSV file: UTF-8 (a byte-order mark allowed), or UTF-16 with its
-        byte-order mark (as some spreadsheet programs write).
-      motor_units: prismatic joints in mm, revolute in degrees (else SI).
-
-    Raises:
-      ValueError: the file has no states, a column twice, a joint missing, a line
-        with more or fewer cells than the header, a cell that is not a number, or
-        (motor units) values that look like SI; the message names file and line.
-    """
-    import csv
-    import io
-
-    rows = list(csv.reader(io.StringIO(_read_text(path), newline="")))
-    while rows and not rows[-1]:  # trailing blank lines
-        rows.pop()
-    if not rows:
-        raise ValueError(f"{path}: empty file")
-    header = [h.strip() for h in rows[0]]
-    twice = sorted({h for h in header if header.count(h) > 1})
-    if twice:
-        raise ValueError(f"{path}: line 1: column(s) {twice} appear more than once")
-    missing = [n for n in robot.joint_names if n not in header]
-    if missing:
-        raise ValueError(f"{path}: header lacks joint columns {missing[:4]}...")
-    if len(rows) == 1:
-        raise ValueError(f"{path}: no states (a header and no rows): nothing to check")
-    col = [header.index(n) for n in robot.joint_names]
-    values = np.empty((len(rows) - 1, robot.n_joints))
-    for r, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise ValueError(
-                f"{path}: line {r}: {len(row)} cells where the header has {len(header)}"
-            )
-        try:
-            values[r - 2] = [float(row[c]) for c in col]
-        except ValueError as err:
-            raise ValueError(f"{path}: line {r}: not a number in every joint column") from err
-    if motor_units:
-        prismatic = robot.is_prismatic.reshape(-1)
-        lin, ang = MOTOR_UNITS_SI_LOOKALIKE
-        if np.all(np.abs(values[:, prismatic]) <= lin) and np.all(
-            np.abs(values[:, ~prismatic]) <= ang
-        ):
-            raise ValueError(
-                f"{path}: --motor-units, but every value looks like SI (lifts within "
-                f"{lin:g} mm, angles within {ang:.4g} degrees): a metres-and-radians file "
-                f"read as mm and degrees; drop --motor-units for SI files"
-            )
-        values = np.where(prismatic, values / 1000, np.radians(values))
-    return values
-
-
-UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
-
-
-def _read_text(path) -> str:
-    """The text of a CSV file: UTF-16 if it starts with a UTF-16 byte-order mark, else
-    UTF-8 (with or without one)."""
-    with open(path, "rb") as f:
-        data = f.read()
-    encoding = "utf-16" if data[:2] in UTF16_BOMS else "utf-8-sig"
-    try:
-        return data.decode(encoding)
-    except UnicodeDecodeError as err:
-        raise ValueError(
-            f"{path}: not {encoding.upper().removesuffix('-SIG')} text (byte {err.start}): save "
-            f"the CSV as UTF-8"
-        ) from None
 
 
 def cmd_check(args) -> int:
     from ..checking.paths import check_path
     from ..learning.cascade import DLGJK
 
+    path_format(args.path)  # an unknown suffix is refused before the robot loads
+    fixed = parse_fixed(args.fixed, args.path)
     robot = robot_from_args(args)
-    q = read_path_csv(robot, args.path, motor_units=args.motor_units)
+    path = read_path_file(robot, args.path, motor_units=args.motor_units, fixed=fixed)
+    q = path.positions
     from ..learning.model_file import model_path
 
     shipped = robot.dh is not None and all(model_path(robot, p).is_file() for p in robot.pairs)
@@ -121,6 +42,11 @@ def cmd_check(args) -> int:
         "states": len(q),
         "colliding_states": int(res.collision.sum()),
         "first_collision": res.first_collision,
+        "first_collision_time": None
+        if res.first_collision is None
+        else path.time_at(res.first_collision),
+        "ignored_joints": list(path.ignored_joints),
+        "fixed": fixed,
         "gjk_calls": {"-".join(p): int(c) for p, c in zip(robot.pairs, res.gjk_calls, strict=True)},
         "collision": res.collision.astype(int).tolist(),
         "certified": res.certified,
@@ -129,17 +55,36 @@ def cmd_check(args) -> int:
     if args.segments:
         out["uncertified_segments"] = res.uncertified
         out["segments_certified"] = int(res.segment_certified.sum())
+        span = None
+        if res.uncertified and path.time_from_start is not None:
+            i, t0, t1 = res.uncertified[0]
+            span = [path.time_at(i, t0), path.time_at(i, t1)]
+        out["first_uncertified_time"] = span and span[0]
+        out["first_uncertified_time_interval"] = span
     if args.json:
         print(json.dumps(out))
-    else:
+        return _exit_code(out, args, res)
+    when = _seconds(out["first_collision_time"])
+    print(
+        f"{args.path}: {out['states']} states, {out['colliding_states']} colliding "
+        f"(first at {out['first_collision']}{when}); GJK calls {out['gjk_calls']}"
+    )
+    if path.ignored_joints:
+        print(f"  ignored (not joints of the robot): {list(path.ignored_joints)}")
+    if args.segments:
         print(
-            f"{args.path}: {out['states']} states, {out['colliding_states']} colliding "
-            f"(first at {out['first_collision']}); GJK calls {out['gjk_calls']}"
+            f"  segments certified free: {out['segments_certified']} of {len(q) - 1}; "
+            f"uncertified: {res.uncertified[:10]}"
+            f"{_seconds(out['first_uncertified_time'], 'first from ')}"
         )
-        if args.segments:
-            print(
-                f"  segments certified free: {out['segments_certified']} of {len(q) - 1}; "
-                f"uncertified: {res.uncertified[:10]}"
-            )
+    return _exit_code(out, args, res)
+
+
+def _seconds(t: float | None, before: str = "") -> str:
+    return "" if t is None else f", {before}t = {t:.6g} s"
+
+
+def _exit_code(out: dict, args, res) -> int:
+    """0: every state free and (with --segments) every segment certified; else 3."""
     free = out["colliding_states"] == 0 and (not args.segments or not res.uncertified)
     return 0 if free else 3

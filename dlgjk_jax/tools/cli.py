@@ -252,9 +252,21 @@ def build_parser() -> argparse.ArgumentParser:
     verify.add_argument("--data", default="datasets", help="folder of DL-Train datasets")
     verify.add_argument("--samples", type=non_negative, default=100_000)
     verify.set_defaults(func=model_commands.cmd_verify)
-    check = sub.add_parser("check", parents=both, help="check a planned path from a CSV file")
-    check.add_argument("path", help="CSV, header of joint names, one row per state")
-    check.add_argument("--motor-units", action="store_true", help="mm and degrees")
+    check = sub.add_parser(
+        "check", parents=both, help="check a planned path: CSV or ROS trajectory (YAML, JSON)"
+    )
+    check.add_argument(
+        "path",
+        help="PATH.csv (header of joint names, one row per state) or PATH.yaml / .yml / "
+        ".json (ROS JointTrajectory, MoveIt RobotTrajectory or DisplayTrajectory; SI units)",
+    )
+    check.add_argument("--motor-units", action="store_true", help="CSV: mm and degrees")
+    check.add_argument(
+        "--fixed",
+        action="append",
+        metavar="NAME=VALUE",
+        help="pin a robot joint the file lacks to VALUE (SI units) in every state; repeatable",
+    )
     check.add_argument("--segments", action="store_true", help="certify between states")
     check.add_argument(
         "--exact", action="store_true", help="global GJK instead of DLGJK (always for URDF robots)"

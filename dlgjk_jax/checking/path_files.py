@@ -1,0 +1,344 @@
+"""Planned-path files, read into SI joint values in the robot's joint order.
+
+`read_path_file` picks the reader by the file's suffix:
+
+- `.csv`: `read_path_csv`, a header of joint names and one row per state (SI units, or
+  mm and degrees with `motor_units`); no time stamps.
+- `.yaml`, `.yml`, `.json`: `read_trajectory`, a ROS trajectory message
+  (`ros_messages`: trajectory_msgs/JointTrajectory, moveit_msgs/RobotTrajectory or
+  DisplayTrajectory, as `rostopic echo`, `ros2 topic echo` or rosbridge print them;
+  one YAML document), always in SI units, with each state's `time_from_start`.
+
+Both map the file's joint names to `robot.joint_names` by one rule (`_joint_columns`):
+names the robot lacks (a gripper, a torso joint outside the checked arms, a mimic
+joint) are ignored and listed; a robot joint the file lacks is an error unless
+`fixed` pins it to one value (SI units) for every state; pinning a joint the file
+gives is an error. Every error is a one-line `ValueError` naming the file and the
+field or line.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+import numpy as np
+
+from ..robots.types import Robot
+from .ros_messages import joint_trajectory
+
+MAX_FILE_BYTES = 256 * 2**20
+"""The largest path file read (bytes): a longer one is refused before parsing."""
+MOTOR_UNITS_SI_LOOKALIKE = (1.0, np.pi)
+"""With `--motor-units`, a path whose every prismatic value is within 1 (mm) and every
+revolute value within pi (degrees) in magnitude is refused as an SI file read in the
+wrong units (metres and radians read as mm and degrees shrink every motion to ~0)."""
+UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
+FORMATS = {".csv": "csv", ".yaml": "yaml", ".yml": "yaml", ".json": "json"}
+"""Path file suffix (any case) -> format."""
+
+
+class Trajectory(NamedTuple):
+    """A planned path read from a file."""
+
+    positions: np.ndarray
+    """(T, n_joints) float64 joint values in `joint_names` order, SI units."""
+    time_from_start: np.ndarray | None
+    """(T,) float64 seconds of each state, non-decreasing; None for a CSV file."""
+    joint_names: tuple[str, ...]
+    """`robot.joint_names`: the columns of `positions`."""
+    ignored_joints: tuple[str, ...] = ()
+    """Names (CSV: columns) in the file that are not joints of the robot, file order."""
+
+    def time_at(self, state: int, fraction: float = 0.0) -> float | None:
+        """Seconds at `fraction` in [0, 1] of the way from state `state` to the next
+        (linear between the two time stamps); None without time stamps."""
+        if self.time_from_start is None:
+            return None
+        t0 = float(self.time_from_start[state])
+        if fraction == 0.0:
+            return t0
+        return t0 + fraction * (float(self.time_from_start[state + 1]) - t0)
+
+
+def path_format(path) -> str:
+    """`"csv"`, `"yaml"` or `"json"` from the file's suffix.
+
+    Raises:
+      ValueError: any other suffix.
+    """
+    suffix = os.path.splitext(os.fspath(path))[1].lower()
+    if suffix not in FORMATS:
+        raise ValueError(
+            f"{path}: suffix {suffix or '(none)'!r} is not a path file's: .csv (joint table) "
+            f"or .yaml, .yml, .json (ROS JointTrajectory / RobotTrajectory)"
+        )
+    return FORMATS[suffix]
+
+
+def read_path_file(
+    robot: Robot, path, *, motor_units: bool = False, fixed: Mapping[str, float] | None = None
+) -> Trajectory:
+    """The path in a CSV or ROS trajectory file, chosen by its suffix (module docstring).
+
+    Args:
+      robot: the robot.
+      path: a `.csv`, `.yaml`, `.yml` or `.json` file.
+      motor_units: CSV only: prismatic joints in mm, revolute in degrees.
+      fixed: {robot joint name: value, SI units} for joints the file lacks.
+
+    Raises:
+      ValueError: an unknown suffix, `motor_units` with a ROS file, or what
+        `read_path_csv` and `read_trajectory` raise.
+    """
+    kind = path_format(path)
+    if kind == "csv":
+        return _read_csv(robot, path, motor_units=motor_units, fixed=fixed)
+    if motor_units:
+        raise ValueError(
+            f"{path}: --motor-units is for CSV files; ROS trajectories are always in SI units "
+            f"(metres, radians)"
+        )
+    return read_trajectory(robot, path, fixed=fixed)
+
+
+def read_trajectory(robot: Robot, path, *, fixed: Mapping[str, float] | None = None) -> Trajectory:
+    """A ROS trajectory message from a YAML or JSON file (`ros_messages` for the
+    messages accepted).
+
+    Args:
+      robot: the robot.
+      path: a `.json` file, or a `.yaml`/`.yml` file of one YAML document (a trailing
+        `---`, as `rostopic echo` prints, is fine).
+      fixed: {robot joint name: value, SI units} for joints the file lacks.
+
+    Raises:
+      ValueError: not UTF-8/UTF-16 text, larger than `MAX_FILE_BYTES`, not YAML/JSON,
+        several YAML documents, not a trajectory message (`ros_messages.joint_trajectory`),
+        a robot joint missing and not fixed, or a bad `fixed`; names file and field.
+    """
+    document = _parse(path, _read_text(path, "file"), path_format(path))
+    try:
+        message = joint_trajectory(document)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+    columns, ignored = _joint_columns(
+        robot,
+        message.joint_names,
+        fixed,
+        path,
+        f"{message.field}.joint_names" if message.field else "joint_names",
+    )
+    return Trajectory(
+        _assemble(robot, message.positions, columns),
+        message.time_from_start,
+        robot.joint_names,
+        ignored,
+    )
+
+
+def read_path_csv(
+    robot: Robot, path, *, motor_units: bool = False, fixed: Mapping[str, float] | None = None
+) -> np.ndarray:
+    """(T, n_joints) SI joint values from a CSV file.
+
+    The header names the robot's joints once each (any order; other columns are
+    ignored; a joint in `fixed` is not a column); each further line is one state with
+    one cell per header column.
+
+    Args:
+      robot: the robot.
+      path: the CSV file: UTF-8 (a byte-order mark allowed), or UTF-16 with its
+        byte-order mark (as some spreadsheet programs write).
+      motor_units: prismatic joints in mm, revolute in degrees (else SI).
+      fixed: {robot joint name: value, SI units (also with `motor_units`)}.
+
+    Raises:
+      ValueError: the file has no states, a column twice, a joint missing, a line
+        with more or fewer cells than the header, a cell that is not a number, or
+        (motor units) values that look like SI; the message names file and line.
+    """
+    return _read_csv(robot, path, motor_units=motor_units, fixed=fixed).positions
+
+
+def parse_fixed(items: Sequence[str] | None, path) -> dict[str, float]:
+    """{name: value} from `--fixed NAME=VALUE` items (the names are checked against
+    the robot and the file by the reader).
+
+    Raises:
+      ValueError: an item without `=` or a name, a value that is not a finite number,
+        or a name given twice; names the file and the item.
+    """
+    fixed: dict[str, float] = {}
+    for item in items or ():
+        name, eq, text = item.partition("=")
+        name = name.strip()
+        if not eq or not name:
+            raise ValueError(f"{path}: --fixed {item!r}: expected NAME=VALUE (SI units)")
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError(f"{path}: --fixed {item!r}: {text!r} is not a number") from None
+        if not math.isfinite(value):
+            raise ValueError(f"{path}: --fixed {item!r}: {text!r} is not a finite number")
+        if name in fixed:
+            raise ValueError(f"{path}: --fixed {name}: given twice")
+        fixed[name] = value
+    return fixed
+
+
+def _read_csv(robot, path, *, motor_units, fixed) -> Trajectory:
+    import csv
+    import io
+
+    rows = list(csv.reader(io.StringIO(_read_text(path, "CSV"), newline="")))
+    while rows and not rows[-1]:  # trailing blank lines
+        rows.pop()
+    if not rows:
+        raise ValueError(f"{path}: empty file")
+    header = [h.strip() for h in rows[0]]
+    twice = sorted({h for h in header if header.count(h) > 1})
+    if twice:
+        raise ValueError(f"{path}: line 1: column(s) {twice} appear more than once")
+    columns, ignored = _joint_columns(robot, header, fixed, path, "header")
+    if len(rows) == 1:
+        raise ValueError(f"{path}: no states (a header and no rows): nothing to check")
+    given = [k for k, c in enumerate(columns) if isinstance(c, int)]
+    q = np.empty((len(rows) - 1, robot.n_joints))
+    for r, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ValueError(
+                f"{path}: line {r}: {len(row)} cells where the header has {len(header)}"
+            )
+        try:
+            q[r - 2, given] = [float(row[columns[k]]) for k in given]
+        except ValueError as err:
+            raise ValueError(f"{path}: line {r}: not a number in every joint column") from err
+    if motor_units and given:
+        q[:, given] = _from_motor_units(robot.is_prismatic.reshape(-1)[given], q[:, given], path)
+    for k, c in enumerate(columns):
+        if not isinstance(c, int):
+            q[:, k] = c  # --fixed, SI
+    return Trajectory(q, None, robot.joint_names, ignored)
+
+
+def _from_motor_units(prismatic: np.ndarray, values: np.ndarray, path) -> np.ndarray:
+    """(T, k) SI values from mm (prismatic) and degrees; refuses SI lookalikes."""
+    lin, ang = MOTOR_UNITS_SI_LOOKALIKE
+    if np.all(np.abs(values[:, prismatic]) <= lin) and np.all(np.abs(values[:, ~prismatic]) <= ang):
+        raise ValueError(
+            f"{path}: --motor-units, but every value looks like SI (lifts within "
+            f"{lin:g} mm, angles within {ang:.4g} degrees): a metres-and-radians file "
+            f"read as mm and degrees; drop --motor-units for SI files"
+        )
+    return np.where(prismatic, values / 1000, np.radians(values))
+
+
+def _joint_columns(robot: Robot, names, fixed, path, field: str) -> tuple[list, tuple[str, ...]]:
+    """The one joint mapping rule (module docstring).
+
+    Args:
+      names: the file's joint names (CSV: header cells), unique.
+      fixed: {robot joint name: SI value} or None.
+      field: where the names are, for messages (`header`, `joint_names`).
+
+    Returns:
+      (per robot joint: its index in `names` (int) or its fixed value (float), the
+      names that are not robot joints).
+    """
+    fixed = dict(fixed or {})
+    robot_joints = set(robot.joint_names)
+    for name, value in fixed.items():
+        if name not in robot_joints:
+            shown = ", ".join(robot.joint_names[:6]) + (", ..." if robot.n_joints > 6 else "")
+            raise ValueError(
+                f"{path}: --fixed {name}: not a joint of robot {robot.name!r} (its joints: {shown})"
+            )
+        if name in names:
+            raise ValueError(
+                f"{path}: --fixed {name}: {field} gives this joint; drop --fixed {name} or "
+                f"the joint"
+            )
+        if isinstance(value, bool) or not math.isfinite(value):
+            raise ValueError(f"{path}: --fixed {name}: {value!r} is not a finite number")
+    missing = [n for n in robot.joint_names if n not in names and n not in fixed]
+    if missing:
+        more = f" and {len(missing) - 4} more" if len(missing) > 4 else ""
+        raise ValueError(
+            f"{path}: {field} lacks robot joint(s) {missing[:4]}{more}: give them, or pin "
+            f"each with --fixed NAME=VALUE (SI units)"
+        )
+    index = {n: i for i, n in enumerate(names)}
+    columns = [index[n] if n in index else float(fixed[n]) for n in robot.joint_names]
+    return columns, tuple(n for n in names if n not in robot_joints)
+
+
+def _assemble(robot: Robot, values: np.ndarray, columns: list) -> np.ndarray:
+    """(T, n_joints) float64: column `c` of (T, k) `values` where columns[j] is an int,
+    else the fixed value columns[j]."""
+    q = np.empty((len(values), robot.n_joints))
+    for j, c in enumerate(columns):
+        q[:, j] = values[:, c] if isinstance(c, int) else c
+    return q
+
+
+def _read_text(path, what: str) -> str:
+    """The text of a path file of at most `MAX_FILE_BYTES`: UTF-16 if it starts with a
+    UTF-16 byte-order mark, else UTF-8 (with or without one)."""
+    with open(path, "rb") as f:
+        data = f.read(MAX_FILE_BYTES + 1)
+    if len(data) > MAX_FILE_BYTES:
+        raise ValueError(f"{path}: larger than {MAX_FILE_BYTES // 2**20} MiB: not a path file")
+    encoding = "utf-16" if data[:2] in UTF16_BOMS else "utf-8-sig"
+    try:
+        return data.decode(encoding)
+    except UnicodeDecodeError as err:
+        raise ValueError(
+            f"{path}: not {encoding.upper().removesuffix('-SIG')} text (byte {err.start}): save "
+            f"the {what} as UTF-8"
+        ) from None
+
+
+def _parse(path, text: str, kind: str):
+    """The one document of a YAML or JSON text.
+
+    Raises:
+      ValueError: not YAML/JSON (with the line), several YAML documents, nesting
+        too deep to parse; names the file.
+    """
+    if not text.strip():
+        raise ValueError(f"{path}: empty file")
+    try:
+        if kind == "json":
+            import json
+
+            try:
+                return json.loads(text)
+            except json.JSONDecodeError as err:
+                raise ValueError(
+                    f"{path}: not JSON: {err.msg} (line {err.lineno}, column {err.colno})"
+                ) from None
+        import yaml
+
+        loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # safe_load's constructor
+        try:
+            documents = [d for d in yaml.load_all(text, Loader=loader) if d is not None]
+        except yaml.YAMLError as err:
+            mark = getattr(err, "problem_mark", None)
+            where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+            problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+            raise ValueError(f"{path}: not YAML: {problem}{where}") from None
+    except RecursionError:
+        raise ValueError(f"{path}: nested too deeply to be a trajectory message") from None
+    except ValueError as err:  # json's digit limit for integers
+        if str(err).startswith(f"{path}:"):
+            raise
+        raise ValueError(f"{path}: not {kind.upper()}: {str(err).splitlines()[0]}") from None
+    if len(documents) != 1:
+        raise ValueError(
+            f"{path}: {len(documents) or 'no'} YAML documents (messages): save exactly one "
+            f"message (rostopic echo -n 1 / ros2 topic echo --once)"
+        )
+    return documents[0]
