@@ -85,7 +85,7 @@ def joint_trajectory(message) -> JointTrajectoryData:
             times.append(_seconds(point["time_from_start"], f"{here}.time_from_start"))
         if len(times) > 1 and times[-1] < times[-2]:
             raise ValueError(
-                f"{here}.time_from_start: {times[-1]:.9g} s is before the {times[-2]:.9g} s "
+                f"{here}.time_from_start: {times[-1]:.12g} s is before the {times[-2]:.12g} s "
                 f"of {at}[{i - 1}] (times must not decrease)"
             )
     return JointTrajectoryData(names, positions, np.array(times) if timed else None, where)
@@ -172,7 +172,7 @@ def _seconds(value, where) -> float:
     else:
         seconds = _number(value, where)
     if seconds < 0:
-        raise ValueError(f"{where}: {seconds:.9g} s is negative")
+        raise ValueError(f"{where}: {seconds:.12g} s is negative")
     return seconds
 
 

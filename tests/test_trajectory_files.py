@@ -1,0 +1,482 @@
+"""ROS / MoveIt trajectory files in `dlgjk check` (`checking.path_files`).
+
+The files are written here as literal text, as `rostopic echo` (ROS 1: secs/nsecs),
+`ros2 topic echo` (ROS 2: sec/nanosec) and rosbridge (JSON) print them; the values
+read are judged against the numbers in that text. Verdicts are judged by coal on our
+hulls (four_arm) and by Pinocchio + coal on the URDF's original geometry (Baxter): our
+hulls contain the original shapes, so we may find a collision the original geometry
+does not have, never the reverse. Hostile files end in exit code 2 and one line
+naming the file and the field.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+import dlgjk_jax
+from dlgjk_jax.checking.path_files import MAX_FILE_BYTES, read_path_file, read_trajectory
+
+from .test_cli import run_cli
+
+CLEAR_M = 0.01  # the states of the verdict tests are this far from contact, either side
+
+# four_arm, ROS 1 `rostopic echo`: joints out of order, a gripper joint the robot lacks,
+# RS.wrist missing (pinned with --fixed). The front shoulders swing towards each other:
+# free, free, then LF-RF in contact (coal: LF-RF distance 0.082, 0.038, -0.042 m).
+FOUR_ARM_YAML = """\
+header: 
+  seq: 3
+  stamp: 
+    secs: 1700000000
+    nsecs: 123456789
+  frame_id: "world"
+joint_names: [RF.shoulder, LF.shoulder, gripper_joint, LF.lift, RF.lift, LS.lift, LS.shoulder, LS.elbow, LS.wrist, LF.elbow, LF.wrist, RF.elbow, RF.wrist, RS.lift, RS.shoulder, RS.elbow]
+points: 
+  - 
+    positions: [0.0, 0.0, 0.01, 0.2, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0]
+    velocities: []
+    accelerations: []
+    effort: []
+    time_from_start: 
+      secs: 0
+      nsecs:         0
+  - 
+    positions: [-0.8, -0.8, 0.01, 0.2, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0]
+    velocities: [0.1, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    accelerations: []
+    effort: []
+    time_from_start: 
+      secs: 1
+      nsecs: 500000000
+  - 
+    positions: [-1.2, -1.2, 0.01, 0.2, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0]
+    velocities: []
+    accelerations: []
+    effort: []
+    time_from_start: 
+      secs: 2
+      nsecs: 250000000
+---
+"""  # noqa: E501, W291 (as rostopic prints it)
+
+# The same path as a ROS 2 moveit_msgs/RobotTrajectory from rosbridge (JSON), times in
+# sec/nanosec, with an empty multi-DOF part.
+FOUR_ARM_JSON = """\
+{"op": "publish", "topic": "/planned_trajectory", "msg": {
+  "joint_trajectory": {
+    "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "world"},
+    "joint_names": ["RF.shoulder", "LF.shoulder", "gripper_joint", "LF.lift", "RF.lift",
+                    "LS.lift", "LS.shoulder", "LS.elbow", "LS.wrist", "LF.elbow", "LF.wrist",
+                    "RF.elbow", "RF.wrist", "RS.lift", "RS.shoulder", "RS.elbow"],
+    "points": [
+      {"positions": [0.0, 0.0, 0.01, 0.2, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0],
+       "velocities": [], "accelerations": [], "effort": [],
+       "time_from_start": {"sec": 0, "nanosec": 0}},
+      {"positions": [-0.8, -0.8, 0.01, 0.2, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0],
+       "time_from_start": {"sec": 1, "nanosec": 500000000}},
+      {"positions": [-1.2, -1.2, 0.01, 0.2, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0],
+       "time_from_start": {"sec": 2, "nanosec": 250000000}}
+    ]
+  },
+  "multi_dof_joint_trajectory": {"header": {"stamp": {"sec": 0, "nanosec": 0},
+    "frame_id": ""}, "joint_names": [], "points": []}
+}}
+"""  # noqa: E501
+
+# Baxter, ROS 2 `ros2 topic echo` of a moveit_msgs/DisplayTrajectory: both arms swing
+# their shoulders (s0) inwards; head_pan (not in a checked arm) and the mimic finger
+# l_gripper_r_finger_joint are ignored; r_gripper_l_finger_joint is pinned by --fixed.
+BAXTER_YAML = """\
+model_id: baxter
+trajectory:
+- joint_trajectory:
+    header:
+      stamp:
+        sec: 0
+        nanosec: 0
+      frame_id: base
+    joint_names:
+    - head_pan
+    - left_s0
+    - right_s0
+    - left_s1
+    - right_s1
+    - left_e0
+    - right_e0
+    - left_e1
+    - right_e1
+    - left_w0
+    - right_w0
+    - left_w1
+    - right_w1
+    - left_w2
+    - right_w2
+    - l_gripper_l_finger_joint
+    - l_gripper_r_finger_joint
+    points:
+    - positions: [0.1, -0.6, 0.6, -0.3, -0.3, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, -0.01]
+      velocities: []
+      accelerations: []
+      effort: []
+      time_from_start:
+        sec: 0
+        nanosec: 0
+    - positions: [0.1, -0.95, 0.95, -0.3, -0.3, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, -0.01]
+      velocities: []
+      accelerations: []
+      effort: []
+      time_from_start:
+        sec: 0
+        nanosec: 800000000
+    - positions: [0.1, -1.1, 1.1, -0.3, -0.3, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, -0.01]
+      velocities: []
+      accelerations: []
+      effort: []
+      time_from_start:
+        sec: 1
+        nanosec: 200000000
+    - positions: [0.1, -1.2, 1.2, -0.3, -0.3, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, -0.01]
+      velocities: []
+      accelerations: []
+      effort: []
+      time_from_start:
+        sec: 1
+        nanosec: 600000000
+  multi_dof_joint_trajectory:
+    header:
+      stamp:
+        sec: 0
+        nanosec: 0
+      frame_id: ''
+    joint_names: []
+    points: []
+trajectory_start:
+  joint_state:
+    name: []
+    position: []
+---
+"""  # noqa: E501
+
+FOUR_ARM_FIXED = ["--fixed", "RS.wrist=0.1"]
+
+
+def _write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _four_arm_expected(robot):
+    """(3, 16) the FOUR_ARM_* files' states, written out joint by joint."""
+    q = np.zeros((3, robot.n_joints))
+    for name, value in [("LS.lift", 0.25), ("RS.lift", 0.25), ("LF.lift", 0.2), ("RF.lift", 0.2),
+                        ("RS.wrist", 0.1)]:  # fmt: skip
+        q[:, robot.joint_names.index(name)] = value
+    for arm in ("LF", "RF"):
+        q[:, robot.joint_names.index(f"{arm}.shoulder")] = [0.0, -0.8, -1.2]
+    return q
+
+
+@pytest.mark.parametrize("name, text", [("t.yaml", FOUR_ARM_YAML), ("t.json", FOUR_ARM_JSON)])
+def test_four_arm_trajectory_reads_as_written(robot, tmp_path, name, text):
+    path = _write(tmp_path, name, text)
+    got = read_trajectory(robot, path, fixed={"RS.wrist": 0.1})
+    np.testing.assert_array_equal(got.positions, _four_arm_expected(robot))
+    np.testing.assert_array_equal(got.time_from_start, [0.0, 1.5, 2.25])
+    assert got.joint_names == robot.joint_names and got.ignored_joints == ("gripper_joint",)
+    assert got.time_at(1, 0.5) == 1.875  # halfway between 1.5 s and 2.25 s
+    again = read_path_file(robot, path, fixed={"RS.wrist": 0.1})
+    np.testing.assert_array_equal(again.positions, got.positions)
+
+
+def test_baxter_trajectory_reads_as_written(tmp_path):
+    baxter = dlgjk_jax.load_robot("example:baxter")
+    path = _write(tmp_path, "display.yml", BAXTER_YAML)
+    got = read_trajectory(baxter, path, fixed={"r_gripper_l_finger_joint": 0.02})
+    want = {"left_s0": [-0.6, -0.95, -1.1, -1.2], "right_s0": [0.6, 0.95, 1.1, 1.2],
+            "left_s1": -0.3, "right_s1": -0.3, "left_e1": 1.0, "right_e1": 1.0,
+            "l_gripper_l_finger_joint": 0.01, "r_gripper_l_finger_joint": 0.02}  # fmt: skip
+    for k, name in enumerate(baxter.joint_names):
+        np.testing.assert_array_equal(got.positions[:, k], np.broadcast_to(want.get(name, 0.0), 4))
+    np.testing.assert_allclose(got.time_from_start, [0.0, 0.8, 1.2, 1.6], rtol=0, atol=1e-15)
+    assert got.ignored_joints == ("head_pan", "l_gripper_r_finger_joint")  # mimic: ignored
+
+
+def test_times_as_plain_seconds_and_an_unparameterized_path(robot, tmp_path):
+    """Plain seconds are read as such; MoveIt leaves an unparameterized path at t = 0
+    everywhere (equal times are allowed); a file without times has none."""
+    names = ", ".join(robot.joint_names)
+    zeros = ", ".join(["0.25", "0", "0", "0"] * 4)
+    point = "  - {{positions: [{z}], time_from_start: {t}}}\n"
+    text = f"joint_names: [{names}]\npoints:\n" + "".join(
+        point.format(z=zeros, t=t) for t in ("0", "0.0", "1.25e-1")
+    )
+    got = read_trajectory(robot, _write(tmp_path, "p.yaml", text))
+    np.testing.assert_array_equal(got.time_from_start, [0.0, 0.0, 0.125])
+    text = f"joint_names: [{names}]\npoints:\n  - positions: [{zeros}]\n"
+    got = read_trajectory(robot, _write(tmp_path, "p.yaml", text))
+    assert got.time_from_start is None and got.time_at(0) is None
+
+
+def test_fixed_works_for_csv_files_in_si_units(robot, tmp_path):
+    names = [n for n in robot.joint_names if n != "LF.elbow"]
+    row = ["250" if n.endswith("lift") else "10" for n in names]  # mm and degrees
+    path = _write(tmp_path, "p.csv", ",".join(names + ["time"]) + "\n" + ",".join(row + ["x"]))
+    got = read_path_file(robot, path, motor_units=True, fixed={"LF.elbow": 0.5})
+    k = robot.joint_names.index
+    assert got.positions[0, k("LF.elbow")] == 0.5  # SI (radians), not degrees
+    assert got.positions[0, k("LF.lift")] == 0.25
+    assert got.positions[0, k("LS.wrist")] == np.radians(10)
+    assert got.ignored_joints == ("time",) and got.time_from_start is None
+
+
+@pytest.mark.slow
+def test_four_arm_verdict_and_first_collision_time_agree_with_coal(robot, tmp_path):
+    from dlgjk_jax.testing import coal_pair_distances
+
+    q = _four_arm_expected(robot)
+    distance = np.array([coal_pair_distances(robot, s).min() for s in q])
+    assert np.all(np.abs(distance) > CLEAR_M)  # clear of contact: verdicts cannot differ
+    first = int(np.argmax(distance < 0))
+    assert distance[first] < 0 and first == 2  # the file passes from free into collision
+    runs = [("t.yaml", FOUR_ARM_YAML, "dlgjk"), ("t.json", FOUR_ARM_JSON, "exact")]
+    for name, text, checker in runs:  # the shipped DLGJK models, and exact GJK
+        path = _write(tmp_path, name, text)
+        exact = ["--exact"] if checker == "exact" else []
+        rc, out, err = run_cli(
+            ["check", str(path), "--json", "--no-progress", "--segments", *exact, *FOUR_ARM_FIXED]
+        )
+        res = json.loads(out)
+        assert rc == 3 and res["checker"] == checker, err
+        assert res["collision"] == (distance < 0).astype(int).tolist()
+        assert res["first_collision"] == first and res["first_collision_time"] == 2.25
+        assert res["ignored_joints"] == ["gripper_joint"] and res["fixed"] == {"RS.wrist": 0.1}
+        # the segment into the colliding state is not certified: from <= 2.25 s, in [0, 2.25]
+        t0, t1 = res["first_uncertified_time_interval"]
+        assert 0.0 <= t0 <= t1 <= 2.25 and t0 == res["first_uncertified_time"]
+        i, f0, f1 = res["uncertified_segments"][0]
+        times = [0.0, 1.5, 2.25]
+        assert t0 == pytest.approx(times[i] + f0 * (times[i + 1] - times[i]), abs=1e-12)
+        assert t1 == pytest.approx(times[i] + f1 * (times[i + 1] - times[i]), abs=1e-12)
+    rc, out, _ = run_cli(["check", str(path), "--no-progress", "--exact", *FOUR_ARM_FIXED])
+    assert rc == 3 and "t = 2.25 s" in out and "gripper_joint" in out
+
+
+@pytest.mark.slow
+def test_baxter_verdict_judged_by_pinocchio_on_the_original_geometry(tmp_path):
+    pytest.importorskip("pinocchio", reason="Pinocchio is in the 'test' extra")
+    from dlgjk_jax.testing import PinocchioReference
+
+    baxter = dlgjk_jax.load_robot("example:baxter")
+    path = _write(tmp_path, "display.yaml", BAXTER_YAML)
+    fixed = {"r_gripper_l_finger_joint": 0.02}
+    q = read_trajectory(baxter, path, fixed=fixed).positions
+    ref = PinocchioReference(baxter, geometry="original")
+    hit = ref.collisions(q).any(1)
+    distance = ref.distances(q).min(1)
+    assert np.all(np.where(hit, distance < -CLEAR_M, distance > CLEAR_M))  # clear verdicts
+    assert hit.tolist() == [False, False, True, True]  # free into collision
+    rc, out, err = run_cli(
+        ["check", str(path), "--robot", "example:baxter", "--json", "--no-progress"]
+        + ["--fixed", "r_gripper_l_finger_joint=0.02"]
+    )
+    res = json.loads(out)
+    ours = np.array(res["collision"], bool)
+    assert rc == 3, err
+    assert not (hit & ~ours).any()  # never "free" where the original geometry collides
+    assert res["first_collision"] <= int(np.argmax(hit))
+    times = [0.0, 0.8, 1.2, 1.6]
+    assert res["first_collision_time"] == pytest.approx(times[res["first_collision"]], abs=1e-12)
+    assert res["first_collision_time"] <= 1.2
+    assert res["ignored_joints"] == ["head_pan", "l_gripper_r_finger_joint"]
+
+
+# --- hostile files ----------------------------------------------------------------------
+
+NAMES = (
+    "[LS.lift, LS.shoulder, LS.elbow, LS.wrist, LF.lift, LF.shoulder, LF.elbow, LF.wrist, "
+    "RF.lift, RF.shoulder, RF.elbow, RF.wrist, RS.lift, RS.shoulder, RS.elbow, RS.wrist]"
+)
+ZEROS = "[" + ", ".join(["0.25", "0", "0", "0"] * 4) + "]"
+
+
+def _doc(
+    names=NAMES, positions=(ZEROS, ZEROS), times=("{secs: 0, nsecs: 0}", "{secs: 1, nsecs: 0}")
+):
+    points = "".join(
+        f"  - positions: {p}\n    time_from_start: {t}\n"
+        for p, t in zip(positions, times, strict=True)
+    )
+    return f"joint_names: {names}\npoints:\n{points}"
+
+
+SHORT = "[" + ", ".join(["0"] * 15) + "]"
+UNTIMED = f"joint_names: {NAMES}\npoints:\n  - positions: {ZEROS}\n"
+MULTI_DOF = (
+    f"joint_trajectory:\n  joint_names: {NAMES}\n  points: []\n"
+    "multi_dof_joint_trajectory:\n  joint_names: [base]\n  points:\n    - transforms: []\n"
+)
+EMPTY_ROBOT_TRAJECTORY = "- {joint_trajectory: {joint_names: [], points: []}}\n"
+INF_JSON = json.dumps({"joint_names": ["LS.lift"], "points": [{"positions": [1e400]}]})
+FIX = "--fixed"
+HOSTILE = {  # case: (file name, text, options, what the message says after "FILE: ")
+    "no-joint-names": ("p.yaml", "points:\n  - positions: [0]\n", [], "joint_names: missing"),
+    "short-positions": (
+        "p.yaml",
+        _doc(positions=(ZEROS, SHORT)),
+        [],
+        "points[1].positions: 15 values where joint_names has 16",
+    ),
+    "nan": ("p.yaml", _doc(positions=(ZEROS, ZEROS.replace("0.25", ".nan", 1))), [], "[1]."),
+    "inf": ("p.json", INF_JSON, [], "points[0].positions[0]: inf is not a finite number"),
+    "string": (
+        "p.yaml",
+        _doc(positions=(ZEROS.replace("0.25", "'0.25'", 1), ZEROS)),
+        [],
+        "points[0].positions[0]: '0.25' is not a number",
+    ),
+    "bool": (
+        "p.yaml",
+        _doc(positions=(ZEROS.replace("0.25", "true", 1), ZEROS)),
+        [],
+        "points[0].positions[0]: True is not a number",
+    ),
+    "negative-time": ("p.yaml", _doc(times=("-0.5", "1")), [], "[0].time_from_start: -0.5 s"),
+    "decreasing-time": (
+        "p.yaml",
+        _doc(times=("{sec: 2, nanosec: 0}", "{sec: 1, nanosec: 5}")),
+        [],
+        "points[1].time_from_start: 1.000000005 s is before the 2 s of points[0]",
+    ),
+    "nanoseconds-out-of-range": (
+        "p.yaml",
+        _doc(times=("{sec: 0, nanosec: 1000000000}", "1")),
+        [],
+        "points[0].time_from_start.nanosec: 1000000000 is not in [0, 1000000000)",
+    ),
+    "mixed-duration": (
+        "p.yaml",
+        _doc(times=("{secs: 0, nanosec: 0}", "1")),
+        [],
+        "points[0].time_from_start: fields ['nanosec', 'secs']",
+    ),
+    "time-on-some-points": (
+        "p.yaml",
+        UNTIMED + f"  - positions: {ZEROS}\n    time_from_start: 1\n",
+        [],
+        "points[1].time_from_start: given on some points and not on others",
+    ),
+    "duplicate-names": (
+        "p.yaml",
+        _doc(names=NAMES.replace("RS.wrist", "RS.elbow")),
+        [],
+        "joint_names: ['RS.elbow'] appear more than once",
+    ),
+    "empty-points": ("p.yaml", f"joint_names: {NAMES}\npoints: []\n", [], "points: no points"),
+    "missing-joint": (
+        "p.yaml",
+        _doc(names=NAMES.replace("RS.wrist", "gripper")),
+        [],
+        "joint_names lacks robot joint(s) ['RS.wrist']",
+    ),
+    "fixed-unknown-name": ("p.yaml", _doc(), [FIX, "elbow=0"], "--fixed elbow: not a joint"),
+    "fixed-not-a-number": ("p.yaml", _doc(), [FIX, "RS.wrist=abc"], "'abc' is not a number"),
+    "fixed-infinite": ("p.yaml", _doc(), [FIX, "RS.wrist=inf"], "'inf' is not a finite number"),
+    "fixed-no-equals": ("p.yaml", _doc(), [FIX, "RS.wrist"], "expected NAME=VALUE"),
+    "fixed-given-in-file": (
+        "p.yaml",
+        _doc(),
+        [FIX, "RS.wrist=0"],
+        "--fixed RS.wrist: joint_names gives this joint",
+    ),
+    "fixed-twice": (
+        "p.yaml",
+        _doc(names=NAMES.replace("RS.wrist", "x")),
+        [FIX, "RS.wrist=0", FIX, "RS.wrist=1"],
+        "--fixed RS.wrist: given twice",
+    ),
+    "motor-units": ("p.yaml", _doc(), ["--motor-units"], "--motor-units is for CSV files"),
+    "unknown-suffix": ("p.txt", _doc(), [], "suffix '.txt' is not a path file's"),
+    "no-suffix": ("p", _doc(), [], "suffix '(none)'"),
+    "several-documents": ("p.yaml", _doc() + "---\n" + _doc(), [], "2 YAML documents"),
+    "top-level-list": ("p.yaml", "- 1\n- 2\n", [], "top level: a list, not a message"),
+    "top-level-scalar": ("p.json", "3.5", [], "top level: float 3.5, not a message"),
+    "top-level-string": ("p.yaml", "hello\n", [], "top level: str 'hello'"),
+    "unknown-message": ("p.yaml", "name: [a]\nposition: [0]\n", [], "none of joint_names"),
+    "one-byte": ("p.yaml", "x", [], "top level: str 'x'"),
+    "empty": ("p.json", "", [], "empty file"),
+    "only-a-separator": ("p.yaml", "---\n", [], "no YAML documents"),
+    "not-yaml": ("p.yaml", "joint_names: [a\npoints: {", [], "not YAML"),
+    "not-json": ("p.json", '{"joint_names": [1,', [], "not JSON"),
+    "deep-nesting": ("p.json", "[" * 100_000 + "]" * 100_000, [], "nested too deeply"),
+    "deep-yaml": ("p.yaml", "[" * 5000 + "]" * 5000, [], "not YAML"),
+    "multi-dof-points": ("p.yaml", MULTI_DOF, [], "multi_dof_joint_trajectory.points: a multi"),
+    "two-robot-trajectories": (
+        "p.yaml",
+        "trajectory:\n" + EMPTY_ROBOT_TRAJECTORY * 2,
+        [],
+        "trajectory: 2 RobotTrajectory entries",
+    ),
+    "points-not-a-list": ("p.yaml", f"joint_names: {NAMES}\npoints: 3\n", [], "points: int 3"),
+    "name-not-a-string": (
+        "p.yaml",
+        _doc(names=NAMES.replace("RS.wrist", "1")),
+        [],
+        "joint_names[15]: 1 is not a joint name",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(HOSTILE))
+def test_hostile_trajectory_file_is_one_line_naming_file_and_field(robot, tmp_path, case):
+    name, text, options, message = HOSTILE[case]
+    path = _write(tmp_path, name, text)
+    rc, out, err = run_cli(["check", str(path), "--exact", "--no-progress", *options])
+    assert rc == 2 and out == "", (out, err)
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert f"{path}: " in err and message in err, err
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        (b"\x00\xff\xfe\x80garbage\x01", "not UTF-8 text"),
+        (b"\xff\xfe" + "joint_names: [a".encode("utf-16-le"), "not YAML"),
+        (bytes(range(256)) * 4, "not UTF-8 text"),
+    ],
+    ids=["binary", "utf16-bom-broken-yaml", "all-bytes"],
+)
+def test_binary_garbage_is_refused_in_one_line(robot, tmp_path, data, message):
+    for suffix in (".yaml", ".json"):
+        path = tmp_path / f"g{suffix}"
+        path.write_bytes(data)
+        rc, _, err = run_cli(["check", str(path), "--no-progress"])
+        assert (
+            rc == 2
+            and err.count("\n") == 1
+            and f"{path}: " in err
+            and (message in err or "not JSON" in err)
+        ), err
+
+
+def test_a_file_over_the_size_bound_is_refused_before_parsing(robot, tmp_path, monkeypatch):
+    from dlgjk_jax.checking import path_files
+
+    monkeypatch.setattr(path_files, "MAX_FILE_BYTES", 64)
+    path = _write(tmp_path, "big.yaml", _doc())
+    with pytest.raises(ValueError, match=r"big\.yaml: larger than"):
+        read_trajectory(robot, path)
+    assert MAX_FILE_BYTES == 256 * 2**20
+
+
+def test_yaml_alias_bomb_is_refused_quickly(robot, tmp_path):
+    """Billion-laughs aliases: safe_load shares them, and the reader refuses the first
+    position that is not a number."""
+    bomb = "a: &a [0, 0, 0, 0, 0, 0, 0, 0, 0]\n"
+    for level in "bcdefgh":
+        prev = chr(ord(level) - 1)
+        bomb += f"{level}: &{level} [" + ", ".join([f"*{prev}"] * 9) + "]\n"
+    bomb += f"joint_names: {NAMES}\npoints:\n  - positions: *h\n"
+    with pytest.raises(ValueError, match=r"p\.yaml: points\[0\]\.positions: 9 values"):
+        read_trajectory(robot, _write(tmp_path, "p.yaml", bomb))
