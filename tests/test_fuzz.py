@@ -1,5 +1,5 @@
 """Every input a user has, mutated by hypothesis: robot TOML, URDF (and its meshes),
-SRDF, model files, dataset files, path CSV files and CLI arguments.
+SRDF, model files, dataset files, path CSV and ROS trajectory files and CLI arguments.
 
 The judge is the same for all: a mutated input either loads into something sound
 (finite, bounded, the same content where a checksum promises it) or is refused with
@@ -461,6 +461,115 @@ def test_utf16_bom_and_trailing_blank_lines_read_like_plain_utf8(tmp_path, robot
     (tmp_path / "p.csv").write_bytes(b"\xff\x00\x80 not text")
     with pytest.raises(ValueError, match=r"p\.csv: not UTF-8 text"):
         read_path_csv(robot, tmp_path / "p.csv")
+
+
+# --- ROS trajectory files (YAML, JSON) -----------------------------------------------------
+
+HOSTILE_POSITIONS = [float("nan"), float("inf"), 1e30, True, None, "0.1", "x", [], {}]
+HOSTILE_DURATIONS = [
+    -1.0, float("nan"), float("inf"), "1.0", None, [], {"secs": 1}, {"sec": 1.5},
+    {"secs": -3, "nsecs": 0}, {"sec": 0, "nanosec": 10**9}, {"secs": 0, "nanosec": 0},
+]  # fmt: skip
+
+
+@st.composite
+def trajectory_file(draw, robot):
+    """A ROS trajectory file, each part with a hostile edit now and then: joint names
+    dropped, renamed, duplicated or extra; hostile positions and durations, times
+    that decrease; points of the wrong length; the message wrapped as a
+    RobotTrajectory, DisplayTrajectory or rosbridge message, or not at all; YAML or
+    JSON, possibly truncated or with several YAML documents; a `--fixed` for a joint
+    the file lacks or has, or for no joint."""
+
+    def rare() -> bool:
+        return draw(st.integers(0, 5)) == 5  # hypothesis favours small integers
+
+    names = list(draw(st.permutations(robot.joint_names)))
+    fixed = []
+    if draw(st.booleans()):
+        pinned = names.pop() if not rare() else draw(st.sampled_from([names[0], "nope"]))
+        value = draw(st.sampled_from(["nan", "x", "1e400"])) if rare() else "0.1"
+        fixed = ["--fixed", f"{pinned}={value}"]
+    if draw(st.booleans()):
+        names.append("gripper_joint")  # not the robot's: ignored
+    if rare():
+        edit = draw(st.sampled_from(["drop", "rename", "duplicate"]))
+        if edit == "drop":
+            names = names[1:]
+        elif edit == "rename":
+            names[0] += "_x"
+        else:
+            names.append(names[0])
+    ros2, t = draw(st.booleans()), 0.0
+    points = []
+    for _ in range(draw(st.integers(0, 4)) if rare() else draw(st.integers(1, 4))):
+        row = [float(draw(st.floats(robot.lower[robot.joint_names.index(n)],
+                                    robot.upper[robot.joint_names.index(n)])))
+               if n in robot.joint_names else 0.0 for n in names]  # fmt: skip
+        if rare():
+            row[draw(st.integers(0, len(row) - 1))] = draw(st.sampled_from(HOSTILE_POSITIONS))
+        if rare():
+            row = row[:-1]
+        t = max(0.0, t + draw(st.floats(-0.5, 1.0) if rare() else st.floats(0.0, 1.0)))
+        sec, nanosec = int(t), int(round((t - int(t)) * 1e9)) % 10**9
+        duration = {"sec": sec, "nanosec": nanosec} if ros2 else {"secs": sec, "nsecs": nanosec}
+        if rare():
+            duration = draw(st.sampled_from([t, *HOSTILE_DURATIONS]))
+        points.append({"positions": row, "time_from_start": duration})
+    message = {"joint_names": names, "points": points}
+    wrap = draw(st.sampled_from(["joint", "robot", "display", "rosbridge"]))
+    if wrap != "joint":
+        multi = {"joint_names": [], "points": [{"transforms": []}] if rare() else []}
+        message = {"joint_trajectory": message, "multi_dof_joint_trajectory": multi}
+    if wrap in ("display", "rosbridge"):
+        message = {"trajectory": [message] * (2 if rare() else 1)}
+    if wrap == "rosbridge":
+        message = {"op": "publish", "msg": message}
+    if rare():
+        message = draw(st.sampled_from([[message], 3, "text", None]))
+    suffix = draw(st.sampled_from([".yaml", ".json"]))
+    if suffix == ".json":
+        text = json.dumps(message)
+    else:
+        import yaml
+
+        text = yaml.safe_dump(message) + ("---\n{a: 1}\n" if rare() else "---\n")
+    raw = text.encode()
+    if rare():
+        raw = raw[: draw(st.integers(0, len(raw)))]
+    return raw, suffix, fixed
+
+
+@settings(FUZZ, max_examples=40)
+@given(data=st.data())
+def test_hostile_trajectory_files_are_refused_or_checked_soundly(tmp_path, data, robot):
+    """`dlgjk check` on a hostile ROS trajectory file: exit 2 with one line naming the
+    file, or verdicts of which none is "free" where coal (float64, our hulls) finds
+    contact, and a first-collision time that is the time stamp of the first colliding
+    state."""
+    from dlgjk_jax.checking.path_files import parse_fixed, read_trajectory
+    from dlgjk_jax.testing import coal_pair_distances
+
+    raw, suffix, fixed = data.draw(trajectory_file(robot))
+    path = tmp_path / f"hostile{suffix}"
+    path.write_bytes(raw)
+    on_invalid = data.draw(st.sampled_from(["raise", "collision"]))
+    args = ["check", str(path), "--json", "--no-progress", "--on-invalid", on_invalid, *fixed]
+    rc, out, err = run_cli(args)
+    if rc == 2:
+        assert err.count("\n") == 1 and path.name in err, err
+        return
+    assert rc in (0, 3), err
+    trajectory = read_trajectory(robot, path, fixed=parse_fixed(fixed[1:], path))
+    res = json.loads(out)
+    collision = np.array(res["collision"], bool)
+    for state, free in zip(trajectory.positions, ~collision, strict=True):
+        if free:
+            assert np.all(np.isfinite(state))
+            assert coal_pair_distances(robot, state).min() > 0, state
+    if res["first_collision"] is not None:
+        first = trajectory.time_from_start[res["first_collision"]]
+        assert res["first_collision_time"] == first
 
 
 # --- CLI arguments ----------------------------------------------------------------------

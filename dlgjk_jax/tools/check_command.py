@@ -29,14 +29,17 @@ def cmd_check(args) -> int:
             f"(robot {robot.name!r} has no shipped certified DLNet models: "
             "exact GJK on every state)"
         )
-    res = check_path(
-        robot,
-        q,
-        checker=checker,
-        segments=args.segments,
-        on_invalid=args.on_invalid,
-        progress=not args.no_progress,
-    )
+    try:
+        res = check_path(
+            robot,
+            q,
+            checker=checker,
+            segments=args.segments,
+            on_invalid=args.on_invalid,
+            progress=not args.no_progress,
+        )
+    except ValueError as err:  # a state out of its limits: name the file too
+        raise ValueError(f"{args.path}: {err}") from None
     out = {
         "path": args.path,
         "states": len(q),
