@@ -35,6 +35,8 @@ from .checking.exact import CheckResult as CheckResult
 from .checking.exact import check_state as check_state
 from .checking.exact import exact_check as exact_check
 from .checking.limits import validate_q as validate_q
+from .checking.path_files import Trajectory as Trajectory
+from .checking.path_files import read_path_file as read_path_file
 from .checking.paths import PathResult as PathResult
 from .checking.paths import check_path as check_path
 from .checking.paths import demo_path as demo_path
