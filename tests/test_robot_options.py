@@ -30,6 +30,7 @@ COMMANDS = [
     ["bench", "paper"],
     ["bench", "guard"],
     ["bench", "dlnet"],
+    ["bench", "motions"],
     ["figure"],
     ["robot"],
 ]
