@@ -100,10 +100,12 @@ def _add_bench(sub, parents) -> None:
     bench = sub.add_parser("bench", parents=parents, help="benchmarks that print their figures")
     bench.add_argument(
         "what",
-        choices=["paper", "gjk", "dlnet", "guard", "urdf"],
+        choices=["paper", "gjk", "dlnet", "guard", "urdf", "plan"],
         help="paper: Tables 3-8 and Fig. 18 with baselines; gjk: GJK vs coal; "
         "dlnet: inference over the grid; guard: single-command latency; urdf: a "
-        "URDF robot (default --robot example:baxter) against Pinocchio + coal",
+        "URDF robot (default --robot example:baxter) against Pinocchio + coal; plan: "
+        "OMPL planning (four_arm and example:baxter, or --robot) with our checkers "
+        "against a reference with discrete motion checking (needs the planning extra)",
     )
     bench.add_argument(
         "--pair", help="arm pair (gjk: default the first, LF-RF; paper: default all)"
@@ -148,6 +150,14 @@ def _add_bench(sub, parents) -> None:
         default="sleep",
         help="guard --soak: sleep between commands, or busy-wait (a reserved real-time core)",
     )
+    bench.add_argument(
+        "--problems", type=positive, default=5, help="plan: start/goal pairs per robot"
+    )
+    bench.add_argument("--seeds", type=positive, default=3, help="plan: OMPL seeds per problem")
+    bench.add_argument(
+        "--time-limit", type=positive_number, default=30.0, help="plan: seconds per plan"
+    )
+    bench.add_argument("--planner", default="RRTConnect", help="plan: an ompl.geometric planner")
     bench.set_defaults(func=commands.cmd_bench)
 
 

@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from .robot_options import require_grid_robot, robot_from_args
+from .robot_options import parse_arms, require_grid_robot, robot_from_args
 
 
 def _timed(fn, repeats: int = 3):
@@ -89,11 +89,44 @@ def cmd_demo(args) -> int:
     return 0 if all(r["verdicts_equal"] for r in rows) else 1
 
 
+def _bench_plan(args) -> int:
+    from .bench_plan import bench_plan, format_plan
+
+    if args.robot == "four_arm" and not args.arms:  # the default: both example robots
+        names = ["four_arm", "example:baxter"]
+    else:
+        robot_from_args(args)  # bad robot options fail here, in one line
+        names = [args.robot]
+    options = {
+        "arms": parse_arms(args.arms),
+        "srdf": True if args.srdf == "package" else args.srdf,
+        "package_dirs": args.package_dir,
+        "self_collision": args.self_collision or None,
+    }
+    options = {k: v for k, v in options.items() if v is not None}
+    specs = [
+        {"robot": n, "options": options if n.startswith("example:") or n.endswith(".urdf") else {},
+         "compilation_cache": not args.no_compilation_cache}
+        for n in names
+    ]  # fmt: skip
+    res = bench_plan(
+        specs,
+        problems=args.problems,
+        seeds=args.seeds,
+        planner=args.planner,
+        time_limit=args.time_limit,
+    )
+    print(json.dumps(res, indent=2) if args.json else format_plan(res))
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import bench_gjk, format_gjk
 
     if args.soak is not None and args.what != "guard":
         raise ValueError(f"--soak is for bench guard, not bench {args.what}")
+    if args.what == "plan":
+        return _bench_plan(args)
     if args.what == "urdf":
         from .bench import bench_urdf, format_urdf
 

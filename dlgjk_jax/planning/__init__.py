@@ -1,0 +1,19 @@
+"""Motion planning with OMPL, checked by the package (optional extra `planning`).
+
+`checkers` holds the package's answers (one state, exact; one motion, certified),
+`reference` the independent judges, and `ompl_problem` the OMPL classes,
+`make_problem` and `plan`. Importing this package needs OMPL >= 2
+(`pip install 'dlgjk_jax[planning]'`).
+"""
+
+from .checkers import MotionChecker as MotionChecker
+from .checkers import StateChecker as StateChecker
+from .ompl_problem import DLGJKMotionValidator as DLGJKMotionValidator
+from .ompl_problem import DLGJKValidityChecker as DLGJKValidityChecker
+from .ompl_problem import PlanResult as PlanResult
+from .ompl_problem import Problem as Problem
+from .ompl_problem import ReferenceValidityChecker as ReferenceValidityChecker
+from .ompl_problem import make_problem as make_problem
+from .ompl_problem import plan as plan
+from .ompl_problem import seed_ompl as seed_ompl
+from .reference import reference_checker as reference_checker
