@@ -7,10 +7,10 @@ one (n_joints,) float32 state: the guard's exact kernel (`learning.guard._guard_
 with every arm pair at risk, so a call is one dispatch, no padding to a batch.
 
 `MotionChecker` answers one straight joint-space motion q0 -> q1 per call, CERTIFIED:
-True only if every point of the motion is certified free (`check_path(...,
-segments=True)`'s motion bound and bisection, see `checking.paths`), not sampled at a
-resolution. Before certifying, a few interior states are checked with the
-`StateChecker` (`screen` of them): a colliding one proves the motion not free, so it
+True only if every point of the motion is certified free (`check_motions`' motion
+bound and bisection, see `checking.motions`), not sampled at a resolution. Before
+certifying, a few interior states are checked with the `StateChecker` (`screen` of
+them): a colliding one proves the motion not free, so it
 is rejected at the cost of a few single-state calls. Rejecting is always safe; only
 acceptance needs the certificate.
 
@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..checking.limits import invalid_values, wrap_continuous
-from ..checking.paths import check_path
+from ..checking.motions import DEFAULT_RESOLUTION, check_motions
 from ..learning.guard import _guard_exact
 from ..robots.types import Robot, joint_dtype
 
@@ -74,13 +74,24 @@ class StateChecker:
         return not bool(self._kernel(arr.astype(np.float32), self._all_pairs))
 
 
-def certified_motion_free(robot: Robot, q0: np.ndarray, q1: np.ndarray, resolution: float) -> bool:
-    """True only if the straight motion q0 -> q1 ((n_joints,) each, SI units, as given:
-    continuous joints not wrapped between them) is certified free, ends included."""
-    res = check_path(
-        robot, np.stack([q0, q1]), segments=True, resolution=resolution, on_invalid="collision"
-    )
-    return bool(res.segment_certified[0])
+def certified_motion(
+    robot: Robot, q0: np.ndarray, q1: np.ndarray, resolution: float
+) -> tuple[bool, float]:
+    """Certificate of the straight motion q0 -> q1 ((n_joints,) each, SI units, as
+    given: continuous joints not wrapped between them; `checking.motions.check_motions`).
+
+    Returns:
+      (free, last_valid): free is True only if the whole motion, ends included, is
+      certified free; last_valid is the parameter t in [0, 1] up to which the motion
+      is certified free (1 if free; the start of the first uncertified interval
+      otherwise; -1 if the start itself is not free).
+    """
+    res = check_motions(robot, q0[None], q1[None], resolution=resolution, on_invalid="collision")
+    if res.certified[0]:
+        return True, 1.0
+    if res.collision[0, 0] or not res.uncertified:
+        return False, -1.0
+    return False, float(res.uncertified[0][1])
 
 
 class MotionChecker:
@@ -91,14 +102,14 @@ class MotionChecker:
         robot: Robot,
         states: StateChecker | None = None,
         *,
-        resolution: float = 1e-3,
+        resolution: float = DEFAULT_RESOLUTION,
         screen: int = DEFAULT_SCREEN,
     ):
         """Args:
         robot: the robot.
         states: the `StateChecker` of the screen (default: a new one).
         resolution: smallest sub-motion (max joint change, m or rad) the bisection
-          splits further (`check_path`'s `resolution`).
+          splits further (`check_motions`' `resolution`).
         screen: interior states checked first; 0 certifies every motion directly.
         """
         self.robot = robot
@@ -123,6 +134,15 @@ class MotionChecker:
             if not self.states.free(a + t * (b - a)):
                 self.screened_out += 1
                 return False
-        ok = certified_motion_free(self.robot, a, b, self.resolution)
+        ok, _ = certified_motion(self.robot, a, b, self.resolution)
         self.certified += ok
         return ok
+
+    def last_valid(self, q0, q1) -> float:
+        """The parameter t in [0, 1] up to which the straight motion q0 -> q1 is
+        certified free (1: all of it; -1: not even its start), what OMPL's
+        `checkMotion(s1, s2, lastValid)` asks (its Python bindings cannot)."""
+        a, b = (np.asarray(x, np.float64) for x in (q0, q1))
+        if _as_state(self.robot, b) is None:  # only the start can be certified
+            return 0.0 if self.states.free(a) else -1.0
+        return certified_motion(self.robot, a, b, self.resolution)[1]

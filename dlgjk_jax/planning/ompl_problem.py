@@ -20,7 +20,8 @@ Two checkers (`checker=`):
 Python with OMPL 2's bindings: their `MotionValidator` trampoline forwards it to
 `checkMotion(s1, s2)` and leaves `lastValid` as the planner initialised it (fraction
 0). Planners that use it (KPIECE1, BKPIECE1, LBKPIECE1, ...) then keep no part of a
-rejected motion: conservative, never a wrong "valid".
+rejected motion: conservative, never a wrong "valid". `MotionChecker.last_valid`
+gives the answer (the last certified-free parameter) outside OMPL.
 
 Seeds: OMPL takes ONE seed per process (`ompl.util.RNG.setSeed` before its first
 random number; later calls are ignored). `plan(seed=...)` sets it on the first call in
@@ -37,6 +38,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from ..checking.limits import wrap_continuous
+from ..checking.motions import DEFAULT_RESOLUTION
 from ..robots.types import Robot
 from .checkers import DEFAULT_SCREEN, MotionChecker, StateChecker
 from .reference import reference_checker
@@ -130,7 +132,9 @@ class ReferenceValidityChecker(ob.StateValidityChecker):
 
     def isValid(self, state) -> bool:  # noqa: N802 - OMPL's name
         self.calls += 1
-        return _guarded(self.errors, lambda s: not self.reference.collides(self.joint_map.q(s)), state)
+        return _guarded(
+            self.errors, lambda s: not self.reference.collides(self.joint_map.q(s)), state
+        )
 
 
 class Problem(NamedTuple):
@@ -170,7 +174,7 @@ def make_problem(
     *,
     checker: str = "dlgjk",
     joints: Sequence[str | int] | None = None,
-    resolution: float = 1e-3,
+    resolution: float = DEFAULT_RESOLUTION,
     screen: int = DEFAULT_SCREEN,
     states: StateChecker | None = None,
     reference=None,

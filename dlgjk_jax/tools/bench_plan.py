@@ -22,10 +22,16 @@ each motion we cannot certify is sampled densely by the reference itself, so a
 from __future__ import annotations
 
 import multiprocessing
+import pathlib
+import pickle
 import platform
+import subprocess
+import sys
+import tempfile
 
 import numpy as np
 
+from ..checking.limits import robot_home
 from ..checking.paths import check_path
 from ..robots.types import Robot
 
@@ -53,15 +59,21 @@ def _first_collision(reference, states: np.ndarray) -> int | None:
     return None
 
 
-def swap_problems(robot: Robot, reference, states, n: int, *, seed: int = 0, tries: int = 20000):
+def swap_problems(
+    robot: Robot, reference, states, n: int, *, joints=None, seed: int = 0, tries: int = 20000
+):
     """`n` (start, goal) pairs, each (n_joints,) SI: both free for our `states` checker
-    and the reference, their straight motion colliding for the reference (dense)."""
+    and the reference, their straight motion colliding for the reference (dense).
+    Only `joints` (indices; default all) are drawn, the others held mid-range."""
     rng = np.random.default_rng(seed)
     lower, upper = robot.sample_range
+    planned = np.arange(robot.n_joints) if joints is None else np.asarray(joints)
+    held = robot_home(robot, np.float64)
 
     def free_state():
         for _ in range(tries):
-            q = rng.uniform(lower, upper)
+            q = held.copy()
+            q[planned] = rng.uniform(lower[planned], upper[planned])
             if states.free(q) and not reference.collides(q):
                 return q
         raise RuntimeError(f"no free state of {robot.name} in {tries} draws")
@@ -78,10 +90,9 @@ def swap_problems(robot: Robot, reference, states, n: int, *, seed: int = 0, tri
 
 def _worker(spec: dict, checker: str, seed: int, problems, planner: str, time_limit: float):
     """One process: seed OMPL, plan every problem with `checker`; returns result dicts."""
+    from ..compilation_cache import enable_compilation_cache
     from ..planning import StateChecker, plan, reference_checker, seed_ompl
     from ..robots.io import load_robot
-
-    from ..compilation_cache import enable_compilation_cache
 
     if spec.get("compilation_cache", True):
         enable_compilation_cache()
@@ -95,7 +106,14 @@ def _worker(spec: dict, checker: str, seed: int, problems, planner: str, time_li
     out = []
     for start, goal in problems:
         res = plan(
-            robot, start, goal, planner=planner, time_limit=time_limit, checker=checker, **shared
+            robot,
+            start,
+            goal,
+            planner=planner,
+            time_limit=time_limit,
+            checker=checker,
+            joints=spec.get("joints"),
+            **shared,
         )
         out.append(res._asdict())
     return out
@@ -138,10 +156,30 @@ def _warm_up(robot: Robot, states) -> None:
         motions.free(*rng.uniform(*robot.sample_range, (2, robot.n_joints)))
 
 
+def arm_joints(robot: Robot) -> list[int] | None:
+    """The joints planned for `robot` in `bench plan`: Baxter's 14 arm joints (its two
+    gripper fingers held), all joints of any other robot (None)."""
+    if robot.name != "baxter":
+        return None
+    return [i for i, n in enumerate(robot.joint_names) if n.startswith(("left_", "right_"))]
+
+
 def _run_process(spec, checker, seed, problems, planner, time_limit) -> list:
-    ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(1) as pool:
-        return pool.apply(_worker, (spec, checker, seed, problems, planner, time_limit))
+    """`_worker` in a fresh Python process (`python -m dlgjk_jax.tools.bench_plan JOB
+    RESULT`, pickles in a temporary folder): OMPL's seed is per process."""
+    with tempfile.TemporaryDirectory() as tmp:
+        job, result = pathlib.Path(tmp, "job.pkl"), pathlib.Path(tmp, "result.pkl")
+        job.write_bytes(pickle.dumps((spec, checker, seed, problems, planner, time_limit)))
+        run = subprocess.run(
+            [sys.executable, "-m", __name__, str(job), str(result)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        if run.returncode:
+            last = (run.stderr.strip().splitlines() or ["no output"])[-1]
+            raise RuntimeError(f"bench plan worker ({checker}, seed {seed}) failed: {last}")
+        return pickle.loads(result.read_bytes())
 
 
 def _median(xs) -> float | None:
@@ -159,7 +197,8 @@ def bench_plan(
     """Plan `problems` x `seeds` per robot with both checkers and judge the paths.
 
     Args:
-      specs: robots, each `{"robot": name or path, "options": load_robot options}`.
+      specs: robots, each `{"robot": name or path, "options": load_robot options}`,
+        optionally `"joints"`: the planned joints' indices (default all).
       problems: start/goal pairs per robot (`swap_problems`).
       seeds: OMPL seeds 1..seeds, one process per (robot, checker, seed).
       planner: an `ompl.geometric` planner.
@@ -177,9 +216,11 @@ def bench_plan(
            f"{multiprocessing.cpu_count()} CPUs", "robots": []}  # fmt: skip
     for spec in specs:
         robot = load_robot(spec["robot"], **spec["options"])
+        spec = {"joints": arm_joints(robot), **spec}
         reference = reference_checker(robot, spec["options"].get("package_dirs"))
         states = StateChecker(robot)
-        pairs = swap_problems(robot, reference, states, problems)
+        joints = spec.get("joints")
+        pairs = swap_problems(robot, reference, states, problems, joints=joints)
         runs = {}
         for checker in ("dlgjk", "discrete-reference"):
             runs[checker] = [
@@ -193,7 +234,11 @@ def bench_plan(
             for r in runs["discrete-reference"]
             if r["solved"]
         ]
-        row = {"robot": robot.name, "joints": robot.n_joints, "reference": reference_name(reference)}
+        row = {
+            "robot": robot.name,
+            "joints": robot.n_joints if joints is None else len(joints),
+            "reference": reference_name(reference),
+        }
         for checker, rs in runs.items():
             solved = [r for r in rs if r["solved"]]
             row[checker] = {
@@ -250,3 +295,8 @@ def format_plan(res: dict) -> str:
             f"(in {ref['paths_reference_colliding']} paths)",
         ]
     return "\n".join(lines)
+
+
+if __name__ == "__main__":  # a worker of _run_process: JOB and RESULT pickles
+    _job = pickle.loads(pathlib.Path(sys.argv[1]).read_bytes())
+    pathlib.Path(sys.argv[2]).write_bytes(pickle.dumps(_worker(*_job)))
