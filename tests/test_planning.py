@@ -130,6 +130,7 @@ def certified_motions_hold(robot, states, reference, seed=0):
     assert not any(reference.collides(q) for q in dense(a, a + t * (b - a)))
 
 
+@pytest.mark.slow  # compiles the certificate's exact_check sizes (about 10 s)
 def test_motion_validator_rejects_a_motion_colliding_between_free_ends(four_arm):
     certified_motions_hold(*four_arm)
 
