@@ -2,8 +2,8 @@
 
 For each robot, `problems` start/goal pairs are drawn (NumPy seed 0): both states
 free according to our exact check AND the reference (`planning.reference`), and their
-straight joint-space motion colliding according to the reference at dense samples, so
-the planner has real work. Each problem is planned with the same OMPL planner and
+straight joint-space motion colliding according to the reference over at least
+`BLOCKED_FRACTION` of its length, so the planner has real work. Each problem is planned with the same OMPL planner and
 the same seeds by:
 
 - `dlgjk`: exact GJK per state, certified motions (`planning.checkers`);
@@ -41,6 +41,9 @@ PATH_STEP = 5e-3
 """Dense samples along our own paths, judged by the reference (rad or m)."""
 MAX_SAMPLES = 4000
 """Samples per motion at most (longer motions get MAX_SAMPLES evenly spaced)."""
+BLOCKED_FRACTION = 0.3
+"""A problem's straight motion collides (for the reference) over at least this
+fraction of its samples: the arms must go around each other, not just step aside."""
 
 
 def _samples(q0: np.ndarray, q1: np.ndarray, step: float, t0=0.0, t1=1.0) -> np.ndarray:
@@ -63,7 +66,8 @@ def swap_problems(
     robot: Robot, reference, states, n: int, *, joints=None, seed: int = 0, tries: int = 20000
 ):
     """`n` (start, goal) pairs, each (n_joints,) SI: both free for our `states` checker
-    and the reference, their straight motion colliding for the reference (dense).
+    and the reference, their straight motion colliding for the reference over at least
+    `BLOCKED_FRACTION` of its samples.
     Only `joints` (indices; default all) are drawn, the others held mid-range."""
     rng = np.random.default_rng(seed)
     lower, upper = robot.sample_range
@@ -81,7 +85,8 @@ def swap_problems(
     out = []
     for _ in range(tries):
         a, b = free_state(), free_state()
-        if _first_collision(reference, _samples(a, b, 10 * JUDGE_STEP)) is not None:
+        line = _samples(a, b, 10 * JUDGE_STEP)
+        if np.mean([reference.collides(q) for q in line]) >= BLOCKED_FRACTION:
             out.append((a, b))
             if len(out) == n:
                 return out
