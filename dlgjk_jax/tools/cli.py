@@ -4,9 +4,9 @@ Every command takes the same robot options (`robot_options.py`: `--robot`, `--ar
 `--srdf`, `--package-dir`, `--self-collision`) and the same output options (`--json`,
 `--no-progress`, `--debug`, `--no-compilation-cache`), from two parent parsers; every
 command uses the persistent compilation cache (`compilation_cache.py`) unless told not
-to. The commands themselves are in `commands.py`, `model_commands.py` (train, verify)
-and `check_command.py`. Bad input ends in one line on stderr and exit code 2
-(`--debug` or `DLGJK_TRACEBACK=1` shows the traceback); warnings are one line each.
+to. The commands themselves are in `commands.py`, `model_commands.py` (train, verify),
+`check_command.py` and `viewer.py` (view). Bad input ends in one line on stderr and exit
+code 2 (`--debug` or `DLGJK_TRACEBACK=1` shows the traceback); warnings are one line each.
 Any other exception is a bug of the package: one line, exit code 70 (`EX_SOFTWARE`).
 """
 
@@ -20,7 +20,7 @@ import sys
 import warnings
 
 from ..compilation_cache import enable_compilation_cache
-from . import check_command, commands, model_commands
+from . import check_command, commands, model_commands, viewer
 from .robot_options import robot_parser
 
 
@@ -234,6 +234,28 @@ def _add_train(sub, parents) -> None:
     train.set_defaults(func=model_commands.cmd_train)
 
 
+def _add_view(sub, parents) -> None:
+    view = sub.add_parser(
+        "view",
+        parents=parents,
+        help="3D view of a path (or the robot's home) in the browser: colliders, nearest "
+        "pairs, verdicts (needs the view extra: viser)",
+    )
+    view.add_argument("path", nargs="?", help="a path file as `dlgjk check` reads it")
+    view.add_argument("--demo", action="store_true", help="four_arm's 800-state demo path")
+    view.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    view.add_argument(
+        "--port", type=non_negative, default=8080, help="port (default 8080; 0: a free one)"
+    )
+    view.add_argument(
+        "--duration",
+        type=seconds,
+        metavar="SECONDS",
+        help="serve for SECONDS, then exit (default: until Ctrl-C)",
+    )
+    view.set_defaults(func=viewer.cmd_view)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `dlgjk` argument parser (one sub-command per job)."""
     parser = _Parser(prog="dlgjk", description=__doc__.split("\n")[0])
@@ -261,6 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     check.add_argument("--on-invalid", choices=["raise", "collision"], default="raise")
     check.set_defaults(func=check_command.cmd_check)
+    _add_view(sub, both)
     figure = sub.add_parser("figure", parents=both, help="draw the robot's colliders to PNG")
     figure.add_argument("--out", help="PNG file (default: ROBOT_home.png)")
     figure.set_defaults(func=commands.cmd_figure)

@@ -1,0 +1,401 @@
+"""`dlgjk view`: a robot's colliders along a path, in 3D in the browser (viser).
+
+`scene_state` is the pure computation of what the page shows, for a whole path at
+once: the posed collider vertices (float32 forward kinematics, as `exact_check` poses
+them), GJK on every collider pair of every checked arm pair (`gjk_batch`, one jitted
+call over all states), each arm pair's nearest collider pair with its witness points,
+and `exact_check`'s verdict of each state. `serve` draws it with viser (an optional
+extra, imported only there): one mesh per collider (its convex hull), one colour per
+arm and red for the colliders of a colliding pair, for each arm pair a segment between
+the witness points labelled with its distance in mm, and a panel with a slider over
+the states, the verdict and the per-pair distances. Moving the slider only switches
+between the precomputed states.
+
+The one rule: the verdict shown is `exact_check`'s for that state, so "free" is never
+shown where `exact_check` says collision; a collider is red only in an arm pair that
+`exact_check` finds colliding.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import functools
+import io
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..checking.colliders import pair_tables, posed_colliders, used_colliders
+from ..checking.exact import exact_check, free_tolerance
+from ..checking.limits import robot_home, validate_q, within_limits
+from ..geometry.gjk_distance import gjk_batch
+from ..robots.types import Robot
+
+MAX_VIEW_STATES = 2000
+"""At most this many states go onto the slider (memory of the posed vertices and the
+page); a longer path is shown at evenly spaced states, its first colliding one
+included, and the command says so."""
+ARM_COLOURS = ((66, 135, 245), (46, 170, 90), (240, 160, 40), (150, 90, 200), (0, 170, 180))
+"""RGB colours of the arms, in `robot.arm_names` order (cycled); red marks collision."""
+COLLISION_COLOUR = (230, 30, 30)
+LINE_COLOURS = ((20, 20, 20), (200, 0, 200), (0, 120, 120), (130, 80, 0))
+"""RGB colours of the arm pairs' nearest-pair segments, in `robot.pairs` order."""
+VIEW_EXTRA = "pip install -e '.[view]'"
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneState:
+    """What the page shows for T states of one robot (NumPy arrays, host side)."""
+
+    q: np.ndarray
+    """(T, n_joints) float32 joint values as checked (continuous joints wrapped), SI."""
+    vertices: np.ndarray
+    """(T, n_colliders, n_max, 3) float32 world-frame collider vertices, metres, padded
+    by repeating the first vertex (`collider_tables`)."""
+    nearest: np.ndarray
+    """(T, n_pairs, 2) int collider indices (into `robot.colliders`) of each arm pair's
+    nearest collider pair (a colliding one where there is one)."""
+    point_a: np.ndarray
+    """(T, n_pairs, 3) GJK witness point on the nearest pair's first collider, metres."""
+    point_b: np.ndarray
+    """(T, n_pairs, 3) GJK witness point on its second collider, metres."""
+    nearest_distance: np.ndarray
+    """(T, n_pairs) GJK distance of the nearest pair, metres (0 when overlapping)."""
+    collider_pair_collision: np.ndarray
+    """(T, K) bool, GJK's verdict per collider pair (`pair_tables` order) by
+    `exact_check`'s rule: not certified free (converged and lower bound above
+    `free_tolerance`), or the state out of limits."""
+    collider_collision: np.ndarray
+    """(T, n_colliders) bool, drawn red: in a colliding collider pair of an arm pair
+    that `exact_check` finds colliding (its nearest pair, if GJK flagged none)."""
+    collision: np.ndarray
+    """(T,) bool, `exact_check`'s verdict: the one shown."""
+    pair_collision: np.ndarray
+    """(T, n_pairs) bool, `exact_check`'s verdict per arm pair."""
+    pair_distance: np.ndarray
+    """(T, n_pairs) `exact_check`'s smallest distance per arm pair, metres."""
+
+    @property
+    def n_states(self) -> int:
+        return len(self.q)
+
+
+@functools.partial(jax.jit, static_argnames=("robot",))
+def _scene_kernel(q, *, robot):
+    """Posed vertices and GJK on every checked collider pair of (T, n_joints) states.
+
+    Returns:
+      (vertices (T, n_col, n_max, 3), nearest (T, n_pairs) index into the K collider
+      pairs, point_a and point_b (T, n_pairs, 3), distance (T, n_pairs), collide (T, K)).
+    """
+    col_a, col_b, owner, groups = pair_tables(robot, robot.pairs)
+    used = np.asarray(used_colliders(robot, robot.pairs))
+    ga, gb = used[col_a], used[col_b]
+    vertices = jax.vmap(lambda x: posed_colliders(robot, x)[0])(q)
+    t, k = q.shape[0], len(col_a)
+    n_max = vertices.shape[2]
+    res = gjk_batch(
+        vertices[:, ga].reshape(t * k, n_max, 3), vertices[:, gb].reshape(t * k, n_max, 3)
+    )
+    res = jax.tree.map(lambda x: x.reshape((t, k) + x.shape[1:]), res)
+    free = res.converged & (res.distance_lower_bound > free_tolerance(q.dtype))
+    collide = ~free | ~within_limits(robot, q)[:, None]
+    # nearest: a colliding pair first (key 0), else the smallest distance; padding +inf
+    key = jnp.where(collide, 0.0, res.distance)
+    key = jnp.concatenate([key, jnp.full((t, 1), jnp.inf, key.dtype)], 1)
+    best = jnp.argmin(key[:, groups], -1)  # (T, n_pairs) position in each group
+    nearest = jnp.asarray(groups)[jnp.arange(len(groups))[None], best]
+    rows = jnp.arange(t)[:, None]
+    return (
+        vertices,
+        nearest,
+        res.point_a[rows, nearest],
+        res.point_b[rows, nearest],
+        res.distance[rows, nearest],
+        collide,
+    )
+
+
+def scene_state(robot: Robot, q) -> SceneState:
+    """What the page shows for each of T states, in one batched call.
+
+    Args:
+      robot: the robot.
+      q: (T, n_joints) or (n_joints,) joint values, SI units; computed in float32 (as
+        `dlgjk check` checks).
+
+    Returns:
+      `SceneState` with T states (1 for a single configuration).
+
+    Raises:
+      ValueError: a bad shape, or a NaN, infinite or out-of-limit value (`validate_q`:
+        the message names joint and state).
+    """
+    q = validate_q(robot, np.atleast_2d(np.asarray(q, np.float32)))
+    if q.ndim != 2:
+        raise ValueError(f"q must have shape (T, {robot.n_joints}), got {q.shape}")
+    vertices, nearest, point_a, point_b, distance, collide = jax.tree.map(
+        np.asarray, _scene_kernel(jnp.asarray(q), robot=robot)
+    )
+    exact = exact_check(robot, q)
+    col_a, col_b, owner, _ = pair_tables(robot, robot.pairs)
+    used = np.asarray(used_colliders(robot, robot.pairs))
+    ga, gb = used[col_a], used[col_b]
+    # red: GJK-flagged pairs of arm pairs that exact_check finds colliding, and each such
+    # arm pair's nearest pair (so an arm pair in collision always shows a red pair)
+    shown = collide & exact.pair_collision[:, owner]
+    rows = np.arange(len(q))[:, None]
+    shown[rows, nearest] |= exact.pair_collision
+    red = np.zeros((len(q), len(robot.colliders)), bool)
+    for k in range(len(col_a)):
+        red[:, ga[k]] |= shown[:, k]
+        red[:, gb[k]] |= shown[:, k]
+    return SceneState(
+        q=q,
+        vertices=vertices,
+        nearest=np.stack([ga[nearest], gb[nearest]], -1),
+        point_a=point_a,
+        point_b=point_b,
+        nearest_distance=distance,
+        collider_pair_collision=collide,
+        collider_collision=red,
+        collision=np.asarray(exact.collision),
+        pair_collision=np.asarray(exact.pair_collision),
+        pair_distance=np.asarray(exact.pair_distance),
+    )
+
+
+def pair_label(pair) -> str:
+    return "-".join(pair)
+
+
+def verdict_text(robot: Robot, scene: SceneState, i: int, index=None, times=None) -> str:
+    """The verdict line of shown state i, e.g. `state 12/799: COLLISION (LF-RF 0.0 mm)`
+    or `state 3/799: free (min 41.2 mm, LF-RF)`.
+
+    Args:
+      index: (T,) the states' indices in the path (default 0..T-1).
+      times: (T,) seconds from the path's start, or None.
+    """
+    index = np.arange(scene.n_states) if index is None else index
+    last = int(index[-1]) if index is not None and len(index) else scene.n_states - 1
+    at = f" t={times[i]:.3f} s" if times is not None else ""
+    head = f"state {int(index[i])}/{last}{at}"
+    mm = scene.pair_distance[i] * 1000
+    if scene.collision[i]:
+        hits = np.flatnonzero(scene.pair_collision[i])
+        what = ", ".join(f"{pair_label(robot.pairs[p])} {mm[p]:.1f} mm" for p in hits)
+        return f"{head}: COLLISION ({what})"
+    p = int(np.argmin(mm))
+    return f"{head}: free (min {mm[p]:.1f} mm, {pair_label(robot.pairs[p])})"
+
+
+def pair_lines(robot: Robot, scene: SceneState, i: int) -> list[str]:
+    """One line per arm pair of state i: `LF-RF: 41.2 mm` (`exact_check`'s distance),
+    `COLLISION` appended where it collides."""
+    return [
+        f"{pair_label(p)}: {scene.pair_distance[i, k] * 1000:.1f} mm"
+        + (" COLLISION" if scene.pair_collision[i, k] else "")
+        for k, p in enumerate(robot.pairs)
+    ]
+
+
+def hull_faces(points: np.ndarray) -> np.ndarray:
+    """(F, 3) outward-oriented triangles of the convex hull of (n, 3) points (indices
+    into `points`; duplicate padding vertices are left unused)."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(np.asarray(points, np.float64))
+    faces = hull.simplices.copy()
+    p = hull.points
+    normal = np.cross(p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]])
+    flip = np.einsum("ij,ij->i", normal, hull.equations[:, :3]) < 0
+    faces[flip] = faces[flip][:, ::-1]
+    return faces.astype(np.uint32)
+
+
+def path_states(robot: Robot, path) -> tuple[np.ndarray, np.ndarray | None]:
+    """(q (T, n_joints) SI, times (T,) seconds or None) of a path file, as `dlgjk check`
+    reads it (the one place that picks the reader)."""
+    from .check_command import read_path_csv
+
+    return read_path_csv(robot, path), None
+
+
+def shown_indices(collision: np.ndarray, limit: int = MAX_VIEW_STATES) -> np.ndarray:
+    """(S,) sorted path indices put on the slider: all of them up to `limit`, else
+    `limit` evenly spaced ones with the first colliding state among them."""
+    n = len(collision)
+    if n <= limit:
+        return np.arange(n)
+    index = np.unique(np.linspace(0, n - 1, limit).round().astype(int))
+    hits = np.flatnonzero(collision)
+    if len(hits) and hits[0] not in index:
+        index[np.argmin(np.abs(index - hits[0]))] = hits[0]
+    return np.unique(index)
+
+
+class Viewer:
+    """A viser server showing a `SceneState`; `show(i)` switches to shown state i."""
+
+    def __init__(self, robot, scene, *, host, port, index=None, times=None, title=""):
+        import viser
+
+        self.robot, self.scene, self.times = robot, scene, times
+        self.index = np.arange(scene.n_states) if index is None else np.asarray(index)
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.server.gui.configure_theme(control_width="large")
+        self._add_scene(title)
+        self.show(0)
+
+    def _add_scene(self, title) -> None:
+        robot, scene, server = self.robot, self.scene, self.server
+        allv = scene.vertices.reshape(-1, 3)
+        low, high = allv.min(0), allv.max(0)
+        centre = (low + high) / 2
+        size = float(np.max(high - low))
+        server.initial_camera.look_at = centre
+        server.initial_camera.position = centre + np.array([1.0, -1.3, 0.9]) * size
+        server.scene.add_grid(
+            "/floor", width=2 * size, height=2 * size, position=(centre[0], centre[1], low[2])
+        )
+        self.meshes = []
+        for c, col in enumerate(robot.colliders):
+            n = len(col.points)
+            mesh = server.scene.add_mesh_simple(
+                f"/colliders/{col.arm}/{c}_{col.name}",
+                scene.vertices[0, c, :n],
+                hull_faces(scene.vertices[0, c, :n]),
+                color=self._colour(c),
+                flat_shading=True,
+                opacity=0.85,
+            )
+            self.meshes.append((mesh, n))
+        self.lines, self.labels = [], []
+        for k, pair in enumerate(robot.pairs):
+            name = pair_label(pair)
+            colour = LINE_COLOURS[k % len(LINE_COLOURS)]
+            self.lines.append(
+                server.scene.add_line_segments(
+                    f"/nearest/{name}", np.zeros((1, 2, 3)), colour, thickness=0.006
+                )
+            )
+            self.labels.append(server.scene.add_label(f"/nearest/{name}_label", name))
+        if title:
+            server.gui.add_markdown(f"**{title}**")
+        self.verdict = server.gui.add_markdown("")
+        if scene.n_states > 1:
+            self.slider = server.gui.add_slider(
+                "state", min=0, max=scene.n_states - 1, step=1, initial_value=0
+            )
+            self.slider.on_update(lambda _: self.show(int(self.slider.value)))
+        self.distances = server.gui.add_markdown("")
+
+    def _colour(self, c):
+        arm = self.robot.arm_index(self.robot.colliders[c].arm)
+        return ARM_COLOURS[arm % len(ARM_COLOURS)]
+
+    def show(self, i: int) -> None:
+        """Switch the scene and panel to shown state i."""
+        robot, scene = self.robot, self.scene
+        with self.server.atomic():
+            for c, (mesh, n) in enumerate(self.meshes):
+                mesh.vertices = scene.vertices[i, c, :n]
+                mesh.color = COLLISION_COLOUR if scene.collider_collision[i, c] else self._colour(c)
+            for k, pair in enumerate(robot.pairs):
+                a, b = scene.point_a[i, k], scene.point_b[i, k]
+                self.lines[k].points = np.stack([a, b])[None]
+                self.labels[k].position = (a + b) / 2
+                mm = scene.nearest_distance[i, k] * 1000
+                self.labels[k].text = f"{pair_label(pair)} {mm:.1f} mm"
+            self.verdict.content = verdict_text(robot, scene, i, self.index, self.times)
+            self.distances.content = "  \n".join(pair_lines(robot, scene, i))
+
+    @property
+    def url(self) -> str:
+        host = self.server.get_host()
+        host = f"[{host}]" if ":" in host else host
+        return f"http://{host}:{self.server.get_port()}/"
+
+    def stop(self) -> None:
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.server.stop()
+
+
+def import_viser():
+    """Import viser, or raise a one-line ImportError naming the extra."""
+    try:
+        import viser  # noqa: F401
+    except ImportError:
+        raise ImportError(f"dlgjk view needs viser: {VIEW_EXTRA}") from None
+
+
+def cmd_view(args) -> int:
+    """Serve the 3D view of a path (or the robot's home) until Ctrl-C or `--duration`."""
+    from .robot_options import robot_from_args
+
+    import_viser()
+    robot = robot_from_args(args)
+    if args.path and args.demo:
+        raise ValueError("give a PATH or --demo, not both")
+    times = None
+    if args.demo:
+        from ..checking.paths import demo_path
+
+        if robot.name != "four_arm" or robot.dh is None:
+            raise ValueError(f"--demo is four_arm's working path, not robot {robot.name!r}'s")
+        q, title = demo_path(robot), "demo path"
+    elif args.path:
+        q, times = path_states(robot, args.path)
+        title = str(args.path)
+    else:
+        q, title = robot_home(robot)[None], f"{robot.name} home"
+    q = validate_q(robot, np.asarray(q, np.float32))
+    full = exact_check(robot, q)
+    index = shown_indices(full.collision)
+    scene = scene_state(robot, q[index])
+    viewer = Viewer(
+        robot,
+        scene,
+        host=args.host,
+        port=args.port,
+        index=index,
+        times=None if times is None else times[index],
+        title=title,
+    )
+    hits = np.flatnonzero(full.collision)
+    summary = {
+        "url": viewer.url,
+        "robot": robot.name,
+        "states": len(q),
+        "shown_states": len(index),
+        "colliding_states": len(hits),
+        "first_collision": int(hits[0]) if len(hits) else None,
+    }
+    if args.json:
+        print(json.dumps(summary), flush=True)
+    else:
+        print(f"dlgjk view: serving {viewer.url}", flush=True)
+        shown = f", {len(index)} shown" if len(index) < len(q) else ""
+        print(
+            f"{title}: {len(q)} states{shown}, {len(hits)} colliding"
+            + (f" (first at {hits[0]})" if len(hits) else "")
+            + ("; Ctrl-C stops" if args.duration is None else ""),
+            flush=True,
+        )
+    try:
+        if args.duration is None:
+            while True:
+                time.sleep(3600)
+        else:
+            time.sleep(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        viewer.stop()
+    return 0
