@@ -2,7 +2,7 @@
 
 `scene_state` is the pure computation of what the page shows, for a whole path at
 once: the posed collider vertices (float32 forward kinematics, as `exact_check` poses
-them), GJK on every collider pair of every checked arm pair (`gjk_batch`, one jitted
+them), GJK on every collider pair of every checked arm pair (`gjk` vmapped, one jitted
 call over all states), each arm pair's nearest collider pair with its witness points,
 and `exact_check`'s verdict of each state. `serve` draws it with viser (an optional
 extra, imported only there): one mesh per collider (its convex hull), one colour per
@@ -29,13 +29,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..batching import padded_chunks
 from ..checking.colliders import pair_tables, posed_colliders, used_colliders
 from ..checking.exact import exact_check, free_tolerance
 from ..checking.limits import robot_home, validate_q, within_limits
-from ..geometry.gjk_distance import gjk_batch
+from ..compilation_cache import persistent_kernel
+from ..geometry.gjk_distance import gjk
 from ..robots.types import Robot
 
-MAX_VIEW_STATES = 2000
+SCENE_CHUNK = 4096
+"""States per compiled `scene_state` call (padded to `batching.padded_size`)."""
+MAX_VIEW_STATES = 4096
 """At most this many states go onto the slider (memory of the posed vertices and the
 page); a longer path is shown at evenly spaced states, its first colliding one
 included, and the command says so."""
@@ -44,6 +48,12 @@ ARM_COLOURS = ((66, 135, 245), (46, 170, 90), (240, 160, 40), (150, 90, 200), (0
 COLLISION_COLOUR = (230, 30, 30)
 LINE_COLOURS = ((20, 20, 20), (200, 0, 200), (0, 120, 120), (130, 80, 0))
 """RGB colours of the arm pairs' nearest-pair segments, in `robot.pairs` order."""
+CAMERA_DISTANCE = 1.0
+"""Initial camera distance from the colliders' centre, in units of their extent."""
+CAMERA_DIRECTION = np.array([1.0, -0.45, 0.4])
+"""Initial camera direction from the colliders' centre (world frame, +z up)."""
+AMBIENT_LIGHT = 0.8
+"""Intensity of the ambient light added to viser's default lights."""
 VIEW_EXTRA = "pip install -e '.[view]'"
 
 
@@ -98,7 +108,7 @@ def _scene_kernel(q, *, robot):
     vertices = jax.vmap(lambda x: posed_colliders(robot, x)[0])(q)
     t, k = q.shape[0], len(col_a)
     n_max = vertices.shape[2]
-    res = gjk_batch(
+    res = jax.vmap(gjk)(  # (vmap compiles faster than gjk_batch; these batches are small)
         vertices[:, ga].reshape(t * k, n_max, 3), vertices[:, gb].reshape(t * k, n_max, 3)
     )
     res = jax.tree.map(lambda x: x.reshape((t, k) + x.shape[1:]), res)
@@ -138,8 +148,15 @@ def scene_state(robot: Robot, q) -> SceneState:
     q = validate_q(robot, np.atleast_2d(np.asarray(q, np.float32)))
     if q.ndim != 2:
         raise ValueError(f"q must have shape (T, {robot.n_joints}), got {q.shape}")
-    vertices, nearest, point_a, point_b, distance, collide = jax.tree.map(
-        np.asarray, _scene_kernel(jnp.asarray(q), robot=robot)
+    parts = []
+    for start, stop, size in padded_chunks(len(q), SCENE_CHUNK):  # few compiled shapes
+        part = q[start:stop]
+        pad = np.repeat(robot_home(robot, q.dtype)[None], size - len(part), 0)
+        padded = jnp.asarray(np.concatenate([part, pad]))
+        out = persistent_kernel(_scene_kernel, "scene_state", padded, robot=robot)
+        parts.append([np.asarray(x)[: len(part)] for x in out])
+    vertices, nearest, point_a, point_b, distance, collide = (
+        np.concatenate(xs) for xs in zip(*parts, strict=True)
     )
     exact = exact_check(robot, q)
     col_a, col_b, owner, _ = pair_tables(robot, robot.pairs)
@@ -259,10 +276,19 @@ class Viewer:
         low, high = allv.min(0), allv.max(0)
         centre = (low + high) / 2
         size = float(np.max(high - low))
+        # no environment map: its first frame takes ~10 s in a software-rendered browser
+        server.scene.configure_environment_map(None)
+        server.scene.add_light_ambient("/ambient", intensity=AMBIENT_LIGHT)
+        view = CAMERA_DIRECTION / np.linalg.norm(CAMERA_DIRECTION)
         server.initial_camera.look_at = centre
-        server.initial_camera.position = centre + np.array([1.0, -1.3, 0.9]) * size
+        server.initial_camera.position = centre + CAMERA_DISTANCE * size * view
         server.scene.add_grid(
-            "/floor", width=2 * size, height=2 * size, position=(centre[0], centre[1], low[2])
+            "/floor",
+            width=1.5 * size,
+            height=1.5 * size,
+            cell_size=0.1,
+            section_size=0.5,
+            position=(centre[0], centre[1], low[2]),
         )
         self.meshes = []
         for c, col in enumerate(robot.colliders):
