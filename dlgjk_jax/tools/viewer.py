@@ -366,15 +366,15 @@ def cmd_view(args) -> int:
     from .robot_options import robot_from_args
 
     import_viser()
-    robot = robot_from_args(args)
     if args.path and args.demo:
         raise ValueError("give a PATH or --demo, not both")
+    robot = robot_from_args(args)
     times = None
     if args.demo:
         from ..checking.paths import demo_path
 
         if robot.name != "four_arm" or robot.dh is None:
-            raise ValueError(f"--demo is four_arm's working path, not robot {robot.name!r}'s")
+            raise ValueError(f"--demo shows four_arm's working path; robot {robot.name!r} has none")
         q, title = demo_path(robot), "demo path"
     elif args.path:
         q, times = path_states(robot, args.path)
@@ -409,7 +409,7 @@ def cmd_view(args) -> int:
         print(f"dlgjk view: serving {viewer.url}", flush=True)
         shown = f", {len(index)} shown" if len(index) < len(q) else ""
         print(
-            f"{title}: {len(q)} states{shown}, {len(hits)} colliding"
+            f"{title}: {len(q)} state{'s' * (len(q) != 1)}{shown}, {len(hits)} colliding"
             + (f" (first at {hits[0]})" if len(hits) else "")
             + ("; Ctrl-C stops" if args.duration is None else ""),
             flush=True,
