@@ -19,7 +19,7 @@ from scipy.spatial import ConvexHull
 import dlgjk_jax
 from dlgjk_jax.testing import coal_pair_distances
 from dlgjk_jax.tools.check_command import read_path_csv
-from dlgjk_jax.tools.viewer import scene_state
+from dlgjk_jax.tools.viewer import MAX_VIEW_STATES, scene_state, shown_indices
 
 from .test_cli import run_cli
 
@@ -100,6 +100,16 @@ def test_scene_state_refuses_nan(robot):
     q[1, 3] = np.nan
     with pytest.raises(ValueError, match=robot.joint_names[3]):
         scene_state(robot, q)
+
+
+def test_long_paths_are_shown_at_evenly_spaced_states_and_the_first_collision():
+    collision = np.zeros(3 * MAX_VIEW_STATES + 7, bool)
+    collision[[1001, 1002, 5000]] = True  # 1001 lies between the evenly spaced states
+    index = shown_indices(collision)
+    assert 1001 in index and index[0] == 0 and index[-1] == len(collision) - 1
+    assert len(index) <= MAX_VIEW_STATES + 1 and np.all(np.diff(index) > 0)
+    assert np.diff(index).max() <= -(-len(collision) // (MAX_VIEW_STATES - 1))
+    np.testing.assert_array_equal(shown_indices(collision[:50]), np.arange(50))
 
 
 def test_view_without_viser_names_the_extra(monkeypatch):

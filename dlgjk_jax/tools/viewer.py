@@ -40,9 +40,8 @@ from ..robots.types import Robot
 SCENE_CHUNK = 4096
 """States per compiled `scene_state` call (padded to `batching.padded_size`)."""
 MAX_VIEW_STATES = 4096
-"""At most this many states go onto the slider (memory of the posed vertices and the
-page); a longer path is shown at evenly spaced states, its first colliding one
-included, and the command says so."""
+"""A longer path goes onto the slider at this many evenly spaced states (memory of the
+posed vertices and the page), plus its first colliding one; the command says so."""
 ARM_COLOURS = ((66, 135, 245), (46, 170, 90), (240, 160, 40), (150, 90, 200), (0, 170, 180))
 """RGB colours of the arms, in `robot.arm_names` order (cycled); red marks collision."""
 COLLISION_COLOUR = (230, 30, 30)
@@ -199,7 +198,7 @@ def verdict_text(robot: Robot, scene: SceneState, i: int, index=None, times=None
       times: (T,) seconds from the path's start, or None.
     """
     index = np.arange(scene.n_states) if index is None else index
-    last = int(index[-1]) if index is not None and len(index) else scene.n_states - 1
+    last = int(index[-1])
     at = f" t={times[i]:.3f} s" if times is not None else ""
     head = f"state {int(index[i])}/{last}{at}"
     mm = scene.pair_distance[i] * 1000
@@ -245,15 +244,13 @@ def path_states(robot: Robot, path) -> tuple[np.ndarray, np.ndarray | None]:
 
 def shown_indices(collision: np.ndarray, limit: int = MAX_VIEW_STATES) -> np.ndarray:
     """(S,) sorted path indices put on the slider: all of them up to `limit`, else
-    `limit` evenly spaced ones with the first colliding state among them."""
+    `limit` evenly spaced ones (the first and last among them) and the first colliding
+    state."""
     n = len(collision)
     if n <= limit:
         return np.arange(n)
     index = np.unique(np.linspace(0, n - 1, limit).round().astype(int))
-    hits = np.flatnonzero(collision)
-    if len(hits) and hits[0] not in index:
-        index[np.argmin(np.abs(index - hits[0]))] = hits[0]
-    return np.unique(index)
+    return np.union1d(index, np.flatnonzero(collision)[:1])
 
 
 class Viewer:
