@@ -255,7 +255,15 @@ def _add_view(sub, parents) -> None:
         help="3D view of a path (or the robot's home) in the browser: colliders, nearest "
         "pairs, verdicts (needs the view extra: viser)",
     )
-    view.add_argument("path", nargs="?", help="a path file as `dlgjk check` reads it")
+    view.add_argument(
+        "path", nargs="?", help="a path file as `dlgjk check` reads it (CSV, ROS YAML / JSON)"
+    )
+    view.add_argument(
+        "--fixed",
+        action="append",
+        metavar="NAME=VALUE",
+        help="pin a robot joint the file lacks to VALUE (SI units); repeatable",
+    )
     view.add_argument("--demo", action="store_true", help="four_arm's 800-state demo path")
     view.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     view.add_argument(

@@ -234,12 +234,13 @@ def hull_faces(points: np.ndarray) -> np.ndarray:
     return faces.astype(np.uint32)
 
 
-def path_states(robot: Robot, path) -> tuple[np.ndarray, np.ndarray | None]:
-    """(q (T, n_joints) SI, times (T,) seconds or None) of a path file, as `dlgjk check`
-    reads it (the one place that picks the reader)."""
-    from .check_command import read_path_csv
+def path_states(robot: Robot, path, fixed=None) -> tuple[np.ndarray, np.ndarray | None]:
+    """(q (T, n_joints) SI, times (T,) seconds or None) of a path file (CSV or a ROS
+    trajectory), read as `dlgjk check` reads it; `fixed`: `--fixed NAME=VALUE` items."""
+    from ..checking.path_files import parse_fixed, read_path_file
 
-    return read_path_csv(robot, path), None
+    traj = read_path_file(robot, path, fixed=parse_fixed(fixed, path))
+    return traj.positions, traj.time_from_start
 
 
 def shown_indices(collision: np.ndarray, limit: int = MAX_VIEW_STATES) -> np.ndarray:
@@ -374,7 +375,7 @@ def cmd_view(args) -> int:
             raise ValueError(f"--demo shows four_arm's working path; robot {robot.name!r} has none")
         q, title = demo_path(robot), "demo path"
     elif args.path:
-        q, times = path_states(robot, args.path)
+        q, times = path_states(robot, args.path, args.fixed)
         title = str(args.path)
     else:
         q, title = robot_home(robot)[None], f"{robot.name} home"
