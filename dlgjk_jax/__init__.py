@@ -39,6 +39,7 @@ from .checking.motions import MotionResult as MotionResult
 from .checking.motions import check_motions as check_motions
 from .checking.path_files import Trajectory as Trajectory
 from .checking.path_files import read_path_file as read_path_file
+from .checking.path_files import save_trajectory as save_trajectory
 from .checking.paths import PathResult as PathResult
 from .checking.paths import PathsResult as PathsResult
 from .checking.paths import check_path as check_path

@@ -480,3 +480,43 @@ def test_yaml_alias_bomb_is_refused_quickly(robot, tmp_path):
     bomb += f"joint_names: {NAMES}\npoints:\n  - positions: *h\n"
     with pytest.raises(ValueError, match=r"p\.yaml: points\[0\]\.positions: 9 values"):
         read_trajectory(robot, _write(tmp_path, "p.yaml", bomb))
+
+
+@pytest.mark.parametrize("name", ["plan.yaml", "plan.json"])
+def test_save_trajectory_writes_a_ros2_joint_trajectory(robot, tmp_path, name):
+    """The file holds what ROS 2 writes (checked field by field as text is parsed by
+    PyYAML / json, not by our reader), and reads back to the same states and times."""
+    import yaml
+
+    q = np.random.default_rng(0).uniform(robot.lower, robot.upper, (3, robot.n_joints))
+    target = tmp_path / name
+    dlgjk_jax.save_trajectory(robot, target, q, times=[0.0, 1.5, 2.25])
+    message = (json.loads if name.endswith("json") else yaml.safe_load)(target.read_text())
+    assert message["joint_names"] == list(robot.joint_names)
+    assert [p["time_from_start"] for p in message["points"]] == [
+        {"sec": 0, "nanosec": 0},
+        {"sec": 1, "nanosec": 500_000_000},
+        {"sec": 2, "nanosec": 250_000_000},
+    ]
+    assert np.array_equal([p["positions"] for p in message["points"]], q)
+    back = read_path_file(robot, target)
+    assert np.array_equal(back.positions, q) and back.time_from_start.tolist() == [0, 1.5, 2.25]
+
+
+@pytest.mark.parametrize(
+    "name, q, times, match",
+    [
+        ("p.csv", None, None, "not CSV"),
+        ("p.txt", None, None, "suffix"),
+        ("p.yaml", np.zeros((0, 16)), None, "shape"),
+        ("p.yaml", np.full((2, 16), np.nan), None, "finite"),
+        ("p.yaml", None, [0.0, -1.0], "times"),
+        ("p.yaml", None, [1.0, 0.5], "decrease"),
+        ("p.yaml", None, [0.0], "times"),
+    ],
+)
+def test_save_trajectory_refuses_what_it_cannot_write(robot, tmp_path, name, q, times, match):
+    q = np.zeros((2, robot.n_joints)) if q is None else q
+    with pytest.raises(ValueError, match=match):
+        dlgjk_jax.save_trajectory(robot, tmp_path / name, q, times=times)
+    assert not (tmp_path / name).exists()

@@ -14,7 +14,7 @@ names the robot lacks (a gripper, a torso joint outside the checked arms, a mimi
 joint) are ignored and listed; a robot joint the file lacks is an error unless
 `fixed` pins it to one value (SI units) for every state; pinning a joint the file
 gives is an error. Every error is a one-line `ValueError` naming the file and the
-field or line.
+field or line. `save_trajectory` writes a path as a ROS 2 JointTrajectory file.
 """
 
 from __future__ import annotations
@@ -342,3 +342,50 @@ def _parse(path, text: str, kind: str):
             f"message (rostopic echo -n 1 / ros2 topic echo --once)"
         )
     return documents[0]
+
+
+def save_trajectory(robot: Robot, path, q, times=None) -> None:
+    """Write a path as a ROS 2 `trajectory_msgs/JointTrajectory` file that `dlgjk
+    check`, `dlgjk view` and `read_path_file` read back (and ROS tools load).
+
+    Args:
+      robot: the robot (`joint_names`).
+      path: the file: `.yaml` / `.yml` or `.json` (written atomically).
+      q: (T, n_joints) joint values in `robot.joint_names` order, SI units.
+      times: (T,) non-decreasing seconds from the start (`time_from_start`), or None
+        to write no time stamps.
+
+    Raises:
+      ValueError: a CSV or other suffix, a shape other than (T, n_joints) with T >= 1,
+        non-finite values, or bad times.
+    """
+    import json
+
+    import yaml
+
+    from ..files import atomic_write
+
+    kind = path_format(path)
+    if kind == "csv":
+        raise ValueError(f"{path}: save_trajectory writes .yaml, .yml or .json, not CSV")
+    q = np.asarray(q, np.float64)
+    if q.ndim != 2 or q.shape[1] != robot.n_joints or len(q) == 0:
+        raise ValueError(f"{path}: q must have shape (T, {robot.n_joints}), got {q.shape}")
+    if not np.isfinite(q).all():
+        raise ValueError(f"{path}: q holds values that are not finite numbers")
+    points = [{"positions": row.tolist()} for row in q]
+    if times is not None:
+        t = np.asarray(times, np.float64)
+        if t.shape != (len(q),) or not np.isfinite(t).all() or (t < 0).any():
+            raise ValueError(f"{path}: times must be ({len(q)},) finite seconds >= 0")
+        if (np.diff(t) < 0).any():
+            raise ValueError(f"{path}: times must not decrease")
+        for point, seconds in zip(points, t.tolist(), strict=True):
+            sec = math.floor(seconds)
+            nanosec = min(round((seconds - sec) * 1e9), 999_999_999)
+            point["time_from_start"] = {"sec": sec, "nanosec": nanosec}
+    message = {"joint_names": list(robot.joint_names), "points": points}
+    if kind == "json":
+        atomic_write(path, json.dumps(message))
+    else:
+        atomic_write(path, yaml.safe_dump(message, sort_keys=False, default_flow_style=None))
