@@ -3,8 +3,8 @@
 For each robot, `problems` start/goal pairs are drawn (NumPy seed 0): both states
 free according to our exact check AND the reference (`planning.reference`), and their
 straight joint-space motion colliding according to the reference over at least
-`BLOCKED_FRACTION` of its length, so the planner has real work. Each problem is planned with the same OMPL planner and
-the same seeds by:
+`BLOCKED_FRACTION` of its length, so the planner has real work. Each problem is
+planned with the same OMPL planner and the same seeds by:
 
 - `dlgjk`: exact GJK per state, certified motions (`planning.checkers`);
 - `discrete-reference`: the reference per state, OMPL's DiscreteMotionValidator.
