@@ -45,6 +45,7 @@ from .checking.paths import PathsResult as PathsResult
 from .checking.paths import check_path as check_path
 from .checking.paths import check_paths as check_paths
 from .checking.paths import demo_path as demo_path
+from .checking.paths import resample_path as resample_path
 from .checking.repair import RepairResult as RepairResult
 from .checking.repair import repair_path as repair_path
 

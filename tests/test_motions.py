@@ -188,3 +188,21 @@ def test_baxter_certified_motions_are_free_on_the_original_geometry():
     assert not judge.collisions(dense).any()
     ends = judge.collisions(np.concatenate([q0, q1])).any(1).reshape(2, -1).T
     assert not res.certified[ends.any(1)].any()
+
+
+def test_resample_path_keeps_to_the_segments_at_even_spacing():
+    """Closed form: an L-shaped path of legs 3 and 1 (arc length 4) at 9 states is
+    spaced 0.5 apart, six states on the first leg and three on the second."""
+    path = np.zeros((3, 16))
+    path[1, 0] = 3.0
+    path[2, 0], path[2, 1] = 3.0, 1.0
+    out = paths.resample_path(path, 9)
+    expected = np.zeros((9, 16))
+    expected[:, 0] = [0, 0.5, 1, 1.5, 2, 2.5, 3, 3, 3]
+    expected[:, 1] = [0, 0, 0, 0, 0, 0, 0, 0.5, 1]
+    assert np.allclose(out, expected, atol=1e-12)
+    assert np.array_equal(out[0], path[0]) and np.array_equal(out[-1], path[-1])
+    assert np.array_equal(paths.resample_path(path[:1], 3), np.zeros((3, 16)))
+    for bad, n in ((np.zeros(16), 4), (path, 1), (np.full((2, 16), np.nan), 4)):
+        with pytest.raises(ValueError):
+            paths.resample_path(bad, n)

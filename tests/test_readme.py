@@ -17,7 +17,7 @@ def python_blocks(path: pathlib.Path) -> list[str]:
 
 
 @pytest.mark.parametrize("doc", ["README.md", "docs/urdf.md"])
-def test_snippets_run_as_written(doc):
+def test_snippets_run_as_written(doc, tmp_path, monkeypatch):
     blocks = python_blocks(ROOT / doc)
     assert blocks, f"{doc} has no python snippets"
     urdf = [("load_robot(urdf" in b or "example" in b) for b in blocks]
@@ -26,6 +26,7 @@ def test_snippets_run_as_written(doc):
             importlib.metadata.distribution("example-robot-data")
         except importlib.metadata.PackageNotFoundError:
             pytest.skip("URDF snippets need the 'robots' extra (example-robot-data)")
+    monkeypatch.chdir(tmp_path)  # files the snippets write (plan.yaml) go there
     namespace: dict = {}
     for block in blocks:
         exec(compile(block, doc, "exec"), namespace)  # noqa: S102

@@ -82,6 +82,40 @@ def demo_path(robot: Robot, n_states: int = 800) -> np.ndarray:
     return np.clip(q, robot.lower, robot.upper)
 
 
+def resample_path(path, n_states: int) -> np.ndarray:
+    """(n_states, n_joints) float64 states evenly spaced along a path's straight segments.
+
+    A planner's path has a few waypoints; a controller or a batch of rollouts wants T
+    states. The states lie on the path's own segments (joint-space Euclidean arc
+    length, as OMPL measures it), so a segment certified free before stays free; the
+    first and last states are the path's ends.
+
+    Args:
+      path: (T, n_joints) waypoints, SI units, T >= 1.
+      n_states: states wanted, >= 2 (a one-state path gives copies of its state).
+
+    Raises:
+      ValueError: a shape other than (T, n_joints), non-finite values, n_states < 2.
+    """
+    q = np.asarray(path, np.float64)
+    if q.ndim != 2 or len(q) == 0:
+        raise ValueError(f"path must have shape (T, n_joints) with T >= 1, got {q.shape}")
+    if not np.isfinite(q).all():
+        raise ValueError("path holds values that are not finite numbers")
+    if not (isinstance(n_states, (int, np.integer)) and n_states >= 2):
+        raise ValueError(f"n_states must be an integer >= 2, got {n_states!r}")
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+    if arc[-1] == 0.0:
+        return np.repeat(q[:1], n_states, 0)
+    at = np.linspace(0.0, arc[-1], n_states)
+    seg = np.clip(np.searchsorted(arc, at, side="right") - 1, 0, len(q) - 2)
+    span = arc[seg + 1] - arc[seg]
+    frac = np.where(span > 0, (at - arc[seg]) / np.where(span > 0, span, 1.0), 0.0)
+    out = q[seg] + frac[:, None] * (q[seg + 1] - q[seg])
+    out[0], out[-1] = q[0], q[-1]
+    return out
+
+
 def check_paths(
     robot: Robot,
     paths,

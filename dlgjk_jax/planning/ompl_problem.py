@@ -27,6 +27,10 @@ Seeds: OMPL takes ONE seed per process (`ompl.util.RNG.setSeed` before its first
 random number; later calls are ignored). `plan(seed=...)` sets it on the first call in
 a process; a later call with another seed warns and runs on the process's sequence.
 Run one process per seed for repeatable runs (`dlgjk bench plan` does).
+
+Logging: OMPL logs its debug and info lines to stderr by default; importing this module
+lowers that to warnings and errors (`ompl.util.setLogLevel(ompl.util.LOG_INFO)` after
+the import brings them back).
 """
 
 from __future__ import annotations
@@ -51,6 +55,9 @@ except ImportError as err:  # the optional extra
     raise ImportError(
         f"planning needs OMPL >= 2 ({err}): pip install 'dlgjk_jax[planning]'"
     ) from None
+
+if ou.getLogLevel() in (ou.LOG_DEV2, ou.LOG_DEV1, ou.LOG_DEBUG, ou.LOG_INFO):  # the default: debug
+    ou.setLogLevel(ou.LOG_WARN)
 
 CHECKERS = ("dlgjk", "discrete-reference")
 _process_seed: list = []  # the seed given to OMPL in this process, once
