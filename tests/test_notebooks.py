@@ -1,4 +1,4 @@
-"""The four notebooks run top to bottom on reduced sizes (DLGJK_NOTEBOOK_SMALL=1) and
+"""The notebooks run top to bottom on reduced sizes (DLGJK_NOTEBOOK_SMALL=1) and
 write their figure; they are committed without outputs."""
 
 import importlib.util
@@ -15,10 +15,11 @@ FIGURES = {
     "02_workspace": "nb02_workspace.png",
     "03_dlnet": "nb03_dlnet.png",
     "04_paths": "nb04_paths.png",
+    "05_planning": "nb05_planning.png",
 }
 
 
-def test_four_notebooks_without_outputs():
+def test_notebooks_without_outputs():
     assert [nb.stem for nb in NOTEBOOKS] == sorted(FIGURES)
     for nb in NOTEBOOKS:
         cells = json.loads(nb.read_text())["cells"]
