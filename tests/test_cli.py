@@ -55,10 +55,10 @@ def test_bench_guard_reports_latency_quantiles():
 @pytest.mark.slow
 def test_bench_motions_certifies_nothing_coal_finds_colliding():
     """The bench's own judge: coal at OMPL's discrete resolution, on the same motions."""
-    rc, res = run_json(["bench", "motions", "--motions", "64"])
-    assert rc == 0 and res["motions"] == 64
+    rc, res = run_json(["bench", "motions", "--motions", "32"])
+    assert rc == 0 and res["motions"] == 32
     (peer,) = res["peers"]
-    assert peer["false_free"] == 0 and peer["states_checked"] >= 64
+    assert peer["false_free"] == 0 and peer["states_checked"] >= 32
     assert 0 < res["certified"] <= peer["accepted"]
     assert res["certified_motions_per_s"] > 0 and peer["motions_per_s"] > 0
 

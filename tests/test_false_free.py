@@ -23,6 +23,7 @@ from dlgjk_jax.learning.model_file import PairModel
 from dlgjk_jax.robots.toml_reader import robot_from_dict
 from dlgjk_jax.testing import coal_hull
 from dlgjk_jax.tools import check_command, cli
+from dlgjk_jax.tools.viewer import scene_state
 
 from .robot_files import ARMS, SHIPPED, TWO_ARMS
 
@@ -71,8 +72,8 @@ def judge_distances(path, robot, q):
 def test_continuous_joints_many_turns_out_keep_their_verdicts(twin):
     """States whose verdict hangs on the continuous elbow's angle (it flips when the
     elbow turns by 0.03 rad, float32's spacing at 100,000 turns), with the elbow 1,000
-    to 100,000 turns out in float64: every checker entry says collision where the judge
-    sees overlap, and free where it sees clearance."""
+    to 100,000 turns out in float64: every checker entry (and the view) says collision
+    where the judge sees overlap, and free where it sees clearance."""
     robot = dlgjk_jax.load_robot(twin, arms=ARMS)
     elbow = robot.joint_names.index("l_elbow")
     rng = np.random.default_rng(7)
@@ -93,6 +94,7 @@ def test_continuous_joints_many_turns_out_keep_their_verdicts(twin):
         for res in (
             dlgjk_jax.exact_check(robot, far).collision,
             dlgjk_jax.check_path(robot, far).collision,
+            scene_state(robot, far).collision,  # what `dlgjk view` shows
         ):
             assert res[overlap].all(), f"false 'free' at {turns} turns"
             assert not res[clear].any()

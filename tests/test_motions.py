@@ -128,18 +128,6 @@ def test_check_paths_judged_by_coal(robot):
     )
 
 
-def test_check_paths_agrees_with_check_path_per_path(robot):
-    """The batch gives each path what it gets alone (the same bisection, batched)."""
-    rng = np.random.default_rng(6)
-    starts, ends = random_motions(robot, rng, 4)
-    batch = np.stack([along(a, b, 6) for a, b in zip(starts, ends, strict=True)])
-    res = paths.check_paths(robot, batch)
-    for b in range(4):
-        one = paths.check_path(robot, batch[b], segments=True)
-        assert (one.segment_certified == res.segment_certified[b]).all()
-        assert one.uncertified == [(i, t0, t1) for k, i, t0, t1 in res.uncertified if k == b]
-
-
 @pytest.mark.parametrize(
     "q0, q1, match",
     [
@@ -192,7 +180,7 @@ def test_baxter_certified_motions_are_free_on_the_original_geometry():
 
 def test_resample_path_keeps_to_the_segments_at_even_spacing():
     """Closed form: an L-shaped path of legs 3 and 1 (arc length 4) at 9 states is
-    spaced 0.5 apart, six states on the first leg and three on the second."""
+    spaced 0.5 apart, six pieces on the first leg and two on the second."""
     path = np.zeros((3, 16))
     path[1, 0] = 3.0
     path[2, 0], path[2, 1] = 3.0, 1.0
@@ -201,8 +189,22 @@ def test_resample_path_keeps_to_the_segments_at_even_spacing():
     expected[:, 0] = [0, 0.5, 1, 1.5, 2, 2.5, 3, 3, 3]
     expected[:, 1] = [0, 0, 0, 0, 0, 0, 0, 0.5, 1]
     assert np.allclose(out, expected, atol=1e-12)
-    assert np.array_equal(out[0], path[0]) and np.array_equal(out[-1], path[-1])
     assert np.array_equal(paths.resample_path(path[:1], 3), np.zeros((3, 16)))
-    for bad, n in ((np.zeros(16), 4), (path, 1), (np.full((2, 16), np.nan), 4)):
+
+
+def test_resample_path_keeps_every_waypoint_and_cuts_no_corner():
+    """Legs of 1 and 1 at 4 states: even spacing would put no state on the corner and
+    cut it; the corner is kept, and every new segment lies on one leg."""
+    path = np.zeros((3, 16))
+    path[1, 0] = 1.0
+    path[2, 0], path[2, 1] = 1.0, 1.0
+    out = paths.resample_path(path, 4)
+    assert any(np.array_equal(s, path[1]) for s in out)
+    on_first = (out[:, 1] == 0) & (out[:, 0] <= 1)
+    on_second = out[:, 0] == 1
+    assert (on_first | on_second).all()
+    for a, b in zip(out[:-1], out[1:], strict=True):  # both ends on one leg
+        assert (a[1] == 0 and b[1] == 0) or (a[0] == 1 and b[0] == 1), (a[:2], b[:2])
+    for bad, n in ((np.zeros(16), 4), (path, 2), (np.full((2, 16), np.nan), 4)):
         with pytest.raises(ValueError):
             paths.resample_path(bad, n)

@@ -56,6 +56,13 @@ def free_tolerance(dtype) -> float:
     return 1e-5 if jnp.dtype(dtype) == jnp.float32 else 1e-9
 
 
+def certified_free(converged, lower_bound, dtype):
+    """The safety rule for collider pairs: (...) bool, free only where GJK converged and
+    its certified distance lower bound (m, same shape) exceeds `free_tolerance(dtype)`.
+    Traceable; everything else (overlap, touching, non-convergence, NaN) collides."""
+    return converged & (lower_bound > free_tolerance(dtype))
+
+
 Array = jax.Array | np.ndarray
 
 
@@ -129,7 +136,7 @@ def check_state(
     col_a, col_b, owner, _ = pair_tables(robot, pairs)
     points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
     res = jax.vmap(functools.partial(gjk, iterations=iterations))(points[col_a], points[col_b])
-    free = res.converged & (res.distance_lower_bound > free_tolerance(q.dtype))
+    free = certified_free(res.converged, res.distance_lower_bound, q.dtype)
     collide = ~free | ~within_limits(robot, q)
     return _reduce(len(pairs), owner, res.distance, collide, res.converged, q.dtype)
 
@@ -220,7 +227,7 @@ def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block):
     start = (jnp.full((n, k), jnp.inf, dtype), bound_lower, jnp.ones((n, k), bool))
     dist, lower, conv, ran = jax.lax.fori_loop(0, 2, round_, start + (jnp.zeros((n, k), bool),))
     dist = jnp.where(ran, dist, jnp.inf)  # skipped: not the minimum
-    free = conv & (lower > free_tolerance(dtype))
+    free = certified_free(conv, lower, dtype)
     collide = ~free | ~within_limits(robot, q)[:, None]
     return _reduce(n_pairs, owner, dist, collide, conv, dtype)
 

@@ -83,37 +83,48 @@ def demo_path(robot: Robot, n_states: int = 800) -> np.ndarray:
 
 
 def resample_path(path, n_states: int) -> np.ndarray:
-    """(n_states, n_joints) float64 states evenly spaced along a path's straight segments.
+    """(n_states, n_joints) float64 states along a path: every waypoint kept, the others
+    spread over its straight segments.
 
     A planner's path has a few waypoints; a controller or a batch of rollouts wants T
-    states. The states lie on the path's own segments (joint-space Euclidean arc
-    length, as OMPL measures it), so a segment certified free before stays free; the
-    first and last states are the path's ends.
+    states. Each segment of the path gets one or more equal pieces, the pieces going
+    one at a time to the segment whose pieces are longest (joint-space Euclidean
+    length, as OMPL measures it), so the longest piece is as short as it can be. Every
+    new segment lies on one of the path's own segments: no corner is cut, and what
+    `check_path(path, segments=True)` certified stays certified.
 
     Args:
       path: (T, n_joints) waypoints, SI units, T >= 1.
-      n_states: states wanted, >= 2 (a one-state path gives copies of its state).
+      n_states: states wanted, >= max(T, 2) (a one-state path gives copies of it).
 
     Raises:
-      ValueError: a shape other than (T, n_joints), non-finite values, n_states < 2.
+      ValueError: a shape other than (T, n_joints), non-finite values, or n_states
+        below max(T, 2).
     """
+    import heapq
+
     q = np.asarray(path, np.float64)
     if q.ndim != 2 or len(q) == 0:
         raise ValueError(f"path must have shape (T, n_joints) with T >= 1, got {q.shape}")
     if not np.isfinite(q).all():
         raise ValueError("path holds values that are not finite numbers")
-    if not (isinstance(n_states, (int, np.integer)) and n_states >= 2):
-        raise ValueError(f"n_states must be an integer >= 2, got {n_states!r}")
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
-    if arc[-1] == 0.0:
-        return np.repeat(q[:1], n_states, 0)
-    at = np.linspace(0.0, arc[-1], n_states)
-    seg = np.clip(np.searchsorted(arc, at, side="right") - 1, 0, len(q) - 2)
-    span = arc[seg + 1] - arc[seg]
-    frac = np.where(span > 0, (at - arc[seg]) / np.where(span > 0, span, 1.0), 0.0)
-    out = q[seg] + frac[:, None] * (q[seg + 1] - q[seg])
-    out[0], out[-1] = q[0], q[-1]
-    return out
+    if not (isinstance(n_states, (int, np.integer)) and n_states >= max(len(q), 2)):
+        raise ValueError(
+            f"n_states must be an integer >= {max(len(q), 2)} (every one of the path's "
+            f"{len(q)} waypoints is kept), got {n_states!r}"
+        )
+    if len(q) == 1:
+        return np.repeat(q, n_states, 0)
+    lengths = np.linalg.norm(np.diff(q, axis=0), axis=1)
+    pieces = np.ones(len(lengths), int)
+    heap = [(-length, i) for i, length in enumerate(lengths)]
+    heapq.heapify(heap)
+    for _ in range(n_states - len(q)):  # one more piece for the longest-pieced segment
+        _, i = heapq.heappop(heap)
+        pieces[i] += 1
+        heapq.heappush(heap, (-lengths[i] / pieces[i], i))
+    out = [q[i] + np.arange(p)[:, None] / p * (q[i + 1] - q[i]) for i, p in enumerate(pieces)]
+    return np.concatenate(out + [q[-1:]])
 
 
 def check_paths(

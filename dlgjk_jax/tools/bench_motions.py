@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import time
 
+import jax
 import numpy as np
 
 from ..checking.exact import exact_check
@@ -112,7 +113,8 @@ class _CoalPeer:
         self.name = "coal, our hulls (float64 kinematics)"
 
     def prepare(self, states: np.ndarray) -> list:
-        frames = np.asarray(forward_kinematics(self.robot, states.astype(np.float64)))
+        with jax.enable_x64(True):  # float64 poses, whatever the process's default
+            frames = np.asarray(forward_kinematics(self.robot, states.astype(np.float64)))
         links = [c.link for c in self.robot.colliders]
         tf = self.coal.Transform3s
         return [[tf(f[k][:3, :3].copy(), f[k][:3, 3].copy()) for k in links] for f in frames]
@@ -127,8 +129,11 @@ class _CoalPeer:
 
 
 def _run_discrete(peer, motions: list[np.ndarray]) -> tuple[np.ndarray, float, int]:
-    """(accepted (N,) bool, seconds, states checked) of discrete checking by `peer`."""
-    prepared = [peer.prepare(m) for m in motions]
+    """(accepted (N,) bool, seconds, states checked) of discrete checking by `peer`,
+    the states of all motions prepared in one call before the clock starts."""
+    flat = peer.prepare(np.concatenate(motions))
+    ends = np.cumsum([len(m) for m in motions])
+    prepared = [flat[a:b] for a, b in zip(np.concatenate([[0], ends[:-1]]), ends, strict=True)]
     accepted = np.ones(len(motions), bool)
     checked = 0
     start = time.perf_counter()

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..batching import padded_chunks
 from ..checking.colliders import pair_tables, posed_colliders, used_colliders
-from ..checking.exact import exact_check, free_tolerance
+from ..checking.exact import certified_free, exact_check
 from ..checking.limits import robot_home, validate_q, within_limits
 from ..compilation_cache import persistent_kernel
 from ..geometry.gjk_distance import gjk
@@ -111,7 +111,7 @@ def _scene_kernel(q, *, robot):
         vertices[:, ga].reshape(t * k, n_max, 3), vertices[:, gb].reshape(t * k, n_max, 3)
     )
     res = jax.tree.map(lambda x: x.reshape((t, k) + x.shape[1:]), res)
-    free = res.converged & (res.distance_lower_bound > free_tolerance(q.dtype))
+    free = certified_free(res.converged, res.distance_lower_bound, q.dtype)  # exact_check's rule
     collide = ~free | ~within_limits(robot, q)[:, None]
     # nearest: a colliding pair first (key 0), else the smallest distance; padding +inf
     key = jnp.where(collide, 0.0, res.distance)
@@ -134,8 +134,8 @@ def scene_state(robot: Robot, q) -> SceneState:
 
     Args:
       robot: the robot.
-      q: (T, n_joints) or (n_joints,) joint values, SI units; computed in float32 (as
-        `dlgjk check` checks).
+      q: (T, n_joints) or (n_joints,) joint values, SI units; validated (continuous
+        joints wrapped in float64), then computed in float32, as `exact_check` does.
 
     Returns:
       `SceneState` with T states (1 for a single configuration).
@@ -144,7 +144,7 @@ def scene_state(robot: Robot, q) -> SceneState:
       ValueError: a bad shape, or a NaN, infinite or out-of-limit value (`validate_q`:
         the message names joint and state).
     """
-    q = validate_q(robot, np.atleast_2d(np.asarray(q, np.float32)))
+    q = validate_q(robot, np.atleast_2d(np.asarray(q))).astype(np.float32)  # wrap, then cast
     if q.ndim != 2:
         raise ValueError(f"q must have shape (T, {robot.n_joints}), got {q.shape}")
     parts = []
@@ -379,7 +379,7 @@ def cmd_view(args) -> int:
         title = str(args.path)
     else:
         q, title = robot_home(robot)[None], f"{robot.name} home"
-    q = validate_q(robot, np.asarray(q, np.float32))
+    q = validate_q(robot, np.asarray(q)).astype(np.float32)  # wrapped in float64, then cast
     full = exact_check(robot, q)
     index = shown_indices(full.collision)
     scene = scene_state(robot, q[index])
