@@ -18,11 +18,12 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import DLGJK, Guard, RobotFileError
+from dlgjk_jax.checking import path_files
 from dlgjk_jax.learning import grids, reduction
 from dlgjk_jax.learning.model_file import PairModel
 from dlgjk_jax.robots.toml_reader import robot_from_dict
 from dlgjk_jax.testing import coal_hull
-from dlgjk_jax.tools import check_command, cli
+from dlgjk_jax.tools import cli
 from dlgjk_jax.tools.viewer import scene_state
 
 from .robot_files import ARMS, SHIPPED, TWO_ARMS
@@ -222,7 +223,7 @@ def test_malformed_path_csv_is_an_error(robot, tmp_path, edit, message):
     header, rows = edit(header, rows)
     path = _write_csv(tmp_path / "p.csv", header, rows)
     with pytest.raises(ValueError, match=message):
-        check_command.read_path_csv(robot, path)
+        path_files.read_path_csv(robot, path)
     rc, _, err = run_cli(["check", str(path), "--exact", "--no-progress"])
     assert rc == 2 and message.split(":")[0] in err and "Traceback" not in err
 

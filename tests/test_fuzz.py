@@ -22,12 +22,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import dlgjk_jax
+from dlgjk_jax.checking.path_files import read_path_csv
 from dlgjk_jax.geometry import hull
 from dlgjk_jax.learning.dataset import DatasetError, load_dataset
 from dlgjk_jax.learning.model_file import ModelError, load_model, model_path
 from dlgjk_jax.robots.toml_reader import robot_from_dict
 from dlgjk_jax.robots.types import RobotFileError
-from dlgjk_jax.tools.check_command import read_path_csv
 
 from .robot_files import ARMS, SHIPPED, SRDF, TWO_ARMS
 from .test_cli import run_cli

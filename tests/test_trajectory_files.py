@@ -520,3 +520,16 @@ def test_save_trajectory_refuses_what_it_cannot_write(robot, tmp_path, name, q, 
     with pytest.raises(ValueError, match=match):
         dlgjk_jax.save_trajectory(robot, tmp_path / name, q, times=times)
     assert not (tmp_path / name).exists()
+
+
+def test_exponent_floats_without_a_dot_are_numbers(robot, tmp_path):
+    """`1e-05` is a float in YAML 1.2 (C++ writers print it so); PyYAML's 1.1 rules
+    alone would read it as text and refuse the file."""
+    values = ["1e-05", "-2E-3", "+3e+0"] + ["0.0"] * (robot.n_joints - 3)
+    text = "joint_names: [{}]\npoints:\n  - positions: [{}]\n".format(
+        ", ".join(robot.joint_names), ", ".join(values)
+    )
+    target = tmp_path / "exp.yaml"
+    target.write_text(text)
+    q = read_path_file(robot, target).positions
+    assert q[0, :3].tolist() == [1e-05, -2e-3, 3.0] and (q[0, 3:] == 0).all()

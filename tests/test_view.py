@@ -17,8 +17,8 @@ import pytest
 from scipy.spatial import ConvexHull
 
 import dlgjk_jax
+from dlgjk_jax.checking.path_files import read_path_csv
 from dlgjk_jax.testing import coal_pair_distances
-from dlgjk_jax.tools.check_command import read_path_csv
 from dlgjk_jax.tools.viewer import MAX_VIEW_STATES, scene_state, shown_indices
 
 from .test_cli import run_cli

@@ -198,7 +198,7 @@ def end_clearances(robot: Robot, states: np.ndarray, *, on_invalid: str, progres
 
     Returns:
       (collision (S,) bool, clearance (S, n_pairs) float64 metres, -inf where the pair
-      collides), and the `CheckResult`.
+      collides).
     """
     res = exact_check(
         robot,
@@ -207,7 +207,7 @@ def end_clearances(robot: Robot, states: np.ndarray, *, on_invalid: str, progres
         progress=progress,
         chunk_size=latency_chunk(len(states), DEFAULT_CHUNK),
     )
-    return res.collision, certified_clearance(res.pair_distance, res.pair_collision), res
+    return res.collision, certified_clearance(res.pair_distance, res.pair_collision)
 
 
 def check_motions(
@@ -246,7 +246,7 @@ def check_motions(
         )
     check_resolution(resolution)
     n = len(a)
-    collision, lower, _ = end_clearances(
+    collision, lower = end_clearances(
         robot, np.concatenate([a, b]), on_invalid=on_invalid, progress=progress
     )
     raw0, raw1 = (np.asarray(x, np.float64) for x in (q0, q1))

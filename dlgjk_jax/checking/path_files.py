@@ -322,9 +322,8 @@ def _parse(path, text: str, kind: str):
                 ) from None
         import yaml
 
-        loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # safe_load's constructor
         try:
-            documents = [d for d in yaml.load_all(text, Loader=loader) if d is not None]
+            documents = [d for d in yaml.load_all(text, Loader=_yaml_loader()) if d is not None]
         except yaml.YAMLError as err:
             mark = getattr(err, "problem_mark", None)
             where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
@@ -342,6 +341,26 @@ def _parse(path, text: str, kind: str):
             f"message (rostopic echo -n 1 / ros2 topic echo --once)"
         )
     return documents[0]
+
+
+YAML12_EXPONENT_FLOAT = r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"
+"""`1e-05`: a float in YAML 1.2 (and as C++ and many YAML writers print it), a string to
+PyYAML's YAML 1.1 rules, which want a dot (`1.0e-05`)."""
+
+
+def _yaml_loader():
+    """safe_load's loader (libyaml's when there), with YAML 1.2's exponent floats."""
+    import re
+
+    import yaml
+
+    class Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+        pass
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float", re.compile(YAML12_EXPONENT_FLOAT), list("-+0123456789")
+    )
+    return Loader
 
 
 def save_trajectory(robot: Robot, path, q, times=None) -> None:

@@ -2,7 +2,7 @@
 
 The first level runs in NumPy (`_BlockNetwork`: the pairs' DLNets as one
 block-diagonal network, grid rounding by the same `snap_to_grid` as the jitted
-first level); only at-risk commands make one jitted call (`_guard_exact`).
+first level); only at-risk commands make one jitted call (`guard_exact`).
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ class Guard:
 
     `allow(q)` validates the command and runs the first level in NumPy: the three
     DLNets as one block-diagonal network (four small matrix products, no dispatch).
-    Only when some pair is at risk does it make one jitted call, `_guard_exact`:
+    Only when some pair is at risk does it make one jitted call, `guard_exact`:
     forward kinematics and one GJK batch over the collider pairs of the at-risk arm
     pairs that the sphere-and-capsule bound does not certify. One dispatch and one GJK
     loop whatever the number of at-risk pairs: on CPU the per-call and per-iteration
@@ -57,7 +57,7 @@ class Guard:
         self.certified = self._cascade.certified
         """Every True of `allow` holds for the command as given (see `DLGJK`)."""
         self._first = _BlockNetwork(robot, self._cascade.pairs, self._cascade.models)
-        kernel = functools.partial(_guard_exact, robot, self._cascade.pairs)
+        kernel = functools.partial(guard_exact, robot, self._cascade.pairs)
         example = (jnp.zeros(robot.n_joints, jnp.float32), jnp.ones(len(models), bool))
         self._kernel = jax.jit(kernel).lower(*example).compile()
         self._kernel(jnp.asarray(robot_home(robot)), example[1])  # warm-up
@@ -136,7 +136,7 @@ class _BlockNetwork:
         return ~(x > self.logit_k)
 
 
-def _guard_exact(robot: Robot, pairs, q: jax.Array, risk: jax.Array) -> jax.Array:
+def guard_exact(robot: Robot, pairs, q: jax.Array, risk: jax.Array) -> jax.Array:
     """() bool: some at-risk pair collides at the (n_joints,) float32 command `q`.
 
     Collider pair k is checked only if its arm pair is at risk (`risk`, (n_pairs,)

@@ -3,7 +3,7 @@ motion free (no OMPL here; `ompl_problem` wraps these for OMPL).
 
 `StateChecker` answers one state per call with exact GJK (every checked collider pair,
 the sphere-and-capsule broadphase, `exact_check`'s verdict rule), compiled once for
-one (n_joints,) float32 state: the guard's exact kernel (`learning.guard._guard_exact`)
+one (n_joints,) float32 state: the guard's exact kernel (`learning.guard.guard_exact`)
 with every arm pair at risk, so a call is one dispatch, no padding to a batch.
 
 `MotionChecker` answers one straight joint-space motion q0 -> q1 per call, CERTIFIED:
@@ -28,7 +28,7 @@ import numpy as np
 
 from ..checking.limits import invalid_values, wrap_continuous
 from ..checking.motions import DEFAULT_RESOLUTION, check_motions
-from ..learning.guard import _guard_exact
+from ..learning.guard import guard_exact
 from ..robots.types import Robot, joint_dtype
 
 DEFAULT_SCREEN = 3
@@ -59,7 +59,7 @@ class StateChecker:
         self.robot = robot
         self.calls = 0
         """States checked so far."""
-        kernel = functools.partial(_guard_exact, robot, robot.pairs)
+        kernel = functools.partial(guard_exact, robot, robot.pairs)
         example = (jnp.zeros(robot.n_joints, jnp.float32), jnp.ones(len(robot.pairs), bool))
         self._kernel = jax.jit(kernel).lower(*example).compile()
         self._all_pairs = jax.device_put(example[1])

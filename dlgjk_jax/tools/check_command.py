@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 
 from ..checking.path_files import parse_fixed, path_format, read_path_file
-from ..checking.path_files import read_path_csv as read_path_csv  # where tests import it
 from .robot_options import robot_from_args
 
 
