@@ -166,10 +166,12 @@ def bench_motions(robot: Robot, *, motions: int = 4096, seed: int = 0, package_d
         ours = check_motions(robot, q0, q1)
         times.append(time.perf_counter() - start)
     latency = []
-    for i in range(LATENCY_MOTIONS):
-        start = time.perf_counter()
-        check_motions(robot, q0[i : i + 1], q1[i : i + 1])
-        latency.append(time.perf_counter() - start)
+    for timed in (False, True):  # the first pass compiles (or loads) the small sizes
+        for i in range(LATENCY_MOTIONS):
+            start = time.perf_counter()
+            check_motions(robot, q0[i : i + 1], q1[i : i + 1])
+            if timed:
+                latency.append(time.perf_counter() - start)
     extent = max_extent(robot)
     states = discrete_states(q0, q1, extent)
     peers = (
