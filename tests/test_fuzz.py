@@ -251,7 +251,11 @@ def _inside_hull(points, vertices, tol=1e-9):
     from scipy.spatial import ConvexHull
 
     eq = ConvexHull(vertices).equations
-    return np.all(points @ eq[:, :3].T + eq[:, 3] <= tol, axis=1)
+    normals = np.ascontiguousarray(eq[:, :3].T)  # a strided slice would skip BLAS (10x slower)
+    rows = range(0, len(points), 65_536)  # small temporaries: fresh pages are slow to fault in
+    return np.concatenate(
+        [np.all(points[i : i + 65_536] @ normals <= tol - eq[:, 3], 1) for i in rows]
+    )
 
 
 def test_a_hundred_thousand_point_toml_collider_is_bounded(tmp_path):

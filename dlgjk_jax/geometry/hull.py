@@ -143,9 +143,9 @@ def _sample_with_extremes(points: np.ndarray, n: int) -> np.ndarray:
     """(<= n + 26, 3): a fixed-seed sample of `points` and their extreme points in the
     26 directions of a cube's faces, edges and corners."""
     rng = np.random.default_rng(0)
-    dirs = np.array([[i, j, k] for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)])
+    dirs = np.array([[i, j, k] for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)], float)
     dirs = dirs[np.any(dirs != 0, axis=1)]
-    extremes = np.argmax(points @ dirs.T, axis=0)
+    extremes = [np.argmax(points @ d) for d in dirs]  # one pass each, no (n, 26) product
     picked = rng.choice(len(points), n, replace=False)
     return points[np.union1d(picked, extremes)]
 
