@@ -71,6 +71,8 @@ def test_bench_dlnet_recomputes_the_shipped_models_gjk_rate(robot):
         name = "-".join(pair)
         meta = load_model(model_path(robot, pair), robot, pair).metadata
         assert res["pairs"][name]["states"] == 13_162_421
+        assert res["pairs"][name]["p_model_file"] == meta["threshold"]["p"]
+        # P recomputed by running the shipped network over the whole grid: 30 % +- 13 states
         assert res["pairs"][name]["p"] == pytest.approx(meta["threshold"]["p"], abs=1e-6)
 
 

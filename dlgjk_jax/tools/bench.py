@@ -287,7 +287,9 @@ def _grid_inference(model, grid) -> tuple[float, np.ndarray]:
 def bench_dlnet(robot: Robot) -> dict:
     """Inference time of each shipped DLNet over its pair's whole DL-Train grid
     (13.2 million states for `four_arm`), batched on the CPU, after a warm-up call;
-    the inputs (grid coordinates, snapped and normalised) are built before timing."""
+    the inputs (grid coordinates, snapped and normalised) are built before timing. P,
+    the GJK-call rate at the model's K, is recomputed from these logits (`p`) beside
+    the figure the model file holds (`p_model_file`, computed at training)."""
     from ..learning.grids import dl_train_grid
     from ..learning.model_file import load_model, model_path
 
@@ -295,13 +297,14 @@ def bench_dlnet(robot: Robot) -> dict:
     for pair in robot.pairs:
         model = load_model(model_path(robot, pair), robot, pair)
         grid = dl_train_grid(robot, pair)
-        seconds, _ = _grid_inference(model, grid)
+        seconds, logits = _grid_inference(model, grid)
         out["pairs"]["-".join(pair)] = {
             "states": grid.size,
             "seconds": seconds,
             "us_per_state": seconds / grid.size * 1e6,
             "k_min": model.metadata["threshold"]["k_min"],
-            "p": model.metadata["threshold"]["p"],
+            "p": float(np.mean(logits <= model.logit_k)),  # recomputed over the grid
+            "p_model_file": model.metadata["threshold"]["p"],
             "p_unsafe": model.metadata["threshold"]["p_unsafe"],
             "margin_m": model.metadata["margin_m"],
             "training_s": model.metadata["training"]["seconds"],
