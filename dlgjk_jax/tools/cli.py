@@ -248,6 +248,16 @@ def _add_train(sub, parents) -> None:
     train.set_defaults(func=model_commands.cmd_train)
 
 
+def _add_fixed(parser) -> None:
+    """`--fixed NAME=VALUE` of the commands that read path files (`dlgjk check`, `view`)."""
+    parser.add_argument(
+        "--fixed",
+        action="append",
+        metavar="NAME=VALUE",
+        help="pin a robot joint the file lacks to VALUE (SI units) in every state; repeatable",
+    )
+
+
 def _add_view(sub, parents) -> None:
     view = sub.add_parser(
         "view",
@@ -258,12 +268,7 @@ def _add_view(sub, parents) -> None:
     view.add_argument(
         "path", nargs="?", help="a path file as `dlgjk check` reads it (CSV, ROS YAML / JSON)"
     )
-    view.add_argument(
-        "--fixed",
-        action="append",
-        metavar="NAME=VALUE",
-        help="pin a robot joint the file lacks to VALUE (SI units); repeatable",
-    )
+    _add_fixed(view)
     view.add_argument("--demo", action="store_true", help="four_arm's 800-state demo path")
     view.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     view.add_argument(
@@ -305,12 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
         ".json (ROS JointTrajectory, MoveIt RobotTrajectory or DisplayTrajectory; SI units)",
     )
     check.add_argument("--motor-units", action="store_true", help="CSV: mm and degrees")
-    check.add_argument(
-        "--fixed",
-        action="append",
-        metavar="NAME=VALUE",
-        help="pin a robot joint the file lacks to VALUE (SI units) in every state; repeatable",
-    )
+    _add_fixed(check)
     check.add_argument("--segments", action="store_true", help="certify between states")
     check.add_argument(
         "--exact", action="store_true", help="global GJK instead of DLGJK (always for URDF robots)"
