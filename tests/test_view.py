@@ -25,7 +25,7 @@ from .test_cli import run_cli
 
 WITNESS_ATOL_M = 1e-5  # float32 witness points of metre-scale shapes
 DISTANCE_ATOL_M = 2e-4  # GJK's stopping rule (5e-5 m + 1e-4 d) plus float32 kinematics
-SHOWN_ATOL_MM = 1.0  # the page shows 0.1 mm; the brief allows 1 mm against coal
+SHOWN_ATOL_MM = 1.0  # the page rounds to 0.1 mm; 1 mm against coal covers that and GJK
 DEMO_STATES = (0, 3, 320, 330, 500, 700)  # demo_path states: free and colliding (RF-RS)
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [
