@@ -271,14 +271,20 @@ def format_guard(res: dict) -> str:
     return "\n".join(lines)
 
 
+INPUT_CHUNK = 1 << 20
+"""Grid states whose DLNet inputs `_grid_inference` builds at a time."""
+
+
 def _grid_inference(model, grid) -> tuple[float, np.ndarray]:
     """(best of 2 seconds, (grid.size,) logits) of DLNet over a pair's whole grid,
     batched, after a warm-up call; inputs (snapped, normalised) built before timing."""
     from ..learning.dlnet import evaluate
     from ..learning.model_file import snap_to_grid
 
-    x = model.normaliser(snap_to_grid(model, grid.reduced(np.arange(grid.size))))
-    x = x.astype(np.float32)
+    x = np.empty((grid.size, 3), np.float32)
+    for start in range(0, grid.size, INPUT_CHUNK):  # small temporaries (fast to allocate)
+        flat = np.arange(start, min(start + INPUT_CHUNK, grid.size))
+        x[flat] = model.normaliser(snap_to_grid(model, grid.reduced(flat)))
     evaluate(model.params, x[: 1 << 20], model.hidden)  # compile
     seconds = _best_of(lambda: evaluate(model.params, x, model.hidden), 2)
     return seconds, np.asarray(evaluate(model.params, x, model.hidden))
