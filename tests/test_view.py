@@ -19,7 +19,7 @@ from scipy.spatial import ConvexHull
 import dlgjk_jax
 from dlgjk_jax.checking.path_files import read_path_csv
 from dlgjk_jax.testing import coal_pair_distances
-from dlgjk_jax.tools.viewer import MAX_VIEW_STATES, scene_state, shown_indices
+from dlgjk_jax.tools.viewer import MAX_VIEW_STATES, path_states, scene_state, shown_indices
 
 from .test_cli import run_cli
 
@@ -267,3 +267,14 @@ def _wait_changed(page, before, timeout=10.0):
         if not np.array_equal(pixels, before) or time.monotonic() > deadline:
             return pixels
         time.sleep(0.25)
+
+
+def test_view_reads_ros_trajectories_with_their_time_stamps(robot, tmp_path):
+    """`dlgjk view plan.yaml`: the states and time stamps written, `--fixed` as for check."""
+    q = np.random.default_rng(2).uniform(robot.lower, robot.upper, (3, robot.n_joints))
+    target = tmp_path / "plan.yaml"
+    dlgjk_jax.save_trajectory(robot, target, q, times=[0.0, 0.5, 1.25])
+    states, times = path_states(robot, target)
+    assert np.array_equal(states, q) and times.tolist() == [0.0, 0.5, 1.25]
+    with pytest.raises(ValueError, match="--fixed"):
+        path_states(robot, target, [f"{robot.joint_names[0]}=0.1"])  # the file gives it
