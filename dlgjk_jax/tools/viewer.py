@@ -380,9 +380,12 @@ def cmd_view(args) -> int:
     else:
         q, title = robot_home(robot)[None], f"{robot.name} home"
     q = validate_q(robot, np.asarray(q)).astype(np.float32)  # wrapped in float64, then cast
-    full = exact_check(robot, q)
-    index = shown_indices(full.collision)
+    # A path that fits on the slider is checked once, by scene_state; a longer one is
+    # checked whole first, to pick the states shown (and its first collision among them).
+    collision = exact_check(robot, q).collision if len(q) > MAX_VIEW_STATES else None
+    index = np.arange(len(q)) if collision is None else shown_indices(collision)
     scene = scene_state(robot, q[index])
+    collision = scene.collision if collision is None else collision
     viewer = Viewer(
         robot,
         scene,
@@ -392,7 +395,7 @@ def cmd_view(args) -> int:
         times=None if times is None else times[index],
         title=title,
     )
-    hits = np.flatnonzero(full.collision)
+    hits = np.flatnonzero(collision)
     summary = {
         "url": viewer.url,
         "robot": robot.name,
