@@ -208,3 +208,72 @@ def test_resample_path_keeps_every_waypoint_and_cuts_no_corner():
     for bad, n in ((np.zeros(16), 4), (path, 2), (np.full((2, 16), np.nan), 4)):
         with pytest.raises(ValueError):
             paths.resample_path(bad, n)
+
+
+FAR_MM = 600_000.0  # the red team's cell: four_arm 600 m from the world origin
+
+
+@pytest.fixture(scope="module")
+def far_robot(tmp_path_factory):
+    """four_arm with every arm's base moved 600 m along x: the same robot, far out."""
+    import dlgjk_jax
+    from tests.robot_files import SHIPPED
+
+    text = SHIPPED.read_text().replace(
+        "[[arms]]\n", f"[[arms]]\nbase = {{ xyz = [{FAR_MM}, 0.0, 0.0] }}\n"
+    )
+    path = tmp_path_factory.mktemp("far") / "far.toml"
+    path.write_text(text)
+    return dlgjk_jax.load_robot(path)
+
+
+def near_contact_states(robot, rng, n):
+    """(n, n_joints) free states within a few millimetres of contact by coal: the free
+    ends of random motions bisected towards their colliding end (float64)."""
+    q0, q1 = random_motions(robot, rng, 8 * n)
+    out = []
+    for a, b in zip(q0, q1, strict=True):
+        d = [coal_pair_distances(robot, s).min() for s in (a, b)]
+        if (d[0] > 0) == (d[1] > 0):
+            continue
+        free, hit = (a, b) if d[0] > 0 else (b, a)
+        for _ in range(rng.integers(6, 15)):  # within about 4 mm .. 20 um of contact
+            mid = (free + hit) / 2
+            free, hit = (mid, hit) if coal_pair_distances(robot, mid).min() > 0 else (free, mid)
+        out.append(free)
+        if len(out) == n:
+            break
+    return np.array(out)
+
+
+def test_far_from_the_origin_the_clearances_are_bounds_by_coal(robot, far_robot):
+    """600 m out, the certified clearance of every arm pair that every motion and
+    segment proof rests on (`end_clearances`) stays below coal's float64 distance, on
+    near-contact and uniform states; GJK's distance estimate stays as close to it as
+    at the origin (its tolerance does not grow with the distance from the origin)."""
+    rng = np.random.default_rng(21)
+    q = np.concatenate([near_contact_states(robot, rng, 40), random_motions(robot, rng, 40)[0]])
+    coal = np.array([coal_pair_distances(far_robot, s) for s in q])
+    collision, lower = motions.end_clearances(far_robot, q, on_invalid="raise")
+    assert np.all(lower <= coal), float(np.max(lower - coal))
+    near = coal.min(1) < 5e-3
+    assert near.sum() >= 20 and (~collision[near & (coal.min(1) > 1e-4)]).sum() >= 5
+    res = motions.exact_check(far_robot, q.astype(np.float32))
+    free = ~res.pair_collision
+    assert np.all(np.abs(res.pair_distance[free] - coal[free]) < 2e-4)
+    _, at_origin = motions.end_clearances(robot, q, on_invalid="raise")
+    fine = np.isfinite(at_origin) & np.isfinite(lower)
+    assert np.all(np.abs(lower[fine] - at_origin[fine]) < 5e-5)  # the same proofs
+
+
+def test_far_from_the_origin_certified_motions_are_free_by_coal(robot, far_robot):
+    """The motions certified 600 m out are those certified at the origin (within a
+    few at the rounding boundary), and every one is free by coal in float64."""
+    q0, q1 = random_motions(robot, np.random.default_rng(3), 48)
+    far = motions.check_motions(far_robot, q0, q1)
+    home = motions.check_motions(robot, q0, q1)
+    done = np.flatnonzero(far.certified)
+    assert len(done) > 0.9 * home.certified.sum()
+    for i in done:
+        clearance = [coal_pair_distances(far_robot, s).min() for s in along(q0[i], q1[i])]
+        assert min(clearance) > 0, i

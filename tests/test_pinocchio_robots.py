@@ -16,7 +16,8 @@ pin = pytest.importorskip(
 )
 
 import dlgjk_jax  # noqa: E402
-from dlgjk_jax.checking.motions import DISTANCE_ABSOLUTE_ERROR, DISTANCE_RELATIVE_ERROR  # noqa: E402
+from dlgjk_jax.checking.motions import DISTANCE_ABSOLUTE_ERROR, certified_clearance  # noqa: E402
+from dlgjk_jax.geometry.gjk_distance import RELATIVE_GAP_EPS  # noqa: E402
 from dlgjk_jax.robots import examples  # noqa: E402
 from dlgjk_jax.testing import PinocchioReference  # noqa: E402
 from dlgjk_jax.tools.bench import VERDICT_TOLERANCE_M  # noqa: E402
@@ -104,7 +105,11 @@ def test_verdicts_equal_pinocchio_on_10000_random_states(real, rng):
     assert not np.any(~res.collision & coll)  # no free verdict where coal collides
     free = ~res.collision
     err = np.abs(res.distance[free] - dist[free])
-    assert np.all(err <= DISTANCE_RELATIVE_ERROR * dist[free] + DISTANCE_ABSOLUTE_ERROR)
+    rel = RELATIVE_GAP_EPS * np.finfo(np.float32).eps  # GJK's relative gap criterion
+    assert np.all(err <= rel * dist[free] + DISTANCE_ABSOLUTE_ERROR)
+    # the clearance every motion proof rests on is below Pinocchio's distance
+    lower = certified_clearance(res.pair_lower_bound, res.pair_collision).min(-1)
+    assert np.all(lower <= dist)
 
 
 def test_srdf_disables_the_pairs_pinocchio_removes(reference, tmp_path):

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..geometry.capsule import fit_capsule
 from ..geometry.capsule import lower_bound as capsule_lower_bound
-from ..robots.kinematics import link_frames
+from ..robots.kinematics import link_frames, robot_centre
 from ..robots.types import Robot
 
 
@@ -98,6 +98,9 @@ def collider_poses(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None
     """Rotations and translations of the colliders' links for one configuration.
 
     Only the links that carry the requested colliders (and their ancestors) are computed.
+    The poses are taken relative to `kinematics.robot_centre` (T0 moved to the robot),
+    so their float rounding does not grow with the robot's distance from T0's origin;
+    every distance and verdict is that of the robot in T0.
 
     Args:
       robot: the robot (static).
@@ -105,12 +108,13 @@ def collider_poses(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None
       colliders: static collider indices (default all).
 
     Returns:
-      (rot, trans): (n_sel, 3, 3) and (n_sel, 3), link frame to T0 (metres), for the
-      selected colliders in the given order.
+      (rot, trans): (n_sel, 3, 3) and (n_sel, 3), link frame to T0 less
+      `robot_centre(robot)` (metres), for the selected colliders in the given order.
     """
     tables = collider_tables(robot)
     colliders = tuple(range(len(robot.colliders))) if colliders is None else colliders
-    frames = link_frames(robot.links, q, sorted({int(tables["link"][c]) for c in colliders}))
+    wanted = sorted({int(tables["link"][c]) for c in colliders})
+    frames = link_frames(robot.links, q, wanted, shift=robot_centre(robot))
     transforms = jnp.stack([frames[int(tables["link"][c])] for c in colliders])
     return transforms[:, :3, :3], transforms[:, :3, 3]
 
@@ -130,8 +134,9 @@ def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | Non
       colliders: static collider indices (default all).
 
     Returns:
-      (points, centers): (n_sel, n_max, 3) and (n_sel, 3), metres in T0, for the
-      selected colliders in the given order.
+      (points, centers): (n_sel, n_max, 3) and (n_sel, 3), metres in T0 less
+      `robot_centre(robot)` (`collider_poses`), for the selected colliders in the
+      given order.
     """
     tables = collider_tables(robot)
     colliders = tuple(range(len(robot.colliders))) if colliders is None else colliders

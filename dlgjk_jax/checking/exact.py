@@ -79,7 +79,13 @@ class CheckResult(NamedTuple):
     pair_collision: Array
     """(..., n_pairs) bool per arm pair, in the order of the checked pairs."""
     pair_distance: Array
-    """(..., n_pairs) smallest distance per arm pair, metres."""
+    """(..., n_pairs) smallest distance per arm pair, metres: GJK's estimate, within
+    its tolerance of the true distance (for reports and plots)."""
+    pair_lower_bound: Array
+    """(..., n_pairs) certified lower bound on each arm pair's distance, metres: the
+    smallest of its collider pairs' GJK duality-gap or sphere/capsule bounds, before
+    float32 pose rounding (`motions.certified_clearance`). Every proof that rests on
+    a distance (motions, segments, repairs) uses this, never `pair_distance`."""
     converged: Array
     """(...) bool, every GJK query that ran converged."""
 
@@ -87,15 +93,18 @@ class CheckResult(NamedTuple):
 jax.export.register_namedtuple_serialization(CheckResult, serialized_name="dlgjk_jax.CheckResult")
 
 
-def _reduce(n_pairs, owner, distance, collide, converged, dtype):
-    pair_distance = jnp.full(distance.shape[:-1] + (n_pairs,), jnp.inf, dtype)
-    pair_distance = pair_distance.at[..., owner].min(distance)
-    pair_collision = jnp.zeros(distance.shape[:-1] + (n_pairs,), bool).at[..., owner].max(collide)
+def _reduce(n_pairs, owner, distance, lower, collide, converged, dtype):
+    """`CheckResult` from (..., K) collider-pair results, K owned by arm pairs `owner`."""
+    per_pair = distance.shape[:-1] + (n_pairs,)
+    pair_distance = jnp.full(per_pair, jnp.inf, dtype).at[..., owner].min(distance)
+    pair_lower = jnp.full(per_pair, jnp.inf, dtype).at[..., owner].min(lower)
+    pair_collision = jnp.zeros(per_pair, bool).at[..., owner].max(collide)
     return CheckResult(
         collision=jnp.any(pair_collision, -1),
         distance=jnp.min(pair_distance, -1),
         pair_collision=pair_collision,
         pair_distance=pair_distance,
+        pair_lower_bound=pair_lower,
         converged=jnp.all(converged, -1),
     )
 
@@ -138,7 +147,9 @@ def check_state(
     res = jax.vmap(functools.partial(gjk, iterations=iterations))(points[col_a], points[col_b])
     free = certified_free(res.converged, res.distance_lower_bound, q.dtype)
     collide = ~free | ~within_limits(robot, q)
-    return _reduce(len(pairs), owner, res.distance, collide, res.converged, q.dtype)
+    return _reduce(
+        len(pairs), owner, res.distance, res.distance_lower_bound, collide, res.converged, q.dtype
+    )
 
 
 def _compacted_gjk(gather, need, iterations, block):
@@ -229,7 +240,7 @@ def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block):
     dist = jnp.where(ran, dist, jnp.inf)  # skipped: not the minimum
     free = certified_free(conv, lower, dtype)
     collide = ~free | ~within_limits(robot, q)[:, None]
-    return _reduce(n_pairs, owner, dist, collide, conv, dtype)
+    return _reduce(n_pairs, owner, dist, lower, collide, conv, dtype)
 
 
 def _chunk_tables(robot: Robot, pairs) -> tuple[jax.Array, ...]:

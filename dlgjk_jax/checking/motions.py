@@ -13,10 +13,12 @@ motions, so for the arm pair (a, b) and t in [0, 1],
     d(t) >= max(d0 - M t, d1 - M (1 - t)) >= (d0 + d1 - M) / 2,   M = M_a + M_b.
 
 A motion is certified free when d0 + d1 > M for every arm pair, with d0 and d1 the
-certified clearances of its ends (`certified_clearance`: the float32 distances less
-their error bounds). Otherwise it is cut at inner points (checked exactly) and the
-pieces are tried again, down to `resolution`; what still cannot be certified is
-reported as (motion, t0, t1) parameter intervals. A motion with a colliding end or
+certified clearances of its ends (`certified_clearance`: `exact_check`'s certified
+lower bounds less an allowance for float32 pose rounding; never its distance
+estimates, which may exceed the true distance by GJK's tolerance). Otherwise it is
+cut at inner points (checked exactly) and the pieces are tried again, down to
+`resolution`; what still cannot be certified is reported as (motion, t0, t1)
+parameter intervals. A motion with a colliding end or
 inner point is not free: it is reported at once, with what was left of it
 uncertified, and not cut further.
 
@@ -38,16 +40,18 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..batching import latency_chunk, padded_size
-from ..geometry.gjk_distance import RELATIVE_GAP_EPS
 from ..robots.kinematics import motion_bounds
 from ..robots.types import Robot
 from .exact import DEFAULT_CHUNK, exact_check
 from .limits import validate_q, wrap_continuous
 
-DISTANCE_RELATIVE_ERROR = RELATIVE_GAP_EPS * float(np.finfo(np.float32).eps)
-"""GJK's relative gap criterion in float32 (gjk.RELATIVE_GAP_EPS * eps)."""
 DISTANCE_ABSOLUTE_ERROR = 1e-4
-"""Absolute allowance (m) for float32 GJK tolerance and pose rounding."""
+"""Allowance (m) for float32 rounding between the true distance of the colliders at a
+state and the certified lower bound computed on their float32 poses. The poses are
+taken relative to the robot (`kinematics.robot_centre`), so the rounding scales with
+the robot's size R, not with its distance from T0's origin: about L * eps * R for a
+chain of L links (2e-6 m for L = 8, R = 2 m), 1e-4 m being met up to R * L of some
+800 m (a 100 m robot of 8 links); the bound's own rounding is a few eps * R."""
 DEFAULT_RESOLUTION = 1e-3
 """Smallest piece of a motion (its largest joint change, m or rad) that is split."""
 
@@ -67,11 +71,12 @@ class MotionResult(NamedTuple):
     intervals of one motion are merged. Empty for every certified motion."""
 
 
-def certified_clearance(distance, collision) -> np.ndarray:
+def certified_clearance(lower_bound, collision) -> np.ndarray:
     """float64 lower bound (m) on the true distance from `exact_check`'s float32
-    `distance` (any shape) and `collision` (same shape): -inf where colliding."""
-    d = np.where(collision, -np.inf, np.asarray(distance).astype(np.float64))
-    return d * (1 - DISTANCE_RELATIVE_ERROR) - DISTANCE_ABSOLUTE_ERROR
+    certified `lower_bound` (`pair_lower_bound`, any shape) and `collision` (same
+    shape): -inf where colliding."""
+    d = np.where(collision, -np.inf, np.asarray(lower_bound).astype(np.float64))
+    return d - DISTANCE_ABSOLUTE_ERROR
 
 
 def _pair_motion(robot: Robot, dq: np.ndarray) -> np.ndarray:
@@ -156,7 +161,7 @@ def certify_motions(
         inner = a[:, None] + frac[:, None] * (b - a)[:, None]  # (P, k, n_joints)
         flat = wrap_continuous(robot, inner.reshape(-1, a.shape[1])).astype(np.float32)
         r = exact_check(robot, flat, on_invalid="collision", chunk_size=chunk)
-        dm = certified_clearance(r.pair_distance, r.pair_collision).reshape(len(s), k, -1)
+        dm = certified_clearance(r.pair_lower_bound, r.pair_collision).reshape(len(s), k, -1)
         # An inner point that collides shows its motion is not free: what is left of
         # the motion is reported, and none of it is split further.
         dead = np.isin(s, s[~np.all(np.isfinite(dm), axis=(1, 2))])
@@ -207,7 +212,7 @@ def end_clearances(robot: Robot, states: np.ndarray, *, on_invalid: str, progres
         progress=progress,
         chunk_size=latency_chunk(len(states), DEFAULT_CHUNK),
     )
-    return res.collision, certified_clearance(res.pair_distance, res.pair_collision)
+    return res.collision, certified_clearance(res.pair_lower_bound, res.pair_collision)
 
 
 def check_motions(

@@ -183,7 +183,7 @@ def check_paths(
 
     if checker is not None:
         res = exact_check(robot, flat, on_invalid=on_invalid, progress=progress)
-    lower = certified_clearance(res.pair_distance, res.pair_collision)
+    lower = certified_clearance(res.pair_lower_bound, res.pair_collision)
     lower = lower.reshape(n_paths, n_states, -1)
     # The motion between states is the straight line between the values as given
     # (continuous joints unwrapped: 3.1 -> 3.2 rad is a short turn, not a long one),

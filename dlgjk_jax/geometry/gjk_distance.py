@@ -35,7 +35,10 @@ exact arithmetic, so GJK's iteration is unchanged.
 Frame. The iterations run on the points minus `centre` (the midpoint of the two sets'
 first points), so float rounding of the support products scales with the pair's size
 and gap, not with its distance from the world origin; `finish` adds it back to the
-witness points. The default tolerance is still taken at the input coordinates.
+witness points. The default tolerance is taken in that frame too, so neither the
+stopping rule nor the distance error it allows grows with the pair's distance from the
+world origin (a pair 600 m out would otherwise stop with 64 eps * 600 m = 4.6 mm of gap
+in float32).
 
 Certificate. For any direction u and the support point w of C in direction -u,
 every c in C has |c| >= <u, c>/|u| >= <u, w>/|u|. The running maximum of that
@@ -95,7 +98,9 @@ class GJKResult(NamedTuple):
 
 
 def default_tolerance(points_a: jax.Array, points_b: jax.Array) -> jax.Array:
-    """TOLERANCE_EPS * eps * largest coordinate magnitude (float rounding of supports)."""
+    """TOLERANCE_EPS * eps * max(1 m, largest coordinate magnitude), metres (float
+    rounding of the support products), for points already in the pair's frame
+    (`centre` subtracted, as `constants` does)."""
     eps = jnp.finfo(points_a.dtype).eps
     scale = jnp.maximum(jnp.max(jnp.abs(points_a)), jnp.max(jnp.abs(points_b)))
     return TOLERANCE_EPS * eps * jnp.maximum(scale, 1.0)
@@ -432,14 +437,13 @@ def centre(points_a: jax.Array, points_b: jax.Array) -> jax.Array:
 def constants(points_a, points_b, tolerance):
     """(a, b, tol): the points moved to the pair's frame (`centre`) and the tolerance,
     gradients stopped: what `init` and `step` read (the differentiable distance is
-    recomputed by `finish`). The default tolerance is taken at the input (world)
-    coordinates, so the stopping rule and the distance error bound stated from it
-    are those of an un-moved pair."""
-    if tolerance is None:
-        tolerance = default_tolerance(points_a, points_b)
-    tol = jax.lax.stop_gradient(jnp.asarray(tolerance, points_a.dtype))
+    recomputed by `finish`). The default tolerance is taken in the pair's frame, so it
+    does not grow with the pair's distance from the world origin."""
     c = centre(points_a, points_b)
     a, b = jax.lax.stop_gradient(points_a - c[None]), jax.lax.stop_gradient(points_b - c[None])
+    if tolerance is None:
+        tolerance = default_tolerance(a, b)
+    tol = jax.lax.stop_gradient(jnp.asarray(tolerance, points_a.dtype))
     return a, b, tol
 
 

@@ -54,7 +54,10 @@ def joint_motion(axis: np.ndarray, prismatic: bool, q: jax.Array) -> jax.Array:
 
 
 def link_frames(
-    links: Sequence[Link], q: jax.Array, wanted: Sequence[int] | None = None
+    links: Sequence[Link],
+    q: jax.Array,
+    wanted: Sequence[int] | None = None,
+    shift: np.ndarray | None = None,
 ) -> dict[int, jax.Array]:
     """Frames of the `wanted` links (default all) for one configuration.
 
@@ -62,9 +65,12 @@ def link_frames(
       links: the tree, parents before children (static).
       q: (n_joints,) joint values, metres or radians.
       wanted: static link indices; their ancestors are computed too.
+      shift: static (3,) point of T0, metres: the frames are taken relative to it (its
+        value subtracted from every translation, in float64 before the cast), so
+        float rounding scales with the distance from it, not from T0's origin.
 
     Returns:
-      {link index: (4, 4) transform from the base frame T0}, metres.
+      {link index: (4, 4) transform from the base frame T0 (moved by -shift)}, metres.
     """
     need = set(range(len(links))) if wanted is None else set()
     for i in wanted or ():
@@ -77,7 +83,10 @@ def link_frames(
         link = links[i]
         frame = None if link.parent < 0 else frames[link.parent]
         if not np.array_equal(link.origin, np.eye(4)) or frame is None:
-            origin = jnp.asarray(link.origin, dtype)
+            origin = np.array(link.origin, np.float64)
+            if frame is None and shift is not None:
+                origin[:3, 3] -= shift
+            origin = jnp.asarray(origin, dtype)
             frame = origin if frame is None else compose(frame, origin)
         if link.joint >= 0:
             value = link.scale * q[link.joint] + link.offset
@@ -130,6 +139,32 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
     batch = q.shape[:-1]
     frames = _batched_frames(robot, q.reshape(-1, robot.n_joints))
     return frames.reshape(batch + frames.shape[1:])
+
+
+@functools.lru_cache(maxsize=None)
+def robot_centre(robot: Robot) -> np.ndarray:
+    """(3,) float64 point of T0 near the robot, metres: the mean of the frames in which
+    its joints move that no joint moves (every arm's first joint frame).
+
+    Collision checks pose the colliders relative to it (`link_frames(shift=...)`):
+    distances do not change, and float32 rounding of the poses then scales with the
+    robot's own size, not with its distance from T0's origin (a cell placed 600 m out
+    would otherwise carry eps * 600 m = 7e-5 m in every vertex).
+    """
+    static: dict[int, np.ndarray] = {}  # links whose frame no joint moves
+    anchors = []
+    for i, link in enumerate(robot.links):
+        parent = np.eye(4) if link.parent < 0 else static.get(link.parent)
+        if parent is None:
+            continue
+        frame = parent @ link.origin
+        if link.joint >= 0:
+            anchors.append(frame[:3, 3])
+            continue
+        static[i] = frame if link.post is None else frame @ link.post
+    if not anchors:
+        anchors = [frame[:3, 3] for frame in static.values()]
+    return np.mean(anchors, axis=0) if anchors else np.zeros(3)
 
 
 @functools.lru_cache(maxsize=None)

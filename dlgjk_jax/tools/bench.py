@@ -25,7 +25,7 @@ from ..robots.types import Robot
 
 VERDICT_TOLERANCE_M = 1e-4
 """`bench urdf` and the Pinocchio tests: verdicts may differ only where the reference
-distance is within this of zero (float32 poses and GJK tolerance; checking/paths.py's
+distance is within this of zero (float32 poses and GJK tolerance; checking/motions.py's
 DISTANCE_ABSOLUTE_ERROR)."""
 
 

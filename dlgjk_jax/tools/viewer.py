@@ -35,6 +35,7 @@ from ..checking.exact import certified_free, exact_check
 from ..checking.limits import robot_home, validate_q, within_limits
 from ..compilation_cache import persistent_kernel
 from ..geometry.gjk_distance import gjk
+from ..robots.kinematics import robot_centre
 from ..robots.types import Robot
 
 SCENE_CHUNK = 4096
@@ -119,11 +120,12 @@ def _scene_kernel(q, *, robot):
     best = jnp.argmin(key[:, groups], -1)  # (T, n_pairs) position in each group
     nearest = jnp.asarray(groups)[jnp.arange(len(groups))[None], best]
     rows = jnp.arange(t)[:, None]
+    back = jnp.asarray(robot_centre(robot), q.dtype)  # posed relative to it: back to T0
     return (
-        vertices,
+        vertices + back,
         nearest,
-        res.point_a[rows, nearest],
-        res.point_b[rows, nearest],
+        res.point_a[rows, nearest] + back,
+        res.point_b[rows, nearest] + back,
         res.distance[rows, nearest],
         collide,
     )
