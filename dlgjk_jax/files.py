@@ -139,3 +139,13 @@ def exclusive_lock(target, what: str) -> Iterator[pathlib.Path]:
         yield lock_file
     finally:
         lock.release()
+
+
+def unknown_key_hint(key, valid) -> str:
+    """'; did you mean 'KEY'?' for the valid key nearest `key`, or '' when none is near:
+    the tail of every reader's one-line error for a key it does not know (robot,
+    model and scene files refuse unknown keys rather than ignore them)."""
+    import difflib
+
+    near = difflib.get_close_matches(str(key), list(valid), n=1, cutoff=0.5)
+    return f"; did you mean {near[0]!r}?" if near else ""

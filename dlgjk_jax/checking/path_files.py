@@ -315,7 +315,7 @@ def _parse(path, text: str, kind: str):
             import json
 
             try:
-                return json.loads(text)
+                return json.loads(text, object_pairs_hook=_unique_json_keys)
             except json.JSONDecodeError as err:
                 raise ValueError(
                     f"{path}: not JSON: {err.msg} (line {err.lineno}, column {err.colno})"
@@ -348,14 +348,43 @@ YAML12_EXPONENT_FLOAT = r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"
 PyYAML's YAML 1.1 rules, which want a dot (`1.0e-05`)."""
 
 
+def _unique_json_keys(pairs: list) -> dict:
+    """A JSON object from its (key, value) pairs; a key given twice is refused (json
+    keeps the last silently, and another reader may keep the first: a trajectory
+    point with two `positions` would then be checked as one state and run as another).
+    """
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"duplicate key {key!r} in one JSON object")
+        out[key] = value
+    return out
+
+
 def _yaml_loader():
-    """safe_load's loader (libyaml's when there), with YAML 1.2's exponent floats."""
+    """safe_load's loader (libyaml's when there), with YAML 1.2's exponent floats and
+    duplicate keys refused (as `_unique_json_keys`)."""
     import re
 
     import yaml
 
     class Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
-        pass
+        def construct_mapping(self, node, deep=False):
+            if isinstance(node, yaml.MappingNode):
+                self.flatten_mapping(node)  # merge keys (<<) first, as safe_load does
+                seen = set()
+                for key_node, _ in node.value:
+                    key = self.construct_object(key_node, deep=deep)
+                    try:
+                        new = key not in seen
+                        seen.add(key)
+                    except TypeError:  # an unhashable key: the base class refuses it
+                        continue
+                    if not new:
+                        raise yaml.constructor.ConstructorError(
+                            None, None, f"duplicate key {key!r}", key_node.start_mark
+                        )
+            return super().construct_mapping(node, deep=deep)
 
     Loader.add_implicit_resolver(
         "tag:yaml.org,2002:float", re.compile(YAML12_EXPONENT_FLOAT), list("-+0123456789")

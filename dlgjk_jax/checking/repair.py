@@ -17,7 +17,10 @@ the envelope-theorem gradient on the witness points), c* = `target_factor` *
 `clearance`, and, for overlapping pairs (d = 0 has zero gradient), the distance of the
 colliders' vertex means m_a, m_b pushed towards the sum r_k of their bounding radii.
 optax's Adam takes the steps; after each step the joint values are projected onto the
-limits and the endpoints reset. The result is accepted only by `exact_check`.
+limits and the endpoints reset. The result is accepted only when `exact_check` finds
+every state free with the clearance (its certified lower bound, never its distance
+estimate) and `check_path` certifies every segment between them: a state clearance of
+0 m does not make a colliding path "ok".
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from .colliders import collider_tables, pair_tables, posed_colliders, used_colli
 from .exact import exact_check
 from .limits import validate_q
 from .motions import certified_clearance
+from .paths import check_path
 
 
 class RepairResult(NamedTuple):
@@ -43,10 +47,12 @@ class RepairResult(NamedTuple):
     """(T, n_joints) repaired joint values, SI units (the input where `ok` is False and
     nothing helped: always the last iterate)."""
     ok: bool
-    """Every state is free with at least `clearance` by `exact_check`."""
+    """Every state is free with at least `clearance` by `exact_check`, and every
+    segment between consecutive states is certified free (`check_path`)."""
     distance: np.ndarray
-    """(T,) certified clearance of each repaired state (`exact_check`'s distance less
-    its float32 error bound, 0 where colliding), metres."""
+    """(T,) certified clearance of each repaired state (`exact_check`'s certified lower
+    bound less its float32 allowance, `motions.certified_clearance`; 0 where
+    colliding), metres."""
     initial_distance: np.ndarray
     """(T,) the same for the input path."""
     steps: int
@@ -114,7 +120,8 @@ def repair_path(
       robot: the robot.
       path: (T, n_joints) joint values, SI units, T >= 3; the first and last states
         must already be free with `clearance` (they stay fixed).
-      clearance: minimum distance (m) every state must have by `exact_check`.
+      clearance: minimum certified distance (m) every state must have by
+        `exact_check`, a finite number >= 0.
       pairs: arm pairs to repair and check (default `robot.pairs`).
       target_factor: the penalty aims at `target_factor * clearance`.
       steps: Adam steps per round (one jitted `lax.scan`).
@@ -128,27 +135,38 @@ def repair_path(
       not use the path then).
 
     Raises:
-      ValueError: bad path shape or values, or colliding endpoints.
+      ValueError: bad path shape or values, a clearance that is not a finite number
+        >= 0, or colliding endpoints.
     """
     q0 = validate_q(robot, path).astype(np.float32)
     if q0.ndim != 2 or len(q0) < 3:
         raise ValueError(f"path must have shape (T >= 3, {robot.n_joints}), got {q0.shape}")
+    if not 0 <= _number(clearance) < np.inf:
+        raise ValueError(f"clearance must be a finite number >= 0 (metres), got {clearance!r}")
     pairs = robot.pairs if pairs is None else tuple(tuple(p) for p in pairs)
 
-    def distances(q):  # certified: float32 GJK error bounds subtracted
+    def distances(q):  # (T,) certified clearances; -inf where colliding, clipped to 0
         res = exact_check(robot, q, pairs=pairs)
-        return np.maximum(certified_clearance(res.distance, res.collision), 0.0)
+        lower = certified_clearance(res.pair_lower_bound, res.pair_collision).min(-1)
+        return np.maximum(lower, 0.0), res.collision
 
-    initial = distances(q0)
+    def accepted(q, d, collision):  # every state free with clearance, every segment too
+        if collision.any() or not np.all(d >= clearance):
+            return False
+        return bool(np.all(check_path(robot, q, segments=True).segment_certified))
+
+    initial, collision = distances(q0)
     for end in (0, len(q0) - 1):
-        if initial[end] < clearance:
+        if collision[end] or initial[end] < clearance:
             raise ValueError(
                 f"path state {end} (an endpoint, kept fixed) has clearance "
                 f"{initial[end] * 1000:.2f} mm < {clearance * 1000:.2f} mm"
+                + (" (it collides)" if collision[end] else "")
             )
     q, d, taken = q0, initial, 0
+    ok = accepted(q, d, collision)
     for _ in range(rounds):
-        if np.all(d >= clearance):
+        if ok:
             break
         q, _ = _descend(
             jnp.asarray(q0),
@@ -163,5 +181,14 @@ def repair_path(
         )
         q = np.asarray(q)
         taken += steps
-        d = distances(q)
-    return RepairResult(q, bool(np.all(d >= clearance)), d, initial, taken)
+        d, collision = distances(q)
+        ok = accepted(q, d, collision)
+    return RepairResult(q, ok, d, initial, taken)
+
+
+def _number(value) -> float:
+    """float(value), NaN for anything that is not a real number."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return float("nan")

@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..files import unknown_key_hint
 from ..robots.types import Robot
 from .dlnet import Normaliser, init_params
 from .grids import snap_to_axes
@@ -81,6 +82,23 @@ REQUIRED_BY_MODE = {
     "sampled": {"joint_index": list, "statistical_bound": dict},
 }
 """Further fields by `mode`."""
+OPTIONAL_METADATA = (
+    "n_inputs",
+    "joints",
+    "joint_index",
+    "margin_m",
+    "k_min_bisection",
+    "logit_k_min_bisection",
+    "gate_curve",
+    "loss_curve",
+    "training",
+    "samples",
+    "statistical_bound",
+    "dataset_sha256",
+    "dlgjk_version",
+)
+"""Metadata fields a model file may also hold (any other is refused: a misspelled
+field would otherwise be ignored)."""
 
 
 def _check_metadata(meta, path: pathlib.Path) -> None:
@@ -91,6 +109,11 @@ def _check_metadata(meta, path: pathlib.Path) -> None:
     if mode not in REQUIRED_BY_MODE:
         raise ModelError(f"{path}: metadata.mode: unknown mode {mode!r}")
     fields = {**REQUIRED_METADATA, **REQUIRED_BY_MODE[mode]}
+    known = (*fields, *OPTIONAL_METADATA)
+    for key in meta:
+        if key not in known:
+            hint = unknown_key_hint(key, known)
+            raise ModelError(f"{path}: metadata.{key}: unknown field{hint}")
     for key, kind in fields.items():
         value = meta.get(key)
         ok = isinstance(value, kind) and not isinstance(value, bool)

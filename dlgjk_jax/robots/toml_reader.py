@@ -17,12 +17,23 @@ from typing import Any
 
 import numpy as np
 
+from ..files import unknown_key_hint
 from ..geometry import hull
 from .types import Collider, Link, Robot, RobotFileError, fingerprint_of, pair_problem
 
 LENGTH_TO_M = {"mm": 1e-3, "m": 1.0}
 ANGLE_TO_RAD = {"deg": math.pi / 180.0, "rad": 1.0}
 JOINT_TYPES = ("revolute", "prismatic")
+KEYS = {
+    "": ("name", "description", "pairs", "units", "arms"),
+    "units": ("length", "angle"),
+    "arm": ("name", "source", "description", "base", "joints", "colliders"),
+    "base": ("xyz", "rpy"),
+    "joint": ("name", "type", "lower", "upper", "step", "theta", "d", "a", "alpha"),
+    "collider": ("name", "frame", "points"),
+}
+"""The keys each table of a robot file may hold; any other key is refused (a
+misspelled optional key, `bsae` for `base`, would otherwise be ignored silently)."""
 
 
 class _Reader:
@@ -33,6 +44,17 @@ class _Reader:
 
     def fail(self, where: str, msg: str) -> None:
         raise RobotFileError(f"{self.source}: {where}: {msg}")
+
+    def known(self, table: dict, kind: str, where: str) -> None:
+        """Refuse a key of `table` that `KEYS[kind]` does not list, naming the nearest
+        valid key."""
+        for key in table:
+            if key not in KEYS[kind]:
+                self.fail(
+                    f"{where}.{key}" if where else str(key),
+                    f"unknown key (valid here: {', '.join(KEYS[kind])})"
+                    + unknown_key_hint(key, KEYS[kind]),
+                )
 
     def get(self, table: dict, key: str, where: str, kind: type | tuple, default=...):
         if key not in table:
@@ -69,6 +91,7 @@ class _Reader:
 def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
     """Build a `Robot` from a parsed description (see `load_robot`)."""
     rd = _Reader(source)
+    rd.known(data, "", "")
     name = rd.get(data, "name", "", str)
     to_m, to_rad = _read_units(rd, data)
 
@@ -80,6 +103,7 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
     n_arm_joints = None
     for i, arm in enumerate(arms):
         where = f"arms[{i}]"
+        rd.known(arm, "arm", where)
         arm_name = rd.get(arm, "name", where, str)
         if arm_name in arm_names:
             rd.fail(f"{where}.name", f"duplicate arm name {arm_name!r}")
@@ -145,6 +169,7 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
 def _read_units(rd: _Reader, data: dict) -> tuple[float, float]:
     """(metres per file length unit, radians per file angle unit)."""
     units = rd.get(data, "units", "", dict, {"length": "m", "angle": "rad"})
+    rd.known(units, "units", "units")
     length_unit = rd.get(units, "length", "units", str)
     angle_unit = rd.get(units, "angle", "units", str)
     if length_unit not in LENGTH_TO_M:
@@ -157,6 +182,7 @@ def _read_units(rd: _Reader, data: dict) -> tuple[float, float]:
 def _read_joint(rd: _Reader, joint: dict, jw: str, to_m: float, to_rad: float):
     """(name, type, (lower, upper, step) in SI, D-H row [theta rad, d m, a m, alpha rad])
     of one `[[arms.joints]]` table."""
+    rd.known(joint, "joint", jw)
     jname = rd.get(joint, "name", jw, str)
     jtype = rd.get(joint, "type", jw, str)
     if jtype not in JOINT_TYPES:
@@ -182,6 +208,7 @@ def _read_colliders(rd, arm: dict, where: str, arm_name: str, n_frames: int, fir
     out = []
     for k, col in enumerate(rd.tables(arm, "colliders", where, [])):
         cw = f"{where}.colliders[{k}]"
+        rd.known(col, "collider", cw)
         frame = rd.get(col, "frame", cw, int)
         if not 0 <= frame <= n_frames:
             rd.fail(f"{cw}.frame", f"frame {frame} outside 0..{n_frames}")
@@ -233,6 +260,7 @@ def _dh_links(arm: str, base: np.ndarray, rows, types, first: int, start: int) -
 def _read_base(rd: _Reader, arm: dict, where: str, to_m: float, to_rad: float) -> np.ndarray:
     """Optional `base = {xyz = [..], rpy = [..]}` (fixed X-Y-Z roll-pitch-yaw, URDF's)."""
     table = rd.get(arm, "base", where, dict, {})
+    rd.known(table, "base", f"{where}.base")
     xyz = [rd.number({"v": v}, "v", f"{where}.base.xyz") for v in table.get("xyz", [0, 0, 0])]
     rpy = [rd.number({"v": v}, "v", f"{where}.base.rpy") for v in table.get("rpy", [0, 0, 0])]
     if len(xyz) != 3 or len(rpy) != 3:
