@@ -83,7 +83,7 @@ def test_subset_of_pairs_equals_exact_check_of_those_pairs(robot, checker, rng):
     np.testing.assert_array_equal(got.collision, want.collision)
     assert got.pair_collision.shape == (len(q), 1) and got.gjk_states.shape == (1,)
     assert want.collision.any() and (~want.collision).any()
-    with pytest.raises(KeyError, match="no arm pair"):
+    with pytest.raises(ValueError, match="is not an arm pair"):
         DLGJK(robot, checker.models, pairs=[("LF", "RS")])
 
 

@@ -161,3 +161,30 @@ def test_complex_and_boolean_q_are_refused_by_every_checker(robot):
 def test_train_on_a_one_arm_urdf_is_a_one_line_error(twin):
     rc, _, err = run_cli(["train", "--robot", str(twin), "--arms", "left=l_*", "--no-progress"])
     assert rc == 2 and err.count("\n") == 1 and "make no pair to check" in err, err
+
+
+@pytest.mark.parametrize(
+    "pairs, message",
+    [
+        ([], "pairs: name at least one arm pair"),
+        ([("LF", "XX")], r"pairs: \('LF', 'XX'\) is not an arm pair"),
+        ([("RF", "LF")], r"pairs: \('RF', 'LF'\) is not an arm pair"),
+        ([3], "pairs: 3 is not an arm pair"),
+    ],
+)
+def test_bad_pair_selections_are_one_value_error_naming_pairs(robot, pairs, message):
+    """Every entry that takes `pairs=` refuses an empty or unknown selection in one
+    ValueError; `"LF-RF"` (alone or in a list) is one pair, not its characters."""
+    from dlgjk_jax.checking.repair import repair_path
+
+    q = robot_home(robot)[None].astype(np.float32)
+    for call in (
+        lambda: exact_check(robot, q, pairs=pairs),
+        lambda: dlgjk_jax.DLGJK(robot, [], pairs=pairs),
+        lambda: repair_path(robot, np.repeat(q, 3, 0), pairs=pairs),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+    for one in ("LF-RF", ["LF-RF"], [("LF", "RF")]):
+        res = exact_check(robot, q, pairs=one)
+        assert res.pair_collision.shape == (1, 1)

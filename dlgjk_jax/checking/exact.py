@@ -141,7 +141,7 @@ def check_state(
             f"check_state checks one configuration: q must have shape ({robot.n_joints},), "
             f"got {q.shape}; use exact_check (or jax.vmap(check_state)) for batches"
         )
-    pairs = robot.pairs if pairs is None else pairs
+    pairs = robot.select_pairs(pairs)
     col_a, col_b, owner, _ = pair_tables(robot, pairs)
     points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
     res = jax.vmap(functools.partial(gjk, iterations=iterations))(points[col_a], points[col_b])
@@ -290,9 +290,7 @@ def exact_check(
       ValueError: bad shape, or invalid values with `on_invalid="raise"`.
     """
     arr = validate_q(robot, q, on_invalid=on_invalid)
-    pairs = robot.pairs if pairs is None else tuple(tuple(p) for p in pairs)
-    for p in pairs:
-        robot.pair_index(p)
+    pairs = robot.select_pairs(pairs)
     batch = arr.shape[:-1]
     flat = arr.reshape(-1, robot.n_joints)
     n = flat.shape[0]

@@ -143,7 +143,7 @@ def repair_path(
         raise ValueError(f"path must have shape (T >= 3, {robot.n_joints}), got {q0.shape}")
     if not 0 <= _number(clearance) < np.inf:
         raise ValueError(f"clearance must be a finite number >= 0 (metres), got {clearance!r}")
-    pairs = robot.pairs if pairs is None else tuple(tuple(p) for p in pairs)
+    pairs = robot.select_pairs(pairs)
 
     def distances(q):  # (T,) certified clearances; -inf where colliding, clipped to 0
         res = exact_check(robot, q, pairs=pairs)

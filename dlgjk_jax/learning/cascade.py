@@ -96,9 +96,7 @@ class DLGJK:
         """
         self.robot = robot
         by_pair = {m.metadata["pair"]: m for m in models}
-        self.pairs = tuple(tuple(p) for p in (robot.pairs if pairs is None else pairs))
-        for p in self.pairs:
-            robot.pair_index(p)
+        self.pairs = robot.select_pairs(pairs)
         missing = ["-".join(p) for p in self.pairs if "-".join(p) not in by_pair]
         if missing:
             raise ValueError(f"no DLNet model for pair(s) {missing} of robot {robot.name!r}")

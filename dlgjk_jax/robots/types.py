@@ -198,6 +198,31 @@ class Robot:
         except ValueError:
             raise KeyError(f"robot {self.name!r} has no joint {name!r}") from None
 
+    def select_pairs(self, pairs=None) -> tuple[tuple[str, str], ...]:
+        """The arm pairs a caller asked for, in canonical form: None gives every pair
+        of `robot.pairs`; otherwise a non-empty sequence of `("LF", "RF")` or
+        `"LF-RF"` items, each one of `robot.pairs` (a bare `"LF-RF"` is one pair).
+
+        Raises:
+          ValueError: an empty selection, or an item that is not an arm pair of the
+            robot (the message names it and lists the pairs).
+        """
+        if pairs is None:
+            return self.pairs
+        items = [pairs] if isinstance(pairs, str) else list(pairs)
+        names = ", ".join("-".join(p) for p in self.pairs)
+        if not items:
+            raise ValueError(f"pairs: name at least one arm pair of {self.name!r} ({names})")
+        out = []
+        for item in items:
+            try:
+                out.append(self.pairs[self.pair_index(item)])
+            except (KeyError, TypeError, AttributeError):
+                raise ValueError(
+                    f"pairs: {item!r} is not an arm pair of {self.name!r}; pairs: {names}"
+                ) from None
+        return tuple(out)
+
     def pair_index(self, pair: str | tuple[str, str]) -> int:
         """Index of an arm pair given as `("LF", "RF")` or `"LF-RF"`."""
         key = tuple(pair.split("-")) if isinstance(pair, str) else tuple(pair)

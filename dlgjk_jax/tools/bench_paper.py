@@ -63,7 +63,7 @@ def bench_paper(
     Verdicts of every two-level variant are compared with `exact_check`'s.
     """
     rng = np.random.default_rng(seed)
-    pairs = list(robot.pairs) if pairs is None else [tuple(p) for p in pairs]
+    pairs = list(robot.select_pairs(pairs))
     shapes = _coal_shapes(robot)
     out = {
         "robot": robot.name,
