@@ -8,15 +8,25 @@ Where: `$DLGJK_CACHE_DIR`, else `$XDG_CACHE_HOME/dlgjk_jax/xla`, else
 `~/.cache/dlgjk_jax/xla` -- never the working tree. Off: `DLGJK_COMPILATION_CACHE=0`
 (or `dlgjk --no-compilation-cache`).
 
-Safety. JAX keys each entry on the program, the JAX/XLA versions, the compiler
-options and the device, so a stale entry is never loaded for another program. With a
-size limit set (`MAX_BYTES`), JAX takes a file lock around every read and write, so
-processes sharing the folder never read a half-written entry; an entry that fails
-to load is recompiled (JAX warns). A cached kernel computes the same verdicts as a
-freshly compiled one: it is the same executable. Exported programs
-(`persistent_kernel`) are written to a temporary file and renamed (never torn), carry
-a SHA-256 checksum of their bytes (a damaged one is exported again, never loaded),
-and are keyed on everything their program depends on (see `_kernel_key`).
+Safety. A cached kernel gives verdicts, so the folder must be one only this user can
+write: a folder (or its `exported` subfolder) writable by group or others, or owned
+by another user, is refused (POSIX), and so is one that takes no write (read-only,
+full disk; probed once per process). Either way one `CacheWarning` names the folder
+and the fix, and the process runs uncached: JAX's own cache is not turned on there,
+so it does not warn once per kernel. A write that fails later (the disk fills) is
+the same one warning, and turns the cache off for the rest of the process. JAX keys
+each XLA entry on the program, the JAX/XLA versions, the compiler options and the
+device, and with a size limit set (`MAX_BYTES`) takes a file lock around every read
+and write. Exported programs (`persistent_kernel`) are written to a temporary file
+and renamed (never torn), readable by this user only, and carry the full text of
+their key (`_key_text`: the kernel, the package's source digest, the versions and
+configuration, the input shapes and dtypes, the static arguments, a robot by its
+fingerprint) under a SHA-256 checksum of key and program. A file whose key is not
+exactly the caller's (another robot's kernel copied under this robot's name), whose
+checksum or whose program's input shapes do not match, or that another user could
+have written, is never run: one warning names it, and it is exported again over it.
+The key catches copies and mix-ups; against a hostile writer, who could forge a key,
+the folder's own permissions are the guard.
 """
 
 from __future__ import annotations
@@ -24,16 +34,27 @@ from __future__ import annotations
 import hashlib
 import os
 import pathlib
+import stat
+import tempfile
+import warnings
 
 import jax
 import jaxlib
 import numpy
 import scipy
 
+from .files import atomic_write
+
 MAX_BYTES = 2 * 1024**3
 """Size limit of the cache folder (least recently used entries are evicted)."""
 MIN_COMPILE_SECONDS = 0.0
 """Kernels that compile faster than this are not cached."""
+PROBE_BYTES = 64 * 1024
+"""Bytes written (and removed) once per folder to learn that it takes writes."""
+
+
+class CacheWarning(UserWarning):
+    """The cache folder is refused or failing, or a cached kernel is not the caller's."""
 
 
 def cache_dir() -> pathlib.Path:
@@ -62,21 +83,113 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> pathlib.P
       path: cache folder (default `cache_dir()`).
 
     Returns:
-      The folder in use, or None when `DLGJK_COMPILATION_CACHE=0` turned it off (or
-      the folder cannot be created: the cache is an optimisation, never required).
+      The folder in use, or None when `DLGJK_COMPILATION_CACHE=0` turned it off, or
+      the folder is refused (writable by others, another user's) or cannot be
+      written: then one `CacheWarning` says why and how to fix it, and the process
+      runs uncached (the cache is an optimisation, never required).
     """
     if cache_disabled():
         return None
     folder = pathlib.Path(path).expanduser() if path is not None else cache_dir()
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError:
+    if not _usable(folder):
         return None
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_compilation_cache_max_size", MAX_BYTES)  # file-locked access
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return folder
+
+
+# -- Folder trust: checked once per folder and process ------------------------------
+
+_FOLDERS: dict[str, bool] = {}
+"""Cache folder -> usable (trusted and writable), as first found in this process."""
+
+_FIX_TRUST = (
+    "chmod go-w {folder} if it is yours, or set DLGJK_CACHE_DIR to a folder only you can write"
+)
+
+
+def _fix_write(folder: pathlib.Path) -> str:
+    return (
+        f"free disk space or make it writable (chmod u+w {folder}), set DLGJK_CACHE_DIR "
+        f"to another folder, or DLGJK_COMPILATION_CACHE=0"
+    )
+
+
+def _usable(folder: pathlib.Path) -> bool:
+    """Whether `folder` may hold the cache: it and its `exported` subfolder exist, are
+    this user's and writable by no one else, and take a write. The first refusal of a
+    folder gives one `CacheWarning`; the answer is kept for the process."""
+    known = _FOLDERS.get(str(folder))
+    if known is not None:
+        return known
+    exported = folder / "exported"
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)  # only yours, if new
+        exported.mkdir(mode=0o700, exist_ok=True)
+        distrust = [(sub, _untrusted(sub)) for sub in (folder, exported)]
+    except OSError as err:
+        return _refuse(folder, f"cannot be created ({err.strerror})", _fix_write(folder))
+    for sub, why in distrust:
+        if why:
+            return _refuse(folder, f"is refused: {sub} {why}", _FIX_TRUST.format(folder=sub))
+    try:
+        for sub in (folder, exported):
+            _probe_write(sub)
+    except OSError as err:
+        return _refuse(folder, f"is not writable ({err.strerror})", _fix_write(folder))
+    _FOLDERS[str(folder)] = True
+    return True
+
+
+def _untrusted(path: pathlib.Path, st: os.stat_result | None = None) -> str | None:
+    """Why `path` must not be trusted (writable by group or others, or owned by another
+    user), or None. POSIX only: elsewhere there are no such mode bits to check."""
+    if not hasattr(os, "getuid"):
+        return None
+    st = st if st is not None else os.stat(path)
+    if st.st_uid != os.getuid():
+        return f"is owned by uid {st.st_uid}, not by you (uid {os.getuid()})"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"is writable by group or others (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
+def _probe_write(folder: pathlib.Path) -> None:
+    """Write `PROBE_BYTES` to a temporary file in `folder` and remove it (OSError: it
+    takes no writes -- read-only, or a full disk)."""
+    with tempfile.TemporaryFile(dir=folder, prefix=".dlgjk-probe-") as f:
+        f.write(b"\0" * PROBE_BYTES)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _refuse(folder: pathlib.Path, why: str, fix: str) -> bool:
+    """Mark `folder` unusable for this process and say so, once (returns False)."""
+    first = _FOLDERS.get(str(folder)) is not False
+    _FOLDERS[str(folder)] = False
+    if first:
+        warnings.warn(
+            f"dlgjk_jax: compilation cache {folder} {why}; running uncached. Fix: {fix}.",
+            CacheWarning,
+            stacklevel=4,
+        )
+    return False
+
+
+def _stop_xla_cache(folder: pathlib.Path) -> None:
+    """Turn JAX's own cache off for the rest of the process if it is set to `folder`
+    (set by hand, or before `folder` failed): it would load entries from a refused
+    folder, or warn once per kernel on a failing one."""
+    if (
+        jax.config.jax_compilation_cache_dir == str(folder)
+        and jax.config.jax_enable_compilation_cache
+    ):
+        from jax.experimental.compilation_cache import compilation_cache as xla_cache
+
+        jax.config.update("jax_enable_compilation_cache", False)
+        xla_cache.reset_cache()  # JAX reads the flag once; this makes it read it again
 
 
 # -- Exported kernels: the trace as well as the compilation, cached ------------------
@@ -86,7 +199,12 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> pathlib.P
 # also keeps the lowered program (`jax.export`) in the cache folder, keyed on the
 # package's own source, the JAX, NumPy and SciPy versions, the JAX configuration, the
 # static arguments and the input shapes, so a later process loads it instead of tracing.
+#
+# File format: the SHA-256 hex digest (64 ASCII bytes) of everything after it, then
+# `_MAGIC`, the key text's length in bytes as a decimal line, the key text (UTF-8),
+# and the serialized `Exported`.
 
+_MAGIC = b"dlgjk_jax exported kernel 2\n"
 _SOURCE_DIGEST: str | None = None
 _MEMO: dict[str, object] = {}
 
@@ -105,9 +223,10 @@ def _source_digest() -> str:
     return _SOURCE_DIGEST
 
 
-def _kernel_key(name: str, args, static: dict) -> str:
-    """The cache file name of one kernel: its name and a SHA-256 of everything its
-    program depends on."""
+def _key_text(name: str, args, static: dict) -> str:
+    """Everything one kernel's program depends on, as text: its name, the package's
+    source digest, the versions and configuration, the input shapes and dtypes, and
+    the static arguments (a `Robot` by its fingerprint, others by `repr`)."""
     avals = [(tuple(a.shape), str(a.dtype)) for a in args]
     config = [
         jax.__version__,
@@ -121,8 +240,7 @@ def _kernel_key(name: str, args, static: dict) -> str:
         os.environ.get("XLA_FLAGS", ""),
     ]
     ids = sorted((k, getattr(v, "fingerprint", None) or repr(v)) for k, v in static.items())
-    text = repr((name, _source_digest(), config, avals, ids))
-    return f"{name}-{hashlib.sha256(text.encode()).hexdigest()}"
+    return repr((name, _source_digest(), config, avals, ids))
 
 
 def persistent_kernel(jitted, name: str, *args, **static):
@@ -137,39 +255,86 @@ def persistent_kernel(jitted, name: str, *args, **static):
 
     Returns:
       What `jitted(*args, **static)` returns. Without a cache folder (cache off),
-      with several devices (sharded inputs), or when the cached program cannot be
-      read, `jitted` is simply called.
+      with a refused or unwritable folder (`_usable`), with several devices (sharded
+      inputs), or when the program cannot be exported, `jitted` is simply called.
     """
     folder = jax.config.jax_compilation_cache_dir
     if not folder or cache_disabled() or jax.local_device_count() != 1:
         return jitted(*args, **static)
-    key = _kernel_key(name, args, static)
+    if not _usable(pathlib.Path(folder)):
+        _stop_xla_cache(pathlib.Path(folder))
+        return jitted(*args, **static)
+    text = _key_text(name, args, static)
+    key = f"{name}-{hashlib.sha256(text.encode()).hexdigest()}"  # the file's name
     call = _MEMO.get(key)
     if call is None:
-        call = _load_or_export(pathlib.Path(folder) / "exported" / key, jitted, args, static)
+        call = _load_or_export(pathlib.Path(folder), key, text, jitted, args, static)
         _MEMO[key] = call
     return call(*args)
 
 
-def _load_or_export(path: pathlib.Path, jitted, args, static):
+def _load_or_export(folder: pathlib.Path, key: str, text: str, jitted, args, static):
+    """The exported program of `key` from `folder`, if it is exactly the caller's;
+    else exported now and written over it (a file that is there but not the caller's
+    gives one `CacheWarning`)."""
     from jax import export
 
+    path = folder / "exported" / key
+    exported = None
     try:
-        blob = path.read_bytes()
-        payload = blob[64:]
-        if blob[:64].decode() != hashlib.sha256(payload).hexdigest():
-            raise ValueError("checksum")  # a damaged file is never loaded
-        exported = export.deserialize(bytearray(payload))
-    except Exception:  # absent, damaged or from another JAX: export it again
-        try:
-            exported = export.export(jitted)(*args, **static)
-            payload = bytes(exported.serialize())
-        except Exception:  # not exportable here: trace it as usual (an error re-raises)
-            return lambda *a: jitted(*a, **static)
-        try:
-            from .files import atomic_write  # readers see the old file or the whole new one
-
-            atomic_write(path, hashlib.sha256(payload).hexdigest().encode() + payload)
-        except OSError:
-            pass
+        exported = _load(path, text, args)
+    except FileNotFoundError:
+        pass
+    except Exception as err:  # damaged, another kernel's, another JAX's: never run
+        warnings.warn(
+            f"dlgjk_jax: cached kernel {path} is not used ({err}); exporting it again over it.",
+            CacheWarning,
+            stacklevel=4,
+        )
+    if exported is not None:
+        return jax.jit(exported.call)
+    try:
+        exported = export.export(jitted)(*args, **static)
+        payload = bytes(exported.serialize())
+    except Exception:  # not exportable here: trace it as usual (an error re-raises)
+        return lambda *a: jitted(*a, **static)
+    body = _MAGIC + b"%d\n" % len(text.encode()) + text.encode() + payload
+    try:  # readers see the old file or the whole new one
+        atomic_write(path, hashlib.sha256(body).hexdigest().encode() + body)
+        os.chmod(path, 0o600)  # only this user's (atomic_write follows the umask)
+    except OSError as err:  # a full disk: said once, then uncached
+        _refuse(folder, f"failed a write ({err.strerror})", _fix_write(folder))
+        _stop_xla_cache(folder)
     return jax.jit(exported.call)
+
+
+def _load(path: pathlib.Path, text: str, args):
+    """The `Exported` in `path`, checked to be the caller's: the file is this user's
+    and only theirs, its checksum covers key and program, its key text is exactly
+    `text`, and its inputs are `args`' shapes and dtypes.
+
+    Raises:
+      FileNotFoundError: there is no file.
+      ValueError: the file is not the caller's (the message says how).
+    """
+    from jax import export
+
+    with open(path, "rb") as f:
+        why = _untrusted(path, os.fstat(f.fileno()))
+        blob = f.read()
+    if why:
+        raise ValueError(f"the file {why}")
+    digest, body = blob[:64], blob[64:]
+    if digest != hashlib.sha256(body).hexdigest().encode():
+        raise ValueError("checksum mismatch")
+    if not body.startswith(_MAGIC):
+        raise ValueError("not an exported-kernel file of this format")
+    length, _, rest = body[len(_MAGIC) :].partition(b"\n")
+    stored = rest[: int(length)] if length.isdigit() else b""
+    if stored != text.encode():
+        raise ValueError("its key is another kernel's: another robot, pairs, shapes or version")
+    exported = export.deserialize(bytearray(rest[int(length) :]))
+    avals = [(tuple(a.shape), str(a.dtype)) for a in exported.in_avals]
+    if avals != [(tuple(a.shape), str(a.dtype)) for a in args]:
+        raise ValueError(f"its inputs {avals} are not the call's")
+    return exported
