@@ -32,6 +32,7 @@ from .robots.urdf_reader import robot_from_urdf as robot_from_urdf
 
 # checking
 from .checking.exact import CheckResult as CheckResult
+from .checking.exact import backend_info as backend_info
 from .checking.exact import check_state as check_state
 from .checking.exact import exact_check as exact_check
 from .checking.limits import validate_q as validate_q

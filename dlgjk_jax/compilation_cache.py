@@ -243,13 +243,17 @@ def _key_text(name: str, args, static: dict) -> str:
     return repr((name, _source_digest(), config, avals, ids))
 
 
-def persistent_kernel(jitted, name: str, *args, **static):
+def persistent_kernel(jitted, name: str, *args, custom_calls: tuple[str, ...] = (), **static):
     """Call `jitted(*args, **static)` through an exported program cached on disk.
 
     Args:
       jitted: a `jax.jit` function whose keyword arguments `static` are static.
       name: the kernel's name (the cache file's prefix).
       *args: arrays (positional, not static).
+      custom_calls: the custom-call targets the program calls (the native kernel's):
+        `jax.export` refuses any other, and a loaded program calls them by name, so
+        they must be registered in the process that runs it (as the caller's own
+        `jitted` needs them too).
       **static: static arguments, identified by their `fingerprint` (a `Robot`) or
         their `repr`.
 
@@ -268,12 +272,14 @@ def persistent_kernel(jitted, name: str, *args, **static):
     key = f"{name}-{hashlib.sha256(text.encode()).hexdigest()}"  # the file's name
     call = _MEMO.get(key)
     if call is None:
-        call = _load_or_export(pathlib.Path(folder), key, text, jitted, args, static)
+        call = _load_or_export(pathlib.Path(folder), key, text, jitted, args, static, custom_calls)
         _MEMO[key] = call
     return call(*args)
 
 
-def _load_or_export(folder: pathlib.Path, key: str, text: str, jitted, args, static):
+def _load_or_export(
+    folder: pathlib.Path, key: str, text: str, jitted, args, static, custom_calls=()
+):
     """The exported program of `key` from `folder`, if it is exactly the caller's;
     else exported now and written over it (a file that is there but not the caller's
     gives one `CacheWarning`)."""
@@ -294,7 +300,8 @@ def _load_or_export(folder: pathlib.Path, key: str, text: str, jitted, args, sta
     if exported is not None:
         return jax.jit(exported.call)
     try:
-        exported = export.export(jitted)(*args, **static)
+        allowed = [export.DisabledSafetyCheck.custom_call(t) for t in custom_calls]
+        exported = export.export(jitted, disabled_checks=allowed)(*args, **static)
         payload = bytes(exported.serialize())
     except Exception:  # not exportable here: trace it as usual (an error re-raises)
         return lambda *a: jitted(*a, **static)

@@ -57,3 +57,21 @@ def twin(tmp_path_factory):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(params=["native", "jax"])
+def kernel(request, monkeypatch):
+    """Runs a test once on each GJK kernel: the native CPU lowering and the pure-JAX
+    kernel (`DLGJK_NATIVE=0`), on the same states, against the same judge."""
+    from dlgjk_jax.checking.exact import kernel_backend
+    from dlgjk_jax.geometry.posed import native_unavailable_reason
+
+    if request.param == "native":
+        reason = native_unavailable_reason()
+        if reason:
+            pytest.skip(reason)
+        monkeypatch.setenv("DLGJK_NATIVE", "1")
+    else:
+        monkeypatch.setenv("DLGJK_NATIVE", "0")
+    assert kernel_backend() == request.param
+    return request.param

@@ -88,7 +88,7 @@ def test_subset_of_pairs_equals_exact_check_of_those_pairs(robot, checker, rng):
 
 
 @pytest.mark.slow
-def test_guard_verdicts_equal_the_batched_checker(robot, checker, rng):
+def test_guard_verdicts_equal_the_batched_checker(robot, checker, rng, kernel):
     from dlgjk_jax import Guard
 
     guard = Guard(robot, checker.models)

@@ -19,7 +19,7 @@ from dlgjk_jax.learning.reduction import pair_joints
 from dlgjk_jax.testing import coal_pair_distances
 
 ATOL_M = 5e-5  # float32 GJK on metre-scale colliders
-STATIC = ("robot", "iterations", "block")  # _check_chunk's static arguments
+STATIC = ("robot", "iterations", "block", "backend")  # _check_chunk's static arguments
 LIFT_ATOL_M = 2e-5  # float32 rounding of poses 0.5 m apart
 
 
@@ -31,7 +31,7 @@ def states(robot):
     return q.astype(np.float32)
 
 
-def test_exact_check_matches_coal(robot, states):
+def test_exact_check_matches_coal(robot, states, kernel):
     res = dlgjk_jax.exact_check(robot, states)
     ref = np.array([coal_pair_distances(robot, q) for q in states])
     assert res.pair_distance.shape == (len(states), 3)
@@ -179,3 +179,41 @@ def test_gradient_through_kinematics(robot):
         assert np.abs(g[idx]).max() > 0
         checked += 1
     assert checked >= 5
+
+
+def test_the_two_kernels_give_the_same_verdicts(robot, monkeypatch):
+    """exact_check on the native kernel and on the pure-JAX kernel, on the same uniform
+    and near-contact states: the same verdicts per arm pair, distances and certified
+    bounds within float32 rounding, and the native bound never above coal's."""
+    from dlgjk_jax.geometry.posed import native_unavailable_reason
+
+    if native_unavailable_reason():
+        pytest.skip(native_unavailable_reason())
+    rng = np.random.default_rng(11)
+    q = rng.uniform(robot.lower, robot.upper, (4096, 16))
+    swing = q.copy()  # shoulders swung together: many pairs near contact
+    for arm in ("LF", "RF"):
+        swing[:, robot.joint_index(arm, "shoulder")] = rng.uniform(-0.3, 0.3, len(q))
+    q = np.concatenate([q, swing]).astype(np.float32)
+    runs = {}
+    for name, flag in (("native", "1"), ("jax", "0")):
+        monkeypatch.setenv("DLGJK_NATIVE", flag)
+        assert exact.kernel_backend() == name
+        runs[name] = dlgjk_jax.exact_check(robot, q)
+    a, b = runs["native"], runs["jax"]
+    np.testing.assert_array_equal(a.pair_collision, b.pair_collision)
+    assert a.pair_collision.any() and (~a.pair_collision).any()
+    free = ~a.pair_collision
+    np.testing.assert_allclose(a.pair_distance[free], b.pair_distance[free], atol=2e-5)
+    np.testing.assert_allclose(a.pair_lower_bound[free], b.pair_lower_bound[free], atol=5e-5)
+    near = np.flatnonzero(free.any(1) & (a.distance < 0.01))[:40]
+    assert len(near) >= 10
+    ref = np.array([coal_pair_distances(robot, s) for s in q[near]])
+    assert np.all(a.pair_lower_bound[near] <= np.maximum(ref, 0) + 1e-6)  # a bound, by coal
+
+
+def test_ci_runs_the_native_kernel():
+    """CI measures and tests the native kernel, never the fallback by accident."""
+    if not os.environ.get("CI"):
+        pytest.skip("CI only: elsewhere the pure-JAX fallback is a valid install")
+    assert dlgjk_jax.backend_info()["kernel"] == "native", dlgjk_jax.backend_info()

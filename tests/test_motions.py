@@ -246,7 +246,7 @@ def near_contact_states(robot, rng, n):
     return np.array(out)
 
 
-def test_far_from_the_origin_the_clearances_are_bounds_by_coal(robot, far_robot):
+def test_far_from_the_origin_the_clearances_are_bounds_by_coal(robot, far_robot, kernel):
     """600 m out, the certified clearance of every arm pair that every motion and
     segment proof rests on (`end_clearances`) stays below coal's float64 distance, on
     near-contact and uniform states; GJK's distance estimate stays as close to it as

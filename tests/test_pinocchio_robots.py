@@ -84,7 +84,7 @@ def test_forward_kinematics_equals_pinocchio(real, rng):
             np.testing.assert_allclose(ours[s, i, :3, 3], placement.translation, atol=1e-12)
 
 
-def test_verdicts_equal_pinocchio_on_10000_random_states(real, rng):
+def test_verdicts_equal_pinocchio_on_10000_random_states(real, rng, kernel):
     """float32 exact_check against computeDistances and computeCollisions: verdicts
     equal wherever the reference distance is farther than VERDICT_TOLERANCE_M from
     zero; free states' distances within GJK's relative gap + the absolute allowance."""

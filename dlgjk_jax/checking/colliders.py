@@ -16,6 +16,7 @@ import numpy as np
 
 from ..geometry.capsule import fit_capsule
 from ..geometry.capsule import lower_bound as capsule_lower_bound
+from ..geometry.posed import pose_points
 from ..robots.kinematics import link_frames, robot_centre
 from ..robots.types import Robot
 
@@ -119,12 +120,6 @@ def collider_poses(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None
     return transforms[:, :3, :3], transforms[:, :3, 3]
 
 
-def pose_points(local: jax.Array, rot: jax.Array, trans: jax.Array) -> jax.Array:
-    """(..., n, 3) points `rot @ p + trans` for local points (..., n, 3), rot (..., 3, 3)
-    and trans (..., 3) (broadcast-and-sum: fuses across batches on CPU)."""
-    return jnp.sum(local[..., :, None, :] * rot[..., None, :, :], -1) + trans[..., None, :]
-
-
 def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None = None):
     """World-frame collider vertices and bounding-sphere centres for one configuration.
 
@@ -154,12 +149,12 @@ def sphere_bounds(robot, pairs, q):
       on each collider pair's distance, metres (see the module docstring).
     """
     used = used_colliders(robot, pairs)
-    rot, trans, lower, upper = _pose_bounds(robot, pairs, q)
+    rot, trans, lower, upper = pose_bounds(robot, pairs, q)
     local = jnp.asarray(collider_tables(robot)["points"][list(used)], q.dtype)
     return pose_points(local, rot, trans), lower, upper
 
 
-def _pose_bounds(robot, pairs, q):
+def pose_bounds(robot, pairs, q):
     """(rot, trans, lower, upper): the used colliders' poses (see `collider_poses`) and
     bounds (K,) on the distances of the collider pairs of one state, metres: the
     larger of the sphere and capsule lower bounds, the centre distance above."""

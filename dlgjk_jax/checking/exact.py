@@ -24,6 +24,7 @@ the distances of pairs that cannot be the minimum are not computed.
 from __future__ import annotations
 
 import functools
+import os
 from typing import NamedTuple, Sequence
 
 import jax
@@ -34,13 +35,13 @@ from tqdm.auto import tqdm
 from ..batching import padded_chunks, padded_sizes
 from ..compilation_cache import persistent_kernel
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
+from ..geometry.posed import NATIVE_TARGETS, native_available, pose_points, posed_gjk
 from ..robots.types import Robot, joint_dtype
 from .colliders import (
     collider_poses,
     collider_tables,
     pair_bounds,
     pair_tables,
-    pose_points,
     posed_colliders,
     used_colliders,
 )
@@ -176,8 +177,79 @@ def _compacted_gjk(gather, need, iterations, block):
     return compacted_update(need, block, init, run)
 
 
-@functools.partial(jax.jit, static_argnames=("robot", "iterations", "block"))
-def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block):
+def kernel_backend() -> str:
+    """The GJK kernel `exact_check` runs: `"native"` (the C++ lowering of
+    `geometry.posed_gjk`) where it is built and JAX computes on the CPU, else `"jax"`
+    (the pure-JAX kernel: GPUs, TPUs, and builds without a C++ compiler), or when
+    `DLGJK_NATIVE=0` asks for it (read at each call). On a CPU without the native
+    kernel, one warning per process says why and how to get it."""
+    if jax.default_backend() != "cpu" or os.environ.get("DLGJK_NATIVE", "1").strip() == "0":
+        return "jax"
+    if native_available():
+        return "native"
+    _say_no_native()
+    return "jax"
+
+
+@functools.cache
+def _say_no_native() -> None:
+    from ..geometry.posed import native_unavailable_reason
+
+    reason = native_unavailable_reason()
+    if reason and "DLGJK_NATIVE=0" not in reason:  # asked for: nothing to say
+        import warnings
+
+        warnings.warn(f"dlgjk_jax: {reason}", RuntimeWarning, stacklevel=3)
+
+
+def backend_info() -> dict:
+    """Which kernel checks run on, and why: `{"kernel": "native" | "jax", "jax_backend":
+    jax.default_backend(), "threads": the native kernel's worker threads or None,
+    "reason": None, or one line on why the native kernel is not in use}`."""
+    from ..geometry.posed import native_unavailable_reason
+
+    kernel = kernel_backend()
+    reason = native_unavailable_reason()
+    if reason is None and os.environ.get("DLGJK_NATIVE", "1").strip() == "0":
+        reason = "native GJK kernel disabled (DLGJK_NATIVE=0); using the pure-JAX kernel"
+    if reason is None and kernel != "native":
+        reason = f"JAX computes on {jax.default_backend()}: the pure-JAX kernel runs there"
+    threads = os.environ.get("DLGJK_THREADS", "").strip()
+    return {
+        "kernel": kernel,
+        "jax_backend": jax.default_backend(),
+        "threads": (int(threads) if threads.isdigit() and int(threads) > 0 else os.cpu_count())
+        if kernel == "native"
+        else None,
+        "reason": reason,
+    }
+
+
+def _posed_round(local, rot, trans, col_a, col_b, need, iterations):
+    """The native round: GJK on the (n * k,) flat (state, collider pair) queries where
+    `need`, support points in each collider's own frame (`posed_gjk`), one custom call.
+
+    Args:
+      local: (C, V, 3) every collider's link-frame vertices, metres.
+      rot, trans: (n, C, 3, 3) and (n, C, 3) the colliders' poses at each state.
+      col_a, col_b: (k,) collider indices of the checked collider pairs.
+      need: (n * k,) bool, flat index state * k + pair.
+      iterations: GJK iteration bound.
+
+    Returns:
+      (distance, lower_bound, converged), each (n * k,), as `_compacted_gjk`.
+    """
+    n, k = rot.shape[0], col_a.shape[0]
+    ends = [
+        (jnp.tile(col, n), rot[:, col].reshape(n * k, 3, 3), trans[:, col].reshape(n * k, 3))
+        for col in (col_a, col_b)
+    ]
+    res = posed_gjk(local, *ends[0], *ends[1], need, iterations=iterations, backend="native")
+    return res.distance, res.lower_bound, res.converged
+
+
+@functools.partial(jax.jit, static_argnames=("robot", "iterations", "block", "backend"))
+def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, backend="jax"):
     """Broadphase + two GJK rounds for a (N, n_joints) chunk.
 
     Round 1 runs GJK, for every state and arm pair, on the collider pair with the
@@ -187,7 +259,10 @@ def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block):
     bound, so the arm pair's minimum distance and verdict are those of a full check.
     Where d1 = 0 (overlap) round 2 is skipped for that arm pair: its minimum is 0 and
     it collides; the skipped pairs' distances are not computed (+inf). Both rounds are
-    one loop over the same compacted GJK, so its program is compiled once.
+    one loop over the same compacted GJK, so its program is compiled once. With
+    `backend="native"` each round is one call of the native kernel over the round's
+    queries (`_posed_round`), which skips the others itself: no compaction, no posed
+    vertex arrays.
 
     The arm pairs come as traced tables (`_chunk_tables`: (K,) collider indices
     `col_a`, `col_b` into all the robot's colliders, (K,) arm-pair `owner`, and the
@@ -228,7 +303,10 @@ def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block):
     def round_(r, carry):
         dist, lower, conv, ran = carry
         need = round_need(r, dist)
-        d, lo, c = _compacted_gjk(gather, need.reshape(-1), iterations, block)
+        if backend == "native":
+            d, lo, c = _posed_round(local, rot, trans, col_a, col_b, need.reshape(-1), iterations)
+        else:
+            d, lo, c = _compacted_gjk(gather, need.reshape(-1), iterations, block)
         keep = need.reshape(-1)
         dist = jnp.where(keep, d, dist.reshape(-1)).reshape(n, k)
         lower = jnp.where(keep, lo, lower.reshape(-1)).reshape(n, k)
@@ -299,6 +377,7 @@ def exact_check(
     outs = []
     tables = _chunk_tables(robot, pairs)
     chunks = padded_chunks(n, chunk_size)
+    backend = kernel_backend()
     desc = progress if isinstance(progress, str) else "exact_check"
     show = bool(progress) and len(chunks) > 1
     for start, stop, size in tqdm(chunks, desc=desc, unit="chunk", disable=not show, leave=False):
@@ -320,6 +399,8 @@ def exact_check(
                     robot=robot,
                     iterations=iterations,
                     block=block or max(64, size // 8),
+                    backend=backend,
+                    custom_calls=NATIVE_TARGETS if backend == "native" else (),
                 ),
             )
         )

@@ -14,8 +14,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..checking.colliders import pair_tables, sphere_bounds
-from ..checking.exact import free_tolerance
+from ..checking.colliders import (
+    collider_tables,
+    pair_tables,
+    pose_bounds,
+    sphere_bounds,
+    used_colliders,
+)
+from ..checking.exact import certified_free, free_tolerance, kernel_backend
 from ..checking.limits import (
     invalid_values,
     robot_home,
@@ -24,6 +30,7 @@ from ..checking.limits import (
     wrap_continuous,
 )
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, constants, init, step
+from ..geometry.posed import posed_gjk
 from ..robots.types import Robot, joint_dtype
 from .cascade import DLGJK
 from .dlnet import dense_layers
@@ -136,8 +143,15 @@ class _BlockNetwork:
         return ~(x > self.logit_k)
 
 
-def guard_exact(robot: Robot, pairs, q: jax.Array, risk: jax.Array) -> jax.Array:
+def guard_exact(
+    robot: Robot, pairs, q: jax.Array, risk: jax.Array, backend: str | None = None
+) -> jax.Array:
     """() bool: some at-risk pair collides at the (n_joints,) float32 command `q`.
+
+    `backend` (static) is `exact.kernel_backend()` by default: `"native"` runs the
+    needed collider pairs through the native kernel in check mode (each query stops
+    once its separation is certified, `posed_gjk(free_tolerance=...)`), `"jax"` the
+    lane loop below.
 
     Collider pair k is checked only if its arm pair is at risk (`risk`, (n_pairs,)
     bool) and its sphere/capsule lower bound is <= `free_tolerance` (otherwise the
@@ -148,6 +162,20 @@ def guard_exact(robot: Robot, pairs, q: jax.Array, risk: jax.Array) -> jax.Array
     lanes give, so a colliding command costs the iterations of its fastest overlap.
     """
     col_a, col_b, owner, _ = pair_tables(robot, pairs)
+    if (backend or kernel_backend()) == "native":
+        rot, trans, sphere_lower, _ = pose_bounds(robot, pairs, q)
+        need = risk[owner] & ~(sphere_lower > free_tolerance(q.dtype))
+        local = collider_tables(robot)["points"][list(used_colliders(robot, pairs))]
+        res = posed_gjk(
+            jnp.asarray(local, q.dtype),
+            *(col_a, rot[col_a], trans[col_a]),
+            *(col_b, rot[col_b], trans[col_b]),
+            need,
+            free_tolerance=free_tolerance(q.dtype),
+            backend="native",
+        )
+        free = certified_free(res.converged, res.lower_bound, q.dtype)
+        return jnp.any(need & ~free) | ~within_limits(robot, q)
     points, sphere_lower, _ = sphere_bounds(robot, pairs, q)
     need = risk[owner] & ~(sphere_lower > free_tolerance(q.dtype))
     far = jnp.zeros_like(points[0]).at[:, 0].set(1.0)

@@ -1,0 +1,302 @@
+// XLA FFI lowering (CPU) of dlgjk_jax.geometry.posed: GJK distances between
+// posed colliders, one query per (collider A, pose A, collider B, pose B).
+//
+// The JAX function `posed_gjk` (dlgjk_jax/geometry/posed.py) is the contract;
+// this file is its CPU lowering, called through `jax.ffi.ffi_call` with targets
+// "dlgjk_posed_gjk_f32" / "dlgjk_posed_gjk_f64" (handler symbols DlgjkPosedGjkF32,
+// DlgjkPosedGjkF64). The maths of one query is gjk_math.h.
+//
+// Operands (B... = batch axes that `jax.vmap` adds with vmap_method="expand_dims":
+// each operand's batch axis has either the full size or 1, which broadcasts; the
+// results have the full batch shape):
+//   table   (B..., C, V, 3) T    every collider's vertices in its link frame, metres
+//   col_a   (B..., M) int32      collider index of each query's shape A
+//   rot_a   (B..., M, 3, 3) T    pose of shape A: world = rot_a @ p + trans_a
+//   trans_a (B..., M, 3) T       metres
+//   col_b, rot_b, trans_b        the same for shape B
+//   need    (B..., M) bool       queries to run
+// Attributes: iterations (int64 >= 1, the GJK iteration bound), tolerance_eps and
+// relative_gap_eps (float64, gjk_distance.TOLERANCE_EPS and RELATIVE_GAP_EPS, passed so
+// that each rule is defined once), check_only (bool), free_tolerance (float64, metres;
+// read only with check_only).
+// Results: distance (B..., M) T, lower_bound (B..., M) T, converged (B..., M) bool,
+//   ia, ib (B..., M, 4) int32, lam (B..., M, 4) T, iterations (B..., M) int32.
+// A query with need false gets distance +inf, lower bound +inf, converged true,
+// 0 iterations (ia = ib = 0, lam = 0); one whose collider index is outside [0, C),
+// or with a non-finite posed vertex, gets distance NaN, lower bound 0, not converged.
+//
+// Threads: the B... x M queries are shared, in chunks of 64 taken from an atomic
+// counter, by T threads (the calling thread and T - 1 std::threads started per
+// call): T = DLGJK_THREADS if that environment variable is an integer >= 1, else
+// std::thread::hardware_concurrency(), and at most one thread per 64 queries;
+// T = 1 runs inline. No global mutable state; every call is independent, so XLA
+// may run several at once.
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdint>
+#include <cstdlib>
+#include <string>
+#include <system_error>
+#include <thread>
+#include <vector>
+
+#include "gjk_math.h"
+#include "xla/ffi/api/ffi.h"
+
+namespace ffi = xla::ffi;
+
+namespace {
+
+constexpr int64_t kChunk = 64;  // queries per unit of work (and per thread, at least)
+
+// Element strides of one operand's batch axes (0 where it broadcasts).
+struct Batched {
+  std::vector<int64_t> stride;
+};
+
+// Checks an operand of shape (B'..., base...) against the batch shape and returns its
+// batch strides; `base` are the operand's trailing dimensions (-1: any size >= 1,
+// returned in `sizes`).
+ffi::Error batch_strides(const char* name, ffi::AnyBuffer::Dimensions dims,
+                         const std::vector<int64_t>& batch, std::vector<int64_t> base,
+                         Batched* out, std::vector<int64_t>* sizes = nullptr) {
+  const size_t nb = batch.size();
+  if (dims.size() != nb + base.size()) {
+    return ffi::Error::InvalidArgument(std::string("posed_gjk: ") + name + " has rank " +
+                                       std::to_string(dims.size()) + ", expected " +
+                                       std::to_string(nb + base.size()));
+  }
+  int64_t size = 1;
+  for (size_t k = 0; k < base.size(); ++k) {
+    int64_t d = dims[nb + k];
+    if ((base[k] >= 0 && d != base[k]) || (base[k] < 0 && d < 1)) {
+      return ffi::Error::InvalidArgument(std::string("posed_gjk: ") + name +
+                                         " has a wrong trailing dimension");
+    }
+    if (sizes != nullptr) sizes->push_back(d);
+    size *= d;
+  }
+  out->stride.assign(nb, 0);
+  for (size_t k = nb; k-- > 0;) {
+    if (dims[k] != batch[k] && dims[k] != 1) {
+      return ffi::Error::InvalidArgument(std::string("posed_gjk: ") + name +
+                                         " does not broadcast to the batch shape");
+    }
+    out->stride[k] = dims[k] == 1 ? 0 : size;
+    size *= dims[k];
+  }
+  return ffi::Error::Success();
+}
+
+int64_t offset(const Batched& op, const std::vector<int64_t>& batch, int64_t b) {
+  int64_t off = 0;
+  for (size_t k = batch.size(); k-- > 0;) {
+    off += (b % batch[k]) * op.stride[k];
+    b /= batch[k];
+  }
+  return off;
+}
+
+int thread_count(int64_t queries) {
+  int64_t threads = std::max(1u, std::thread::hardware_concurrency());
+  if (const char* env = std::getenv("DLGJK_THREADS")) {
+    char* end = nullptr;
+    long value = std::strtol(env, &end, 10);
+    if (end != env && *end == '\0' && value >= 1) threads = value;
+  }
+  return static_cast<int>(std::max<int64_t>(1, std::min(threads, queries / kChunk)));
+}
+
+template <ffi::DataType DT>
+ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Buffer<DT> rot_a,
+                     ffi::Buffer<DT> trans_a, ffi::Buffer<ffi::S32> col_b,
+                     ffi::Buffer<DT> rot_b, ffi::Buffer<DT> trans_b,
+                     ffi::Buffer<ffi::PRED> need, int64_t iterations, double tolerance_eps,
+                     double relative_gap_eps, bool check_only, double free_tolerance,
+                     ffi::ResultBuffer<DT> distance,
+                     ffi::ResultBuffer<DT> lower_bound,
+                     ffi::ResultBuffer<ffi::PRED> converged,
+                     ffi::ResultBuffer<ffi::S32> ia, ffi::ResultBuffer<ffi::S32> ib,
+                     ffi::ResultBuffer<DT> lam, ffi::ResultBuffer<ffi::S32> used) {
+  using T = ffi::NativeType<DT>;
+  if (iterations < 1) return ffi::Error::InvalidArgument("posed_gjk: iterations must be >= 1");
+  auto out_dims = distance->dimensions();
+  if (out_dims.size() < 1) return ffi::Error::InvalidArgument("posed_gjk: distance rank < 1");
+  const std::vector<int64_t> batch(out_dims.begin(), out_dims.end() - 1);
+  const int64_t m = out_dims[out_dims.size() - 1];
+
+  Batched t_op, ca_op, ra_op, ta_op, cb_op, rb_op, tb_op, need_op, unused;
+  std::vector<int64_t> table_dims;
+  ffi::Error err = batch_strides("table", table.dimensions(), batch, {-1, -1, 3}, &t_op,
+                                 &table_dims);
+  if (err.failure()) return err;
+  const int64_t n_col = table_dims[0], n_vert = table_dims[1];
+  const struct {
+    const char* name;
+    ffi::AnyBuffer::Dimensions dims;
+    std::vector<int64_t> base;
+    Batched* op;
+  } operands[] = {
+      {"col_a", col_a.dimensions(), {m}, &ca_op},
+      {"rot_a", rot_a.dimensions(), {m, 3, 3}, &ra_op},
+      {"trans_a", trans_a.dimensions(), {m, 3}, &ta_op},
+      {"col_b", col_b.dimensions(), {m}, &cb_op},
+      {"rot_b", rot_b.dimensions(), {m, 3, 3}, &rb_op},
+      {"trans_b", trans_b.dimensions(), {m, 3}, &tb_op},
+      {"need", need.dimensions(), {m}, &need_op},
+      {"lower_bound", lower_bound->dimensions(), {m}, &unused},
+      {"converged", converged->dimensions(), {m}, &unused},
+      {"ia", ia->dimensions(), {m, 4}, &unused},
+      {"ib", ib->dimensions(), {m, 4}, &unused},
+      {"lam", lam->dimensions(), {m, 4}, &unused},
+      {"iterations", used->dimensions(), {m}, &unused},
+  };
+  for (const auto& o : operands) {
+    err = batch_strides(o.name, o.dims, batch, o.base, o.op);
+    if (err.failure()) return err;
+  }
+  int64_t n_batch = 1;
+  for (int64_t d : batch) n_batch *= d;
+  const int64_t queries = n_batch * m;
+  if (queries == 0) return ffi::Error::Success();
+
+  // Per-collider data of every table slice (one slice unless the table is batched).
+  const int64_t row = n_vert * 3, slice = n_col * row;
+  const int64_t n_slices = static_cast<int64_t>(table.element_count()) / slice;
+  const T* table_data = table.typed_data();
+  const int64_t n_padded = dlgjk::padded_count<T>(n_vert);
+  std::vector<dlgjk::ColliderInfo<T>> info(n_slices * n_col);
+  std::vector<T> columns(n_slices * n_col * 3 * n_padded);
+  for (int64_t s = 0; s < n_slices * n_col; ++s) {
+    info[s] = dlgjk::collider_info(table_data + s * row, n_vert);
+    dlgjk::soa_columns(table_data + s * row, n_vert, columns.data() + s * 3 * n_padded);
+  }
+
+  const dlgjk::Rules<T> rules{iterations, static_cast<T>(tolerance_eps),
+                              static_cast<T>(relative_gap_eps), check_only,
+                              static_cast<T>(free_tolerance)};
+  std::atomic<int64_t> next_chunk{0};
+  auto work = [&]() {
+    int64_t b_cached = -1;
+    int64_t o_t = 0, o_ca = 0, o_ra = 0, o_ta = 0, o_cb = 0, o_rb = 0, o_tb = 0, o_need = 0;
+    for (;;) {
+      const int64_t lo = kChunk * next_chunk.fetch_add(1, std::memory_order_relaxed);
+      if (lo >= queries) return;
+      const int64_t hi = std::min(queries, lo + kChunk);
+      for (int64_t q = lo; q < hi; ++q) {
+        const int64_t b = q / m, j = q % m;
+        if (b != b_cached) {
+          b_cached = b;
+          o_t = offset(t_op, batch, b);
+          o_ca = offset(ca_op, batch, b);
+          o_ra = offset(ra_op, batch, b);
+          o_ta = offset(ta_op, batch, b);
+          o_cb = offset(cb_op, batch, b);
+          o_rb = offset(rb_op, batch, b);
+          o_tb = offset(tb_op, batch, b);
+          o_need = offset(need_op, batch, b);
+        }
+        dlgjk::QueryResult<T> res;
+        const int32_t ka = col_a.typed_data()[o_ca + j], kb = col_b.typed_data()[o_cb + j];
+        if (!need.typed_data()[o_need + j]) {
+          res = dlgjk::skipped_query<T>();
+        } else if (ka < 0 || ka >= n_col || kb < 0 || kb >= n_col) {
+          res = dlgjk::uncertain_query<T>();
+        } else {
+          const int64_t sa = o_t / slice * n_col + ka, sb = o_t / slice * n_col + kb;
+          const dlgjk::PosedHull<T> a{table_data + o_t + ka * row,
+                                      n_vert,
+                                      columns.data() + sa * 3 * n_padded,
+                                      n_padded,
+                                      rot_a.typed_data() + o_ra + 9 * j,
+                                      trans_a.typed_data() + o_ta + 3 * j};
+          const dlgjk::PosedHull<T> b_hull{table_data + o_t + kb * row,
+                                           n_vert,
+                                           columns.data() + sb * 3 * n_padded,
+                                           n_padded,
+                                           rot_b.typed_data() + o_rb + 9 * j,
+                                           trans_b.typed_data() + o_tb + 3 * j};
+          res = dlgjk::posed_query(a, info[sa], b_hull, info[sb], rules);
+        }
+        distance->typed_data()[q] = res.distance;
+        lower_bound->typed_data()[q] = res.lower_bound;
+        converged->typed_data()[q] = res.converged;
+        used->typed_data()[q] = res.iterations;
+        for (int k = 0; k < 4; ++k) {
+          ia->typed_data()[4 * q + k] = res.ia[k];
+          ib->typed_data()[4 * q + k] = res.ib[k];
+          lam->typed_data()[4 * q + k] = res.lam[k];
+        }
+      }
+    }
+  };
+
+  const int n_threads = thread_count(queries);
+  std::vector<std::thread> helpers;
+  for (int k = 1; k < n_threads; ++k) {
+    try {
+      helpers.emplace_back(work);
+    } catch (const std::system_error&) {
+      break;  // no more threads: the ones started (and this one) share the work
+    }
+  }
+  work();
+  for (auto& h : helpers) h.join();
+  return ffi::Error::Success();
+}
+
+template <ffi::DataType DT>
+auto bind() {
+  return ffi::Ffi::Bind()
+      .template Arg<ffi::Buffer<DT>>()         // table
+      .template Arg<ffi::Buffer<ffi::S32>>()   // col_a
+      .template Arg<ffi::Buffer<DT>>()         // rot_a
+      .template Arg<ffi::Buffer<DT>>()         // trans_a
+      .template Arg<ffi::Buffer<ffi::S32>>()   // col_b
+      .template Arg<ffi::Buffer<DT>>()         // rot_b
+      .template Arg<ffi::Buffer<DT>>()         // trans_b
+      .template Arg<ffi::Buffer<ffi::PRED>>()  // need
+      .template Attr<int64_t>("iterations")
+      .template Attr<double>("tolerance_eps")
+      .template Attr<double>("relative_gap_eps")
+      .template Attr<bool>("check_only")
+      .template Attr<double>("free_tolerance")
+      .template Ret<ffi::Buffer<DT>>()         // distance
+      .template Ret<ffi::Buffer<DT>>()         // lower_bound
+      .template Ret<ffi::Buffer<ffi::PRED>>()  // converged
+      .template Ret<ffi::Buffer<ffi::S32>>()   // ia
+      .template Ret<ffi::Buffer<ffi::S32>>()   // ib
+      .template Ret<ffi::Buffer<DT>>()         // lam
+      .template Ret<ffi::Buffer<ffi::S32>>();  // iterations
+}
+
+}  // namespace
+
+// The handlers, exported from a library built with -fvisibility=hidden.
+#define DLGJK_EXPORT extern "C" __attribute__((visibility("default")))
+DLGJK_EXPORT XLA_FFI_Error* DlgjkPosedGjkF32(XLA_FFI_CallFrame* call_frame);
+DLGJK_EXPORT XLA_FFI_Error* DlgjkPosedGjkF64(XLA_FFI_CallFrame* call_frame);
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(DlgjkPosedGjkF32, posed_gjk<ffi::F32>, bind<ffi::F32>());
+XLA_FFI_DEFINE_HANDLER_SYMBOL(DlgjkPosedGjkF64, posed_gjk<ffi::F64>, bind<ffi::F64>());
+
+// A Python module only so that setuptools builds, installs and finds the library
+// like any extension (`dlgjk_jax.geometry._gjk_native`); the handlers are read from
+// it with ctypes. KERNEL_VERSION changes whenever the FFI signature does, so a stale
+// build is refused rather than called with the wrong operands.
+static struct PyModuleDef kModule = {
+    PyModuleDef_HEAD_INIT, "_gjk_native",
+    "XLA FFI handlers DlgjkPosedGjkF32/F64 of dlgjk_jax.geometry.posed (load with ctypes).",
+    -1, nullptr, nullptr, nullptr, nullptr, nullptr};
+
+PyMODINIT_FUNC PyInit__gjk_native(void) {
+  PyObject* module = PyModule_Create(&kModule);
+  if (module != nullptr && PyModule_AddIntConstant(module, "KERNEL_VERSION", 2) < 0) {
+    Py_DECREF(module);
+    return nullptr;
+  }
+  return module;
+}

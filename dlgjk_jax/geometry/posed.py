@@ -1,0 +1,417 @@
+"""GJK distances between posed colliders, M queries at once, with a native CPU lowering.
+
+Query m is `gjk(pose_points(table[col_a[m]], rot_a[m], trans_a[m]),
+pose_points(table[col_b[m]], rot_b[m], trans_b[m]))` of `gjk_distance.py` (Gilbert,
+Johnson, Keerthi 1988; the sub-algorithm of Montanari et al. 2017): the same
+recentring (`centre`), default tolerance, sub-algorithm, stopping rules, certified
+lower bound and `finish` rules, for the queries where `need` holds. The others are
+skipped: distance and lower bound +inf, converged True, 0 iterations (they are never
+an arm pair's minimum and never collide), as `exact._compacted_gjk` treats them.
+
+Backends, one contract (the same arguments, shapes, dtypes and results):
+  * "jax": the reference, the vmapped pure-JAX kernel (`gjk_distance.init`,
+    `_iterate`, `finish`) on the posed points; every platform.
+  * "native": the XLA FFI custom call `dlgjk_posed_gjk_f32` / `_f64` (C++17,
+    `geometry/native/gjk_posed.cc`, built by setup.py as
+    `dlgjk_jax.geometry._gjk_native`), CPU only. It finds support points in each
+    collider's own frame (only the search direction is rotated, not the V vertices
+    posed) and shares the queries over `DLGJK_THREADS` (default: all cores) threads.
+    It rounds as the Python text does, without XLA's fused multiply-adds, so results
+    agree with "jax" to rounding, not bit for bit.
+  * None: "native" on CPU where the extension loaded (`jax.lax.platform_dependent`,
+    so one traced function still runs anywhere), else "jax".
+
+Gradients stay in JAX: the kernels return the final face's vertex indices `ia`, `ib`
+and weights `lam`, and the derivative of `distance` is that of its recomputation from
+the (differentiable) inputs with them fixed, exactly as `gjk_distance.finish`
+recomputes it (a `jax.custom_jvp`: the value is the kernel's, and the recomputation
+runs only where something is differentiated), so `jax.grad` works the same on both
+backends.
+
+Batching: `posed_gjk` is already batched over M; `jax.vmap` over it adds leading axes,
+which the custom call takes in one call (vmap_method="expand_dims": an operand without
+the axis gets a size-1 one, and the kernel broadcasts it, so a shared table is not
+copied per batch element).
+
+Check mode (`free_tolerance` given): a query also stops, converged, as soon as its
+certified lower bound exceeds `free_tolerance` -- its verdict `converged &
+(lower_bound > free_tolerance)` is then final, and its distance is only an upper bound.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import threading
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import gjk_distance
+from .gjk_distance import DEFAULT_ITERATIONS
+
+KERNEL_VERSION = 2
+"""The FFI signature this module calls; the extension's own KERNEL_VERSION must match."""
+_TARGETS = {
+    np.dtype(np.float32): ("dlgjk_posed_gjk_f32", "DlgjkPosedGjkF32"),
+    np.dtype(np.float64): ("dlgjk_posed_gjk_f64", "DlgjkPosedGjkF64"),
+}
+BACKENDS = (None, "native", "jax")
+NATIVE_TARGETS = tuple(target for target, _ in _TARGETS.values())
+"""The custom-call targets of the native kernel (what `jax.export` must be told of)."""
+
+
+class PosedGJKResult(NamedTuple):
+    """Results of M posed GJK queries (more leading axes under `jax.vmap`)."""
+
+    distance: jax.Array
+    """(M,) distance between the posed hulls, metres: 0 on overlap, NaN for non-finite
+    input or an invalid collider index, +inf where not `need`; differentiable in the
+    table, rotations and translations."""
+    lower_bound: jax.Array
+    """(M,) certified lower bound on the distance, metres, >= 0 (+inf where not `need`)."""
+    converged: jax.Array
+    """(M,) bool: the duality gap closed (or the origin is enclosed, or in check mode the
+    separation is certified); True where not `need`."""
+    ia: jax.Array
+    """(M, 4) int32 final face's vertex indices into `table[col_a]` (0 where unused)."""
+    ib: jax.Array
+    """(M, 4) int32 final face's vertex indices into `table[col_b]`."""
+    lam: jax.Array
+    """(M, 4) barycentric weights of the nearest point on the final face (0 where unused)."""
+    iterations: jax.Array
+    """(M,) int32 GJK iterations used (0 where not `need` or not iterated)."""
+
+
+_lock = threading.Lock()
+_status: list[str | None] = []  # [None]: registered; [reason]: unavailable; []: not yet tried
+
+
+def _load_native() -> str | None:
+    """Register the native handlers with XLA once; None on success, else why not."""
+    with _lock:
+        if not _status:
+            _status.append(_register())
+        return _status[0]
+
+
+def _register() -> str | None:
+    if os.environ.get("DLGJK_NATIVE", "1") == "0":
+        return "native GJK kernel disabled (DLGJK_NATIVE=0); using the pure-JAX kernel"
+    try:
+        from . import _gjk_native
+    except ImportError:
+        return (
+            "native GJK kernel not built (no C++ compiler at install time); using the "
+            "pure-JAX kernel; reinstall with g++ to get it"
+        )
+    if getattr(_gjk_native, "KERNEL_VERSION", None) != KERNEL_VERSION:
+        return (
+            "native GJK kernel is stale (built from older sources); using the pure-JAX "
+            "kernel; reinstall (pip install -e .) to rebuild it"
+        )
+    lib = ctypes.CDLL(_gjk_native.__file__)
+    for target, symbol in _TARGETS.values():
+        capsule = jax.ffi.pycapsule(getattr(lib, symbol))
+        jax.ffi.register_ffi_target(target, capsule, platform="cpu")
+    return None
+
+
+def native_available() -> bool:
+    """True where the native CPU kernel is built and registered (backend="native")."""
+    return _load_native() is None
+
+
+def native_unavailable_reason() -> str | None:
+    """One line on why the native kernel is not used, or None where it is available."""
+    return _load_native()
+
+
+def posed_gjk(
+    table,
+    col_a,
+    rot_a,
+    trans_a,
+    col_b,
+    rot_b,
+    trans_b,
+    need=None,
+    *,
+    iterations: int = DEFAULT_ITERATIONS,
+    free_tolerance: float | None = None,
+    backend: str | None = None,
+) -> PosedGJKResult:
+    """GJK between M pairs of posed colliders (see the module docstring).
+
+    Args:
+      table: (C, V, 3) every collider's vertices in its link frame, metres, padded by
+        repeating a vertex; float32 or float64 (integers are read as the default float).
+        Its dtype is the dtype of the queries.
+      col_a: (M,) integer collider index of each query's shape A, in [0, C). Checked
+        when concrete; a traced one out of range gives distance NaN, lower bound 0,
+        not converged.
+      rot_a: (M, 3, 3) rotation of shape A's link frame: world = rot_a @ p + trans_a.
+      trans_a: (M, 3) translation of shape A's link frame, metres.
+      col_b: (M,) integer collider index of shape B.
+      rot_b: (M, 3, 3) rotation of shape B's link frame.
+      trans_b: (M, 3) translation of shape B's link frame, metres.
+      need: (M,) bool, the queries to run (default all).
+      iterations: static maximum number of GJK iterations per query, >= 1.
+      free_tolerance: static; check mode (see the module docstring), metres, >= 0.
+      backend: None (native on CPU where built, else JAX), "native" or "jax".
+
+    Returns:
+      `PosedGJKResult`, each field with leading axis (M,).
+
+    Raises:
+      ValueError: a malformed argument (named in the message): shapes, dtypes, a
+        concrete collider index out of range, `iterations`, `free_tolerance`, or
+        `backend`; or backend="native" where the kernel is not available.
+    """
+    ops = _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need)
+    gjk_distance._check_iterations(iterations)
+    if free_tolerance is not None:
+        free_tolerance = float(free_tolerance)
+        if not np.isfinite(free_tolerance) or free_tolerance < 0:
+            raise ValueError(f"free_tolerance must be a finite number >= 0 (metres), got "
+                             f"{free_tolerance!r}")  # fmt: skip
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "native" and not native_available():
+        raise ValueError(f"backend='native': {native_unavailable_reason()}")
+
+    def native(*args):
+        return _native_kernel(*args, iterations=iterations, free_tolerance=free_tolerance)
+
+    def reference(*args):
+        return _jax_kernel(*args, iterations=iterations, free_tolerance=free_tolerance)
+
+    frozen = [jax.lax.stop_gradient(x) for x in ops]
+    if backend == "jax" or (backend is None and not native_available()):
+        raw = reference(*frozen)
+    elif backend == "native":
+        raw = native(*frozen)
+    else:
+        raw = jax.lax.platform_dependent(*frozen, cpu=native, default=reference)
+    return raw._replace(distance=_differentiable(raw.distance, *ops, raw.ia, raw.ib, raw.lam))
+
+
+def pose_points(local: jax.Array, rot: jax.Array, trans: jax.Array) -> jax.Array:
+    """(..., n, 3) points `rot @ p + trans`, metres, for local points (..., n, 3), rot
+    (..., 3, 3) and trans (..., 3) (broadcast-and-sum: fuses across batches on CPU). The
+    one posing rule: `checking.colliders` poses with it too, so both kernels and the
+    broadphase see the same float numbers."""
+    return jnp.sum(local[..., :, None, :] * rot[..., None, :, :], -1) + trans[..., None, :]
+
+
+def _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need):
+    """The operands as JAX arrays, checked: (C, V, 3) float32/float64 table, (M,) int32
+    collider indices, (M, 3, 3) and (M, 3) poses in the table's dtype, (M,) bool need."""
+    table = jnp.asarray(table)
+    if not jnp.issubdtype(table.dtype, jnp.floating):
+        table = table.astype(jnp.result_type(float))
+    if table.dtype not in _TARGETS:
+        raise ValueError(f"table must be float32 or float64, got {table.dtype}")
+    if table.ndim != 3 or table.shape[-1] != 3 or 0 in table.shape:
+        raise ValueError(
+            f"table must be a (C, V, 3) array of link-frame vertices with C, V >= 1, got "
+            f"shape {table.shape}"
+        )
+    col_a, col_b = jnp.asarray(col_a), jnp.asarray(col_b)
+    if col_a.ndim != 1:
+        raise ValueError(f"col_a must be an (M,) array of collider indices, got {col_a.shape}")
+    m = col_a.shape[0]
+    if need is None:
+        need = jnp.ones(m, bool)
+    need = jnp.asarray(need)
+    out = {"table": table}
+    for name, x, shape in (
+        ("col_a", col_a, (m,)),
+        ("rot_a", rot_a, (m, 3, 3)),
+        ("trans_a", trans_a, (m, 3)),
+        ("col_b", col_b, (m,)),
+        ("rot_b", rot_b, (m, 3, 3)),
+        ("trans_b", trans_b, (m, 3)),
+        ("need", need, (m,)),
+    ):
+        x = jnp.asarray(x)
+        if x.shape != shape:
+            raise ValueError(
+                f"{name} must have shape {shape} (M = {m} queries, the length of col_a), "
+                f"got {x.shape}"
+            )
+        if name.startswith("col"):
+            if not jnp.issubdtype(x.dtype, jnp.integer):
+                raise ValueError(f"{name} must hold integer collider indices, got {x.dtype}")
+            _check_indices(name, x, table.shape[0])
+            x = x.astype(jnp.int32)
+        elif name == "need":
+            if x.dtype != jnp.bool_:
+                raise ValueError(f"need must be a bool array, got {x.dtype}")
+        else:
+            if not jnp.issubdtype(x.dtype, jnp.floating) and not jnp.issubdtype(
+                x.dtype, jnp.integer
+            ):
+                raise ValueError(f"{name} must be a real array, got {x.dtype}")
+            x = x.astype(table.dtype)
+        out[name] = x
+    return tuple(out.values())
+
+
+def _check_indices(name, col, n_colliders) -> None:
+    if isinstance(col, jax.core.Tracer):
+        return
+    values = np.asarray(col)
+    bad = (values < 0) | (values >= n_colliders)
+    if np.any(bad):
+        raise ValueError(
+            f"{name} holds collider index {values[bad][0]} outside [0, {n_colliders}) "
+            f"(the table has {n_colliders} colliders)"
+        )
+
+
+def _native_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, *,
+                   iterations, free_tolerance) -> PosedGJKResult:  # fmt: skip
+    """The XLA FFI custom call (CPU): raw results, `distance` not differentiable."""
+    m, dtype = col_a.shape[0], table.dtype
+    scalar, face = jax.ShapeDtypeStruct((m,), dtype), jax.ShapeDtypeStruct((m, 4), dtype)
+    index = jax.ShapeDtypeStruct((m, 4), jnp.int32)
+    call = jax.ffi.ffi_call(
+        _TARGETS[np.dtype(dtype)][0],
+        PosedGJKResult(
+            distance=scalar,
+            lower_bound=scalar,
+            converged=jax.ShapeDtypeStruct((m,), jnp.bool_),
+            ia=index,
+            ib=index,
+            lam=face,
+            iterations=jax.ShapeDtypeStruct((m,), jnp.int32),
+        ),
+        vmap_method="expand_dims",
+    )
+    return PosedGJKResult(*call(
+        table,
+        col_a,
+        rot_a,
+        trans_a,
+        col_b,
+        rot_b,
+        trans_b,
+        need,
+        iterations=np.int64(iterations),
+        tolerance_eps=np.float64(gjk_distance.TOLERANCE_EPS),
+        relative_gap_eps=np.float64(gjk_distance.RELATIVE_GAP_EPS),
+        check_only=free_tolerance is not None,
+        free_tolerance=np.float64(free_tolerance or 0.0),
+    ))  # fmt: skip
+
+
+def _jax_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, *,
+                iterations, free_tolerance) -> PosedGJKResult:  # fmt: skip
+    """The pure-JAX reference: `gjk` of `gjk_distance.py` on the posed points, vmapped."""
+    n_colliders = table.shape[0]
+
+    def one(ka, ra, ta, kb, rb, tb):
+        points_a = pose_points(table[ka], ra, ta)
+        points_b = pose_points(table[kb], rb, tb)
+        a, b, tol = gjk_distance.constants(points_a, points_b, None)
+        state = gjk_distance.init(a, b)
+        if free_tolerance is None:
+            state = gjk_distance._iterate(a, b, state, tol, iterations)
+        else:
+            state = _iterate_until_free(a, b, state, tol, iterations, free_tolerance)
+        res = gjk_distance.finish(points_a, points_b, state)
+        return PosedGJKResult(
+            distance=res.distance,
+            lower_bound=res.distance_lower_bound,
+            converged=res.converged,
+            ia=state.ia,
+            ib=state.ib,
+            lam=state.lam,
+            iterations=state.i,
+        )
+
+    raw = jax.vmap(one)(col_a, rot_a, trans_a, col_b, rot_b, trans_b)
+    valid = (col_a >= 0) & (col_a < n_colliders) & (col_b >= 0) & (col_b < n_colliders)
+    return _masked(raw, need, valid)
+
+
+def _iterate_until_free(a, b, state, tol, iterations, free_tolerance):
+    """`gjk_distance._iterate`, stopping also once the certified lower bound exceeds
+    `free_tolerance` (check mode; the separation is then certified: converged)."""
+
+    def cond(st):
+        return (st.i < iterations) & ~st.done
+
+    def body(st):
+        st = gjk_distance.step(a, b, st, tol)
+        free = ~st.overlap & (st.lower > free_tolerance)
+        return st._replace(converged=st.converged | free, done=st.done | free)
+
+    return jax.lax.while_loop(cond, body, state)
+
+
+def _masked(raw: PosedGJKResult, need, valid) -> PosedGJKResult:
+    """The native kernel's rules for skipped queries and invalid collider indices."""
+    inf = jnp.asarray(jnp.inf, raw.distance.dtype)
+    invalid = ~valid
+    face = (need & valid)[:, None]
+    return PosedGJKResult(
+        distance=jnp.where(need, jnp.where(invalid, jnp.nan, raw.distance), inf),
+        lower_bound=jnp.where(need, jnp.where(invalid, 0.0, raw.lower_bound), inf),
+        converged=jnp.where(need, raw.converged & valid, True),
+        ia=jnp.where(face, raw.ia, 0),
+        ib=jnp.where(face, raw.ib, 0),
+        lam=jnp.where(face, raw.lam, 0.0),
+        iterations=jnp.where(need & valid, raw.iterations, 0),
+    )
+
+
+@jax.custom_jvp
+def _differentiable(distance, table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need,
+                    ia, ib, lam):  # fmt: skip
+    """(M,) the kernel's `distance`, with the derivative of `_recomputed` in the table and
+    the poses (the recomputation runs only where something is differentiated)."""
+    return distance
+
+
+@_differentiable.defjvp
+def _differentiable_jvp(primals, tangents):
+    distance, table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, ia, ib, lam = primals
+    _, t_table, _, t_rot_a, t_trans_a, _, t_rot_b, t_trans_b = tangents[:8]
+
+    def recomputed(table, rot_a, trans_a, rot_b, trans_b):
+        return _recomputed(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need,
+                           distance, ia, ib, lam)  # fmt: skip
+
+    _, tangent = jax.jvp(
+        recomputed,
+        (table, rot_a, trans_a, rot_b, trans_b),
+        (t_table, t_rot_a, t_trans_a, t_rot_b, t_trans_b),
+    )
+    return distance, tangent
+
+
+def _recomputed(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, distance, ia, ib,
+                lam):  # fmt: skip
+    """(M,) distance, metres, differentiable: `gjk_distance.finish`'s recomputation from
+    the input coordinates, the kernel's final face (ia, ib, lam) fixed, in the pair's
+    frame (`centre`); the kernel's `distance` decides where it is 0, NaN or +inf."""
+    last = table.shape[0] - 1
+    ka, kb = jnp.clip(col_a, 0, last), jnp.clip(col_b, 0, last)
+    lam = jax.lax.stop_gradient(lam)
+    on_a = pose_points(table[ka[:, None], ia], rot_a, trans_a)  # (M, 4, 3)
+    on_b = pose_points(table[kb[:, None], ib], rot_b, trans_b)
+    first_a = pose_points(table[ka, :1], rot_a, trans_a)[:, 0]  # (M, 3)
+    first_b = pose_points(table[kb, :1], rot_b, trans_b)[:, 0]
+    c = jax.vmap(gjk_distance.centre)(first_a[:, None], first_b[:, None])
+    near_a = jax.vmap(jnp.matmul)(lam, on_a - c[:, None])
+    near_b = jax.vmap(jnp.matmul)(lam, on_b - c[:, None])
+    v = near_a - near_b
+    vv = jax.vmap(jnp.dot)(v, v)
+    positive = (distance > 0) & (vv > 0)
+    recomputed = jnp.where(positive, jnp.sqrt(jnp.where(positive, vv, 1.0)), 0.0)
+    recomputed = jnp.where(jnp.isnan(distance), jnp.nan, recomputed)
+    return jnp.where(need, recomputed, jnp.inf)

@@ -1,0 +1,84 @@
+"""The one compiled part of dlgjk_jax: the native CPU lowering of `posed_gjk`.
+
+Everything else (metadata, dependencies, packages) is in pyproject.toml; setuptools
+reads this file's `ext_modules` alongside it. The extension
+`dlgjk_jax.geometry._gjk_native` is a C++17 library of XLA FFI handlers
+(dlgjk_jax/geometry/native/gjk_posed.cc) built against the vendored XLA FFI headers
+(dlgjk_jax/geometry/native/include), so the build needs a C++17 compiler but no
+jaxlib. It is optional: without a working compiler, `pip install` prints a one-line
+notice and succeeds, and `posed_gjk` runs its pure-JAX kernel
+(`dlgjk_jax.geometry.posed.native_available()` says which).
+
+Flags, fixed so that every build rounds alike:
+  -O3 -std=c++17 -fvisibility=hidden   optimised; only the handlers and PyInit exported
+  -ffp-contract=off                    no fused multiply-adds: the kernel rounds every
+                                       product and sum as gjk_distance.py writes it
+  -march=x86-64-v2 (x86-64 only)       SSE4.2, which every x86-64 machine of the last
+                                       decade has; not -march=native (wheels move)
+  -pthread                             the kernel's std::thread workers
+and never -ffast-math, which would reorder sums and drop the NaN and infinity tests
+that the kernel's rules rely on.
+"""
+
+import platform
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+NATIVE = "dlgjk_jax/geometry/native"
+FLAGS = ["-O3", "-std=c++17", "-fvisibility=hidden", "-ffp-contract=off", "-pthread"]
+if platform.machine().lower() in ("x86_64", "amd64"):
+    FLAGS.append("-march=x86-64-v2")
+
+
+class OptionalBuildExt(build_ext):
+    """build_ext that turns a failed or impossible build into a one-line notice."""
+
+    def run(self):
+        try:
+            super().run()
+        except Exception as err:  # no compiler at all: distutils raises before compiling
+            self._notice(err)
+
+    def build_extension(self, ext):
+        try:
+            super().build_extension(ext)
+        except Exception as err:
+            self._notice(err)
+
+    def copy_extensions_to_source(self):  # editable installs: only what was built
+        try:
+            super().copy_extensions_to_source()
+        except Exception as err:
+            self._notice(err)
+
+    @staticmethod
+    def _notice(err):
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        print(
+            f"dlgjk_jax: native GJK kernel not built ({first}); posed_gjk will use the "
+            "pure-JAX kernel. Reinstall with a C++17 compiler (g++) to get it."
+        )
+
+
+setup(
+    ext_modules=[
+        Extension(
+            "dlgjk_jax.geometry._gjk_native",
+            sources=[f"{NATIVE}/gjk_posed.cc"],
+            depends=[
+                f"{NATIVE}/gjk_math.h",
+                f"{NATIVE}/include/xla/ffi/api/api.h",
+                f"{NATIVE}/include/xla/ffi/api/c_api.h",
+                f"{NATIVE}/include/xla/ffi/api/ffi.h",
+            ],
+            include_dirs=[NATIVE],
+            language="c++",
+            # the vendored headers as system headers: their warnings are not ours
+            extra_compile_args=FLAGS + ["-isystem", f"{NATIVE}/include"],
+            extra_link_args=["-pthread"],
+            optional=True,
+        )
+    ],
+    cmdclass={"build_ext": OptionalBuildExt},
+)

@@ -1,0 +1,410 @@
+"""posed_gjk: the native CPU kernel against the pure-JAX reference (the same states, in
+one process), both against coal's float64 distances, and gradients against finite
+differences.
+
+The native kernel rounds as gjk_distance.py is written, XLA's compiled reference with
+fused multiply-adds, so the two agree to rounding: where a support direction ties two
+vertices (parallel faces) they may take different paths, and stop at different points
+within GJK's documented gap. Verdicts and convergence must be identical.
+"""
+
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dlgjk_jax
+from dlgjk_jax.checking.colliders import (
+    collider_poses,
+    collider_tables,
+    pair_tables,
+    used_colliders,
+)
+from dlgjk_jax.checking.exact import certified_free, free_tolerance
+from dlgjk_jax.geometry import gjk_distance
+from dlgjk_jax.geometry import posed as posed_mod
+from dlgjk_jax.geometry.posed import posed_gjk
+from dlgjk_jax.testing import coal_hull
+
+coal = pytest.importorskip("coal")
+
+DTYPES = [np.float32, np.float64]
+ATOL_M = {np.float32: 1e-5, np.float64: 1e-11}  # default tolerance 64 eps on metre shapes
+COAL_SLACK = 16  # x eps x max(1 m, |coordinates|): the rounding of the posing and of <u, w>
+
+needs_native = pytest.mark.skipif(
+    not posed_mod.native_available(), reason=str(posed_mod.native_unavailable_reason())
+)
+
+
+def rel_gap(dtype):
+    """GJK's relative gap criterion (RELATIVE_GAP_EPS eps): each backend's distance is
+    within it (plus the tolerance) of the true one, so of the other's within twice it."""
+    return 2 * gjk_distance.RELATIVE_GAP_EPS * np.finfo(dtype).eps
+
+
+def run(backend, *args, **kwargs):
+    out = _jitted(backend, tuple(sorted(kwargs.items())))(*args)
+    return jax.tree.map(np.asarray, out)
+
+
+_cache = {}
+
+
+def _jitted(backend, options):
+    key = (backend, options)
+    if key not in _cache:
+        _cache[key] = jax.jit(lambda *a: posed_gjk(*a, backend=backend, **dict(options)))
+    return _cache[key]
+
+
+def robot_queries(dtype, n_states, seed):
+    """(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b): every collider pair of
+    four_arm's arm pairs at n_states random states (the queries of exact_check)."""
+    robot = dlgjk_jax.load_robot("four_arm")
+    rng = np.random.default_rng(seed)
+    lower, upper = robot.sample_range
+    q = rng.uniform(lower, upper, (n_states, robot.n_joints)).astype(dtype)
+    rot, trans = jax.vmap(lambda x: collider_poses(robot, x))(jnp.asarray(q))
+    rot, trans = np.asarray(rot), np.asarray(trans)
+    col_a, col_b, _, _ = pair_tables(robot, robot.pairs)
+    used = np.asarray(used_colliders(robot, robot.pairs))
+    col_a, col_b = used[col_a], used[col_b]
+    k = len(col_a)
+    s, p = np.repeat(np.arange(n_states), k), np.tile(np.arange(k), n_states)
+    ca, cb = col_a[p].astype(np.int32), col_b[p].astype(np.int32)
+    table = collider_tables(robot)["points"].astype(dtype)
+    return table, ca, rot[s, ca], trans[s, ca], cb, rot[s, cb], trans[s, cb]
+
+
+def coal_distances(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b):
+    """(M,) coal's float64 distances (< 0: overlap depth) of the same posed colliders."""
+    hulls = {}
+
+    def hull(c):
+        if c not in hulls:
+            hulls[c] = coal_hull(np.asarray(table[c], np.float64))
+        return hulls[c]
+
+    out = []
+    for m in range(len(col_a)):
+        ta = coal.Transform3s(np.float64(rot_a[m]), np.float64(trans_a[m]))
+        tb = coal.Transform3s(np.float64(rot_b[m]), np.float64(trans_b[m]))
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        out.append(coal.distance(hull(col_a[m]), ta, hull(col_b[m]), tb, req, res))
+    return np.array(out)
+
+
+def assert_agree(native, ref, dtype, need):
+    """The two backends' results: identical verdicts and flags, distances within GJK's
+    documented gap, the skipped queries' fixed results."""
+    np.testing.assert_array_equal(
+        certified_free(native.converged, native.lower_bound, dtype),
+        certified_free(ref.converged, ref.lower_bound, dtype),
+    )
+    np.testing.assert_array_equal(native.converged, ref.converged)
+    finite = np.isfinite(ref.distance)
+    np.testing.assert_array_equal(finite, np.isfinite(native.distance))
+    d_ref, d_nat = ref.distance[finite], native.distance[finite]
+    assert (np.abs(d_nat - d_ref) <= ATOL_M[dtype] + rel_gap(dtype) * d_ref).all()
+    done = finite & ref.converged  # a bound that stopped short may be anywhere below
+    lb_ref, lb_nat = ref.lower_bound[done], native.lower_bound[done]
+    assert (np.abs(lb_nat - lb_ref) <= ATOL_M[dtype] + rel_gap(dtype) * ref.distance[done]).all()
+    skipped = ~np.asarray(need)
+    for res in (native, ref):
+        assert (res.distance[skipped] == np.inf).all()
+        assert (res.lower_bound[skipped] == np.inf).all()
+        assert res.converged[skipped].all() and (res.iterations[skipped] == 0).all()
+        assert (res.lam[skipped] == 0).all() and (res.ia[skipped] == 0).all()
+
+
+def assert_below_coal(res, ref, dtype, trans):
+    """The certified lower bound never exceeds coal's float64 distance (but for the
+    rounding of posing and products in `dtype`, relative to the (M,) coordinates'
+    magnitude `trans`); "free" never overlaps."""
+    ok = np.isfinite(res.distance)
+    slack = COAL_SLACK * np.finfo(dtype).eps * np.maximum(1.0, trans)
+    assert (res.lower_bound[ok] <= (np.maximum(ref, 0) + slack)[ok]).all()
+    free = certified_free(res.converged, res.lower_bound, dtype)
+    assert not (free & (ref <= 0)).any(), "a false 'free' verdict"
+
+
+@needs_native
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_robot_pairs_match_reference_and_coal(dtype):
+    ops = robot_queries(dtype, n_states=200, seed=0)
+    need = np.random.default_rng(1).uniform(size=len(ops[1])) < 0.9
+    native, ref = run("native", *ops, need), run("jax", *ops, need)
+    assert_agree(native, ref, dtype, need)
+    dist = coal_distances(*ops)
+    scale = np.maximum(np.abs(ops[3]).max(1), np.abs(ops[6]).max(1))
+    for res in (native, ref):
+        assert_below_coal(res, np.where(need, dist, np.inf), dtype, scale)
+    assert (dist[need] <= 0).sum() > 10 and (dist[need] > 0).sum() > 1000  # both verdicts
+    assert (native.iterations[need] >= 1).all() and native.converged.all()
+
+
+def rotation(rng):
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return q * np.sign(np.linalg.det(q))
+
+
+DEGENERATE = 4  # hull_table's colliders 4 (a point) and 5 (flat)
+
+
+def hull_table(rng, n_vertices=16):
+    """(6, V, 3) colliders: 3 random clouds, one of repeated vertices, one point
+    (every vertex the same), one flat (z = 0) polygon."""
+    clouds = [rng.normal(size=(n_vertices, 3)) * rng.uniform(0.02, 0.2, 3) for _ in range(3)]
+    repeated = np.repeat(rng.normal(size=(n_vertices // 4, 3)) * 0.1, 4, 0)
+    point = np.repeat(rng.normal(size=(1, 3)) * 0.05, n_vertices, 0)
+    flat = rng.normal(size=(n_vertices, 3)) * [0.1, 0.1, 0.0]
+    return np.stack(clouds + [repeated, point, flat])
+
+
+def hull_queries(dtype, seed, m=600):
+    """Random pairs of `hull_table` colliders, posed far apart (0.5 to 50 m), near
+    contact (a gap of 1e-5 to 1e-2 m between their extents along a random direction) or
+    mostly overlapping (their extents overlapping by 40 to 100 %)."""
+    rng = np.random.default_rng(seed)
+    table = hull_table(rng)
+    col_a, col_b = rng.integers(0, len(table), m), rng.integers(0, len(table), m)
+    rot_a = np.stack([rotation(rng) for _ in range(m)])
+    rot_b = np.stack([rotation(rng) for _ in range(m)])
+    trans_a = rng.normal(size=(m, 3))
+    direction = rng.normal(size=(m, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    posed_a = np.einsum("mij,mvj->mvi", rot_a, table[col_a]) + trans_a[:, None]
+    local_b = np.einsum("mij,mvj->mvi", rot_b, table[col_b])
+    reach_a = np.max(np.einsum("mvi,mi->mv", posed_a - trans_a[:, None], direction), 1)
+    reach_b = np.max(np.einsum("mvi,mi->mv", local_b, -direction), 1)
+    kind = rng.integers(0, 3, m)  # 0 far, 1 near contact, 2 overlapping
+    reach = reach_a + reach_b  # the extents along `direction` touch at this offset
+    offset = np.select(
+        [kind == 0, kind == 1],
+        [reach + rng.uniform(0.5, 50.0, m), reach + 10.0 ** rng.uniform(-5, -2, m)],
+        reach * rng.uniform(0.0, 0.6, m),
+    )
+    trans_b = trans_a + direction * offset[:, None]
+    cast = lambda x: x.astype(dtype)  # noqa: E731
+    ops = (cast(table), col_a.astype(np.int32), cast(rot_a), cast(trans_a))
+    return ops + (col_b.astype(np.int32), cast(rot_b), cast(trans_b))
+
+
+@needs_native
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_random_and_degenerate_hulls(dtype):
+    ops = hull_queries(dtype, seed=2)
+    need = np.ones(len(ops[1]), bool)
+    native, ref = run("native", *ops, need), run("jax", *ops, need)
+    assert_agree(native, ref, dtype, need)
+    # qhull (inside coal) cannot hull the point and the flat polygon: coal judges the rest
+    solid = (ops[1] < DEGENERATE) & (ops[4] < DEGENERATE)
+    dist = coal_distances(*(x[solid] if x.shape[0] == len(solid) else x for x in ops))
+    scale = np.maximum(np.abs(ops[3]).max(1), np.abs(ops[6]).max(1))[solid]
+    for res in (native, ref):
+        assert_below_coal(jax.tree.map(lambda x: x[solid], res), dist, dtype, scale)
+    free = certified_free(native.converged, native.lower_bound, dtype)
+    assert free.sum() > 200 and (~free).sum() > 100
+
+
+@needs_native
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_non_finite_input_and_bad_traced_index(dtype):
+    table, ca, ra, ta, cb, rb, tb = (np.array(x) for x in hull_queries(dtype, seed=3, m=8))
+    table[1, 3, 0] = np.nan  # a vertex of collider 1, never a support point perhaps
+    ca[:2] = 1
+    ra[2, 0, 1] = np.inf
+    tb[3, 2] = np.nan
+    ca[4], cb[5] = 7, -1  # out of range: only reachable traced
+    ca[6:] = cb[6:] = 0
+    need = np.ones(8, bool)
+    with pytest.raises(ValueError, match="col_a"):
+        posed_gjk(table, ca, ra, ta, cb, rb, tb, need)
+    for backend in ("native", "jax"):
+        res = run(backend, table, ca, ra, ta, cb, rb, tb, need)
+        bad = slice(0, 6)
+        assert np.isnan(res.distance[bad]).all(), backend
+        assert (res.lower_bound[bad] == 0).all() and not res.converged[bad].any(), backend
+        assert np.isfinite(res.distance[6:]).all() and res.converged[6:].all(), backend
+
+
+@needs_native
+def test_gradients_match_finite_differences():
+    dtype = np.float64
+    table, ca, ra, ta, cb, rb, tb = hull_queries(dtype, seed=4, m=60)
+    ref = run("jax", table, ca, ra, ta, cb, rb, tb)
+    keep = (ref.distance > 1e-3) & ref.converged  # the distance is smooth there
+    ops = [x[keep] if x.ndim and x.shape[0] == len(keep) else x for x in (ca, ra, ta, cb, rb, tb)]
+    ca, ra, ta, cb, rb, tb = ops
+    h = 1e-6
+    grads = {}
+    for backend in ("native", "jax"):
+
+        def total(table, ra, tb, backend=backend):
+            res = posed_gjk(table, ca, ra, ta, cb, rb, tb, backend=backend)
+            return jnp.sum(res.distance)
+
+        f = jax.jit(total)
+        grads[backend] = [np.asarray(g) for g in jax.jit(jax.grad(total, (0, 1, 2)))(table, ra, tb)]
+        # the table: vertices of final faces of the random clouds (0-2, in general
+        # position; a flat polygon's distance has one-sided derivatives in z)
+        face_m, face_j = np.nonzero(ref.lam[keep] > 0.1)
+        rows = [(ca[m], ref.ia[keep][m, j]) for m, j in zip(face_m, face_j, strict=True)]
+        table_idx = [(c, v, k) for c, v in rows if c < 3 for k in range(3)][:9]
+        for arg, g in zip((0, 1, 2), grads[backend], strict=True):
+            base = [table, ra, tb]
+            x = base[arg]
+            rng = np.random.default_rng(arg)
+            picks = [tuple(rng.integers(0, s) for s in x.shape) for _ in range(6)]
+            for idx in table_idx + picks[:3] if arg == 0 else picks:
+                plus, minus = x.copy(), x.copy()
+                plus[idx] += h
+                minus[idx] -= h
+                args_p, args_m = list(base), list(base)
+                args_p[arg], args_m[arg] = plus, minus
+                fd = (float(f(*args_p)) - float(f(*args_m))) / (2 * h)
+                assert abs(g[idx] - fd) <= 1e-6 * max(1.0, abs(fd)), (backend, arg, idx)
+    for g_native, g_ref in zip(grads["native"], grads["jax"], strict=True):
+        np.testing.assert_allclose(g_native, g_ref, atol=1e-6)
+    assert keep.sum() >= 20
+
+
+@needs_native
+@pytest.mark.parametrize("batch", [(), (1,), (3, 2)])
+def test_vmap_matches_flat_batch(batch):
+    dtype = np.float32
+    n = int(np.prod(batch, dtype=int))
+    table, ca, ra, ta, cb, rb, tb = robot_queries(dtype, n_states=n, seed=5)
+    k = len(ca) // n
+    shaped = [x.reshape(batch + (k,) + x.shape[1:]) for x in (ca, ra, ta, cb, rb, tb)]
+    flat = run("native", table, ca, ra, ta, cb, rb, tb)
+    fn = lambda ca, ra, ta, cb, rb, tb: posed_gjk(table, ca, ra, ta, cb, rb, tb)  # noqa: E731
+    for _ in batch:
+        fn = jax.vmap(fn)
+    out = jax.tree.map(np.asarray, jax.jit(fn)(*shaped))
+    for name in flat._fields:
+        got = getattr(out, name).reshape(getattr(flat, name).shape)
+        np.testing.assert_array_equal(got, getattr(flat, name), err_msg=name)
+
+
+@needs_native
+def test_vmap_over_tables_and_shared_poses():
+    dtype = np.float64
+    table, ca, ra, ta, cb, rb, tb = hull_queries(dtype, seed=6, m=40)
+    tables = np.stack([table, table * 1.5, table[::-1].copy()])
+    fn = jax.jit(jax.vmap(lambda t: posed_gjk(t, ca, ra, ta, cb, rb, tb, backend="native")))
+    out = jax.tree.map(np.asarray, fn(tables))
+    for i, t in enumerate(tables):
+        one = run("native", t, ca, ra, ta, cb, rb, tb)
+        np.testing.assert_array_equal(out.distance[i], one.distance)
+        np.testing.assert_array_equal(out.ia[i], one.ia)
+        ref = run("jax", t, ca, ra, ta, cb, rb, tb)
+        assert_agree(one, ref, dtype, np.ones(len(ca), bool))
+
+
+@needs_native
+def test_default_backend_is_native_on_cpu():
+    ops = hull_queries(np.float32, seed=7, m=50)
+    default, native = run(None, *ops), run("native", *ops)
+    for name in native._fields:
+        np.testing.assert_array_equal(getattr(default, name), getattr(native, name))
+
+
+@needs_native
+def test_thread_count_does_not_change_results(monkeypatch):
+    ops = robot_queries(np.float32, n_states=40, seed=8)  # 1080 queries: up to 16 threads
+    outs = []
+    for threads in ("1", "3", "16"):
+        monkeypatch.setenv("DLGJK_THREADS", threads)
+        outs.append(run("native", *ops))
+    for other in outs[1:]:
+        for name in other._fields:
+            np.testing.assert_array_equal(getattr(other, name), getattr(outs[0], name))
+
+
+@needs_native
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_check_mode_verdicts(dtype):
+    ops = robot_queries(dtype, n_states=100, seed=9)
+    ft = free_tolerance(dtype)
+    checks = {}
+    for backend in ("native", "jax"):
+        full, check = run(backend, *ops), run(backend, *ops, free_tolerance=ft)
+        np.testing.assert_array_equal(
+            certified_free(check.converged, check.lower_bound, dtype),
+            certified_free(full.converged, full.lower_bound, dtype),
+        )
+        assert (check.iterations <= full.iterations).all()
+        slack = ATOL_M[dtype] + rel_gap(dtype) * full.distance
+        assert (check.distance >= full.distance - slack).all()
+        assert (check.iterations < full.iterations).mean() > 0.2
+        checks[backend] = check
+    np.testing.assert_array_equal(
+        certified_free(checks["native"].converged, checks["native"].lower_bound, dtype),
+        certified_free(checks["jax"].converged, checks["jax"].lower_bound, dtype),
+    )
+
+
+def test_malformed_inputs_raise():
+    table, ca, ra, ta, cb, rb, tb = hull_queries(np.float32, seed=11, m=5)
+    good = dict(table=table, col_a=ca, rot_a=ra, trans_a=ta, col_b=cb, rot_b=rb, trans_b=tb)
+    bad = {
+        "table": [table[..., :2], table[0], table.astype(np.float16), np.zeros((0, 4, 3))],
+        "col_a": [ca[:, None], ca.astype(np.float32), ca[:4]],
+        "rot_a": [ra[:, :2], ra[:4]],
+        "trans_a": [ta[:, :2], ta[None]],
+        "col_b": [cb + 100],
+        "rot_b": [rb.reshape(5, 9)],
+        "trans_b": [tb.astype(np.complex64)],
+        "need": [np.ones(5, np.int32), np.ones(4, bool)],
+    }
+    for name, values in bad.items():
+        for value in values:
+            args = dict(good, **{name: value})
+            need = args.pop("need", np.ones(5, bool))
+            with pytest.raises(ValueError, match=name):
+                posed_gjk(*args.values(), need)
+    for options, match in (
+        ({"iterations": 0}, "iterations"),
+        ({"free_tolerance": -1.0}, "free_tolerance"),
+        ({"backend": "gpu"}, "backend"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            posed_gjk(*good.values(), **options)
+
+
+@needs_native
+def test_native_status_line():
+    assert posed_mod.native_available() and posed_mod.native_unavailable_reason() is None
+
+
+FALLBACK = """
+import numpy as np
+from dlgjk_jax.geometry import posed as m
+table = np.zeros((1, 2, 3), np.float32)
+col, rot = np.zeros(1, np.int32), np.eye(3, dtype=np.float32)[None]
+res = m.posed_gjk(table, col, rot, np.zeros((1, 3), np.float32), col, rot,
+                  np.ones((1, 3), np.float32))
+print(m.native_available(), float(res.distance[0]), m.native_unavailable_reason())
+try:
+    m.posed_gjk(table, col, rot, np.zeros((1, 3), np.float32), col, rot,
+                np.ones((1, 3), np.float32), backend="native")
+except ValueError as err:
+    print("refused:", err)
+"""
+
+
+def test_pure_jax_fallback_when_native_is_off():
+    env = dict(os.environ, DLGJK_NATIVE="0")
+    out = subprocess.run(
+        [sys.executable, "-c", FALLBACK], env=env, capture_output=True, text=True, check=True
+    ).stdout.splitlines()
+    available, distance, reason = out[0].split(" ", 2)
+    assert available == "False" and float(distance) == pytest.approx(np.sqrt(3.0))
+    assert "DLGJK_NATIVE=0" in reason and "pure-JAX" in reason
+    assert out[1].startswith("refused: backend='native'")
