@@ -226,3 +226,18 @@ def test_figure_command_writes_a_png(tmp_path):
     rc, stdout, _ = run_cli(["figure", "--out", str(out)])
     assert rc == 0 and str(out) in stdout
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_version_names_the_kernel(monkeypatch):
+    """`dlgjk --version` says which GJK kernel checks run on (and why not native)."""
+    for flag, kernel in (("0", "pure JAX"), ("1", None)):
+        monkeypatch.setenv("DLGJK_NATIVE", flag)
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out), pytest.raises(SystemExit) as done:
+            cli.main(["--version"])
+        assert done.value.code == 0
+        info = dlgjk_jax.backend_info()
+        assert out.getvalue().startswith(f"dlgjk_jax {dlgjk_jax.__version__}; GJK kernel: ")
+        assert (
+            kernel or ("native" if info["kernel"] == "native" else "pure JAX")
+        ) in out.getvalue()

@@ -471,14 +471,14 @@ def test_a_file_over_the_size_bound_is_refused_before_parsing(robot, tmp_path, m
 
 
 def test_yaml_alias_bomb_is_refused_quickly(robot, tmp_path):
-    """Billion-laughs aliases: safe_load shares them, and the reader refuses the first
-    position that is not a number."""
+    """Billion-laughs aliases: refused before the document is built (their expansion
+    is counted on the node graph)."""
     bomb = "a: &a [0, 0, 0, 0, 0, 0, 0, 0, 0]\n"
     for level in "bcdefgh":
         prev = chr(ord(level) - 1)
         bomb += f"{level}: &{level} [" + ", ".join([f"*{prev}"] * 9) + "]\n"
     bomb += f"joint_names: {NAMES}\npoints:\n  - positions: *h\n"
-    with pytest.raises(ValueError, match=r"p\.yaml: points\[0\]\.positions: 9 values"):
+    with pytest.raises(ValueError, match=r"p\.yaml: YAML aliases \(\*name\) repeat more than"):
         read_trajectory(robot, _write(tmp_path, "p.yaml", bomb))
 
 

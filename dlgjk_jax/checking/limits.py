@@ -5,6 +5,9 @@
 [-pi, pi] in float64 (`wrap_continuous`) and checks shape, finiteness and
 `checked_limits`. `within_limits` is the same rule traced inside jit, and
 `invalid_values` the same rule on the host for one command (the guard's path).
+Its refusal is an `InvalidJointValueError` (a `ValueError`) that carries the state,
+joint, value and limits, so that a face can phrase it in its own terms (`dlgjk check`
+names the file's line and `--on-invalid collision`; `plan` names the start or goal).
 """
 
 from __future__ import annotations
@@ -92,6 +95,64 @@ def _continuous_mask(robot: Robot) -> np.ndarray:
     return np.array([t == "continuous" for t in robot.joint_types], bool)
 
 
+class InvalidJointValueError(ValueError):
+    """A joint value that is NaN, infinite or outside `checked_limits` (`validate_q`).
+
+    The message is the Python API's (it names `on_invalid="collision"`); `describe()`
+    is the value and its limits alone, for callers that name the state and the remedy
+    their own way.
+    """
+
+    def __init__(self, state, joint, value, lower, upper, unit, count):
+        self.state: tuple[int, ...] = tuple(state)
+        """Index of the first invalid state in q's batch shape (`()` for one state)."""
+        self.joint: str = joint
+        """Name of its first invalid joint."""
+        self.value: float = value
+        """That joint's value (continuous joints wrapped), SI units."""
+        self.lower: float = lower
+        """The joint's lower limit as checked (`checked_limits`, before the tolerance)."""
+        self.upper: float = upper
+        """Its upper limit."""
+        self.unit: str = unit
+        """`m` (prismatic joint) or `rad`."""
+        self.count: int = count
+        """Invalid states in q."""
+        super().__init__(
+            f"invalid joint value {value!r} for {joint} in state {self.state}: limits are "
+            f"[{lower:.6g}, {upper:.6g}] (SI units); {count} invalid state(s). "
+            f"Pass on_invalid='collision' to report such states as colliding instead."
+        )
+
+    def __reduce__(self):
+        fields = (self.state, self.joint, self.value, self.lower, self.upper, self.unit)
+        return type(self), (*fields, self.count)
+
+    def describe(self) -> str:
+        """`LF.lift = 0.9 m is outside its limits [0, 0.5] m` (or `= nan is not a
+        finite number`)."""
+        limits = f"[{self.lower:.6g}, {self.upper:.6g}] {self.unit}"
+        if not np.isfinite(self.value):
+            return f"{self.joint} = {self.value} is not a finite number (limits {limits})"
+        return f"{self.joint} = {self.value:.6g} {self.unit} is outside its limits {limits}"
+
+
+def _invalid_value_error(robot: Robot, q: np.ndarray, bad: np.ndarray) -> InvalidJointValueError:
+    """The error for (..., n_joints) q whose (..., n_joints) `bad` marks invalid values."""
+    flat = bad.reshape(-1, robot.n_joints)
+    state, joint = (int(i) for i in np.argwhere(flat)[0])
+    lower, upper = robot.sample_range
+    return InvalidJointValueError(
+        tuple(int(i) for i in np.unravel_index(state, q.shape[:-1])),
+        robot.joint_names[joint],
+        float(q.reshape(-1, robot.n_joints)[state, joint]),
+        float(lower[joint]),
+        float(upper[joint]),
+        "m" if robot.joint_types[joint] == "prismatic" else "rad",
+        int(flat.any(-1).sum()),
+    )
+
+
 def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
     """Check and normalise host-side joint values: the one entry of every checker.
 
@@ -109,8 +170,9 @@ def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
       joints wrapped.
 
     Raises:
-      ValueError: wrong shape or dtype (`joint_dtype`); or, with `on_invalid="raise"`,
-        a NaN, infinite or out-of-limit value (the message names the joint and the state index).
+      ValueError: wrong shape or dtype (`joint_dtype`).
+      InvalidJointValueError: with `on_invalid="raise"`, a NaN, infinite or out-of-limit
+        value (the message names the joint and the state index).
     """
     if on_invalid not in ("raise", "collision"):
         raise ValueError(f"on_invalid must be 'raise' or 'collision', got {on_invalid!r}")
@@ -126,19 +188,9 @@ def validate_q(robot: Robot, q, *, on_invalid: str = "raise") -> np.ndarray:
         )
     arr = wrap_continuous(robot, arr)
     if on_invalid == "raise":
-        flat = arr.reshape(-1, robot.n_joints)
-        bad = invalid_values(robot, flat)
+        bad = invalid_values(robot, arr)
         if bad.any():
-            state, joint = (int(i) for i in np.argwhere(bad)[0])
-            value = float(flat[state, joint])
-            where = tuple(int(i) for i in np.unravel_index(state, arr.shape[:-1]))
-            raise ValueError(
-                f"invalid joint value {value!r} for {robot.joint_names[joint]} in state "
-                f"{where}: limits are "
-                f"[{robot.lower[joint]:.6g}, {robot.upper[joint]:.6g}] (SI units); "
-                f"{int(bad.any(-1).sum())} invalid state(s). Pass on_invalid='collision' to "
-                f"report such states as colliding instead."
-            )
+            raise _invalid_value_error(robot, arr, bad)
     return arr
 
 

@@ -14,23 +14,36 @@ names the robot lacks (a gripper, a torso joint outside the checked arms, a mimi
 joint) are ignored and listed; a robot joint the file lacks is an error unless
 `fixed` pins it to one value (SI units) for every state; pinning a joint the file
 gives is an error. Every error is a one-line `ValueError` naming the file and the
-field or line. `save_trajectory` writes a path as a ROS 2 JointTrajectory file.
+field or line, and its values are cut short (`ros_messages.short_repr`).
+`save_trajectory` writes a path as a ROS 2 JointTrajectory file.
+
+Bounds, each refused in one line before the work it would cost: a file over
+`MAX_FILE_BYTES` (before parsing); over `ros_messages.MAX_STATES` states (CSV rows,
+ROS points) or, ROS, `ros_messages.MAX_VALUES` joint values; YAML aliases (`*name`)
+repeating more than `MAX_ALIAS_NODES` nodes, or an alias inside the node it names
+(both counted on the parsed node graph, before any Python object is built).
 """
 
 from __future__ import annotations
 
+import array
 import math
 import os
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
 import numpy as np
 
 from ..robots.types import Robot
-from .ros_messages import joint_trajectory
+from .ros_messages import MAX_STATES, joint_trajectory, short_list, short_repr
 
 MAX_FILE_BYTES = 256 * 2**20
 """The largest path file read (bytes): a longer one is refused before parsing."""
+MAX_ALIAS_NODES = 1_000_000
+"""The most YAML nodes (lists and mappings and the nodes in them) that aliases (`*name`)
+may repeat in one document, all aliases together: a few bytes of aliases can stand for
+millions of points (an alias bomb), and are refused before the document is built."""
 MOTOR_UNITS_SI_LOOKALIKE = (1.0, np.pi)
 """With `--motor-units`, a path whose every prismatic value is within 1 (mm) and every
 revolute value within pi (degrees) in magnitude is refused as an SI file read in the
@@ -51,6 +64,9 @@ class Trajectory(NamedTuple):
     """`robot.joint_names`: the columns of `positions`."""
     ignored_joints: tuple[str, ...] = ()
     """Names (CSV: columns) in the file that are not joints of the robot, file order."""
+    points_field: str | None = None
+    """ROS files: the field of the points (`points`, `joint_trajectory.points`, ...);
+    None for a CSV file."""
 
     def time_at(self, state: int, fraction: float = 0.0) -> float | None:
         """Seconds at `fraction` in [0, 1] of the way from state `state` to the next
@@ -61,6 +77,13 @@ class Trajectory(NamedTuple):
         if fraction == 0.0:
             return t0
         return t0 + fraction * (float(self.time_from_start[state + 1]) - t0)
+
+    def state_field(self, state: int) -> str:
+        """Where state `state` is in its file, for messages: `line 4` (CSV: the header
+        is line 1) or `points[2]` (ROS)."""
+        if self.points_field is None:
+            return f"line {state + 2}"
+        return f"{self.points_field}[{state}]"
 
 
 def path_format(path) -> str:
@@ -136,6 +159,7 @@ def read_trajectory(robot: Robot, path, *, fixed: Mapping[str, float] | None = N
         message.time_from_start,
         robot.joint_names,
         ignored,
+        f"{message.field}.points" if message.field else "points",
     )
 
 
@@ -156,9 +180,10 @@ def read_path_csv(
       fixed: {robot joint name: value, SI units (also with `motor_units`)}.
 
     Raises:
-      ValueError: the file has no states, a column twice, a joint missing, a line
-        with more or fewer cells than the header, a cell that is not a number, or
-        (motor units) values that look like SI; the message names file and line.
+      ValueError: the file has no states or more than `ros_messages.MAX_STATES`, a
+        column twice, a joint missing, a line with more or fewer cells than the header,
+        a cell that is not a number, or (motor units) values that look like SI; the
+        message names file and line.
     """
     return _read_csv(robot, path, motor_units=motor_units, fixed=fixed).positions
 
@@ -190,38 +215,65 @@ def parse_fixed(items: Sequence[str] | None, path) -> dict[str, float]:
 
 
 def _read_csv(robot, path, *, motor_units, fixed) -> Trajectory:
-    import csv
-    import io
-
-    rows = list(csv.reader(io.StringIO(_read_text(path, "CSV"), newline="")))
-    while rows and not rows[-1]:  # trailing blank lines
-        rows.pop()
-    if not rows:
+    rows = _csv_rows(path, _read_text(path, "CSV"))
+    first = next(rows, None)
+    if first is None:
         raise ValueError(f"{path}: empty file")
-    header = [h.strip() for h in rows[0]]
-    twice = sorted({h for h in header if header.count(h) > 1})
+    header = [h.strip() for h in first]
+    twice = sorted(h for h, count in Counter(header).items() if count > 1)
     if twice:
-        raise ValueError(f"{path}: line 1: column(s) {twice} appear more than once")
+        raise ValueError(f"{path}: line 1: column(s) {short_list(twice)} appear more than once")
     columns, ignored = _joint_columns(robot, header, fixed, path, "header")
-    if len(rows) == 1:
-        raise ValueError(f"{path}: no states (a header and no rows): nothing to check")
     given = [k for k, c in enumerate(columns) if isinstance(c, int)]
-    q = np.empty((len(rows) - 1, robot.n_joints))
-    for r, row in enumerate(rows[1:], start=2):
+    cells = [columns[k] for k in given]
+    values = array.array("d")  # (T * len(given),) row by row: no list of T rows of text
+    states = 0
+    for r, row in enumerate(rows, start=2):
+        if states == MAX_STATES:
+            raise ValueError(
+                f"{path}: line {r}: more than {MAX_STATES:,} states, the most a path file may hold"
+            )
         if len(row) != len(header):
             raise ValueError(
                 f"{path}: line {r}: {len(row)} cells where the header has {len(header)}"
             )
         try:
-            q[r - 2, given] = [float(row[columns[k]]) for k in given]
+            values.extend([float(row[c]) for c in cells])
         except ValueError as err:
             raise ValueError(f"{path}: line {r}: not a number in every joint column") from err
+        states += 1
+    if states == 0:
+        raise ValueError(f"{path}: no states (a header and no rows): nothing to check")
+    q = np.empty((states, robot.n_joints))
+    q[:, given] = np.frombuffer(values, np.float64).reshape(states, len(given))
     if motor_units and given:
         q[:, given] = _from_motor_units(robot.is_prismatic.reshape(-1)[given], q[:, given], path)
     for k, c in enumerate(columns):
         if not isinstance(c, int):
             q[:, k] = c  # --fixed, SI
     return Trajectory(q, None, robot.joint_names, ignored)
+
+
+def _csv_rows(path, text: str):
+    """The rows of a CSV text (lists of cells), trailing blank lines dropped; a blank
+    line before a row is an empty row. A row the csv module refuses (a cell over its
+    field size limit) is a `ValueError` naming the file and line."""
+    import csv
+    import io
+
+    reader = csv.reader(io.StringIO(text, newline=""))
+    blank = 0
+    try:
+        for row in reader:
+            if not row:
+                blank += 1
+                continue
+            for _ in range(blank):
+                yield []
+            blank = 0
+            yield row
+    except csv.Error as err:
+        raise ValueError(f"{path}: line {reader.line_num}: not CSV: {err}") from None
 
 
 def _from_motor_units(prismatic: np.ndarray, values: np.ndarray, path) -> np.ndarray:
@@ -249,21 +301,21 @@ def _joint_columns(robot: Robot, names, fixed, path, field: str) -> tuple[list, 
       names that are not robot joints).
     """
     fixed = dict(fixed or {})
-    robot_joints = set(robot.joint_names)
+    robot_joints, file_names = set(robot.joint_names), set(names)
     for name, value in fixed.items():
         if name not in robot_joints:
             shown = ", ".join(robot.joint_names[:6]) + (", ..." if robot.n_joints > 6 else "")
             raise ValueError(
                 f"{path}: --fixed {name}: not a joint of robot {robot.name!r} (its joints: {shown})"
             )
-        if name in names:
+        if name in file_names:
             raise ValueError(
                 f"{path}: --fixed {name}: {field} gives this joint; drop --fixed {name} or "
                 f"the joint"
             )
-        if isinstance(value, bool) or not math.isfinite(value):
-            raise ValueError(f"{path}: --fixed {name}: {value!r} is not a finite number")
-    missing = [n for n in robot.joint_names if n not in names and n not in fixed]
+        if not _is_finite_number(value):
+            raise ValueError(f"{path}: --fixed {name}: {short_repr(value)} is not a finite number")
+    missing = [n for n in robot.joint_names if n not in file_names and n not in fixed]
     if missing:
         more = f" and {len(missing) - 4} more" if len(missing) > 4 else ""
         raise ValueError(
@@ -273,6 +325,16 @@ def _joint_columns(robot: Robot, names, fixed, path, field: str) -> tuple[list, 
     index = {n: i for i, n in enumerate(names)}
     columns = [index[n] if n in index else float(fixed[n]) for n in robot.joint_names]
     return columns, tuple(n for n in names if n not in robot_joints)
+
+
+def _is_finite_number(value) -> bool:
+    """A real, finite number (not a bool, not text)."""
+    if isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except (TypeError, ValueError, OverflowError):
+        return False
 
 
 def _assemble(robot: Robot, values: np.ndarray, columns: list) -> np.ndarray:
@@ -306,7 +368,8 @@ def _parse(path, text: str, kind: str):
 
     Raises:
       ValueError: not YAML/JSON (with the line), several YAML documents, nesting
-        too deep to parse; names the file.
+        too deep to parse, aliases repeating more than `MAX_ALIAS_NODES` nodes or
+        holding themselves; names the file.
     """
     if not text.strip():
         raise ValueError(f"{path}: empty file")
@@ -324,6 +387,8 @@ def _parse(path, text: str, kind: str):
 
         try:
             documents = [d for d in yaml.load_all(text, Loader=_yaml_loader()) if d is not None]
+        except _AliasError as err:
+            raise ValueError(f"{path}: {err}") from None
         except yaml.YAMLError as err:
             mark = getattr(err, "problem_mark", None)
             where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
@@ -356,19 +421,93 @@ def _unique_json_keys(pairs: list) -> dict:
     out = {}
     for key, value in pairs:
         if key in out:
-            raise ValueError(f"duplicate key {key!r} in one JSON object")
+            raise ValueError(f"duplicate key {short_repr(key)} in one JSON object")
         out[key] = value
     return out
 
 
+class _AliasError(ValueError):
+    """YAML aliases that repeat too much, or a node holding itself (no file named)."""
+
+
+def _check_aliases(root) -> None:
+    """Refuse a composed YAML document (its node graph, before any object is built)
+    whose aliases repeat more than `MAX_ALIAS_NODES` list and mapping nodes in all, or
+    in which a node holds itself.
+
+    A node met a second time on the walk is an alias; it repeats its whole subtree,
+    aliases inside it included, counted from that subtree's size (memoised), so the
+    walk is linear in the distinct nodes and the alias uses: a billion-laughs bomb is
+    refused after a few hundred steps. Scalars are not counted (repeating one costs an
+    alias in the text), and the walk is iterative: nesting as deep as the parser allows
+    does not recurse here.
+
+    Raises:
+      _AliasError: naming the bound, or the line of the node that holds itself.
+    """
+    import yaml
+
+    size: dict[int, int] = {}  # id(list or mapping node) -> nodes below it, aliases expanded
+    on_path: set[int] = set()
+    repeated = 0
+    stack = [(root, iter(_node_children(root)), 1)]
+    on_path.add(id(root))
+    while stack:
+        node, children, total = stack.pop()
+        for child in children:
+            if isinstance(child, yaml.ScalarNode):
+                total += 1
+            elif id(child) in size:  # met before: an alias
+                total += size[id(child)]
+                repeated += size[id(child)]
+                if repeated > MAX_ALIAS_NODES:
+                    raise _AliasError(
+                        f"YAML aliases (*name) repeat more than {MAX_ALIAS_NODES:,} nodes, the "
+                        f"most a path file's aliases may repeat: refused (an alias bomb?)"
+                    )
+            elif id(child) in on_path:
+                line = child.start_mark.line + 1 if child.start_mark else "?"
+                raise _AliasError(
+                    f"line {line}: a YAML alias inside the node it names (a node holding "
+                    f"itself): not a trajectory message"
+                )
+            else:
+                stack.append((node, children, total))
+                stack.append((child, iter(_node_children(child)), 1))
+                on_path.add(id(child))
+                break
+        else:
+            on_path.discard(id(node))
+            size[id(node)] = total
+            if stack:
+                parent, rest, parent_total = stack.pop()
+                stack.append((parent, rest, parent_total + total))
+
+
+def _node_children(node) -> list:
+    """The nodes in a YAML node: a list's items, a mapping's keys and values."""
+    import yaml
+
+    if isinstance(node, yaml.MappingNode):
+        return [part for pair in node.value for part in pair]
+    if isinstance(node, yaml.SequenceNode):
+        return node.value
+    return []
+
+
 def _yaml_loader():
-    """safe_load's loader (libyaml's when there), with YAML 1.2's exponent floats and
-    duplicate keys refused (as `_unique_json_keys`)."""
+    """safe_load's loader (libyaml's when there), with YAML 1.2's exponent floats,
+    duplicate keys refused (as `_unique_json_keys`) and aliases bounded
+    (`_check_aliases`)."""
     import re
 
     import yaml
 
     class Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+        def construct_document(self, node):
+            _check_aliases(node)
+            return super().construct_document(node)
+
         def construct_mapping(self, node, deep=False):
             if isinstance(node, yaml.MappingNode):
                 self.flatten_mapping(node)  # merge keys (<<) first, as safe_load does
@@ -382,7 +521,7 @@ def _yaml_loader():
                         continue
                     if not new:
                         raise yaml.constructor.ConstructorError(
-                            None, None, f"duplicate key {key!r}", key_node.start_mark
+                            None, None, f"duplicate key {short_repr(key)}", key_node.start_mark
                         )
             return super().construct_mapping(node, deep=deep)
 

@@ -123,26 +123,37 @@ def repair_path(
       clearance: minimum certified distance (m) every state must have by
         `exact_check`, a finite number >= 0.
       pairs: arm pairs to repair and check (default `robot.pairs`).
-      target_factor: the penalty aims at `target_factor * clearance`.
-      steps: Adam steps per round (one jitted `lax.scan`).
-      rounds: rounds of `steps`, each followed by an `exact_check` of the result.
-      learning_rate: Adam step size (m or rad per step, roughly).
-      smoothness: weight lambda of the squared joint differences between states.
-      fidelity: weight mu of the squared distance to the input path.
+      target_factor: the penalty aims at `target_factor * clearance`; a finite
+        number > 0.
+      steps: Adam steps per round (one jitted `lax.scan`), an integer >= 1.
+      rounds: rounds of `steps`, each followed by an `exact_check` of the result, an
+        integer >= 1.
+      learning_rate: Adam step size (m or rad per step, roughly), a finite number > 0.
+      smoothness: weight lambda of the squared joint differences between states, a
+        finite number >= 0.
+      fidelity: weight mu of the squared distance to the input path, a finite number
+        >= 0.
 
     Returns:
       `RepairResult`; `ok` is False when `rounds` were not enough (the caller must
       not use the path then).
 
     Raises:
-      ValueError: bad path shape or values, a clearance that is not a finite number
-        >= 0, or colliding endpoints.
+      ValueError: bad path shape or values, an option out of its range above (naming
+        it), or colliding endpoints.
     """
+    _check_options(
+        clearance=clearance,
+        target_factor=target_factor,
+        steps=steps,
+        rounds=rounds,
+        learning_rate=learning_rate,
+        smoothness=smoothness,
+        fidelity=fidelity,
+    )
     q0 = validate_q(robot, path).astype(np.float32)
     if q0.ndim != 2 or len(q0) < 3:
         raise ValueError(f"path must have shape (T >= 3, {robot.n_joints}), got {q0.shape}")
-    if not 0 <= _number(clearance) < np.inf:
-        raise ValueError(f"clearance must be a finite number >= 0 (metres), got {clearance!r}")
     pairs = robot.select_pairs(pairs)
 
     def distances(q):  # (T,) certified clearances; -inf where colliding, clipped to 0
@@ -186,9 +197,34 @@ def repair_path(
     return RepairResult(q, ok, d, initial, taken)
 
 
+def _check_options(**options) -> None:
+    """Refuse a `repair_path` option out of its range, naming it (before any work: a
+    learning rate of inf would otherwise surface as a NaN joint value after a round)."""
+    rules = {  # option: (lowest, lowest allowed, integer, what)
+        "clearance": (0.0, True, False, "a finite number >= 0 (metres)"),
+        "target_factor": (0.0, False, False, "a finite number > 0"),
+        "steps": (1, True, True, "an integer >= 1"),
+        "rounds": (1, True, True, "an integer >= 1"),
+        "learning_rate": (0.0, False, False, "a finite number > 0"),
+        "smoothness": (0.0, True, False, "a finite number >= 0"),
+        "fidelity": (0.0, True, False, "a finite number >= 0"),
+    }
+    for name, value in options.items():
+        lowest, closed, integer, what = rules[name]
+        if integer:
+            ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+            number = float(value) if ok else float("nan")
+        else:
+            number = _number(value)
+        if not (np.isfinite(number) and (number >= lowest if closed else number > lowest)):
+            raise ValueError(f"{name} must be {what}, got {value!r}")
+
+
 def _number(value) -> float:
-    """float(value), NaN for anything that is not a real number."""
+    """float(value), NaN for anything that is not a real number (bools included)."""
+    if isinstance(value, (bool, np.bool_)):
+        return float("nan")
     try:
         return float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return float("nan")

@@ -19,13 +19,19 @@ Accepted, outermost first (each optional but the last):
 `time_from_start` is `{secs, nsecs}` (ROS 1), `{sec, nanosec}` (ROS 2) or a number of
 seconds, on every point or on none. Times are finite, >= 0 and non-decreasing: equal
 times are allowed, as MoveIt leaves every time at 0 on a path it has not
-time-parameterized, while a time-parameterized one increases strictly. Knows no robot
-and no file: errors are `ValueError("FIELD: problem")`, the caller adds the file.
+time-parameterized, while a time-parameterized one increases strictly. A message holds
+at most `MAX_STATES` points and `MAX_VALUES` positions in all, counted before any point
+is read (YAML aliases let a few bytes stand for many points). Knows no robot and no
+file: errors are `ValueError("FIELD: problem")`, the caller adds the file, and every
+value a message shows is cut short (`short_repr`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import reprlib
+from collections import Counter
 from typing import NamedTuple
 
 import numpy as np
@@ -34,6 +40,14 @@ NANOSECONDS = 10**9
 """Nanoseconds per second; a ROS duration's nanoseconds are in [0, NANOSECONDS)."""
 DURATION_KEYS = ({"secs", "nsecs"}, {"sec", "nanosec"})
 """The keys of a ROS 1 and a ROS 2 duration."""
+MAX_STATES = 1_000_000
+"""The most states (points, CSV rows) a path file may hold: a longer path is refused
+before its states are read."""
+MAX_VALUES = 2**25
+"""The most joint values (points times joint names, 33,554,432) a trajectory message
+may hold: refused before any point is read."""
+SHORT_REPR_CHARS = 40
+"""Values shown in messages are cut to this many characters."""
 
 
 class JointTrajectoryData(NamedTuple):
@@ -71,6 +85,15 @@ def joint_trajectory(message) -> JointTrajectoryData:
         raise ValueError(f"{at}: {_kind(points)}, not a list of points")
     if not points:
         raise ValueError(f"{at}: no points: nothing to check")
+    if len(points) > MAX_STATES:
+        raise ValueError(
+            f"{at}: {len(points):,} points, more than the {MAX_STATES:,} a path file may hold"
+        )
+    if len(points) * len(names) > MAX_VALUES:
+        raise ValueError(
+            f"{at}: {len(points):,} points of {len(names):,} joint names hold more than the "
+            f"{MAX_VALUES:,} joint values a path file may hold"
+        )
     positions = np.empty((len(points), len(names)))
     timed = isinstance(points[0], dict) and "time_from_start" in points[0]
     times = []
@@ -124,7 +147,7 @@ def _unwrap(message) -> tuple[dict, str]:
         where = _join(where, "joint_trajectory")
         message = _mapping(message["joint_trajectory"], where)
     elif not ({"joint_names", "points"} & message.keys()):
-        keys = ", ".join(sorted(map(str, message))[:6]) or "none"
+        keys = ", ".join(_cut(k) for k in sorted(map(str, message))[:6]) or "none"
         raise ValueError(
             f"{where or 'top level'}: none of joint_names, points, joint_trajectory or "
             f"trajectory (fields: {keys}): not a JointTrajectory, RobotTrajectory or "
@@ -138,10 +161,12 @@ def _joint_names(names, where) -> tuple[str, ...]:
         raise ValueError(f"{where}: {_kind(names)}, not a list of joint names")
     for i, name in enumerate(names):
         if not isinstance(name, str) or not name:
-            raise ValueError(f"{where}[{i}]: {name!r} is not a joint name (a non-empty string)")
-    twice = sorted({n for n in names if names.count(n) > 1})
+            raise ValueError(
+                f"{where}[{i}]: {short_repr(name)} is not a joint name (a non-empty string)"
+            )
+    twice = sorted(n for n, count in Counter(names).items() if count > 1)
     if twice:
-        raise ValueError(f"{where}: {twice[:4]} appear more than once")
+        raise ValueError(f"{where}: {short_list(twice)} appear more than once")
     return tuple(names)
 
 
@@ -159,15 +184,17 @@ def _seconds(value, where) -> float:
         keys = set(value)
         if keys not in DURATION_KEYS:
             raise ValueError(
-                f"{where}: fields {sorted(map(str, keys))}, neither secs and nsecs (ROS 1) "
-                f"nor sec and nanosec (ROS 2)"
+                f"{where}: fields {short_list(sorted(map(str, keys)))}, neither secs "
+                f"and nsecs (ROS 1) nor sec and nanosec (ROS 2)"
             )
         whole, nano = sorted(keys, key=len)  # secs/nsecs, sec/nanosec
         for key in (whole, nano):
             if not isinstance(value[key], int) or isinstance(value[key], bool):
-                raise ValueError(f"{where}.{key}: {value[key]!r} is not an integer")
+                raise ValueError(f"{where}.{key}: {short_repr(value[key])} is not an integer")
         if not 0 <= value[nano] < NANOSECONDS:
-            raise ValueError(f"{where}.{nano}: {value[nano]} is not in [0, {NANOSECONDS})")
+            raise ValueError(
+                f"{where}.{nano}: {short_repr(value[nano])} is not in [0, {NANOSECONDS})"
+            )
         seconds = _number(value[whole], f"{where}.{whole}") + value[nano] / NANOSECONDS
     else:
         seconds = _number(value, where)
@@ -179,13 +206,13 @@ def _seconds(value, where) -> float:
 def _number(value, where) -> float:
     """A finite real number (not a bool, not a string)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where}: {_short(value)} is not a number")
+        raise ValueError(f"{where}: {short_repr(value)} is not a number")
     try:
         number = float(value)
     except OverflowError:
         number = math.inf
     if not math.isfinite(number):
-        raise ValueError(f"{where}: {_short(value)} is not a finite number")
+        raise ValueError(f"{where}: {short_repr(value)} is not a finite number")
     return number
 
 
@@ -213,9 +240,31 @@ def _kind(value) -> str:
         return "a list"
     if value is None:
         return "empty (null)"
-    return f"{type(value).__name__} {_short(value)}"
+    return f"{type(value).__name__} {short_repr(value)}"
 
 
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
+def short_repr(value) -> str:
+    """repr(value) cut to about `SHORT_REPR_CHARS` characters, in time and memory
+    bounded whatever the value (`reprlib`: a few items of a few levels, so a YAML alias
+    bomb or a recursive list is never written out whole)."""
+    return _cut(_short_reprlib().repr(value))
+
+
+def short_list(items: list, shown: int = 4) -> str:
+    """`['a', 'b'] and 3 more`: the first `shown` items, each `short_repr`."""
+    more = f" and {len(items) - shown:,} more" if len(items) > shown else ""
+    return "[" + ", ".join(map(short_repr, items[:shown])) + "]" + more
+
+
+@functools.lru_cache(maxsize=None)
+def _short_reprlib() -> reprlib.Repr:
+    short = reprlib.Repr()  # Python 3.11's takes no keywords
+    for kind in ("tuple", "list", "array", "dict", "set", "frozenset", "deque"):
+        setattr(short, f"max{kind}", 4)
+    short.maxlevel = 2
+    short.maxstring = short.maxlong = short.maxother = SHORT_REPR_CHARS
+    return short
+
+
+def _cut(text: str) -> str:
+    return text if len(text) <= SHORT_REPR_CHARS else text[: SHORT_REPR_CHARS - 3] + "..."

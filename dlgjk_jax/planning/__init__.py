@@ -15,5 +15,6 @@ from .ompl_problem import Problem as Problem
 from .ompl_problem import ReferenceValidityChecker as ReferenceValidityChecker
 from .ompl_problem import make_problem as make_problem
 from .ompl_problem import plan as plan
+from .ompl_problem import planner_names as planner_names
 from .ompl_problem import seed_ompl as seed_ompl
 from .reference import reference_checker as reference_checker

@@ -41,11 +41,11 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from ..checking.limits import wrap_continuous
-from ..checking.motions import DEFAULT_RESOLUTION
+from ..checking.limits import InvalidJointValueError, validate_q
+from ..checking.motions import DEFAULT_RESOLUTION, check_resolution
 from ..robots.types import Robot
 from .checkers import DEFAULT_SCREEN, MotionChecker, StateChecker
-from .reference import reference_checker
+from .reference import reference_checker, reference_name
 
 try:
     from ompl import base as ob
@@ -168,10 +168,46 @@ def _joint_indices(robot: Robot, joints) -> np.ndarray:
 
 
 def _end_state(robot: Robot, q, what: str) -> np.ndarray:
-    arr = np.asarray(q, np.float64)
-    if arr.shape != (robot.n_joints,):
-        raise ValueError(f"{what} must have shape ({robot.n_joints},), got {arr.shape}")
-    return wrap_continuous(robot, arr)
+    """(n_joints,) float64 `q`, continuous joints wrapped; refuses a wrong shape or type
+    and NaN, infinite or out-of-limit values (OMPL would search for the whole time
+    limit), naming `what` (start, goal) and the joint."""
+    try:
+        arr = np.asarray(q)
+        shape = arr.shape
+    except (TypeError, ValueError):
+        shape = "ragged"
+    if shape != (robot.n_joints,):
+        raise ValueError(f"{what} must have shape ({robot.n_joints},), got {shape}")
+    try:
+        return validate_q(robot, arr).astype(np.float64)
+    except InvalidJointValueError as err:
+        raise ValueError(f"{what}: {err.describe()}") from None
+    except ValueError as err:  # not real numbers
+        raise ValueError(f"{what}: {err}") from None
+
+
+def _require_free(robot: Robot, q: np.ndarray, what: str, collides: bool, judge: str) -> None:
+    """Refuse a colliding start or goal (OMPL would only warn and find no path),
+    naming it, the checker that judged it, and the arm pairs exact GJK finds in
+    contact."""
+    if not collides:
+        return
+    from ..checking.exact import exact_check
+
+    hits = np.asarray(exact_check(robot, q[None].astype(np.float32)).pair_collision)[0]
+    pairs = ", ".join("-".join(p) for p, hit in zip(robot.pairs, hits, strict=True) if hit)
+    where = f"arm pair(s) {pairs} in contact" if pairs else "no arm pair in contact for exact GJK"
+    by = "exact GJK" if judge == "exact GJK" else f"the reference, {judge}"
+    raise ValueError(f"{what} collides ({by}): {where}; a plan needs a free start and goal")
+
+
+def planner_names() -> list[str]:
+    """The planners `plan` takes: the `ompl.geometric` planner classes of this OMPL."""
+    return sorted(
+        name
+        for name in dir(og)
+        if isinstance(getattr(og, name), type) and issubclass(getattr(og, name), ob.Planner)
+    )
 
 
 def make_problem(
@@ -201,9 +237,19 @@ def make_problem(
 
     Returns:
       `Problem` (call `.setup.solve`, or use `plan`).
+
+    Raises:
+      ValueError: an unknown checker, bad joints, a start or goal of the wrong shape,
+        with a NaN, infinite or out-of-limit value, or colliding (for `checker`;
+        naming the arm pairs), goal and start differing in joints not planned, a
+        resolution that is not a finite number > 0, a screen that is not an integer
+        >= 0.
     """
     if checker not in CHECKERS:
         raise ValueError(f"checker must be one of {CHECKERS}, got {checker!r}")
+    check_resolution(resolution)
+    if isinstance(screen, bool) or not isinstance(screen, (int, np.integer)) or screen < 0:
+        raise ValueError(f"screen must be an integer >= 0, got {screen!r}")
     idx = _joint_indices(robot, joints)
     q0, q1 = _end_state(robot, start, "start"), _end_state(robot, goal, "goal")
     held = np.setdiff1d(np.arange(robot.n_joints), idx)
@@ -218,6 +264,8 @@ def make_problem(
     motion = None
     if checker == "dlgjk":
         states = states if states is not None else StateChecker(robot)
+        for what, q in (("start", q0), ("goal", q1)):
+            _require_free(robot, q, what, not states.free(q), "exact GJK")
         validity = DLGJKValidityChecker(si, jm, states)
         motion = DLGJKMotionValidator(
             si, jm, MotionChecker(robot, states, resolution=resolution, screen=screen)
@@ -225,7 +273,10 @@ def make_problem(
         si.setStateValidityChecker(validity)
         si.setMotionValidator(motion)
     else:
-        validity = ReferenceValidityChecker(si, jm, reference or reference_checker(robot))
+        reference = reference or reference_checker(robot)
+        for what, q in (("start", q0), ("goal", q1)):
+            _require_free(robot, q, what, reference.collides(q), reference_name(reference))
+        validity = ReferenceValidityChecker(si, jm, reference)
         si.setStateValidityChecker(validity)
     si.setup()
     setup = og.SimpleSetup(si)
@@ -292,10 +343,10 @@ def plan(
       robot: the robot.
       start: (n_joints,) start state, SI units.
       goal: (n_joints,) goal state, SI units.
-      planner: a planner class of `ompl.geometric` (`"RRTConnect"`, `"RRT"`, `"PRM"`,
-        `"LazyPRM"`, ...).
+      planner: a planner class of `ompl.geometric` (`planner_names()`: `"RRTConnect"`,
+        `"RRT"`, `"PRM"`, `"BITstar"`, ... as the installed OMPL's bindings have them).
       seed: OMPL's seed (see `seed_ompl`: once per process).
-      time_limit: seconds the planner may run.
+      time_limit: seconds the planner may run, a finite number > 0.
       checker: `"dlgjk"` or `"discrete-reference"` (see `make_problem`).
       simplify: shortcut and smooth the solution (OMPL's path simplifier, checked by
         the same checkers; its time is not in `time_s`).
@@ -306,19 +357,30 @@ def plan(
       `PlanResult`.
 
     Raises:
-      ValueError: bad start/goal/joints/checker/planner.
+      ValueError: an unknown planner (the message lists them), a bad time limit, or
+        what `make_problem` refuses (a bad, out-of-limit or colliding start or goal,
+        naming which).
       RuntimeError: a checker raised during planning (its answers were "not valid").
     """
+    names = planner_names()
+    if planner not in names:
+        raise ValueError(
+            f"planner {planner!r} is not an ompl.geometric planner of this OMPL; it has "
+            f"{', '.join(names)}"
+        )
+    cls = getattr(og, planner)
+    number = isinstance(time_limit, (int, float, np.integer, np.floating))
+    number = number and not isinstance(time_limit, bool)
+    seconds = float(time_limit) if number else float("nan")
+    if not 0 < seconds < float("inf"):
+        raise ValueError(f"time_limit must be a finite number of seconds > 0, got {time_limit!r}")
     seed_ompl(seed)
     if problem is None:
         problem = make_problem(robot, start, goal, checker=checker, **problem_options)
-    cls = getattr(og, planner, None)
-    if not (isinstance(cls, type) and issubclass(cls, ob.Planner)):
-        raise ValueError(f"planner {planner!r} is not an ompl.geometric planner")
     setup, si = problem.setup, problem.space_information
     setup.setPlanner(cls(si))
     t0 = time.perf_counter()
-    status = setup.solve(float(time_limit))
+    status = setup.solve(seconds)
     elapsed = time.perf_counter() - t0
     solved = bool(setup.haveExactSolutionPath())
     if solved and simplify:

@@ -5,8 +5,10 @@ states."""
 from __future__ import annotations
 
 import json
+import math
 
-from ..checking.path_files import parse_fixed, path_format, read_path_file
+from ..checking.limits import InvalidJointValueError, validate_q
+from ..checking.path_files import Trajectory, parse_fixed, path_format, read_path_file
 from .robot_options import robot_from_args
 
 
@@ -19,6 +21,13 @@ def cmd_check(args) -> int:
     robot = robot_from_args(args)
     path = read_path_file(robot, args.path, motor_units=args.motor_units, fixed=fixed)
     q = path.positions
+    if args.on_invalid == "raise":
+        try:
+            validate_q(robot, q)
+        except InvalidJointValueError as err:
+            raise ValueError(
+                invalid_state_message(args.path, path, err, fixed, motor_units=args.motor_units)
+            ) from None
     from ..learning.model_file import model_path
 
     shipped = robot.dh is not None and all(model_path(robot, p).is_file() for p in robot.pairs)
@@ -37,7 +46,7 @@ def cmd_check(args) -> int:
             on_invalid=args.on_invalid,
             progress=not args.no_progress,
         )
-    except ValueError as err:  # a state out of its limits: name the file too
+    except ValueError as err:  # name the file too
         raise ValueError(f"{args.path}: {err}") from None
     out = {
         "path": args.path,
@@ -66,10 +75,12 @@ def cmd_check(args) -> int:
     if args.json:
         print(json.dumps(out))
         return _exit_code(out, args, res)
-    when = _seconds(out["first_collision_time"])
+    first = ""
+    if out["first_collision"] is not None:
+        first = f" (first at {out['first_collision']}{_seconds(out['first_collision_time'])})"
     print(
-        f"{args.path}: {out['states']} states, {out['colliding_states']} colliding "
-        f"(first at {out['first_collision']}{when}); GJK calls {out['gjk_calls']}"
+        f"{args.path}: {out['states']} states, {out['colliding_states']} colliding{first}; "
+        f"GJK calls {out['gjk_calls']}"
     )
     if path.ignored_joints:
         print(f"  ignored (not joints of the robot): {list(path.ignored_joints)}")
@@ -80,6 +91,26 @@ def cmd_check(args) -> int:
             f"{_seconds(out['first_uncertified_time'], 'first from ')}"
         )
     return _exit_code(out, args, res)
+
+
+def invalid_state_message(
+    file, path: Trajectory, err: InvalidJointValueError, fixed, *, motor_units=False, hint=True
+) -> str:
+    """`FILE: state 2 (line 4): LF.lift = 0.9 m is outside its limits [0, 0.5] m; ...`:
+    `validate_q`'s refusal of a path file's states in the command line's terms: the
+    state's index and place in the file (or the `--fixed` item), the value in the
+    file's units, and, where `hint`, `--on-invalid collision`."""
+    (state,) = err.state
+    if err.joint in fixed:  # the same value in every state
+        return f"{file}: --fixed {err.joint}: {err.describe()}"
+    text = f"{file}: state {state} ({path.state_field(state)}): {err.describe()}"
+    if motor_units and math.isfinite(err.value):
+        written = err.value * 1000 if err.unit == "m" else math.degrees(err.value)
+        text += f" (the file's {written:.6g} {'mm' if err.unit == 'm' else 'degrees'})"
+    text += f"; {err.count} invalid state(s)"
+    if hint:
+        text += ". Pass --on-invalid collision to report such states as colliding instead"
+    return text
 
 
 def _seconds(t: float | None, before: str = "") -> str:

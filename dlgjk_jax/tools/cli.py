@@ -51,6 +51,16 @@ def non_negative(text: str) -> int:
     return _integer(text, 0)
 
 
+def port(text: str) -> int:
+    """An argparse type: a TCP port, 1 to 65535, or 0 for a free one the system picks."""
+    value = _integer(text, 0)
+    if value > viewer.MAX_PORT:
+        raise argparse.ArgumentTypeError(
+            f"{value} is not a port (0 to {viewer.MAX_PORT}; 0: a free one)"
+        )
+    return value
+
+
 def _float(text: str) -> float:
     try:
         return float(text)
@@ -272,7 +282,7 @@ def _add_view(sub, parents) -> None:
     view.add_argument("--demo", action="store_true", help="four_arm's 800-state demo path")
     view.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     view.add_argument(
-        "--port", type=non_negative, default=8080, help="port (default 8080; 0: a free one)"
+        "--port", type=port, default=8080, help="port, 1 to 65535 (default 8080; 0: a free one)"
     )
     view.add_argument(
         "--duration",
@@ -283,9 +293,28 @@ def _add_view(sub, parents) -> None:
     view.set_defaults(func=viewer.cmd_view)
 
 
+class _VersionAction(argparse.Action):
+    """`dlgjk --version`: the package version and which GJK kernel checks run on."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .. import __version__, backend_info
+
+        info = backend_info()
+        kernel = f"native (C++, {info['threads']} threads)" if info["threads"] else "pure JAX"
+        why = f"; {info['reason']}" if info["reason"] else ""
+        print(f"dlgjk_jax {__version__}; GJK kernel: {kernel}; JAX on {info['jax_backend']}{why}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `dlgjk` argument parser (one sub-command per job)."""
     parser = _Parser(prog="dlgjk", description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--version", action=_VersionAction, help="the version and the GJK kernel in use"
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     both = [robot_parser(), _output_options()]
     demo = sub.add_parser("demo", parents=both, help="check a planned 800-state path of four_arm")

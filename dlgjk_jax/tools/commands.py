@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import pathlib
+import shlex
 import time
 
 import numpy as np
@@ -90,8 +91,14 @@ def cmd_demo(args) -> int:
 
 
 def _bench_plan(args) -> int:
+    from ..planning import planner_names  # without OMPL: one line naming the extra
     from .bench_plan import bench_plan, format_plan
 
+    if args.planner not in planner_names():
+        raise ValueError(
+            f"--planner {args.planner}: not an ompl.geometric planner of this OMPL; it has "
+            f"{', '.join(planner_names())}"
+        )
     if args.robot == "four_arm" and not args.arms:  # the default: both example robots
         names = ["four_arm", "example:baxter"]
     else:
@@ -223,8 +230,9 @@ def cmd_figure(args) -> int:
 
 
 def cmd_robot(args) -> int:
-    """List a robot's collision links (URDF: every one, with chain, joint and arm)."""
-    from ..robots.link_survey import survey_links
+    """List a robot's collision links (URDF: every one, with chain, joint and arm; and
+    without `--arms`, arms suggested from the kinematic tree)."""
+    from ..robots.link_survey import suggest_arms, survey_links
 
     if args.file:
         if args.robot != "four_arm":
@@ -242,12 +250,16 @@ def cmd_robot(args) -> int:
             path = example_urdf(name)
             arms = arms or EXAMPLE_ROBOTS[name].arms
         rows = [r._asdict() for r in survey_links(path, arms)]
+        suggestion = None if arms else suggest_arms(path)
     else:
         robot = robot_from_args(args)
         rows = [_collider_row(robot, c) for c in robot.colliders]
-        path = robot.source
+        path, suggestion = robot.source, None
     if args.json:
-        print(json.dumps({"robot": str(path), "links": rows}, indent=2))
+        out = {"robot": str(path), "links": rows}
+        if suggestion is not None:
+            out["suggested_arms"] = suggestion.option()
+        print(json.dumps(out, indent=2))
         return 0
     kind = "collider(s)" if rows and rows[0]["geometry"] == ["hull"] else "collision link(s)"
     print(f"{path}: {len(rows)} {kind}")
@@ -265,7 +277,21 @@ def cmd_robot(args) -> int:
             f"  NONE<ARM: {len(left_out)} collision link(s) that move with an arm and that "
             f"no arm claims: not checked"
         )
+    if suggestion is not None:
+        print(_arms_hint(args.robot, suggestion))
     return 0
+
+
+def _arms_hint(robot: str, suggestion) -> str:
+    """`dlgjk robot`'s line for a URDF given without `--arms`."""
+    head = "  no --arms: no link is in an arm, so no pair would be checked."
+    if suggestion.branch is None:
+        return f"{head} The tree does not branch into moving subtrees: give --arms NAME=PATTERN,..."
+    return (
+        f"{head} The tree branches at {suggestion.branch!r} into "
+        f"{', '.join(suggestion.roots)}; try: dlgjk robot {shlex.quote(str(robot))} "
+        f"--arms {shlex.quote(suggestion.option())}"
+    )
 
 
 def _collider_row(robot, collider) -> dict:

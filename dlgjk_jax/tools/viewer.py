@@ -32,7 +32,7 @@ import numpy as np
 from ..batching import padded_chunks
 from ..checking.colliders import pair_tables, posed_colliders, used_colliders
 from ..checking.exact import certified_free, exact_check
-from ..checking.limits import robot_home, validate_q, within_limits
+from ..checking.limits import InvalidJointValueError, robot_home, validate_q, within_limits
 from ..compilation_cache import persistent_kernel
 from ..geometry.gjk_distance import gjk
 from ..robots.kinematics import robot_centre
@@ -55,6 +55,8 @@ CAMERA_DIRECTION = np.array([1.0, -0.45, 0.4])
 AMBIENT_LIGHT = 0.8
 """Intensity of the ambient light added to viser's default lights."""
 VIEW_EXTRA = "pip install -e '.[view]'"
+MAX_PORT = 65535
+"""The largest TCP port (`--port`: 0 to this; 0 lets the system pick a free one)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -238,10 +240,21 @@ def hull_faces(points: np.ndarray) -> np.ndarray:
 
 def path_states(robot: Robot, path, fixed=None) -> tuple[np.ndarray, np.ndarray | None]:
     """(q (T, n_joints) SI, times (T,) seconds or None) of a path file (CSV or a ROS
-    trajectory), read as `dlgjk check` reads it; `fixed`: `--fixed NAME=VALUE` items."""
-    from ..checking.path_files import parse_fixed, read_path_file
+    trajectory), read as `dlgjk check` reads it; `fixed`: `--fixed NAME=VALUE` items.
 
-    traj = read_path_file(robot, path, fixed=parse_fixed(fixed, path))
+    Raises:
+      ValueError: what `read_path_file` raises, or a NaN, infinite or out-of-limit
+        value, named as `dlgjk check` names it (state, line or field, joint, limits).
+    """
+    from ..checking.path_files import parse_fixed, read_path_file
+    from .check_command import invalid_state_message
+
+    fixed = parse_fixed(fixed, path)
+    traj = read_path_file(robot, path, fixed=fixed)
+    try:
+        validate_q(robot, traj.positions)
+    except InvalidJointValueError as err:  # dlgjk view has no --on-invalid
+        raise ValueError(invalid_state_message(path, traj, err, fixed, hint=False)) from None
     return traj.positions, traj.time_from_start
 
 
@@ -361,11 +374,41 @@ def import_viser():
         raise ImportError(f"dlgjk view needs viser: {VIEW_EXTRA}") from None
 
 
+def check_address(host: str, port: int) -> None:
+    """Refuse, in one line, an address viser would wait on for ever: a host that does not
+    resolve or is not this machine's, a port that cannot be bound for another reason
+    than being taken (viser takes the next free one then, up to the last port).
+
+    Raises:
+      ValueError: naming `--host` / `--port`.
+    """
+    import errno
+    import socket
+
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(
+            host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE
+        )[0]
+    except (OSError, UnicodeError) as err:
+        raise ValueError(f"--host {host}: not an address to listen on ({err})") from None
+    with socket.socket(family, kind, proto) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(address)
+        except OSError as err:
+            if err.errno == errno.EADDRINUSE and 0 < port < MAX_PORT:
+                return  # taken: viser serves on the next free port
+            raise ValueError(
+                f"--host {host} --port {port}: cannot listen there ({err.strerror})"
+            ) from None
+
+
 def cmd_view(args) -> int:
     """Serve the 3D view of a path (or the robot's home) until Ctrl-C or `--duration`."""
     from .robot_options import robot_from_args
 
     import_viser()
+    check_address(args.host, args.port)
     if args.path and args.demo:
         raise ValueError("give a PATH or --demo, not both")
     robot = robot_from_args(args)
