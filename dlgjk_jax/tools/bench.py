@@ -87,9 +87,11 @@ def bench_gjk(
     t_gjk = _best_of(lambda: staged(a32, b32), 3)
     gjk_rate = len(pa) / t_gjk
 
+    native = _native_rates(robot, poses, out)
     result = {
         "robot": robot.name,
         "pair": "-".join(pair),
+        "kernel": exact.backend_info()["kernel"],
         "device": str(jax.devices()[0]),
         "n_devices": jax.device_count(),
         "gjk_queries": len(pa),
@@ -100,7 +102,14 @@ def bench_gjk(
     }
     # the profile's unit: one GJK iteration of one query (support points, sub-algorithm)
     result["gjk_ns_per_query_iteration"] = 1e9 / (gjk_rate * result["gjk_mean_iterations"])
+    result.update(native)
     shapes = _coal_shapes(robot)
+    model_rate = _coal_model_rate(robot, poses[:coal_queries], len(robot.collider_pairs(*pair)))
+    if model_rate is not None:
+        result["coal_model_queries_per_s"] = model_rate
+        for key in ("native", "native_check"):
+            if f"{key}_queries_per_s" in result:
+                result[f"{key}_over_coal_model"] = result[f"{key}_queries_per_s"] / model_rate
     if shapes is not None:
         coal = shapes[0]
         req = coal.DistanceRequest()
@@ -152,6 +161,66 @@ def bench_gjk(
     return result
 
 
+def _native_rates(robot: Robot, poses, reference) -> dict:
+    """Queries/s of the native kernel (`posed_gjk`, distance and check mode) on the
+    `_posed_pairs` queries, with their verdict differences from `reference` (the
+    pure-JAX `gjk` on the same queries); {} where the native kernel is not built."""
+    from ..geometry.posed import native_available, posed_gjk
+
+    if not native_available():
+        return {}
+    table = jnp.asarray(colliders.collider_tables(robot)["points"], jnp.float32)
+    ends = []
+    for side in ((0, 1), (2, 3)):
+        col = np.array([p[side[0]] for p in poses], np.int32)
+        frame = np.array([p[side[1]] for p in poses])
+        ends += [col, frame[:, :3, :3].astype(np.float32), frame[:, :3, 3].astype(np.float32)]
+    ends = [jnp.asarray(x) for x in ends]
+    tol = exact.free_tolerance(jnp.float32)
+    out = {}
+    for key, options in (("native", {}), ("native_check", {"free_tolerance": tol})):
+        kernel = jax.jit(lambda *a, o=options: posed_gjk(table, *a, backend="native", **o))
+        res = kernel(*ends)
+        jax.block_until_ready(res)
+        out[f"{key}_queries_per_s"] = len(poses) / _best_of(lambda k=kernel: k(*ends), 3)
+        free = np.asarray(exact.certified_free(res.converged, res.lower_bound, jnp.float32))
+        want = np.asarray(
+            exact.certified_free(reference.converged, reference.distance_lower_bound, jnp.float32)
+        )
+        out[f"{key}_verdict_differences"] = int(np.sum(free != want))
+    return out
+
+
+def _coal_model_rate(robot: Robot, poses, per_state: int) -> float | None:
+    """coal queries/s as Pinocchio users run them: the collider hulls in one
+    `GeometryModel` with every collider pair of the benchmarked arm pair, placed at
+    each state (`oMg`) and measured by one `computeDistances` (coal's C++ loop over
+    the pairs) per state; None without Pinocchio."""
+    try:
+        import pinocchio as pin
+    except ImportError:
+        return None
+    shapes = _coal_shapes(robot)
+    geometry = pin.GeometryModel()
+    for k, hull in enumerate(shapes[1]):
+        geometry.addGeometryObject(pin.GeometryObject(f"c{k}", 0, 0, pin.SE3.Identity(), hull))
+    for i, j in {(i, j) for i, _, j, _ in poses}:
+        geometry.addCollisionPair(pin.CollisionPair(int(i), int(j)))
+    data = pin.GeometryData(geometry)
+    states = [poses[s : s + per_state] for s in range(0, len(poses), per_state)]
+    placements = [  # per state: the pose of every collider it holds
+        [(int(i), pin.SE3(ti[:3, :3], ti[:3, 3])) for i, ti, _, _ in chunk]
+        + [(int(j), pin.SE3(tj[:3, :3], tj[:3, 3])) for _, _, j, tj in chunk]
+        for chunk in states
+    ]
+    start = time.perf_counter()
+    for placed in placements:
+        for k, placement in placed:
+            data.oMg[k] = placement
+        pin.computeDistances(geometry, data)
+    return len(poses) / (time.perf_counter() - start)
+
+
 def _cold_compile_seconds(lowered) -> float:
     """Seconds to compile `lowered` with the persistent compilation cache bypassed (a
     cold compile, whatever the cache holds; JAX decides once per process whether the
@@ -177,6 +246,33 @@ def format_gjk(res: dict) -> str:
         ("GJK iterations per query, mean", f"{res['gjk_mean_iterations']:.2f}"),
         ("gjk_batch ns per query-iteration", f"{res['gjk_ns_per_query_iteration']:,.0f}"),
     ]
+    if "native_queries_per_s" in res:
+        rows += [
+            ("GJK queries/s, native kernel", f"{res['native_queries_per_s']:,.0f}"),
+            (
+                "GJK queries/s, native kernel, check mode",
+                f"{res['native_check_queries_per_s']:,.0f}",
+            ),
+            (
+                "native verdicts differing from gjk (distance, check)",
+                f"{res['native_verdict_differences']}, {res['native_check_verdict_differences']}",
+            ),
+        ]
+    if "coal_model_queries_per_s" in res:
+        rows += [
+            (
+                "coal queries/s, Pinocchio computeDistances",
+                f"{res['coal_model_queries_per_s']:,.0f}",
+            ),
+        ]
+        if "native_over_coal_model" in res:
+            rows += [
+                ("ratio native / coal (computeDistances)", f"{res['native_over_coal_model']:.2f}x"),
+                (
+                    "ratio native check / coal (computeDistances)",
+                    f"{res['native_check_over_coal_model']:.2f}x",
+                ),
+            ]
     if "coal_queries_per_s" in res:
         rows += [
             ("coal.distance queries/s (Python loop)", f"{res['coal_queries_per_s']:,.0f}"),
@@ -196,7 +292,10 @@ def format_gjk(res: dict) -> str:
             ("ratio exact_check / coal (whole arm pair)", f"{res['exact_check_over_coal']:.2f}x"),
         ]
     width = max(len(r[0]) for r in rows)
-    head = f"dlgjk bench gjk -- robot {res['robot']}, {res['device']} x{res['n_devices']}"
+    head = (
+        f"dlgjk bench gjk -- robot {res['robot']}, {res['device']} x{res['n_devices']}, "
+        f"exact_check kernel: {res['kernel']}"
+    )
     return "\n".join([head] + [f"  {k:<{width}}  {v:>12}" for k, v in rows])
 
 

@@ -124,10 +124,10 @@ def _scene_kernel(q, *, robot):
     rows = jnp.arange(t)[:, None]
     back = jnp.asarray(robot_centre(robot), q.dtype)  # posed relative to it: back to T0
     return (
-        vertices + back,
+        vertices + back[None, None, None],
         nearest,
-        res.point_a[rows, nearest] + back,
-        res.point_b[rows, nearest] + back,
+        res.point_a[rows, nearest] + back[None, None],
+        res.point_b[rows, nearest] + back[None, None],
         res.distance[rows, nearest],
         collide,
     )
