@@ -142,7 +142,12 @@ def bench_gjk(
     part = jnp.asarray(qs[:chunk])
     tables = exact._chunk_tables(robot, pairs)
     lowered = exact._check_chunk.lower(
-        part, *tables, robot=robot, iterations=DEFAULT_ITERATIONS, block=chunk // 8
+        part,
+        *tables,
+        robot=robot,
+        iterations=DEFAULT_ITERATIONS,
+        block=chunk // 8,
+        backend=exact.kernel_backend(),
     )
     compile_s = _cold_compile_seconds(lowered)
     exact.exact_check(robot, qs[:chunk], pairs=pairs)  # warm the cache
