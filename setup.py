@@ -3,7 +3,8 @@
 Everything else (metadata, dependencies, packages) is in pyproject.toml; setuptools
 reads this file's `ext_modules` alongside it. The extension
 `dlgjk_jax.geometry._gjk_native` is a C++17 library of XLA FFI handlers
-(dlgjk_jax/geometry/native/gjk_posed.cc) built against the vendored XLA FFI headers
+(dlgjk_jax/geometry/native/gjk_posed.cc, and pair_bounds.cc for
+`dlgjk_jax.geometry.pair_bounds`) built against the vendored XLA FFI headers
 (dlgjk_jax/geometry/native/include), so the build needs a C++17 compiler but no
 jaxlib. It is optional: without a working compiler, `pip install` prints a one-line
 notice and succeeds, and `posed_gjk` runs its pure-JAX kernel
@@ -65,8 +66,9 @@ setup(
     ext_modules=[
         Extension(
             "dlgjk_jax.geometry._gjk_native",
-            sources=[f"{NATIVE}/gjk_posed.cc"],
+            sources=[f"{NATIVE}/gjk_posed.cc", f"{NATIVE}/pair_bounds.cc"],
             depends=[
+                f"{NATIVE}/ffi_batch.h",
                 f"{NATIVE}/gjk_math.h",
                 f"{NATIVE}/include/xla/ffi/api/api.h",
                 f"{NATIVE}/include/xla/ffi/api/c_api.h",

@@ -21,14 +21,16 @@ import dlgjk_jax
 from dlgjk_jax.checking.colliders import (
     collider_poses,
     collider_tables,
+    pair_bounds,
     pair_tables,
     used_colliders,
 )
 from dlgjk_jax.checking.exact import certified_free, free_tolerance
 from dlgjk_jax.geometry import gjk_distance
+from dlgjk_jax.geometry import pair_bounds as bounds_mod
 from dlgjk_jax.geometry import posed as posed_mod
 from dlgjk_jax.geometry.posed import posed_gjk
-from dlgjk_jax.testing import coal_hull
+from dlgjk_jax.testing import coal_distance, coal_hull
 
 coal = pytest.importorskip("coal")
 
@@ -408,3 +410,203 @@ def test_pure_jax_fallback_when_native_is_off():
     assert available == "False" and float(distance) == pytest.approx(np.sqrt(3.0))
     assert "DLGJK_NATIVE=0" in reason and "pure-JAX" in reason
     assert out[1].startswith("refused: backend='native'")
+
+
+def robot_pose_tables(dtype, n_states, seed):
+    """(table, col_a, rot, trans, col_b, pose_a, pose_b): `robot_queries`' queries with
+    the poses as one (n_states * C,) table of every collider's pose at every state,
+    indexed by state * C + collider (the form `exact._posed_round` passes)."""
+    robot = dlgjk_jax.load_robot("four_arm")
+    rng = np.random.default_rng(seed)
+    lower, upper = robot.sample_range
+    q = rng.uniform(lower, upper, (n_states, robot.n_joints)).astype(dtype)
+    rot, trans = jax.vmap(lambda x: collider_poses(robot, x))(jnp.asarray(q))
+    n_col = rot.shape[1]
+    rot, trans = np.asarray(rot).reshape(-1, 3, 3), np.asarray(trans).reshape(-1, 3)
+    col_a, col_b, _, _ = pair_tables(robot, robot.pairs)
+    used = np.asarray(used_colliders(robot, robot.pairs))
+    col_a, col_b = used[col_a], used[col_b]
+    k = len(col_a)
+    s, p = np.repeat(np.arange(n_states), k), np.tile(np.arange(k), n_states)
+    ca, cb = col_a[p].astype(np.int32), col_b[p].astype(np.int32)
+    pa, pb = (s * n_col + ca).astype(np.int32), (s * n_col + cb).astype(np.int32)
+    table = collider_tables(robot)["points"].astype(dtype)
+    return table, ca, rot, trans, cb, pa, pb
+
+
+@needs_native
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_pose_indices_match_the_gathered_form(dtype):
+    table, ca, rot, trans, cb, pa, pb = robot_pose_tables(dtype, n_states=60, seed=12)
+    need = np.random.default_rng(13).uniform(size=len(ca)) < 0.8
+    gathered = (table, ca, rot[pa], trans[pa], cb, rot[pb], trans[pb], need)
+    indexed = (table, ca, rot, trans, cb, rot, trans, need, pa, pb)
+    for backend in ("native", "jax"):
+        a, b = run(backend, *gathered), run(backend, *indexed)
+        for name in a._fields:
+            np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+    assert_agree(run("native", *indexed), run("jax", *indexed), dtype, need)
+    # only one side indexed; the other one pose per query
+    one_side = run("native", table, ca, rot, trans, cb, rot[pb], trans[pb], need, pa)
+    np.testing.assert_array_equal(one_side.distance, run("native", *gathered).distance)
+
+
+@needs_native
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_pose_index_out_of_range(dtype):
+    table, ca, rot, trans, cb, pa, pb = robot_pose_tables(dtype, n_states=2, seed=14)
+    n_poses = len(rot)
+    pa, pb = pa.copy(), pb.copy()
+    pa[3], pb[5], pa[7] = n_poses, -1, n_poses + 100
+    with pytest.raises(ValueError, match="pose_a holds pose index"):
+        posed_gjk(table, ca, rot, trans, cb, rot, trans, None, pa, np.zeros_like(pb))
+    with pytest.raises(ValueError, match="pose_b holds pose index -1"):
+        posed_gjk(table, ca, rot, trans, cb, rot, trans, None, np.zeros_like(pa), pb)
+    with pytest.raises(ValueError, match="rot_a"):
+        posed_gjk(table, ca, rot[:, :2], trans, cb, rot, trans, None, pa % 3, pb % 3)
+    with pytest.raises(ValueError, match="trans_b"):
+        posed_gjk(table, ca, rot, trans, cb, rot, trans[:-1], None, pa % 3, pb % 3)
+    with pytest.raises(ValueError, match="pose_a"):
+        posed_gjk(table, ca, rot, trans, cb, rot, trans, None, pa[:-1] % 3, pb % 3)
+    with pytest.raises(ValueError, match="pose_b"):
+        posed_gjk(table, ca, rot, trans, cb, rot, trans, None, pa % 3, (pb % 3) * 1.0)
+    need = np.ones(len(ca), bool)
+    bad = np.zeros(len(ca), bool)
+    bad[[3, 5, 7]] = True
+    for backend in ("native", "jax"):
+        res = run(backend, table, ca, rot, trans, cb, rot, trans, need, pa, pb)
+        assert np.isnan(res.distance[bad]).all(), backend
+        assert (res.lower_bound[bad] == 0).all() and not res.converged[bad].any(), backend
+        assert (res.iterations[bad] == 0).all() and (res.lam[bad] == 0).all(), backend
+        assert np.isfinite(res.distance[~bad]).all(), backend
+    # an empty pose table: every query uncertain
+    for backend in ("native", "jax"):
+        res = run(backend, table, ca[:4], rot[:0], trans[:0], cb[:4], rot, trans,
+                  need[:4], pa[:4] % 2, pb[:4])  # fmt: skip
+        assert np.isnan(res.distance).all() and not res.converged.any(), backend
+
+
+@needs_native
+def test_pose_indices_under_vmap():
+    dtype = np.float32
+    batch = 3
+    parts = [robot_pose_tables(dtype, n_states=4, seed=15 + i) for i in range(batch)]
+    table, ca, _, _, cb, pa, pb = parts[0]
+    rots = np.stack([p[2] for p in parts])
+    transes = np.stack([p[3] for p in parts])
+    perm = np.random.default_rng(16).permutation(len(pa)).astype(np.int32)
+    pas = np.stack([pa, pa[perm], pa])
+    for shared_index in (False, True):
+
+        def fn(r, t, a, b=pb):
+            return posed_gjk(table, ca, r, t, cb, r, t, None, a, b, backend="native")
+
+        if shared_index:
+            out = jax.jit(jax.vmap(lambda r, t: fn(r, t, pa)))(rots, transes)
+        else:
+            out = jax.jit(jax.vmap(fn))(rots, transes, pas)
+        out = jax.tree.map(np.asarray, out)
+        for i in range(batch):
+            a = pa if shared_index else pas[i]
+            one = run("native", table, ca, rots[i], transes[i], cb, rots[i], transes[i],
+                      None, a, pb)  # fmt: skip
+            for name in one._fields:
+                np.testing.assert_array_equal(getattr(out, name)[i], getattr(one, name))
+
+
+@needs_native
+def test_pose_indices_gradients_match_the_gathered_form():
+    dtype = np.float64
+    table, ca, rot, trans, cb, pa, pb = robot_pose_tables(dtype, n_states=3, seed=17)
+
+    def indexed(rot, trans, backend):
+        res = posed_gjk(table, ca, rot, trans, cb, rot, trans, None, pa, pb, backend=backend)
+        return jnp.sum(jnp.where(jnp.isfinite(res.distance), res.distance, 0.0))
+
+    def gathered(rot, trans, backend):
+        res = posed_gjk(table, ca, rot[pa], trans[pa], cb, rot[pb], trans[pb], backend=backend)
+        return jnp.sum(jnp.where(jnp.isfinite(res.distance), res.distance, 0.0))
+
+    for backend in ("native", "jax"):
+        g_i = jax.jit(jax.grad(indexed, (0, 1)), static_argnums=2)(rot, trans, backend)
+        g_g = jax.jit(jax.grad(gathered, (0, 1)), static_argnums=2)(rot, trans, backend)
+        for a, b in zip(g_i, g_g, strict=True):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-9, atol=1e-12)
+            assert np.abs(np.asarray(a)).max() > 0
+
+
+def robot_bounds(robot_name, dtype, n_states, seed):
+    """The poses and pair tables of `exact._check_chunk`'s broadphase: (robot, rot
+    (n, C, 3, 3), trans (n, C, 3), col_a, col_b (K,) int32 into all the colliders)."""
+    robot = dlgjk_jax.load_robot(robot_name)
+    lower, upper = robot.sample_range
+    q = np.random.default_rng(seed).uniform(lower, upper, (n_states, robot.n_joints))
+    rot, trans = jax.vmap(lambda x: collider_poses(robot, x))(jnp.asarray(q.astype(dtype)))
+    col_a, col_b, _, _ = pair_tables(robot, robot.pairs)
+    used = np.asarray(used_colliders(robot, robot.pairs))
+    return robot, np.asarray(rot), np.asarray(trans), used[col_a], used[col_b]
+
+
+def run_bounds(robot, rot, trans, col_a, col_b, backend):
+    every = tuple(range(len(robot.colliders)))
+    fn = jax.jit(jax.vmap(lambda r, t: pair_bounds(robot, every, r, t, col_a, col_b, backend)))
+    return jax.tree.map(np.asarray, fn(rot, trans))
+
+
+@needs_native
+@pytest.mark.parametrize("dtype", DTYPES)
+@pytest.mark.parametrize("robot_name", ["example:baxter", "four_arm"])
+def test_native_pair_bounds_match_the_reference_and_are_below_coal(robot_name, dtype):
+    robot, rot, trans, col_a, col_b = robot_bounds(robot_name, dtype, n_states=12, seed=18)
+    (lo_n, up_n), (lo_r, up_r) = (
+        run_bounds(robot, rot, trans, col_a, col_b, b) for b in ("native", "jax")
+    )
+    # to rounding: a few eps of the scene's scale (the poses' coordinates and radii)
+    scale = np.abs(trans).max() + collider_tables(robot)["radius"].max() + 1.0
+    tol = 64 * np.finfo(dtype).eps * scale
+    assert np.isfinite(lo_n).all() and np.isfinite(up_n).all()
+    assert np.abs(lo_n - lo_r).max() <= tol and np.abs(up_n - up_r).max() <= tol
+    assert (lo_n < up_n).all()
+    # certified: below coal's float64 distance of the hulls at the same (rounded) poses
+    points = collider_tables(robot)["points"]
+    sizes = [len(c.points) for c in robot.colliders]
+    for s in range(len(rot)):
+        r64, t64 = rot[s].astype(np.float64), trans[s].astype(np.float64)
+        hulls = [coal_hull(points[c, : sizes[c]] @ r64[c].T + t64[c]) for c in range(len(sizes))]
+        true = np.array(
+            [coal_distance(hulls[a], hulls[b]) for a, b in zip(col_a, col_b, strict=True)]
+        )
+        assert (lo_n[s] <= np.maximum(true, 0.0)).all(), (s, np.max(lo_n[s] - true))
+        assert (lo_r[s] <= np.maximum(true, 0.0)).all()
+    assert (lo_n > 0).mean() > 0.3  # and not vacuous
+
+
+@needs_native
+def test_native_pair_bounds_bad_indices_and_batches():
+    robot, rot, trans, col_a, col_b = robot_bounds("four_arm", np.float32, n_states=3, seed=19)
+    tables = collider_tables(robot)
+    statics = [
+        tables[k].astype(np.float32) for k in ("center", "radius", "segment", "capsule_radius")
+    ]
+    n_col = len(robot.colliders)
+    with pytest.raises(ValueError, match="col_b"):
+        bounds_mod.pair_bounds(*statics, rot[0], trans[0], col_a, col_b + n_col)
+    with pytest.raises(ValueError, match="segment"):
+        bounds_mod.pair_bounds(*statics[:2], statics[2][:, :1], statics[3], rot[0], trans[0],
+                               col_a, col_b)  # fmt: skip
+    bad_a = col_a.copy()
+    bad_a[[1, 4]] = [n_col, -3]
+    for backend in ("native", "jax"):
+        fn = jax.jit(lambda r, t, a, b=backend: bounds_mod.pair_bounds(
+            *statics, r, t, a, col_b, backend=b))  # fmt: skip
+        lo, up = (np.asarray(x) for x in fn(rot[0], trans[0], bad_a))
+        assert np.isnan(lo[[1, 4]]).all() and np.isnan(up[[1, 4]]).all(), backend
+        assert np.isfinite(np.delete(lo, [1, 4])).all(), backend
+        # nested vmap (states x a second axis) equals one call per state
+        two = jax.jit(jax.vmap(jax.vmap(fn, (0, 0, None)), (None, None, 0)))
+        lo2, up2 = (np.asarray(x) for x in two(rot, trans, np.stack([col_a, bad_a])))
+        for s in range(len(rot)):
+            for i, a in enumerate((col_a, bad_a)):
+                ref = [np.asarray(x) for x in fn(rot[s], trans[s], a)]
+                np.testing.assert_array_equal(lo2[i, s], ref[0])
+                np.testing.assert_array_equal(up2[i, s], ref[1])

@@ -11,7 +11,10 @@ import sys
 import pytest
 
 ROOT = pathlib.Path(__file__).parent.parent
-SUBSET = "robot_pairs or degenerate or non_finite or malformed or thread_count or check_mode"
+SUBSET = (
+    "robot_pairs or degenerate or non_finite or malformed or thread_count or check_mode"
+    " or pose_ind or pair_bounds"
+)
 
 
 @pytest.mark.slow

@@ -1,12 +1,12 @@
 """Run the native kernel's tests with the kernel built under AddressSanitizer and UBSan.
 
-Builds `dlgjk_jax/geometry/native/gjk_posed.cc` with the flags of setup.py plus
-`-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer
--O1` (the sanitizers' usual optimisation level: a faster build) into a temporary
-folder, then runs `pytest tests/test_native_gjk.py` in a child process that loads that
-library in place of the installed `_gjk_native` (the sanitizer runtimes preloaded, as
-a Python host that was not built with them needs). Any sanitizer report fails the run:
-ASan aborts on its first error, UBSan is made fatal.
+Builds `dlgjk_jax/geometry/native/gjk_posed.cc` and `pair_bounds.cc` with the flags of
+setup.py plus `-fsanitize=address,undefined -fno-sanitize-recover=undefined
+-fno-omit-frame-pointer -O1` (the sanitizers' usual optimisation level: a faster build)
+into a temporary folder, then runs `pytest tests/test_native_gjk.py` in a child process
+that loads that library in place of the installed `_gjk_native` (the sanitizer runtimes
+preloaded, as a Python host that was not built with them needs). Any sanitizer report
+fails the run: ASan aborts on its first error, UBSan is made fatal.
 
     .venv/bin/python tools/sanitize_native.py [-k EXPR] [--json]
 
@@ -64,6 +64,7 @@ def build(out: pathlib.Path) -> pathlib.Path:
         str(NATIVE / "include"),
         f"-I{include}",
         str(NATIVE / "gjk_posed.cc"),
+        str(NATIVE / "pair_bounds.cc"),
         "-o",
         str(lib),
     ]

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..geometry.capsule import fit_capsule
-from ..geometry.capsule import lower_bound as capsule_lower_bound
+from ..geometry.pair_bounds import pair_bounds as bounds_of_pairs
 from ..geometry.posed import pose_points
 from ..robots.kinematics import link_frames, robot_centre
 from ..robots.types import Robot
@@ -164,29 +164,30 @@ def pose_bounds(robot, pairs, q):
     return (rot, trans) + pair_bounds(robot, used, rot, trans, col_a, col_b)
 
 
-def pair_bounds(robot, colliders, rot, trans, col_a, col_b):
+def pair_bounds(robot, colliders, rot, trans, col_a, col_b, backend="jax"):
     """(lower, upper), each (K,): bounds on the distances of collider pairs of one
     state, metres: the larger of the sphere and capsule lower bounds, the centre
-    distance above.
+    distance above (`geometry.pair_bounds`, from the static tables of `colliders`).
 
     Args:
       robot: the robot (static).
       colliders: static collider indices that `rot`, `trans`, `col_a`, `col_b` refer to.
       rot, trans: (n_sel, 3, 3) and (n_sel, 3) poses of those colliders.
       col_a, col_b: (K,) int, positions in `colliders` (may be traced).
+      backend: "jax" (the reference, default), "native" or None, as
+        `geometry.pair_bounds.pair_bounds`.
     """
     used = list(colliders)
     tables = collider_tables(robot)
     dtype = trans.dtype
-    center = jnp.asarray(tables["center"][used], dtype)
-    centers = pose_points(center[:, None], rot, trans)[:, 0]
-    upper = jnp.linalg.norm(centers[col_a] - centers[col_b], axis=-1)
-    radius = jnp.asarray(tables["radius"][used], dtype)
-    sphere = upper - radius[col_a] - radius[col_b]
-    segment = pose_points(jnp.asarray(tables["segment"][used], dtype), rot, trans)
-    cap_radius = jnp.asarray(tables["capsule_radius"][used], dtype)
-    scale = jnp.max(jnp.abs(centers)) + jnp.max(radius)
-    capsule = jax.vmap(capsule_lower_bound, in_axes=(0, 0, 0, 0, None))(
-        segment[col_a], cap_radius[col_a], segment[col_b], cap_radius[col_b], scale
+    return bounds_of_pairs(
+        jnp.asarray(tables["center"][used], dtype),
+        jnp.asarray(tables["radius"][used], dtype),
+        jnp.asarray(tables["segment"][used], dtype),
+        jnp.asarray(tables["capsule_radius"][used], dtype),
+        rot,
+        trans,
+        col_a,
+        col_b,
+        backend=backend,
     )
-    return jnp.maximum(sphere, capsule), upper

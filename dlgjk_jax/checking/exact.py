@@ -228,6 +228,8 @@ def backend_info() -> dict:
 def _posed_round(local, rot, trans, col_a, col_b, need, iterations):
     """The native round: GJK on the (n * k,) flat (state, collider pair) queries where
     `need`, support points in each collider's own frame (`posed_gjk`), one custom call.
+    The kernel reads the poses by index (`pose_a`, `pose_b`) from the (n * C,) table of
+    every collider's pose at every state: nothing is gathered per query.
 
     Args:
       local: (C, V, 3) every collider's link-frame vertices, metres.
@@ -239,12 +241,17 @@ def _posed_round(local, rot, trans, col_a, col_b, need, iterations):
     Returns:
       (distance, lower_bound, converged), each (n * k,), as `_compacted_gjk`.
     """
-    n, k = rot.shape[0], col_a.shape[0]
-    ends = [
-        (jnp.tile(col, n), rot[:, col].reshape(n * k, 3, 3), trans[:, col].reshape(n * k, 3))
-        for col in (col_a, col_b)
-    ]
-    res = posed_gjk(local, *ends[0], *ends[1], need, iterations=iterations, backend="native")
+    n, n_col, k = rot.shape[0], rot.shape[1], col_a.shape[0]
+    rot, trans = rot.reshape(n * n_col, 3, 3), trans.reshape(n * n_col, 3)
+    state = (jnp.arange(n, dtype=jnp.int32) * n_col)[:, None]
+    ends = []
+    for col in (col_a, col_b):
+        col = col.astype(jnp.int32)
+        ends.append((jnp.tile(col, n), rot, trans, (state + col[None]).reshape(n * k)))
+    (ca, ra, ta, pa), (cb, rb, tb, pb) = ends
+    res = posed_gjk(
+        local, ca, ra, ta, cb, rb, tb, need, pa, pb, iterations=iterations, backend="native"
+    )
     return res.distance, res.lower_bound, res.converged
 
 
@@ -262,7 +269,8 @@ def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, ba
     one loop over the same compacted GJK, so its program is compiled once. With
     `backend="native"` each round is one call of the native kernel over the round's
     queries (`_posed_round`), which skips the others itself: no compaction, no posed
-    vertex arrays.
+    vertex arrays. The sphere and capsule bounds then come from the native kernel of
+    `geometry.pair_bounds` too (the same maths, to rounding).
 
     The arm pairs come as traced tables (`_chunk_tables`: (K,) collider indices
     `col_a`, `col_b` into all the robot's colliders, (K,) arm-pair `owner`, and the
@@ -274,7 +282,7 @@ def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, ba
 
     def poses_and_bounds(x):
         rot, trans = collider_poses(robot, x, everything)
-        return (rot, trans) + pair_bounds(robot, everything, rot, trans, col_a, col_b)
+        return (rot, trans) + pair_bounds(robot, everything, rot, trans, col_a, col_b, backend)
 
     rot, trans, bound_lower, _ = jax.vmap(poses_and_bounds)(q)
     local = jnp.asarray(collider_tables(robot)["points"], dtype)

@@ -1,7 +1,9 @@
 """GJK distances between posed colliders, M queries at once, with a native CPU lowering.
 
-Query m is `gjk(pose_points(table[col_a[m]], rot_a[m], trans_a[m]),
-pose_points(table[col_b[m]], rot_b[m], trans_b[m]))` of `gjk_distance.py` (Gilbert,
+Query m is `gjk(pose_points(table[col_a[m]], rot_a[pose_a[m]], trans_a[pose_a[m]]),
+pose_points(table[col_b[m]], rot_b[pose_b[m]], trans_b[pose_b[m]]))` of `gjk_distance.py`
+(pose_a = pose_b = arange(M) by default: one pose per query; given, they index tables of
+poses, so M queries at n states read n * C poses, not 2 M gathered ones) (Gilbert,
 Johnson, Keerthi 1988; the sub-algorithm of Montanari et al. 2017): the same
 recentring (`centre`), default tolerance, sub-algorithm, stopping rules, certified
 lower bound and `finish` rules, for the queries where `need` holds. The others are
@@ -52,15 +54,22 @@ import numpy as np
 from . import gjk_distance
 from .gjk_distance import DEFAULT_ITERATIONS
 
-KERNEL_VERSION = 2
+KERNEL_VERSION = 4
 """The FFI signature this module calls; the extension's own KERNEL_VERSION must match."""
 _TARGETS = {
     np.dtype(np.float32): ("dlgjk_posed_gjk_f32", "DlgjkPosedGjkF32"),
     np.dtype(np.float64): ("dlgjk_posed_gjk_f64", "DlgjkPosedGjkF64"),
 }
+PAIR_BOUNDS_TARGETS = {
+    np.dtype(np.float32): ("dlgjk_pair_bounds_f32", "DlgjkPairBoundsF32"),
+    np.dtype(np.float64): ("dlgjk_pair_bounds_f64", "DlgjkPairBoundsF64"),
+}
+"""The handlers of `pair_bounds.py`, in the same extension (registered here, with ours)."""
 BACKENDS = (None, "native", "jax")
-NATIVE_TARGETS = tuple(target for target, _ in _TARGETS.values())
-"""The custom-call targets of the native kernel (what `jax.export` must be told of)."""
+NATIVE_TARGETS = tuple(
+    t for targets in (_TARGETS, PAIR_BOUNDS_TARGETS) for t, _ in targets.values()
+)
+"""The custom-call targets of the native kernels (what `jax.export` must be told of)."""
 
 
 class PosedGJKResult(NamedTuple):
@@ -113,7 +122,7 @@ def _register() -> str | None:
             "kernel; reinstall (pip install -e .) to rebuild it"
         )
     lib = ctypes.CDLL(_gjk_native.__file__)
-    for target, symbol in _TARGETS.values():
+    for target, symbol in (*_TARGETS.values(), *PAIR_BOUNDS_TARGETS.values()):
         capsule = jax.ffi.pycapsule(getattr(lib, symbol))
         jax.ffi.register_ffi_target(target, capsule, platform="cpu")
     return None
@@ -138,6 +147,8 @@ def posed_gjk(
     rot_b,
     trans_b,
     need=None,
+    pose_a=None,
+    pose_b=None,
     *,
     iterations: int = DEFAULT_ITERATIONS,
     free_tolerance: float | None = None,
@@ -152,12 +163,17 @@ def posed_gjk(
       col_a: (M,) integer collider index of each query's shape A, in [0, C). Checked
         when concrete; a traced one out of range gives distance NaN, lower bound 0,
         not converged.
-      rot_a: (M, 3, 3) rotation of shape A's link frame: world = rot_a @ p + trans_a.
-      trans_a: (M, 3) translation of shape A's link frame, metres.
+      rot_a: (P_a, 3, 3) rotations of shape A's link frame: world = rot_a @ p + trans_a;
+        P_a = M without `pose_a` (query m's pose is rot_a[m]).
+      trans_a: (P_a, 3) translations of shape A's link frame, metres.
       col_b: (M,) integer collider index of shape B.
-      rot_b: (M, 3, 3) rotation of shape B's link frame.
-      trans_b: (M, 3) translation of shape B's link frame, metres.
+      rot_b: (P_b, 3, 3) rotations of shape B's link frame.
+      trans_b: (P_b, 3) translations of shape B's link frame, metres.
       need: (M,) bool, the queries to run (default all).
+      pose_a: (M,) integer index into rot_a / trans_a of each query's pose of shape A,
+        in [0, P_a) (default arange(M), then P_a must be M). Checked when concrete; a
+        traced one out of range gives the result of a bad collider index.
+      pose_b: (M,) the same for shape B.
       iterations: static maximum number of GJK iterations per query, >= 1.
       free_tolerance: static; check mode (see the module docstring), metres, >= 0.
       backend: None (native on CPU where built, else JAX), "native" or "jax".
@@ -167,10 +183,10 @@ def posed_gjk(
 
     Raises:
       ValueError: a malformed argument (named in the message): shapes, dtypes, a
-        concrete collider index out of range, `iterations`, `free_tolerance`, or
+        concrete collider or pose index out of range, `iterations`, `free_tolerance`, or
         `backend`; or backend="native" where the kernel is not available.
     """
-    ops = _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need)
+    ops = _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a, pose_b)
     gjk_distance._check_iterations(iterations)
     if free_tolerance is not None:
         free_tolerance = float(free_tolerance)
@@ -206,9 +222,10 @@ def pose_points(local: jax.Array, rot: jax.Array, trans: jax.Array) -> jax.Array
     return jnp.sum(local[..., :, None, :] * rot[..., None, :, :], -1) + trans[..., None, :]
 
 
-def _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need):
+def _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a, pose_b):
     """The operands as JAX arrays, checked: (C, V, 3) float32/float64 table, (M,) int32
-    collider indices, (M, 3, 3) and (M, 3) poses in the table's dtype, (M,) bool need."""
+    collider indices, (P, 3, 3) and (P, 3) pose tables in the table's dtype, (M,) bool
+    need, (M,) int32 pose indices (arange(M) where not given)."""
     table = jnp.asarray(table)
     if not jnp.issubdtype(table.dtype, jnp.floating):
         table = table.astype(jnp.result_type(float))
@@ -226,26 +243,44 @@ def _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need):
     if need is None:
         need = jnp.ones(m, bool)
     need = jnp.asarray(need)
+    n_poses = {}
+    for side, rot, pose in (("a", rot_a, pose_a), ("b", rot_b, pose_b)):
+        if pose is None:
+            n_poses[side] = m
+            continue
+        shape = jnp.shape(rot)
+        if len(shape) != 3 or shape[1:] != (3, 3):
+            raise ValueError(
+                f"rot_{side} must be a (P, 3, 3) table of rotations (pose_{side} indexes it), "
+                f"got {shape}"
+            )
+        n_poses[side] = shape[0]
+    pose_of = {"a": pose_a, "b": pose_b}
     out = {"table": table}
     for name, x, shape in (
         ("col_a", col_a, (m,)),
-        ("rot_a", rot_a, (m, 3, 3)),
-        ("trans_a", trans_a, (m, 3)),
+        ("rot_a", rot_a, (n_poses["a"], 3, 3)),
+        ("trans_a", trans_a, (n_poses["a"], 3)),
         ("col_b", col_b, (m,)),
-        ("rot_b", rot_b, (m, 3, 3)),
-        ("trans_b", trans_b, (m, 3)),
+        ("rot_b", rot_b, (n_poses["b"], 3, 3)),
+        ("trans_b", trans_b, (n_poses["b"], 3)),
         ("need", need, (m,)),
+        ("pose_a", jnp.arange(m, dtype=jnp.int32) if pose_a is None else pose_a, (m,)),
+        ("pose_b", jnp.arange(m, dtype=jnp.int32) if pose_b is None else pose_b, (m,)),
     ):
         x = jnp.asarray(x)
         if x.shape != shape:
-            raise ValueError(
-                f"{name} must have shape {shape} (M = {m} queries, the length of col_a), "
-                f"got {x.shape}"
-            )
-        if name.startswith("col"):
+            indexed = name[:-2] in ("rot", "trans") and pose_of[name[-1]] is not None
+            what = f"pose_{name[-1]} indexes its poses" if indexed else (
+                f"M = {m} queries, the length of col_a")  # fmt: skip
+            raise ValueError(f"{name} must have shape {shape} ({what}), got {x.shape}")
+        if name.startswith(("col", "pose")):
             if not jnp.issubdtype(x.dtype, jnp.integer):
-                raise ValueError(f"{name} must hold integer collider indices, got {x.dtype}")
-            _check_indices(name, x, table.shape[0])
+                raise ValueError(f"{name} must hold integer indices, got {x.dtype}")
+            if name.startswith("col"):
+                _check_indices(name, x, table.shape[0], "collider", "the table has")
+            else:
+                _check_indices(name, x, n_poses[name[-1]], "pose", f"rot_{name[-1]} has")
             x = x.astype(jnp.int32)
         elif name == "need":
             if x.dtype != jnp.bool_:
@@ -260,20 +295,20 @@ def _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need):
     return tuple(out.values())
 
 
-def _check_indices(name, col, n_colliders) -> None:
-    if isinstance(col, jax.core.Tracer):
+def _check_indices(name, index, size, what, holder) -> None:
+    if isinstance(index, jax.core.Tracer):
         return
-    values = np.asarray(col)
-    bad = (values < 0) | (values >= n_colliders)
+    values = np.asarray(index)
+    bad = (values < 0) | (values >= size)
     if np.any(bad):
         raise ValueError(
-            f"{name} holds collider index {values[bad][0]} outside [0, {n_colliders}) "
-            f"(the table has {n_colliders} colliders)"
+            f"{name} holds {what} index {values[bad][0]} outside [0, {size}) "
+            f"({holder} {size} {what}s)"
         )
 
 
-def _native_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, *,
-                   iterations, free_tolerance) -> PosedGJKResult:  # fmt: skip
+def _native_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a, pose_b,
+                   *, iterations, free_tolerance) -> PosedGJKResult:  # fmt: skip
     """The XLA FFI custom call (CPU): raw results, `distance` not differentiable."""
     m, dtype = col_a.shape[0], table.dtype
     scalar, face = jax.ShapeDtypeStruct((m,), dtype), jax.ShapeDtypeStruct((m, 4), dtype)
@@ -300,6 +335,8 @@ def _native_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, *,
         rot_b,
         trans_b,
         need,
+        pose_a,
+        pose_b,
         iterations=np.int64(iterations),
         tolerance_eps=np.float64(gjk_distance.TOLERANCE_EPS),
         relative_gap_eps=np.float64(gjk_distance.RELATIVE_GAP_EPS),
@@ -308,10 +345,14 @@ def _native_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, *,
     ))  # fmt: skip
 
 
-def _jax_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, *,
+def _jax_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a, pose_b, *,
                 iterations, free_tolerance) -> PosedGJKResult:  # fmt: skip
     """The pure-JAX reference: `gjk` of `gjk_distance.py` on the posed points, vmapped."""
     n_colliders = table.shape[0]
+    valid = (col_a >= 0) & (col_a < n_colliders) & (col_b >= 0) & (col_b < n_colliders)
+    valid &= _valid_pose(pose_a, rot_a) & _valid_pose(pose_b, rot_b)
+    rot_a, trans_a = _gathered(rot_a, trans_a, pose_a)
+    rot_b, trans_b = _gathered(rot_b, trans_b, pose_b)
 
     def one(ka, ra, ta, kb, rb, tb):
         points_a = pose_points(table[ka], ra, ta)
@@ -334,8 +375,22 @@ def _jax_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, *,
         )
 
     raw = jax.vmap(one)(col_a, rot_a, trans_a, col_b, rot_b, trans_b)
-    valid = (col_a >= 0) & (col_a < n_colliders) & (col_b >= 0) & (col_b < n_colliders)
     return _masked(raw, need, valid)
+
+
+def _valid_pose(pose, rot):
+    """(M,) bool: the pose indices inside [0, P) of the (P, 3, 3) table `rot`."""
+    return (pose >= 0) & (pose < rot.shape[0])
+
+
+def _gathered(rot, trans, pose):
+    """(M, 3, 3), (M, 3): the poses of the queries (indices clamped into the table; an
+    empty table gives identity poses, every index being invalid)."""
+    if rot.shape[0] == 0:
+        rot = jnp.eye(3, dtype=rot.dtype)[None]
+        trans = jnp.zeros((1, 3), trans.dtype)
+    idx = jnp.clip(pose, 0, rot.shape[0] - 1)
+    return rot[idx], trans[idx]
 
 
 def _iterate_until_free(a, b, state, tol, iterations, free_tolerance):
@@ -371,7 +426,7 @@ def _masked(raw: PosedGJKResult, need, valid) -> PosedGJKResult:
 
 @jax.custom_jvp
 def _differentiable(distance, table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need,
-                    ia, ib, lam):  # fmt: skip
+                    pose_a, pose_b, ia, ib, lam):  # fmt: skip
     """(M,) the kernel's `distance`, with the derivative of `_recomputed` in the table and
     the poses (the recomputation runs only where something is differentiated)."""
     return distance
@@ -379,10 +434,13 @@ def _differentiable(distance, table, col_a, rot_a, trans_a, col_b, rot_b, trans_
 
 @_differentiable.defjvp
 def _differentiable_jvp(primals, tangents):
-    distance, table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, ia, ib, lam = primals
+    distance, table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need = primals[:9]
+    pose_a, pose_b, ia, ib, lam = primals[9:]
     _, t_table, _, t_rot_a, t_trans_a, _, t_rot_b, t_trans_b = tangents[:8]
 
     def recomputed(table, rot_a, trans_a, rot_b, trans_b):
+        rot_a, trans_a = _gathered(rot_a, trans_a, pose_a)
+        rot_b, trans_b = _gathered(rot_b, trans_b, pose_b)
         return _recomputed(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need,
                            distance, ia, ib, lam)  # fmt: skip
 

@@ -1,5 +1,6 @@
 // XLA FFI lowering (CPU) of dlgjk_jax.geometry.posed: GJK distances between
-// posed colliders, one query per (collider A, pose A, collider B, pose B).
+// posed colliders, one query per (collider A, pose A, collider B, pose B), the poses
+// read by index from pose tables.
 //
 // The JAX function `posed_gjk` (dlgjk_jax/geometry/posed.py) is the contract;
 // this file is its CPU lowering, called through `jax.ffi.ffi_call` with targets
@@ -11,10 +12,12 @@
 // results have the full batch shape):
 //   table   (B..., C, V, 3) T    every collider's vertices in its link frame, metres
 //   col_a   (B..., M) int32      collider index of each query's shape A
-//   rot_a   (B..., M, 3, 3) T    pose of shape A: world = rot_a @ p + trans_a
-//   trans_a (B..., M, 3) T       metres
-//   col_b, rot_b, trans_b        the same for shape B
+//   rot_a   (B..., P_a, 3, 3) T  pose table of shape A: world = rot_a @ p + trans_a
+//   trans_a (B..., P_a, 3) T     metres
+//   col_b, rot_b, trans_b        the same for shape B (P_b poses)
 //   need    (B..., M) bool       queries to run
+//   pose_a  (B..., M) int32      index into rot_a / trans_a of each query's pose of A
+//   pose_b  (B..., M) int32      the same for B
 // Attributes: iterations (int64 >= 1, the GJK iteration bound), tolerance_eps and
 // relative_gap_eps (float64, gjk_distance.TOLERANCE_EPS and RELATIVE_GAP_EPS, passed so
 // that each rule is defined once), check_only (bool), free_tolerance (float64, metres;
@@ -23,7 +26,8 @@
 //   ia, ib (B..., M, 4) int32, lam (B..., M, 4) T, iterations (B..., M) int32.
 // A query with need false gets distance +inf, lower bound +inf, converged true,
 // 0 iterations (ia = ib = 0, lam = 0); one whose collider index is outside [0, C),
-// or with a non-finite posed vertex, gets distance NaN, lower bound 0, not converged.
+// whose pose index is outside [0, P_a) or [0, P_b), or with a non-finite posed
+// vertex, gets distance NaN, lower bound 0, not converged.
 //
 // Threads: the B... x M queries are shared, in chunks of 64 taken from an atomic
 // counter, by T threads (the calling thread and T - 1 std::threads started per
@@ -43,6 +47,7 @@
 #include <thread>
 #include <vector>
 
+#include "ffi_batch.h"
 #include "gjk_math.h"
 #include "xla/ffi/api/ffi.h"
 
@@ -52,69 +57,16 @@ namespace {
 
 constexpr int64_t kChunk = 64;  // queries per unit of work (and per thread, at least)
 
-// Element strides of one operand's batch axes (0 where it broadcasts).
-struct Batched {
-  std::vector<int64_t> stride;
-};
-
-// Checks an operand of shape (B'..., base...) against the batch shape and returns its
-// batch strides; `base` are the operand's trailing dimensions (-1: any size >= 1,
-// returned in `sizes`).
-ffi::Error batch_strides(const char* name, ffi::AnyBuffer::Dimensions dims,
-                         const std::vector<int64_t>& batch, std::vector<int64_t> base,
-                         Batched* out, std::vector<int64_t>* sizes = nullptr) {
-  const size_t nb = batch.size();
-  if (dims.size() != nb + base.size()) {
-    return ffi::Error::InvalidArgument(std::string("posed_gjk: ") + name + " has rank " +
-                                       std::to_string(dims.size()) + ", expected " +
-                                       std::to_string(nb + base.size()));
-  }
-  int64_t size = 1;
-  for (size_t k = 0; k < base.size(); ++k) {
-    int64_t d = dims[nb + k];
-    if ((base[k] >= 0 && d != base[k]) || (base[k] < 0 && d < 1)) {
-      return ffi::Error::InvalidArgument(std::string("posed_gjk: ") + name +
-                                         " has a wrong trailing dimension");
-    }
-    if (sizes != nullptr) sizes->push_back(d);
-    size *= d;
-  }
-  out->stride.assign(nb, 0);
-  for (size_t k = nb; k-- > 0;) {
-    if (dims[k] != batch[k] && dims[k] != 1) {
-      return ffi::Error::InvalidArgument(std::string("posed_gjk: ") + name +
-                                         " does not broadcast to the batch shape");
-    }
-    out->stride[k] = dims[k] == 1 ? 0 : size;
-    size *= dims[k];
-  }
-  return ffi::Error::Success();
-}
-
-int64_t offset(const Batched& op, const std::vector<int64_t>& batch, int64_t b) {
-  int64_t off = 0;
-  for (size_t k = batch.size(); k-- > 0;) {
-    off += (b % batch[k]) * op.stride[k];
-    b /= batch[k];
-  }
-  return off;
-}
-
-int thread_count(int64_t queries) {
-  int64_t threads = std::max(1u, std::thread::hardware_concurrency());
-  if (const char* env = std::getenv("DLGJK_THREADS")) {
-    char* end = nullptr;
-    long value = std::strtol(env, &end, 10);
-    if (end != env && *end == '\0' && value >= 1) threads = value;
-  }
-  return static_cast<int>(std::max<int64_t>(1, std::min(threads, queries / kChunk)));
-}
+using dlgjk::batch_strides;
+using dlgjk::Batched;
+using dlgjk::offset;
 
 template <ffi::DataType DT>
 ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Buffer<DT> rot_a,
                      ffi::Buffer<DT> trans_a, ffi::Buffer<ffi::S32> col_b,
                      ffi::Buffer<DT> rot_b, ffi::Buffer<DT> trans_b,
-                     ffi::Buffer<ffi::PRED> need, int64_t iterations, double tolerance_eps,
+                     ffi::Buffer<ffi::PRED> need, ffi::Buffer<ffi::S32> pose_a,
+                     ffi::Buffer<ffi::S32> pose_b, int64_t iterations, double tolerance_eps,
                      double relative_gap_eps, bool check_only, double free_tolerance,
                      ffi::ResultBuffer<DT> distance,
                      ffi::ResultBuffer<DT> lower_bound,
@@ -128,12 +80,19 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
   const std::vector<int64_t> batch(out_dims.begin(), out_dims.end() - 1);
   const int64_t m = out_dims[out_dims.size() - 1];
 
-  Batched t_op, ca_op, ra_op, ta_op, cb_op, rb_op, tb_op, need_op, unused;
-  std::vector<int64_t> table_dims;
-  ffi::Error err = batch_strides("table", table.dimensions(), batch, {-1, -1, 3}, &t_op,
-                                 &table_dims);
+  Batched t_op, ca_op, ra_op, ta_op, cb_op, rb_op, tb_op, need_op, pa_op, pb_op, unused;
+  std::vector<int64_t> table_dims, rot_a_dims, rot_b_dims;
+  ffi::Error err = batch_strides("posed_gjk", "table", table.dimensions(), batch, {-1, -1, 3},
+                                 &t_op, &table_dims);
   if (err.failure()) return err;
   const int64_t n_col = table_dims[0], n_vert = table_dims[1];
+  err = batch_strides("posed_gjk", "rot_a", rot_a.dimensions(), batch, {-2, 3, 3}, &ra_op,
+                      &rot_a_dims);
+  if (err.failure()) return err;
+  err = batch_strides("posed_gjk", "rot_b", rot_b.dimensions(), batch, {-2, 3, 3}, &rb_op,
+                      &rot_b_dims);
+  if (err.failure()) return err;
+  const int64_t n_pose_a = rot_a_dims[0], n_pose_b = rot_b_dims[0];
   const struct {
     const char* name;
     ffi::AnyBuffer::Dimensions dims;
@@ -141,12 +100,12 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
     Batched* op;
   } operands[] = {
       {"col_a", col_a.dimensions(), {m}, &ca_op},
-      {"rot_a", rot_a.dimensions(), {m, 3, 3}, &ra_op},
-      {"trans_a", trans_a.dimensions(), {m, 3}, &ta_op},
+      {"trans_a", trans_a.dimensions(), {n_pose_a, 3}, &ta_op},
       {"col_b", col_b.dimensions(), {m}, &cb_op},
-      {"rot_b", rot_b.dimensions(), {m, 3, 3}, &rb_op},
-      {"trans_b", trans_b.dimensions(), {m, 3}, &tb_op},
+      {"trans_b", trans_b.dimensions(), {n_pose_b, 3}, &tb_op},
       {"need", need.dimensions(), {m}, &need_op},
+      {"pose_a", pose_a.dimensions(), {m}, &pa_op},
+      {"pose_b", pose_b.dimensions(), {m}, &pb_op},
       {"lower_bound", lower_bound->dimensions(), {m}, &unused},
       {"converged", converged->dimensions(), {m}, &unused},
       {"ia", ia->dimensions(), {m, 4}, &unused},
@@ -155,7 +114,7 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
       {"iterations", used->dimensions(), {m}, &unused},
   };
   for (const auto& o : operands) {
-    err = batch_strides(o.name, o.dims, batch, o.base, o.op);
+    err = batch_strides("posed_gjk", o.name, o.dims, batch, o.base, o.op);
     if (err.failure()) return err;
   }
   int64_t n_batch = 1;
@@ -182,6 +141,7 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
   auto work = [&]() {
     int64_t b_cached = -1;
     int64_t o_t = 0, o_ca = 0, o_ra = 0, o_ta = 0, o_cb = 0, o_rb = 0, o_tb = 0, o_need = 0;
+    int64_t o_pa = 0, o_pb = 0;
     for (;;) {
       const int64_t lo = kChunk * next_chunk.fetch_add(1, std::memory_order_relaxed);
       if (lo >= queries) return;
@@ -198,12 +158,16 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
           o_rb = offset(rb_op, batch, b);
           o_tb = offset(tb_op, batch, b);
           o_need = offset(need_op, batch, b);
+          o_pa = offset(pa_op, batch, b);
+          o_pb = offset(pb_op, batch, b);
         }
         dlgjk::QueryResult<T> res;
         const int32_t ka = col_a.typed_data()[o_ca + j], kb = col_b.typed_data()[o_cb + j];
+        const int32_t pa = pose_a.typed_data()[o_pa + j], pb = pose_b.typed_data()[o_pb + j];
         if (!need.typed_data()[o_need + j]) {
           res = dlgjk::skipped_query<T>();
-        } else if (ka < 0 || ka >= n_col || kb < 0 || kb >= n_col) {
+        } else if (ka < 0 || ka >= n_col || kb < 0 || kb >= n_col || pa < 0 ||
+                   pa >= n_pose_a || pb < 0 || pb >= n_pose_b) {
           res = dlgjk::uncertain_query<T>();
         } else {
           const int64_t sa = o_t / slice * n_col + ka, sb = o_t / slice * n_col + kb;
@@ -211,14 +175,14 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
                                       n_vert,
                                       columns.data() + sa * 3 * n_padded,
                                       n_padded,
-                                      rot_a.typed_data() + o_ra + 9 * j,
-                                      trans_a.typed_data() + o_ta + 3 * j};
+                                      rot_a.typed_data() + o_ra + 9 * int64_t{pa},
+                                      trans_a.typed_data() + o_ta + 3 * int64_t{pa}};
           const dlgjk::PosedHull<T> b_hull{table_data + o_t + kb * row,
                                            n_vert,
                                            columns.data() + sb * 3 * n_padded,
                                            n_padded,
-                                           rot_b.typed_data() + o_rb + 9 * j,
-                                           trans_b.typed_data() + o_tb + 3 * j};
+                                           rot_b.typed_data() + o_rb + 9 * int64_t{pb},
+                                           trans_b.typed_data() + o_tb + 3 * int64_t{pb}};
           res = dlgjk::posed_query(a, info[sa], b_hull, info[sb], rules);
         }
         distance->typed_data()[q] = res.distance;
@@ -234,7 +198,7 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
     }
   };
 
-  const int n_threads = thread_count(queries);
+  const int n_threads = dlgjk::thread_count(queries, kChunk);
   std::vector<std::thread> helpers;
   for (int k = 1; k < n_threads; ++k) {
     try {
@@ -259,6 +223,8 @@ auto bind() {
       .template Arg<ffi::Buffer<DT>>()         // rot_b
       .template Arg<ffi::Buffer<DT>>()         // trans_b
       .template Arg<ffi::Buffer<ffi::PRED>>()  // need
+      .template Arg<ffi::Buffer<ffi::S32>>()   // pose_a
+      .template Arg<ffi::Buffer<ffi::S32>>()   // pose_b
       .template Attr<int64_t>("iterations")
       .template Attr<double>("tolerance_eps")
       .template Attr<double>("relative_gap_eps")
@@ -289,12 +255,13 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(DlgjkPosedGjkF64, posed_gjk<ffi::F64>, bind<ffi::F
 // build is refused rather than called with the wrong operands.
 static struct PyModuleDef kModule = {
     PyModuleDef_HEAD_INIT, "_gjk_native",
-    "XLA FFI handlers DlgjkPosedGjkF32/F64 of dlgjk_jax.geometry.posed (load with ctypes).",
+    "XLA FFI handlers DlgjkPosedGjkF32/F64 of dlgjk_jax.geometry.posed and "
+    "DlgjkPairBoundsF32/F64 of dlgjk_jax.geometry.pair_bounds (load with ctypes).",
     -1, nullptr, nullptr, nullptr, nullptr, nullptr};
 
 PyMODINIT_FUNC PyInit__gjk_native(void) {
   PyObject* module = PyModule_Create(&kModule);
-  if (module != nullptr && PyModule_AddIntConstant(module, "KERNEL_VERSION", 2) < 0) {
+  if (module != nullptr && PyModule_AddIntConstant(module, "KERNEL_VERSION", 4) < 0) {
     Py_DECREF(module);
     return nullptr;
   }
