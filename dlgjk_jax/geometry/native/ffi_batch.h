@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <string>
+#include <system_error>
 #include <thread>
 #include <vector>
 
@@ -76,6 +77,23 @@ inline int thread_count(int64_t queries, int64_t chunk) {
     if (end != env && *end == '\0' && value >= 1) threads = value;
   }
   return static_cast<int>(std::max<int64_t>(1, std::min(threads, queries / chunk)));
+}
+
+// Runs `work` on `n_threads` threads: the calling one and n_threads - 1 std::threads
+// started for this call (fewer if the system refuses more: those started share the
+// work), and returns when all are done. `work` takes its units from a shared counter.
+template <typename Work>
+inline void run_parallel(int n_threads, Work& work) {
+  std::vector<std::thread> helpers;
+  for (int k = 1; k < n_threads; ++k) {
+    try {
+      helpers.emplace_back(work);
+    } catch (const std::system_error&) {
+      break;
+    }
+  }
+  work();
+  for (auto& h : helpers) h.join();
 }
 
 }  // namespace dlgjk

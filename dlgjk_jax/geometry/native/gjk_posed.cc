@@ -198,17 +198,7 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
     }
   };
 
-  const int n_threads = dlgjk::thread_count(queries, kChunk);
-  std::vector<std::thread> helpers;
-  for (int k = 1; k < n_threads; ++k) {
-    try {
-      helpers.emplace_back(work);
-    } catch (const std::system_error&) {
-      break;  // no more threads: the ones started (and this one) share the work
-    }
-  }
-  work();
-  for (auto& h : helpers) h.join();
+  dlgjk::run_parallel(dlgjk::thread_count(queries, kChunk), work);
   return ffi::Error::Success();
 }
 

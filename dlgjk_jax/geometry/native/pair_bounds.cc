@@ -195,17 +195,7 @@ ffi::Error pair_bounds(ffi::Buffer<DT> rot, ffi::Buffer<DT> trans, ffi::Buffer<D
     }
   };
 
-  const int n_threads = dlgjk::thread_count(n_batch, kChunk);
-  std::vector<std::thread> helpers;
-  for (int h = 1; h < n_threads; ++h) {
-    try {
-      helpers.emplace_back(work);
-    } catch (const std::system_error&) {
-      break;  // no more threads: the ones started (and this one) share the work
-    }
-  }
-  work();
-  for (auto& h : helpers) h.join();
+  dlgjk::run_parallel(dlgjk::thread_count(n_batch, kChunk), work);
   return ffi::Error::Success();
 }
 
