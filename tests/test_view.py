@@ -278,3 +278,32 @@ def test_view_reads_ros_trajectories_with_their_time_stamps(robot, tmp_path):
     assert np.array_equal(states, q) and times.tolist() == [0.0, 0.5, 1.25]
     with pytest.raises(ValueError, match="--fixed"):
         path_states(robot, target, [f"{robot.joint_names[0]}=0.1"])  # the file gives it
+
+
+@pytest.mark.parametrize("lf_y_mm", [0.0, -400.0])
+def test_the_view_opens_on_a_free_state(robot, tmp_path, lf_y_mm):
+    """Without a path the view opens on the mid-range home where it is free (four_arm),
+    and otherwise on a free state near it, saying so: four_arm with LF's base 400 mm
+    towards LS, where the mid-range home has LF and LS in contact (coal agrees). The
+    state shown is free by coal."""
+    from dlgjk_jax.checking.limits import robot_home
+    from dlgjk_jax.tools.viewer import view_home
+
+    from .robot_files import SHIPPED
+
+    text = SHIPPED.read_text().replace(
+        '[[arms]]\nname = "LF"\n',
+        f'[[arms]]\nname = "LF"\nbase = {{ xyz = [0.0, {lf_y_mm}, 0.0] }}\n',
+    )
+    path = tmp_path / "cell.toml"
+    path.write_text(text)
+    cell = dlgjk_jax.load_robot(path)
+    home_clear = coal_pair_distances(cell, robot_home(cell, np.float64)).min()
+    q, title = view_home(cell)
+    assert coal_pair_distances(cell, q.astype(np.float64)).min() > 0, title
+    if lf_y_mm == 0.0:
+        assert home_clear > 0 and np.array_equal(q, robot_home(cell)) and "free" in title
+    else:
+        assert home_clear < 0  # the mid-range home collides: it is not what opens
+        assert not np.array_equal(q, robot_home(cell))
+        assert "nearest the home" in title and "LF-LS" in title, title

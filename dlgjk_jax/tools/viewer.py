@@ -403,6 +403,40 @@ def check_address(host: str, port: int) -> None:
             ) from None
 
 
+HOME_SAMPLES = 4096
+"""Uniform states `view_home` samples (fixed seed) when the mid-range home collides."""
+
+
+def view_home(robot: Robot) -> tuple[np.ndarray, str]:
+    """The state `dlgjk view` opens on without a path: the mid-range home
+    (`limits.robot_home`) when `exact_check` finds it free, else the free state nearest
+    to it (joint changes over each joint's range, largest first) among `HOME_SAMPLES`
+    uniform states; the title says which (and which pairs the home hits).
+
+    Returns:
+      ((n_joints,) float32 state, SI units; a title for the page and the summary).
+    """
+    home = robot_home(robot)
+    res = exact_check(robot, home[None])
+    if not res.collision[0]:
+        return home, f"{robot.name} home (mid-range joints, free)"
+    hits = ", ".join(
+        "-".join(p) for p, c in zip(robot.pairs, res.pair_collision[0], strict=True) if c
+    )
+    lower, upper = robot.sample_range
+    rng = np.random.default_rng(0)
+    q = rng.uniform(lower, upper, (HOME_SAMPLES, robot.n_joints)).astype(np.float32)
+    free = q[~exact_check(robot, q).collision]
+    if not len(free):
+        return (
+            home,
+            f"{robot.name} home (mid-range joints; collides: {hits}; no free state sampled)",
+        )
+    span = np.maximum(upper - lower, 1e-12)
+    nearest = free[np.argmin(np.abs((free - home) / span).max(1))]
+    return nearest, f"{robot.name}: free state nearest the home (mid-range joints collide: {hits})"
+
+
 def cmd_view(args) -> int:
     """Serve the 3D view of a path (or the robot's home) until Ctrl-C or `--duration`."""
     from .robot_options import robot_from_args
@@ -423,7 +457,8 @@ def cmd_view(args) -> int:
         q, times = path_states(robot, args.path, args.fixed)
         title = str(args.path)
     else:
-        q, title = robot_home(robot)[None], f"{robot.name} home"
+        home, title = view_home(robot)
+        q = home[None]
     q = validate_q(robot, np.asarray(q)).astype(np.float32)  # wrapped in float64, then cast
     # A path that fits on the slider is checked once, by scene_state; a longer one is
     # checked whole first, to pick the states shown (and its first collision among them).
