@@ -35,7 +35,13 @@ from tqdm.auto import tqdm
 from ..batching import padded_chunks, padded_sizes
 from ..compilation_cache import persistent_kernel
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
-from ..geometry.posed import NATIVE_TARGETS, native_available, pose_points, posed_gjk
+from ..geometry.posed import (
+    NATIVE_TARGETS,
+    native_disabled,
+    native_unavailable_reason,
+    pose_points,
+    posed_gjk,
+)
 from ..robots.types import Robot, joint_dtype
 from .colliders import (
     collider_poses,
@@ -183,35 +189,30 @@ def kernel_backend() -> str:
     (the pure-JAX kernel: GPUs, TPUs, and builds without a C++ compiler), or when
     `DLGJK_NATIVE=0` asks for it (read at each call). On a CPU without the native
     kernel, one warning per process says why and how to get it."""
-    if jax.default_backend() != "cpu" or os.environ.get("DLGJK_NATIVE", "1").strip() == "0":
+    if jax.default_backend() != "cpu":
         return "jax"
-    if native_available():
+    reason = native_unavailable_reason()
+    if reason is None:
         return "native"
-    _say_no_native()
+    if not native_disabled():  # asked for: nothing to say
+        _say_no_native(reason)
     return "jax"
 
 
 @functools.cache
-def _say_no_native() -> None:
-    from ..geometry.posed import native_unavailable_reason
+def _say_no_native(reason: str) -> None:
+    """The one warning of a process (per reason) that the native kernel is missing."""
+    import warnings
 
-    reason = native_unavailable_reason()
-    if reason and "DLGJK_NATIVE=0" not in reason:  # asked for: nothing to say
-        import warnings
-
-        warnings.warn(f"dlgjk_jax: {reason}", RuntimeWarning, stacklevel=3)
+    warnings.warn(f"dlgjk_jax: {reason}", RuntimeWarning, stacklevel=4)
 
 
 def backend_info() -> dict:
     """Which kernel checks run on, and why: `{"kernel": "native" | "jax", "jax_backend":
     jax.default_backend(), "threads": the native kernel's worker threads or None,
     "reason": None, or one line on why the native kernel is not in use}`."""
-    from ..geometry.posed import native_unavailable_reason
-
     kernel = kernel_backend()
     reason = native_unavailable_reason()
-    if reason is None and os.environ.get("DLGJK_NATIVE", "1").strip() == "0":
-        reason = "native GJK kernel disabled (DLGJK_NATIVE=0); using the pure-JAX kernel"
     if reason is None and kernel != "native":
         reason = f"JAX computes on {jax.default_backend()}: the pure-JAX kernel runs there"
     threads = os.environ.get("DLGJK_THREADS", "").strip()

@@ -107,8 +107,6 @@ def _load_native() -> str | None:
 
 
 def _register() -> str | None:
-    if os.environ.get("DLGJK_NATIVE", "1") == "0":
-        return "native GJK kernel disabled (DLGJK_NATIVE=0); using the pure-JAX kernel"
     try:
         from . import _gjk_native
     except ImportError:
@@ -128,14 +126,23 @@ def _register() -> str | None:
     return None
 
 
+DISABLED = "native GJK kernel disabled (DLGJK_NATIVE=0); using the pure-JAX kernel"
+
+
+def native_disabled() -> bool:
+    """True while `DLGJK_NATIVE=0` asks for the pure-JAX kernel (read at each call)."""
+    return os.environ.get("DLGJK_NATIVE", "1").strip() == "0"
+
+
 def native_available() -> bool:
-    """True where the native CPU kernel is built and registered (backend="native")."""
-    return _load_native() is None
+    """True where the native CPU kernel is built, registered and not disabled."""
+    return native_unavailable_reason() is None
 
 
 def native_unavailable_reason() -> str | None:
-    """One line on why the native kernel is not used, or None where it is available."""
-    return _load_native()
+    """One line on why the native kernel is not used (`DISABLED`, or why it could not
+    be registered), or None where it is available."""
+    return DISABLED if native_disabled() else _load_native()
 
 
 def posed_gjk(
