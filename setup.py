@@ -3,8 +3,8 @@
 Everything else (metadata, dependencies, packages) is in pyproject.toml; setuptools
 reads this file's `ext_modules` alongside it. The extension
 `dlgjk_jax.geometry._gjk_native` is a C++17 library of XLA FFI handlers
-(dlgjk_jax/geometry/native/gjk_posed.cc, and pair_bounds.cc for
-`dlgjk_jax.geometry.pair_bounds`) built against the vendored XLA FFI headers
+(dlgjk_jax/geometry/native/gjk_posed.cc, pair_bounds.cc for
+`dlgjk_jax.geometry.pair_bounds` and grouped_check.cc for `dlgjk_jax.geometry.grouped`) built against the vendored XLA FFI headers
 (dlgjk_jax/geometry/native/include), so the build needs a C++17 compiler but no
 jaxlib. It is optional: without a working compiler, `pip install` prints a one-line
 notice and succeeds, and `posed_gjk` runs its pure-JAX kernel
@@ -27,6 +27,7 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 NATIVE = "dlgjk_jax/geometry/native"
+NATIVE_SOURCES = ("gjk_posed", "pair_bounds", "grouped_check")
 FLAGS = ["-O3", "-std=c++17", "-fvisibility=hidden", "-ffp-contract=off", "-pthread"]
 if platform.machine().lower() in ("x86_64", "amd64"):
     FLAGS.append("-march=x86-64-v2")
@@ -66,8 +67,9 @@ setup(
     ext_modules=[
         Extension(
             "dlgjk_jax.geometry._gjk_native",
-            sources=[f"{NATIVE}/gjk_posed.cc", f"{NATIVE}/pair_bounds.cc"],
+            sources=[f"{NATIVE}/{name}.cc" for name in NATIVE_SOURCES],
             depends=[
+                f"{NATIVE}/bounds_math.h",
                 f"{NATIVE}/ffi_batch.h",
                 f"{NATIVE}/gjk_math.h",
                 f"{NATIVE}/include/xla/ffi/api/api.h",

@@ -1,7 +1,7 @@
 """Where `exact_check`'s time goes on Baxter (16,384 states, 289 collider pairs): the
-vmapped collider poses alone, poses plus the sphere-and-capsule pair bounds, one native
-GJK round with 1/7 of the queries needed and with none, and the whole `exact_check`;
-each the best of 3 after a warm-up.
+vmapped collider poses alone, poses plus the sphere-and-capsule pair bounds, and the
+whole `exact_check` (on the native backend: poses, then the fused per-state kernel of
+`geometry.grouped`); each the best of 3 after a warm-up.
 
     .venv/bin/python tools/profile_exact_check.py [native|jax]   # the pair-bounds backend
 """
@@ -48,17 +48,6 @@ def main():
     print(f"baxter, {STATES} states, {len(col_a)} collider pairs, bounds backend {BACKEND}")
     print(f"  poses                      {best(jax.jit(jax.vmap(poses)), q):.3f} s")
     print(f"  poses + pair bounds        {best(with_bounds, q):.3f} s")
-    rot, trans, _, _ = with_bounds(q)
-    local = jnp.asarray(colliders.collider_tables(robot)["points"], jnp.float32)
-    size = STATES * len(col_a)
-
-    def round_(rot, trans, need):
-        return exact._posed_round(local, rot, trans, col_a, col_b, need, 32)
-
-    fn = jax.jit(round_)
-    some = jnp.zeros(size, bool).at[::7].set(True)
-    print(f"  GJK round, 1/7 needed      {best(fn, rot, trans, some):.3f} s")
-    print(f"  GJK round, none needed     {best(fn, rot, trans, jnp.zeros(size, bool)):.3f} s")
     full = best(lambda x: exact.exact_check(robot, np.asarray(x)), q)
     print(f"  exact_check                {full:.3f} s ({STATES / full:,.0f} states/s)")
 

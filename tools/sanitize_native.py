@@ -1,6 +1,6 @@
 """Run the native kernel's tests with the kernel built under AddressSanitizer and UBSan.
 
-Builds `dlgjk_jax/geometry/native/gjk_posed.cc` and `pair_bounds.cc` with the flags of
+Builds the extension's C++ files (setup.py's NATIVE_SOURCES) with the flags of
 setup.py plus `-fsanitize=address,undefined -fno-sanitize-recover=undefined
 -fno-omit-frame-pointer -O1` (the sanitizers' usual optimisation level: a faster build)
 into a temporary folder, then runs `pytest tests/test_native_gjk.py` in a child process
@@ -63,8 +63,7 @@ def build(out: pathlib.Path) -> pathlib.Path:
         "-isystem",
         str(NATIVE / "include"),
         f"-I{include}",
-        str(NATIVE / "gjk_posed.cc"),
-        str(NATIVE / "pair_bounds.cc"),
+        *(str(NATIVE / f"{name}.cc") for name in _setup_sources()),
         "-o",
         str(lib),
     ]
@@ -80,6 +79,13 @@ def _setup_flags() -> list[str]:
     stop = text.index("\n\n", start)
     exec(compile("import platform\n" + text[start:stop], "setup.py", "exec"), scope)  # noqa: S102
     return list(scope["FLAGS"])
+
+
+def _setup_sources() -> tuple[str, ...]:
+    """setup.py's NATIVE_SOURCES, the extension's C++ files (the one place they are named)."""
+    text = (ROOT / "setup.py").read_text()
+    start = text.index("NATIVE_SOURCES = ")
+    return tuple(eval(text[start : text.index("\n", start)].split("=", 1)[1]))  # noqa: S307
 
 
 def runtime(name: str) -> str:

@@ -34,13 +34,13 @@ from tqdm.auto import tqdm
 
 from ..batching import padded_chunks, padded_sizes
 from ..compilation_cache import persistent_kernel
+from ..geometry import grouped
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
 from ..geometry.posed import (
     NATIVE_TARGETS,
     native_disabled,
     native_unavailable_reason,
     pose_points,
-    posed_gjk,
 )
 from ..robots.types import Robot, joint_dtype
 from .colliders import (
@@ -65,9 +65,10 @@ def free_tolerance(dtype) -> float:
 
 def certified_free(converged, lower_bound, dtype):
     """The safety rule for collider pairs: (...) bool, free only where GJK converged and
-    its certified distance lower bound (m, same shape) exceeds `free_tolerance(dtype)`.
-    Traceable; everything else (overlap, touching, non-convergence, NaN) collides."""
-    return converged & (lower_bound > free_tolerance(dtype))
+    its certified distance lower bound (m, same shape) exceeds `free_tolerance(dtype)`
+    (`geometry.grouped.certified_free`). Traceable; everything else (overlap, touching,
+    non-convergence, NaN) collides."""
+    return grouped.certified_free(converged, lower_bound, free_tolerance(dtype))
 
 
 Array = jax.Array | np.ndarray
@@ -226,36 +227,6 @@ def backend_info() -> dict:
     }
 
 
-def _posed_round(local, rot, trans, col_a, col_b, need, iterations):
-    """The native round: GJK on the (n * k,) flat (state, collider pair) queries where
-    `need`, support points in each collider's own frame (`posed_gjk`), one custom call.
-    The kernel reads the poses by index (`pose_a`, `pose_b`) from the (n * C,) table of
-    every collider's pose at every state: nothing is gathered per query.
-
-    Args:
-      local: (C, V, 3) every collider's link-frame vertices, metres.
-      rot, trans: (n, C, 3, 3) and (n, C, 3) the colliders' poses at each state.
-      col_a, col_b: (k,) collider indices of the checked collider pairs.
-      need: (n * k,) bool, flat index state * k + pair.
-      iterations: GJK iteration bound.
-
-    Returns:
-      (distance, lower_bound, converged), each (n * k,), as `_compacted_gjk`.
-    """
-    n, n_col, k = rot.shape[0], rot.shape[1], col_a.shape[0]
-    rot, trans = rot.reshape(n * n_col, 3, 3), trans.reshape(n * n_col, 3)
-    state = (jnp.arange(n, dtype=jnp.int32) * n_col)[:, None]
-    ends = []
-    for col in (col_a, col_b):
-        col = col.astype(jnp.int32)
-        ends.append((jnp.tile(col, n), rot, trans, (state + col[None]).reshape(n * k)))
-    (ca, ra, ta, pa), (cb, rb, tb, pb) = ends
-    res = posed_gjk(
-        local, ca, ra, ta, cb, rb, tb, need, pa, pb, iterations=iterations, backend="native"
-    )
-    return res.distance, res.lower_bound, res.converged
-
-
 @functools.partial(jax.jit, static_argnames=("robot", "iterations", "block", "backend"))
 def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, backend="jax"):
     """Broadphase + two GJK rounds for a (N, n_joints) chunk.
@@ -268,10 +239,9 @@ def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, ba
     Where d1 = 0 (overlap) round 2 is skipped for that arm pair: its minimum is 0 and
     it collides; the skipped pairs' distances are not computed (+inf). Both rounds are
     one loop over the same compacted GJK, so its program is compiled once. With
-    `backend="native"` each round is one call of the native kernel over the round's
-    queries (`_posed_round`), which skips the others itself: no compaction, no posed
-    vertex arrays. The sphere and capsule bounds then come from the native kernel of
-    `geometry.pair_bounds` too (the same maths, to rounding).
+    `backend="native"`, the bounds, both rounds and the reduction per arm pair run in
+    one call of the fused native kernel (`geometry.grouped.grouped_check`, the same
+    rounds state by state): nothing per collider pair leaves it.
 
     The arm pairs come as traced tables (`_chunk_tables`: (K,) collider indices
     `col_a`, `col_b` into all the robot's colliders, (K,) arm-pair `owner`, and the
@@ -280,6 +250,8 @@ def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, ba
     """
     dtype = q.dtype
     everything = tuple(range(len(robot.colliders)))
+    if backend == "native":
+        return _native_chunk(q, col_a, col_b, owner, groups.shape[0], robot, iterations)
 
     def poses_and_bounds(x):
         rot, trans = collider_poses(robot, x, everything)
@@ -304,18 +276,12 @@ def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, ba
 
     def round_need(r, dist):  # (n, k) bool: the queries of round r (0 or 1)
         d1 = dist[rows, first][:, owner]  # (n, k): d1 of each collider pair's arm pair
-        need = (~(bound_lower > d1) | ~jnp.isfinite(bound_lower)) & ~is_first
-        # d1 == 0 (the first pair overlaps): the arm pair's minimum distance is 0 and it
-        # collides whatever its other pairs do, so round 2 has nothing to add for it.
-        return jnp.where(r == 0, is_first, need & ~(d1 == 0))
+        return jnp.where(r == 0, is_first, grouped.second_round(bound_lower, d1, is_first))
 
     def round_(r, carry):
         dist, lower, conv, ran = carry
         need = round_need(r, dist)
-        if backend == "native":
-            d, lo, c = _posed_round(local, rot, trans, col_a, col_b, need.reshape(-1), iterations)
-        else:
-            d, lo, c = _compacted_gjk(gather, need.reshape(-1), iterations, block)
+        d, lo, c = _compacted_gjk(gather, need.reshape(-1), iterations, block)
         keep = need.reshape(-1)
         dist = jnp.where(keep, d, dist.reshape(-1)).reshape(n, k)
         lower = jnp.where(keep, lo, lower.reshape(-1)).reshape(n, k)
@@ -328,6 +294,35 @@ def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, ba
     free = certified_free(conv, lower, dtype)
     collide = ~free | ~within_limits(robot, q)[:, None]
     return _reduce(n_pairs, owner, dist, lower, collide, conv, dtype)
+
+
+def _native_chunk(q, col_a, col_b, owner, n_pairs, robot, iterations):
+    """`_check_chunk` on the fused native kernel: the (N, n_joints) chunk's collider
+    poses in JAX, then one `grouped_check` call over all states and arm pairs."""
+    everything = tuple(range(len(robot.colliders)))
+    tables = collider_tables(robot)
+    static = [
+        jnp.asarray(tables[name], q.dtype)
+        for name in ("points", "center", "radius", "segment", "capsule_radius")
+    ]
+
+    def one(x):
+        rot, trans = collider_poses(robot, x, everything)
+        return grouped.grouped_check(
+            *static, rot, trans, col_a, col_b, owner, n_groups=n_pairs, iterations=iterations,
+            free_tolerance=free_tolerance(q.dtype), backend="native",
+        )  # fmt: skip
+
+    res = jax.vmap(one)(q)
+    pair_collision = res.collide | ~within_limits(robot, q)[:, None]
+    return CheckResult(
+        collision=jnp.any(pair_collision, -1),
+        distance=jnp.min(res.distance, -1),
+        pair_collision=pair_collision,
+        pair_distance=res.distance,
+        pair_lower_bound=res.lower_bound,
+        converged=jnp.all(res.converged, -1),
+    )
 
 
 def _chunk_tables(robot: Robot, pairs) -> tuple[jax.Array, ...]:

@@ -54,7 +54,7 @@ import numpy as np
 from . import gjk_distance
 from .gjk_distance import DEFAULT_ITERATIONS
 
-KERNEL_VERSION = 4
+KERNEL_VERSION = 5
 """The FFI signature this module calls; the extension's own KERNEL_VERSION must match."""
 _TARGETS = {
     np.dtype(np.float32): ("dlgjk_posed_gjk_f32", "DlgjkPosedGjkF32"),
@@ -65,10 +65,14 @@ PAIR_BOUNDS_TARGETS = {
     np.dtype(np.float64): ("dlgjk_pair_bounds_f64", "DlgjkPairBoundsF64"),
 }
 """The handlers of `pair_bounds.py`, in the same extension (registered here, with ours)."""
+GROUPED_CHECK_TARGETS = {
+    np.dtype(np.float32): ("dlgjk_grouped_check_f32", "DlgjkGroupedCheckF32"),
+    np.dtype(np.float64): ("dlgjk_grouped_check_f64", "DlgjkGroupedCheckF64"),
+}
+"""The handlers of `grouped.py`, in the same extension."""
+_ALL_TARGETS = (_TARGETS, PAIR_BOUNDS_TARGETS, GROUPED_CHECK_TARGETS)
 BACKENDS = (None, "native", "jax")
-NATIVE_TARGETS = tuple(
-    t for targets in (_TARGETS, PAIR_BOUNDS_TARGETS) for t, _ in targets.values()
-)
+NATIVE_TARGETS = tuple(t for targets in _ALL_TARGETS for t, _ in targets.values())
 """The custom-call targets of the native kernels (what `jax.export` must be told of)."""
 
 
@@ -120,7 +124,7 @@ def _register() -> str | None:
             "kernel; reinstall (pip install -e .) to rebuild it"
         )
     lib = ctypes.CDLL(_gjk_native.__file__)
-    for target, symbol in (*_TARGETS.values(), *PAIR_BOUNDS_TARGETS.values()):
+    for target, symbol in (pair for targets in _ALL_TARGETS for pair in targets.values()):
         capsule = jax.ffi.pycapsule(getattr(lib, symbol))
         jax.ffi.register_ffi_target(target, capsule, platform="cpu")
     return None

@@ -49,6 +49,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <vector>
 
 namespace dlgjk {
 
@@ -606,6 +607,41 @@ inline ColliderInfo<T> collider_info(const T* points, int64_t n) {
   info.radius *= 1.0 + 1e-12;  // the double rounding of the sums above
   return info;
 }
+
+// Every collider of a (S, C, V, 3) vertex table (S slices of C colliders, S = 1 unless
+// the table is batched) prepared once per call: its `collider_info` and its
+// coordinate columns (`soa_columns`), so that `posed` makes a query's PosedHull.
+template <typename T>
+class HullTable {
+ public:
+  HullTable(const T* data, int64_t n_slices, int64_t n_col, int64_t n_vert)
+      : data_(data),
+        n_col_(n_col),
+        n_vert_(n_vert),
+        n_padded_(padded_count<T>(n_vert)),
+        info_(n_slices * n_col),
+        columns_(n_slices * n_col * 3 * n_padded_) {
+    for (int64_t s = 0; s < n_slices * n_col; ++s) {
+      info_[s] = collider_info(data + s * n_vert * 3, n_vert);
+      soa_columns(data + s * n_vert * 3, n_vert, columns_.data() + s * 3 * n_padded_);
+    }
+  }
+
+  // Collider k (in [0, C)) of table slice `slice`, posed by (3, 3) rot and (3,) trans.
+  PosedHull<T> posed(int64_t slice, int64_t k, const T* rot, const T* trans) const {
+    const int64_t s = slice * n_col_ + k;
+    return PosedHull<T>{data_ + s * n_vert_ * 3, n_vert_, columns_.data() + s * 3 * n_padded_,
+                        n_padded_, rot, trans};
+  }
+
+  const ColliderInfo<T>& info(int64_t slice, int64_t k) const { return info_[slice * n_col_ + k]; }
+
+ private:
+  const T* data_;
+  int64_t n_col_, n_vert_, n_padded_;
+  std::vector<ColliderInfo<T>> info_;
+  std::vector<T> columns_;
+};
 
 // Result of a query that did not run (`need` false): never the minimum, free.
 template <typename T>

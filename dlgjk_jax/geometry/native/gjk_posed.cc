@@ -123,16 +123,9 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
   if (queries == 0) return ffi::Error::Success();
 
   // Per-collider data of every table slice (one slice unless the table is batched).
-  const int64_t row = n_vert * 3, slice = n_col * row;
-  const int64_t n_slices = static_cast<int64_t>(table.element_count()) / slice;
-  const T* table_data = table.typed_data();
-  const int64_t n_padded = dlgjk::padded_count<T>(n_vert);
-  std::vector<dlgjk::ColliderInfo<T>> info(n_slices * n_col);
-  std::vector<T> columns(n_slices * n_col * 3 * n_padded);
-  for (int64_t s = 0; s < n_slices * n_col; ++s) {
-    info[s] = dlgjk::collider_info(table_data + s * row, n_vert);
-    dlgjk::soa_columns(table_data + s * row, n_vert, columns.data() + s * 3 * n_padded);
-  }
+  const int64_t slice = n_col * n_vert * 3;
+  const dlgjk::HullTable<T> hulls(table.typed_data(), table.element_count() / slice, n_col,
+                                  n_vert);
 
   const dlgjk::Rules<T> rules{iterations, static_cast<T>(tolerance_eps),
                               static_cast<T>(relative_gap_eps), check_only,
@@ -170,20 +163,12 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
                    pa >= n_pose_a || pb < 0 || pb >= n_pose_b) {
           res = dlgjk::uncertain_query<T>();
         } else {
-          const int64_t sa = o_t / slice * n_col + ka, sb = o_t / slice * n_col + kb;
-          const dlgjk::PosedHull<T> a{table_data + o_t + ka * row,
-                                      n_vert,
-                                      columns.data() + sa * 3 * n_padded,
-                                      n_padded,
-                                      rot_a.typed_data() + o_ra + 9 * int64_t{pa},
-                                      trans_a.typed_data() + o_ta + 3 * int64_t{pa}};
-          const dlgjk::PosedHull<T> b_hull{table_data + o_t + kb * row,
-                                           n_vert,
-                                           columns.data() + sb * 3 * n_padded,
-                                           n_padded,
-                                           rot_b.typed_data() + o_rb + 9 * int64_t{pb},
-                                           trans_b.typed_data() + o_tb + 3 * int64_t{pb}};
-          res = dlgjk::posed_query(a, info[sa], b_hull, info[sb], rules);
+          const int64_t s = o_t / slice;
+          const auto a = hulls.posed(s, ka, rot_a.typed_data() + o_ra + 9 * int64_t{pa},
+                                     trans_a.typed_data() + o_ta + 3 * int64_t{pa});
+          const auto b_hull = hulls.posed(s, kb, rot_b.typed_data() + o_rb + 9 * int64_t{pb},
+                                          trans_b.typed_data() + o_tb + 3 * int64_t{pb});
+          res = dlgjk::posed_query(a, hulls.info(s, ka), b_hull, hulls.info(s, kb), rules);
         }
         distance->typed_data()[q] = res.distance;
         lower_bound->typed_data()[q] = res.lower_bound;
@@ -246,12 +231,13 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(DlgjkPosedGjkF64, posed_gjk<ffi::F64>, bind<ffi::F
 static struct PyModuleDef kModule = {
     PyModuleDef_HEAD_INIT, "_gjk_native",
     "XLA FFI handlers DlgjkPosedGjkF32/F64 of dlgjk_jax.geometry.posed and "
-    "DlgjkPairBoundsF32/F64 of dlgjk_jax.geometry.pair_bounds (load with ctypes).",
+    "DlgjkPairBoundsF32/F64 of dlgjk_jax.geometry.pair_bounds and "
+    "DlgjkGroupedCheckF32/F64 of dlgjk_jax.geometry.grouped (load with ctypes).",
     -1, nullptr, nullptr, nullptr, nullptr, nullptr};
 
 PyMODINIT_FUNC PyInit__gjk_native(void) {
   PyObject* module = PyModule_Create(&kModule);
-  if (module != nullptr && PyModule_AddIntConstant(module, "KERNEL_VERSION", 4) < 0) {
+  if (module != nullptr && PyModule_AddIntConstant(module, "KERNEL_VERSION", 5) < 0) {
     Py_DECREF(module);
     return nullptr;
   }

@@ -43,7 +43,7 @@
 #include <vector>
 
 #include "ffi_batch.h"
-#include "gjk_math.h"
+#include "bounds_math.h"
 #include "xla/ffi/api/ffi.h"
 
 namespace ffi = xla::ffi;
@@ -51,50 +51,6 @@ namespace ffi = xla::ffi;
 namespace {
 
 constexpr int64_t kChunk = 8;  // batch elements (states) per unit of work
-
-template <typename T>
-T clip01(T x) {  // jnp.clip(x, 0, 1): NaN stays NaN
-  return x < T(0) ? T(0) : (x > T(1) ? T(1) : x);
-}
-
-template <typename T>
-T norm3(const T* v) {
-  return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-}
-
-// pose_points for one point: sum over k of p[k] * rot[i, k], then + trans[i].
-template <typename T>
-void pose_point(const T* rot, const T* trans, const T* p, T* out) {
-  for (int i = 0; i < 3; ++i) {
-    out[i] = p[0] * rot[3 * i] + p[1] * rot[3 * i + 1] + p[2] * rot[3 * i + 2] + trans[i];
-  }
-}
-
-// capsule.segment_distance: the distance of the segments [p0, p1] and [q0, q1].
-template <typename T>
-T segment_distance(const T* p0, const T* p1, const T* q0, const T* q1) {
-  T d1[3], d2[3], r[3];
-  for (int i = 0; i < 3; ++i) {
-    d1[i] = p1[i] - p0[i];
-    d2[i] = q1[i] - q0[i];
-    r[i] = p0[i] - q0[i];
-  }
-  using dlgjk::internal::dot;
-  const T a = dot(d1, d1), e = dot(d2, d2), f = dot(d2, r);
-  const T c = dot(d1, r), b = dot(d1, d2);
-  const T tiny = std::numeric_limits<T>::min();
-  const T safe_a = dlgjk::internal::nan_max(a, tiny), safe_e = dlgjk::internal::nan_max(e, tiny);
-  const T denom = a * e - b * b;
-  T s = denom > T(0) ? clip01((b * f - c * e) / dlgjk::internal::nan_max(denom, tiny)) : T(0);
-  T t = (b * s + f) / safe_e;
-  s = t < T(0) ? clip01(-c / safe_a) : (t > T(1) ? clip01((b - c) / safe_a) : s);
-  t = clip01(t);
-  s = a > T(0) ? (e > T(0) ? s : clip01(-c / safe_a)) : T(0);
-  t = e > T(0) ? (a > T(0) ? t : clip01(f / safe_e)) : T(0);
-  T v[3];
-  for (int i = 0; i < 3; ++i) v[i] = (p0[i] + s * d1[i]) - (q0[i] + t * d2[i]);
-  return norm3(v);
-}
 
 template <ffi::DataType DT>
 ffi::Error pair_bounds(ffi::Buffer<DT> rot, ffi::Buffer<DT> trans, ffi::Buffer<DT> center,
@@ -137,59 +93,33 @@ ffi::Error pair_bounds(ffi::Buffer<DT> rot, ffi::Buffer<DT> trans, ffi::Buffer<D
   for (int64_t d : batch) n_batch *= d;
   if (n_batch * k == 0) return ffi::Error::Success();
 
-  const T margin_unit = static_cast<T>(margin_eps) * std::numeric_limits<T>::epsilon();
   const T nan = std::numeric_limits<T>::quiet_NaN();
   std::atomic<int64_t> next_chunk{0};
   auto work = [&]() {
-    std::vector<T> centres(3 * n_col), segs(6 * n_col), lengths(n_col);
+    dlgjk::bounds::Posed<T> posed(n_col, margin_eps);
     for (;;) {
       const int64_t lo = kChunk * next_chunk.fetch_add(1, std::memory_order_relaxed);
       if (lo >= n_batch) return;
       const int64_t hi = std::min(n_batch, lo + kChunk);
       for (int64_t b = lo; b < hi; ++b) {
-        const T* r = rot.typed_data() + dlgjk::offset(rot_op, batch, b);
-        const T* t = trans.typed_data() + dlgjk::offset(trans_op, batch, b);
-        const T* cen = center.typed_data() + dlgjk::offset(center_op, batch, b);
-        const T* rad = radius.typed_data() + dlgjk::offset(radius_op, batch, b);
-        const T* seg = segment.typed_data() + dlgjk::offset(seg_op, batch, b);
-        const T* cap = capsule_radius.typed_data() + dlgjk::offset(cap_op, batch, b);
+        const dlgjk::bounds::Shapes<T> shapes{
+            center.typed_data() + dlgjk::offset(center_op, batch, b),
+            radius.typed_data() + dlgjk::offset(radius_op, batch, b),
+            segment.typed_data() + dlgjk::offset(seg_op, batch, b),
+            capsule_radius.typed_data() + dlgjk::offset(cap_op, batch, b)};
         const int32_t* ca = col_a.typed_data() + dlgjk::offset(ca_op, batch, b);
         const int32_t* cb = col_b.typed_data() + dlgjk::offset(cb_op, batch, b);
-        T max_coord = -std::numeric_limits<T>::infinity();
-        T max_radius = -std::numeric_limits<T>::infinity();
-        for (int64_t c = 0; c < n_col; ++c) {
-          T* m = centres.data() + 3 * c;
-          T* s = segs.data() + 6 * c;
-          pose_point(r + 9 * c, t + 3 * c, cen + 3 * c, m);
-          pose_point(r + 9 * c, t + 3 * c, seg + 6 * c, s);
-          pose_point(r + 9 * c, t + 3 * c, seg + 6 * c + 3, s + 3);
-          T d[3] = {s[3] - s[0], s[4] - s[1], s[5] - s[2]};
-          lengths[c] = norm3(d);
-          for (int i = 0; i < 3; ++i) {
-            max_coord = dlgjk::internal::nan_max(max_coord, std::abs(m[i]));
-          }
-          max_radius = dlgjk::internal::nan_max(max_radius, rad[c]);
-        }
-        const T scale = max_coord + max_radius;
+        posed.pose(shapes, rot.typed_data() + dlgjk::offset(rot_op, batch, b),
+                   trans.typed_data() + dlgjk::offset(trans_op, batch, b));
         T* lo_out = lower->typed_data() + b * k;
         T* up_out = upper->typed_data() + b * k;
         for (int64_t p = 0; p < k; ++p) {
           const int32_t a = ca[p], bb = cb[p];
           if (a < 0 || a >= n_col || bb < 0 || bb >= n_col) {
             lo_out[p] = up_out[p] = nan;
-            continue;
+          } else {
+            posed.pair(shapes, a, bb, lo_out + p, up_out + p);
           }
-          const T* ma = centres.data() + 3 * a;
-          const T* mb = centres.data() + 3 * bb;
-          T d[3] = {ma[0] - mb[0], ma[1] - mb[1], ma[2] - mb[2]};
-          const T up = norm3(d);
-          const T sphere = up - rad[a] - rad[bb];
-          const T* sa = segs.data() + 6 * a;
-          const T* sb = segs.data() + 6 * bb;
-          const T margin = margin_unit * (lengths[a] + lengths[bb] + scale);
-          const T capsule = segment_distance(sa, sa + 3, sb, sb + 3) - cap[a] - cap[bb] - margin;
-          lo_out[p] = dlgjk::internal::nan_max(sphere, capsule);
-          up_out[p] = up;
         }
       }
     }
