@@ -4,11 +4,12 @@ Everything else (metadata, dependencies, packages) is in pyproject.toml; setupto
 reads this file's `ext_modules` alongside it. The extension
 `dlgjk_jax.geometry._gjk_native` is a C++17 library of XLA FFI handlers
 (dlgjk_jax/geometry/native/gjk_posed.cc, pair_bounds.cc for
-`dlgjk_jax.geometry.pair_bounds` and grouped_check.cc for `dlgjk_jax.geometry.grouped`) built against the vendored XLA FFI headers
+`dlgjk_jax.geometry.pair_bounds`, grouped_check.cc for `dlgjk_jax.geometry.grouped`
+and link_poses.cc for `dlgjk_jax.robots.kinematics.link_poses`) built against the vendored XLA FFI headers
 (dlgjk_jax/geometry/native/include), so the build needs a C++17 compiler but no
 jaxlib. It is optional: without a working compiler, `pip install` prints a one-line
 notice and succeeds, and `posed_gjk` runs its pure-JAX kernel
-(`dlgjk_jax.geometry.posed.native_available()` says which).
+(`dlgjk_jax.backend_info()` says which).
 
 Flags, fixed so that every build rounds alike:
   -O3 -std=c++17 -fvisibility=hidden   optimised; only the handlers and PyInit exported
@@ -27,7 +28,7 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 NATIVE = "dlgjk_jax/geometry/native"
-NATIVE_SOURCES = ("gjk_posed", "pair_bounds", "grouped_check")
+NATIVE_SOURCES = ("gjk_posed", "pair_bounds", "grouped_check", "link_poses")
 FLAGS = ["-O3", "-std=c++17", "-fvisibility=hidden", "-ffp-contract=off", "-pthread"]
 if platform.machine().lower() in ("x86_64", "amd64"):
     FLAGS.append("-march=x86-64-v2")

@@ -64,7 +64,7 @@ def kernel(request, monkeypatch):
     """Runs a test once on each GJK kernel: the native CPU lowering and the pure-JAX
     kernel (`DLGJK_NATIVE=0`), on the same states, against the same judge."""
     from dlgjk_jax.checking.exact import kernel_backend
-    from dlgjk_jax.geometry.posed import native_unavailable_reason
+    from dlgjk_jax.geometry.native_library import native_unavailable_reason
 
     if request.param == "native":
         reason = native_unavailable_reason()

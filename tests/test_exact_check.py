@@ -185,7 +185,7 @@ def test_the_two_kernels_give_the_same_verdicts(robot, monkeypatch):
     """exact_check on the native kernel and on the pure-JAX kernel, on the same uniform
     and near-contact states: the same verdicts per arm pair, distances and certified
     bounds within float32 rounding, and the native bound never above coal's."""
-    from dlgjk_jax.geometry.posed import native_unavailable_reason
+    from dlgjk_jax.geometry.native_library import native_unavailable_reason
 
     if native_unavailable_reason():
         pytest.skip(native_unavailable_reason())

@@ -11,14 +11,13 @@ import pytest
 import dlgjk_jax
 from dlgjk_jax.checking.colliders import collider_poses, collider_tables
 from dlgjk_jax.checking.exact import _chunk_tables, free_tolerance
-from dlgjk_jax.geometry import grouped
-from dlgjk_jax.geometry import posed as posed_mod
+from dlgjk_jax.geometry import grouped, native_library
 from dlgjk_jax.testing import coal_pair_distances
 
 pytest.importorskip("coal")
 
 needs_native = pytest.mark.skipif(
-    not posed_mod.native_available(), reason=str(posed_mod.native_unavailable_reason())
+    not native_library.native_available(), reason=str(native_library.native_unavailable_reason())
 )
 DTYPES = [np.float32, np.float64]
 ATOL_M = {np.float32: 2e-5, np.float64: 1e-10}  # GJK tolerance and gap of either kernel

@@ -78,3 +78,36 @@ def test_batch_shapes_match_single(robot, rng, batch):
 def test_bad_shape(robot):
     with pytest.raises(ValueError, match=r"\(\.\.\., 16\)"):
         dlgjk_jax.forward_kinematics(robot, np.zeros(15))
+
+
+LINK_POSE_ATOL_M = {np.float32: 2e-6, np.float64: 1e-12}  # rounding of ~10 composed frames
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("robot_name", ["four_arm", "example:baxter"])
+def test_native_link_poses_equal_the_closed_forms_and_link_frames(robot_name, dtype):
+    """The native lowering of `link_poses` against Eq. (5) (four_arm's T2) and against
+    `link_frames` on every link, with the robot's centre shift, under vmap."""
+    from dlgjk_jax.geometry.native_library import native_available, native_unavailable_reason
+    from dlgjk_jax.robots.kinematics import link_poses, robot_centre
+
+    if not native_available():
+        pytest.skip(native_unavailable_reason())
+    robot = dlgjk_jax.load_robot(robot_name)
+    q = np.random.default_rng(7).uniform(*robot.sample_range, (64, robot.n_joints))
+    every = range(len(robot.links))
+    shift = robot_centre(robot)
+    runs = {}
+    for backend in ("native", "jax"):
+        fn = jax.jit(jax.vmap(lambda x, b=backend: link_poses(robot, x, every, shift=shift,
+                                                              backend=b)))  # fmt: skip
+        runs[backend] = [np.asarray(a) for a in fn(jnp.asarray(q, dtype))]
+    for a, b in zip(runs["native"], runs["jax"], strict=True):
+        np.testing.assert_allclose(a, b, atol=LINK_POSE_ATOL_M[dtype])
+    if robot_name == "four_arm":  # Eq. (5), an independent closed form
+        d1 = q[:, robot.joint_index("RF", "lift")]
+        theta2 = q[:, robot.joint_index("RF", "shoulder")]
+        want = np.stack([np.full_like(d1, 0.351), 0.346 * np.sin(theta2) + 0.125,
+                         -0.346 * np.cos(theta2) + d1 + 0.780], -1)  # fmt: skip
+        got = runs["native"][1][:, robot.link_index("RF.T2")] + shift
+        np.testing.assert_allclose(got, want, atol=10 * LINK_POSE_ATOL_M[dtype] + 1e-12)

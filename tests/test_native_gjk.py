@@ -26,9 +26,8 @@ from dlgjk_jax.checking.colliders import (
     used_colliders,
 )
 from dlgjk_jax.checking.exact import certified_free, free_tolerance
-from dlgjk_jax.geometry import gjk_distance
+from dlgjk_jax.geometry import gjk_distance, native_library
 from dlgjk_jax.geometry import pair_bounds as bounds_mod
-from dlgjk_jax.geometry import posed as posed_mod
 from dlgjk_jax.geometry.posed import posed_gjk
 from dlgjk_jax.testing import coal_distance, coal_hull
 
@@ -39,7 +38,7 @@ ATOL_M = {np.float32: 1e-5, np.float64: 1e-11}  # default tolerance 64 eps on me
 COAL_SLACK = 16  # x eps x max(1 m, |coordinates|): the rounding of the posing and of <u, w>
 
 needs_native = pytest.mark.skipif(
-    not posed_mod.native_available(), reason=str(posed_mod.native_unavailable_reason())
+    not native_library.native_available(), reason=str(native_library.native_unavailable_reason())
 )
 
 
@@ -382,17 +381,17 @@ def test_malformed_inputs_raise():
 
 @needs_native
 def test_native_status_line():
-    assert posed_mod.native_available() and posed_mod.native_unavailable_reason() is None
+    assert native_library.native_available() and native_library.native_unavailable_reason() is None
 
 
 FALLBACK = """
 import numpy as np
-from dlgjk_jax.geometry import posed as m
+from dlgjk_jax.geometry import native_library as lib, posed as m
 table = np.zeros((1, 2, 3), np.float32)
 col, rot = np.zeros(1, np.int32), np.eye(3, dtype=np.float32)[None]
 res = m.posed_gjk(table, col, rot, np.zeros((1, 3), np.float32), col, rot,
                   np.ones((1, 3), np.float32))
-print(m.native_available(), float(res.distance[0]), m.native_unavailable_reason())
+print(lib.native_available(), float(res.distance[0]), lib.native_unavailable_reason())
 try:
     m.posed_gjk(table, col, rot, np.zeros((1, 3), np.float32), col, rot,
                 np.ones((1, 3), np.float32), backend="native")

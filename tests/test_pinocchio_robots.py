@@ -15,10 +15,15 @@ pin = pytest.importorskip(
     "pinocchio", reason="Pinocchio is in the 'test' extra: pip install -e '.[test]'"
 )
 
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
 import dlgjk_jax  # noqa: E402
 from dlgjk_jax.checking.motions import DISTANCE_ABSOLUTE_ERROR, certified_clearance  # noqa: E402
 from dlgjk_jax.geometry.gjk_distance import RELATIVE_GAP_EPS  # noqa: E402
+from dlgjk_jax.geometry.native_library import native_available, native_unavailable_reason  # noqa: E402
 from dlgjk_jax.robots import examples  # noqa: E402
+from dlgjk_jax.robots.kinematics import link_poses  # noqa: E402
 from dlgjk_jax.testing import PinocchioReference  # noqa: E402
 from dlgjk_jax.tools.bench import VERDICT_TOLERANCE_M  # noqa: E402
 
@@ -71,17 +76,28 @@ def test_baxter_loads_with_its_arm_groups(baxter):
     assert all(4 <= len(c.points) <= 64 for c in baxter.colliders)
 
 
-def test_forward_kinematics_equals_pinocchio(real, rng):
+@pytest.mark.parametrize("backend", ["jax", "native"])
+def test_forward_kinematics_equals_pinocchio(real, rng, backend):
+    """Every link's pose, float64, against Pinocchio: `forward_kinematics` and the
+    native lowering of `kinematics.link_poses`."""
     robot, reference = real
     q = rng.uniform(*robot.sample_range, (30, robot.n_joints))
-    ours = np.asarray(dlgjk_jax.forward_kinematics(robot, q))  # float64 (conftest)
+    if backend == "jax":
+        ours = np.asarray(dlgjk_jax.forward_kinematics(robot, q))  # float64 (conftest)
+        rot, trans = ours[..., :3, :3], ours[..., :3, 3]
+    else:
+        if not native_available():
+            pytest.skip(native_unavailable_reason())
+        every = range(len(robot.links))
+        fn = jax.jit(jax.vmap(lambda x: link_poses(robot, x, every, backend="native")))
+        rot, trans = (np.asarray(a) for a in fn(jnp.asarray(q, jnp.float64)))
     data = reference.model.createData()
     for s in range(len(q)):
         pin.framesForwardKinematics(reference.model, data, reference.pin_configuration(q[s]))
         for i, link in enumerate(robot.links):
             placement = data.oMf[reference.model.getFrameId(link.name)]
-            np.testing.assert_allclose(ours[s, i, :3, :3], placement.rotation, atol=1e-12)
-            np.testing.assert_allclose(ours[s, i, :3, 3], placement.translation, atol=1e-12)
+            np.testing.assert_allclose(rot[s, i], placement.rotation, atol=1e-12)
+            np.testing.assert_allclose(trans[s, i], placement.translation, atol=1e-12)
 
 
 def test_verdicts_equal_pinocchio_on_10000_random_states(real, rng, kernel):

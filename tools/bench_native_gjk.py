@@ -39,6 +39,7 @@ from dlgjk_jax.checking.colliders import (
     used_colliders,
 )
 from dlgjk_jax.checking.exact import certified_free, free_tolerance
+from dlgjk_jax.geometry import native_library
 from dlgjk_jax.geometry import posed as posed_mod
 from dlgjk_jax.geometry.gjk_distance import gjk_batch
 
@@ -158,8 +159,8 @@ def coal_time(ops, repeats):
 
 
 def run(states: int, dtype, coal_states: int, repeats: int) -> NativeGJKBenchmark:
-    if not posed_mod.native_available():
-        raise SystemExit(posed_mod.native_unavailable_reason())
+    if not native_library.native_available():
+        raise SystemExit(native_library.native_unavailable_reason())
     robot = dlgjk_jax.load_robot("four_arm")
     ops = queries(robot, dtype, states)
     device_ops = [jnp.asarray(x) for x in ops]

@@ -3,7 +3,7 @@
 Builds the extension's C++ files (setup.py's NATIVE_SOURCES) with the flags of
 setup.py plus `-fsanitize=address,undefined -fno-sanitize-recover=undefined
 -fno-omit-frame-pointer -O1` (the sanitizers' usual optimisation level: a faster build)
-into a temporary folder, then runs `pytest tests/test_native_gjk.py` in a child process
+into a temporary folder, then runs the native kernels' tests (`TESTS`) in a child process
 that loads that library in place of the installed `_gjk_native` (the sanitizer runtimes
 preloaded, as a Python host that was not built with them needs). Any sanitizer report
 fails the run: ASan aborts on its first error, UBSan is made fatal.
@@ -34,6 +34,8 @@ SANITIZE = [
     "-g",
     "-O1",
 ]
+TESTS = ("test_native_gjk.py", "test_grouped_check.py")
+"""The native kernels' test modules, run against the sanitized build."""
 MARKERS = ("ERROR: AddressSanitizer", "runtime error:", "SUMMARY: UndefinedBehaviorSanitizer")
 
 BOOT = """
@@ -114,7 +116,7 @@ def main(argv=None) -> int:
             "no:cacheprovider",
             "-p",
             "no:xdist",
-            str(ROOT / "tests" / "test_native_gjk.py"),
+            *(str(ROOT / "tests" / name) for name in TESTS),
         ]
         if args.k:
             pytest_args += ["-k", args.k]

@@ -17,7 +17,7 @@ import numpy as np
 from ..geometry.capsule import fit_capsule
 from ..geometry.pair_bounds import pair_bounds as bounds_of_pairs
 from ..geometry.posed import pose_points
-from ..robots.kinematics import link_frames, robot_centre
+from ..robots.kinematics import link_poses, robot_centre
 from ..robots.types import Robot
 
 
@@ -95,7 +95,12 @@ def used_colliders(robot: Robot, pairs: tuple[tuple[str, str], ...]) -> tuple[in
     return tuple(i for i, c in enumerate(robot.colliders) if c.arm in arms)
 
 
-def collider_poses(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None = None):
+def collider_poses(
+    robot: Robot,
+    q: jax.Array,
+    colliders: tuple[int, ...] | None = None,
+    backend: str | None = "jax",
+):
     """Rotations and translations of the colliders' links for one configuration.
 
     Only the links that carry the requested colliders (and their ancestors) are computed.
@@ -107,6 +112,8 @@ def collider_poses(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None
       robot: the robot (static).
       q: (n_joints,) joint values, SI units.
       colliders: static collider indices (default all).
+      backend: `kinematics.link_poses`' backend: "jax" (default, differentiable),
+        "native" or None.
 
     Returns:
       (rot, trans): (n_sel, 3, 3) and (n_sel, 3), link frame to T0 less
@@ -114,10 +121,8 @@ def collider_poses(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None
     """
     tables = collider_tables(robot)
     colliders = tuple(range(len(robot.colliders))) if colliders is None else colliders
-    wanted = sorted({int(tables["link"][c]) for c in colliders})
-    frames = link_frames(robot.links, q, wanted, shift=robot_centre(robot))
-    transforms = jnp.stack([frames[int(tables["link"][c])] for c in colliders])
-    return transforms[:, :3, :3], transforms[:, :3, 3]
+    links = [int(tables["link"][c]) for c in colliders]
+    return link_poses(robot, q, links, shift=robot_centre(robot), backend=backend)
 
 
 def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None = None):

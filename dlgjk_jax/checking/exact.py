@@ -36,12 +36,8 @@ from ..batching import padded_chunks, padded_sizes
 from ..compilation_cache import persistent_kernel
 from ..geometry import grouped
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
-from ..geometry.posed import (
-    NATIVE_TARGETS,
-    native_disabled,
-    native_unavailable_reason,
-    pose_points,
-)
+from ..geometry.native_library import NATIVE_TARGETS, native_disabled, native_unavailable_reason
+from ..geometry.posed import pose_points
 from ..robots.types import Robot, joint_dtype
 from .colliders import (
     collider_poses,
@@ -297,8 +293,9 @@ def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, ba
 
 
 def _native_chunk(q, col_a, col_b, owner, n_pairs, robot, iterations):
-    """`_check_chunk` on the fused native kernel: the (N, n_joints) chunk's collider
-    poses in JAX, then one `grouped_check` call over all states and arm pairs."""
+    """`_check_chunk` on the native kernels: the (N, n_joints) chunk's collider poses
+    (`kinematics.link_poses`), then one `grouped_check` call over all states and arm
+    pairs, two custom calls in all."""
     everything = tuple(range(len(robot.colliders)))
     tables = collider_tables(robot)
     static = [
@@ -307,7 +304,7 @@ def _native_chunk(q, col_a, col_b, owner, n_pairs, robot, iterations):
     ]
 
     def one(x):
-        rot, trans = collider_poses(robot, x, everything)
+        rot, trans = collider_poses(robot, x, everything, backend="native")
         return grouped.grouped_check(
             *static, rot, trans, col_a, col_b, owner, n_groups=n_pairs, iterations=iterations,
             free_tolerance=free_tolerance(q.dtype), backend="native",

@@ -51,14 +51,14 @@ import numpy as np
 
 from . import capsule, gjk_distance
 from .gjk_distance import DEFAULT_ITERATIONS
-from .pair_bounds import pair_bounds
-from .posed import (
+from .native_library import (
     BACKENDS,
     GROUPED_CHECK_TARGETS,
     native_available,
     native_unavailable_reason,
-    posed_gjk,
 )
+from .pair_bounds import pair_bounds
+from .posed import posed_gjk
 
 
 class GroupedResult(NamedTuple):

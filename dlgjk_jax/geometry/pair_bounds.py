@@ -28,13 +28,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import capsule
-from .posed import (
+from .native_library import (
     BACKENDS,
     PAIR_BOUNDS_TARGETS,
     native_available,
     native_unavailable_reason,
-    pose_points,
 )
+from .posed import pose_points
 
 
 def pair_bounds(center, radius, segment, capsule_radius, rot, trans, col_a, col_b, *,

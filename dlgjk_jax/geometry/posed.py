@@ -42,9 +42,6 @@ certified lower bound exceeds `free_tolerance` -- its verdict `converged &
 
 from __future__ import annotations
 
-import ctypes
-import os
-import threading
 from typing import NamedTuple
 
 import jax
@@ -53,27 +50,8 @@ import numpy as np
 
 from . import gjk_distance
 from .gjk_distance import DEFAULT_ITERATIONS
-
-KERNEL_VERSION = 5
-"""The FFI signature this module calls; the extension's own KERNEL_VERSION must match."""
-_TARGETS = {
-    np.dtype(np.float32): ("dlgjk_posed_gjk_f32", "DlgjkPosedGjkF32"),
-    np.dtype(np.float64): ("dlgjk_posed_gjk_f64", "DlgjkPosedGjkF64"),
-}
-PAIR_BOUNDS_TARGETS = {
-    np.dtype(np.float32): ("dlgjk_pair_bounds_f32", "DlgjkPairBoundsF32"),
-    np.dtype(np.float64): ("dlgjk_pair_bounds_f64", "DlgjkPairBoundsF64"),
-}
-"""The handlers of `pair_bounds.py`, in the same extension (registered here, with ours)."""
-GROUPED_CHECK_TARGETS = {
-    np.dtype(np.float32): ("dlgjk_grouped_check_f32", "DlgjkGroupedCheckF32"),
-    np.dtype(np.float64): ("dlgjk_grouped_check_f64", "DlgjkGroupedCheckF64"),
-}
-"""The handlers of `grouped.py`, in the same extension."""
-_ALL_TARGETS = (_TARGETS, PAIR_BOUNDS_TARGETS, GROUPED_CHECK_TARGETS)
-BACKENDS = (None, "native", "jax")
-NATIVE_TARGETS = tuple(t for targets in _ALL_TARGETS for t, _ in targets.values())
-"""The custom-call targets of the native kernels (what `jax.export` must be told of)."""
+from .native_library import BACKENDS, native_available, native_unavailable_reason
+from .native_library import POSED_GJK_TARGETS as _TARGETS
 
 
 class PosedGJKResult(NamedTuple):
@@ -96,57 +74,6 @@ class PosedGJKResult(NamedTuple):
     """(M, 4) barycentric weights of the nearest point on the final face (0 where unused)."""
     iterations: jax.Array
     """(M,) int32 GJK iterations used (0 where not `need` or not iterated)."""
-
-
-_lock = threading.Lock()
-_status: list[str | None] = []  # [None]: registered; [reason]: unavailable; []: not yet tried
-
-
-def _load_native() -> str | None:
-    """Register the native handlers with XLA once; None on success, else why not."""
-    with _lock:
-        if not _status:
-            _status.append(_register())
-        return _status[0]
-
-
-def _register() -> str | None:
-    try:
-        from . import _gjk_native
-    except ImportError:
-        return (
-            "native GJK kernel not built (no C++ compiler at install time); using the "
-            "pure-JAX kernel; reinstall with g++ to get it"
-        )
-    if getattr(_gjk_native, "KERNEL_VERSION", None) != KERNEL_VERSION:
-        return (
-            "native GJK kernel is stale (built from older sources); using the pure-JAX "
-            "kernel; reinstall (pip install -e .) to rebuild it"
-        )
-    lib = ctypes.CDLL(_gjk_native.__file__)
-    for target, symbol in (pair for targets in _ALL_TARGETS for pair in targets.values()):
-        capsule = jax.ffi.pycapsule(getattr(lib, symbol))
-        jax.ffi.register_ffi_target(target, capsule, platform="cpu")
-    return None
-
-
-DISABLED = "native GJK kernel disabled (DLGJK_NATIVE=0); using the pure-JAX kernel"
-
-
-def native_disabled() -> bool:
-    """True while `DLGJK_NATIVE=0` asks for the pure-JAX kernel (read at each call)."""
-    return os.environ.get("DLGJK_NATIVE", "1").strip() == "0"
-
-
-def native_available() -> bool:
-    """True where the native CPU kernel is built, registered and not disabled."""
-    return native_unavailable_reason() is None
-
-
-def native_unavailable_reason() -> str | None:
-    """One line on why the native kernel is not used (`DISABLED`, or why it could not
-    be registered), or None where it is available."""
-    return DISABLED if native_disabled() else _load_native()
 
 
 def posed_gjk(

@@ -15,13 +15,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..checking.colliders import (
+    collider_poses,
     collider_tables,
     pair_tables,
-    pose_bounds,
     sphere_bounds,
     used_colliders,
 )
-from ..checking.exact import certified_free, free_tolerance, kernel_backend
+from ..checking.exact import free_tolerance, kernel_backend
 from ..checking.limits import (
     invalid_values,
     robot_home,
@@ -30,7 +30,7 @@ from ..checking.limits import (
     wrap_continuous,
 )
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, constants, init, step
-from ..geometry.posed import posed_gjk
+from ..geometry.grouped import grouped_check
 from ..robots.types import Robot, joint_dtype
 from .cascade import DLGJK
 from .dlnet import dense_layers
@@ -148,10 +148,11 @@ def guard_exact(
 ) -> jax.Array:
     """() bool: some at-risk pair collides at the (n_joints,) float32 command `q`.
 
-    `backend` (static) is `exact.kernel_backend()` by default: `"native"` runs the
-    needed collider pairs through the native kernel in check mode (each query stops
-    once its separation is certified, `posed_gjk(free_tolerance=...)`), `"jax"` the
-    lane loop below.
+    `backend` (static) is `exact.kernel_backend()` by default: `"native"` runs two
+    custom calls, the colliders' poses (`kinematics.link_poses`) and the fused check of
+    the at-risk arm pairs in check mode (`geometry.grouped.grouped_check`: the same
+    bound and GJK rule, each query stopping once its separation is certified, the
+    command stopping at its first pair not certified free); `"jax"` the lane loop below.
 
     Collider pair k is checked only if its arm pair is at risk (`risk`, (n_pairs,)
     bool) and its sphere/capsule lower bound is <= `free_tolerance` (otherwise the
@@ -163,19 +164,18 @@ def guard_exact(
     """
     col_a, col_b, owner, _ = pair_tables(robot, pairs)
     if (backend or kernel_backend()) == "native":
-        rot, trans, sphere_lower, _ = pose_bounds(robot, pairs, q)
-        need = risk[owner] & ~(sphere_lower > free_tolerance(q.dtype))
-        local = collider_tables(robot)["points"][list(used_colliders(robot, pairs))]
-        res = posed_gjk(
-            jnp.asarray(local, q.dtype),
-            *(col_a, rot[col_a], trans[col_a]),
-            *(col_b, rot[col_b], trans[col_b]),
-            need,
-            free_tolerance=free_tolerance(q.dtype),
-            backend="native",
-        )
-        free = certified_free(res.converged, res.lower_bound, q.dtype)
-        return jnp.any(need & ~free) | ~within_limits(robot, q)
+        used = used_colliders(robot, pairs)
+        tables = collider_tables(robot)
+        static = [
+            jnp.asarray(tables[name][list(used)], q.dtype)
+            for name in ("points", "center", "radius", "segment", "capsule_radius")
+        ]
+        rot, trans = collider_poses(robot, q, used, backend="native")
+        res = grouped_check(
+            *static, rot, trans, col_a, col_b, owner, risk, check_only=True,
+            free_tolerance=free_tolerance(q.dtype), backend="native",
+        )  # fmt: skip
+        return jnp.any(res.collide) | ~within_limits(robot, q)
     points, sphere_lower, _ = sphere_bounds(robot, pairs, q)
     need = risk[owner] & ~(sphere_lower > free_tolerance(q.dtype))
     far = jnp.zeros_like(points[0]).at[:, 0].set(1.0)

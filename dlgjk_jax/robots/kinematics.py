@@ -18,6 +18,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..geometry.native_library import (
+    BACKENDS,
+    LINK_POSES_TARGETS,
+    native_available,
+    native_unavailable_reason,
+)
 from .types import Link, Robot, joint_dtype
 
 
@@ -98,6 +104,85 @@ def link_frames(
             frame = compose(frame, jnp.asarray(link.post, dtype))
         frames[i] = frame
     return frames
+
+
+def link_poses(
+    robot: Robot,
+    q: jax.Array,
+    wanted: Sequence[int],
+    *,
+    shift: np.ndarray | None = None,
+    backend: str | None = "jax",
+) -> tuple[jax.Array, jax.Array]:
+    """Rotations and translations of the `wanted` links at one configuration.
+
+    Args:
+      robot: the robot (static).
+      q: (n_joints,) float32 or float64 joint values, metres or radians.
+      wanted: static link indices, W of them (repeats allowed).
+      shift: static (3,) point of T0, metres, as `link_frames`.
+      backend: "jax" (default: `link_frames`, differentiable, every platform),
+        "native" (the XLA FFI custom call, CPU only, not differentiable: the same
+        products in the same order, equal to rounding), or None (native on CPU where
+        built, else JAX).
+
+    Returns:
+      (rot, trans): (W, 3, 3) and (W, 3), link frame to T0 (moved by -shift), metres.
+
+    Raises:
+      ValueError: a bad `backend`, or "native" where the kernel is not available.
+    """
+    wanted = tuple(int(i) for i in wanted)
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "native" and not native_available():
+        raise ValueError(f"backend='native': {native_unavailable_reason()}")
+    key = None if shift is None else tuple(float(x) for x in np.asarray(shift, np.float64))
+
+    def reference(x):
+        frames = link_frames(robot.links, x, wanted, shift=shift)
+        stacked = jnp.stack([frames[i] for i in wanted])
+        return stacked[:, :3, :3], stacked[:, :3, 3]
+
+    def native(x):
+        links, transforms, motion = (jnp.asarray(t) for t in _link_tables(robot, key))
+        rot = jax.ShapeDtypeStruct((len(wanted), 3, 3), x.dtype)
+        trans = jax.ShapeDtypeStruct((len(wanted), 3), x.dtype)
+        call = jax.ffi.ffi_call(
+            LINK_POSES_TARGETS[np.dtype(x.dtype)][0], (rot, trans), vmap_method="expand_dims"
+        )
+        return call(x, links, transforms.astype(x.dtype), motion.astype(x.dtype),
+                    jnp.asarray(wanted, jnp.int32))  # fmt: skip
+
+    if backend == "jax" or (backend is None and not native_available()):
+        return reference(q)
+    if backend == "native":
+        return native(q)
+    return jax.lax.platform_dependent(q, cpu=native, default=reference)
+
+
+@functools.lru_cache(maxsize=None)
+def _link_tables(robot: Robot, shift: tuple[float, ...] | None):
+    """The native kernel's static link tables (NumPy, float64 geometry): links (L, 4)
+    int32 [parent, joint, prismatic, flags], transforms (L, 2, 3, 4) [origin, post],
+    motion (L, 14) [axis, scale, offset, K^2] (see link_poses.cc)."""
+    n = len(robot.links)
+    links = np.zeros((n, 4), np.int32)
+    transforms = np.zeros((n, 2, 3, 4))
+    motion = np.zeros((n, 14))
+    for i, link in enumerate(robot.links):
+        origin = np.array(link.origin, np.float64)
+        if link.parent < 0 and shift is not None:
+            origin[:3, 3] -= np.asarray(shift)
+        has_origin = not np.array_equal(link.origin, np.eye(4))
+        flags = int(has_origin) | (int(link.post is not None) << 1)
+        links[i] = (link.parent, link.joint, int(link.prismatic), flags)
+        transforms[i, 0] = origin[:3]
+        transforms[i, 1] = (np.eye(4) if link.post is None else link.post)[:3]
+        x, y, z = np.asarray(link.axis, np.float64)
+        k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+        motion[i] = np.concatenate([[x, y, z, link.scale, link.offset], (k @ k).ravel()])
+    return links, transforms, motion
 
 
 def robot_frames(robot: Robot, q: jax.Array) -> jax.Array:

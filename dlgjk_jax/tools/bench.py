@@ -170,7 +170,8 @@ def _native_rates(robot: Robot, poses, reference) -> dict:
     """Queries/s of the native kernel (`posed_gjk`, distance and check mode) on the
     `_posed_pairs` queries, with their verdict differences from `reference` (the
     pure-JAX `gjk` on the same queries); {} where the native kernel is not built."""
-    from ..geometry.posed import native_available, posed_gjk
+    from ..geometry.native_library import native_available
+    from ..geometry.posed import posed_gjk
 
     if not native_available():
         return {}

@@ -231,13 +231,14 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(DlgjkPosedGjkF64, posed_gjk<ffi::F64>, bind<ffi::F
 static struct PyModuleDef kModule = {
     PyModuleDef_HEAD_INIT, "_gjk_native",
     "XLA FFI handlers DlgjkPosedGjkF32/F64 of dlgjk_jax.geometry.posed and "
-    "DlgjkPairBoundsF32/F64 of dlgjk_jax.geometry.pair_bounds and "
-    "DlgjkGroupedCheckF32/F64 of dlgjk_jax.geometry.grouped (load with ctypes).",
+    "DlgjkPairBoundsF32/F64 of dlgjk_jax.geometry.pair_bounds, "
+    "DlgjkGroupedCheckF32/F64 of dlgjk_jax.geometry.grouped and "
+    "DlgjkLinkPosesF32/F64 of dlgjk_jax.robots.kinematics (load with ctypes).",
     -1, nullptr, nullptr, nullptr, nullptr, nullptr};
 
 PyMODINIT_FUNC PyInit__gjk_native(void) {
   PyObject* module = PyModule_Create(&kModule);
-  if (module != nullptr && PyModule_AddIntConstant(module, "KERNEL_VERSION", 5) < 0) {
+  if (module != nullptr && PyModule_AddIntConstant(module, "KERNEL_VERSION", 6) < 0) {
     Py_DECREF(module);
     return nullptr;
   }
