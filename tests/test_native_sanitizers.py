@@ -13,7 +13,7 @@ import pytest
 ROOT = pathlib.Path(__file__).parent.parent
 SUBSET = (
     "robot_pairs or degenerate or non_finite or malformed or thread_count or check_mode"
-    " or pose_ind or pair_bounds or bad_input or groups_not_checked"
+    " or pose_ind or pair_bounds or bad_input or groups_not_checked or bad_buffers"
 )
 
 

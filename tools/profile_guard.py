@@ -1,5 +1,6 @@
 """Where `Guard.allow`'s time goes, over 1,500 uniform four_arm commands in one process:
-validation, the NumPy first level, and the jitted GJK call (docs/benchmarks.md,
+validation, the NumPy first level, and the exact step (one direct native call, or the
+jitted GJK call without the native kernel) (docs/benchmarks.md,
 `dlgjk bench guard`). Run: DLGJK_COMPILATION_CACHE=0 python tools/profile_guard.py"""
 
 import time
@@ -7,6 +8,7 @@ import time
 import jax.numpy as jnp
 import numpy as np
 
+from dlgjk_jax.checking import state_check
 from dlgjk_jax.checking.limits import invalid_values, wrap_continuous
 from dlgjk_jax.learning.guard import Guard
 from dlgjk_jax.robots.io import load_robot
@@ -36,8 +38,9 @@ print("first level", percentiles(guard._first, commands))
 risky = [q for q in commands if guard._first(q).any()]
 print("at risk", len(risky), "of", len(commands))
 print("kernel     ", percentiles(lambda q: bool(guard._kernel(q, guard._first(q))), risky))
-q0, every = jnp.asarray(risky[0]), jnp.ones(len(robot.pairs), bool)
-print(
-    "kernel, device args",
-    percentiles(lambda q: guard._kernel(q0, every).block_until_ready(), risky),
-)
+if not state_check.available():  # the jitted exact step: its dispatch without transfers
+    q0, every = jnp.asarray(risky[0]), jnp.ones(len(robot.pairs), bool)
+    print(
+        "kernel, device args",
+        percentiles(lambda q: guard._kernel(q0, every).block_until_ready(), risky),
+    )

@@ -34,7 +34,7 @@ SANITIZE = [
     "-g",
     "-O1",
 ]
-TESTS = ("test_native_gjk.py", "test_grouped_check.py")
+TESTS = ("test_native_gjk.py", "test_grouped_check.py", "test_state_check.py")
 """The native kernels' test modules, run against the sanitized build."""
 MARKERS = ("ERROR: AddressSanitizer", "runtime error:", "SUMMARY: UndefinedBehaviorSanitizer")
 

@@ -48,6 +48,7 @@ NATIVE_TARGETS = tuple(t for targets in _ALL_TARGETS for t, _ in targets.values(
 
 _lock = threading.Lock()
 _status: list[str | None] = []  # [None]: registered; [reason]: unavailable; []: not yet tried
+_library: list[ctypes.CDLL] = []  # the loaded extension, once registered
 
 
 def _load_native() -> str | None:
@@ -75,6 +76,7 @@ def _register() -> str | None:
     for target, symbol in (pair for targets in _ALL_TARGETS for pair in targets.values()):
         capsule = jax.ffi.pycapsule(getattr(lib, symbol))
         jax.ffi.register_ffi_target(target, capsule, platform="cpu")
+    _library.append(lib)
     return None
 
 
@@ -97,3 +99,7 @@ def native_unavailable_reason() -> str | None:
     return DISABLED if native_disabled() else _load_native()
 
 
+def native_library() -> ctypes.CDLL | None:
+    """The loaded extension (its direct entries, `checking.state_check`), or None where
+    the native kernel is not available."""
+    return _library[0] if native_available() else None

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..checking import state_check
 from ..checking.colliders import (
     collider_poses,
     collider_tables,
@@ -44,13 +45,13 @@ class Guard:
 
     `allow(q)` validates the command and runs the first level in NumPy: the three
     DLNets as one block-diagonal network (four small matrix products, no dispatch).
-    Only when some pair is at risk does it make one jitted call, `guard_exact`:
-    forward kinematics and one GJK batch over the collider pairs of the at-risk arm
-    pairs that the sphere-and-capsule bound does not certify. One dispatch and one GJK
-    loop whatever the number of at-risk pairs: on CPU the per-call and per-iteration
-    overheads, not the arithmetic, set the latency. Verdicts equal `DLGJK.check`'s
-    (the same certified models, the same certified sphere-and-capsule bound and GJK
-    rule as `exact_check`).
+    Only when some pair is at risk does it make one call of the exact step: forward
+    kinematics and GJK in check mode over the collider pairs of the at-risk arm pairs
+    that the sphere-and-capsule bound does not certify. With the native kernel that
+    call is one direct C call (`checking.state_check`, no JAX dispatch); elsewhere one
+    jitted call of `guard_exact`. Verdicts equal `DLGJK.check`'s (the same certified
+    models, the same certified sphere-and-capsule bound and GJK rule as
+    `exact_check`).
     """
 
     def __init__(self, robot: Robot, models: Sequence[PairModel], *, trust: str = "certified"):
@@ -64,10 +65,21 @@ class Guard:
         self.certified = self._cascade.certified
         """Every True of `allow` holds for the command as given (see `DLGJK`)."""
         self._first = _BlockNetwork(robot, self._cascade.pairs, self._cascade.models)
-        kernel = functools.partial(guard_exact, robot, self._cascade.pairs)
-        example = (jnp.zeros(robot.n_joints, jnp.float32), jnp.ones(len(models), bool))
-        self._kernel = jax.jit(kernel).lower(*example).compile()
-        self._kernel(jnp.asarray(robot_home(robot)), example[1])  # warm-up
+        # exact_step: which exact step runs, the direct native call or `guard_exact`
+        if kernel_backend() == "native" and state_check.available():
+            direct = state_check.StateCheck(robot, self._cascade.pairs)
+
+            def exact(q, risk):  # one C call, no JAX dispatch; guard_exact's limit rule
+                return direct.collides(q, risk) or bool(invalid_values(robot, q).any())
+
+            self._kernel = exact
+            self.exact_step = "native (one direct call)"
+        else:
+            kernel = functools.partial(guard_exact, robot, self._cascade.pairs)
+            example = (jnp.zeros(robot.n_joints, jnp.float32), jnp.ones(len(models), bool))
+            self._kernel = jax.jit(kernel).lower(*example).compile()
+            self.exact_step = f"jitted guard_exact ({kernel_backend()} kernel)"
+        self._kernel(robot_home(robot, np.float32), np.ones(len(models), bool))  # warm-up
 
     @classmethod
     def pretrained(cls, robot: Robot) -> "Guard":
@@ -99,7 +111,7 @@ class Guard:
         risk = self._first(arr)
         if not risk.any():
             return True  # DLNet: no risk for any pair (certified)
-        return not bool(self._kernel(arr, risk))
+        return not bool(self._kernel(arr, risk))  # arr: a fresh contiguous float32 copy
 
 
 class _BlockNetwork:

@@ -145,7 +145,7 @@ def link_poses(
         return stacked[:, :3, :3], stacked[:, :3, 3]
 
     def native(x):
-        links, transforms, motion = (jnp.asarray(t) for t in _link_tables(robot, key))
+        links, transforms, motion = (jnp.asarray(t) for t in link_tables(robot, key))
         rot = jax.ShapeDtypeStruct((len(wanted), 3, 3), x.dtype)
         trans = jax.ShapeDtypeStruct((len(wanted), 3), x.dtype)
         call = jax.ffi.ffi_call(
@@ -162,8 +162,8 @@ def link_poses(
 
 
 @functools.lru_cache(maxsize=None)
-def _link_tables(robot: Robot, shift: tuple[float, ...] | None):
-    """The native kernel's static link tables (NumPy, float64 geometry): links (L, 4)
+def link_tables(robot: Robot, shift: tuple[float, ...] | None):
+    """The native kernels' static link tables (NumPy, float64 geometry): links (L, 4)
     int32 [parent, joint, prismatic, flags], transforms (L, 2, 3, 4) [origin, post],
     motion (L, 14) [axis, scale, offset, K^2] (see link_poses.cc)."""
     n = len(robot.links)

@@ -329,7 +329,7 @@ def bench_guard(robot: Robot, *, commands: int = 2000, seed: int = 0) -> dict:
     for q in sets.values():  # warm-up: compile every pair's exact kernel path
         for x in q[:50]:
             guard.allow(x)
-    out = {"robot": robot.name, "commands": commands}
+    out = {"robot": robot.name, "commands": commands, "exact_step": guard.exact_step}
     for name, q in sets.items():
         lat, allowed = [], 0
         for x in q:
@@ -358,7 +358,10 @@ def bench_guard(robot: Robot, *, commands: int = 2000, seed: int = 0) -> dict:
 
 
 def format_guard(res: dict) -> str:
-    lines = [f"dlgjk bench guard -- robot {res['robot']}, latency of one command after warm-up"]
+    lines = [
+        f"dlgjk bench guard -- robot {res['robot']}, latency of one command after warm-up, "
+        f"exact step: {res['exact_step']}"
+    ]
     lines.append(
         f"  {'commands':<34} {'p50 (us)':>9} {'p99 (us)':>9} {'max (us)':>9} {'allowed':>8}"
     )
@@ -372,7 +375,10 @@ def format_guard(res: dict) -> str:
     lines.append(
         f"  {'exact_check, one state (uniform)':<34} {r['p50_us']:>9.0f} {r['p99_us']:>9.0f}"
     )
-    lines.append("  (bounds: p99 < 500 us, p50 < 200 us; the 50 Hz control period is 20 ms)")
+    lines.append(
+        "  (bound: p99 < 200 us back to back, < 400 us paced at 50 Hz with --soak; the "
+        "50 Hz control period is 20 ms)"
+    )
     return "\n".join(lines)
 
 

@@ -41,6 +41,7 @@
 #include <vector>
 
 #include "ffi_batch.h"
+#include "kinematics_math.h"
 #include "xla/ffi/api/ffi.h"
 
 namespace ffi = xla::ffi;
@@ -48,41 +49,6 @@ namespace ffi = xla::ffi;
 namespace {
 
 constexpr int64_t kChunk = 64;  // states per unit of work
-
-// out = a @ b for 3 x 4 affine transforms (row-major, the bottom row implied).
-template <typename T>
-void compose(const T* a, const T* b, T* out) {
-  for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 4; ++j) {
-      T sum = a[4 * i] * b[j] + a[4 * i + 1] * b[4 + j] + a[4 * i + 2] * b[8 + j];
-      out[4 * i + j] = j == 3 ? sum + a[4 * i + 3] : sum;
-    }
-  }
-}
-
-// The 3 x 4 motion of one joint at value v (joint_motion in kinematics.py).
-// `m` is the link's motion row: axis (3), scale, offset, K^2 (9).
-template <typename T>
-void joint_motion(const T* m, bool prismatic, T v, T* out) {
-  const T* axis = m;
-  const T* kk = m + 5;
-  if (prismatic) {
-    for (int i = 0; i < 3; ++i) {
-      for (int j = 0; j < 3; ++j) out[4 * i + j] = i == j ? T(1) : T(0);
-      out[4 * i + 3] = v * axis[i];
-    }
-    return;
-  }
-  const T x = axis[0], y = axis[1], z = axis[2];
-  const T k[9] = {T(0), -z, y, z, T(0), -x, -y, x, T(0)};
-  const T s = std::sin(v), c = T(1) - std::cos(v);
-  for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 3; ++j) {
-      out[4 * i + j] = ((i == j ? T(1) : T(0)) + s * k[3 * i + j]) + c * kk[3 * i + j];
-    }
-    out[4 * i + 3] = T(0);
-  }
-}
 
 template <ffi::DataType DT>
 ffi::Error link_poses(ffi::Buffer<DT> q, ffi::Buffer<ffi::S32> links, ffi::Buffer<DT> transforms,
@@ -150,33 +116,7 @@ ffi::Error link_poses(ffi::Buffer<DT> q, ffi::Buffer<ffi::S32> links, ffi::Buffe
         const int32_t* lb = links.typed_data() + dlgjk::offset(links_op, batch, b);
         const T* tb = transforms.typed_data() + dlgjk::offset(tf_op, batch, b);
         const T* mb = motion.typed_data() + dlgjk::offset(motion_op, batch, b);
-        for (int64_t i = 0; i < n_links; ++i) {
-          const int32_t parent = lb[4 * i], joint = lb[4 * i + 1], flags = lb[4 * i + 3];
-          const T* origin = tb + 24 * i;
-          const T* post = origin + 12;
-          T* frame = frames.data() + 12 * i;
-          T tmp[12], local[12];
-          if (parent < 0) {
-            std::copy(origin, origin + 12, frame);
-          } else if (flags & 1) {
-            compose(frames.data() + 12 * parent, origin, frame);
-          } else {
-            std::copy(frames.data() + 12 * parent, frames.data() + 12 * parent + 12, frame);
-          }
-          if (joint >= 0) {
-            const T* m = mb + 14 * i;
-            joint_motion(m, lb[4 * i + 2] != 0, m[3] * qb[joint] + m[4], local);
-            if (flags & 2) {
-              compose(local, post, tmp);
-              std::copy(tmp, tmp + 12, local);
-            }
-            compose(frame, local, tmp);
-            std::copy(tmp, tmp + 12, frame);
-          } else if (flags & 2) {
-            compose(frame, post, tmp);
-            std::copy(tmp, tmp + 12, frame);
-          }
-        }
+        dlgjk::tree_frames(qb, lb, tb, mb, n_links, frames.data());
         const int32_t* wb = wanted.typed_data() + dlgjk::offset(wanted_op, batch, b);
         T* rb = rot->typed_data() + b * n_wanted * 9;
         T* trb = trans->typed_data() + b * n_wanted * 3;
