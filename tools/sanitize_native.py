@@ -8,7 +8,7 @@ that loads that library in place of the installed `_gjk_native` (the sanitizer r
 preloaded, as a Python host that was not built with them needs). Any sanitizer report
 fails the run: ASan aborts on its first error, UBSan is made fatal.
 
-    .venv/bin/python tools/sanitize_native.py [-k EXPR] [--json]
+    .venv/bin/python tools/sanitize_native.py [-k EXPR] [--json] [-- PYTEST_ARGS...]
 
 Exit code: pytest's, or 1 when a sanitizer reported (its report is printed). Needs g++.
 """
@@ -101,6 +101,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("-k", default=None, help="pytest -k expression (default: all)")
     parser.add_argument("--json", action="store_true", help="print a JSON summary line")
+    parser.add_argument("pytest_args", nargs="*", help="more pytest arguments (after --)")
     args = parser.parse_args(argv)
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="dlgjk-asan-") as tmp:
@@ -120,6 +121,7 @@ def main(argv=None) -> int:
         ]
         if args.k:
             pytest_args += ["-k", args.k]
+        pytest_args += args.pytest_args
         child = subprocess.run(
             [sys.executable, "-c", BOOT.format(lib=str(lib)), *pytest_args],
             cwd=ROOT,
@@ -130,7 +132,7 @@ def main(argv=None) -> int:
     output = child.stdout + child.stderr
     reported = [m for m in MARKERS if m in output]
     rc = child.returncode or (1 if reported else 0)
-    if rc:
+    if rc or not args.json:
         print(output[-20000:])
     summary = {
         "exit_code": rc,
