@@ -95,6 +95,7 @@ def test_check_mode_gives_the_state_verdict(robot_name):
 
 
 @needs_native
+@pytest.mark.sanitize
 def test_groups_not_checked_are_skipped():
     robot = dlgjk_jax.load_robot("four_arm")
     q = states(robot, 8, seed=5)
@@ -110,7 +111,8 @@ def test_groups_not_checked_are_skipped():
 
 
 @needs_native
-def test_bad_input_collides_or_raises():
+@pytest.mark.parametrize("backend", [pytest.param("native", marks=pytest.mark.sanitize), "jax"])
+def test_bad_input_collides_or_raises(backend):
     robot = dlgjk_jax.load_robot("four_arm")
     col_a, col_b, owner, groups = _chunk_tables(robot, robot.pairs)
     tables = [jnp.asarray(collider_tables(robot)[k], jnp.float32) for k in STATIC]
@@ -132,19 +134,20 @@ def test_bad_input_collides_or_raises():
                                      check_only=check_only, backend=backend)  # fmt: skip
 
     fn = jax.jit(traced, static_argnames=("backend", "check_only"))
-    with pytest.raises(Exception, match="owner holds group"):  # refused inside the kernel
-        jax.block_until_ready(fn(rot, trans, col_a, owner.at[0].set(g), "native"))
+    if backend == "native":
+        with pytest.raises(Exception, match="owner holds group"):  # refused inside the kernel
+            jax.block_until_ready(fn(rot, trans, col_a, owner.at[0].set(g), "native"))
     bad_col = col_a.at[0].set(len(robot.colliders))  # a traced index out of range
     nan_pose = trans.at[int(col_a[-1])].set(jnp.nan)  # a non-finite pose
-    for backend in ("native", "jax"):
-        for check_only in (False, True):
-            res = fn(rot, trans, bad_col, owner, backend, check_only)
-            assert bool(res.collide[int(owner[0])]), (backend, check_only)
-            res = fn(rot, nan_pose, col_a, owner, backend, check_only)
-            assert bool(res.collide[int(owner[-1])]), (backend, check_only)
+    for check_only in (False, True):
+        res = fn(rot, trans, bad_col, owner, backend, check_only)
+        assert bool(res.collide[int(owner[0])]), check_only
+        res = fn(rot, nan_pose, col_a, owner, backend, check_only)
+        assert bool(res.collide[int(owner[-1])]), check_only
 
 
 @needs_native
+@pytest.mark.sanitize
 def test_nested_vmap_and_thread_count(monkeypatch):
     robot = dlgjk_jax.load_robot("example:baxter")
     q = states(robot, 12, seed=6).reshape(2, 12, -1)

@@ -83,6 +83,7 @@ def test_bad_shape(robot):
 LINK_POSE_ATOL_M = {np.float32: 2e-6, np.float64: 1e-12}  # rounding of ~10 composed frames
 
 
+@pytest.mark.sanitize
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 @pytest.mark.parametrize("robot_name", ["four_arm", "example:baxter"])
 def test_native_link_poses_equal_the_closed_forms_and_link_frames(robot_name, dtype):

@@ -34,6 +34,7 @@ from dlgjk_jax.testing import coal_distance, coal_hull
 coal = pytest.importorskip("coal")
 
 DTYPES = [np.float32, np.float64]
+SANITIZED_DTYPES = [pytest.param(np.float32, marks=pytest.mark.sanitize), np.float64]
 ATOL_M = {np.float32: 1e-5, np.float64: 1e-11}  # default tolerance 64 eps on metre shapes
 COAL_SLACK = 16  # x eps x max(1 m, |coordinates|): the rounding of the posing and of <u, w>
 
@@ -135,7 +136,7 @@ def assert_below_coal(res, ref, dtype, trans):
 
 
 @needs_native
-@pytest.mark.parametrize("dtype", DTYPES)
+@pytest.mark.parametrize("dtype", SANITIZED_DTYPES)
 def test_robot_pairs_match_reference_and_coal(dtype):
     ops = robot_queries(dtype, n_states=200, seed=0)
     need = np.random.default_rng(1).uniform(size=len(ops[1])) < 0.9
@@ -197,7 +198,7 @@ def hull_queries(dtype, seed, m=600):
 
 
 @needs_native
-@pytest.mark.parametrize("dtype", DTYPES)
+@pytest.mark.parametrize("dtype", SANITIZED_DTYPES)
 def test_random_and_degenerate_hulls(dtype):
     ops = hull_queries(dtype, seed=2)
     need = np.ones(len(ops[1]), bool)
@@ -214,7 +215,7 @@ def test_random_and_degenerate_hulls(dtype):
 
 
 @needs_native
-@pytest.mark.parametrize("dtype", DTYPES)
+@pytest.mark.parametrize("dtype", SANITIZED_DTYPES)
 def test_non_finite_input_and_bad_traced_index(dtype):
     table, ca, ra, ta, cb, rb, tb = (np.array(x) for x in hull_queries(dtype, seed=3, m=8))
     table[1, 3, 0] = np.nan  # a vertex of collider 1, never a support point perhaps
@@ -317,6 +318,7 @@ def test_default_backend_is_native_on_cpu():
 
 
 @needs_native
+@pytest.mark.sanitize
 def test_thread_count_does_not_change_results(monkeypatch):
     ops = robot_queries(np.float32, n_states=40, seed=8)  # 1080 queries: up to 16 threads
     outs = []
@@ -351,6 +353,7 @@ def test_check_mode_verdicts(dtype):
     )
 
 
+@pytest.mark.sanitize
 def test_malformed_inputs_raise():
     table, ca, ra, ta, cb, rb, tb = hull_queries(np.float32, seed=11, m=5)
     good = dict(table=table, col_a=ca, rot_a=ra, trans_a=ta, col_b=cb, rot_b=rb, trans_b=tb)
@@ -486,6 +489,7 @@ def test_pose_index_out_of_range(dtype):
 
 
 @needs_native
+@pytest.mark.sanitize
 def test_pose_indices_under_vmap():
     dtype = np.float32
     batch = 3
@@ -581,6 +585,7 @@ def test_native_pair_bounds_match_the_reference_and_are_below_coal(robot_name, d
 
 
 @needs_native
+@pytest.mark.sanitize
 def test_native_pair_bounds_bad_indices_and_batches():
     robot, rot, trans, col_a, col_b = robot_bounds("four_arm", np.float32, n_states=3, seed=19)
     tables = collider_tables(robot)

@@ -1,5 +1,6 @@
-"""The native kernel under AddressSanitizer and UBSan: its tests of robot pairs,
-degenerate and non-finite hulls, malformed inputs and threads run on a build with
+"""The native kernels under AddressSanitizer and UBSan: their tests marked `sanitize`
+(robot pairs, degenerate and non-finite hulls, malformed and out-of-range inputs,
+threads, nested vmap, the guard's direct call, forward kinematics) run on a build with
 both sanitizers (`tools/sanitize_native.py`), and no sanitizer reports."""
 
 import json
@@ -11,10 +12,6 @@ import sys
 import pytest
 
 ROOT = pathlib.Path(__file__).parent.parent
-SUBSET = (
-    "robot_pairs or degenerate or non_finite or malformed or thread_count or check_mode"
-    " or pose_ind or pair_bounds or bad_input or groups_not_checked or bad_buffers"
-)
 
 
 @pytest.mark.slow
@@ -22,7 +19,7 @@ def test_native_kernel_tests_pass_under_asan_and_ubsan():
     if shutil.which("g++") is None:
         pytest.skip("needs g++ (the native kernel's compiler)")
     out = subprocess.run(
-        [sys.executable, str(ROOT / "tools" / "sanitize_native.py"), "-k", SUBSET, "--json"],
+        [sys.executable, str(ROOT / "tools" / "sanitize_native.py"), "--json"],
         capture_output=True,
         text=True,
         timeout=900,

@@ -47,6 +47,7 @@ def test_direct_call_equals_guard_exact_and_coal(robot_name):
 
 
 @needs_native
+@pytest.mark.sanitize
 def test_bad_buffers_are_refused():
     robot = dlgjk_jax.load_robot("four_arm")
     direct = state_check.StateCheck(robot, robot.pairs)

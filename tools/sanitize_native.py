@@ -3,12 +3,12 @@
 Builds the extension's C++ files (setup.py's NATIVE_SOURCES) with the flags of
 setup.py plus `-fsanitize=address,undefined -fno-sanitize-recover=undefined
 -fno-omit-frame-pointer -O1` (the sanitizers' usual optimisation level: a faster build)
-into a temporary folder, then runs the native kernels' tests (`TESTS`) in a child process
-that loads that library in place of the installed `_gjk_native` (the sanitizer runtimes
+into a temporary folder, then runs the native kernels' tests marked `sanitize` (in
+`TESTS`) in a child process that loads that library in place of the installed `_gjk_native` (the sanitizer runtimes
 preloaded, as a Python host that was not built with them needs). Any sanitizer report
 fails the run: ASan aborts on its first error, UBSan is made fatal.
 
-    .venv/bin/python tools/sanitize_native.py [-k EXPR] [--json] [-- PYTEST_ARGS...]
+    .venv/bin/python tools/sanitize_native.py [--all] [-k EXPR] [--json] [-- PYTEST_ARGS...]
 
 Exit code: pytest's, or 1 when a sanitizer reported (its report is printed). Needs g++.
 """
@@ -16,6 +16,7 @@ Exit code: pytest's, or 1 when a sanitizer reported (its report is printed). Nee
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import json
 import os
 import pathlib
@@ -34,8 +35,14 @@ SANITIZE = [
     "-g",
     "-O1",
 ]
-TESTS = ("test_native_gjk.py", "test_grouped_check.py", "test_state_check.py")
-"""The native kernels' test modules, run against the sanitized build."""
+TESTS = (
+    "test_native_gjk.py",
+    "test_grouped_check.py",
+    "test_state_check.py",
+    "test_kinematics.py",
+)
+"""The native kernels' test modules; their tests marked `sanitize` run against the
+sanitized build (all of them with --all)."""
 MARKERS = ("ERROR: AddressSanitizer", "runtime error:", "SUMMARY: UndefinedBehaviorSanitizer")
 
 BOOT = """
@@ -50,26 +57,23 @@ sys.exit(pytest.main(sys.argv[1:]))
 
 
 def build(out: pathlib.Path) -> pathlib.Path:
-    """The sanitized extension, compiled with setup.py's flags (`setup.FLAGS`)."""
+    """The sanitized extension, compiled with setup.py's flags (`setup.FLAGS`): one
+    object per source, compiled concurrently (one per core), then linked."""
     sys.path.insert(0, str(ROOT))
-    flags = _setup_flags()
-    lib = out / ("_gjk_native" + sysconfig.get_config_var("EXT_SUFFIX"))
+    flags = [*_setup_flags(), *SANITIZE, "-fPIC"]
     include = sysconfig.get_paths()["include"]
-    cmd = [
-        "g++",
-        *flags,
-        *SANITIZE,
-        "-shared",
-        "-fPIC",
-        f"-I{NATIVE}",
-        "-isystem",
-        str(NATIVE / "include"),
-        f"-I{include}",
-        *(str(NATIVE / f"{name}.cc") for name in _setup_sources()),
-        "-o",
-        str(lib),
-    ]
-    subprocess.run(cmd, check=True)
+    includes = [f"-I{NATIVE}", "-isystem", str(NATIVE / "include"), f"-I{include}"]
+    jobs = []
+    for name in _setup_sources():
+        obj = out / f"{name}.o"
+        cmd = ["g++", *flags, *includes, "-c", str(NATIVE / f"{name}.cc"), "-o", str(obj)]
+        jobs.append((obj, cmd))
+    with concurrent.futures.ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        for done in pool.map(lambda job: subprocess.run(job[1], check=True), jobs):
+            del done
+    lib = out / ("_gjk_native" + sysconfig.get_config_var("EXT_SUFFIX"))
+    objects = [str(obj) for obj, _ in jobs]
+    subprocess.run(["g++", *flags, "-shared", *objects, "-o", str(lib)], check=True)
     return lib
 
 
@@ -99,7 +103,8 @@ def runtime(name: str) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("-k", default=None, help="pytest -k expression (default: all)")
+    parser.add_argument("-k", default=None, help="pytest -k expression")
+    parser.add_argument("--all", action="store_true", help="every test, not only `sanitize`")
     parser.add_argument("--json", action="store_true", help="print a JSON summary line")
     parser.add_argument("pytest_args", nargs="*", help="more pytest arguments (after --)")
     args = parser.parse_args(argv)
@@ -119,6 +124,8 @@ def main(argv=None) -> int:
             "no:xdist",
             *(str(ROOT / "tests" / name) for name in TESTS),
         ]
+        if not args.all:
+            pytest_args += ["-m", "sanitize"]
         if args.k:
             pytest_args += ["-k", args.k]
         pytest_args += args.pytest_args
