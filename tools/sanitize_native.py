@@ -4,8 +4,9 @@ Builds the extension's C++ files (setup.py's NATIVE_SOURCES) with the flags of
 setup.py plus `-fsanitize=address,undefined -fno-sanitize-recover=undefined
 -fno-omit-frame-pointer -O1` (the sanitizers' usual optimisation level: a faster build)
 into a temporary folder, then runs the native kernels' tests marked `sanitize` (in
-`TESTS`) in a child process that loads that library in place of the installed `_gjk_native` (the sanitizer runtimes
-preloaded, as a Python host that was not built with them needs). Any sanitizer report
+`TESTS`) in a child process that loads that library in place of the installed
+`_gjk_native` (the sanitizer runtimes preloaded, as a Python host that was not built
+with them needs). Any sanitizer report
 fails the run: ASan aborts on its first error, UBSan is made fatal.
 
     .venv/bin/python tools/sanitize_native.py [--all] [-k EXPR] [--json] [-- PYTEST_ARGS...]
