@@ -9,7 +9,7 @@ learned first level (DLNet) in front of it. The layers, bottom to top: `geometry
 public API; everything else may change.
 """
 
-__version__ = "0.1.0"
+from ._version import __version__ as __version__
 
 from .compilation_cache import enable_compilation_cache as enable_compilation_cache
 

@@ -67,9 +67,20 @@ class PathsResult(NamedTuple):
     """As `PathResult.certified`."""
 
 
+def has_demo_path(robot: Robot) -> bool:
+    """Whether `demo_path` is defined for the robot: four_arm (from its D-H file)."""
+    return robot.name == "four_arm" and robot.has_motor_grid
+
+
 def demo_path(robot: Robot, n_states: int = 800) -> np.ndarray:
     """(n_states, n_joints) a smooth working path of the front arms: LF and RF swing their shoulders
-    and lifts through the shared workspace (other joints at rest). SI units."""
+    and lifts through the shared workspace (other joints at rest). SI units.
+
+    Raises:
+      ValueError: the robot has no demo path (`has_demo_path`).
+    """
+    if not has_demo_path(robot):
+        raise ValueError(f"the demo's working path is four_arm's; robot {robot.name!r} has none")
     t = np.linspace(0.0, 1.0, n_states)
     q = np.tile(robot_home(robot, np.float64), (n_states, 1))
     j = robot.joint_index

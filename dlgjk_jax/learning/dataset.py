@@ -108,7 +108,7 @@ def _error_bound(robot: Robot, dtype: str, tolerance_eps: float) -> tuple[float,
 
 
 def _config(robot: Robot, grid: PairGrid, chunk_size: int, dtype: str) -> dict:
-    from .. import __version__
+    from .._version import __version__
     from ..checking.exact import free_tolerance
     from ..geometry.gjk_distance import DEFAULT_ITERATIONS, RELATIVE_GAP_EPS, TOLERANCE_EPS
 

@@ -322,7 +322,7 @@ def fit_pair_model(
       The `PairModel`, with K_min, K, P, P_unsafe, the loss curve and the P/K curve
       in its metadata.
     """
-    from .. import __version__
+    from .._version import __version__
     from .dlnet import TrainConfig, evaluate, train
     from .threshold import bisect_k_min, certified_margin, gate_curve, select_threshold
 

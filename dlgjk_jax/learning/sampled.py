@@ -124,7 +124,7 @@ def fit_sampled_model(
       held-out count, false "free" count and the 95 % upper bound on their rate, and
       `metadata["threshold"]` K, K_min (calibration) and P on the held-out sample.
     """
-    from .. import __version__
+    from .._version import __version__
 
     a, b = robot.pairs[robot.pair_index(pair)]
     pairs = ((a, b),)

@@ -75,7 +75,7 @@ class PinocchioOriginal:
 def reference_checker(robot: Robot, package_dirs=None) -> HullReference | PinocchioOriginal:
     """The independent judge of `robot`: Pinocchio + coal on the URDF's original
     geometry for a URDF robot, else coal on our hulls (float64 kinematics)."""
-    if robot.dh is None and robot.source:
+    if not robot.has_motor_grid and robot.source:
         return PinocchioOriginal(robot, package_dirs)
     return HullReference(robot)
 

@@ -120,6 +120,13 @@ class Robot:
         )
 
     @property
+    def has_motor_grid(self) -> bool:
+        """True for robots from D-H files (`dh` given): their joints move on motor
+        grids, so DLNet trains on the paper's DL-Train grid and certifies by its
+        margin; URDF robots sample uniformly (`learning.sampled`)."""
+        return self.dh is not None
+
+    @property
     def n_arms(self) -> int:
         return len(self.arm_names)
 

@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import os
+import pathlib
 import time
 
 import jax
@@ -139,17 +141,7 @@ def bench_gjk(
     qs = rng.uniform(*robot.sample_range, (states, robot.n_joints)).astype(np.float32)
     chunk = exact.DEFAULT_CHUNK
     pairs = (tuple(pair),)
-    part = jnp.asarray(qs[:chunk])
-    tables = exact._chunk_tables(robot, pairs)
-    lowered = exact._check_chunk.lower(
-        part,
-        *tables,
-        robot=robot,
-        iterations=DEFAULT_ITERATIONS,
-        block=chunk // 8,
-        backend=exact.kernel_backend(),
-    )
-    compile_s = _cold_compile_seconds(lowered)
+    compile_s = _cold_compile_seconds(robot, pairs, chunk)
     exact.exact_check(robot, qs[:chunk], pairs=pairs)  # warm the cache
     t_check = _best_of(lambda: exact.exact_check(robot, qs, pairs=pairs), 2)
     result.update(
@@ -227,22 +219,42 @@ def _coal_model_rate(robot: Robot, poses, per_state: int) -> float | None:
     return len(poses) / (time.perf_counter() - start)
 
 
-def _cold_compile_seconds(lowered) -> float:
-    """Seconds to compile `lowered` with the persistent compilation cache bypassed (a
-    cold compile, whatever the cache holds; JAX decides once per process whether the
-    cache is used, so the decision is reset around the compile)."""
-    from jax._src import compilation_cache as xla_cache
+def _cold_compile_seconds(robot: Robot, pairs, chunk: int) -> float:
+    """Seconds to compile `exact_check`'s chunk program for `pairs` with the persistent
+    compilation cache bypassed (a cold compile, whatever the cache holds): a child
+    process, with JAX's cache off (`JAX_ENABLE_COMPILATION_CACHE=false`), lowers the
+    program and times its compile alone."""
+    import pickle
+    import subprocess
+    import sys
+    import tempfile
 
-    was = jax.config.jax_enable_compilation_cache
-    jax.config.update("jax_enable_compilation_cache", False)
-    xla_cache.reset_cache()
-    try:
-        start = time.perf_counter()
-        lowered.compile()
-        return time.perf_counter() - start
-    finally:
-        jax.config.update("jax_enable_compilation_cache", was)
-        xla_cache.reset_cache()
+    with tempfile.TemporaryDirectory() as folder:
+        spec = pathlib.Path(folder) / "robot.pickle"
+        spec.write_bytes(pickle.dumps((robot, pairs, chunk)))
+        env = dict(os.environ, JAX_ENABLE_COMPILATION_CACHE="false")
+        out = subprocess.run(
+            [sys.executable, "-c", _COLD_COMPILE, str(spec)],
+            capture_output=True, text=True, check=True, env=env,
+        )  # fmt: skip
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+_COLD_COMPILE = """
+import pickle, sys, time
+import jax.numpy as jnp
+from dlgjk_jax.checking import exact
+from dlgjk_jax.geometry.gjk_distance import DEFAULT_ITERATIONS
+robot, pairs, chunk = pickle.load(open(sys.argv[1], "rb"))
+lowered = exact._check_chunk.lower(
+    jnp.zeros((chunk, robot.n_joints), jnp.float32), *exact._chunk_tables(robot, pairs),
+    robot=robot, iterations=DEFAULT_ITERATIONS, block=chunk // 8,
+    backend=exact.kernel_backend(),
+)
+start = time.perf_counter()
+lowered.compile()
+print(time.perf_counter() - start)
+"""
 
 
 def format_gjk(res: dict) -> str:

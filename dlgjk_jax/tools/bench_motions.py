@@ -176,7 +176,7 @@ def bench_motions(robot: Robot, *, motions: int = 4096, seed: int = 0, package_d
     states = discrete_states(q0, q1, extent)
     peers = (
         [_CoalPeer(robot)]
-        if robot.dh is not None
+        if robot.has_motor_grid
         else [_PinocchioPeer(robot, "original", package_dirs), _PinocchioPeer(robot, "ours")]
     )
     rate = motions / min(times)
@@ -208,7 +208,7 @@ def bench_motions(robot: Robot, *, motions: int = 4096, seed: int = 0, package_d
             "accepted_not_certified": int(np.sum(accepted & ~ours.certified)),
             "accepted_known_colliding": int(np.sum(accepted & ours.colliding)),
         }
-        if "original" in peer.name or robot.dh is not None:
+        if "original" in peer.name or robot.has_motor_grid:
             judged = np.flatnonzero(accepted & ours.colliding)
             row["accepted_colliding_by_peer"] = int(
                 sum(_collides_between(peer, q0[i], q1[i], intervals[i]) for i in judged)

@@ -544,12 +544,10 @@ def plot_soak(res: dict, out_dir) -> "os.PathLike":
     """
     import pathlib
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from ..files import atomic_path
+    from .plotting import pyplot
+
+    plt = pyplot(to_file=True)
 
     s = res["series"]
     period = res["period_ms"] / 1e3

@@ -30,7 +30,7 @@ def cmd_check(args) -> int:
             ) from None
     from ..learning.model_file import model_path
 
-    shipped = robot.dh is not None and all(model_path(robot, p).is_file() for p in robot.pairs)
+    shipped = robot.has_motor_grid and all(model_path(robot, p).is_file() for p in robot.pairs)
     checker = DLGJK.pretrained(robot) if shipped and not args.exact else None
     if not shipped and not args.exact and not args.json:
         print(

@@ -300,7 +300,8 @@ class _VersionAction(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from .. import __version__, backend_info
+        from .. import backend_info
+        from .._version import __version__
 
         info = backend_info()
         kernel = f"native (C++, {info['threads']} threads)" if info["threads"] else "pure JAX"

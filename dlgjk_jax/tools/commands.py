@@ -30,11 +30,11 @@ def cmd_demo(args) -> int:
     """The main job: an 800-state working path checked by global GJK and by DLGJK,
     for LF-RF alone and for the whole robot (paper section 5.3, Fig. 18)."""
     from .. import exact_check
-    from ..checking.paths import demo_path
+    from ..checking.paths import demo_path, has_demo_path
     from ..learning.cascade import DLGJK
 
     robot = robot_from_args(args)
-    if robot.name != "four_arm" or robot.dh is None:
+    if not has_demo_path(robot):
         raise ValueError(
             f"the demo's working path is four_arm's; for robot {robot.name!r} check a "
             f"path of your own: dlgjk check PATH.csv --robot {args.robot}"
@@ -140,7 +140,7 @@ def cmd_bench(args) -> int:
         if args.robot == "four_arm" and not args.arms:  # the default: a URDF robot is needed
             args.robot = "example:baxter"
         robot = robot_from_args(args)
-        if robot.dh is not None:
+        if robot.has_motor_grid:
             raise ValueError(f"robot {robot.name!r} has no URDF for Pinocchio to read")
         res = bench_urdf(robot, states=args.states or 65_536, package_dirs=args.package_dir)
         print(json.dumps(res, indent=2) if args.json else format_urdf(res))
@@ -318,7 +318,7 @@ def cmd_dataset(args) -> int:
     _init_distributed(args)
     robot = robot_from_args(args)
     pairs = _pairs_arg(robot, args.pair)
-    if robot.dh is None:  # URDF robot: uniform samples, not a motor grid
+    if not robot.has_motor_grid:  # URDF robot: uniform samples, not a motor grid
         from ..learning.sampled import build_sampled_dataset
 
         if _process_count() > 1:

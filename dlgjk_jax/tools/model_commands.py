@@ -30,7 +30,7 @@ def cmd_train(args) -> int:
 
     robot = robot_from_args(args)
     pairs = _pairs_arg(robot, args.pair)
-    sampled = robot.dh is None  # URDF robot: sampled training, statistical bound
+    sampled = not robot.has_motor_grid  # URDF robot: sampled training, statistical bound
     base = SAMPLED_CONFIG if sampled else TrainConfig()  # the one set of defaults each
     given = {
         "hidden": args.hidden and tuple(int(h) for h in args.hidden.split(",")),

@@ -1,4 +1,5 @@
-"""Figures with matplotlib (imported lazily; used by `dlgjk figure`)."""
+"""Figures with matplotlib (the `plots` extra, imported lazily by `pyplot`; used by
+`dlgjk figure`, the `--plot` options and the notebooks)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,22 @@ import numpy as np
 
 from ..robots.kinematics import forward_kinematics
 from ..robots.types import Robot
+
+PLOTS_EXTRA = "plots need matplotlib, the 'plots' extra: pip install 'dlgjk_jax[plots]'"
+
+
+def pyplot(*, to_file: bool):
+    """`matplotlib.pyplot`; `to_file` selects the Agg backend (figures written to files,
+    no display). Raises ImportError (one line naming the extra) without matplotlib."""
+    try:
+        import matplotlib
+    except ImportError as err:
+        raise ImportError(PLOTS_EXTRA) from err
+    if to_file:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def save_figure(fig, path) -> None:
@@ -31,8 +48,9 @@ def plot_front_view(robot: Robot, q, ax=None, *, title: str | None = None):
     Returns:
       The Axes. Lengths are drawn in millimetres.
     """
-    import matplotlib.pyplot as plt
     from scipy.spatial import ConvexHull
+
+    plt = pyplot(to_file=False)
 
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 5))
@@ -82,10 +100,7 @@ def save_home_figure(robot: Robot, path: str) -> None:
     Args:
       path: the PNG file to write (its folder must exist).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot(to_file=True)
 
     q = np.clip(np.zeros(robot.n_joints), *robot.sample_range)
     lifts = [f"{arm}.lift" for arm in robot.arm_names if f"{arm}.lift" in robot.joint_names]
@@ -114,11 +129,7 @@ def plot_collision_maps(dataset, hvalues=None, *, path=None):
       The matplotlib Figure: top row colliding (black) / free (white), bottom row
       distance in millimetres (cividis, readable in grey).
     """
-    import matplotlib
-
-    if path is not None:
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot(to_file=path is not None)
 
     if dataset.grid.kind != "dl-train":
         raise ValueError("collision maps are drawn from DL-Train datasets (axes Hvalue, shoulders)")
@@ -180,10 +191,7 @@ def plot_fig18(fig18: dict, robot: Robot, out_dir) -> pathlib.Path:
     Returns:
       The PNG path.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot(to_file=True)
 
     risk = np.asarray(fig18["at_risk"], bool)
     steps = np.arange(1, len(risk) + 1)

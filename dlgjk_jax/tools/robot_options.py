@@ -122,5 +122,5 @@ def require_grid_robot(robot, why: str) -> None:
     Raises:
       ValueError: naming the robot, why and what to use instead.
     """
-    if robot.dh is None:
+    if not robot.has_motor_grid:
         raise ValueError(f"robot {robot.name!r} is a URDF robot: {why}")

@@ -448,9 +448,9 @@ def cmd_view(args) -> int:
     robot = robot_from_args(args)
     times = None
     if args.demo:
-        from ..checking.paths import demo_path
+        from ..checking.paths import demo_path, has_demo_path
 
-        if robot.name != "four_arm" or robot.dh is None:
+        if not has_demo_path(robot):
             raise ValueError(f"--demo shows four_arm's working path; robot {robot.name!r} has none")
         q, title = demo_path(robot), "demo path"
     elif args.path:

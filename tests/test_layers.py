@@ -1,0 +1,85 @@
+"""The import rules of docs/architecture.md, read from the package's own source: each
+layer imports only the layers below it (function-local imports included), nothing
+imports JAX's private `jax._src`, and a plain `import dlgjk_jax` loads no face and no
+plotting library."""
+
+import ast
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "dlgjk_jax"
+LAYERS = ("geometry", "robots", "checking", "learning", "planning", "tools")
+"""Bottom to top: a module may import its own layer and those before it."""
+BOTTOM = ("_version", "batching", "compilation_cache", "files")
+"""Top-level modules below every layer (they import no layer)."""
+FACES_ONLY = ("testing", "__init__")
+"""The test judges (coal, Pinocchio) and the root's public names: only the faces
+(`tools`) import them."""
+KNOWN = {"planning/reference.py": {"testing"}}
+"""Breaches still to mend, each named: the discrete reference checker of `plan()` and
+`bench plan` builds on the coal judge."""
+MODULES = {p.stem for p in (pathlib.Path(__file__).resolve().parent.parent / "dlgjk_jax").iterdir()}
+
+
+def imported_modules(path: pathlib.Path) -> set[str]:
+    """Every module a source file imports, as absolute `dlgjk_jax...` names (relative
+    imports resolved), at any depth of the file."""
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    package = parts[:-1] if parts[-1] != "__init__" else parts
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = list(package[: len(package) - node.level + 1]) if node.level else []
+            module = ".".join(base + ([node.module] if node.module else []))
+            out.add(module)
+            out.update(f"{module}.{alias.name}" for alias in node.names)
+    return out
+
+
+def layer_of(module: str) -> str | None:
+    """The layer (sub-package or top-level module) a `dlgjk_jax...` name is in; a name
+    of the root package itself (`from .. import exact_check`) is "__init__"."""
+    parts = module.split(".")
+    if parts[0] != "dlgjk_jax":
+        return None
+    if len(parts) < 2:
+        return "__init__"
+    return parts[1] if parts[1] in MODULES else "__init__"
+
+
+SOURCES = sorted(PACKAGE.rglob("*.py"))
+
+
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_imports_follow_the_layers(path):
+    own = path.relative_to(PACKAGE).parts[0].removesuffix(".py")
+    imports = imported_modules(path)
+    assert not any(m == "jax._src" or m.startswith("jax._src.") for m in imports)
+    if own == "__init__" or own == "testing":
+        return  # the public names re-export every layer; the judges read every layer
+    targets = {layer_of(m) for m in imports} - {None, own}
+    if own in BOTTOM:
+        allowed = set(BOTTOM)
+    else:
+        allowed = set(BOTTOM) | set(LAYERS[: LAYERS.index(own)])
+    if own == "tools":
+        allowed |= set(FACES_ONLY)
+    allowed |= KNOWN.get(str(path.relative_to(PACKAGE)), set())
+    bad = sorted(t for t in targets if t not in allowed)
+    assert not bad, f"{path.relative_to(PACKAGE)} imports {bad} (layer {own})"
+
+
+def test_plain_import_loads_no_face_or_plotting():
+    code = (
+        "import sys, dlgjk_jax; "
+        "faces = ('matplotlib', 'dlgjk_jax.tools', 'chex'); "
+        "bad = [m for m in sys.modules if m.startswith(faces)]; "
+        "print(bad)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
