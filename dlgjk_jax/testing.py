@@ -18,6 +18,7 @@ imports this module.
 from __future__ import annotations
 
 import itertools
+import pathlib
 
 import coal
 import numpy as np
@@ -132,12 +133,23 @@ class PinocchioReference:
         folders = package_folders(package_dirs)
         if isinstance(folders, dict):  # {package: its folder}: Pinocchio wants the parent
             folders = [f.parent for f in folders.values()]
-        dirs = [str(d) for d in folders]
+        # relative mesh paths: against the URDF's folder first, as robot_from_urdf reads them
+        dirs = [str(pathlib.Path(robot.source).resolve().parent)]
+        dirs += [str(d) for d in folders]
         try:
             dirs.append(str(example_robot_share()))
         except ImportError:
             pass
-        geometry = pin.buildGeomFromUrdf(self.model, robot.source, pin.COLLISION, package_dirs=dirs)
+        try:
+            geometry = pin.buildGeomFromUrdf(
+                self.model, robot.source, pin.COLLISION, package_dirs=dirs
+            )
+        except (RuntimeError, ValueError, OSError) as err:
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise ValueError(
+                f"{robot.source}: Pinocchio cannot read its collision geometry ({first}); "
+                f"searched {dirs}; give the mesh folders with --package-dir"
+            ) from err
         link_of = [self.model.frames[o.parentFrame].name for o in geometry.geometryObjects]
         owner_of = {}
         for p, (arm_a, arm_b) in enumerate(robot.pairs):

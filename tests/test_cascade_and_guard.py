@@ -6,30 +6,13 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import DLGJK
-from dlgjk_jax.learning import grids
+
+from .helpers import grid_states, near_contact_states
 
 
 @pytest.fixture(scope="module")
 def checker(robot):
     return DLGJK.pretrained(robot)
-
-
-def grid_states(robot, rng, n, *, off_grid=True):
-    """Random DL-Train grid states of each pair (n per pair), moved off the grid by up
-    to half a motor step unless `off_grid` is False."""
-    out = []
-    for pair in robot.pairs:
-        grid = grids.dl_train_grid(robot, pair)
-        q = grid.configurations(robot, rng.integers(0, grid.size, n), np.float64)
-        if off_grid:
-            q += rng.uniform(-0.5, 0.5, q.shape) * robot.step
-        out.append(np.clip(q, robot.lower, robot.upper))
-    return np.concatenate(out).astype(np.float32)
-
-
-def near_contact_states(robot, rng, n):
-    """Random grid states of each pair, moved off the grid by up to half a step."""
-    return grid_states(robot, rng, n)
 
 
 @pytest.mark.slow

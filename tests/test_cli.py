@@ -14,23 +14,8 @@ import dlgjk_jax
 from dlgjk_jax.learning.model_file import load_model, model_path
 from dlgjk_jax.tools import cli
 
+from .helpers import near_contact_states, path_file, run_cli, run_json
 from .robot_files import ARMS, CHUNK
-from .test_cascade_and_guard import near_contact_states
-from .test_false_free import _path_file
-
-
-def run_cli(args):
-    """(exit code, stdout, stderr) of `dlgjk ARGS`."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = cli.main(args)
-    return rc, out.getvalue(), err.getvalue()
-
-
-def run_json(args):
-    """(exit code, parsed stdout) of `dlgjk ARGS --json`."""
-    rc, out, _ = run_cli([*args, "--json"])
-    return rc, json.loads(out)
 
 
 @pytest.mark.slow
@@ -214,7 +199,7 @@ def test_bench_urdf_agrees_with_pinocchio():
 @pytest.mark.slow
 def test_segments_on_a_one_state_path(robot, tmp_path):
     q = dlgjk_jax.demo_path(robot)[:1]
-    path = _path_file(tmp_path / "one.csv", robot, q)
+    path = path_file(tmp_path / "one.csv", robot, q)
     rc, out, _ = run_cli(["check", str(path), "--segments", "--json", "--no-progress"])
     res = json.loads(out)
     assert res["states"] == 1 and res["segments_certified"] == 0

@@ -16,7 +16,7 @@ import dlgjk_jax
 from dlgjk_jax import compilation_cache
 from dlgjk_jax.testing import coal_pair_distances
 
-from .test_false_free import _path_file
+from .helpers import path_file
 
 
 def test_cache_folder_is_the_users_never_the_working_tree(monkeypatch, tmp_path):
@@ -80,7 +80,7 @@ def test_processes_sharing_a_cold_cache_agree_with_an_uncached_run(robot, tmp_pa
     """Two `dlgjk check` processes started together on one empty cache folder, then a
     third on the warm folder: each prints the verdicts of a run without the cache."""
     rng = np.random.default_rng(8)
-    path = _path_file(
+    path = path_file(
         tmp_path / "path.csv", robot, rng.uniform(*robot.sample_range, (300, robot.n_joints))
     )
     cmd = [sys.executable, "-m", "dlgjk_jax.tools.cli", "check", str(path), "--exact", "--json"]

@@ -19,7 +19,7 @@ from dlgjk_jax.checking import path_files, ros_messages
 from dlgjk_jax.checking.path_files import read_path_file
 from dlgjk_jax.tools import cli
 
-from .test_cli import run_cli
+from .helpers import run_cli
 
 MANY_NAMES = 80_000  # a 1 MB header: 3.2e9 string comparisons for a quadratic check
 LINEAR_S = 10.0  # the linear checks take well under a second here; the quadratic minutes

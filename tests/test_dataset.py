@@ -17,6 +17,7 @@ from dlgjk_jax.learning import grids, reduction
 from dlgjk_jax.robots.toml_reader import robot_from_dict
 from dlgjk_jax.testing import coal_pair_distances
 
+from .helpers import ENV, assert_same_data, dataset_args, hold_locks, start_cli
 from .robot_files import CHUNK, SHIPPED, coarse_toml
 
 ATOL_M = 5e-5  # float32 GJK on metre-scale colliders
@@ -99,67 +100,6 @@ def test_space_col_reduces_to_dl_train(coarse, coarse_data, tmp_path):
     np.testing.assert_allclose(space.distance, train, atol=ATOL_M)
 
 
-RUN_CLI = """
-import os, signal, sys, time
-from dlgjk_jax.learning import partial_run
-from dlgjk_jax.tools import cli
-
-kill_after, wait_for, argv = int(sys.argv[1]), sys.argv[2], sys.argv[3:]
-write_chunk, written = partial_run.write_chunk, []
-
-
-def hooked_write_chunk(path, distance, collision):
-    while wait_for and not os.path.exists(wait_for):  # hold the run (and its lock)
-        time.sleep(0.05)
-    write_chunk(path, distance, collision)
-    written.append(path)
-    if len(written) == kill_after:  # SIGKILL right after the k-th chunk file appeared
-        os.kill(os.getpid(), signal.SIGKILL)
-
-
-class DyingList(list):
-    def __iter__(self):  # SIGKILL half way through streaming the final .npz
-        for i, item in enumerate(list.__iter__(self)):
-            if i == len(self) // 2:
-                os.kill(os.getpid(), signal.SIGKILL)
-            yield item
-
-
-write_npz = partial_run.write_dataset_npz
-if kill_after == 0:
-    partial_run.write_dataset_npz = lambda f, s, chunks, *a: write_npz(f, s, DyingList(chunks), *a)
-partial_run.write_chunk = hooked_write_chunk
-sys.exit(cli.main(argv))
-"""
-"""`python -c RUN_CLI KILL_AFTER WAIT_FOR DLGJK_ARGS...`: the `dlgjk` command, SIGKILLed
-after its KILL_AFTER-th chunk file (0: half way through the final .npz; -1: never),
-its chunk writes held until the file WAIT_FOR exists (empty: not held)."""
-ENV = dict(os.environ, JAX_PLATFORMS="cpu")
-
-
-def dataset_args(robot, out, *more) -> list[str]:
-    """`dlgjk dataset` arguments for the coarse LF-RF dataset, chunks of CHUNK states."""
-    return ["dataset", "--robot", robot.source, "--out", str(out), "--chunk-size", str(CHUNK),
-            "--check-samples", "0", "--no-progress", *map(str, more)]  # fmt: skip
-
-
-def run_cli(kill_after: int, args, wait_for="", **popen):
-    """Start `RUN_CLI` in a subprocess (a `subprocess.Popen`)."""
-    return subprocess.Popen(
-        [sys.executable, "-c", RUN_CLI, str(kill_after), str(wait_for), *args], env=ENV, **popen
-    )
-
-
-def assert_same_data(path, robot, reference):
-    """The dataset at `path` loads and is bit for bit `reference`'s."""
-    got = ds.load_dataset(path, robot)
-    assert np.array_equal(got.distance, reference.distance)
-    assert np.array_equal(got.collision, reference.collision)
-    assert got.distance.tobytes() == reference.distance.tobytes()
-    assert got.metadata["sha256"] == reference.metadata["sha256"]
-    return got
-
-
 @pytest.mark.slow
 def test_killed_cli_resumes_bit_for_bit(coarse, coarse_data, tmp_path):
     """SIGKILL `dlgjk dataset` after 1, 3 and 5 of its 8 chunks and half way through
@@ -167,7 +107,7 @@ def test_killed_cli_resumes_bit_for_bit(coarse, coarse_data, tmp_path):
     final = ds.dataset_path(tmp_path, coarse, "LF-RF")
     chunks = final.with_suffix(".partial") / "chunks"
     for kill_after, done in ((1, 1), (2, 3), (2, 5), (0, 8)):
-        run = run_cli(kill_after, dataset_args(coarse, tmp_path), stderr=subprocess.PIPE)
+        run = start_cli(kill_after, dataset_args(coarse, tmp_path), stderr=subprocess.PIPE)
         _, err = run.communicate(timeout=600)
         assert run.returncode == -9, err.decode()[-2000:]
         assert len(list(chunks.glob("*.npz"))) == done
@@ -243,7 +183,7 @@ def test_two_runs_into_one_out(coarse, coarse_data, tmp_path):
     (exit code 2) and leaves the first to finish a good dataset."""
     go = tmp_path / "go"
     out = tmp_path / "out"
-    first = run_cli(-1, dataset_args(coarse, out), wait_for=go, stderr=subprocess.PIPE)
+    first = start_cli(-1, dataset_args(coarse, out), wait_for=go, stderr=subprocess.PIPE)
     config = ds.dataset_path(out, coarse, "LF-RF").with_suffix(".partial") / "config.json"
     deadline = time.monotonic() + 300
     while not config.exists() and first.poll() is None and time.monotonic() < deadline:
@@ -263,25 +203,6 @@ def test_two_runs_into_one_out(coarse, coarse_data, tmp_path):
     _, err = first.communicate(timeout=600)
     assert first.returncode == 0, err.decode()[-2000:]
     assert_same_data(ds.dataset_path(out, coarse, "LF-RF"), coarse, coarse_data)
-
-
-def hold_locks(paths) -> subprocess.Popen:
-    """A process that holds the file locks `paths` until its stdin closes (returned
-    once it holds them)."""
-    hold = textwrap.dedent(f"""
-        import sys
-        from filelock import FileLock
-        locks = [FileLock(path, timeout=0) for path in {[str(p) for p in paths]!r}]
-        for lock in locks:
-            lock.acquire()
-        print("held", flush=True)
-        sys.stdin.read()
-    """)
-    holder = subprocess.Popen(
-        [sys.executable, "-c", hold], stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=ENV
-    )
-    assert holder.stdout.readline() == b"held\n"
-    return holder
 
 
 def test_lock_is_per_process_index(coarse, tmp_path):

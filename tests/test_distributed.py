@@ -10,7 +10,7 @@ import pytest
 
 from dlgjk_jax.learning import dataset as ds
 
-from .test_dataset import assert_same_data, dataset_args, hold_locks, run_cli
+from .helpers import assert_same_data, dataset_args, hold_locks, start_cli
 
 pytestmark = pytest.mark.slow
 TIMEOUT_S = 600
@@ -27,7 +27,7 @@ def _job(robot, out, n: int, kill=None):
     chunk after which it is SIGKILLed."""
     port = _free_port()
     return [
-        run_cli(
+        start_cli(
             (kill or {}).get(i, -1),
             dataset_args(
                 robot,

@@ -21,8 +21,7 @@ from dlgjk_jax.robots import examples  # noqa: E402
 from dlgjk_jax.testing import PinocchioReference  # noqa: E402
 from dlgjk_jax.tools import cli  # noqa: E402
 
-from .test_cli import run_cli  # noqa: E402
-from .test_false_free import _path_file  # noqa: E402
+from .helpers import path_file, run_cli
 
 pytestmark = pytest.mark.slow
 
@@ -90,7 +89,7 @@ def test_every_command_takes_example_talos(tmp_path):
     q = rng.uniform(*robot.sample_range, (400, robot.n_joints))
     hit = ref.collisions(q).any(1)
     q = np.concatenate([q[hit][:20], q[~hit][:20]])
-    csv = _path_file(tmp_path / "talos.csv", robot, q)
+    csv = path_file(tmp_path / "talos.csv", robot, q)
     rc, out, _ = run_cli(["check", str(csv), *talos, "--json"])
     res = json.loads(out)
     assert res["checker"] == "exact" and rc == (3 if hit.any() else 0)

@@ -7,9 +7,7 @@ are independent of the product: yourdfpy's float64 forward kinematics with coal'
 distances, closed-form file contents, and the exit codes of the command line.
 """
 
-import contextlib
 import dataclasses
-import io
 import json
 import tomllib
 
@@ -23,9 +21,9 @@ from dlgjk_jax.learning import grids, reduction
 from dlgjk_jax.learning.model_file import PairModel
 from dlgjk_jax.robots.toml_reader import robot_from_dict
 from dlgjk_jax.testing import coal_hull
-from dlgjk_jax.tools import cli
 from dlgjk_jax.tools.viewer import scene_state
 
+from .helpers import _write_csv, path_file, run_cli
 from .robot_files import ARMS, SHIPPED, TWO_ARMS
 
 yourdfpy = pytest.importorskip("yourdfpy", reason="yourdfpy is in the 'test' extra")
@@ -34,14 +32,6 @@ coal = pytest.importorskip("coal", reason="coal is in the 'test' extra")
 
 CONTACT_M = 1e-4  # judge's distances this close to 0 are neither clearly free nor overlapping
 TURNS = (1_000, 10_000, 100_000)
-
-
-def run_cli(args):
-    """(exit code, stdout, stderr) of `dlgjk ARGS`."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = cli.main(args)
-    return rc, out.getvalue(), err.getvalue()
 
 
 # -- continuous joints far from zero -------------------------------------------------------
@@ -202,11 +192,6 @@ def test_duplicate_joint_names_in_urdf_are_refused(tmp_path):
         dlgjk_jax.load_robot(path, arms=ARMS)
 
 
-def _write_csv(path, header, rows):
-    path.write_text("\n".join([",".join(header)] + [",".join(map(str, r)) for r in rows]) + "\n")
-    return path
-
-
 @pytest.mark.parametrize(
     "edit, message",
     [
@@ -228,21 +213,17 @@ def test_malformed_path_csv_is_an_error(robot, tmp_path, edit, message):
     assert rc == 2 and message.split(":")[0] in err and "Traceback" not in err
 
 
-def _path_file(path, robot, q):
-    return _write_csv(path, robot.joint_names, [[f"{v:.9g}" for v in s] for s in q])
-
-
 @pytest.mark.slow
 def test_check_refuses_zero_states_and_si_values_read_as_motor_units(robot, tmp_path):
     with pytest.raises(ValueError, match="no states"):
         dlgjk_jax.check_path(robot, np.zeros((0, robot.n_joints)))
     q = dlgjk_jax.demo_path(robot)[::20]  # 40 states, some colliding
-    si = _path_file(tmp_path / "si.csv", robot, q)
+    si = path_file(tmp_path / "si.csv", robot, q)
     rc, out, _ = run_cli(["check", str(si), "--exact", "--json", "--no-progress"])
     assert rc == 3 and json.loads(out)["colliding_states"] > 0
     rc, _, err = run_cli(["check", str(si), "--exact", "--motor-units", "--no-progress"])
     assert rc == 2 and "looks like SI" in err
-    motor = _path_file(
+    motor = path_file(
         tmp_path / "m.csv", robot, np.where(robot.is_prismatic, q * 1e3, np.degrees(q))
     )
     rc, out, _ = run_cli(

@@ -29,8 +29,8 @@ from dlgjk_jax.learning.model_file import ModelError, load_model, model_path
 from dlgjk_jax.robots.toml_reader import robot_from_dict
 from dlgjk_jax.robots.types import RobotFileError
 
+from .helpers import run_cli
 from .robot_files import ARMS, SHIPPED, SRDF, TWO_ARMS
-from .test_cli import run_cli
 
 pytest.importorskip("yourdfpy")
 

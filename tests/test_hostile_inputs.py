@@ -11,8 +11,8 @@ from dlgjk_jax.checking.limits import robot_home
 from dlgjk_jax.robots.types import RobotFileError
 from dlgjk_jax.testing import coal_pair_distances
 
+from .helpers import run_cli
 from .robot_files import ARMS, SHIPPED, TWO_ARMS
-from .test_cli import run_cli
 
 pytest.importorskip("yourdfpy")
 

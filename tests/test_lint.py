@@ -20,3 +20,12 @@ def test_ruff_clean():
         text=True,
     )
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_readme_opens_with_its_title_and_the_ci_test_command():
+    """The README's first line is its title, then one bash block of two set-up lines:
+    `dlgjk demo`'s, then the test command CI runs (.ci/test-command, one place)."""
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert lines[0].startswith("# ") and lines[1] == "" and lines[2] == "```bash"
+    assert lines[3].endswith("dlgjk demo") and lines[5] == "```"
+    assert lines[4] == (ROOT / ".ci" / "test-command").read_text().splitlines()[0]

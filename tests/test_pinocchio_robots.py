@@ -8,6 +8,8 @@ holds our hulls on the same links with the same collider pairs
 Needs Pinocchio (in the `test` and `robots` extras); skipped without it.
 """
 
+import re
+
 import numpy as np
 import pytest
 
@@ -146,3 +148,26 @@ def test_srdf_disables_the_pairs_pinocchio_removes(reference, tmp_path):
     }  # fmt: skip
     assert len(theirs) < 289
     assert names == theirs
+
+
+def test_original_geometry_reads_meshes_relative_to_the_urdf(tmp_path):
+    """A mesh given by a path relative to the URDF (as `robot_from_urdf` reads it) is
+    read by the original-geometry reference too, with no --package-dir; a missing one
+    fails at once, naming the URDF."""
+    trimesh = pytest.importorskip("trimesh")
+    from .robot_files import ARMS, TWO_ARMS
+
+    (tmp_path / "meshes").mkdir()
+    trimesh.creation.icosphere(subdivisions=2, radius=0.05).export(tmp_path / "meshes/hand.stl")
+    path = tmp_path / "twin.urdf"
+    text = TWO_ARMS.replace('<sphere radius="0.05"/>', '<mesh filename="meshes/hand.stl"/>')
+    text = re.sub(r"(<limit [^/]*)/>", r'\1 effort="1" velocity="1"/>', text)  # for urdfdom
+    path.write_text(text)
+    robot = dlgjk_jax.robot_from_urdf(path, arms=ARMS)
+    original = PinocchioReference(robot, geometry="original")
+    names = [o.name for o in original.geometry.geometryObjects]
+    assert any(n.startswith("l_hand") for n in names), names
+    assert len(original.pair_owner) > 0
+    (tmp_path / "meshes/hand.stl").unlink()
+    with pytest.raises(ValueError, match="twin.urdf: Pinocchio cannot read"):
+        PinocchioReference(robot, geometry="original")

@@ -14,8 +14,8 @@ from dlgjk_jax.robots.urdf_reader import UnclaimedLinksWarning, urdf_colliders
 from dlgjk_jax.tools import cli
 from dlgjk_jax.tools.robot_options import parse_arms
 
+from .helpers import path_file, run_cli
 from .robot_files import ARMS, TWO_ARMS
-from .test_cli import run_cli
 
 pytest.importorskip("yourdfpy")
 
@@ -191,11 +191,9 @@ def test_check_takes_a_urdf_file_with_arms(twin_file, tmp_path, rng):
     against coal's float64 distances wherever they are clear of contact."""
     from dlgjk_jax.testing import coal_pair_distances
 
-    from .test_false_free import _path_file
-
     robot = dlgjk_jax.load_robot(twin_file, arms=ARMS)
     q = rng.uniform(*robot.sample_range, (60, robot.n_joints))
-    csv = _path_file(tmp_path / "twin.csv", robot, q)
+    csv = path_file(tmp_path / "twin.csv", robot, q)
     arms = ["--arms", "left=l_*", "--arms", "right=r_upper,r_fore,r_finger"]
     rc, out, err = run_cli(["check", str(csv), "--robot", twin_file, *arms, "--json"])
     res = json.loads(out)

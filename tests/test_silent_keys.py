@@ -14,9 +14,8 @@ from dlgjk_jax import RobotFileError
 from dlgjk_jax.learning.model_file import ModelError, load_model
 from dlgjk_jax.testing import coal_pair_distances
 
+from .helpers import FOUR_ARM_FIXED, FOUR_ARM_JSON, FOUR_ARM_YAML, run_cli
 from .robot_files import SHIPPED
-from .test_cli import run_cli
-from .test_trajectory_files import FOUR_ARM_FIXED, FOUR_ARM_JSON, FOUR_ARM_YAML
 
 LF_BASE = '[[arms]]\nname = "LF"\n'
 MOVED = "base = { xyz = [0.0, -100.0, 0.0] }\n"  # LF 100 mm nearer RF (mm, the file's unit)

@@ -11,7 +11,7 @@ import dlgjk_jax
 from dlgjk_jax.learning.guard import Guard
 from dlgjk_jax.tools.bench_soak import PRISMATIC_SPEED, REVOLUTE_SPEED, soak_guard, soak_path
 
-from .test_cli import run_cli, run_json
+from .helpers import run_cli, run_json
 
 
 @pytest.fixture(scope="module")

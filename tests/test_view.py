@@ -21,7 +21,7 @@ from dlgjk_jax.checking.path_files import read_path_csv
 from dlgjk_jax.testing import coal_pair_distances
 from dlgjk_jax.tools.viewer import MAX_VIEW_STATES, path_states, scene_state, shown_indices
 
-from .test_cli import run_cli
+from .helpers import run_cli
 
 WITNESS_ATOL_M = 1e-5  # float32 witness points of metre-scale shapes
 DISTANCE_ATOL_M = 2e-4  # GJK's stopping rule (5e-5 m + 1e-4 d) plus float32 kinematics

@@ -534,6 +534,8 @@ def bench_urdf(
     from ..testing import PinocchioReference
 
     ref = PinocchioReference(robot)
+    # read the original geometry first: a mesh it cannot find fails here, not minutes in
+    orig = PinocchioReference(robot, package_dirs, geometry="original")  # what a user runs
     rng = np.random.default_rng(seed)
     q = rng.uniform(*robot.sample_range, (states, robot.n_joints))
     q32 = q.astype(np.float32)
@@ -557,7 +559,6 @@ def bench_urdf(
     unsafe = differ[~ours.collision[differ]]  # we say free, Pinocchio collides
     n_pairs = sum(len(robot.collider_pairs(*p)) for p in robot.pairs)
     rate = states / t_ours
-    orig = PinocchioReference(robot, package_dirs, geometry="original")  # what a user runs
     orig_configs = configs[:, : min(states, 5_000)]
     t_orig = _best_of(lambda: orig.collision_loop(orig_configs), 2)
     all_orig = orig.configurations(q)

@@ -1,0 +1,285 @@
+"""Helpers the test modules share (no test module imports another): running the CLI
+in-process and in a child process, path and trajectory files, near-contact states,
+and the dataset tests' processes and locks."""
+
+import contextlib
+import io
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+
+from dlgjk_jax.learning import dataset as ds
+from dlgjk_jax.learning import grids
+from dlgjk_jax.tools import cli
+
+from .robot_files import CHUNK
+
+# -- the command line, in this process ------------------------------------------------------
+
+
+def run_cli(args):
+    """(exit code, stdout, stderr) of `dlgjk ARGS`."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = cli.main(args)
+    return rc, out.getvalue(), err.getvalue()
+
+
+def run_json(args):
+    """(exit code, parsed stdout) of `dlgjk ARGS --json`."""
+    rc, out, _ = run_cli([*args, "--json"])
+    return rc, json.loads(out)
+
+
+def grid_states(robot, rng, n, *, off_grid=True):
+    """Random DL-Train grid states of each pair (n per pair), moved off the grid by up
+    to half a motor step unless `off_grid` is False."""
+    out = []
+    for pair in robot.pairs:
+        grid = grids.dl_train_grid(robot, pair)
+        q = grid.configurations(robot, rng.integers(0, grid.size, n), np.float64)
+        if off_grid:
+            q += rng.uniform(-0.5, 0.5, q.shape) * robot.step
+        out.append(np.clip(q, robot.lower, robot.upper))
+    return np.concatenate(out).astype(np.float32)
+
+
+def near_contact_states(robot, rng, n):
+    """Random grid states of each pair, moved off the grid by up to half a step."""
+    return grid_states(robot, rng, n)
+
+
+# -- path and trajectory files -------------------------------------------------------------
+
+
+def _write_csv(path, header, rows):
+    path.write_text("\n".join([",".join(header)] + [",".join(map(str, r)) for r in rows]) + "\n")
+    return path
+
+
+def path_file(path, robot, q):
+    return _write_csv(path, robot.joint_names, [[f"{v:.9g}" for v in s] for s in q])
+
+
+FOUR_ARM_YAML = """\
+header: 
+  seq: 3
+  stamp: 
+    secs: 1700000000
+    nsecs: 123456789
+  frame_id: "world"
+joint_names: [RF.shoulder, LF.shoulder, gripper_joint, LF.lift, RF.lift, LS.lift, LS.shoulder, LS.elbow, LS.wrist, LF.elbow, LF.wrist, RF.elbow, RF.wrist, RS.lift, RS.shoulder, RS.elbow]
+points: 
+  - 
+    positions: [0.0, 0.0, 0.01, 0.2, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0]
+    velocities: []
+    accelerations: []
+    effort: []
+    time_from_start: 
+      secs: 0
+      nsecs:         0
+  - 
+    positions: [-0.8, -0.8, 0.01, 0.2, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0]
+    velocities: [0.1, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    accelerations: []
+    effort: []
+    time_from_start: 
+      secs: 1
+      nsecs: 500000000
+  - 
+    positions: [-1.2, -1.2, 0.01, 0.2, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0]
+    velocities: []
+    accelerations: []
+    effort: []
+    time_from_start: 
+      secs: 2
+      nsecs: 250000000
+---
+"""  # noqa: E501, W291 (as rostopic prints it)
+
+# The same path as a ROS 2 moveit_msgs/RobotTrajectory from rosbridge (JSON), times in
+# sec/nanosec, with an empty multi-DOF part.
+FOUR_ARM_JSON = """\
+{"op": "publish", "topic": "/planned_trajectory", "msg": {
+  "joint_trajectory": {
+    "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "world"},
+    "joint_names": ["RF.shoulder", "LF.shoulder", "gripper_joint", "LF.lift", "RF.lift",
+                    "LS.lift", "LS.shoulder", "LS.elbow", "LS.wrist", "LF.elbow", "LF.wrist",
+                    "RF.elbow", "RF.wrist", "RS.lift", "RS.shoulder", "RS.elbow"],
+    "points": [
+      {"positions": [0.0, 0.0, 0.01, 0.2, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0],
+       "velocities": [], "accelerations": [], "effort": [],
+       "time_from_start": {"sec": 0, "nanosec": 0}},
+      {"positions": [-0.8, -0.8, 0.01, 0.2, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0],
+       "time_from_start": {"sec": 1, "nanosec": 500000000}},
+      {"positions": [-1.2, -1.2, 0.01, 0.2, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0],
+       "time_from_start": {"sec": 2, "nanosec": 250000000}}
+    ]
+  },
+  "multi_dof_joint_trajectory": {"header": {"stamp": {"sec": 0, "nanosec": 0},
+    "frame_id": ""}, "joint_names": [], "points": []}
+}}
+"""  # noqa: E501
+
+# Baxter, ROS 2 `ros2 topic echo` of a moveit_msgs/DisplayTrajectory: both arms swing
+# their shoulders (s0) inwards; head_pan (not in a checked arm) and the mimic finger
+# l_gripper_r_finger_joint are ignored; r_gripper_l_finger_joint is pinned by --fixed.
+BAXTER_YAML = """\
+model_id: baxter
+trajectory:
+- joint_trajectory:
+    header:
+      stamp:
+        sec: 0
+        nanosec: 0
+      frame_id: base
+    joint_names:
+    - head_pan
+    - left_s0
+    - right_s0
+    - left_s1
+    - right_s1
+    - left_e0
+    - right_e0
+    - left_e1
+    - right_e1
+    - left_w0
+    - right_w0
+    - left_w1
+    - right_w1
+    - left_w2
+    - right_w2
+    - l_gripper_l_finger_joint
+    - l_gripper_r_finger_joint
+    points:
+    - positions: [0.1, -0.6, 0.6, -0.3, -0.3, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, -0.01]
+      velocities: []
+      accelerations: []
+      effort: []
+      time_from_start:
+        sec: 0
+        nanosec: 0
+    - positions: [0.1, -0.95, 0.95, -0.3, -0.3, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, -0.01]
+      velocities: []
+      accelerations: []
+      effort: []
+      time_from_start:
+        sec: 0
+        nanosec: 800000000
+    - positions: [0.1, -1.1, 1.1, -0.3, -0.3, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, -0.01]
+      velocities: []
+      accelerations: []
+      effort: []
+      time_from_start:
+        sec: 1
+        nanosec: 200000000
+    - positions: [0.1, -1.2, 1.2, -0.3, -0.3, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, -0.01]
+      velocities: []
+      accelerations: []
+      effort: []
+      time_from_start:
+        sec: 1
+        nanosec: 600000000
+  multi_dof_joint_trajectory:
+    header:
+      stamp:
+        sec: 0
+        nanosec: 0
+      frame_id: ''
+    joint_names: []
+    points: []
+trajectory_start:
+  joint_state:
+    name: []
+    position: []
+---
+"""  # noqa: E501
+
+FOUR_ARM_FIXED = ["--fixed", "RS.wrist=0.1"]
+
+
+# -- dataset runs in child processes -------------------------------------------------------
+
+
+RUN_CLI = """
+import os, signal, sys, time
+from dlgjk_jax.learning import partial_run
+from dlgjk_jax.tools import cli
+
+kill_after, wait_for, argv = int(sys.argv[1]), sys.argv[2], sys.argv[3:]
+write_chunk, written = partial_run.write_chunk, []
+
+
+def hooked_write_chunk(path, distance, collision):
+    while wait_for and not os.path.exists(wait_for):  # hold the run (and its lock)
+        time.sleep(0.05)
+    write_chunk(path, distance, collision)
+    written.append(path)
+    if len(written) == kill_after:  # SIGKILL right after the k-th chunk file appeared
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+class DyingList(list):
+    def __iter__(self):  # SIGKILL half way through streaming the final .npz
+        for i, item in enumerate(list.__iter__(self)):
+            if i == len(self) // 2:
+                os.kill(os.getpid(), signal.SIGKILL)
+            yield item
+
+
+write_npz = partial_run.write_dataset_npz
+if kill_after == 0:
+    partial_run.write_dataset_npz = lambda f, s, chunks, *a: write_npz(f, s, DyingList(chunks), *a)
+partial_run.write_chunk = hooked_write_chunk
+sys.exit(cli.main(argv))
+"""
+"""`python -c RUN_CLI KILL_AFTER WAIT_FOR DLGJK_ARGS...`: the `dlgjk` command, SIGKILLed
+after its KILL_AFTER-th chunk file (0: half way through the final .npz; -1: never),
+its chunk writes held until the file WAIT_FOR exists (empty: not held)."""
+ENV = dict(os.environ, JAX_PLATFORMS="cpu")
+
+
+def dataset_args(robot, out, *more) -> list[str]:
+    """`dlgjk dataset` arguments for the coarse LF-RF dataset, chunks of CHUNK states."""
+    return ["dataset", "--robot", robot.source, "--out", str(out), "--chunk-size", str(CHUNK),
+            "--check-samples", "0", "--no-progress", *map(str, more)]  # fmt: skip
+
+
+def start_cli(kill_after: int, args, wait_for="", **popen):
+    """Start `RUN_CLI` in a subprocess (a `subprocess.Popen`)."""
+    return subprocess.Popen(
+        [sys.executable, "-c", RUN_CLI, str(kill_after), str(wait_for), *args], env=ENV, **popen
+    )
+
+
+def assert_same_data(path, robot, reference):
+    """The dataset at `path` loads and is bit for bit `reference`'s."""
+    got = ds.load_dataset(path, robot)
+    assert np.array_equal(got.distance, reference.distance)
+    assert np.array_equal(got.collision, reference.collision)
+    assert got.distance.tobytes() == reference.distance.tobytes()
+    assert got.metadata["sha256"] == reference.metadata["sha256"]
+    return got
+
+
+def hold_locks(paths) -> subprocess.Popen:
+    """A process that holds the file locks `paths` until its stdin closes (returned
+    once it holds them)."""
+    hold = textwrap.dedent(f"""
+        import sys
+        from filelock import FileLock
+        locks = [FileLock(path, timeout=0) for path in {[str(p) for p in paths]!r}]
+        for lock in locks:
+            lock.acquire()
+        print("held", flush=True)
+        sys.stdin.read()
+    """)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", hold], stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=ENV
+    )
+    assert holder.stdout.readline() == b"held\n"
+    return holder
