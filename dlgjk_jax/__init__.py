@@ -58,6 +58,7 @@ from .learning.dataset import DatasetError as DatasetError
 from .learning.dataset import build_dataset as build_dataset
 from .learning.dataset import load_dataset as load_dataset
 from .learning.reduction import ReductionError as ReductionError
+from .learning.grids import ReductionReport as ReductionReport
 from .learning.grids import check_reduction as check_reduction
 from .learning.reduction import configuration_from_reduced as configuration_from_reduced
 from .learning.grids import dl_train_grid as dl_train_grid
@@ -69,6 +70,7 @@ from .learning.model_file import PairModel as PairModel
 from .learning.model_file import fit_pair_model as fit_pair_model
 from .learning.model_file import load_model as load_model
 from .learning.model_file import save_model as save_model
+from .learning.model_file import VerifyReport as VerifyReport
 from .learning.model_file import verify_model as verify_model
 from .learning.sampled import check_statistical as check_statistical
 from .learning.sampled import fit_sampled_model as fit_sampled_model

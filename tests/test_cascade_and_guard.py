@@ -30,7 +30,7 @@ def test_verdicts_equal_exact_check(robot, checker, rng):
     np.testing.assert_array_equal(two.pair_collision, exact.pair_collision)
     checked = two.at_risk
     np.testing.assert_allclose(two.pair_distance[checked], exact.pair_distance[checked], atol=1e-6)
-    assert (two.gjk_states < len(q)).all() and (two.gjk_states > 0).all()
+    assert (two.gjk_calls < len(q)).all() and (two.gjk_calls > 0).all()
     assert exact.collision.any() and (~exact.collision).any()
 
 
@@ -64,7 +64,7 @@ def test_subset_of_pairs_equals_exact_check_of_those_pairs(robot, checker, rng):
     want = dlgjk_jax.exact_check(robot, q, pairs=[pair])
     got = sub.check(q)
     np.testing.assert_array_equal(got.collision, want.collision)
-    assert got.pair_collision.shape == (len(q), 1) and got.gjk_states.shape == (1,)
+    assert got.pair_collision.shape == (len(q), 1) and got.gjk_calls.shape == (1,)
     assert want.collision.any() and (~want.collision).any()
     with pytest.raises(ValueError, match="is not an arm pair"):
         DLGJK(robot, checker.models, pairs=[("LF", "RS")])

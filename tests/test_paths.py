@@ -43,7 +43,7 @@ def test_segment_mode_catches_a_collision_between_free_states(robot, rng):
     i = int(np.flatnonzero(~r0 & ~r1 & rm)[0])  # both ends free, the middle collides
     path = np.stack([q0[i], q1[i]])
     states = paths.check_path(robot, path)
-    assert not states.collision.any() and states.first_collision is None
+    assert not states.collision.any() and states.first_collision == -1
     seg = paths.check_path(robot, path, segments=True, resolution=1e-2)
     assert not seg.segment_certified[0] and seg.uncertified and seg.uncertified[0][0] == 0
 

@@ -32,8 +32,8 @@ class PathResult(NamedTuple):
 
     collision: np.ndarray
     """(T,) bool per state."""
-    first_collision: int | None
-    """Index of the first colliding state, or None."""
+    first_collision: int
+    """Index of the first colliding state, -1 where none collides (as `PathsResult`)."""
     gjk_calls: np.ndarray
     """(n_pairs,) states sent to GJK per pair (T each for the exact checker)."""
     segment_certified: np.ndarray | None
@@ -181,7 +181,7 @@ def check_paths(
     flat = states.reshape(-1, robot.n_joints).astype(np.float32)
     if checker is not None:
         res = checker.check(flat, on_invalid=on_invalid, progress=progress)
-        calls = np.asarray(res.gjk_states)
+        calls = np.asarray(res.gjk_calls)
         trusted = bool(res.certified)
     else:
         res = exact_check(robot, flat, on_invalid=on_invalid, progress=progress)
@@ -265,7 +265,7 @@ def check_path(
     first = int(res.first_collision[0])
     return PathResult(
         res.collision[0],
-        None if first < 0 else first,
+        first,
         res.gjk_calls,
         None if res.segment_certified is None else res.segment_certified[0],
         [(i, t0, t1) for _, i, t0, t1 in res.uncertified],

@@ -51,7 +51,7 @@ class CascadeResult(NamedTuple):
     """(..., n_pairs) metres; +inf where DLNet judged the pair free (not computed)."""
     converged: np.ndarray
     """(...) bool, every GJK query that ran converged."""
-    gjk_states: np.ndarray
+    gjk_calls: np.ndarray
     """(n_pairs,) int, number of states sent to GJK per pair."""
     at_risk: np.ndarray
     """(..., n_pairs) bool, the first level's verdict (True: GJK was called)."""
@@ -194,7 +194,7 @@ class DLGJK:
             pair_collision=pair_collision,
             pair_distance=pair_distance,
             converged=converged,
-            gjk_states=risk.sum(0),
+            gjk_calls=risk.sum(0),
             at_risk=risk,
             certified=self.certified,
         )

@@ -227,7 +227,7 @@ class ReductionReport(NamedTuple):
 
 def check_reduction(
     robot: Robot, pair, *, samples: int = 100_000, seed: int = 0, chunk_size: int | None = None
-) -> dict:
+) -> ReductionReport:
     """Verify the paper's lift-difference reduction on random Space-Col states.
 
     Each sampled state `[lift_a, shoulder_a, lift_b, shoulder_b]` is checked exactly

@@ -405,7 +405,7 @@ class VerifyReport(NamedTuple):
 
 def verify_model(
     robot: Robot, model: PairModel, dataset, *, samples: int = 100_000, seed: int = 0
-) -> dict:
+) -> VerifyReport:
     """Re-check a model's verdicts over the whole DL-Train grid and off the grid.
 
     1. Grid: every state judged "no risk" (logit > logit_k) must be free by the

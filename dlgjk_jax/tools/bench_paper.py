@@ -180,7 +180,7 @@ def _paper_loop(robot, pair, grid, flat, checker, table, rng, *, chunk, coal_sta
         t0 = time.perf_counter()
         two = checker.check(q)
         t["dlgjk"] += time.perf_counter() - t0
-        calls["dlgjk"] += int(two.gjk_states[0])
+        calls["dlgjk"] += int(two.gjk_calls[0])
         mismatch["dlgjk"] += int(np.sum(two.collision != ref.collision))
         risky = np.flatnonzero(two.at_risk[:, 0])
         if len(out["risky_sample"]) < coal_states:
@@ -280,8 +280,8 @@ def _fig18(robot) -> dict:
     front = robot.pair_index(("LF", "RF")) if ("LF", "RF") in robot.pairs else 0
     return {
         "states": len(path),
-        "lf_rf": {"global": len(path), "dlgjk": int(two.gjk_states[front])},
-        "four_arm": {"global": len(path) * len(robot.pairs), "dlgjk": int(two.gjk_states.sum())},
+        "lf_rf": {"global": len(path), "dlgjk": int(two.gjk_calls[front])},
+        "four_arm": {"global": len(path) * len(robot.pairs), "dlgjk": int(two.gjk_calls.sum())},
         "at_risk": two.at_risk.astype(int).tolist(),
     }
 

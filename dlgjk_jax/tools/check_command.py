@@ -52,9 +52,10 @@ def cmd_check(args) -> int:
         "path": args.path,
         "states": len(q),
         "colliding_states": int(res.collision.sum()),
-        "first_collision": res.first_collision,
+        # JSON's own "none": null where no state collides
+        "first_collision": None if res.first_collision < 0 else res.first_collision,
         "first_collision_time": None
-        if res.first_collision is None
+        if res.first_collision < 0
         else path.time_at(res.first_collision),
         "ignored_joints": list(path.ignored_joints),
         "fixed": fixed,

@@ -48,7 +48,7 @@ def cmd_demo(args) -> int:
         exact, e_first, e_time = _timed(lambda p=pairs: exact_check(robot, path, pairs=p))
         two, d_first, d_time = _timed(lambda: checker.check(path))
         pair_states = len(path) * len(pairs)
-        calls = int(two.gjk_states[idx].sum())
+        calls = int(two.gjk_calls[idx].sum())
         agree = bool(np.array_equal(two.pair_collision[:, idx], exact.pair_collision))
         hits = np.flatnonzero(exact.collision)
         rows.append(
