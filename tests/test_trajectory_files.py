@@ -10,12 +10,18 @@ naming the file and the field.
 """
 
 import json
+from collections import Counter
 
 import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking.path_files import MAX_FILE_BYTES, read_path_file, read_trajectory
+from dlgjk_jax.checking.path_files import (
+    MAX_FILE_BYTES,
+    parse_fixed,
+    read_path_file,
+    read_trajectory,
+)
 
 from .helpers import BAXTER_YAML, FOUR_ARM_FIXED, FOUR_ARM_JSON, FOUR_ARM_YAML, run_cli
 
@@ -397,3 +403,100 @@ def test_exponent_floats_without_a_dot_are_numbers(robot, tmp_path):
     target.write_text(text)
     q = read_path_file(robot, target).positions
     assert q[0, :3].tolist() == [1e-05, -2e-3, 3.0] and (q[0, 3:] == 0).all()
+
+
+def _display_trajectory(robot, q, start: dict, dropped: list[str]):
+    """A MoveIt DisplayTrajectory (ROS 2 JSON) of the (T, n_joints) states q without
+    the `dropped` joints, its trajectory_start.joint_state holding `start`."""
+    names = [n for n in robot.joint_names if n not in dropped]
+    cols = [robot.joint_names.index(n) for n in names]
+    points = [
+        {"positions": [float(x) for x in s[cols]], "time_from_start": {"sec": i, "nanosec": 0}}
+        for i, s in enumerate(q)
+    ]
+    state = {"name": list(start), "position": list(start.values())}
+    return {
+        "model_id": robot.name,
+        "trajectory_start": {"joint_state": state},
+        "trajectory": [{"joint_trajectory": {"joint_names": names, "points": points}}],
+    }
+
+
+def test_display_trajectory_start_state_pins_the_joints_its_points_lack(robot, tmp_path):
+    """The gripper-like joint RS.wrist is in trajectory_start, not in the points: it is
+    read from there (no --fixed), reported, and refused naming that field when it is
+    out of its limits; a malformed start state names its field."""
+    q = dlgjk_jax.demo_path(robot)[::100]
+    file = tmp_path / "display.json"
+    message = _display_trajectory(robot, q, {"RS.wrist": 0.1, "gripper": 0.02}, ["RS.wrist"])
+    file.write_text(json.dumps(message))
+    path = read_path_file(robot, file)
+    wrist = robot.joint_names.index("RS.wrist")
+    assert (path.positions[:, wrist] == 0.1).all() and path.pinned == {
+        "RS.wrist": "trajectory_start"
+    }
+    rc, out, _ = run_cli(["check", str(file), "--exact", "--json", "--no-progress"])
+    res = json.loads(out)
+    assert res["pinned_joints"] == {"RS.wrist": "trajectory_start"} and res["states"] == len(q)
+    want = dlgjk_jax.exact_check(robot, np.where(np.arange(robot.n_joints) == wrist, 0.1, q))
+    assert res["collision"] == want.collision.astype(int).tolist()
+    assert rc == (3 if want.collision.any() else 0)
+    explicit = read_path_file(robot, file, fixed={"RS.wrist": 0.2})  # --fixed wins
+    assert (explicit.positions[:, wrist] == 0.2).all() and explicit.pinned["RS.wrist"] == "--fixed"
+    message["trajectory_start"]["joint_state"]["position"][0] = 99.0
+    file.write_text(json.dumps(message))
+    rc, _, err = run_cli(["check", str(file), "--exact", "--no-progress"])
+    assert rc == 2 and "trajectory_start.joint_state RS.wrist" in err
+    message["trajectory_start"]["joint_state"]["position"] = [0.1]
+    file.write_text(json.dumps(message))
+    with pytest.raises(ValueError, match=r"trajectory_start\.joint_state\.position: 1 values"):
+        read_path_file(robot, file)
+
+
+def test_fixed_home_pins_every_missing_joint_at_the_robot_home(robot, tmp_path):
+    """`--fixed home` and `--fixed NAME=home` (mid-range of the limits), in the CLI and
+    the reader; without them the missing joints are refused, naming `--fixed home`."""
+    q = dlgjk_jax.demo_path(robot)[::200]
+    dropped = ["RS.wrist", "LS.wrist"]
+    keep = [n for n in robot.joint_names if n not in dropped]
+    file = tmp_path / "path.csv"
+    rows = [",".join(keep)] + [
+        ",".join(f"{s[robot.joint_names.index(n)]:.9g}" for n in keep) for s in q
+    ]
+    file.write_text("\n".join(rows) + "\n")
+    home = 0.5 * (robot.lower + robot.upper)
+    path = read_path_file(robot, file, fixed=parse_fixed(["home"], file))
+    for name in dropped:
+        j = robot.joint_names.index(name)
+        assert np.allclose(path.positions[:, j], home[j]) and path.pinned[name] == "home"
+    one = read_path_file(robot, file, fixed=parse_fixed(["RS.wrist=home", "LS.wrist=0.3"], file))
+    assert np.allclose(
+        one.positions[:, robot.joint_names.index("RS.wrist")],
+        home[robot.joint_names.index("RS.wrist")],
+    )
+    assert np.allclose(one.positions[:, robot.joint_names.index("LS.wrist")], 0.3)
+    rc, out, _ = run_cli(
+        ["check", str(file), "--fixed", "home", "--exact", "--json", "--no-progress"]
+    )
+    assert rc in (0, 3) and json.loads(out)["pinned_joints"] == {n: "home" for n in dropped}
+    with pytest.raises(ValueError, match="--fixed home"):
+        read_path_file(robot, file)
+    with pytest.raises(ValueError, match="given twice"):
+        parse_fixed(["home", "home"], file)
+
+
+def test_a_mimic_joint_is_never_required(tmp_path):
+    """Baxter's finger twins follow their leaders by <mimic>: a file with the leaders and
+    without the followers is read (the followers are no robot joints). This held before
+    `--fixed home` too; it is written down here so that it stays so."""
+    baxter = dlgjk_jax.load_robot("example:baxter")
+    movers = Counter(lk.joint for lk in baxter.links if lk.joint >= 0)
+    assert any(count > 1 for count in movers.values())  # a follower moves with its leader
+    q = np.tile(0.5 * (baxter.lower + baxter.upper), (3, 1))
+    file = tmp_path / "baxter.csv"
+    file.write_text(
+        ",".join(baxter.joint_names) + "\n" + "\n".join(",".join(map(str, s)) for s in q)
+    )
+    path = read_path_file(baxter, file)
+    assert path.positions.shape == (3, baxter.n_joints) and not path.pinned
+    np.testing.assert_allclose(path.positions, q)

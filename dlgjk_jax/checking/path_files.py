@@ -11,10 +11,14 @@
 
 Both map the file's joint names to `robot.joint_names` by one rule (`_joint_columns`):
 names the robot lacks (a gripper, a torso joint outside the checked arms, a mimic
-joint) are ignored and listed; a robot joint the file lacks is an error unless
-`fixed` pins it to one value (SI units) for every state; pinning a joint the file
-gives is an error. Every error is a one-line `ValueError` naming the file and the
-field or line, and its values are cut short (`ros_messages.short_repr`).
+joint: a joint that follows another is never a robot joint, so never required) are
+ignored and listed; a robot joint the file lacks takes, in this order, its `fixed`
+value (SI units, `--fixed NAME=VALUE`, or `NAME=home`), its value in the file's start
+state (a MoveIt DisplayTrajectory's `trajectory_start.joint_state`), or its home
+value (`--fixed home`: `limits.robot_home`, mid-range), the same for every state, and
+is an error otherwise; pinning a joint the file gives is an error. Every error is a
+one-line `ValueError` naming the file and the field or line, and its values are cut
+short (`ros_messages.short_repr`).
 `save_trajectory` writes a path as a ROS 2 JointTrajectory file.
 
 Bounds, each refused in one line before the work it would cost: a file over
@@ -36,6 +40,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..robots.types import Robot
+from .limits import robot_home
 from .ros_messages import MAX_STATES, joint_trajectory, short_list, short_repr
 
 MAX_FILE_BYTES = 256 * 2**20
@@ -67,6 +72,9 @@ class Trajectory(NamedTuple):
     points_field: str | None = None
     """ROS files: the field of the points (`points`, `joint_trajectory.points`, ...);
     None for a CSV file."""
+    pinned: dict[str, str] | None = None
+    """{robot joint the file lacks: where its value came from, `"--fixed"`,
+    `"trajectory_start"` or `"home"`}."""
 
     def time_at(self, state: int, fraction: float = 0.0) -> float | None:
         """Seconds at `fraction` in [0, 1] of the way from state `state` to the next
@@ -147,12 +155,13 @@ def read_trajectory(robot: Robot, path, *, fixed: Mapping[str, float] | None = N
         message = joint_trajectory(document)
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None
-    columns, ignored = _joint_columns(
+    columns, ignored, pinned = _joint_columns(
         robot,
         message.joint_names,
         fixed,
         path,
         f"{message.field}.joint_names" if message.field else "joint_names",
+        start=message.start_state,
     )
     return Trajectory(
         _assemble(robot, message.positions, columns),
@@ -160,6 +169,7 @@ def read_trajectory(robot: Robot, path, *, fixed: Mapping[str, float] | None = N
         robot.joint_names,
         ignored,
         f"{message.field}.points" if message.field else "points",
+        pinned,
     )
 
 
@@ -188,28 +198,45 @@ def read_path_csv(
     return _read_csv(robot, path, motor_units=motor_units, fixed=fixed).positions
 
 
-def parse_fixed(items: Sequence[str] | None, path) -> dict[str, float]:
+HOME = "home"
+"""`--fixed home` (every robot joint the file lacks at its home value) and
+`--fixed NAME=home` (that joint): `limits.robot_home`, mid-range of the limits."""
+
+
+def parse_fixed(items: Sequence[str] | None, path) -> dict[str, float | str]:
     """{name: value} from `--fixed NAME=VALUE` items (the names are checked against
-    the robot and the file by the reader).
+    the robot and the file by the reader); `NAME=home` gives the value `HOME`, and the
+    item `home` the entry {HOME: HOME}.
 
     Raises:
-      ValueError: an item without `=` or a name, a value that is not a finite number,
-        or a name given twice; names the file and the item.
+      ValueError: an item without `=` or a name (other than `home`), a value that is
+        not a finite number or `home`, or a name given twice; names the file and the
+        item.
     """
-    fixed: dict[str, float] = {}
+    fixed: dict[str, float | str] = {}
     for item in items or ():
+        if item.strip() == HOME:
+            if HOME in fixed:
+                raise ValueError(f"{path}: --fixed home: given twice")
+            fixed[HOME] = HOME
+            continue
         name, eq, text = item.partition("=")
         name = name.strip()
         if not eq or not name:
-            raise ValueError(f"{path}: --fixed {item!r}: expected NAME=VALUE (SI units)")
+            raise ValueError(
+                f"{path}: --fixed {item!r}: expected NAME=VALUE (SI units), NAME=home or home"
+            )
+        if name in fixed:
+            raise ValueError(f"{path}: --fixed {name}: given twice")
+        if text.strip() == HOME:
+            fixed[name] = HOME
+            continue
         try:
             value = float(text)
         except ValueError:
             raise ValueError(f"{path}: --fixed {item!r}: {text!r} is not a number") from None
         if not math.isfinite(value):
             raise ValueError(f"{path}: --fixed {item!r}: {text!r} is not a finite number")
-        if name in fixed:
-            raise ValueError(f"{path}: --fixed {name}: given twice")
         fixed[name] = value
     return fixed
 
@@ -223,7 +250,7 @@ def _read_csv(robot, path, *, motor_units, fixed) -> Trajectory:
     twice = sorted(h for h, count in Counter(header).items() if count > 1)
     if twice:
         raise ValueError(f"{path}: line 1: column(s) {short_list(twice)} appear more than once")
-    columns, ignored = _joint_columns(robot, header, fixed, path, "header")
+    columns, ignored, pinned = _joint_columns(robot, header, fixed, path, "header")
     given = [k for k, c in enumerate(columns) if isinstance(c, int)]
     cells = [columns[k] for k in given]
     values = array.array("d")  # (T * len(given),) row by row: no list of T rows of text
@@ -251,7 +278,7 @@ def _read_csv(robot, path, *, motor_units, fixed) -> Trajectory:
     for k, c in enumerate(columns):
         if not isinstance(c, int):
             q[:, k] = c  # --fixed, SI
-    return Trajectory(q, None, robot.joint_names, ignored)
+    return Trajectory(q, None, robot.joint_names, ignored, None, pinned)
 
 
 def _csv_rows(path, text: str):
@@ -288,19 +315,29 @@ def _from_motor_units(prismatic: np.ndarray, values: np.ndarray, path) -> np.nda
     return np.where(prismatic, values / 1000, np.radians(values))
 
 
-def _joint_columns(robot: Robot, names, fixed, path, field: str) -> tuple[list, tuple[str, ...]]:
+def _joint_columns(
+    robot: Robot, names, fixed, path, field: str, *, start: Mapping[str, float] | None = None
+) -> tuple[list, tuple[str, ...], dict[str, str]]:
     """The one joint mapping rule (module docstring).
 
     Args:
       names: the file's joint names (CSV: header cells), unique.
-      fixed: {robot joint name: SI value} or None.
+      fixed: {robot joint name: SI value or `HOME`}, with {HOME: HOME} for
+        `--fixed home`, or None.
       field: where the names are, for messages (`header`, `joint_names`).
+      start: {joint name: SI value} of the file's start state (ROS: a
+        DisplayTrajectory's trajectory_start), or None.
 
     Returns:
-      (per robot joint: its index in `names` (int) or its fixed value (float), the
-      names that are not robot joints).
+      (per robot joint: its index in `names` (int) or its pinned value (float), the
+      names that are not robot joints, {pinned joint: where its value came from}).
     """
     fixed = dict(fixed or {})
+    everything_home = fixed.pop(HOME, None) == HOME
+    home = robot_home(robot, np.float64)
+    for name, value in fixed.items():
+        if value == HOME and name in robot.joint_names:
+            fixed[name] = float(home[robot.joint_names.index(name)])
     robot_joints, file_names = set(robot.joint_names), set(names)
     for name, value in fixed.items():
         if name not in robot_joints:
@@ -315,16 +352,24 @@ def _joint_columns(robot: Robot, names, fixed, path, field: str) -> tuple[list, 
             )
         if not _is_finite_number(value):
             raise ValueError(f"{path}: --fixed {name}: {short_repr(value)} is not a finite number")
+    pinned = {n: "--fixed" for n in fixed}
+    for j, name in enumerate(robot.joint_names):
+        if name in file_names or name in fixed:
+            continue
+        if start and name in start:
+            fixed[name], pinned[name] = float(start[name]), "trajectory_start"
+        elif everything_home:
+            fixed[name], pinned[name] = float(home[j]), HOME
     missing = [n for n in robot.joint_names if n not in file_names and n not in fixed]
     if missing:
         more = f" and {len(missing) - 4} more" if len(missing) > 4 else ""
         raise ValueError(
             f"{path}: {field} lacks robot joint(s) {missing[:4]}{more}: give them, or pin "
-            f"each with --fixed NAME=VALUE (SI units)"
+            f"each with --fixed NAME=VALUE (SI units), or all at home with --fixed home"
         )
     index = {n: i for i, n in enumerate(names)}
     columns = [index[n] if n in index else float(fixed[n]) for n in robot.joint_names]
-    return columns, tuple(n for n in names if n not in robot_joints)
+    return columns, tuple(n for n in names if n not in robot_joints), pinned
 
 
 def _is_finite_number(value) -> bool:

@@ -62,6 +62,10 @@ class JointTrajectoryData(NamedTuple):
     field: str
     """Where the JointTrajectory sits in the message (`""`, `"joint_trajectory"`,
     `"trajectory[0].joint_trajectory"`...), for messages naming fields."""
+    start_state: dict[str, float] = {}
+    """A DisplayTrajectory's `trajectory_start.joint_state` (moveit_msgs/RobotState):
+    {joint name: position as written} of the robot when the trajectory starts; empty
+    for other messages."""
 
 
 def joint_trajectory(message) -> JointTrajectoryData:
@@ -77,6 +81,7 @@ def joint_trajectory(message) -> JointTrajectoryData:
         than joint names, a position that is not a finite number, or a time that is
         not a duration, negative, not finite, or before the time of the point before.
     """
+    start = _start_state(message)
     msg, where = _unwrap(message)
     names = _joint_names(_get(msg, "joint_names", where), _join(where, "joint_names"))
     points = _get(msg, "points", where)
@@ -111,7 +116,29 @@ def joint_trajectory(message) -> JointTrajectoryData:
                 f"{here}.time_from_start: {times[-1]:.12g} s is before the {times[-2]:.12g} s "
                 f"of {at}[{i - 1}] (times must not decrease)"
             )
-    return JointTrajectoryData(names, positions, np.array(times) if timed else None, where)
+    return JointTrajectoryData(names, positions, np.array(times) if timed else None, where, start)
+
+
+def _start_state(message) -> dict[str, float]:
+    """{name: position} of a DisplayTrajectory's trajectory_start.joint_state (the
+    rosbridge envelope looked through), {} where the message has none."""
+    where = ""
+    if isinstance(message, dict) and "msg" in message and "op" in message:
+        message, where = message["msg"], "msg"
+    if not isinstance(message, dict) or message.get("trajectory_start") is None:
+        return {}
+    at = _join(where, "trajectory_start")
+    state = _mapping(message["trajectory_start"], at).get("joint_state")
+    if state is None:
+        return {}
+    at = _join(at, "joint_state")
+    state = _mapping(state, at)
+    names = _joint_names(state.get("name", []), _join(at, "name"))
+    positions = state.get("position", [])
+    if not names and positions in ([], None):
+        return {}
+    values = _positions(positions, len(names), _join(at, "position"))
+    return dict(zip(names, values, strict=True))
 
 
 def _unwrap(message) -> tuple[dict, str]:

@@ -59,6 +59,7 @@ def cmd_check(args) -> int:
         else path.time_at(res.first_collision),
         "ignored_joints": list(path.ignored_joints),
         "fixed": fixed,
+        "pinned_joints": dict(path.pinned or {}),  # joint -> "--fixed", "trajectory_start", "home"
         "gjk_calls": {"-".join(p): int(c) for p, c in zip(robot.pairs, res.gjk_calls, strict=True)},
         "collision": res.collision.astype(int).tolist(),
         "certified": res.certified,
@@ -102,7 +103,10 @@ def invalid_state_message(
     state's index and place in the file (or the `--fixed` item), the value in the
     file's units, and, where `hint`, `--on-invalid collision`."""
     (state,) = err.state
-    if err.joint in fixed:  # the same value in every state
+    source = (path.pinned or {}).get(err.joint, "--fixed" if err.joint in fixed else None)
+    if source == "trajectory_start":  # the file's start state, the same in every state
+        return f"{file}: trajectory_start.joint_state {err.joint}: {err.describe()}"
+    if source is not None:  # --fixed (home values are inside the limits)
         return f"{file}: --fixed {err.joint}: {err.describe()}"
     text = f"{file}: state {state} ({path.state_field(state)}): {err.describe()}"
     if motor_units and math.isfinite(err.value):

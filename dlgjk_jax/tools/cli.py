@@ -264,7 +264,9 @@ def _add_fixed(parser) -> None:
         "--fixed",
         action="append",
         metavar="NAME=VALUE",
-        help="pin a robot joint the file lacks to VALUE (SI units) in every state; repeatable",
+        help="pin a robot joint the file lacks to VALUE (SI units) or to its home "
+        "(NAME=home) in every state; `--fixed home` pins every joint the file and its "
+        "trajectory_start lack at home (mid-range); repeatable",
     )
 
 
