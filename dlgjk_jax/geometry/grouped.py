@@ -51,12 +51,7 @@ import numpy as np
 
 from . import capsule, gjk_distance
 from .gjk_distance import DEFAULT_ITERATIONS
-from .native_library import (
-    BACKENDS,
-    GROUPED_CHECK_TARGETS,
-    native_available,
-    native_unavailable_reason,
-)
+from .native_library import GROUPED_CHECK_TARGETS, check_backend, dispatch
 from .pair_bounds import pair_bounds
 from .posed import posed_gjk
 
@@ -134,10 +129,7 @@ def grouped_check(
     if not np.isfinite(free_tolerance) or free_tolerance < 0:
         raise ValueError(f"free_tolerance must be a finite number >= 0 (metres), got "
                          f"{free_tolerance!r}")  # fmt: skip
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if backend == "native" and not native_available():
-        raise ValueError(f"backend='native': {native_unavailable_reason()}")
+    check_backend(backend)
     options = dict(iterations=iterations, free_tolerance=free_tolerance, check_only=check_only)
 
     def native(*args):
@@ -146,11 +138,7 @@ def grouped_check(
     def reference(*args):
         return _jax_kernel(*args, **options)
 
-    if backend == "jax" or (backend is None and not native_available()):
-        return reference(*ops)
-    if backend == "native":
-        return native(*ops)
-    return jax.lax.platform_dependent(*ops, cpu=native, default=reference)
+    return dispatch(backend, native, reference, *ops)
 
 
 def _operands(table, center, radius, segment, capsule_radius, rot, trans, col_a, col_b, owner,

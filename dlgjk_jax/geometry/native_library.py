@@ -103,3 +103,24 @@ def native_library() -> ctypes.CDLL | None:
     """The loaded extension (its direct entries, `checking.state_check`), or None where
     the native kernel is not available."""
     return _library[0] if native_available() else None
+
+
+def check_backend(backend: str | None) -> None:
+    """Refuses a `backend=` argument of the native kernels' JAX functions: not one of
+    `BACKENDS`, or "native" where the native kernel is not available (ValueError)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "native" and not native_available():
+        raise ValueError(f"backend='native': {native_unavailable_reason()}")
+
+
+def dispatch(backend: str | None, native, reference, *operands):
+    """The one rule of `backend=`: "jax" runs `reference(*operands)`, "native" runs
+    `native(*operands)` (the custom call), None the native one on CPU where it is
+    available (`jax.lax.platform_dependent`, so one traced program still runs on any
+    platform) and the reference elsewhere. `check_backend` first."""
+    if backend == "jax" or (backend is None and not native_available()):
+        return reference(*operands)
+    if backend == "native":
+        return native(*operands)
+    return jax.lax.platform_dependent(*operands, cpu=native, default=reference)

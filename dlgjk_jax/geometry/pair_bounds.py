@@ -28,12 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import capsule
-from .native_library import (
-    BACKENDS,
-    PAIR_BOUNDS_TARGETS,
-    native_available,
-    native_unavailable_reason,
-)
+from .native_library import PAIR_BOUNDS_TARGETS, check_backend, dispatch
 from .posed import pose_points
 
 
@@ -58,15 +53,8 @@ def pair_bounds(center, radius, segment, capsule_radius, rot, trans, col_a, col_
         `backend`, or backend="native" where the kernel is not available.
     """
     ops = _operands(center, radius, segment, capsule_radius, rot, trans, col_a, col_b)
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if backend == "native" and not native_available():
-        raise ValueError(f"backend='native': {native_unavailable_reason()}")
-    if backend == "jax" or (backend is None and not native_available()):
-        return _jax_bounds(*ops)
-    if backend == "native":
-        return _native_bounds(*ops)
-    return jax.lax.platform_dependent(*ops, cpu=_native_bounds, default=_jax_bounds)
+    check_backend(backend)
+    return dispatch(backend, _native_bounds, _jax_bounds, *ops)
 
 
 def _operands(center, radius, segment, capsule_radius, rot, trans, col_a, col_b):

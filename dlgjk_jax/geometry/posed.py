@@ -50,8 +50,8 @@ import numpy as np
 
 from . import gjk_distance
 from .gjk_distance import DEFAULT_ITERATIONS
-from .native_library import BACKENDS, native_available, native_unavailable_reason
 from .native_library import POSED_GJK_TARGETS as _TARGETS
+from .native_library import check_backend, dispatch
 
 
 class PosedGJKResult(NamedTuple):
@@ -131,10 +131,7 @@ def posed_gjk(
         if not np.isfinite(free_tolerance) or free_tolerance < 0:
             raise ValueError(f"free_tolerance must be a finite number >= 0 (metres), got "
                              f"{free_tolerance!r}")  # fmt: skip
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if backend == "native" and not native_available():
-        raise ValueError(f"backend='native': {native_unavailable_reason()}")
+    check_backend(backend)
 
     def native(*args):
         return _native_kernel(*args, iterations=iterations, free_tolerance=free_tolerance)
@@ -143,12 +140,7 @@ def posed_gjk(
         return _jax_kernel(*args, iterations=iterations, free_tolerance=free_tolerance)
 
     frozen = [jax.lax.stop_gradient(x) for x in ops]
-    if backend == "jax" or (backend is None and not native_available()):
-        raw = reference(*frozen)
-    elif backend == "native":
-        raw = native(*frozen)
-    else:
-        raw = jax.lax.platform_dependent(*frozen, cpu=native, default=reference)
+    raw = dispatch(backend, native, reference, *frozen)
     return raw._replace(distance=_differentiable(raw.distance, *ops, raw.ia, raw.ib, raw.lam))
 
 

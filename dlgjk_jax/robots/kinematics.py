@@ -18,12 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..geometry.native_library import (
-    BACKENDS,
-    LINK_POSES_TARGETS,
-    native_available,
-    native_unavailable_reason,
-)
+from ..geometry.native_library import LINK_POSES_TARGETS, check_backend, dispatch
 from .types import Link, Robot, joint_dtype
 
 
@@ -133,10 +128,7 @@ def link_poses(
       ValueError: a bad `backend`, or "native" where the kernel is not available.
     """
     wanted = tuple(int(i) for i in wanted)
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if backend == "native" and not native_available():
-        raise ValueError(f"backend='native': {native_unavailable_reason()}")
+    check_backend(backend)
     key = None if shift is None else tuple(float(x) for x in np.asarray(shift, np.float64))
 
     def reference(x):
@@ -154,11 +146,7 @@ def link_poses(
         return call(x, links, transforms.astype(x.dtype), motion.astype(x.dtype),
                     jnp.asarray(wanted, jnp.int32))  # fmt: skip
 
-    if backend == "jax" or (backend is None and not native_available()):
-        return reference(q)
-    if backend == "native":
-        return native(q)
-    return jax.lax.platform_dependent(q, cpu=native, default=reference)
+    return dispatch(backend, native, reference, q)
 
 
 @functools.lru_cache(maxsize=None)
