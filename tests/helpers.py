@@ -12,6 +12,7 @@ import textwrap
 
 import numpy as np
 
+import dlgjk_jax
 from dlgjk_jax.learning import dataset as ds
 from dlgjk_jax.learning import grids
 from dlgjk_jax.tools import cli
@@ -51,6 +52,28 @@ def grid_states(robot, rng, n, *, off_grid=True):
 def near_contact_states(robot, rng, n):
     """Random grid states of each pair, moved off the grid by up to half a step."""
     return grid_states(robot, rng, n)
+
+
+def colliding_path(robot, rng, pair=("LF", "RF"), states=12):
+    """A path from a state free by >= 2 cm through a colliding waypoint to another such
+    state (linear in joint space on both legs), moving only the pair's lifts and
+    shoulders; other joints at mid-range."""
+
+    def sample(n):
+        q = np.tile((robot.lower + robot.upper) / 2, (n, 1))
+        for arm in pair:
+            for joint in ("lift", "shoulder"):
+                j = robot.joint_index(arm, joint)
+                q[:, j] = rng.uniform(robot.lower[j], robot.upper[j], n)
+        return q, dlgjk_jax.exact_check(robot, q.astype(np.float32))
+
+    q, res = sample(256)
+    free = q[~res.collision & (res.distance > 0.02)]  # every arm pair free by 2 cm
+    hit = q[res.pair_collision[:, robot.pair_index(pair)]]
+    a, b, c = free[0], free[1], hit[0]
+    t = np.linspace(0, 1, states // 2, endpoint=False)[:, None]
+    legs = [(1 - t) * a + t * c, (1 - t) * c + t * b, b[None]]
+    return np.concatenate(legs).astype(np.float32)
 
 
 # -- path and trajectory files -------------------------------------------------------------

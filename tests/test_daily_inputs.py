@@ -249,7 +249,7 @@ def test_a_host_that_is_not_this_machines_is_one_line_not_a_hang():
 
 @pytest.fixture(scope="module")
 def colliding_path(robot):
-    from .test_repair import colliding_path
+    from .helpers import colliding_path
 
     return colliding_path(robot, np.random.default_rng(12345))
 

@@ -83,3 +83,20 @@ def test_plain_import_loads_no_face_or_plotting():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_no_test_module_imports_another():
+    """Shared test helpers live in tests/helpers.py and conftest.py, never in a test
+    module another one imports."""
+    tests = pathlib.Path(__file__).resolve().parent
+    for path in sorted(tests.glob("test_*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom):
+                module = node.module or ""
+                assert not module.split(".")[-1].startswith("test_"), (path.name, module)
+            elif isinstance(node, ast.Import):
+                for alias in node.names:
+                    assert not alias.name.split(".")[-1].startswith("test_"), (
+                        path.name,
+                        alias.name,
+                    )

@@ -7,31 +7,11 @@ import pytest
 import dlgjk_jax
 from dlgjk_jax.checking.repair import repair_path
 
+from .helpers import colliding_path
+
 pytestmark = pytest.mark.slow  # minutes of compilation or training
 
 CLEARANCE = 0.005
-
-
-def colliding_path(robot, rng, pair=("LF", "RF"), states=12):
-    """A path from a state free by >= 2 cm through a colliding waypoint to another such
-    state (linear in joint space on both legs), moving only the pair's lifts and
-    shoulders; other joints at mid-range."""
-
-    def sample(n):
-        q = np.tile((robot.lower + robot.upper) / 2, (n, 1))
-        for arm in pair:
-            for joint in ("lift", "shoulder"):
-                j = robot.joint_index(arm, joint)
-                q[:, j] = rng.uniform(robot.lower[j], robot.upper[j], n)
-        return q, dlgjk_jax.exact_check(robot, q.astype(np.float32))
-
-    q, res = sample(256)
-    free = q[~res.collision & (res.distance > 0.02)]  # every arm pair free by 2 cm
-    hit = q[res.pair_collision[:, robot.pair_index(pair)]]
-    a, b, c = free[0], free[1], hit[0]
-    t = np.linspace(0, 1, states // 2, endpoint=False)[:, None]
-    legs = [(1 - t) * a + t * c, (1 - t) * c + t * b, b[None]]
-    return np.concatenate(legs).astype(np.float32)
 
 
 def test_repair_makes_every_state_free(robot, rng):

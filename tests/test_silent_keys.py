@@ -107,7 +107,7 @@ def test_repair_at_zero_clearance_is_not_ok_for_a_colliding_path(robot, clearanc
     clipped clearance 0 >= 0). Where a repair is "ok", coal finds every state free."""
     from dlgjk_jax.checking.repair import repair_path
 
-    from .test_repair import colliding_path
+    from .helpers import colliding_path
 
     path = colliding_path(robot, np.random.default_rng(12345))
     assert min(coal_pair_distances(robot, s).min() for s in path) < 0
