@@ -168,3 +168,31 @@ def test_nested_vmap_and_thread_count(monkeypatch):
     single = run(robot, q.reshape(24, -1), np.float32, "native")
     for a, b in zip(single, flat, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+@needs_native
+def test_an_overlapping_first_pair_beside_an_unchecked_group():
+    """Group 0's only pair overlaps (d1 = 0) and is pair 0; group 1 is not checked, and
+    group 2 has a NaN bound beside a finite one: both kernels give distance 0, a bound
+    of 0 and a collision for group 0, skip group 1, and collide on group 2."""
+    cube = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], np.float32)
+    table = np.stack([cube, cube + 0.5, cube + 3.0, cube - 3.0]) * 0.1  # 0 and 1 overlap
+    center = table.mean(1)
+    radius = np.linalg.norm(table - center[:, None], axis=-1).max(1)
+    segment = np.stack([center, center], 1)
+    rot = np.tile(np.eye(3, dtype=np.float32), (4, 1, 1))
+    trans = np.zeros((4, 3), np.float32)
+    trans_nan = trans.copy()
+    trans_nan[3] = np.nan
+    col_a, col_b = np.array([0, 0, 2, 1], np.int32), np.array([1, 2, 3, 2], np.int32)
+    owner = np.array([0, 1, 2, 2], np.int32)
+    check = np.array([True, False, True])
+    for backend in ("native", "jax"):
+        res = grouped.grouped_check(
+            table, center, radius, segment, radius, rot, trans_nan, col_a, col_b, owner, check,
+            free_tolerance=free_tolerance(np.float32), backend=backend,
+        )  # fmt: skip
+        res = jax.tree.map(np.asarray, res)
+        assert res.distance[0] == 0 and res.lower_bound[0] == 0 and res.collide[0], backend
+        assert res.distance[1] == np.inf and not res.collide[1] and res.converged[1], backend
+        assert res.collide[2], backend

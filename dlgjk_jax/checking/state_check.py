@@ -83,13 +83,14 @@ class StateCheck:
             "col_b": np.ascontiguousarray(col_b, i32),
             "owner": np.ascontiguousarray(owner, i32),
         }
+        n_links, (n_col, n_vert), k = len(robot.links), tables["points"][used].shape[:2], len(col_a)
+        _check_tables(self._arrays, n_links, n_col, n_vert, k)
         a = {name: x.ctypes.data for name, x in self._arrays.items()}
-        n_col, n_vert = self._arrays["points"].shape[:2]
         self.n_joints, self.n_pairs = robot.n_joints, len(pairs)
         self._statics = (
-            (a["links"], a["transforms"], a["motion"], len(robot.links), a["collider_links"]),
+            (a["links"], a["transforms"], a["motion"], n_links, a["collider_links"]),
             (a["points"], n_col, n_vert, a["center"], a["radius"], a["segment"]),
-            (a["capsule_radius"], a["col_a"], a["col_b"], a["owner"], len(col_a)),
+            (a["capsule_radius"], a["col_a"], a["col_b"], a["owner"], k),
         )
         self._constants = (
             int(iterations),
@@ -129,3 +130,27 @@ def _check_buffer(name: str, x: np.ndarray, shape: tuple[int, ...], dtype) -> No
         raise ValueError(f"{name} must be a {np.dtype(dtype).name} array of shape {shape}")
     if not x.flags.c_contiguous:
         raise ValueError(f"{name} must be C-contiguous")
+
+
+def _check_tables(arrays: dict, n_links: int, n_col: int, n_vert: int, k: int) -> None:
+    """The C entry reads each table by the sizes passed beside it: every table must
+    have exactly those shapes (RuntimeError otherwise, before any call)."""
+    want = {
+        "links": (n_links, 4),
+        "transforms": (n_links, 2, 3, 4),
+        "motion": (n_links, 14),
+        "collider_links": (n_col,),
+        "points": (n_col, n_vert, 3),
+        "center": (n_col, 3),
+        "radius": (n_col,),
+        "segment": (n_col, 2, 3),
+        "capsule_radius": (n_col,),
+        "col_a": (k,),
+        "col_b": (k,),
+        "owner": (k,),
+    }
+    for name, shape in want.items():
+        if arrays[name].shape != shape:
+            raise RuntimeError(
+                f"StateCheck: table {name} has shape {arrays[name].shape}, not {shape}"
+            )

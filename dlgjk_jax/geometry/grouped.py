@@ -194,6 +194,22 @@ def _operands(table, center, radius, segment, capsule_radius, rot, trans, col_a,
     return tuple(out) + (check,)
 
 
+def _first_smallest(bound, member):
+    """(G,) int: each group's first pair of smallest bound, a NaN bound counting as
+    smallest (the first NaN, as `jnp.argmin` has it); K for a group without pairs.
+
+    Args:
+      bound: (K,) the pairs' lower bounds, metres.
+      member: (G, K) bool, pair k is in (checked) group g.
+    """
+    k = bound.shape[0]
+    nan = member & jnp.isnan(bound)[None]
+    smallest = jnp.min(jnp.where(member & ~nan, bound[None], jnp.inf), -1, keepdims=True)
+    finite_first = jnp.argmax(member & ~nan & (bound[None] == smallest), -1)
+    first = jnp.where(jnp.any(nan, -1), jnp.argmax(nan, -1), finite_first)
+    return jnp.where(jnp.any(member, -1), first, k)
+
+
 def _native_kernel(table, center, radius, segment, capsule_radius, rot, trans, col_a, col_b,
                    owner, check, *, iterations, free_tolerance, check_only):  # fmt: skip
     """The XLA FFI custom call (CPU): a `GroupedResult`."""
@@ -235,13 +251,12 @@ def _jax_kernel(table, center, radius, segment, capsule_radius, rot, trans, col_
         dist, lower, conv = run(free_tolerance)
         dist = jnp.full(g, jnp.nan, dtype)
     else:
-        key = jnp.where(jnp.isnan(bound), -inf, bound)
-        smallest = jnp.min(jnp.where(member, key[None], inf), -1, keepdims=True)
-        first = jnp.argmax(member & (key[None] == smallest), -1)  # (G,) first smallest
-        is_first = jnp.zeros(col_a.shape, bool).at[first].set(jnp.any(member, -1))
+        first = _first_smallest(bound, member)  # (G,) pair index; K for an empty group
+        k = col_a.shape[0]
+        is_first = jnp.zeros(k, bool).at[first].set(True, mode="drop")
         dist, lower, conv = run(None)
-        d1 = dist[first][owner]
-        ran = is_first | second_round(bound, d1, is_first)
+        d1 = dist[jnp.minimum(first, k - 1)][owner]
+        ran = (is_first | second_round(bound, d1, is_first)) & check[owner]
         dist = jnp.min(jnp.where(member & ran[None], dist[None], inf), -1)
     lower = jnp.where(ran, lower, bound)
     conv = jnp.where(ran, conv, True)

@@ -17,9 +17,12 @@
 // C-contiguous buffers) returns 1 where some checked group collides (or cannot be
 // certified), 0 where every checked group is certified free, and -1, before any
 // work, for malformed tables: a size < 1 where one is needed, a parent not before its
-// child, or a joint, link, collider or group index out of range. No global state: the
-// call allocates its own scratch and may run on any thread.
+// child, or a joint, link, collider or group index out of range (and -1 if its scratch
+// cannot be allocated). No global state: the call allocates its own scratch and may
+// run on any thread. It cannot check buffer lengths: the Python side
+// (checking/state_check.py) checks every table's shape against the sizes it passes.
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "grouped_math.h"
@@ -75,10 +78,9 @@ int state_collides(const T* q, int64_t n_joints, const int32_t* links, const T* 
   const typename dlgjk::StateCheck<T>::Pose pose{0, rot.data(), trans.data(), col_a, col_b};
   state.bounds(pose, dlgjk::bounds::Shapes<T>{center, radius, segment, capsule_radius});
   std::vector<T> distance(n_groups), lower(n_groups);
-  std::vector<char> collide(n_groups), converged(n_groups);
-  state.verdicts(pose, owner, check, distance.data(), lower.data(),
-                 reinterpret_cast<bool*>(collide.data()),
-                 reinterpret_cast<bool*>(converged.data()));
+  std::unique_ptr<bool[]> collide(new bool[n_groups]()), converged(new bool[n_groups]());
+  state.verdicts(pose, owner, check, distance.data(), lower.data(), collide.get(),
+                 converged.get());
   for (int64_t g = 0; g < n_groups; ++g) {
     if (collide[g]) return 1;
   }
@@ -97,10 +99,15 @@ int state_collides(const T* q, int64_t n_joints, const int32_t* links, const T* 
                         const int32_t* owner, int64_t n_pairs, const bool* check,              \
                         int64_t n_groups, int64_t iterations, double tolerance_eps,            \
                         double relative_gap_eps, double margin_eps, double free_tolerance) {   \
-    return state_collides<T>(q, n_joints, links, transforms, motion, n_links, collider_links,  \
-                             table, n_col, n_vert, center, radius, segment, capsule_radius,    \
-                             col_a, col_b, owner, n_pairs, check, n_groups, iterations,        \
-                             tolerance_eps, relative_gap_eps, margin_eps, free_tolerance);     \
+    try {                                                                                       \
+      return state_collides<T>(q, n_joints, links, transforms, motion, n_links,                \
+                               collider_links, table, n_col, n_vert, center, radius, segment,  \
+                               capsule_radius, col_a, col_b, owner, n_pairs, check, n_groups,  \
+                               iterations, tolerance_eps, relative_gap_eps, margin_eps,        \
+                               free_tolerance);                                                \
+    } catch (...) { /* out of memory: no C++ exception crosses the C boundary */              \
+      return -1;                                                                                \
+    }                                                                                           \
   }
 
 DLGJK_DIRECT(DlgjkStateCollidesF32, float)
