@@ -417,7 +417,7 @@ def test_pure_jax_fallback_when_native_is_off():
 def robot_pose_tables(dtype, n_states, seed):
     """(table, col_a, rot, trans, col_b, pose_a, pose_b): `robot_queries`' queries with
     the poses as one (n_states * C,) table of every collider's pose at every state,
-    indexed by state * C + collider (one table of every collider's pose at every state)."""
+    indexed by state * C + collider."""
     robot = dlgjk_jax.load_robot("four_arm")
     rng = np.random.default_rng(seed)
     lower, upper = robot.sample_range
