@@ -188,11 +188,10 @@ def test_an_overlapping_first_pair_beside_an_unchecked_group():
     owner = np.array([0, 1, 2, 2], np.int32)
     check = np.array([True, False, True])
     for backend in ("native", "jax"):
-        res = grouped.grouped_check(
-            table, center, radius, segment, radius, rot, trans_nan, col_a, col_b, owner, check,
-            free_tolerance=free_tolerance(np.float32), backend=backend,
-        )  # fmt: skip
-        res = jax.tree.map(np.asarray, res)
+        fn = jax.jit(lambda *ops, b=backend: grouped.grouped_check(
+            *ops, free_tolerance=free_tolerance(np.float32), backend=b))  # fmt: skip
+        ops = (table, center, radius, segment, radius, rot, trans_nan, col_a, col_b, owner, check)
+        res = jax.tree.map(np.asarray, fn(*ops))
         assert res.distance[0] == 0 and res.lower_bound[0] == 0 and res.collide[0], backend
         assert res.distance[1] == np.inf and not res.collide[1] and res.converged[1], backend
         assert res.collide[2], backend

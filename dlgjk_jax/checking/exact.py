@@ -145,7 +145,14 @@ def check_state(
             f"check_state checks one configuration: q must have shape ({robot.n_joints},), "
             f"got {q.shape}; use exact_check (or jax.vmap(check_state)) for batches"
         )
-    pairs = robot.select_pairs(pairs)
+    return _check_state(robot, q, pairs=robot.select_pairs(pairs), iterations=iterations)
+
+
+@functools.partial(jax.jit, static_argnames=("robot", "pairs", "iterations"))
+def _check_state(robot, q, *, pairs, iterations):
+    """`check_state`'s kernel for a validated (n_joints,) q, jitted: called eagerly it
+    compiles once per robot, pairs and dtype instead of dispatching every GJK step
+    (inside a user's jit it is inlined)."""
     col_a, col_b, owner, _ = pair_tables(robot, pairs)
     points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
     res = jax.vmap(functools.partial(gjk, iterations=iterations))(points[col_a], points[col_b])
