@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstdlib>
+#include <initializer_list>
 #include <string>
 #include <system_error>
 #include <thread>
@@ -54,6 +55,25 @@ inline ffi::Error batch_strides(const char* who, const char* name,
     }
     out->stride[k] = dims[k] == 1 ? 0 : size;
     size *= dims[k];
+  }
+  return ffi::Error::Success();
+}
+
+// One operand to check against the batch shape: its name, dimensions, trailing
+// dimensions (as `batch_strides` takes them) and where its strides go.
+struct Operand {
+  const char* name;
+  ffi::AnyBuffer::Dimensions dims;
+  std::vector<int64_t> base;
+  Batched* op;
+};
+
+// `batch_strides` of every operand, in order; the first failure is returned.
+inline ffi::Error check_operands(const char* who, const std::vector<int64_t>& batch,
+                                 std::initializer_list<Operand> operands) {
+  for (const auto& o : operands) {
+    ffi::Error err = batch_strides(who, o.name, o.dims, batch, o.base, o.op);
+    if (err.failure()) return err;
   }
   return ffi::Error::Success();
 }

@@ -93,12 +93,7 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
                       &rot_b_dims);
   if (err.failure()) return err;
   const int64_t n_pose_a = rot_a_dims[0], n_pose_b = rot_b_dims[0];
-  const struct {
-    const char* name;
-    ffi::AnyBuffer::Dimensions dims;
-    std::vector<int64_t> base;
-    Batched* op;
-  } operands[] = {
+  err = dlgjk::check_operands("posed_gjk", batch, {
       {"col_a", col_a.dimensions(), {m}, &ca_op},
       {"trans_a", trans_a.dimensions(), {n_pose_a, 3}, &ta_op},
       {"col_b", col_b.dimensions(), {m}, &cb_op},
@@ -112,11 +107,8 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
       {"ib", ib->dimensions(), {m, 4}, &unused},
       {"lam", lam->dimensions(), {m, 4}, &unused},
       {"iterations", used->dimensions(), {m}, &unused},
-  };
-  for (const auto& o : operands) {
-    err = batch_strides("posed_gjk", o.name, o.dims, batch, o.base, o.op);
-    if (err.failure()) return err;
-  }
+  });
+  if (err.failure()) return err;
   int64_t n_batch = 1;
   for (int64_t d : batch) n_batch *= d;
   const int64_t queries = n_batch * m;

@@ -102,12 +102,7 @@ ffi::Error grouped_check(ffi::Buffer<DT> table, ffi::Buffer<DT> center, ffi::Buf
   err = dlgjk::batch_strides(who, "col_a", col_a.dimensions(), batch, {-2}, &ca_op, &pair_dims);
   if (err.failure()) return err;
   const int64_t n_pairs = pair_dims[0];
-  const struct {
-    const char* name;
-    ffi::AnyBuffer::Dimensions dims;
-    std::vector<int64_t> base;
-    dlgjk::Batched* op;
-  } operands[] = {
+  err = dlgjk::check_operands(who, batch, {
       {"center", center.dimensions(), {n_col, 3}, &cen_op},
       {"radius", radius.dimensions(), {n_col}, &rad_op},
       {"segment", segment.dimensions(), {n_col, 2, 3}, &seg_op},
@@ -120,11 +115,8 @@ ffi::Error grouped_check(ffi::Buffer<DT> table, ffi::Buffer<DT> center, ffi::Buf
       {"lower_bound", lower_bound->dimensions(), {n_groups}, &unused},
       {"collide", collide->dimensions(), {n_groups}, &unused},
       {"converged", converged->dimensions(), {n_groups}, &unused},
-  };
-  for (const auto& o : operands) {
-    err = dlgjk::batch_strides(who, o.name, o.dims, batch, o.base, o.op);
-    if (err.failure()) return err;
-  }
+  });
+  if (err.failure()) return err;
   for (size_t i = 0; i < owner.element_count(); ++i) {
     const int32_t g = owner.typed_data()[i];
     if (g < 0 || g >= n_groups) {

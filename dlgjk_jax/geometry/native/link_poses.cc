@@ -68,21 +68,13 @@ ffi::Error link_poses(ffi::Buffer<DT> q, ffi::Buffer<ffi::S32> links, ffi::Buffe
                              &link_dims);
   if (err.failure()) return err;
   const int64_t n_joints = q_dims[0], n_links = link_dims[0];
-  const struct {
-    const char* name;
-    ffi::AnyBuffer::Dimensions dims;
-    std::vector<int64_t> base;
-    dlgjk::Batched* op;
-  } operands[] = {
+  err = dlgjk::check_operands(who, batch, {
       {"transforms", transforms.dimensions(), {n_links, 2, 3, 4}, &tf_op},
       {"motion", motion.dimensions(), {n_links, 14}, &motion_op},
       {"wanted", wanted.dimensions(), {n_wanted}, &wanted_op},
       {"rot", rot->dimensions(), {n_wanted, 3, 3}, &unused},
-  };
-  for (const auto& o : operands) {
-    err = dlgjk::batch_strides(who, o.name, o.dims, batch, o.base, o.op);
-    if (err.failure()) return err;
-  }
+  });
+  if (err.failure()) return err;
   const int32_t* lk = links.typed_data();
   for (size_t r = 0; r < links.element_count() / 4; ++r) {
     const int64_t own = static_cast<int64_t>(r) % n_links;

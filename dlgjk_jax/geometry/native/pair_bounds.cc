@@ -70,12 +70,7 @@ ffi::Error pair_bounds(ffi::Buffer<DT> rot, ffi::Buffer<DT> trans, ffi::Buffer<D
                                         &rot_op, &rot_dims);
   if (err.failure()) return err;
   const int64_t n_col = rot_dims[0];
-  const struct {
-    const char* name;
-    ffi::AnyBuffer::Dimensions dims;
-    std::vector<int64_t> base;
-    dlgjk::Batched* op;
-  } operands[] = {
+  err = dlgjk::check_operands(who, batch, {
       {"trans", trans.dimensions(), {n_col, 3}, &trans_op},
       {"center", center.dimensions(), {n_col, 3}, &center_op},
       {"radius", radius.dimensions(), {n_col}, &radius_op},
@@ -84,11 +79,8 @@ ffi::Error pair_bounds(ffi::Buffer<DT> rot, ffi::Buffer<DT> trans, ffi::Buffer<D
       {"col_a", col_a.dimensions(), {k}, &ca_op},
       {"col_b", col_b.dimensions(), {k}, &cb_op},
       {"upper", upper->dimensions(), {k}, &unused},
-  };
-  for (const auto& o : operands) {
-    err = dlgjk::batch_strides(who, o.name, o.dims, batch, o.base, o.op);
-    if (err.failure()) return err;
-  }
+  });
+  if (err.failure()) return err;
   int64_t n_batch = 1;
   for (int64_t d : batch) n_batch *= d;
   if (n_batch * k == 0) return ffi::Error::Success();
