@@ -52,7 +52,7 @@ import numpy as np
 from . import capsule, gjk_distance
 from .gjk_distance import DEFAULT_ITERATIONS
 from .native_library import GROUPED_CHECK_TARGETS, check_backend, dispatch
-from .pair_bounds import pair_bounds
+from .pair_bounds import checked_indices, checked_operands, pair_bounds
 from .posed import posed_gjk
 
 
@@ -143,55 +143,31 @@ def grouped_check(
 
 def _operands(table, center, radius, segment, capsule_radius, rot, trans, col_a, col_b, owner,
               check):  # fmt: skip
-    """The operands as JAX arrays in the table's dtype (indices int32), shapes checked."""
+    """The operands as JAX arrays in the table's dtype (indices int32), checked: the
+    table here, the bound tables, poses and collider pairs by `pair_bounds`' own check,
+    `owner` and `check` against the G groups."""
     table = jnp.asarray(table)
     if table.dtype not in GROUPED_CHECK_TARGETS:
         raise ValueError(f"table must be float32 or float64, got {table.dtype}")
     if table.ndim != 3 or table.shape[-1] != 3 or 0 in table.shape:
         raise ValueError(f"table must be a (C, V, 3) array with C, V >= 1, got {table.shape}")
-    n_col, dtype = table.shape[0], table.dtype
-    col_a, check = jnp.asarray(col_a), jnp.asarray(check)
-    if col_a.ndim != 1 or check.ndim != 1:
-        raise ValueError(
-            f"col_a must be a (K,) and check a (G,) array, got {col_a.shape} and {check.shape}"
-        )
-    k, g = col_a.shape[0], check.shape[0]
-    if check.dtype != jnp.bool_:
-        raise ValueError(f"check must be a bool array, got {check.dtype}")
-    out = [table]
-    for name, x, shape in (
-        ("center", center, (n_col, 3)),
-        ("radius", radius, (n_col,)),
-        ("segment", segment, (n_col, 2, 3)),
-        ("capsule_radius", capsule_radius, (n_col,)),
-        ("rot", rot, (n_col, 3, 3)),
-        ("trans", trans, (n_col, 3)),
-        ("col_a", col_a, (k,)),
-        ("col_b", col_b, (k,)),
-        ("owner", owner, (k,)),
-    ):
-        x = jnp.asarray(x)
-        if x.shape != shape:
-            raise ValueError(
-                f"{name} must have shape {shape} (C = {n_col} colliders, K = {k} pairs), "
-                f"got {x.shape}"
-            )
-        if name in ("col_a", "col_b", "owner"):
-            if not jnp.issubdtype(x.dtype, jnp.integer):
-                raise ValueError(f"{name} must hold integer indices, got {x.dtype}")
-            size = g if name == "owner" else n_col
-            if not isinstance(x, jax.core.Tracer):
-                values = np.asarray(x)
-                bad = (values < 0) | (values >= size)
-                if np.any(bad):
-                    raise ValueError(f"{name} holds index {values[bad][0]} outside [0, {size})")
-            x = x.astype(jnp.int32)
-        elif not (jnp.issubdtype(x.dtype, jnp.floating) or jnp.issubdtype(x.dtype, jnp.integer)):
-            raise ValueError(f"{name} must be a real array, got {x.dtype}")
-        else:
-            x = x.astype(dtype)
-        out.append(x)
-    return tuple(out) + (check,)
+    n_col = table.shape[0]
+    if jnp.shape(trans) != (n_col, 3):
+        raise ValueError(f"trans must have shape {(n_col, 3)} (C = {n_col} colliders), got "
+                         f"{jnp.shape(trans)}")  # fmt: skip
+    trans = jnp.asarray(trans)
+    if not (jnp.issubdtype(trans.dtype, jnp.floating) or jnp.issubdtype(trans.dtype, jnp.integer)):
+        raise ValueError(f"trans must be a real array, got {trans.dtype}")
+    bounds = checked_operands(center, radius, segment, capsule_radius, rot,
+                              trans.astype(table.dtype), col_a, col_b)  # fmt: skip
+    check = jnp.asarray(check)
+    if check.ndim != 1 or check.dtype != jnp.bool_:
+        raise ValueError(f"check must be a (G,) bool array, got {check.shape} {check.dtype}")
+    k = bounds[-1].shape[0]
+    if jnp.shape(owner) != (k,):
+        raise ValueError(f"owner must have shape {(k,)} (K = {k} pairs), got {jnp.shape(owner)}")
+    owner = checked_indices("owner", owner, check.shape[0], "group")
+    return (table, *bounds, owner, check)
 
 
 def _first_smallest(bound, member):

@@ -52,12 +52,15 @@ def pair_bounds(center, radius, segment, capsule_radius, rot, trans, col_a, col_
       ValueError: malformed shapes or dtypes, a concrete index out of range, a bad
         `backend`, or backend="native" where the kernel is not available.
     """
-    ops = _operands(center, radius, segment, capsule_radius, rot, trans, col_a, col_b)
+    ops = checked_operands(center, radius, segment, capsule_radius, rot, trans, col_a, col_b)
     check_backend(backend)
     return dispatch(backend, _native_bounds, _jax_bounds, *ops)
 
 
-def _operands(center, radius, segment, capsule_radius, rot, trans, col_a, col_b):
+def checked_operands(center, radius, segment, capsule_radius, rot, trans, col_a, col_b):
+    """`pair_bounds`' arguments as JAX arrays in trans's dtype (indices int32), their
+    shapes, dtypes and concrete collider indices checked (ValueError naming the
+    argument); `grouped.grouped_check` checks its bound tables with it too."""
     trans = jnp.asarray(trans)
     if trans.dtype not in PAIR_BOUNDS_TARGETS:
         raise ValueError(f"trans must be float32 or float64, got {trans.dtype}")
@@ -86,22 +89,28 @@ def _operands(center, radius, segment, capsule_radius, rot, trans, col_a, col_b)
                 f"got {x.shape}"
             )
         if name.startswith("col"):
-            if not jnp.issubdtype(x.dtype, jnp.integer):
-                raise ValueError(f"{name} must hold integer collider indices, got {x.dtype}")
-            if not isinstance(x, jax.core.Tracer):
-                values = np.asarray(x)
-                bad = (values < 0) | (values >= n_col)
-                if np.any(bad):
-                    raise ValueError(
-                        f"{name} holds collider index {values[bad][0]} outside [0, {n_col})"
-                    )
-            x = x.astype(jnp.int32)
+            x = checked_indices(name, x, n_col, "collider")
         else:
             if not (jnp.issubdtype(x.dtype, jnp.floating) or jnp.issubdtype(x.dtype, jnp.integer)):
                 raise ValueError(f"{name} must be a real array, got {x.dtype}")
             x = x.astype(dtype)
         out.append(x)
     return tuple(out)
+
+
+def checked_indices(name: str, x, size: int, what: str):
+    """(K,) int32 indices in [0, size): integer dtype required, and concrete values
+    checked (a traced index out of range is the kernels' to catch); ValueError naming
+    `name` and the first bad `what` index."""
+    x = jnp.asarray(x)
+    if not jnp.issubdtype(x.dtype, jnp.integer):
+        raise ValueError(f"{name} must hold integer {what} indices, got {x.dtype}")
+    if not isinstance(x, jax.core.Tracer):
+        values = np.asarray(x)
+        bad = (values < 0) | (values >= size)
+        if np.any(bad):
+            raise ValueError(f"{name} holds {what} index {values[bad][0]} outside [0, {size})")
+    return x.astype(jnp.int32)
 
 
 def _jax_bounds(center, radius, segment, capsule_radius, rot, trans, col_a, col_b):
