@@ -5,7 +5,8 @@ reads this file's `ext_modules` alongside it. The extension
 `dlgjk_jax.geometry._gjk_native` is a C++17 library of XLA FFI handlers
 (dlgjk_jax/geometry/native/gjk_posed.cc, pair_bounds.cc for
 `dlgjk_jax.geometry.pair_bounds`, grouped_check.cc for `dlgjk_jax.geometry.grouped`
-link_poses.cc for `dlgjk_jax.robots.kinematics.link_poses`, and direct.cc, the
+link_poses.cc for `dlgjk_jax.robots.kinematics.link_poses`, dlnet_logits.cc for
+`dlgjk_jax.learning.dlnet.logit_free`, and direct.cc, the
 one-state entries of `dlgjk_jax.checking.state_check`) built against the vendored XLA FFI headers
 (dlgjk_jax/geometry/native/include), so the build needs a C++17 compiler but no
 jaxlib. It is optional: without a working compiler, `pip install` prints a one-line
@@ -30,7 +31,14 @@ from setuptools.command.build_ext import build_ext
 
 NATIVE = "dlgjk_jax/geometry/native"
 NATIVE_HEADERS = ("bounds_math", "ffi_batch", "gjk_math", "grouped_math", "kinematics_math")
-NATIVE_SOURCES = ("gjk_posed", "pair_bounds", "grouped_check", "link_poses", "direct")
+NATIVE_SOURCES = (
+    "gjk_posed",
+    "pair_bounds",
+    "grouped_check",
+    "link_poses",
+    "dlnet_logits",
+    "direct",
+)
 FLAGS = ["-O3", "-std=c++17", "-fvisibility=hidden", "-ffp-contract=off", "-pthread"]
 if platform.machine().lower() in ("x86_64", "amd64"):
     FLAGS.append("-march=x86-64-v2")

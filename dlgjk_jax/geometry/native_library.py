@@ -4,9 +4,9 @@ targets, their registration with XLA (once per process, on first use), and wheth
 native kernels are in use.
 
 Each kernel is the CPU lowering of a JAX function, its contract, defined beside it:
-`posed.posed_gjk`, `pair_bounds.pair_bounds`, `grouped.grouped_check` and
-`robots.kinematics.link_poses`. `DLGJK_NATIVE=0` (read at each call) asks for the
-pure-JAX kernels everywhere.
+`posed.posed_gjk`, `pair_bounds.pair_bounds`, `grouped.grouped_check`,
+`robots.kinematics.link_poses` and `learning.dlnet.logit_free`. `DLGJK_NATIVE=0`
+(read at each call) asks for the pure-JAX kernels everywhere.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import threading
 import jax
 import numpy as np
 
-KERNEL_VERSION = 6
+KERNEL_VERSION = 7
 """The FFI signatures this package calls; the extension's own KERNEL_VERSION must match."""
 POSED_GJK_TARGETS = {
     np.dtype(np.float32): ("dlgjk_posed_gjk_f32", "DlgjkPosedGjkF32"),
@@ -40,7 +40,15 @@ LINK_POSES_TARGETS = {
     np.dtype(np.float64): ("dlgjk_link_poses_f64", "DlgjkLinkPosesF64"),
 }
 """The handlers of `robots.kinematics.link_poses`."""
-_ALL_TARGETS = (POSED_GJK_TARGETS, PAIR_BOUNDS_TARGETS, GROUPED_CHECK_TARGETS, LINK_POSES_TARGETS)
+DLNET_LOGITS_TARGETS = {np.dtype(np.float32): ("dlgjk_dlnet_logits_f32", "DlgjkDlnetLogitsF32")}
+"""The handler of `learning.dlnet.logit_free` (float32 only, as DLNet is)."""
+_ALL_TARGETS = (
+    POSED_GJK_TARGETS,
+    PAIR_BOUNDS_TARGETS,
+    GROUPED_CHECK_TARGETS,
+    LINK_POSES_TARGETS,
+    DLNET_LOGITS_TARGETS,
+)
 BACKENDS = (None, "native", "jax")
 NATIVE_TARGETS = tuple(t for targets in _ALL_TARGETS for t, _ in targets.values())
 """The custom-call targets of the native kernels (what `jax.export` must be told of)."""

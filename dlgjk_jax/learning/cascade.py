@@ -66,7 +66,7 @@ def first_level_logit(model: PairModel, joints, q: jax.Array) -> jax.Array:
     la, sa, lb, sb = joints
     reduced = jnp.stack([q[la] - q[lb], q[sa], q[sb]])
     x = model.normaliser(snap_to_grid(model, reduced))
-    return logit_free(model.params, x, model.hidden)
+    return logit_free(model.params, x, model.hidden, backend=None)
 
 
 class DLGJK:

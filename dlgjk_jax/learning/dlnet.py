@@ -25,13 +25,17 @@ import numpy as np
 import optax
 
 from ..batching import padded_chunks
+from ..geometry.native_library import DLNET_LOGITS_TARGETS, check_backend, dispatch
 
 PAPER_HIDDEN = (12, 24, 6)
 """Hidden layer sizes of the paper's DLNet (Fig. 12)."""
 
 
 class DLNet(nn.Module):
-    """Fully connected ReLU network with one logit output (sigmoid gives `p_free`)."""
+    """Fully connected ReLU network with one logit output (sigmoid gives `p_free`).
+
+    Its dots run at float32 precision on every platform (`Precision.HIGHEST`, no
+    TF32 or bfloat16 passes on GPU), which `threshold`'s rounding bound assumes."""
 
     hidden: Sequence[int] = PAPER_HIDDEN
 
@@ -39,9 +43,10 @@ class DLNet(nn.Module):
     def __call__(self, x: jax.Array) -> jax.Array:
         """x: (..., n_in) normalised inputs (the paper's 3 reduced coordinates, or a
         sampled pair's joint values). Returns (...) logits of p_free."""
+        highest = jax.lax.Precision.HIGHEST
         for width in self.hidden:
-            x = nn.relu(nn.Dense(width)(x))
-        return nn.Dense(1)(x)[..., 0]
+            x = nn.relu(nn.Dense(width, precision=highest)(x))
+        return nn.Dense(1, precision=highest)(x)[..., 0]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,15 +78,45 @@ def init_params(hidden: Sequence[int] = PAPER_HIDDEN, seed: int = 0, n_inputs: i
     return DLNet(tuple(hidden)).init(jax.random.PRNGKey(seed), x)
 
 
-def logit_free(params, x: jax.Array, hidden: Sequence[int] = PAPER_HIDDEN) -> jax.Array:
-    """Logit of `p_free` for normalised inputs x: (..., n_in) -> (...)."""
-    return DLNet(tuple(hidden)).apply(params, x)
+def logit_free(
+    params, x: jax.Array, hidden: Sequence[int] = PAPER_HIDDEN, backend: str | None = "jax"
+) -> jax.Array:
+    """Logit of `p_free` for normalised inputs x: (..., n_in) float32 -> (...).
+
+    `backend`: "jax" (default: Flax, differentiable, every platform), "native" (the
+    XLA FFI custom call `native/dlnet_logits.cc`, CPU only, not differentiable: the
+    same network summed in another order, equal to float32 rounding, a difference
+    that `threshold.rounding_slack` bounds and every grid model's K covers), or None
+    (native on CPU where built, else JAX). Works under `jit` and `vmap`.
+    """
+    hidden = tuple(hidden)
+    check_backend(backend)
+
+    def reference(v):
+        return DLNet(hidden).apply(params, v)
+
+    def native(v):
+        layers = [params["params"][f"Dense_{i}"] for i in range(len(hidden) + 1)]
+        flat = jnp.concatenate([jnp.ravel(t) for d in layers for t in (d["kernel"], d["bias"])])
+        widths = jnp.asarray([v.shape[-1], *hidden, 1], jnp.int32)
+        rows = v.reshape(-1, v.shape[-1]).astype(jnp.float32)
+        out = jax.ShapeDtypeStruct(rows.shape[:1], jnp.float32)
+        call = jax.ffi.ffi_call(
+            DLNET_LOGITS_TARGETS[np.dtype(np.float32)][0], out, vmap_method="expand_dims"
+        )
+        logits = call(rows, flat[None].astype(jnp.float32), widths[None])
+        return logits.reshape(v.shape[:-1])
+
+    return dispatch(backend, native, reference, x)
 
 
-@functools.partial(jax.jit, static_argnames=("hidden",))
-def batched_logits(params, x: jax.Array, hidden: tuple[int, ...] = PAPER_HIDDEN) -> jax.Array:
-    """(N, n_in) normalised inputs -> (N,) float32 logits (one state per row)."""
-    return jax.vmap(lambda row: logit_free(params, row, hidden))(x)
+@functools.partial(jax.jit, static_argnames=("hidden", "backend"))
+def batched_logits(
+    params, x: jax.Array, hidden: tuple[int, ...] = PAPER_HIDDEN, backend: str | None = None
+) -> jax.Array:
+    """(N, n_in) normalised inputs -> (N,) float32 logits (one state per row);
+    `backend` as `logit_free`'s, the native kernel on CPU by default."""
+    return jax.vmap(lambda row: logit_free(params, row, hidden, backend))(x)
 
 
 def dense_layers(params) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -94,16 +129,23 @@ def dense_layers(params) -> list[tuple[np.ndarray, np.ndarray]]:
     ]
 
 
-def evaluate(params, x: np.ndarray, hidden: Sequence[int] = PAPER_HIDDEN, chunk: int = 1 << 20):
+def evaluate(
+    params,
+    x: np.ndarray,
+    hidden: Sequence[int] = PAPER_HIDDEN,
+    chunk: int = 1 << 20,
+    backend: str | None = None,
+):
     """(N, n_in) normalised inputs -> (N,) float32 logits, in chunks padded by
-    `batching.padded_chunks` (a fixed set of compilations, none in steady state)."""
+    `batching.padded_chunks` (a fixed set of compilations, none in steady state);
+    `backend` as `logit_free`'s."""
     hidden = tuple(hidden)
     out = np.empty(len(x), np.float32)
     for start, stop, size in padded_chunks(len(x), chunk):
         part = x[start:stop]
         if len(part) < size:
             part = np.concatenate([part, np.zeros((size - len(part), x.shape[1]), part.dtype)])
-        logits = batched_logits(params, jnp.asarray(part), hidden)
+        logits = batched_logits(params, jnp.asarray(part), hidden, backend)
         out[start:stop] = np.asarray(logits)[: stop - start]
     return out
 

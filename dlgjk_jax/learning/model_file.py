@@ -11,6 +11,7 @@ with a message that says which.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import pathlib
@@ -127,9 +128,28 @@ def _check_metadata(meta, path: pathlib.Path) -> None:
         raise ModelError(f"{path}: metadata.hidden: expected positive layer sizes")
     if not isinstance(meta["threshold"].get("logit_k"), (int, float)):
         raise ModelError(f"{path}: metadata.threshold.logit_k: missing or not a number")
+    if mode in ("certified", "paper"):
+        _check_rounding_slack(meta["threshold"], path)
     norm = meta["normaliser"]
     if not all(isinstance(norm.get(k), list) for k in ("center", "half_range")):
         raise ModelError(f"{path}: metadata.normaliser: needs center and half_range lists")
+
+
+def _check_rounding_slack(threshold: dict, path: pathlib.Path) -> None:
+    """A grid model's K must sit its proven float32 rounding slack above K_min
+    (`threshold` module docstring); raise ModelError naming the field otherwise."""
+    slack, k_min = threshold.get("rounding_slack"), threshold.get("logit_k_min")
+    if not isinstance(slack, (int, float)) or isinstance(slack, bool) or not slack >= 0:
+        raise ModelError(
+            f"{path}: metadata.threshold.rounding_slack: missing or not a number >= 0 (a "
+            f"model from before float32 rounding was bounded): retrain it with `dlgjk train`"
+        )
+    if not isinstance(k_min, (int, float)) or not threshold["logit_k"] >= k_min + slack:
+        raise ModelError(
+            f"{path}: metadata.threshold.logit_k: {threshold['logit_k']!r} is not at least "
+            f"logit_k_min {k_min!r} + rounding_slack {slack!r}: float32 rounding could pass "
+            f"an unsafe state"
+        )
 
 
 def _digest(params_bytes: bytes, meta_json: str) -> str:
@@ -338,8 +358,9 @@ def fit_pair_model(
     norm = Normaliser.from_grid(dataset.grid)
     x = norm(dataset.reduced())
     params, losses, seconds, rounds = train(x, free, cfg, progress=progress)
-    logits = evaluate(params, x, cfg.hidden)
-    sel = select_threshold(logits, free)
+    logits = evaluate(params, x, cfg.hidden, backend="jax")
+    grid = dataset.metadata["grid"]
+    sel = select_threshold(logits, free, functools.partial(_rounding_slack, params, grid, norm))
     bisected = bisect_k_min(logits, free)
     curve = gate_curve(logits, free, dataset.distance.reshape(-1))
     meta = {
@@ -366,6 +387,27 @@ def fit_pair_model(
         "dlgjk_version": __version__,
     }
     return PairModel(params=params, metadata=meta)
+
+
+def _rounding_slack(params, grid: dict, norm: Normaliser, logit_k_min: float) -> float:
+    """`threshold.rounding_slack` of a network over its DL-Train grid (metadata dict)."""
+    from .dlnet import dense_layers
+    from .threshold import rounding_slack
+
+    axes = grid["axes"]
+    lower, step = [a["lower"] for a in axes], [a["step"] for a in axes]
+    top = [a["count"] - 1 for a in axes]
+    layers = dense_layers(params)
+    return rounding_slack(layers, lower, step, top, norm.center, norm.half_range, logit_k_min)
+
+
+def model_rounding_slack(model: PairModel) -> float:
+    """The proven rounding slack of a grid model's network over its grid, recomputed
+    from its weights and K_min (a few seconds per 13-million-state grid)."""
+    threshold = model.metadata["threshold"]
+    return _rounding_slack(
+        model.params, model.metadata["grid"], model.normaliser, threshold["logit_k_min"]
+    )
 
 
 def pair_logits(model: PairModel, reduced: np.ndarray) -> np.ndarray:
@@ -399,8 +441,12 @@ class VerifyReport(NamedTuple):
     near_contact_min_distance_no_risk_m: float | None
     false_free: int
     """Sum of the three false-"free" counts."""
+    rounding_slack: float
+    """The proven float32 rounding slack, recomputed from the weights (logit)."""
+    rounding_slack_ok: bool
+    """K is at least K_min plus that slack."""
     ok: bool
-    """No false "free" anywhere."""
+    """No false "free" anywhere, and K covers the rounding slack."""
 
 
 def verify_model(
@@ -467,5 +513,10 @@ def verify_model(
     out["false_free"] = (
         out["grid_false_free"] + out["uniform_false_free"] + out["near_contact_false_free"]
     )
-    out["ok"] = out["false_free"] == 0  # any false "free", on the grid or off it, fails
+    slack = model_rounding_slack(model)
+    threshold = model.metadata["threshold"]
+    out["rounding_slack"] = slack
+    out["rounding_slack_ok"] = bool(threshold["logit_k"] >= threshold["logit_k_min"] + slack)
+    # any false "free", on the grid or off it, or a K below the rounding slack, fails
+    out["ok"] = out["false_free"] == 0 and out["rounding_slack_ok"]
     return VerifyReport(**out)

@@ -27,6 +27,39 @@ its shoulder axis. Distances are 1-Lipschitz under such motions, so
 `distance(q) >= distance(g) - delta`. Labelling a grid state free only when its
 distance exceeds delta, and evaluating the network at `g`, makes "no risk" imply
 "free" for every configuration, not only for grid states.
+
+Float32 rounding (the rounding slack, grid models). K_min is the largest unsafe logit
+as training's evaluation computed it, in float32 and in one summation order. Every
+other path (the native kernel, XLA's batched dots, the guard's NumPy twin, another
+BLAS) rounds differently, so an unsafe state could land above K_min there. The
+threshold therefore sits a proven slack above it. Let N(x*) be the network in exact
+arithmetic at the exact normalised grid point x*, and L(x) a float32 evaluation of
+it, in any order of the sums, with or without fused multiply-adds:
+
+- Inputs. Every path computes a grid state's input by the grid rule in float32
+  (`grids.snap_to_axes`, then `dlnet.Normaliser`), or in float64 and then rounds.
+  With u = 2^-24, M = |lower| + top * step and |x*| <= 1, the float32 rule gives
+  |x - x*| <= 4u (M + |c|) / h + 4u per axis (c, h: the normaliser's centre and half
+  range; three roundings for the grid value, three for the normalisation, each
+  relative u). `grid_input_error` doubles it.
+- A layer z = W a + b: a sum of n + 1 terms (n products and the bias) in any order
+  is within gamma_{n+1} (|W| |a| + |b|) of the exact sum of the same terms,
+  gamma_k = k u / (1 - k u) (Higham, Accuracy and Stability of Numerical Algorithms,
+  2nd ed., eq. 3.5 and Lemma 3.1; a fused multiply-add only rounds less). Terms that
+  are exactly zero, such as the guard's block-diagonal weights, add no rounding.
+  ReLU is exact and 1-Lipschitz. With e the bound on the layer's input error and |a|
+  the exact magnitudes, the output's error is at most
+      gamma_{n+1} (|W| (|a| + e) + |b|) + |W| e + (n + 1)(1 + sum|W|) 2^-125,
+  the last term for results below the normal range.
+- So |L(x) - N(x*)| <= E(x*), `logit_error_bound`, evaluated in float64 and inflated
+  by `BOUND_INFLATION`.
+
+An unsafe grid state g has L_train(g) <= K_min, so N(x*_g) <= K_min + E(g), and any
+path gives L(g) <= K_min + 2 E(g). `rounding_slack` is 2 max E over the states with
+N <= K_min + E (a superset of the unsafe ones, found without labels), and the
+threshold is K_min + that slack: no float32 evaluation of the network, in any order,
+lifts an unsafe grid state above it. The slack is ~0.01 to 0.2 in logit, which moves
+P by less than 0.1 point.
 """
 
 from __future__ import annotations
@@ -40,9 +73,16 @@ ROUNDING_SLACK_M = 1e-6
 """Added to delta: float32 rounding of the reduced coordinates may pick a grid
 neighbour slightly more than half a step away (micrometres at metre scale)."""
 GATE_SLACK_LOGIT = 1e-3
-"""The chosen threshold sits this far above the largest unsafe logit, so that float
-reassociation between evaluation paths (batched JAX, single-state NumPy) cannot
-move an unsafe state across it (observed differences are ~1e-6)."""
+"""Sampled models' threshold sits this far above their largest unsafe logit (their
+bound is statistical; grid models use the proven `rounding_slack` instead)."""
+UNIT_ROUNDOFF_F32 = 2.0**-24
+"""u of IEEE float32, round to nearest."""
+FLUSH_F32 = 2.0**-125
+"""Absolute error allowed per rounded operation below float32's normal range (twice
+its smallest normal, so flush-to-zero and denormals-are-zero are covered)."""
+BOUND_INFLATION = 1e-6
+"""Relative inflation of the float64 evaluation of the error bound, which covers that
+evaluation's own rounding (~1e-14 relative) many times over."""
 
 
 def shoulder_radius(robot: Robot, arm: str) -> float:
@@ -59,22 +99,26 @@ def certified_margin(robot: Robot, grid) -> float:
     return h.step / 2 + (rho_a * sa.step + rho_b * sb.step) / 2 + ROUNDING_SLACK_M
 
 
-def select_threshold(logits: np.ndarray, free: np.ndarray) -> dict:
+def select_threshold(logits: np.ndarray, free: np.ndarray, slack=None) -> dict:
     """K_min and the default K from network logits over the grid.
 
     Args:
       logits: (N,) float32 logits of p_free over all grid states.
       free: (N,) bool, the target label (free, with margin in certified mode).
+      slack: how far K sits above K_min, in logit: a callable of K_min (grid models:
+        `rounding_slack` bound to the network and grid), or None for
+        `GATE_SLACK_LOGIT`.
 
     Returns:
       dict with `logit_k_min` (largest unsafe logit), `k_min` (= sigmoid of it),
-      `logit_k` (chosen: + GATE_SLACK_LOGIT), `k`, `p` (GJK-call rate at K) and
-      `p_unsafe` (fraction not free).
+      `logit_k` (chosen: K_min + the slack), `k`, `p` (GJK-call rate at K),
+      `p_unsafe` (fraction not free) and, with a callable `slack`, `rounding_slack`.
     """
     logits = np.asarray(logits, np.float64)
     unsafe = ~np.asarray(free)
     logit_k_min = float(logits[unsafe].max()) if unsafe.any() else -np.inf
-    logit_k = logit_k_min + GATE_SLACK_LOGIT
+    extra = {} if slack is None else {"rounding_slack": float(slack(logit_k_min))}
+    logit_k = logit_k_min + extra.get("rounding_slack", GATE_SLACK_LOGIT)
     return {
         "logit_k_min": logit_k_min,
         "k_min": float(_sigmoid(logit_k_min)),
@@ -82,7 +126,77 @@ def select_threshold(logits: np.ndarray, free: np.ndarray) -> dict:
         "k": float(_sigmoid(logit_k)),
         "p": float(np.mean(logits <= logit_k)),
         "p_unsafe": float(np.mean(unsafe)),
+        **extra,
     }
+
+
+def grid_input_error(lower, step, top, center, half_range) -> np.ndarray:
+    """(n_axes,) bound on |x - x*| of a grid state's float32 network input (module
+    docstring, doubled): lower, step, top (last index), center, half_range per axis."""
+    lower, step, top, center, half = (
+        np.asarray(v, np.float64) for v in (lower, step, top, center, half_range)
+    )
+    u = UNIT_ROUNDOFF_F32
+    reach = np.abs(lower) + top * step
+    return 8 * u * (reach + np.abs(center)) / half + 8 * u
+
+
+def logit_error_bound(layers, x: np.ndarray, input_error) -> tuple[np.ndarray, np.ndarray]:
+    """E(x*) of the module docstring and the network's float64 logits.
+
+    Args:
+      layers: [(kernel (n_in, n_out), bias (n_out,)), ...] float32 (`dlnet.dense_layers`).
+      x: (N, n_in) exact (float64) normalised inputs x*.
+      input_error: (n_in,) bound on how far a path's float32 input may be from x*.
+
+    Returns:
+      (E, logits): (N,) float64 bound on |float32 logit - exact logit| for any
+      evaluation order, and (N,) float64 logits (within 1e-9 of the exact ones).
+    """
+    u = UNIT_ROUNDOFF_F32
+    a = np.asarray(x, np.float64)
+    err = np.broadcast_to(np.asarray(input_error, np.float64), a.shape)
+    for i, (kernel, bias) in enumerate(layers):
+        w, b = np.asarray(kernel, np.float64), np.asarray(bias, np.float64)
+        n = w.shape[0]
+        gamma = (n + 1) * u / (1 - (n + 1) * u)
+        abs_w = np.abs(w)
+        tiny = (n + 1) * (1 + abs_w.sum(0)) * FLUSH_F32
+        err = gamma * ((np.abs(a) + err) @ abs_w + np.abs(b)) + err @ abs_w + tiny
+        z = a @ w + b
+        a = np.maximum(z, 0) if i < len(layers) - 1 else z
+    return err[:, 0] * (1 + BOUND_INFLATION) + 1e-9, a[:, 0]
+
+
+def rounding_slack(
+    layers, lower, step, top, center, half_range, logit_k_min: float, chunk: int = 1 << 19
+) -> float:
+    """The proven slack of K above K_min (module docstring), in logit, over a whole
+    grid: 2 max E(g) over the grid states g with N(g) <= K_min + E(g).
+
+    Args:
+      layers: the network's float32 `(kernel, bias)` pairs.
+      lower, step, top: (n_axes,) the grid's first values, steps and last indices.
+      center, half_range: (n_axes,) the normaliser.
+      logit_k_min: the largest unsafe logit (-inf: no unsafe state, slack 0).
+      chunk: grid states per float64 pass.
+    """
+    if not np.isfinite(logit_k_min):
+        return 0.0
+    lower, step, center, half = (
+        np.asarray(v, np.float64) for v in (lower, step, center, half_range)
+    )
+    shape = tuple(int(t) + 1 for t in np.asarray(top))
+    error = grid_input_error(lower, step, np.asarray(top, np.float64), center, half)
+    worst = 0.0
+    for start in range(0, int(np.prod(shape)), chunk):
+        flat = np.arange(start, min(start + chunk, int(np.prod(shape))))
+        idx = np.stack(np.unravel_index(flat, shape), -1)
+        bound, logits = logit_error_bound(layers, (lower + idx * step - center) / half, error)
+        near = logits <= logit_k_min + bound
+        if near.any():
+            worst = max(worst, float(bound[near].max()))
+    return 2 * worst
 
 
 def k_is_safe(logits: np.ndarray, free: np.ndarray, logit_k: float) -> bool:

@@ -67,7 +67,8 @@ def _train_grid(robot, pairs, cfg, args) -> int:
         if not check.ok and (args.mode == "certified" or check.grid_false_free):
             print(
                 f"verification FAILED for {name}: {check.false_free} false 'free' "
-                f"verdicts ({json.dumps(check._asdict())}); no model written",
+                f"verdicts, rounding slack covered: {check.rounding_slack_ok} "
+                f"({json.dumps(check._asdict())}); no model written",
                 file=sys.stderr,
             )
             return 1
@@ -189,6 +190,9 @@ def _format_model(r: dict) -> str:
             f"{r['pair']} ({r['mode']} mode, margin {r['margin_m'] * 1000:.2f} mm): "
             f"{r.get('model', '')}",
             f"  K_min {r['k_min']:.6f} (bisection {r['k_min_bisection']:.6f}); K {r['k']:.6f}",
+            f"  float32 rounding slack {v['rounding_slack']:.4f} in logit (K above K_min by "
+            f"{r['logit_k'] - r['logit_k_min']:.4f}: "
+            f"{'covered' if v['rounding_slack_ok'] else 'NOT covered'})",
             f"  GJK-call rate P {r['p']:.2%}; floor P_unsafe {r['p_unsafe']:.2%}",
             f"  grid: {v['grid_states']:,} states, {v['grid_false_free']} false 'free'",
             f"  off grid: {v['uniform_states']:,} uniform "
@@ -218,7 +222,7 @@ def cmd_verify(args) -> int:
         ok &= check.ok
         if not args.json:
             print(_format_model(report))
-            print("  OK" if check.ok else "  FAILED: false 'free' verdicts found")
+            print("  OK" if check.ok else "  FAILED: false 'free' verdicts, or K below its slack")
     if args.json:
         print(json.dumps(reports, indent=2))
     return 0 if ok else 1

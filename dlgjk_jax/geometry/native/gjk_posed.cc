@@ -225,12 +225,13 @@ static struct PyModuleDef kModule = {
     "XLA FFI handlers DlgjkPosedGjkF32/F64 of dlgjk_jax.geometry.posed and "
     "DlgjkPairBoundsF32/F64 of dlgjk_jax.geometry.pair_bounds, "
     "DlgjkGroupedCheckF32/F64 of dlgjk_jax.geometry.grouped and "
-    "DlgjkLinkPosesF32/F64 of dlgjk_jax.robots.kinematics (load with ctypes).",
+    "DlgjkLinkPosesF32/F64 of dlgjk_jax.robots.kinematics and "
+    "DlgjkDlnetLogitsF32 of dlgjk_jax.learning.dlnet (load with ctypes).",
     -1, nullptr, nullptr, nullptr, nullptr, nullptr};
 
 PyMODINIT_FUNC PyInit__gjk_native(void) {
   PyObject* module = PyModule_Create(&kModule);
-  if (module != nullptr && PyModule_AddIntConstant(module, "KERNEL_VERSION", 6) < 0) {
+  if (module != nullptr && PyModule_AddIntConstant(module, "KERNEL_VERSION", 7) < 0) {
     Py_DECREF(module);
     return nullptr;
   }
