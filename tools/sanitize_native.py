@@ -17,6 +17,7 @@ Exit code: pytest's, or 1 when a sanitizer reported (its report is printed). Nee
 from __future__ import annotations
 
 import argparse
+import ast
 import concurrent.futures
 import json
 import os
@@ -40,6 +41,7 @@ TESTS = (
     "test_native_gjk.py",
     "test_grouped_check.py",
     "test_state_check.py",
+    "test_dlnet_rounding.py",
     "test_kinematics.py",
 )
 """The native kernels' test modules; their tests marked `sanitize` run against the
@@ -90,9 +92,11 @@ def _setup_flags() -> list[str]:
 
 def _setup_sources() -> tuple[str, ...]:
     """setup.py's NATIVE_SOURCES, the extension's C++ files (the one place they are named)."""
-    text = (ROOT / "setup.py").read_text()
-    start = text.index("NATIVE_SOURCES = ")
-    return tuple(eval(text[start : text.index("\n", start)].split("=", 1)[1]))  # noqa: S307
+    tree = ast.parse((ROOT / "setup.py").read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "NATIVE_SOURCES":
+            return tuple(ast.literal_eval(node.value))
+    raise RuntimeError("setup.py names no NATIVE_SOURCES")
 
 
 def runtime(name: str) -> str:
