@@ -30,7 +30,14 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 NATIVE = "dlgjk_jax/geometry/native"
-NATIVE_HEADERS = ("bounds_math", "ffi_batch", "gjk_math", "grouped_math", "kinematics_math")
+NATIVE_HEADERS = (
+    "bounds_math",
+    "dlnet_math",
+    "ffi_batch",
+    "gjk_math",
+    "grouped_math",
+    "kinematics_math",
+)
 NATIVE_SOURCES = (
     "gjk_posed",
     "pair_bounds",

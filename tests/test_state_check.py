@@ -72,3 +72,133 @@ def test_unavailable_without_the_native_kernel(monkeypatch):
     assert not state_check.available()
     with pytest.raises(RuntimeError, match="native kernel"):
         state_check.StateCheck(dlgjk_jax.load_robot("four_arm"), (("LF", "RF"),))
+
+
+def _guards(robot, monkeypatch):
+    """(native Guard: one C call per command, fallback Guard: NumPy + jitted step)."""
+    from dlgjk_jax import Guard
+
+    native = Guard.pretrained(robot)
+    monkeypatch.setenv("DLGJK_NATIVE", "0")
+    fallback = Guard.pretrained(robot)
+    monkeypatch.delenv("DLGJK_NATIVE")
+    assert native._direct is not None and fallback._direct is None
+    return native, fallback
+
+
+@needs_native
+def test_the_c_first_level_equals_the_numpy_twin_beyond_the_rounding_bound(monkeypatch):
+    """Both first levels sum DLNet in float32 in different orders; they must agree on
+    every state whose exact logit is farther from K than the proven bound
+    (`threshold.logit_error_bound`), and those close to K must be rare."""
+    from dlgjk_jax.learning import threshold
+    from dlgjk_jax.learning.dlnet import dense_layers
+    from dlgjk_jax.learning.model_file import snap_to_grid
+    from dlgjk_jax.learning.reduction import reduced_coordinates
+
+    from .helpers import grid_states
+
+    robot = dlgjk_jax.load_robot("four_arm")
+    native, fallback = _guards(robot, monkeypatch)
+    rng = np.random.default_rng(4)
+    q = np.concatenate(
+        [
+            rng.uniform(robot.lower, robot.upper, (3000, robot.n_joints)),
+            grid_states(robot, rng, 500),
+        ]
+    ).astype(np.float32)
+    got = np.array([native.at_risk(x) for x in q])
+    want = np.array([fallback.at_risk(x) for x in q])
+    close = np.zeros_like(got)
+    for p, (pair, model) in enumerate(zip(robot.pairs, native._cascade.models, strict=True)):
+        x = model.normaliser(snap_to_grid(model, reduced_coordinates(robot, pair, q).astype(float)))
+        bound, logit = threshold.logit_error_bound(dense_layers(model.params), x, 1e-6)
+        close[:, p] = np.abs(logit - model.logit_k) <= bound
+    assert close.mean() < 0.01
+    np.testing.assert_array_equal(got[~close], want[~close])
+    assert got.any() and (~got).any()
+
+
+@needs_native
+def test_guard_allow_in_one_c_call_equals_the_fallback_guard_and_exact_check(monkeypatch):
+    from .helpers import near_contact_states
+
+    robot = dlgjk_jax.load_robot("four_arm")
+    native, fallback = _guards(robot, monkeypatch)
+    rng = np.random.default_rng(6)
+    q = np.concatenate(
+        [
+            rng.uniform(robot.lower, robot.upper, (300, robot.n_joints)),
+            near_contact_states(robot, rng, 40),
+        ]
+    )
+    got = np.array([native.allow(x) for x in q])
+    np.testing.assert_array_equal(got, [fallback.allow(x) for x in q])
+    np.testing.assert_array_equal(
+        got, ~dlgjk_jax.exact_check(robot, q.astype(np.float32)).collision
+    )
+    assert got.any() and (~got).any()
+    # the command as given: float32, float64, integers; limits in the command's dtype
+    free = q[np.flatnonzero(got)[0]]
+    for dtype in (np.float32, np.float64):
+        assert native.allow(free.astype(dtype)) is fallback.allow(free.astype(dtype)) is True
+    assert native.allow([0] * robot.n_joints) == fallback.allow([0] * robot.n_joints)
+    j = int(np.argmax(robot.upper - robot.lower))
+    for value, valid in ((robot.upper[j] + 5e-8, True), (robot.upper[j] + 1e-6, False)):
+        edge = free.copy()
+        edge[j] = value
+        if valid:
+            assert native.allow(edge) == fallback.allow(edge)
+        else:
+            with pytest.raises(ValueError, match="invalid joint value"):
+                native.allow(edge)
+            assert native.allow(edge, on_invalid="collision") is False
+    for bad in (np.nan, np.inf, -np.inf):
+        edge = free.copy()
+        edge[0] = bad
+        with pytest.raises(ValueError, match="invalid joint value"):
+            native.allow(edge)
+        assert native.allow(edge, on_invalid="collision") is False
+    with pytest.raises(ValueError, match="complex"):
+        native.allow(free.astype(complex))
+
+
+@needs_native
+@pytest.mark.sanitize
+def test_bad_first_level_tables_are_refused():
+    from dlgjk_jax import Guard
+    from dlgjk_jax.learning.guard import first_level_tables
+
+    robot = dlgjk_jax.load_robot("four_arm")
+    guard = Guard.pretrained(robot)
+    good = first_level_tables(robot, robot.pairs, guard._cascade.models)
+    q32 = np.zeros(robot.n_joints, np.float32)
+    with pytest.raises(ValueError, match="first_level.logit_k"):
+        state_check.StateCheck(
+            robot, robot.pairs, first_level=good._replace(logit_k=good.logit_k.astype(np.float32))
+        )
+    with pytest.raises(ValueError, match="first_level.grid"):
+        state_check.StateCheck(robot, robot.pairs, first_level=good._replace(grid=good.grid[:, :4]))
+    joints = good.joints.copy()
+    joints[1, 2] = robot.n_joints
+    widths = good.widths.copy()
+    widths[0, -1] = 2
+    grid = good.grid.copy()
+    grid[2, 1, 0] = 0.0  # a step of 0
+    for bad in (
+        good._replace(joints=joints),
+        good._replace(widths=widths),
+        good._replace(param_offset=good.param_offset + len(good.params)),
+        good._replace(grid=grid),
+    ):
+        direct = state_check.StateCheck(robot, robot.pairs, first_level=bad)
+        with pytest.raises(RuntimeError, match="refused"):
+            direct.at_risk(q32)
+        with pytest.raises(RuntimeError, match="refused"):
+            direct.guard_step(q32.astype(np.float64), np.float64)
+    direct = state_check.StateCheck(robot, robot.pairs, first_level=good)
+    with pytest.raises(ValueError, match="q must be a float64"):
+        direct.guard_step(q32, np.float32)
+    assert (
+        direct.guard_step(np.full(robot.n_joints, np.nan), np.float64) == state_check.GUARD_INVALID
+    )

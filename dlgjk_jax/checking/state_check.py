@@ -10,6 +10,13 @@ through ctypes). That entry runs the code of the two custom calls of the native
 `learning.guard.guard_exact` on the native backend, which the tests hold it to, and,
 through them, coal's.
 
+With a `FirstLevelTables` (built by `learning.guard` from its models), the same
+object also runs the guard's first level in C (`at_risk`, the entry
+`DlgjkFirstLevelF32`: reduced coordinates, grid rounding, DLNet, the threshold) and a
+whole guard step, first level then exact step, in one call (`guard_step`,
+`DlgjkGuardStepF32`): the fewer Python and NumPy calls a command makes, the less it
+pays when it runs with cold caches every 20 ms.
+
 Only for float32 states on a CPU with the native kernel built (`available()`); the
 guard falls back to its jitted call elsewhere.
 """
@@ -17,6 +24,7 @@ guard falls back to its jitted call elsewhere.
 from __future__ import annotations
 
 import ctypes
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,6 +35,7 @@ from ..robots.kinematics import link_tables, robot_centre
 from ..robots.types import Robot
 from .colliders import collider_tables, pair_tables, used_colliders
 from .exact import free_tolerance
+from .limits import checked_limits
 
 _POINTER, _SIZE, _REAL = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
 _ARGTYPES = (
@@ -41,6 +50,48 @@ _ARGTYPES = (
 )
 
 
+_FIRST_ARGTYPES = (
+    [_POINTER, _SIZE]  # q, J
+    + [_POINTER, _POINTER, _POINTER]  # joints, grid, rounded
+    + [_POINTER, _SIZE, _POINTER]  # params, N, param_offset
+    + [_POINTER, _SIZE, _POINTER, _SIZE]  # widths, W, logit_k, P
+)
+_GUARD_ARGTYPES = (
+    [_POINTER, _SIZE, _POINTER, _POINTER, _POINTER, _POINTER]  # q, J, the limits
+    + _FIRST_ARGTYPES[2:]
+    + [_POINTER, _POINTER, _POINTER, _SIZE, _POINTER]  # links .. collider_links
+    + [_POINTER, _SIZE, _SIZE]
+    + [_POINTER] * 4  # table, C, V, the four bound tables
+    + [_POINTER, _POINTER, _POINTER, _SIZE]  # col_a, col_b, owner, K
+    + [_SIZE, _REAL, _REAL, _REAL, _REAL]  # iterations, the constants, free_tolerance
+)
+GUARD_NO_RISK, GUARD_CERTIFIED_FREE, GUARD_REFUSED, GUARD_INVALID = 0, 1, 2, 3
+"""What `guard_step` returns: no pair at risk; pairs at risk, all certified free by
+the exact step; some pair colliding or not certified (or the float32 command outside
+the limits); the command as given NaN, infinite or outside its limits."""
+
+
+class FirstLevelTables(NamedTuple):
+    """A guard's first level as plain arrays, per arm pair p (`learning.guard` builds
+    them from its models; the C entry's rule is in `geometry/native/direct.cc`)."""
+
+    joints: np.ndarray
+    """(P, 4) int32: lift_a, shoulder_a, lift_b, shoulder_b joint indices."""
+    grid: np.ndarray
+    """(P, 5, 3) float32: lower, step, top (last index), center, half range per axis
+    of [Hvalue, shoulder_a, shoulder_b] (m, rad)."""
+    rounded: np.ndarray
+    """(P,) bool: the network sees grid-rounded coordinates (certified mode)."""
+    params: np.ndarray
+    """(N,) float32: every network's layers, kernel (row-major) then bias."""
+    param_offset: np.ndarray
+    """(P,) int64: where pair p's network starts in `params`."""
+    widths: np.ndarray
+    """(P, W) int32: each network's layer widths, 3 first and 1 last."""
+    logit_k: np.ndarray
+    """(P,) float64: "no risk" iff the logit is > it."""
+
+
 def available() -> bool:
     """True where the native library is loaded and in use (not `DLGJK_NATIVE=0`)."""
     return native_library() is not None
@@ -49,14 +100,23 @@ def available() -> bool:
 class StateCheck:
     """`collides(q, check)` for one float32 state of a robot's arm pairs `pairs`."""
 
-    def __init__(self, robot: Robot, pairs, *, iterations: int = DEFAULT_ITERATIONS):
+    def __init__(
+        self,
+        robot: Robot,
+        pairs,
+        *,
+        iterations: int = DEFAULT_ITERATIONS,
+        first_level: FirstLevelTables | None = None,
+    ):
         """Args:
         robot: the robot.
         pairs: the arm pairs, in the order of `check`.
         iterations: GJK iteration bound.
+        first_level: the pairs' first level (for `at_risk` and `guard_step`).
 
         Raises:
           RuntimeError: the native library is not available (see `available`).
+          ValueError: `first_level` tables of the wrong shapes or dtypes.
         """
         lib = native_library()
         if lib is None:
@@ -99,6 +159,76 @@ class StateCheck:
             float(capsule.MARGIN_EPS),
             float(free_tolerance(np.float32)),
         )
+        self._first = None
+        if first_level is not None:
+            self._first = _first_level_arguments(first_level, self.n_pairs)
+            self._first_tables = first_level  # kept alive: the pointers point into it
+            self._first_function = lib.DlgjkFirstLevelF32
+            self._first_function.argtypes = _FIRST_ARGTYPES + [_POINTER]
+            self._first_function.restype = ctypes.c_int
+            self._guard_function = lib.DlgjkGuardStepF32
+            self._guard_function.argtypes = _GUARD_ARGTYPES
+            self._guard_function.restype = ctypes.c_int
+            self._robot, self._limit_cache = robot, {}
+            limits32 = [np.ascontiguousarray(x) for x in checked_limits(robot, np.float32)]
+            self._limits32_arrays = limits32  # kept alive
+            self._limits32 = tuple(x.ctypes.data for x in limits32)
+
+    def at_risk(self, q: np.ndarray) -> np.ndarray:
+        """(n_pairs,) bool, the first level's verdict for one (n_joints,) float32
+        C-contiguous validated state (True: the exact step is needed).
+
+        Raises:
+          ValueError: no first level was given, or q is malformed.
+          RuntimeError: the native entry refused the first level's tables.
+        """
+        q = self._first_level_input(q)
+        risk = np.zeros(self.n_pairs, np.bool_)
+        if self._first_function(q.ctypes.data, self.n_joints, *self._first, risk.ctypes.data) < 0:
+            raise RuntimeError("the native first level refused its tables")
+        return risk
+
+    def guard_step(self, q: np.ndarray, dtype) -> int:
+        """One guard command in one C call: `limits.invalid_values`' rule on q as
+        given, the cast to float32, the first level, then the exact step over the
+        pairs at risk with `guard_exact`'s float32 limit rule. Returns
+        `GUARD_NO_RISK`, `GUARD_CERTIFIED_FREE`, `GUARD_REFUSED` or `GUARD_INVALID`.
+
+        Args:
+          q: (n_joints,) float64 C-contiguous, the command's values (continuous joints
+            wrapped) converted exactly from `dtype`.
+          dtype: the floating dtype the command came in, whose limits apply.
+
+        Raises:
+          ValueError: no first level was given, or q is malformed.
+          RuntimeError: the native entry refused its tables.
+        """
+        self._first_level_input(q, np.float64)
+        lower, upper = self._limits(dtype)
+        first, second, third = self._statics
+        out = self._guard_function(
+            q.ctypes.data, self.n_joints, lower.ctypes.data, upper.ctypes.data,
+            *self._limits32, *self._first, *first, *second, *third, *self._constants,
+        )  # fmt: skip
+        if out < 0:
+            raise RuntimeError("the native guard step refused its tables")
+        return out
+
+    def _limits(self, dtype) -> tuple[np.ndarray, np.ndarray]:
+        """`checked_limits` of `dtype` as float64 C arrays (exact), cached per dtype."""
+        limits = self._limit_cache.get(dtype)
+        if limits is None:
+            limits = tuple(
+                np.ascontiguousarray(x, np.float64) for x in checked_limits(self._robot, dtype)
+            )
+            self._limit_cache[np.dtype(dtype)] = limits
+        return limits
+
+    def _first_level_input(self, q: np.ndarray, dtype=np.float32) -> np.ndarray:
+        if self._first is None:
+            raise ValueError("this StateCheck was built without first_level tables")
+        _check_buffer("q", q, (self.n_joints,), dtype)
+        return q
 
     def collides(self, q: np.ndarray, check: np.ndarray) -> bool:
         """Whether some checked arm pair collides (or cannot be certified free).
@@ -154,3 +284,25 @@ def _check_tables(arrays: dict, n_links: int, n_col: int, n_vert: int, k: int) -
             raise RuntimeError(
                 f"StateCheck: table {name} has shape {arrays[name].shape}, not {shape}"
             )
+
+
+def _first_level_arguments(t: FirstLevelTables, n_pairs: int) -> tuple:
+    """The C entry's first-level arguments (pointers and sizes), after checking every
+    table's shape and dtype against them (ValueError naming the table)."""
+    n_widths = t.widths.shape[-1] if t.widths.ndim == 2 else -1
+    want = {
+        "joints": ((n_pairs, 4), np.int32),
+        "grid": ((n_pairs, 5, 3), np.float32),
+        "rounded": ((n_pairs,), np.bool_),
+        "params": ((len(t.params),), np.float32),
+        "param_offset": ((n_pairs,), np.int64),
+        "widths": ((n_pairs, n_widths), np.int32),
+        "logit_k": ((n_pairs,), np.float64),
+    }
+    for name, (shape, dtype) in want.items():
+        _check_buffer(f"first_level.{name}", getattr(t, name), shape, dtype)
+    return (
+        t.joints.ctypes.data, t.grid.ctypes.data, t.rounded.ctypes.data,
+        t.params.ctypes.data, len(t.params), t.param_offset.ctypes.data,
+        t.widths.ctypes.data, n_widths, t.logit_k.ctypes.data, n_pairs,
+    )  # fmt: skip

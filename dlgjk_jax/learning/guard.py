@@ -1,8 +1,12 @@
 """The real-time guard: one command at a time (the paper's 50 Hz control mode).
 
-The first level runs in NumPy (`_BlockNetwork`: the pairs' DLNets as one
-block-diagonal network, grid rounding by the same `snap_to_grid` as the jitted
-first level); only at-risk commands make one jitted call (`guard_exact`).
+With the native kernel, a command is one direct C call (`state_check.StateCheck.
+guard_step`): the first level (grid rounding by the rule of `snap_to_grid`, the
+pairs' DLNets) and, for the pairs at risk, the exact step. Elsewhere the first level
+runs in NumPy (`_BlockNetwork`: the pairs' DLNets as one block-diagonal network) and
+only at-risk commands make one jitted call (`guard_exact`). Each model's K covers
+any float32 evaluation order of its network (`threshold.rounding_slack`), so both
+first levels are certified.
 """
 
 from __future__ import annotations
@@ -43,13 +47,13 @@ from .reduction import pair_joints
 class Guard:
     """Real-time gate for one command at a time (the paper's 50 Hz control mode).
 
-    `allow(q)` validates the command and runs the first level in NumPy: the three
-    DLNets as one block-diagonal network (four small matrix products, no dispatch).
-    Only when some pair is at risk does it make one call of the exact step: forward
-    kinematics and GJK in check mode over the collider pairs of the at-risk arm pairs
-    that the sphere-and-capsule bound does not certify. With the native kernel that
-    call is one direct C call (`checking.state_check`, no JAX dispatch); elsewhere one
-    jitted call of `guard_exact`. Verdicts equal `DLGJK.check`'s (the same certified
+    `allow(q)` validates the command, then runs the first level and, only when some
+    pair is at risk, the exact step: forward kinematics and GJK in check mode over the
+    collider pairs of the at-risk arm pairs that the sphere-and-capsule bound does not
+    certify. With the native kernel both are one direct C call (`checking.
+    state_check`, no JAX dispatch); elsewhere the first level runs in NumPy (the
+    DLNets as one block-diagonal network) and the exact step is one jitted call of
+    `guard_exact`. Verdicts equal `DLGJK.check`'s (the same certified
     models, the same certified sphere-and-capsule bound and GJK rule as
     `exact_check`).
     """
@@ -64,17 +68,22 @@ class Guard:
         self.robot = robot
         self.certified = self._cascade.certified
         """Every True of `allow` holds for the command as given (see `DLGJK`)."""
-        self._first = _BlockNetwork(robot, self._cascade.pairs, self._cascade.models)
+        pairs, models = self._cascade.pairs, self._cascade.models
+        self._wraps = any(t == "continuous" for t in robot.joint_types)
+        self._direct = None  # the native guard step: first level and exact step in C
         # exact_step: which exact step runs, the direct native call or `guard_exact`
         if kernel_backend() == "native" and state_check.available():
-            direct = state_check.StateCheck(robot, self._cascade.pairs)
+            direct = state_check.StateCheck(
+                robot, pairs, first_level=first_level_tables(robot, pairs, models)
+            )
 
             def exact(q, risk):  # one C call, no JAX dispatch; guard_exact's limit rule
                 return direct.collides(q, risk) or bool(invalid_values(robot, q).any())
 
-            self._kernel = exact
-            self.exact_step = "native (one direct call)"
+            self._direct, self._first, self._kernel = direct, direct.at_risk, exact
+            self.exact_step = "native (one direct call, with the first level)"
         else:
+            self._first = _BlockNetwork(robot, pairs, models)
             kernel = functools.partial(guard_exact, robot, self._cascade.pairs)
             example = (jnp.zeros(robot.n_joints, jnp.float32), jnp.ones(len(models), bool))
             self._kernel = jax.jit(kernel).lower(*example).compile()
@@ -102,7 +111,12 @@ class Guard:
         if arr.shape != (self.robot.n_joints,):
             raise ValueError(f"q must have shape ({self.robot.n_joints},), got {arr.shape}")
         arr = arr.astype(joint_dtype(arr.dtype), copy=False)  # refuses complex q
-        arr = wrap_continuous(self.robot, arr)
+        if self._wraps:
+            arr = wrap_continuous(self.robot, arr)
+        if self._direct is not None:  # one C call: limits, first level, exact step
+            step = self._direct.guard_step(np.asarray(arr, np.float64, order="C"), arr.dtype)
+            if step != state_check.GUARD_INVALID:
+                return step <= state_check.GUARD_CERTIFIED_FREE
         if invalid_values(self.robot, arr).any():  # validate_q's rule, in q's precision
             if on_invalid == "collision":
                 return False
@@ -114,21 +128,59 @@ class Guard:
         return not bool(self._kernel(arr, risk))  # arr: a fresh contiguous float32 copy
 
 
+def first_level_tables(robot: Robot, pairs, models: Sequence[PairModel]):
+    """The pairs' first level as `state_check.FirstLevelTables` (the C entry's tables),
+    from the same per-pair arrays as `_BlockNetwork`."""
+    t = _first_level_arrays(robot, pairs, models)
+    layers = [dense_layers(m.params) for m in models]
+    flat = [np.concatenate([a.reshape(-1) for k, b in ls for a in (k, b)]) for ls in layers]
+    widths = [[ls[0][0].shape[0], *(k.shape[1] for k, _ in ls)] for ls in layers]
+    if len({len(w) for w in widths}) != 1:
+        raise ValueError("the pairs' DLNets must have the same number of layers")
+    return state_check.FirstLevelTables(
+        joints=np.ascontiguousarray(t["joints"], np.int32),
+        grid=np.ascontiguousarray(
+            np.stack([t["lower"], t["step"], t["top"], t["center"], t["half"]], 1), np.float32
+        ),
+        rounded=np.ascontiguousarray(t["rounded"], np.bool_),
+        params=np.ascontiguousarray(np.concatenate(flat), np.float32),
+        param_offset=np.cumsum([0] + [len(f) for f in flat[:-1]]).astype(np.int64),
+        widths=np.ascontiguousarray(widths, np.int32),
+        logit_k=np.ascontiguousarray(t["logit_k"], np.float64),
+    )
+
+
+def _first_level_arrays(robot: Robot, pairs, models: Sequence[PairModel]) -> dict:
+    """Per pair: joints (P, 4) la, sa, lb, sb; lower, step, top, center, half (P, 3)
+    float32; rounded (P,) bool; logit_k (P,) float64."""
+    f32 = np.float32
+    axes = [grid_axes(m) for m in models]  # (lower, step, top) per pair
+    lower, step, top = (np.array([a[k] for a in axes], f32) for k in range(3))
+    return {
+        "joints": np.array([pair_joints(robot, p) for p in pairs]),
+        "lower": lower,
+        "step": step,
+        "top": top,
+        "center": np.array([m.normaliser.center for m in models], f32),
+        "half": np.array([m.normaliser.half_range for m in models], f32),
+        "rounded": np.array([m.rounded for m in models]),
+        "logit_k": np.array([m.logit_k for m in models]),
+    }
+
+
 class _BlockNetwork:
     """The first level of all pairs for one float32 state, in NumPy (Algorithm 1,
     steps 2-4): reduced coordinates, grid rounding (certified models), normalisation,
-    and the pairs' DLNets as one network with block-diagonal layers."""
+    and the pairs' DLNets as one network with block-diagonal layers. The guard's first
+    level where the native kernel is not built (its twin in C: `first_level_tables`)."""
 
     def __init__(self, robot: Robot, pairs, models: Sequence[PairModel]):
-        joints = np.array([pair_joints(robot, p) for p in pairs])  # (n_pairs, 4)
-        self.la, self.sa, self.lb, self.sb = joints.T
+        t = _first_level_arrays(robot, pairs, models)
+        self.la, self.sa, self.lb, self.sb = t["joints"].T
+        self.lower, self.step, self.top = t["lower"], t["step"], t["top"]
+        self.rounded = t["rounded"][:, None]
+        self.center, self.half, self.logit_k = t["center"], t["half"], t["logit_k"]
         f32 = np.float32
-        axes = [grid_axes(m) for m in models]  # (lower, step, top) per pair
-        self.lower, self.step, self.top = (np.array([a[k] for a in axes], f32) for k in range(3))
-        self.rounded = np.array([m.rounded for m in models])[:, None]
-        self.center = np.array([m.normaliser.center for m in models], f32)
-        self.half = np.array([m.normaliser.half_range for m in models], f32)
-        self.logit_k = np.array([m.logit_k for m in models])
         per_model = [dense_layers(m.params) for m in models]
         if len({len(layers) for layers in per_model}) != 1:
             raise ValueError("the pairs' DLNets must have the same number of layers")

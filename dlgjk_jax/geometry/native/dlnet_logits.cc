@@ -36,6 +36,7 @@
 #include <string>
 #include <vector>
 
+#include "dlnet_math.h"
 #include "ffi_batch.h"
 #include "xla/ffi/api/ffi.h"
 
@@ -44,83 +45,15 @@ namespace ffi = xla::ffi;
 namespace {
 
 constexpr int64_t kChunk = 4096;  // states per unit of work
-constexpr int kMaxWidth = 256;    // widest layer
-constexpr int kVectors = 2;       // vectors of states per block (8 states, 16 with AVX)
-constexpr int kOutputs = 4;       // outputs accumulated together (kVectors * kOutputs
-                                  // accumulators stay in registers)
-
-// GCC/Clang vector types: 4 and 8 floats; arithmetic on them is lane by lane, in the
-// same IEEE operations as the scalar loop (-ffp-contract=off: no fused multiply-add).
-typedef float Vec4 __attribute__((vector_size(16)));
-typedef float Vec8 __attribute__((vector_size(32)));
-
-// One layer for a block of states: z_j = bias_j + sum_i kernel_ij a_i (i in order),
-// then max(z, 0) if `relu`. a: n x kVectors vectors, z: m x kVectors vectors.
-template <typename V>
-__attribute__((always_inline)) inline void block_layer(const float* kernel, const float* bias,
-                                                       int n, int m, const V* a, V* z,
-                                                       bool relu) {
-  const V zero = {};
-  for (int j0 = 0; j0 < m; j0 += kOutputs) {
-    const int outputs = std::min(kOutputs, m - j0);
-    V acc[kOutputs][kVectors];
-    for (int r = 0; r < kOutputs; ++r) {
-      for (int v = 0; v < kVectors; ++v) acc[r][v] = zero + bias[j0 + std::min(r, outputs - 1)];
-    }
-    for (int i = 0; i < n; ++i) {
-      const float* w = kernel + static_cast<int64_t>(i) * m + j0;
-      for (int r = 0; r < kOutputs; ++r) {
-        const float wr = w[std::min(r, outputs - 1)];
-        for (int v = 0; v < kVectors; ++v) acc[r][v] += wr * a[i * kVectors + v];
-      }
-    }
-    for (int r = 0; r < outputs; ++r) {
-      for (int v = 0; v < kVectors; ++v) {
-        const V x = acc[r][v];
-        z[(j0 + r) * kVectors + v] = relu ? (x < zero ? zero : x) : x;  // NaN stays NaN
-      }
-    }
-  }
-}
-
-// Logits of `count` <= kVectors * lanes-per-vector states whose inputs start at
-// x_base + x_offset[s]; unused lanes compute on zeros and are dropped.
-template <typename V>
-__attribute__((always_inline)) inline void block_logits(const float* x_base,
-                                                        const int64_t* x_offset, int count,
-                                                        const float* params,
-                                                        const std::vector<int32_t>& widths,
-                                                        float* out) {
-  constexpr int kLanes = static_cast<int>(sizeof(V) / sizeof(float));
-  alignas(64) V buf_a[kMaxWidth * kVectors];
-  alignas(64) V buf_b[kMaxWidth * kVectors];
-  V* a = buf_a;
-  V* z = buf_b;
-  for (int i = 0; i < widths[0]; ++i) {
-    for (int v = 0; v < kVectors; ++v) {
-      for (int l = 0; l < kLanes; ++l) {
-        const int s = v * kLanes + l;
-        a[i * kVectors + v][l] = s < count ? x_base[x_offset[s] + i] : 0.0f;
-      }
-    }
-  }
-  const float* p = params;
-  const size_t n_layers = widths.size() - 1;
-  for (size_t l = 0; l < n_layers; ++l) {
-    const int n = widths[l], m = widths[l + 1];
-    block_layer<V>(p, p + static_cast<int64_t>(n) * m, n, m, a, z, l + 1 < n_layers);
-    std::swap(a, z);
-    p += static_cast<int64_t>(n) * m + m;
-  }
-  for (int s = 0; s < count; ++s) out[s] = a[s / kLanes][s % kLanes];
-}
-
-typedef void (*BlockFn)(const float*, const int64_t*, int, const float*,
-                        const std::vector<int32_t>&, float*);
+using dlgjk::dlnet::kVectors;
+using dlgjk::dlnet::Vec4;
+using dlgjk::dlnet::Vec8;
+typedef void (*BlockFn)(const float*, const int64_t*, int, const float*, const int32_t*, int,
+                        float*);
 
 void block_logits_4(const float* x, const int64_t* off, int count, const float* params,
-                    const std::vector<int32_t>& widths, float* out) {
-  block_logits<Vec4>(x, off, count, params, widths, out);
+                    const int32_t* widths, int n_widths, float* out) {
+  dlgjk::dlnet::block_logits<Vec4>(x, off, count, params, widths, n_widths, out);
 }
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
@@ -128,9 +61,9 @@ void block_logits_4(const float* x, const int64_t* off, int count, const float* 
 // (the build's baseline is SSE4.2: -march=x86-64-v2).
 __attribute__((target("avx"))) void block_logits_8(const float* x, const int64_t* off,
                                                     int count, const float* params,
-                                                    const std::vector<int32_t>& widths,
+                                                    const int32_t* widths, int n_widths,
                                                     float* out) {
-  block_logits<Vec8>(x, off, count, params, widths, out);
+  dlgjk::dlnet::block_logits<Vec8>(x, off, count, params, widths, n_widths, out);
 }
 
 // DLGJK_SIMD=sse (read at each call) keeps the 4-float kernel, so that tests can
@@ -147,26 +80,6 @@ constexpr int kMaxLanes = 4 * kVectors;
 #endif
 
 int block_lanes(BlockFn fn) { return fn == block_logits_4 ? 4 * kVectors : kMaxLanes; }
-
-// Checks the layer widths against the operands; empty string when they fit.
-std::string check_widths(const std::vector<int32_t>& widths, int64_t n_in, int64_t n_params) {
-  if (widths.size() < 2) return "widths needs at least two entries";
-  if (widths.front() != n_in) return "widths[0] is not x's last dimension";
-  if (widths.back() != 1) return "the last width is not 1 (one logit)";
-  int64_t size = 0;
-  for (size_t l = 0; l < widths.size(); ++l) {
-    if (widths[l] < 1 || widths[l] > kMaxWidth) {
-      return "width " + std::to_string(widths[l]) + " outside [1, " + std::to_string(kMaxWidth) +
-             "]";
-    }
-    if (l > 0) size += static_cast<int64_t>(widths[l - 1]) * widths[l] + widths[l];
-  }
-  if (size != n_params) {
-    return "params has " + std::to_string(n_params) + " values, the widths need " +
-           std::to_string(size);
-  }
-  return "";
-}
 
 ffi::Error dlnet_logits(ffi::Buffer<ffi::F32> x, ffi::Buffer<ffi::F32> params,
                         ffi::Buffer<ffi::S32> widths, ffi::ResultBuffer<ffi::F32> logits) {
@@ -185,7 +98,9 @@ ffi::Error dlnet_logits(ffi::Buffer<ffi::F32> x, ffi::Buffer<ffi::F32> params,
     if (stride != 0) return ffi::Error::InvalidArgument("dlnet_logits: widths is batched");
   }
   const std::vector<int32_t> width(widths.typed_data(), widths.typed_data() + w_dims[0]);
-  const std::string bad = check_widths(width, x_dims[0], p_dims[0]);
+  const std::string bad =
+      dlgjk::dlnet::check_widths(width.data(), static_cast<int64_t>(width.size()), x_dims[0],
+                                 p_dims[0]);
   if (!bad.empty()) return ffi::Error::InvalidArgument(std::string(who) + ": " + bad);
   int64_t n_batch = 1;
   for (int64_t d : batch) n_batch *= d;
@@ -218,8 +133,8 @@ ffi::Error dlnet_logits(ffi::Buffer<ffi::F32> x, ffi::Buffer<ffi::F32> params,
           x_offset[count] = dense ? (b + count) * x_dims[0] : dlgjk::offset(x_op, batch, b + count);
           ++count;
         }
-        block(x.typed_data(), x_offset, count, params.typed_data() + p_off, width,
-              logits->typed_data() + b);
+        block(x.typed_data(), x_offset, count, params.typed_data() + p_off, width.data(),
+              static_cast<int>(width.size()), logits->typed_data() + b);
         b += count;
       }
     }
