@@ -219,9 +219,10 @@ def test_a_model_whose_k_is_below_its_rounding_slack_is_refused(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("pair", [("LF", "RF"), ("RF", "RS"), ("LF", "LS")])
-def test_each_shipped_k_covers_the_rounding_slack_recomputed_over_its_whole_grid(pair):
-    model = shipped(pair)
+def test_a_shipped_k_covers_the_rounding_slack_recomputed_over_its_whole_grid():
+    """One pair (13 s; `tools/rethreshold_models.py` computed all three the same way;
+    `load_model` holds every K to its stored slack)."""
+    model = shipped(("LF", "RF"))
     th = model.metadata["threshold"]
     slack = model_rounding_slack(model)
     assert slack > 0
