@@ -5,8 +5,8 @@ Implements and extends the DLGJK method of Sensors 23(1):523 (2023): forward
 kinematics, a fixed-iteration differentiable GJK, an exact batched checker, and the
 learned first level (DLNet) in front of it. The layers, bottom to top: `geometry`,
 `robots`, `checking`, `learning`, and the faces in `tools` (CLI, benchmarks, plots);
-`testing` holds the reference oracles (coal, Pinocchio). The names below are the
-public API; everything else may change.
+`judges` holds the independent judges (coal, Pinocchio), for tests and benchmarks.
+The names below are the public API; everything else may change.
 """
 
 from ._version import __version__ as __version__

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dlgjk_jax.geometry import capsule
-from dlgjk_jax.testing import coal_hull
+from dlgjk_jax.judges import coal_hull
 
 
 def _clouds(rng, n):

@@ -14,7 +14,7 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import compilation_cache
-from dlgjk_jax.testing import coal_pair_distances
+from dlgjk_jax.judges import coal_pair_distances
 
 from .helpers import path_file
 

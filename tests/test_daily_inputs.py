@@ -281,7 +281,7 @@ def planning(robot):
 
     states = StateChecker(robot)
     try:
-        from dlgjk_jax.planning import reference_checker
+        from dlgjk_jax.judges import reference_checker
 
         reference = reference_checker(robot)
     except ImportError:  # no coal: the dlgjk checker's cases only
@@ -316,13 +316,20 @@ def test_plan_refuses_a_colliding_start_or_goal_naming_it_and_the_pair(
     from dlgjk_jax.planning import plan
 
     states, hit = planning
+    judge = {}
     if checker != "dlgjk":
         pytest.importorskip("coal", reason="the reference needs the 'test' extra")
+        from dlgjk_jax.judges import reference_checker
+
+        judge = {"reference": reference_checker(robot)}
+        with pytest.raises(ValueError, match="needs reference="):
+            plan(robot, home(robot), home(robot), checker=checker, time_limit=3.0)
     ends = {"start": home(robot), "goal": home(robot), end: hit}
     pairs = np.asarray(exact_check(robot, hit[None].astype(np.float32)).pair_collision)[0]
     first = "-".join(robot.pairs[int(np.flatnonzero(pairs)[0])])
     with pytest.raises(ValueError, match=f"^{end} collides .*arm pair\\(s\\) .*{first}"):
-        plan(robot, ends["start"], ends["goal"], states=states, checker=checker, time_limit=3.0)
+        plan(robot, ends["start"], ends["goal"], states=states, checker=checker, time_limit=3.0,
+             **judge)  # fmt: skip
 
 
 def test_plan_lists_the_planners_it_takes(robot, planning):

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
+from dlgjk_jax.judges import coal_pair_distances
 from dlgjk_jax.learning import dataset as ds
 from dlgjk_jax.learning import grids, reduction
 from dlgjk_jax.robots.toml_reader import robot_from_dict
-from dlgjk_jax.testing import coal_pair_distances
 
 from .helpers import ENV, assert_same_data, dataset_args, hold_locks, start_cli
 from .robot_files import CHUNK, SHIPPED, coarse_toml

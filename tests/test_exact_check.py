@@ -15,8 +15,8 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax.checking import exact, limits
+from dlgjk_jax.judges import coal_pair_distances
 from dlgjk_jax.learning.reduction import pair_joints
-from dlgjk_jax.testing import coal_pair_distances
 
 ATOL_M = 5e-5  # float32 GJK on metre-scale colliders
 STATIC = ("robot", "iterations", "block", "backend")  # _check_chunk's static arguments

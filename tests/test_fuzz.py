@@ -428,7 +428,7 @@ def path_csv(draw, robot):
 def test_hostile_path_csv_files_are_refused_or_checked_soundly(tmp_path, data, robot):
     """`dlgjk check` on a hostile path file: exit 2 with one line naming the file, or
     verdicts of which none is "free" where coal (float64, our hulls) finds contact."""
-    from dlgjk_jax.testing import coal_pair_distances
+    from dlgjk_jax.judges import coal_pair_distances
 
     raw, motor = data.draw(path_csv(robot))
     path = tmp_path / "hostile.csv"
@@ -552,7 +552,7 @@ def test_hostile_trajectory_files_are_refused_or_checked_soundly(tmp_path, data,
     contact, and a first-collision time that is the time stamp of the first colliding
     state."""
     from dlgjk_jax.checking.path_files import parse_fixed, read_trajectory
-    from dlgjk_jax.testing import coal_pair_distances
+    from dlgjk_jax.judges import coal_pair_distances
 
     raw, suffix, fixed = data.draw(trajectory_file(robot))
     path = tmp_path / f"hostile{suffix}"

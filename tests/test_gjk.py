@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dlgjk_jax
-from dlgjk_jax.testing import coal_distance
+from dlgjk_jax.judges import coal_distance
 
 gjk_mod = importlib.import_module("dlgjk_jax.geometry.gjk_distance")
 ATOL = {np.float32: 5e-5, np.float64: 1e-9}  # m; float32 rounding on metre-scale shapes

@@ -12,7 +12,7 @@ import dlgjk_jax
 from dlgjk_jax.checking.colliders import collider_poses, collider_tables
 from dlgjk_jax.checking.exact import _chunk_tables, free_tolerance
 from dlgjk_jax.geometry import grouped, native_library
-from dlgjk_jax.testing import coal_pair_distances
+from dlgjk_jax.judges import coal_pair_distances
 
 pytest.importorskip("coal")
 

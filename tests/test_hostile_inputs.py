@@ -8,8 +8,8 @@ import pytest
 import dlgjk_jax
 from dlgjk_jax.checking.exact import check_state, exact_check
 from dlgjk_jax.checking.limits import robot_home
+from dlgjk_jax.judges import coal_pair_distances
 from dlgjk_jax.robots.types import RobotFileError
-from dlgjk_jax.testing import coal_pair_distances
 
 from .helpers import run_cli
 from .robot_files import ARMS, SHIPPED, TWO_ARMS

@@ -15,12 +15,11 @@ LAYERS = ("geometry", "robots", "checking", "learning", "planning", "tools")
 """Bottom to top: a module may import its own layer and those before it."""
 BOTTOM = ("_version", "batching", "compilation_cache", "files")
 """Top-level modules below every layer (they import no layer)."""
-FACES_ONLY = ("testing", "__init__")
+FACES_ONLY = ("judges", "__init__")
 """The test judges (coal, Pinocchio) and the root's public names: only the faces
 (`tools`) import them."""
-KNOWN = {"planning/reference.py": {"testing"}}
-"""Breaches still to mend, each named: the discrete reference checker of `plan()` and
-`bench plan` builds on the coal judge."""
+KNOWN: dict[str, set[str]] = {}
+"""Breaches still to mend, each named (none)."""
 MODULES = {p.stem for p in (pathlib.Path(__file__).resolve().parent.parent / "dlgjk_jax").iterdir()}
 
 
@@ -60,7 +59,7 @@ def test_imports_follow_the_layers(path):
     own = path.relative_to(PACKAGE).parts[0].removesuffix(".py")
     imports = imported_modules(path)
     assert not any(m == "jax._src" or m.startswith("jax._src.") for m in imports)
-    if own == "__init__" or own == "testing":
+    if own == "__init__" or own == "judges":
         return  # the public names re-export every layer; the judges read every layer
     targets = {layer_of(m) for m in imports} - {None, own}
     if own in BOTTOM:

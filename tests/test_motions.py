@@ -8,8 +8,8 @@ import pytest
 
 from dlgjk_jax.checking import motions, paths
 from dlgjk_jax.checking.limits import robot_home
+from dlgjk_jax.judges import PinocchioReference, coal_pair_distances
 from dlgjk_jax.robots import examples
-from dlgjk_jax.testing import PinocchioReference, coal_pair_distances
 
 JUDGE_STATES = 40  # interpolated states per certified motion that the reference checks
 STEP_RAD = 0.25  # largest joint change of the random motions (a planner's step)

@@ -29,7 +29,7 @@ from dlgjk_jax.checking.exact import certified_free, free_tolerance
 from dlgjk_jax.geometry import gjk_distance, native_library
 from dlgjk_jax.geometry import pair_bounds as bounds_mod
 from dlgjk_jax.geometry.posed import posed_gjk
-from dlgjk_jax.testing import coal_distance, coal_hull
+from dlgjk_jax.judges import coal_distance, coal_hull
 
 coal = pytest.importorskip("coal")
 

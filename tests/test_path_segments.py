@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from dlgjk_jax.checking import motions, paths
-from dlgjk_jax.testing import coal_pair_distances
+from dlgjk_jax.judges import coal_pair_distances
 
 ON_SEGMENT_M = 1e-5  # a float32 midpoint lies this close (m or rad) to its float64 segment
 JUDGE_STATES = 50  # interpolated states per certified segment that coal checks

@@ -4,7 +4,7 @@ geometry).
 
 Pinocchio reads the same URDF with its own parser and kinematics; its geometry model
 holds our hulls on the same links with the same collider pairs
-(`dlgjk_jax.testing.PinocchioReference`).
+(`dlgjk_jax.judges.PinocchioReference`).
 Needs Pinocchio (in the `test` and `robots` extras); skipped without it.
 """
 
@@ -24,9 +24,9 @@ import dlgjk_jax  # noqa: E402
 from dlgjk_jax.checking.motions import DISTANCE_ABSOLUTE_ERROR, certified_clearance  # noqa: E402
 from dlgjk_jax.geometry.gjk_distance import RELATIVE_GAP_EPS  # noqa: E402
 from dlgjk_jax.geometry.native_library import native_available, native_unavailable_reason  # noqa: E402
+from dlgjk_jax.judges import PinocchioReference  # noqa: E402
 from dlgjk_jax.robots import examples  # noqa: E402
 from dlgjk_jax.robots.kinematics import link_poses  # noqa: E402
-from dlgjk_jax.testing import PinocchioReference  # noqa: E402
 from dlgjk_jax.tools.bench import VERDICT_TOLERANCE_M  # noqa: E402
 
 pytestmark = pytest.mark.slow  # minutes of compilation or training

@@ -8,12 +8,12 @@ import pytest
 pytest.importorskip("ompl", reason="OMPL is in the 'planning' and 'test' extras")
 
 from dlgjk_jax.checking.paths import check_path  # noqa: E402
+from dlgjk_jax.judges import reference_checker  # noqa: E402
 from dlgjk_jax.planning import (  # noqa: E402
     MotionChecker,
     StateChecker,
     make_problem,
     plan,
-    reference_checker,
 )
 from dlgjk_jax.robots.io import load_robot  # noqa: E402
 

@@ -189,7 +189,7 @@ def test_counts_must_be_positive(args, capsys):
 def test_check_takes_a_urdf_file_with_arms(twin_file, tmp_path, rng):
     """`dlgjk check --robot FILE.urdf --arms ...` checks by exact GJK; its verdicts
     against coal's float64 distances wherever they are clear of contact."""
-    from dlgjk_jax.testing import coal_pair_distances
+    from dlgjk_jax.judges import coal_pair_distances
 
     robot = dlgjk_jax.load_robot(twin_file, arms=ARMS)
     q = rng.uniform(*robot.sample_range, (60, robot.n_joints))

@@ -11,8 +11,8 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import RobotFileError
+from dlgjk_jax.judges import coal_pair_distances
 from dlgjk_jax.learning.model_file import ModelError, load_model
-from dlgjk_jax.testing import coal_pair_distances
 
 from .helpers import FOUR_ARM_FIXED, FOUR_ARM_JSON, FOUR_ARM_YAML, run_cli
 from .robot_files import SHIPPED

@@ -8,8 +8,8 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax.checking import state_check
+from dlgjk_jax.judges import coal_pair_distances
 from dlgjk_jax.learning.guard import guard_exact
-from dlgjk_jax.testing import coal_pair_distances
 
 pytest.importorskip("coal")
 

@@ -103,7 +103,7 @@ def test_fixed_works_for_csv_files_in_si_units(robot, tmp_path):
 
 @pytest.mark.slow
 def test_four_arm_verdict_and_first_collision_time_agree_with_coal(robot, tmp_path):
-    from dlgjk_jax.testing import coal_pair_distances
+    from dlgjk_jax.judges import coal_pair_distances
 
     q = _four_arm_expected(robot)
     distance = np.array([coal_pair_distances(robot, s).min() for s in q])
@@ -136,7 +136,7 @@ def test_four_arm_verdict_and_first_collision_time_agree_with_coal(robot, tmp_pa
 @pytest.mark.slow
 def test_baxter_verdict_judged_by_pinocchio_on_the_original_geometry(tmp_path):
     pytest.importorskip("pinocchio", reason="Pinocchio is in the 'test' extra")
-    from dlgjk_jax.testing import PinocchioReference
+    from dlgjk_jax.judges import PinocchioReference
 
     baxter = dlgjk_jax.load_robot("example:baxter")
     path = _write(tmp_path, "display.yaml", BAXTER_YAML)

@@ -18,7 +18,7 @@ from scipy.spatial import ConvexHull
 
 import dlgjk_jax
 from dlgjk_jax.checking.path_files import read_path_csv
-from dlgjk_jax.testing import coal_pair_distances
+from dlgjk_jax.judges import coal_pair_distances
 from dlgjk_jax.tools.viewer import MAX_VIEW_STATES, path_states, scene_state, shown_indices
 
 from .helpers import run_cli

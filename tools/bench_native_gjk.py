@@ -139,7 +139,7 @@ def best_time(fn, args, repeats):
 def coal_time(ops, repeats):
     import coal
 
-    from dlgjk_jax.testing import coal_hull
+    from dlgjk_jax.judges import coal_hull
 
     table, ca, ra, ta, cb, rb, tb = (np.asarray(x, np.float64) for x in ops)
     hulls = [coal_hull(points) for points in table]

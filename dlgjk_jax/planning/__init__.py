@@ -1,7 +1,7 @@
 """Motion planning with OMPL, checked by the package (optional extra `planning`).
 
-`checkers` holds the package's answers (one state, exact; one motion, certified),
-`reference` the independent judges, and `ompl_problem` the OMPL classes,
+`checkers` holds the package's answers (one state, exact; one motion, certified) and
+`ompl_problem` the OMPL classes,
 `make_problem` and `plan`. Importing this package needs OMPL >= 2
 (`pip install 'dlgjk_jax[planning]'`).
 """
@@ -17,4 +17,3 @@ from .ompl_problem import make_problem as make_problem
 from .ompl_problem import plan as plan
 from .ompl_problem import planner_names as planner_names
 from .ompl_problem import seed_ompl as seed_ompl
-from .reference import reference_checker as reference_checker

@@ -10,9 +10,11 @@ Two checkers (`checker=`):
 - `"dlgjk"`: `DLGJKValidityChecker` (exact GJK, one compiled call per state) and
   `DLGJKMotionValidator`, which accepts a motion only if the whole straight motion is
   certified free (`checkers.MotionChecker`).
-- `"discrete-reference"`: `ReferenceValidityChecker` (Pinocchio + coal on the URDF's
-  original geometry, or coal on our hulls for a robot without URDF; see
-  `planning.reference`) with OMPL's default `DiscreteMotionValidator`, which checks
+- `"discrete-reference"`: `ReferenceValidityChecker` over a judge of one state that
+  the caller passes (`reference=`: anything with `.collides(q)` and `.name`, such as
+  `dlgjk_jax.judges.reference_checker(robot)`, Pinocchio + coal on the URDF's
+  original geometry, or coal on our hulls for a robot without URDF; the package
+  itself never imports the judges) with OMPL's default `DiscreteMotionValidator`, which checks
   states along the motion every `getStateValidityCheckingResolution()` (0.01) of the
   space's maximum extent: what a plain OMPL setup does.
 
@@ -45,7 +47,6 @@ from ..checking.limits import InvalidJointValueError, validate_q
 from ..checking.motions import DEFAULT_RESOLUTION, check_resolution
 from ..robots.types import Robot
 from .checkers import DEFAULT_SCREEN, MotionChecker, StateChecker
-from .reference import reference_checker, reference_name
 
 try:
     from ompl import base as ob
@@ -130,7 +131,7 @@ class DLGJKMotionValidator(ob.MotionValidator):
 
 
 class ReferenceValidityChecker(ob.StateValidityChecker):
-    """OMPL state validity by the reference (`planning.reference`)."""
+    """OMPL state validity by a reference judge (`reference.collides(q)`)."""
 
     def __init__(self, si, joint_map: JointMap, reference):
         super().__init__(si)
@@ -233,7 +234,8 @@ def make_problem(
       resolution: `"dlgjk"`: the certificate's smallest sub-motion, m or rad.
       screen: `"dlgjk"`: interior states checked before certifying a motion.
       states: `"dlgjk"`: a `StateChecker` of `robot` to reuse (its compilation).
-      reference: `"discrete-reference"`: a reference checker to reuse.
+      reference: `"discrete-reference"`: the judge of one state (required; e.g.
+        `dlgjk_jax.judges.reference_checker(robot)`).
 
     Returns:
       `Problem` (call `.setup.solve`, or use `plan`).
@@ -273,9 +275,14 @@ def make_problem(
         si.setStateValidityChecker(validity)
         si.setMotionValidator(motion)
     else:
-        reference = reference or reference_checker(robot)
+        if reference is None:
+            raise ValueError(
+                "checker='discrete-reference' needs reference=: a judge of one state, "
+                "e.g. dlgjk_jax.judges.reference_checker(robot)"
+            )
+        name = getattr(reference, "name", type(reference).__name__)
         for what, q in (("start", q0), ("goal", q1)):
-            _require_free(robot, q, what, reference.collides(q), reference_name(reference))
+            _require_free(robot, q, what, reference.collides(q), name)
         validity = ReferenceValidityChecker(si, jm, reference)
         si.setStateValidityChecker(validity)
     si.setup()

@@ -558,7 +558,7 @@ def bench_urdf(
     on the URDF's original collision geometry (what a user would run without our
     hulls), which also judges our verdicts: no state it calls colliding may be free.
     """
-    from ..testing import PinocchioReference
+    from ..judges import PinocchioReference
 
     ref = PinocchioReference(robot)
     # read the original geometry first: a mesh it cannot find fails here, not minutes in

@@ -29,12 +29,10 @@ from __future__ import annotations
 import math
 import time
 
-import jax
 import numpy as np
 
 from ..checking.exact import exact_check
 from ..checking.motions import check_motions
-from ..robots.kinematics import forward_kinematics
 from ..robots.types import Robot
 
 OMPL_RESOLUTION = 0.01
@@ -84,7 +82,7 @@ class _PinocchioPeer:
     """`computeCollisions` state by state, stopping at the first colliding pair."""
 
     def __init__(self, robot: Robot, geometry: str, package_dirs=None):
-        from ..testing import PinocchioReference
+        from ..judges import PinocchioReference
 
         self.reference = PinocchioReference(robot, package_dirs, geometry=geometry)
         self.name = f"Pinocchio + coal, {geometry} geometry"
@@ -100,32 +98,20 @@ class _PinocchioPeer:
 
 
 class _CoalPeer:
-    """coal.collide on our hulls, posed by float64 forward kinematics (no URDF)."""
+    """coal.collide on our hulls, posed by float64 forward kinematics (no URDF): the
+    judges' `HullJudge`, states posed before the clock starts."""
 
     def __init__(self, robot: Robot):
-        import coal
+        from ..judges import HullJudge
 
-        from ..testing import coal_hull
-
-        self.coal, self.robot = coal, robot
-        self.hulls = [coal_hull(c.points) for c in robot.colliders]
-        self.pairs = [ij for p in robot.pairs for ij in robot.collider_pairs(*p)]
+        self.judge = HullJudge(robot)
         self.name = "coal, our hulls (float64 kinematics)"
 
     def prepare(self, states: np.ndarray) -> list:
-        with jax.enable_x64(True):  # float64 poses, whatever the process's default
-            frames = np.asarray(forward_kinematics(self.robot, states.astype(np.float64)))
-        links = [c.link for c in self.robot.colliders]
-        tf = self.coal.Transform3s
-        return [[tf(f[k][:3, :3].copy(), f[k][:3, 3].copy()) for k in links] for f in frames]
+        return self.judge.poses(states)
 
     def collides(self, poses) -> bool:
-        coal, hulls = self.coal, self.hulls
-        req = coal.CollisionRequest()
-        for i, j in self.pairs:
-            if coal.collide(hulls[i], poses[i], hulls[j], poses[j], req, coal.CollisionResult()):
-                return True
-        return False
+        return self.judge.collides_posed(poses)
 
 
 def _run_discrete(peer, motions: list[np.ndarray]) -> tuple[np.ndarray, float, int]:

@@ -1,7 +1,7 @@
 """`dlgjk bench plan`: OMPL planning with the package's checkers against a reference.
 
 For each robot, `problems` start/goal pairs are drawn (NumPy seed 0): both states
-free according to our exact check AND the reference (`planning.reference`), and their
+free according to our exact check AND the reference (`judges.reference_checker`), and their
 straight joint-space motion colliding according to the reference over at least
 `BLOCKED_FRACTION` of its length, so the planner has real work. Each problem is
 planned with the same OMPL planner and the same seeds by:
@@ -96,7 +96,8 @@ def swap_problems(
 def _worker(spec: dict, checker: str, seed: int, problems, planner: str, time_limit: float):
     """One process: seed OMPL, plan every problem with `checker`; returns result dicts."""
     from ..compilation_cache import enable_compilation_cache
-    from ..planning import StateChecker, plan, reference_checker, seed_ompl
+    from ..judges import reference_checker
+    from ..planning import StateChecker, plan, seed_ompl
     from ..robots.io import load_robot
 
     if spec.get("compilation_cache", True):
@@ -212,8 +213,8 @@ def bench_plan(
     Returns:
       figures per robot (`robots`), JSON-ready.
     """
-    from ..planning import StateChecker, reference_checker
-    from ..planning.reference import reference_name
+    from ..judges import reference_checker
+    from ..planning import StateChecker
     from ..robots.io import load_robot
 
     out = {"planner": planner, "problems": problems, "seeds": seeds, "time_limit_s": time_limit,
@@ -242,7 +243,7 @@ def bench_plan(
         row = {
             "robot": robot.name,
             "joints": robot.n_joints if joints is None else len(joints),
-            "reference": reference_name(reference),
+            "reference": reference.name,
         }
         for checker, rs in runs.items():
             solved = [r for r in rs if r["solved"]]

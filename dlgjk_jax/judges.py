@@ -1,28 +1,38 @@
-"""Independent references for tests and benchmarks: coal distances and Pinocchio + coal.
+"""Independent judges for tests and benchmarks: coal on our hulls, and Pinocchio + coal.
 
-`coal_hull`, `coal_distance` and `coal_pair_distances` give coal's float64 signed
-distances between convex point sets (the judge of every distance test).
+`coal_hull` and `coal_distance` give coal's float64 signed distances between convex
+point sets (the judge of every distance test). `HullJudge` is the one judge of our
+geometry: coal on our hulls (`Robot.colliders`, in their link frames), posed by
+float64 forward kinematics, with exactly the collider pairs `exact_check` checks;
+`coal_pair_distances` is its per-arm-pair distance.
 
 `PinocchioReference` builds Pinocchio's own model of the same URDF (its kinematics,
 not ours) and a geometry model holding *our* colliders (`Robot.colliders`, as
 `coal.Convex` hulls of the same points, placed on the same links), with exactly the
-collider pairs `exact_check` checks. `distances` and `collisions` then run
-`pinocchio.computeDistances` / `computeCollisions` state by state: the verdicts and
-distances that `exact_check` must reproduce, and the peer of `dlgjk bench urdf`.
+collider pairs `exact_check` checks, or the URDF's original geometry. `distances` and
+`collisions` then run `pinocchio.computeDistances` / `computeCollisions` state by
+state: the verdicts and distances that `exact_check` must reproduce, and the peer of
+`dlgjk bench urdf`.
+
+`reference_checker(robot)` is the judge of one state that planning baselines and
+`bench plan` use (`plan(..., checker="discrete-reference", reference=...)`).
 
 coal is in the `test` extra; `PinocchioReference` needs the `robots` extra (`pin`,
-`example-robot-data`) and imports Pinocchio when built. Nothing in the package's core
-imports this module.
+`example-robot-data`) and imports Pinocchio when built. Only the faces (`tools`) and
+the tests import this module; the product never does.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 import pathlib
 
 import coal
+import jax
 import numpy as np
 
+from .checking.limits import invalid_values, wrap_continuous
 from .robots.kinematics import forward_kinematics
 from .robots.types import Robot
 
@@ -45,18 +55,70 @@ def coal_distance(a, b) -> float:
     return coal.distance(a, coal.Transform3s(), b, coal.Transform3s(), req, res)
 
 
+class HullJudge:
+    """coal on our hulls, posed by float64 forward kinematics: independent of our GJK
+    and our float32 kinematics, not of our geometry (the judge of robots without a
+    URDF, such as `four_arm`)."""
+
+    name = "coal on our hulls, float64 kinematics"
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        self.hulls = [coal_hull(c.points) for c in robot.colliders]  # link frames
+        self.links = [c.link for c in robot.colliders]
+        self.pairs = [robot.collider_pairs(a, b) for a, b in robot.pairs]
+        """Per arm pair of `robot.pairs`: its collider index pairs."""
+
+    def poses(self, states: np.ndarray) -> list[list]:
+        """Per state of (S, n_joints), each collider's `coal.Transform3s` (float64
+        forward kinematics, whatever the process's default precision)."""
+        with jax.enable_x64(True):
+            frames = np.asarray(forward_kinematics(self.robot, np.asarray(states, np.float64)))
+        tf = coal.Transform3s
+        return [[tf(f[k][:3, :3].copy(), f[k][:3, 3].copy()) for k in self.links] for f in frames]
+
+    def pair_distances(self, q) -> np.ndarray:
+        """(n_pairs,) coal's minimum signed distance (m) per arm pair at one state."""
+        poses = self.poses(np.asarray(q, np.float64)[None])[0]
+        hulls = self.hulls
+
+        def distance(i, j):
+            req, res = coal.DistanceRequest(), coal.DistanceResult()
+            return coal.distance(hulls[i], poses[i], hulls[j], poses[j], req, res)
+
+        return np.array([min(distance(i, j) for i, j in pairs) for pairs in self.pairs])
+
+    def collides_posed(self, poses) -> bool:
+        """True if some checked collider pair overlaps or touches (coal `collide`,
+        stopping at the first) at one state's `poses`."""
+        req, hulls = coal.CollisionRequest(), self.hulls
+        for pairs in self.pairs:
+            for i, j in pairs:
+                if coal.collide(
+                    hulls[i], poses[i], hulls[j], poses[j], req, coal.CollisionResult()
+                ):
+                    return True
+        return False
+
+    def collides(self, q) -> bool:
+        """True if some checked collider pair of the (n_joints,) state q overlaps or
+        touches, or q is invalid (NaN, infinite, outside the limits)."""
+        q = wrap_continuous(self.robot, np.asarray(q, np.float64))
+        if invalid_values(self.robot, q).any():
+            return True
+        return self.collides_posed(self.poses(q[None])[0])
+
+
+@functools.lru_cache(maxsize=8)
+def hull_judge(robot: Robot) -> HullJudge:
+    """The `HullJudge` of a robot, built once (its hulls take a moment)."""
+    return HullJudge(robot)
+
+
 def coal_pair_distances(robot: Robot, q) -> np.ndarray:
     """(n_pairs,) coal's minimum signed distance per arm pair of `robot.pairs`, the
     colliders posed by float64 forward kinematics of one (n_joints,) state."""
-    frames = np.asarray(forward_kinematics(robot, np.asarray(q, np.float64)))
-    hulls = [coal_hull(c.points @ frames[c.link][:3, :3].T + frames[c.link][:3, 3])
-             for c in robot.colliders]  # fmt: skip
-    return np.array(
-        [
-            min(coal_distance(hulls[i], hulls[j]) for i, j in robot.collider_pairs(a, b))
-            for a, b in robot.pairs
-        ]
-    )
+    return hull_judge(robot).pair_distances(q)
 
 
 class PinocchioReference:
@@ -229,3 +291,30 @@ class PinocchioReference:
         return np.asarray(
             self._pin.computeCollisionsInParallel(threads, self._pool, configurations, True, False)
         )
+
+
+class PinocchioOriginal:
+    """Pinocchio + coal's collision verdict on the URDF's original geometry."""
+
+    name = "Pinocchio + coal, the URDF's original collision geometry"
+
+    def __init__(self, robot: Robot, package_dirs=None):
+        self.robot = robot
+        self.reference = PinocchioReference(robot, package_dirs, geometry="original")
+
+    def collides(self, q: np.ndarray) -> bool:
+        """True if some checked element pair collides at the (n_joints,) state q, or q
+        is invalid."""
+        q = wrap_continuous(self.robot, np.asarray(q, np.float64))
+        if invalid_values(self.robot, q).any():
+            return True
+        return bool(self.reference.collisions(q[None])[0].any())
+
+
+def reference_checker(robot: Robot, package_dirs=None) -> HullJudge | PinocchioOriginal:
+    """The independent judge of one state of `robot` (`.collides(q)`, `.name`):
+    Pinocchio + coal on the URDF's original geometry for a URDF robot, else coal on
+    our hulls (float64 kinematics)."""
+    if not robot.has_motor_grid and robot.source:
+        return PinocchioOriginal(robot, package_dirs)
+    return HullJudge(robot)
