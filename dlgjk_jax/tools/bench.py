@@ -409,9 +409,10 @@ def _grid_inputs(model, grid) -> np.ndarray:
     return x
 
 
-def _grid_inference(model, x: np.ndarray, backend: str) -> tuple[float, np.ndarray]:
+def _grid_inference(model, x: np.ndarray, backend: str | None = None) -> tuple[float, np.ndarray]:
     """(best of 2 seconds, (N,) logits) of DLNet over the inputs x, batched with the
-    `backend` kernel ("native" or "jax"), after a warm-up call."""
+    `backend` kernel ("native", "jax", or None: the native one where built), after a
+    warm-up call."""
     from ..learning.dlnet import evaluate
 
     def run():

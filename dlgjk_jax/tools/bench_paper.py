@@ -12,7 +12,14 @@ import numpy as np
 
 from ..learning.grids import nearest_grid_index
 from ..robots.types import Robot
-from .bench import _best_of, _coal_seconds_per_state, _coal_shapes, _grid_inference, _latency_us
+from .bench import (
+    _best_of,
+    _coal_seconds_per_state,
+    _coal_shapes,
+    _grid_inference,
+    _grid_inputs,
+    _latency_us,
+)
 
 
 def _lookup_table(model, dataset):
@@ -100,7 +107,7 @@ def _paper_pair(robot, pair, rng, *, states, data_dir, chunk, coal_states, singl
             table = _lookup_table(model, load_dataset(path, robot))
 
     # Table 3 (DLNet): inference over the whole grid, batched.
-    t_dl_grid, logits = _grid_inference(model, grid)
+    t_dl_grid, logits = _grid_inference(model, _grid_inputs(model, grid))
     p_grid = float(np.mean(~(logits > model.logit_k)))
     del logits
 
