@@ -38,6 +38,8 @@ from .checking.exact import exact_check as exact_check
 from .checking.limits import validate_q as validate_q
 from .checking.motions import MotionResult as MotionResult
 from .checking.motions import check_motions as check_motions
+from .checking.motions import discrete_motion_states as discrete_motion_states
+from .checking.motions import joint_box_extent as joint_box_extent
 from .checking.path_files import Trajectory as Trajectory
 from .checking.path_files import read_path_file as read_path_file
 from .checking.path_files import save_trajectory as save_trajectory

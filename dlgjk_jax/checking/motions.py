@@ -34,6 +34,7 @@ the same function.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -279,3 +280,44 @@ def check_resolution(resolution) -> None:
         value = float("nan")
     if not 0 < value < float("inf"):
         raise ValueError(f"resolution must be a finite number > 0 (m or rad), got {resolution!r}")
+
+
+OMPL_RESOLUTION = 0.01
+"""OMPL's default state validity checking resolution, a fraction of the maximum extent."""
+
+
+def joint_box_extent(robot: Robot) -> float:
+    """OMPL's maximum extent of the joint box (m and rad mixed, as OMPL mixes them):
+    the diagonal of `robot.sample_range`."""
+    lo, hi = robot.sample_range
+    return float(np.linalg.norm(hi - lo))
+
+
+def discrete_motion_states(
+    q0: np.ndarray, q1: np.ndarray, extent: float, resolution: float = OMPL_RESOLUTION
+) -> list[np.ndarray]:
+    """Per motion of (N, n_joints) q0 -> q1, the (k, n_joints) states that OMPL's
+    `DiscreteMotionValidator` checks, in its order: the end, then j / n for
+    j = 1 .. n - 1 (the start is a valid tree state), n = ceil(L / (resolution *
+    extent)), L the Euclidean norm of q1 - q0. The baseline the certificate of
+    `check_motions` is compared with."""
+    out = []
+    for a, b in zip(q0, q1, strict=True):
+        pieces = max(1, math.ceil(np.linalg.norm(b - a) / (resolution * extent)))
+        t = np.concatenate([[1.0], np.arange(1, pieces) / pieces])[:, None]
+        out.append(a + t * (b - a))
+    return out
+
+
+MAX_SAMPLES = 4000
+"""`motion_samples` gives at most this many states per motion."""
+
+
+def motion_samples(q0: np.ndarray, q1: np.ndarray, step: float, t0=0.0, t1=1.0) -> np.ndarray:
+    """(S, n_joints) states on the straight motion q0 -> q1 at parameters t0 .. t1, ends
+    included, spaced at most `step` (m or rad) in any joint (at most MAX_SAMPLES,
+    evenly spaced): how a judge samples a motion densely."""
+    span = float(np.max(np.abs(q1 - q0))) * (t1 - t0)
+    n = int(min(MAX_SAMPLES, max(2, np.ceil(span / step) + 1)))
+    t = np.linspace(t0, t1, n)[:, None]
+    return q0 + t * (q1 - q0)

@@ -1,7 +1,8 @@
 """Motion planning with OMPL, checked by the package (optional extra `planning`).
 
-`checkers` holds the package's answers (one state, exact; one motion, certified) and
-`ompl_problem` the OMPL classes,
+`checkers` holds the package's answers (one state, exact; one motion, certified),
+`problems` the problems of `bench plan` (`swap_problems`), and `ompl_problem` the
+OMPL classes,
 `make_problem` and `plan`. Importing this package needs OMPL >= 2
 (`pip install 'dlgjk_jax[planning]'`).
 """
@@ -17,3 +18,5 @@ from .ompl_problem import make_problem as make_problem
 from .ompl_problem import plan as plan
 from .ompl_problem import planner_names as planner_names
 from .ompl_problem import seed_ompl as seed_ompl
+from .problems import BLOCKED_FRACTION as BLOCKED_FRACTION
+from .problems import swap_problems as swap_problems

@@ -26,30 +26,25 @@ although they collide between its checked states.
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 
 from ..checking.exact import exact_check
-from ..checking.motions import check_motions
+from ..checking.motions import (
+    OMPL_RESOLUTION,
+    check_motions,
+    discrete_motion_states,
+    joint_box_extent,
+)
 from ..robots.types import Robot
 
-OMPL_RESOLUTION = 0.01
-"""OMPL's default state validity checking resolution, a fraction of the maximum extent."""
 OMPL_RANGE_FRACTION = 0.2
 """RRTConnect's default range (`configurePlannerRange`), a fraction of the maximum extent."""
 JUDGE_STATES = 64
 """Samples of an uncertified interval re-judged on the original geometry."""
 LATENCY_MOTIONS = 50
 """Single-motion `check_motions` calls timed for the latency figure."""
-
-
-def max_extent(robot: Robot) -> float:
-    """OMPL's maximum extent of the joint box (m and rad mixed, as OMPL mixes them):
-    the diagonal of `robot.sample_range`."""
-    lo, hi = robot.sample_range
-    return float(np.linalg.norm(hi - lo))
 
 
 def planner_motions(robot: Robot, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -63,19 +58,8 @@ def planner_motions(robot: Robot, n: int, seed: int) -> tuple[np.ndarray, np.nda
     starts = starts[:n]
     direction = rng.normal(size=starts.shape)
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    ends = np.clip(starts + OMPL_RANGE_FRACTION * max_extent(robot) * direction, lo, hi)
+    ends = np.clip(starts + OMPL_RANGE_FRACTION * joint_box_extent(robot) * direction, lo, hi)
     return starts, ends
-
-
-def discrete_states(q0: np.ndarray, q1: np.ndarray, extent: float) -> list[np.ndarray]:
-    """Per motion, (k, n_joints) the states OMPL's DiscreteMotionValidator checks, in its
-    order: the end, then j / n for j = 1 .. n - 1 (the start is a valid tree state)."""
-    out = []
-    for a, b in zip(q0, q1, strict=True):
-        pieces = max(1, math.ceil(np.linalg.norm(b - a) / (OMPL_RESOLUTION * extent)))
-        t = np.concatenate([[1.0], np.arange(1, pieces) / pieces])[:, None]
-        out.append(a + t * (b - a))
-    return out
 
 
 class _PinocchioPeer:
@@ -158,8 +142,8 @@ def bench_motions(robot: Robot, *, motions: int = 4096, seed: int = 0, package_d
             check_motions(robot, q0[i : i + 1], q1[i : i + 1])
             if timed:
                 latency.append(time.perf_counter() - start)
-    extent = max_extent(robot)
-    states = discrete_states(q0, q1, extent)
+    extent = joint_box_extent(robot)
+    states = discrete_motion_states(q0, q1, extent)
     peers = (
         [_CoalPeer(robot)]
         if robot.has_motor_grid

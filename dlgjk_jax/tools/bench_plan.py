@@ -31,28 +31,15 @@ import tempfile
 
 import numpy as np
 
-from ..checking.limits import robot_home
+from ..checking.motions import motion_samples
 from ..checking.paths import check_path
+from ..planning.problems import swap_problems
 from ..robots.types import Robot
 
 JUDGE_STEP = 1e-3
 """Dense samples of an uncertified motion: max joint change (rad or m) between samples."""
 PATH_STEP = 5e-3
 """Dense samples along our own paths, judged by the reference (rad or m)."""
-MAX_SAMPLES = 4000
-"""Samples per motion at most (longer motions get MAX_SAMPLES evenly spaced)."""
-BLOCKED_FRACTION = 0.3
-"""A problem's straight motion collides (for the reference) over at least this
-fraction of its samples: the arms must go around each other, not just step aside."""
-
-
-def _samples(q0: np.ndarray, q1: np.ndarray, step: float, t0=0.0, t1=1.0) -> np.ndarray:
-    """(S, n) states on the straight motion q0 -> q1 at parameters t0..t1, ends included,
-    spaced at most `step` in any joint (at most MAX_SAMPLES)."""
-    span = float(np.max(np.abs(q1 - q0))) * (t1 - t0)
-    n = int(min(MAX_SAMPLES, max(2, np.ceil(span / step) + 1)))
-    t = np.linspace(t0, t1, n)[:, None]
-    return q0 + t * (q1 - q0)
 
 
 def _first_collision(reference, states: np.ndarray) -> int | None:
@@ -60,37 +47,6 @@ def _first_collision(reference, states: np.ndarray) -> int | None:
         if reference.collides(q):
             return i
     return None
-
-
-def swap_problems(
-    robot: Robot, reference, states, n: int, *, joints=None, seed: int = 0, tries: int = 20000
-):
-    """`n` (start, goal) pairs, each (n_joints,) SI: both free for our `states` checker
-    and the reference, their straight motion colliding for the reference over at least
-    `BLOCKED_FRACTION` of its samples.
-    Only `joints` (indices; default all) are drawn, the others held mid-range."""
-    rng = np.random.default_rng(seed)
-    lower, upper = robot.sample_range
-    planned = np.arange(robot.n_joints) if joints is None else np.asarray(joints)
-    held = robot_home(robot, np.float64)
-
-    def free_state():
-        for _ in range(tries):
-            q = held.copy()
-            q[planned] = rng.uniform(lower[planned], upper[planned])
-            if states.free(q) and not reference.collides(q):
-                return q
-        raise RuntimeError(f"no free state of {robot.name} in {tries} draws")
-
-    out = []
-    for _ in range(tries):
-        a, b = free_state(), free_state()
-        line = _samples(a, b, 10 * JUDGE_STEP)
-        if np.mean([reference.collides(q) for q in line]) >= BLOCKED_FRACTION:
-            out.append((a, b))
-            if len(out) == n:
-                return out
-    raise RuntimeError(f"found {len(out)} of {n} problems of {robot.name}")
 
 
 def _worker(spec: dict, checker: str, seed: int, problems, planner: str, time_limit: float):
@@ -128,7 +84,7 @@ def _worker(spec: dict, checker: str, seed: int, problems, planner: str, time_li
 def _judge_ours(robot, reference, path) -> dict:
     cp = check_path(robot, path, segments=True, on_invalid="collision")
     hits = sum(
-        _first_collision(reference, _samples(path[i], path[i + 1], PATH_STEP)) is not None
+        _first_collision(reference, motion_samples(path[i], path[i + 1], PATH_STEP)) is not None
         for i in range(len(path) - 1)
     )
     return {"uncertified": int((~cp.segment_certified).sum()), "reference_colliding": hits}
@@ -141,7 +97,7 @@ def _judge_reference(robot, reference, path) -> dict:
     confirmed = {
         i
         for i, t0, t1 in cp.uncertified
-        if _first_collision(reference, _samples(path[i], path[i + 1], JUDGE_STEP, t0, t1))
+        if _first_collision(reference, motion_samples(path[i], path[i + 1], JUDGE_STEP, t0, t1))
         is not None
     }
     return {
