@@ -34,6 +34,9 @@ from .robots.urdf_reader import robot_from_urdf as robot_from_urdf
 from .checking.exact import CheckResult as CheckResult
 from .checking.exact import backend_info as backend_info
 from .checking.exact import check_state as check_state
+from .checking.pair_distances import ColliderPairDistances as ColliderPairDistances
+from .checking.pair_distances import collider_pair_distances as collider_pair_distances
+from .checking.pair_distances import collider_pair_table as collider_pair_table
 from .checking.exact import exact_check as exact_check
 from .checking.limits import validate_q as validate_q
 from .checking.motions import MotionResult as MotionResult

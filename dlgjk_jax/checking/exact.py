@@ -35,7 +35,7 @@ from tqdm.auto import tqdm
 from ..batching import padded_chunks, padded_sizes
 from ..compilation_cache import persistent_kernel
 from ..geometry import grouped
-from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk, gjk_batch
+from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk_batch
 from ..geometry.native_library import NATIVE_TARGETS, native_disabled, native_unavailable_reason
 from ..geometry.posed import pose_points
 from ..robots.types import Robot, joint_dtype
@@ -44,27 +44,13 @@ from .colliders import (
     collider_tables,
     pair_bounds,
     pair_tables,
-    posed_colliders,
     used_colliders,
 )
 from .limits import robot_home, validate_q, within_limits
+from .pair_distances import certified_free, free_tolerance, pair_kernel
 
 DEFAULT_CHUNK = 16384
 """States per compiled chunk in `exact_check` (bounds memory; one compilation)."""
-
-
-def free_tolerance(dtype) -> float:
-    """Certified clearance (m) below which a pair counts as colliding: 1e-5 m in
-    float32, 1e-9 m in float64 (float rounding of metre-scale support points)."""
-    return 1e-5 if jnp.dtype(dtype) == jnp.float32 else 1e-9
-
-
-def certified_free(converged, lower_bound, dtype):
-    """The safety rule for collider pairs: (...) bool, free only where GJK converged and
-    its certified distance lower bound (m, same shape) exceeds `free_tolerance(dtype)`
-    (`geometry.grouped.certified_free`). Traceable; everything else (overlap, touching,
-    non-convergence, NaN) collides."""
-    return grouped.certified_free(converged, lower_bound, free_tolerance(dtype))
 
 
 Array = jax.Array | np.ndarray
@@ -152,14 +138,12 @@ def check_state(
 def _check_state(robot, q, *, pairs, iterations):
     """`check_state`'s kernel for a validated (n_joints,) q, jitted: called eagerly it
     compiles once per robot, pairs and dtype instead of dispatching every GJK step
-    (inside a user's jit it is inlined)."""
-    col_a, col_b, owner, _ = pair_tables(robot, pairs)
-    points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
-    res = jax.vmap(functools.partial(gjk, iterations=iterations))(points[col_a], points[col_b])
-    free = certified_free(res.converged, res.distance_lower_bound, q.dtype)
-    collide = ~free | ~within_limits(robot, q)
+    (inside a user's jit it is inlined). The collider pairs of
+    `pair_distances.pair_kernel`, reduced to arm pairs."""
+    _, _, owner, _ = pair_tables(robot, pairs)
+    res = pair_kernel(robot, q, pairs=pairs, iterations=iterations)
     return _reduce(
-        len(pairs), owner, res.distance, res.distance_lower_bound, collide, res.converged, q.dtype
+        len(pairs), owner, res.distance, res.lower_bound, res.collision, res.converged, q.dtype
     )
 
 

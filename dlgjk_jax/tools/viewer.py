@@ -1,15 +1,15 @@
 """`dlgjk view`: a robot's colliders along a path, in 3D in the browser (viser).
 
-`scene_state` is the pure computation of what the page shows, for a whole path at
-once: the posed collider vertices (float32 forward kinematics, as `exact_check` poses
-them), GJK on every collider pair of every checked arm pair (`gjk` vmapped, one jitted
-call over all states), each arm pair's nearest collider pair with its witness points,
-and `exact_check`'s verdict of each state. `serve` draws it with viser (an optional
-extra, imported only there): one mesh per collider (its convex hull), one colour per
-arm and red for the colliders of a colliding pair, for each arm pair a segment between
-the witness points labelled with its distance in mm, and a panel with a slider over
-the states, the verdict and the per-pair distances. Moving the slider only switches
-between the precomputed states.
+`scene_state` is the pure computation of what the page shows, for a whole path at once:
+the posed collider vertices (float32 forward kinematics, as `exact_check` poses them),
+every collider pair of every checked arm pair (`collider_pair_distances` vmapped, one
+jitted call over all states), each arm pair's nearest collider pair with its witness
+points, and `exact_check`'s verdict of each state. `serve` draws it with viser (an
+optional extra, imported only there): one mesh per collider (its convex hull), one
+colour per arm and red for the colliders of a colliding pair, for each arm pair a
+segment between the witness points labelled with its distance in mm, and a panel with a
+slider over the states, the verdict and the per-pair distances. Moving the slider only
+switches between the precomputed states.
 
 The one rule: the verdict shown is `exact_check`'s for that state, so "free" is never
 shown where `exact_check` says collision; a collider is red only in an arm pair that
@@ -31,10 +31,11 @@ import numpy as np
 
 from ..batching import padded_chunks
 from ..checking.colliders import pair_tables, posed_colliders, used_colliders
-from ..checking.exact import certified_free, exact_check
-from ..checking.limits import InvalidJointValueError, robot_home, validate_q, within_limits
+from ..checking.exact import exact_check
+from ..checking.limits import InvalidJointValueError, robot_home, validate_q
+from ..checking.pair_distances import pair_kernel
 from ..compilation_cache import persistent_kernel
-from ..geometry.gjk_distance import gjk
+from ..geometry.gjk_distance import DEFAULT_ITERATIONS
 from ..robots.kinematics import robot_centre
 from ..robots.types import Robot
 
@@ -98,26 +99,20 @@ class SceneState:
 
 @functools.partial(jax.jit, static_argnames=("robot",))
 def _scene_kernel(q, *, robot):
-    """Posed vertices and GJK on every checked collider pair of (T, n_joints) states.
+    """Posed vertices and every checked collider pair (`collider_pair_distances`) of
+    (T, n_joints) states.
 
     Returns:
       (vertices (T, n_col, n_max, 3), nearest (T, n_pairs) index into the K collider
       pairs, point_a and point_b (T, n_pairs, 3), distance (T, n_pairs), collide (T, K)).
     """
-    col_a, col_b, owner, groups = pair_tables(robot, robot.pairs)
-    used = np.asarray(used_colliders(robot, robot.pairs))
-    ga, gb = used[col_a], used[col_b]
+    _, _, _, groups = pair_tables(robot, robot.pairs)
     vertices = jax.vmap(lambda x: posed_colliders(robot, x)[0])(q)
-    t, k = q.shape[0], len(col_a)
-    n_max = vertices.shape[2]
-    res = jax.vmap(gjk)(  # (vmap compiles faster than gjk_batch; these batches are small)
-        vertices[:, ga].reshape(t * k, n_max, 3), vertices[:, gb].reshape(t * k, n_max, 3)
-    )
-    res = jax.tree.map(lambda x: x.reshape((t, k) + x.shape[1:]), res)
-    free = certified_free(res.converged, res.distance_lower_bound, q.dtype)  # exact_check's rule
-    collide = ~free | ~within_limits(robot, q)[:, None]
+    kernel = functools.partial(pair_kernel, robot, pairs=robot.pairs, iterations=DEFAULT_ITERATIONS)
+    res = jax.vmap(kernel)(q)
+    t = q.shape[0]
     # nearest: a colliding pair first (key 0), else the smallest distance; padding +inf
-    key = jnp.where(collide, 0.0, res.distance)
+    key = jnp.where(res.collision, 0.0, res.distance)
     key = jnp.concatenate([key, jnp.full((t, 1), jnp.inf, key.dtype)], 1)
     best = jnp.argmin(key[:, groups], -1)  # (T, n_pairs) position in each group
     nearest = jnp.asarray(groups)[jnp.arange(len(groups))[None], best]
@@ -126,10 +121,10 @@ def _scene_kernel(q, *, robot):
     return (
         vertices + back[None, None, None],
         nearest,
-        res.point_a[rows, nearest] + back[None, None],
-        res.point_b[rows, nearest] + back[None, None],
+        res.point_a[rows, nearest],
+        res.point_b[rows, nearest],
         res.distance[rows, nearest],
-        collide,
+        res.collision,
     )
 
 

@@ -1,0 +1,119 @@
+"""Every checked collider pair at one configuration: distances, bounds, witness points.
+
+The call that Pinocchio's `computeDistances` (over a GeometryModel's collision pairs)
+and coal's `DistanceResult` offer, for our colliders: `collider_pair_distances(robot,
+q)` runs GJK on every collider pair of the checked arm pairs (no broadphase) and
+returns, per pair, the distance estimate, the certified lower bound, the verdict by
+the package's one safety rule (`exact.certified_free`, and q within its limits) and
+the witness points in T0. `collider_pair_table` names the pairs. `check_state`
+reduces these to arm pairs; `dlgjk view` draws them.
+
+Traceable and differentiable through `distance` (GJK's recomputation from the
+inputs), for one configuration; `jax.vmap` batches it. For batches of verdicts,
+`exact_check` is faster (it skips pairs its bounds certify).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..geometry import grouped
+from ..geometry.gjk_distance import DEFAULT_ITERATIONS, gjk
+from ..robots.kinematics import robot_centre
+from ..robots.types import Robot, joint_dtype
+from .colliders import pair_tables, posed_colliders, used_colliders
+from .limits import within_limits
+
+
+def free_tolerance(dtype) -> float:
+    """Certified clearance (m) below which a pair counts as colliding: 1e-5 m in
+    float32, 1e-9 m in float64 (float rounding of metre-scale support points)."""
+    return 1e-5 if jnp.dtype(dtype) == jnp.float32 else 1e-9
+
+
+def certified_free(converged, lower_bound, dtype):
+    """The safety rule for collider pairs: (...) bool, free only where GJK converged and
+    its certified distance lower bound (m, same shape) exceeds `free_tolerance(dtype)`
+    (`geometry.grouped.certified_free`). Traceable; everything else (overlap, touching,
+    non-convergence, NaN) collides."""
+    return grouped.certified_free(converged, lower_bound, free_tolerance(dtype))
+
+
+class ColliderPairDistances(NamedTuple):
+    """Per checked collider pair (K of them, `collider_pair_table` order), at one
+    configuration (more leading axes under `jax.vmap`)."""
+
+    distance: jax.Array
+    """(K,) GJK's distance estimate, metres (0 when overlapping)."""
+    lower_bound: jax.Array
+    """(K,) certified lower bound on the distance, metres."""
+    converged: jax.Array
+    """(K,) bool, GJK converged."""
+    collision: jax.Array
+    """(K,) bool, the pair is not certified free, or q is outside its limits."""
+    point_a: jax.Array
+    """(K, 3) witness point on the first collider, metres in T0."""
+    point_b: jax.Array
+    """(K, 3) witness point on the second collider, metres in T0."""
+
+
+def collider_pair_table(robot: Robot, pairs=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(collider_a, collider_b, arm_pair): (K,) int indices into `robot.colliders`
+    and into the checked arm pairs (`robot.select_pairs(pairs)`), in the order of
+    `collider_pair_distances`' results."""
+    pairs = robot.select_pairs(pairs)
+    col_a, col_b, owner, _ = pair_tables(robot, pairs)
+    used = np.asarray(used_colliders(robot, pairs))
+    return used[col_a], used[col_b], np.asarray(owner)
+
+
+def collider_pair_distances(
+    robot: Robot, q, *, pairs=None, iterations: int = DEFAULT_ITERATIONS
+) -> ColliderPairDistances:
+    """GJK on every collider pair of the checked arm pairs at one configuration.
+
+    Args:
+      robot: the robot (static).
+      q: (n_joints,) joint values, SI units (integers are read as float32).
+      pairs: arm pairs to check (default `robot.pairs`).
+      iterations: GJK iteration bound (static).
+
+    Returns:
+      `ColliderPairDistances`, (K,) per collider pair (`collider_pair_table`).
+
+    Raises:
+      ValueError: q is not one configuration of shape (n_joints,), or not real.
+    """
+    q = jnp.asarray(q)
+    q = q.astype(joint_dtype(q.dtype))
+    if q.shape != (robot.n_joints,):
+        raise ValueError(
+            f"one configuration: q must have shape ({robot.n_joints},), got {q.shape}; "
+            f"use jax.vmap for batches"
+        )
+    return pair_kernel(robot, q, pairs=robot.select_pairs(pairs), iterations=iterations)
+
+
+@functools.partial(jax.jit, static_argnames=("robot", "pairs", "iterations"))
+def pair_kernel(robot: Robot, q, *, pairs, iterations) -> ColliderPairDistances:
+    """`collider_pair_distances` for a validated (n_joints,) q and canonical `pairs`,
+    jitted (called eagerly it compiles once per robot, pairs and dtype; inside a
+    user's jit it is inlined)."""
+    col_a, col_b, _, _ = pair_tables(robot, pairs)
+    points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
+    res = jax.vmap(functools.partial(gjk, iterations=iterations))(points[col_a], points[col_b])
+    collide = ~certified_free(res.converged, res.distance_lower_bound, q.dtype)
+    back = jnp.asarray(robot_centre(robot), q.dtype)  # posed relative to it: back to T0
+    return ColliderPairDistances(
+        distance=res.distance,
+        lower_bound=res.distance_lower_bound,
+        converged=res.converged,
+        collision=collide | ~within_limits(robot, q),
+        point_a=res.point_a + back[None],
+        point_b=res.point_b + back[None],
+    )
