@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from dlgjk_jax.checking import motions, paths
+from dlgjk_jax.checking.exact import exact_check
 from dlgjk_jax.checking.limits import robot_home
 from dlgjk_jax.judges import PinocchioReference, coal_pair_distances
 from dlgjk_jax.robots import examples
@@ -38,12 +39,12 @@ def along(q0, q1, n=JUDGE_STATES):
 
 
 class CountingCheck:
-    """Counts `exact_check` calls where motions and paths make them."""
+    """Counts exact checks where motions and paths make them (`exact_check_validated`)."""
 
     def __init__(self, monkeypatch):
-        self.exact_check, self.calls = motions.exact_check, 0
-        monkeypatch.setattr(motions, "exact_check", self)
-        monkeypatch.setattr(paths, "exact_check", self)
+        self.exact_check, self.calls = motions.exact_check_validated, 0
+        monkeypatch.setattr(motions, "exact_check_validated", self)
+        monkeypatch.setattr(paths, "exact_check_validated", self)
 
     def __call__(self, robot, q, **kwargs):
         self.calls += 1
@@ -254,14 +255,14 @@ def test_far_from_the_origin_the_clearances_are_bounds_by_coal(robot, far_robot,
     rng = np.random.default_rng(21)
     q = np.concatenate([near_contact_states(robot, rng, 40), random_motions(robot, rng, 40)[0]])
     coal = np.array([coal_pair_distances(far_robot, s) for s in q])
-    collision, lower = motions.end_clearances(far_robot, q, on_invalid="raise")
+    collision, lower = motions.end_clearances(far_robot, q)
     assert np.all(lower <= coal), float(np.max(lower - coal))
     near = coal.min(1) < 5e-3
     assert near.sum() >= 20 and (~collision[near & (coal.min(1) > 1e-4)]).sum() >= 5
-    res = motions.exact_check(far_robot, q.astype(np.float32))
+    res = exact_check(far_robot, q.astype(np.float32))
     free = ~res.pair_collision
     assert np.all(np.abs(res.pair_distance[free] - coal[free]) < 2e-4)
-    _, at_origin = motions.end_clearances(robot, q, on_invalid="raise")
+    _, at_origin = motions.end_clearances(robot, q)
     fine = np.isfinite(at_origin) & np.isfinite(lower)
     assert np.all(np.abs(lower[fine] - at_origin[fine]) < 5e-5)  # the same proofs
 

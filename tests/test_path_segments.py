@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from dlgjk_jax.checking import motions, paths
+from dlgjk_jax.checking.exact import exact_check
 from dlgjk_jax.judges import coal_pair_distances
 
 ON_SEGMENT_M = 1e-5  # a float32 midpoint lies this close (m or rad) to its float64 segment
@@ -26,14 +27,14 @@ ROUND_BOUND = 3  # exact_check calls on inner points
 
 
 class CountingCheck:
-    """Wraps `exact_check` where paths and motions call it: records the states and
-    verdicts of every call."""
+    """Wraps the exact check where paths and motions call it (`exact_check_validated`):
+    records the states and verdicts of every call."""
 
     def __init__(self, monkeypatch):
-        self.exact_check = paths.exact_check
+        self.exact_check = paths.exact_check_validated
         self.calls = []  # (states (n, n_joints), collision (n,))
-        monkeypatch.setattr(paths, "exact_check", self)
-        monkeypatch.setattr(motions, "exact_check", self)
+        monkeypatch.setattr(paths, "exact_check_validated", self)
+        monkeypatch.setattr(motions, "exact_check_validated", self)
 
     def __call__(self, robot, q, **kwargs):
         res = self.exact_check(robot, q, **kwargs)
@@ -57,7 +58,7 @@ def free_path(robot):
     """(20, n_joints) float64 random free states of four_arm, in sampling order."""
     rng = np.random.default_rng(FREE_PATH_SEED)
     q = rng.uniform(robot.lower, robot.upper, (64, robot.n_joints))
-    return q[~paths.exact_check(robot, q.astype(np.float32)).collision]
+    return q[~exact_check(robot, q.astype(np.float32)).collision]
 
 
 def test_a_segment_stops_at_its_first_colliding_midpoint(robot, monkeypatch):
@@ -107,3 +108,20 @@ def test_certified_segments_are_free_by_coal(robot, free_path):
         states = free_path[i] + t * (free_path[i + 1] - free_path[i])
         clearance = np.array([coal_pair_distances(robot, s).min() for s in states])
         assert (clearance > 0).all(), (i, t[clearance <= 0, 0])
+
+
+def test_with_a_checker_segment_mode_checks_each_state_once(robot, free_path, monkeypatch):
+    """Every state of the path is checked exactly once (by the exact check whose
+    clearances the segments need), not by the checker's first level and then again."""
+    from dlgjk_jax import DLGJK
+
+    checker = DLGJK.pretrained(robot)
+    monkeypatch.setattr(checker, "check_validated", lambda *a, **k: pytest.fail("checked twice"))
+    counter = CountingCheck(monkeypatch)
+    res = paths.check_path(robot, free_path, checker=checker, segments=True)
+    at_states = counter.calls[0][0]
+    np.testing.assert_array_equal(at_states, free_path.astype(np.float32))
+    assert not any(
+        len(q) == len(free_path) and np.array_equal(q, at_states) for q, _ in counter.calls[1:]
+    )
+    assert res.segment_certified is not None and res.certified

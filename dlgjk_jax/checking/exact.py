@@ -360,9 +360,42 @@ def exact_check(
       ValueError: bad shape, or invalid values with `on_invalid="raise"`.
     """
     arr = validate_q(robot, q, on_invalid=on_invalid)
-    pairs = robot.select_pairs(pairs)
-    batch = arr.shape[:-1]
-    flat = arr.reshape(-1, robot.n_joints)
+    res = exact_check_validated(
+        robot,
+        arr.reshape(-1, robot.n_joints),
+        pairs=robot.select_pairs(pairs),
+        iterations=iterations,
+        chunk_size=chunk_size,
+        block=block,
+        progress=progress,
+    )
+    return jax.tree.map(lambda x: x.reshape(arr.shape[:-1] + x.shape[1:]), res)
+
+
+def exact_check_validated(
+    robot: Robot,
+    flat: np.ndarray,
+    *,
+    pairs: tuple[tuple[str, str], ...],
+    iterations: int = DEFAULT_ITERATIONS,
+    chunk_size: int = DEFAULT_CHUNK,
+    block: int | None = None,
+    progress: bool | str = False,
+) -> CheckResult:
+    """`exact_check` of states already through `validate_q`: the package's callers
+    that validated their input once (`check_paths`, `DLGJK.check`, `check_motions`)
+    check here, without validating again. An invalid state that reaches it (NaN,
+    outside the limits) is still a collision: the kernel applies `within_limits`.
+
+    Args:
+      robot: the robot.
+      flat: (N, n_joints) float32 or float64 validated joint values, SI units.
+      pairs: canonical arm pairs (`robot.select_pairs`).
+      iterations, chunk_size, block, progress: as `exact_check`'s.
+
+    Returns:
+      `CheckResult` with leading shape (N,), as NumPy arrays.
+    """
     n = flat.shape[0]
     n_dev = jax.local_device_count()  # under jax.distributed each process checks its own batch
     sharding = _sharding(n_dev)
@@ -396,8 +429,7 @@ def exact_check(
                 ),
             )
         )
-    res = jax.tree.map(lambda *xs: np.concatenate(xs)[:n], *outs)
-    return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), res)
+    return jax.tree.map(lambda *xs: np.concatenate(xs)[:n], *outs)
 
 
 def bucket_sizes(chunk_size: int = DEFAULT_CHUNK) -> list[int]:

@@ -43,7 +43,7 @@ from tqdm.auto import tqdm
 from ..batching import latency_chunk, padded_size
 from ..robots.kinematics import motion_bounds
 from ..robots.types import Robot
-from .exact import DEFAULT_CHUNK, exact_check
+from .exact import DEFAULT_CHUNK, exact_check_validated
 from .limits import validate_q, wrap_continuous
 
 DISTANCE_ABSOLUTE_ERROR = 1e-4
@@ -161,7 +161,7 @@ def certify_motions(
         frac = np.arange(1, k + 1) / (k + 1)  # (k,)
         inner = a[:, None] + frac[:, None] * (b - a)[:, None]  # (P, k, n_joints)
         flat = wrap_continuous(robot, inner.reshape(-1, a.shape[1])).astype(np.float32)
-        r = exact_check(robot, flat, on_invalid="collision", chunk_size=chunk)
+        r = exact_check_validated(robot, flat, pairs=robot.pairs, chunk_size=chunk)
         dm = certified_clearance(r.pair_lower_bound, r.pair_collision).reshape(len(s), k, -1)
         # An inner point that collides shows its motion is not free: what is left of
         # the motion is reported, and none of it is split further.
@@ -192,24 +192,24 @@ def certify_motions(
     return certified, _merged(uncertified), colliding
 
 
-def end_clearances(robot: Robot, states: np.ndarray, *, on_invalid: str, progress=False):
-    """Exact verdicts and clearances of validated states.
+def end_clearances(robot: Robot, states: np.ndarray, *, progress=False):
+    """Exact verdicts and clearances of validated states (checked without validating
+    again: an invalid state is a collision).
 
     Args:
       robot: the robot.
       states: (S, n_joints) float64 states from `validate_q` (continuous joints
         wrapped), SI units.
-      on_invalid: as for `exact_check`.
       progress: as for `exact_check`.
 
     Returns:
       (collision (S,) bool, clearance (S, n_pairs) float64 metres, -inf where the pair
       collides).
     """
-    res = exact_check(
+    res = exact_check_validated(
         robot,
         states.astype(np.float32),
-        on_invalid=on_invalid,
+        pairs=robot.pairs,
         progress=progress,
         chunk_size=latency_chunk(len(states), DEFAULT_CHUNK),
     )
@@ -252,9 +252,7 @@ def check_motions(
         )
     check_resolution(resolution)
     n = len(a)
-    collision, lower = end_clearances(
-        robot, np.concatenate([a, b]), on_invalid=on_invalid, progress=progress
-    )
+    collision, lower = end_clearances(robot, np.concatenate([a, b]), progress=progress)
     raw0, raw1 = (np.asarray(x, np.float64) for x in (q0, q1))
     bar = tqdm(desc="motions", unit="piece", disable=not progress, leave=False)
     certified, uncertified, colliding = certify_motions(

@@ -7,7 +7,8 @@ the GJK calls per pair.
 Segment mode (beyond the paper): a planned path moves continuously, here linearly in
 joint space, between its states, and each segment is a motion certified by
 `motions.certify_motions` (the motion bound and bisection). The segments of every
-path of a batch are certified together: one `exact_check` of all states, then one per
+path of a batch are certified together: one exact check of all states (a `DLGJK`
+given is not used: every state needs its exact clearance), then one per
 bisection round over all open pieces of all paths, padded to the fixed sizes of
 `batching.padded_chunks` and streamed in chunks no larger than the batch's own: each
 size compiles once, and no round compiles one larger than the states did.
@@ -22,7 +23,7 @@ from tqdm.auto import tqdm
 
 from ..batching import padded_size
 from ..robots.types import Robot
-from .exact import DEFAULT_CHUNK, exact_check
+from .exact import DEFAULT_CHUNK, exact_check_validated
 from .limits import robot_home, validate_q
 from .motions import DEFAULT_RESOLUTION, certified_clearance, certify_motions, check_resolution
 
@@ -151,14 +152,15 @@ def check_paths(
     """Check a batch of planned paths in one call (a planner's candidate set, the
     rollouts of sampling-based MPC).
 
-    All B * T states go to one `exact_check` (or `checker.check`), and in segment mode
-    all B * (T - 1) segments are certified together (`motions.certify_motions`): no
-    Python loop over paths.
+    All B * T states are validated once and go to one exact check (or, without
+    segments, to `checker`'s), and in segment mode all B * (T - 1) segments are
+    certified together (`motions.certify_motions`): no Python loop over paths.
 
     Args:
       robot: the robot.
       paths: (B, T, n_joints) joint values, SI units (m, rad), T >= 1.
-      checker: a `DLGJK` for the state verdicts (default: `exact_check`).
+      checker: a `DLGJK` for the state verdicts (default: `exact_check`); not used
+        in segment mode, where every state needs its exact clearance anyway.
       segments: certify the motion between consecutive states (default True).
       resolution: smallest segment piece (largest joint change, m or rad) to split.
       on_invalid: `"raise"` or `"collision"` (see `checking.limits.validate_q`).
@@ -179,12 +181,12 @@ def check_paths(
     check_resolution(resolution)
     n_paths, n_states = states.shape[:2]
     flat = states.reshape(-1, robot.n_joints).astype(np.float32)
-    if checker is not None:
-        res = checker.check(flat, on_invalid=on_invalid, progress=progress)
+    if checker is not None and not segments:
+        res = checker.check_validated(flat, progress=progress)
         calls = np.asarray(res.gjk_calls)
         trusted = bool(res.certified)
-    else:
-        res = exact_check(robot, flat, on_invalid=on_invalid, progress=progress)
+    else:  # segments need every state's exact clearance: the checker would save nothing
+        res = exact_check_validated(robot, flat, pairs=robot.pairs, progress=progress)
         calls = np.full(len(robot.pairs), len(flat))
         trusted = True
     collision = np.asarray(res.collision).reshape(n_paths, n_states)
@@ -192,8 +194,6 @@ def check_paths(
     if not segments:
         return PathsResult(collision, first, calls, None, [], ~collision.any(1), trusted)
 
-    if checker is not None:
-        res = exact_check(robot, flat, on_invalid=on_invalid, progress=progress)
     lower = certified_clearance(res.pair_lower_bound, res.pair_collision)
     lower = lower.reshape(n_paths, n_states, -1)
     # The motion between states is the straight line between the values as given

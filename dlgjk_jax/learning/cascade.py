@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..batching import padded_chunks
-from ..checking.exact import exact_check
+from ..checking.exact import exact_check_validated
 from ..checking.limits import robot_home, validate_q, within_limits
 from ..robots.types import Robot
 from .dlnet import logit_free
@@ -167,8 +167,18 @@ class DLGJK:
           `exact_check`'s.
         """
         arr = validate_q(self.robot, q, on_invalid=on_invalid).astype(np.float32)
+        res = self.check_validated(arr.reshape(-1, self.robot.n_joints), progress=progress)
         batch = arr.shape[:-1]
-        flat = arr.reshape(-1, self.robot.n_joints)
+        per_state = ("collision", "distance", "pair_collision", "pair_distance", "converged")
+        return res._replace(
+            **{f: getattr(res, f).reshape(batch + getattr(res, f).shape[1:]) for f in per_state},
+            at_risk=res.at_risk.reshape(batch + res.at_risk.shape[1:]),
+        )
+
+    def check_validated(self, flat: np.ndarray, *, progress: bool = False) -> CascadeResult:
+        """`check` of (N, n_joints) float32 states already through `validate_q` (the
+        package's callers that validated once: `check_paths`); an invalid state is
+        still at risk and a collision."""
         n, n_pairs = len(flat), len(self.pairs)
         risk = self._risk(flat)
         pair_collision = np.zeros((n, n_pairs), bool)
@@ -178,17 +188,16 @@ class DLGJK:
             idx = np.flatnonzero(risk[:, p])
             if len(idx) == 0:
                 continue
-            res = exact_check(
+            res = exact_check_validated(
                 self.robot,
                 flat[idx],
-                pairs=[pair],
-                on_invalid="collision",
+                pairs=(pair,),
                 progress=progress and f"GJK {'-'.join(pair)}",
             )
             pair_collision[idx, p] = res.collision
             pair_distance[idx, p] = res.distance
             converged[idx] &= res.converged
-        out = CascadeResult(
+        return CascadeResult(
             collision=pair_collision.any(-1),
             distance=pair_distance.min(-1),
             pair_collision=pair_collision,
@@ -197,17 +206,4 @@ class DLGJK:
             gjk_calls=risk.sum(0),
             at_risk=risk,
             certified=self.certified,
-        )
-        return out._replace(
-            **{
-                f: getattr(out, f).reshape(batch + getattr(out, f).shape[1:])
-                for f in (
-                    "collision",
-                    "distance",
-                    "pair_collision",
-                    "pair_distance",
-                    "converged",
-                    "at_risk",
-                )
-            }
         )
