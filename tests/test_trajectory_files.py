@@ -110,18 +110,25 @@ def test_four_arm_verdict_and_first_collision_time_agree_with_coal(robot, tmp_pa
     assert np.all(np.abs(distance) > CLEAR_M)  # clear of contact: verdicts cannot differ
     first = int(np.argmax(distance < 0))
     assert distance[first] < 0 and first == 2  # the file passes from free into collision
-    runs = [("t.yaml", FOUR_ARM_YAML, "dlgjk"), ("t.json", FOUR_ARM_JSON, "exact")]
-    for name, text, checker in runs:  # the shipped DLGJK models, and exact GJK
+    # the shipped DLGJK models on the states; exact GJK with segments (which need every
+    # state's exact clearance: --segments alone checks with exact GJK too)
+    runs = [
+        ("t.yaml", FOUR_ARM_YAML, [], "dlgjk"),
+        ("t.json", FOUR_ARM_JSON, ["--segments", "--exact"], "exact"),
+        ("t.json", FOUR_ARM_JSON, ["--segments"], "exact"),
+    ]
+    for name, text, flags, checker in runs:
         path = _write(tmp_path, name, text)
-        exact = ["--exact"] if checker == "exact" else []
         rc, out, err = run_cli(
-            ["check", str(path), "--json", "--no-progress", "--segments", *exact, *FOUR_ARM_FIXED]
+            ["check", str(path), "--json", "--no-progress", *flags, *FOUR_ARM_FIXED]
         )
         res = json.loads(out)
         assert rc == 3 and res["checker"] == checker, err
         assert res["collision"] == (distance < 0).astype(int).tolist()
         assert res["first_collision"] == first and res["first_collision_time"] == 2.25
         assert res["ignored_joints"] == ["gripper_joint"] and res["fixed"] == {"RS.wrist": 0.1}
+        if "--segments" not in flags:
+            continue
         # the segment into the colliding state is not certified: from <= 2.25 s, in [0, 2.25]
         t0, t1 = res["first_uncertified_time_interval"]
         assert 0.0 <= t0 <= t1 <= 2.25 and t0 == res["first_uncertified_time"]

@@ -31,7 +31,8 @@ def cmd_check(args) -> int:
     from ..learning.model_file import model_path
 
     shipped = robot.has_motor_grid and all(model_path(robot, p).is_file() for p in robot.pairs)
-    checker = DLGJK.pretrained(robot) if shipped and not args.exact else None
+    # segments need every state's exact clearance: DLGJK's first level would save nothing
+    checker = DLGJK.pretrained(robot) if shipped and not (args.exact or args.segments) else None
     if not shipped and not args.exact and not args.json:
         print(
             f"(robot {robot.name!r} has no shipped certified DLNet models: "
