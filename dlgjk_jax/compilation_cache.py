@@ -37,6 +37,7 @@ import pathlib
 import stat
 import tempfile
 import warnings
+from collections.abc import Callable
 
 import jax
 import jaxlib
@@ -206,7 +207,7 @@ def _stop_xla_cache(folder: pathlib.Path) -> None:
 
 _MAGIC = b"dlgjk_jax exported kernel 2\n"
 _SOURCE_DIGEST: str | None = None
-_MEMO: dict[str, object] = {}
+_MEMO: dict[str, Callable] = {}
 
 
 def _source_digest() -> str:

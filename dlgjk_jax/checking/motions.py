@@ -110,7 +110,7 @@ def certify_motions(
     resolution: float,
     size: int,
     bar=None,
-) -> tuple[np.ndarray, list]:
+) -> tuple[np.ndarray, list, np.ndarray]:
     """Subdivision of every motion at once, one `exact_check` per round.
 
     Args:

@@ -182,9 +182,9 @@ class StateCheck:
           ValueError: no first level was given, or q is malformed.
           RuntimeError: the native entry refused the first level's tables.
         """
-        q = self._first_level_input(q)
+        first_level = self._first_level_input(q)
         risk = np.zeros(self.n_pairs, np.bool_)
-        if self._first_function(q.ctypes.data, self.n_joints, *self._first, risk.ctypes.data) < 0:
+        if self._first_function(q.ctypes.data, self.n_joints, *first_level, risk.ctypes.data) < 0:
             raise RuntimeError("the native first level refused its tables")
         return risk
 
@@ -203,12 +203,12 @@ class StateCheck:
           ValueError: no first level was given, or q is malformed.
           RuntimeError: the native entry refused its tables.
         """
-        self._first_level_input(q, np.float64)
+        first_level = self._first_level_input(q, np.float64)
         lower, upper = self._limits(dtype)
         first, second, third = self._statics
         out = self._guard_function(
             q.ctypes.data, self.n_joints, lower.ctypes.data, upper.ctypes.data,
-            *self._limits32, *self._first, *first, *second, *third, *self._constants,
+            *self._limits32, *first_level, *first, *second, *third, *self._constants,
         )  # fmt: skip
         if out < 0:
             raise RuntimeError("the native guard step refused its tables")
@@ -224,11 +224,12 @@ class StateCheck:
             self._limit_cache[np.dtype(dtype)] = limits
         return limits
 
-    def _first_level_input(self, q: np.ndarray, dtype=np.float32) -> np.ndarray:
+    def _first_level_input(self, q: np.ndarray, dtype=np.float32) -> tuple:
+        """The first level's C arguments, after checking q's buffer (ValueError)."""
         if self._first is None:
             raise ValueError("this StateCheck was built without first_level tables")
         _check_buffer("q", q, (self.n_joints,), dtype)
-        return q
+        return self._first
 
     def collides(self, q: np.ndarray, check: np.ndarray) -> bool:
         """Whether some checked arm pair collides (or cannot be certified free).

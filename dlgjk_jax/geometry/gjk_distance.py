@@ -159,9 +159,9 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
         # projection step makes the search direction perpendicular to the edge again.
         s = _safe_div(_dot(pt, e[j]), ee[j], ok)
         dirs.append(tuple(pt[c] - s * e[j][c] for c in range(3)))
-        lam = [1 - t, zero, zero, zero]
-        lam[j] = t
-        lams.append(lam)
+        weights = [1 - t, zero, zero, zero]
+        weights[j] = t
+        lams.append(weights)
         d2s.append(_dot(pt, pt))
         oks.append(ok)
         dims.append(1)
@@ -178,9 +178,9 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
         # angle at vertex 0), not lam @ vertices (error eps |p0|, which near contact
         # tilts it by eps |p0| / d and, times the face's size, opens the duality gap).
         dirs.append(tuple(h * n[c] for c in range(3)))
-        lam = [1 - lj - lk, zero, zero, zero]
-        lam[j], lam[k] = lj, lk
-        lams.append(lam)
+        weights = [1 - lj - lk, zero, zero, zero]
+        weights[j], weights[k] = lj, lk
+        lams.append(weights)
         d2s.append(h * _dot(p[0], n))
         oks.append(ok)
         dims.append(2)

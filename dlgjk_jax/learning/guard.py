@@ -230,14 +230,14 @@ def guard_exact(
     if (backend or kernel_backend()) == "native":
         used = used_colliders(robot, pairs)
         tables = collider_tables(robot)
-        static = [
+        points, center, radius, segment, capsule_radius = (
             jnp.asarray(tables[name][list(used)], q.dtype)
             for name in ("points", "center", "radius", "segment", "capsule_radius")
-        ]
+        )
         rot, trans = collider_poses(robot, q, used, backend="native")
         res = grouped_check(
-            *static, rot, trans, col_a, col_b, owner, risk, check_only=True,
-            free_tolerance=free_tolerance(q.dtype), backend="native",
+            points, center, radius, segment, capsule_radius, rot, trans, col_a, col_b, owner,
+            risk, check_only=True, free_tolerance=free_tolerance(q.dtype), backend="native",
         )  # fmt: skip
         return jnp.any(res.collide) | ~within_limits(robot, q)
     points, sphere_lower, _ = sphere_bounds(robot, pairs, q)

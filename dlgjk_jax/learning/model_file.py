@@ -77,7 +77,7 @@ REQUIRED_METADATA = {
     "threshold": dict,
 }
 """Metadata fields every model file holds, with their JSON types."""
-REQUIRED_BY_MODE = {
+REQUIRED_BY_MODE: dict[str, dict[str, type]] = {
     "certified": {"grid": dict, "margin_m": float},
     "paper": {"grid": dict},
     "sampled": {"joint_index": list, "statistical_bound": dict},

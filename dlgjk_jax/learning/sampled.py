@@ -272,7 +272,7 @@ def check_statistical(robot: Robot, models, q, *, on_invalid: str = "raise"):
       `StatisticalResult` (collision, at_risk).
     """
     q = validate_q(robot, q, on_invalid=on_invalid).reshape(-1, robot.n_joints)
-    valid = ~invalid_values(robot, q).any(-1)  # continuous joints are wrapped by now
+    valid = np.asarray(~invalid_values(robot, q).any(-1))  # continuous joints wrapped by now
     collision = ~valid
     at_risk = np.zeros((len(q), len(models)), bool)
     for m, model in enumerate(models):

@@ -13,7 +13,7 @@ Units: the file states its own (`[units] length = "mm" | "m"`, `angle = "deg" |
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -42,7 +42,7 @@ class _Reader:
     def __init__(self, source: str):
         self.source = source
 
-    def fail(self, where: str, msg: str) -> None:
+    def fail(self, where: str, msg: str) -> NoReturn:
         raise RobotFileError(f"{self.source}: {where}: {msg}")
 
     def known(self, table: dict, kind: str, where: str) -> None:

@@ -21,7 +21,7 @@ import itertools
 import pathlib
 import warnings
 from collections.abc import Mapping, Sequence
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -231,7 +231,7 @@ def robot_from_urdf(
     arm_names = tuple(arms)
     if pairs is None:
         pairs = list(itertools.combinations(arm_names, 2))
-    pairs = [tuple(p) for p in pairs]
+    pairs = [cast(tuple[str, str], tuple(p)) for p in pairs]  # checked by pair_problem
     if not pairs and not self_collision:
         raise RobotFileError(
             f"{path}: arms: {list(arm_names)} make no pair to check: name two arms or more "

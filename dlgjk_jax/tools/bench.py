@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import pathlib
 import time
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -173,14 +174,14 @@ def _native_rates(robot: Robot, poses, reference) -> dict:
         col = np.array([p[side[0]] for p in poses], np.int32)
         frame = np.array([p[side[1]] for p in poses])
         ends += [col, frame[:, :3, :3].astype(np.float32), frame[:, :3, 3].astype(np.float32)]
-    ends = [jnp.asarray(x) for x in ends]
+    operands = [jnp.asarray(x) for x in ends]
     tol = exact.free_tolerance(jnp.float32)
     out = {}
     for key, options in (("native", {}), ("native_check", {"free_tolerance": tol})):
         kernel = jax.jit(lambda *a, o=options: posed_gjk(table, *a, backend="native", **o))
-        res = kernel(*ends)
+        res = kernel(*operands)
         jax.block_until_ready(res)
-        out[f"{key}_queries_per_s"] = len(poses) / _best_of(lambda k=kernel: k(*ends), 3)
+        out[f"{key}_queries_per_s"] = len(poses) / _best_of(lambda k=kernel: k(*operands), 3)
         free = np.asarray(exact.certified_free(res.converged, res.lower_bound, jnp.float32))
         want = np.asarray(
             exact.certified_free(reference.converged, reference.distance_lower_bound, jnp.float32)
@@ -436,8 +437,8 @@ def bench_dlnet(robot: Robot) -> dict:
     from ..learning.model_file import load_model, model_path
 
     backend = "native" if native_available() else "jax"
-    out = {"robot": robot.name, "device": str(jax.devices()[0]), "backend": backend}
-    out["pairs"] = {}
+    out: dict[str, Any] = {"robot": robot.name, "device": str(jax.devices()[0])}
+    out["backend"], out["pairs"] = backend, {}
     for pair in robot.pairs:
         model = load_model(model_path(robot, pair), robot, pair)
         grid = dl_train_grid(robot, pair)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import time
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -72,7 +73,7 @@ def bench_paper(
     rng = np.random.default_rng(seed)
     pairs = list(robot.select_pairs(pairs))
     shapes = _coal_shapes(robot)
-    out = {
+    out: dict[str, Any] = {
         "robot": robot.name,
         "device": str(jax.devices()[0]),
         "n_devices": jax.device_count(),

@@ -28,6 +28,7 @@ import platform
 import subprocess
 import sys
 import tempfile
+from typing import Any
 
 import numpy as np
 
@@ -60,6 +61,7 @@ def _worker(spec: dict, checker: str, seed: int, problems, planner: str, time_li
         enable_compilation_cache()
     robot = load_robot(spec["robot"], **spec["options"])
     seed_ompl(seed)
+    shared: dict[str, Any]
     if checker == "dlgjk":
         shared = {"states": StateChecker(robot)}
         _warm_up(robot, shared["states"])
@@ -87,6 +89,7 @@ def _judge_ours(robot, reference, path) -> dict:
         _first_collision(reference, motion_samples(path[i], path[i + 1], PATH_STEP)) is not None
         for i in range(len(path) - 1)
     )
+    assert cp.segment_certified is not None  # segment mode
     return {"uncertified": int((~cp.segment_certified).sum()), "reference_colliding": hits}
 
 
@@ -100,6 +103,7 @@ def _judge_reference(robot, reference, path) -> dict:
         if _first_collision(reference, motion_samples(path[i], path[i + 1], JUDGE_STEP, t0, t1))
         is not None
     }
+    assert cp.segment_certified is not None  # segment mode
     return {
         "segments": len(path) - 1,
         "states_ours_colliding": int(cp.collision.sum()),
@@ -196,7 +200,7 @@ def bench_plan(
             for r in runs["discrete-reference"]
             if r["solved"]
         ]
-        row = {
+        row: dict[str, Any] = {
             "robot": robot.name,
             "joints": robot.n_joints if joints is None else len(joints),
             "reference": reference.name,

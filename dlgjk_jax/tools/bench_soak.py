@@ -348,7 +348,7 @@ def soak_guard(
     risky = np.array([guard.at_risk(x).any() for x in q]) if n else np.zeros(0, bool)
     idx = np.arange(0, n, verdict_every)
     judge = exact_check(robot, q[idx]) if n else None
-    truth = judge.collision if n else np.zeros(0, bool)
+    truth = judge.collision if judge is not None else np.zeros(0, bool)
     windows = []
     edges = np.linspace(0, n, WINDOWS + 1).astype(int)
     for a, b in zip(edges[:-1], edges[1:], strict=True):
@@ -421,7 +421,9 @@ def soak_guard(
         "verdict_every": verdict_every,
         "verdicts_checked": int(len(idx)),
         "verdicts_colliding": int(truth.sum()),
-        "verdicts_near_contact": int(np.sum(free_sample & (judge.distance < 0.005))) if n else 0,
+        "verdicts_near_contact": (
+            int(np.sum(free_sample & (judge.distance < 0.005))) if judge is not None else 0
+        ),
         "verdict_mismatches": int(np.sum(verdict[idx] == truth)),  # allowed == collides
         "false_free": int(np.sum(verdict[idx] & truth)),
         "false_alarms": int(np.sum(~verdict[idx] & ~truth)),

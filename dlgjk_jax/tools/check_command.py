@@ -67,6 +67,7 @@ def cmd_check(args) -> int:
         "checker": "dlgjk" if checker is not None else "exact",
     }
     if args.segments:
+        assert res.segment_certified is not None  # segment mode
         out["uncertified_segments"] = res.uncertified
         out["segments_certified"] = int(res.segment_certified.sum())
         span = None
