@@ -99,3 +99,32 @@ def test_no_test_module_imports_another():
                         path.name,
                         alias.name,
                     )
+
+
+PUBLIC_MODULES = {
+    "dlgjk_jax",
+    "dlgjk_jax.judges",
+    "dlgjk_jax.learning",
+    "dlgjk_jax.planning",
+    "dlgjk_jax.tools",
+}
+"""The modules whose names are public (each curates them in its `__init__` or
+docstring): the notebooks import from these only."""
+
+
+@pytest.mark.parametrize(
+    "notebook", sorted((PACKAGE.parent / "notebooks").glob("*.ipynb")), ids=lambda p: p.stem
+)
+def test_notebooks_import_public_names_only(notebook):
+    import json
+
+    cells = json.loads(notebook.read_text())["cells"]
+    code = "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "code")
+    used = set()
+    for node in ast.walk(ast.parse(code)):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            used.add(node.module)
+        elif isinstance(node, ast.Import):
+            used.update(alias.name for alias in node.names)
+    ours = {m for m in used if m.split(".")[0] == "dlgjk_jax"}
+    assert ours <= PUBLIC_MODULES, sorted(ours - PUBLIC_MODULES)
