@@ -101,15 +101,17 @@ def test_no_test_module_imports_another():
                     )
 
 
-PUBLIC_MODULES = {
-    "dlgjk_jax",
-    "dlgjk_jax.judges",
-    "dlgjk_jax.learning",
-    "dlgjk_jax.planning",
-    "dlgjk_jax.tools",
-}
-"""The modules whose names are public (each curates them in its `__init__` or
-docstring): the notebooks import from these only."""
+def public_modules() -> set[str]:
+    """The modules whose names are public, as the API reference lists them
+    (`tools/api_docs.py`, the one place): the notebooks import from these only."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "api_docs", PACKAGE.parent / "tools" / "api_docs.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return set(module.PUBLIC)
 
 
 @pytest.mark.parametrize(
@@ -127,4 +129,4 @@ def test_notebooks_import_public_names_only(notebook):
         elif isinstance(node, ast.Import):
             used.update(alias.name for alias in node.names)
     ours = {m for m in used if m.split(".")[0] == "dlgjk_jax"}
-    assert ours <= PUBLIC_MODULES, sorted(ours - PUBLIC_MODULES)
+    assert ours <= public_modules(), sorted(ours - public_modules())

@@ -15,3 +15,15 @@ from .threshold import certified_margin as certified_margin
 from .threshold import k_is_safe as k_is_safe
 from .threshold import rounding_slack as rounding_slack
 from .threshold import select_threshold as select_threshold
+
+__all__ = [
+    "evaluate",
+    "logit_free",
+    "model_path",
+    "pair_logits",
+    "certified_margin",
+    "k_is_safe",
+    "rounding_slack",
+    "select_threshold",
+]
+"""The public names (explicit re-exports above), for `import *` and the API reference."""

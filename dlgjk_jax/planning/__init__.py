@@ -20,3 +20,20 @@ from .ompl_problem import planner_names as planner_names
 from .ompl_problem import seed_ompl as seed_ompl
 from .problems import BLOCKED_FRACTION as BLOCKED_FRACTION
 from .problems import swap_problems as swap_problems
+
+__all__ = [
+    "MotionChecker",
+    "StateChecker",
+    "DLGJKMotionValidator",
+    "DLGJKValidityChecker",
+    "PlanResult",
+    "Problem",
+    "ReferenceValidityChecker",
+    "make_problem",
+    "plan",
+    "planner_names",
+    "seed_ompl",
+    "BLOCKED_FRACTION",
+    "swap_problems",
+]
+"""The public names (explicit re-exports above), for `import *` and the API reference."""
