@@ -587,8 +587,8 @@ def _commands():
     for name, parser in sub.choices.items():
         if name == "bench":
             kinds = next(a for a in parser._actions if a.dest == "what").choices
-            for kind in kinds:
-                out[f"bench {kind}"] = parser
+            for kind, bench in kinds.items():
+                out[f"bench {kind}"] = bench
         else:
             out[name] = parser
     return out

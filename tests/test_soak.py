@@ -107,9 +107,20 @@ def test_cli_soak_json_and_exit_code(tmp_path):
     [
         (["guard", "--soak", "0.001"], "shorter than one 20 ms period"),
         (["guard", "--soak", "1", "--rt-priority", "100"], "priorities are 1 to 99"),
-        (["gjk", "--soak", "1"], "--soak is for bench guard, not bench gjk"),
     ],
 )
 def test_cli_soak_bad_options_are_one_line_errors(args, message):
     rc, out, err = run_cli(["bench", *args])
     assert rc == 2 and out == "" and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_soak_flags_belong_to_bench_guard_alone(capsys):
+    """Each benchmark parses its own flags: --soak given to bench gjk is refused by
+    argparse, in one line, before any work."""
+    from dlgjk_jax.tools import cli
+
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["bench", "gjk", "--soak", "1"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and "unrecognized arguments: --soak 1" in err
+    assert len(err.strip().splitlines()) == 1

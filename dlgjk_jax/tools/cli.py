@@ -5,7 +5,9 @@ Every command takes the same robot options (`robot_options.py`: `--robot`, `--ar
 `--no-progress`, `--debug`, `--no-compilation-cache`), from two parent parsers; every
 command uses the persistent compilation cache (`compilation_cache.py`) unless told not
 to. The commands themselves are in `commands.py`, `model_commands.py` (train, verify),
-`check_command.py` and `viewer.py` (view). Bad input ends in one line on stderr and exit
+`check_command.py`, `bench_command.py` (`dlgjk bench BENCH`, one sub-command per
+benchmark with its own flags) and `viewer.py` (view); the flags' types in
+`arg_types.py`. Bad input ends in one line on stderr and exit
 code 2 (`--debug` or `DLGJK_TRACEBACK=1` shows the traceback); warnings are one line each.
 Any other exception is a bug of the package: one line, exit code 70 (`EX_SOFTWARE`).
 """
@@ -14,13 +16,13 @@ from __future__ import annotations
 
 import argparse
 import functools
-import math
 import os
 import sys
 import warnings
 
 from ..compilation_cache import enable_compilation_cache
-from . import check_command, commands, model_commands, viewer
+from . import bench_command, check_command, commands, model_commands, viewer
+from .arg_types import integer_at_least, non_negative, positive, positive_number, rate, seconds
 from .robot_options import robot_parser
 
 
@@ -31,64 +33,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _integer(text: str, minimum: int) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < minimum:
-        raise argparse.ArgumentTypeError(f"{value} must be >= {minimum}")
-    return value
-
-
-def positive(text: str) -> int:
-    """An argparse type: an integer > 0 (a count of states, queries, epochs...)."""
-    return _integer(text, 1)
-
-
-def non_negative(text: str) -> int:
-    """An argparse type: an integer >= 0 (0: skip that check)."""
-    return _integer(text, 0)
-
-
 def port(text: str) -> int:
     """An argparse type: a TCP port, 1 to 65535, or 0 for a free one the system picks."""
-    value = _integer(text, 0)
+    value = integer_at_least(text, 0)
     if value > viewer.MAX_PORT:
         raise argparse.ArgumentTypeError(
             f"{value} is not a port (0 to {viewer.MAX_PORT}; 0: a free one)"
         )
-    return value
-
-
-def _float(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-
-
-def positive_number(text: str) -> float:
-    """An argparse type: a finite number > 0 (a learning rate, a loss weight)."""
-    value = _float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{value} is not a finite number > 0")
-    return value
-
-
-def seconds(text: str) -> float:
-    """An argparse type: a duration in seconds, a finite number >= 0."""
-    value = _float(text)
-    if not 0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"{value} is not a duration >= 0 s")
-    return value
-
-
-def rate(text: str) -> float:
-    """An argparse type: a probability in (0, 1]."""
-    value = _float(text)
-    if not 0 < value <= 1:
-        raise argparse.ArgumentTypeError(f"{value} is not in (0, 1]")
     return value
 
 
@@ -104,75 +55,6 @@ def _output_options() -> argparse.ArgumentParser:
         "or set DLGJK_COMPILATION_CACHE=0)",
     )
     return parent
-
-
-def _add_bench(sub, parents) -> None:
-    bench = sub.add_parser("bench", parents=parents, help="benchmarks that print their figures")
-    bench.add_argument(
-        "what",
-        choices=["paper", "gjk", "dlnet", "guard", "urdf", "motions", "plan"],
-        help="paper: Tables 3-8 and Fig. 18 with baselines; gjk: GJK vs coal; "
-        "dlnet: inference over the grid; guard: single-command latency; urdf: a "
-        "URDF robot (default --robot example:baxter) against Pinocchio + coal; motions: "
-        "certified motion checks against discrete checking at OMPL's resolution; plan: "
-        "OMPL planning (four_arm and example:baxter, or --robot) with our checkers "
-        "against a reference with discrete motion checking (needs the planning extra)",
-    )
-    bench.add_argument(
-        "--pair", help="arm pair (gjk: default the first, LF-RF; paper: default all)"
-    )
-    bench.add_argument("--queries", type=positive, default=200_000, help="gjk: GJK queries")
-    bench.add_argument("--commands", type=positive, default=2000, help="guard: commands per kind")
-    bench.add_argument(
-        "--motions", type=positive, default=4096, help="motions: planner motions (default 4096)"
-    )
-    bench.add_argument(
-        "--states",
-        type=positive,
-        help="paper: uniform sample of grid states per pair (default: the whole grid); "
-        "gjk: exact_check states (default 131072); urdf: random states (default 65536)",
-    )
-    bench.add_argument("--data", help="paper: folder of DL-Train datasets (lookup table)")
-    bench.add_argument(
-        "--plot", help="paper: folder for the Fig. 18 PNG; guard --soak: folder for its PNG"
-    )
-    bench.add_argument(
-        "--soak",
-        type=seconds,
-        metavar="SECONDS",
-        help="guard: a soak instead: 50 Hz commands along a moving path for SECONDS, "
-        "bounds on missed deadlines, memory growth and verdicts (exit 1 if one fails)",
-    )
-    bench.add_argument(
-        "--warmup", type=seconds, default=5.0, help="guard --soak: warm-up seconds (default 5)"
-    )
-    bench.add_argument(
-        "--verdict-every",
-        type=positive,
-        default=50,
-        help="guard --soak: check every Nth command against exact_check (default 50)",
-    )
-    bench.add_argument(
-        "--rt-priority",
-        type=positive,
-        help="guard --soak: SCHED_FIFO priority (1-99) of the process's threads during the "
-        "loop (root or CAP_SYS_NICE; default: the scheduling it was started with)",
-    )
-    bench.add_argument(
-        "--wait",
-        choices=["sleep", "spin"],
-        default="sleep",
-        help="guard --soak: sleep between commands, or busy-wait (a reserved real-time core)",
-    )
-    bench.add_argument(
-        "--problems", type=positive, default=5, help="plan: start/goal pairs per robot"
-    )
-    bench.add_argument("--seeds", type=positive, default=3, help="plan: OMPL seeds per problem")
-    bench.add_argument(
-        "--time-limit", type=positive_number, default=30.0, help="plan: seconds per plan"
-    )
-    bench.add_argument("--planner", default="RRTConnect", help="plan: an ompl.geometric planner")
-    bench.set_defaults(func=commands.cmd_bench)
 
 
 def _add_dataset(sub, parents) -> None:
@@ -322,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
     both = [robot_parser(), _output_options()]
     demo = sub.add_parser("demo", parents=both, help="check a planned 800-state path of four_arm")
     demo.set_defaults(func=commands.cmd_demo)
-    _add_bench(sub, both)
+    bench_command.add_bench(sub, lambda: [robot_parser(), _output_options()])
     _add_dataset(sub, both)
     _add_train(sub, both)
     verify = sub.add_parser(

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from .robot_options import parse_arms, require_grid_robot, robot_from_args
+from .robot_options import pairs_arg, robot_from_args
 
 
 def _timed(fn, repeats: int = 3):
@@ -88,131 +88,6 @@ def cmd_demo(args) -> int:
         "paper Fig. 18: 800 -> 156 and 2400 -> 496 GJK calls)"
     )
     return 0 if all(r["verdicts_equal"] for r in rows) else 1
-
-
-def _bench_plan(args) -> int:
-    from ..planning import planner_names  # without OMPL: one line naming the extra
-    from .bench_plan import bench_plan, format_plan
-
-    if args.planner not in planner_names():
-        raise ValueError(
-            f"--planner {args.planner}: not an ompl.geometric planner of this OMPL; it has "
-            f"{', '.join(planner_names())}"
-        )
-    if args.robot == "four_arm" and not args.arms:  # the default: both example robots
-        names = ["four_arm", "example:baxter"]
-    else:
-        robot_from_args(args)  # bad robot options fail here, in one line
-        names = [args.robot]
-    options = {
-        "arms": parse_arms(args.arms),
-        "srdf": True if args.srdf == "package" else args.srdf,
-        "package_dirs": args.package_dir,
-        "self_collision": args.self_collision or None,
-    }
-    options = {k: v for k, v in options.items() if v is not None}
-    specs = [
-        {"robot": n, "options": options if n.startswith("example:") or n.endswith(".urdf") else {},
-         "compilation_cache": not args.no_compilation_cache}
-        for n in names
-    ]  # fmt: skip
-    res = bench_plan(
-        specs,
-        problems=args.problems,
-        seeds=args.seeds,
-        planner=args.planner,
-        time_limit=args.time_limit,
-    )
-    print(json.dumps(res, indent=2) if args.json else format_plan(res))
-    return 0
-
-
-def cmd_bench(args) -> int:
-    from .bench import bench_gjk, format_gjk
-
-    if args.soak is not None and args.what != "guard":
-        raise ValueError(f"--soak is for bench guard, not bench {args.what}")
-    if args.what == "plan":
-        return _bench_plan(args)
-    if args.what == "urdf":
-        from .bench import bench_urdf, format_urdf
-
-        if args.robot == "four_arm" and not args.arms:  # the default: a URDF robot is needed
-            args.robot = "example:baxter"
-        robot = robot_from_args(args)
-        if robot.has_motor_grid:
-            raise ValueError(f"robot {robot.name!r} has no URDF for Pinocchio to read")
-        res = bench_urdf(robot, states=args.states or 65_536, package_dirs=args.package_dir)
-        print(json.dumps(res, indent=2) if args.json else format_urdf(res))
-        return (
-            1 if res["verdict_mismatches"] or res["false_free"] or res["original_false_free"] else 0
-        )
-    robot = robot_from_args(args)
-    if args.what == "motions":
-        from .bench_motions import bench_motions, format_motions
-
-        res = bench_motions(robot, motions=args.motions, package_dirs=args.package_dir)
-        print(json.dumps(res, indent=2) if args.json else format_motions(res))
-        return 1 if any(p["false_free"] for p in res["peers"]) else 0
-    if args.what == "gjk":
-        res = bench_gjk(
-            robot,
-            pair=robot.pairs[robot.pair_index(args.pair)] if args.pair else robot.pairs[0],
-            queries=args.queries,
-            states=args.states or 131_072,
-        )
-        print(json.dumps(res, indent=2) if args.json else format_gjk(res))
-        return 0
-    require_grid_robot(
-        robot,
-        f"bench {args.what} times the shipped certified models (use bench gjk or bench urdf)",
-    )
-    if args.what == "dlnet":
-        from .bench import bench_dlnet, format_dlnet
-
-        res = bench_dlnet(robot)
-        print(json.dumps(res, indent=2) if args.json else format_dlnet(res))
-        return 0
-    if args.what == "guard" and args.soak is not None:
-        from .bench_soak import format_soak, plot_soak, soak_guard
-
-        res = soak_guard(
-            robot,
-            args.soak,
-            warmup_s=args.warmup,
-            verdict_every=args.verdict_every,
-            rt_priority=args.rt_priority,
-            wait=args.wait,
-        )
-        if args.plot:
-            res["plot"] = str(plot_soak(res, args.plot))
-        del res["series"]
-        print(json.dumps(res, indent=2) if args.json else format_soak(res))
-        return 0 if res["passed"] else 1
-    if args.what == "guard":
-        from .bench import bench_guard, format_guard
-
-        res = bench_guard(robot, commands=args.commands)
-        print(json.dumps(res, indent=2) if args.json else format_guard(res))
-        return 0
-    from .bench_paper import bench_paper, format_paper
-
-    res = bench_paper(
-        robot,
-        pairs=_pairs_arg(robot, args.pair or "all"),
-        states=args.states,
-        data_dir=args.data,
-        progress=not args.no_progress,
-    )
-    if args.plot:
-        from .plotting import plot_fig18
-
-        res["fig18"]["plot"] = str(plot_fig18(res["fig18"], robot, args.plot))
-    if not args.json:
-        del res["fig18"]["at_risk"]
-    print(json.dumps(res, indent=2) if args.json else format_paper(res))
-    bad = sum(r["verdict_mismatches"] for r in res["pairs"].values())
-    return 1 if bad else 0
 
 
 def cmd_figure(args) -> int:
@@ -317,7 +192,7 @@ def cmd_dataset(args) -> int:
 
     _init_distributed(args)
     robot = robot_from_args(args)
-    pairs = _pairs_arg(robot, args.pair)
+    pairs = pairs_arg(robot, args.pair)
     if not robot.has_motor_grid:  # URDF robot: uniform samples, not a motor grid
         from ..learning.sampled import build_sampled_dataset
 
@@ -429,11 +304,3 @@ def _process_count() -> int:
     import jax
 
     return jax.process_count()
-
-
-def _pairs_arg(robot, pair: str | None) -> list[tuple[str, str]]:
-    """`--pair`: one arm pair such as "LF-RF", "all" (the robot's pairs, its order), or
-    None (the robot's first pair)."""
-    if pair is None:
-        return [robot.pairs[0]]
-    return list(robot.pairs) if pair == "all" else [robot.pairs[robot.pair_index(pair)]]

@@ -10,8 +10,7 @@ import pathlib
 import sys
 
 from ..files import exclusive_lock
-from .commands import _pairs_arg
-from .robot_options import require_grid_robot, robot_from_args
+from .robot_options import pairs_arg, require_grid_robot, robot_from_args
 
 
 def _dataset_for(robot, pair, args):
@@ -29,7 +28,7 @@ def cmd_train(args) -> int:
     from ..learning.sampled import SAMPLED_CONFIG
 
     robot = robot_from_args(args)
-    pairs = _pairs_arg(robot, args.pair)
+    pairs = pairs_arg(robot, args.pair)
     sampled = not robot.has_motor_grid  # URDF robot: sampled training, statistical bound
     base = SAMPLED_CONFIG if sampled else TrainConfig()  # the one set of defaults each
     given = {
@@ -211,7 +210,7 @@ def cmd_verify(args) -> int:
         "verify re-checks certified grid models; a URDF robot's models are sampled, "
         "and dlgjk train checks their statistical bound on held-out states",
     )
-    pairs = _pairs_arg(robot, args.pair)
+    pairs = pairs_arg(robot, args.pair)
     reports, ok = [], True
     for pair in pairs:
         path = args.model or model_path(robot, pair)

@@ -124,3 +124,11 @@ def require_grid_robot(robot, why: str) -> None:
     """
     if not robot.has_motor_grid:
         raise ValueError(f"robot {robot.name!r} is a URDF robot: {why}")
+
+
+def pairs_arg(robot, pair: str | None) -> list[tuple[str, str]]:
+    """`--pair`: one arm pair such as "LF-RF", "all" (the robot's pairs, its order), or
+    None (the robot's first pair)."""
+    if pair is None:
+        return [robot.pairs[0]]
+    return list(robot.pairs) if pair == "all" else [robot.pairs[robot.pair_index(pair)]]

@@ -1,0 +1,260 @@
+"""`dlgjk bench BENCH`: one sub-command per benchmark, each with its own flags.
+
+`add_bench` builds nested subparsers from `BENCHES`: every benchmark has its name, its
+help, its flags and the function it runs (`set_defaults(func=...)`), which prints the
+figures (text, or JSON with `--json`) and returns the exit code. No flag of one
+benchmark reaches another, and no command rewrites its arguments.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Callable, NamedTuple
+
+from .arg_types import positive, positive_number, seconds
+from .robot_options import pairs_arg, parse_arms, require_grid_robot, robot_from_args
+
+
+def _print(res: dict, args, text: Callable[[dict], str]) -> None:
+    print(json.dumps(res, indent=2) if args.json else text(res))
+
+
+def run_paper(args) -> int:
+    from .bench_paper import bench_paper, format_paper
+
+    robot = robot_from_args(args)
+    require_grid_robot(robot, "bench paper times the shipped certified models")
+    res = bench_paper(
+        robot,
+        pairs=pairs_arg(robot, args.pair or "all"),
+        states=args.states,
+        data_dir=args.data,
+        progress=not args.no_progress,
+    )
+    if args.plot:
+        from .plotting import plot_fig18
+
+        res["fig18"]["plot"] = str(plot_fig18(res["fig18"], robot, args.plot))
+    if not args.json:
+        del res["fig18"]["at_risk"]
+    _print(res, args, format_paper)
+    return 1 if sum(r["verdict_mismatches"] for r in res["pairs"].values()) else 0
+
+
+def run_gjk(args) -> int:
+    from .bench import bench_gjk, format_gjk
+
+    robot = robot_from_args(args)
+    pair = robot.pairs[robot.pair_index(args.pair)] if args.pair else robot.pairs[0]
+    _print(bench_gjk(robot, pair=pair, queries=args.queries, states=args.states), args, format_gjk)
+    return 0
+
+
+def run_dlnet(args) -> int:
+    from .bench import bench_dlnet, format_dlnet
+
+    robot = robot_from_args(args)
+    require_grid_robot(robot, "bench dlnet times the shipped certified models")
+    _print(bench_dlnet(robot), args, format_dlnet)
+    return 0
+
+
+def run_guard(args) -> int:
+    robot = robot_from_args(args)
+    require_grid_robot(robot, "bench guard times the shipped certified models")
+    if args.soak is None:
+        from .bench import bench_guard, format_guard
+
+        _print(bench_guard(robot, commands=args.commands), args, format_guard)
+        return 0
+    from .bench_soak import format_soak, plot_soak, soak_guard
+
+    res = soak_guard(
+        robot,
+        args.soak,
+        warmup_s=args.warmup,
+        verdict_every=args.verdict_every,
+        rt_priority=args.rt_priority,
+        wait=args.wait,
+    )
+    if args.plot:
+        res["plot"] = str(plot_soak(res, args.plot))
+    del res["series"]
+    _print(res, args, format_soak)
+    return 0 if res["passed"] else 1
+
+
+def run_urdf(args) -> int:
+    from .bench import bench_urdf, format_urdf
+
+    robot = robot_from_args(args)
+    if robot.has_motor_grid:
+        raise ValueError(f"robot {robot.name!r} has no URDF for Pinocchio to read")
+    res = bench_urdf(robot, states=args.states, package_dirs=args.package_dir)
+    _print(res, args, format_urdf)
+    return 1 if res["verdict_mismatches"] or res["false_free"] or res["original_false_free"] else 0
+
+
+def run_motions(args) -> int:
+    from .bench_motions import bench_motions, format_motions
+
+    robot = robot_from_args(args)
+    res = bench_motions(robot, motions=args.motions, package_dirs=args.package_dir)
+    _print(res, args, format_motions)
+    return 1 if any(p["false_free"] for p in res["peers"]) else 0
+
+
+def run_plan(args) -> int:
+    from ..planning import planner_names
+    from .bench_plan import bench_plan, format_plan
+
+    if args.planner not in planner_names():
+        raise ValueError(
+            f"--planner {args.planner}: not an ompl.geometric planner of this OMPL; it has "
+            f"{', '.join(planner_names())}"
+        )
+    if args.robot is None:  # the default: both example robots
+        names = ["four_arm", "example:baxter"]
+    else:
+        robot_from_args(args)  # bad robot options fail here, in one line
+        names = [args.robot]
+    options = {
+        "arms": parse_arms(args.arms),
+        "srdf": True if args.srdf == "package" else args.srdf,
+        "package_dirs": args.package_dir,
+        "self_collision": args.self_collision or None,
+    }
+    options = {k: v for k, v in options.items() if v is not None}
+    specs = [
+        {"robot": n, "options": options if n.startswith("example:") or n.endswith(".urdf") else {},
+         "compilation_cache": not args.no_compilation_cache}
+        for n in names
+    ]  # fmt: skip
+    res = bench_plan(
+        specs,
+        problems=args.problems,
+        seeds=args.seeds,
+        planner=args.planner,
+        time_limit=args.time_limit,
+    )
+    _print(res, args, format_plan)
+    return 0
+
+
+def _paper_flags(p) -> None:
+    p.add_argument("--pair", help="arm pair (default all)")
+    p.add_argument(
+        "--states",
+        type=positive,
+        help="uniform sample of grid states per pair (default: the whole grid)",
+    )
+    p.add_argument("--data", help="folder of DL-Train datasets (for the lookup table)")
+    p.add_argument("--plot", help="folder for the Fig. 18 PNG")
+
+
+def _gjk_flags(p) -> None:
+    p.add_argument("--pair", help="arm pair (default the first, LF-RF)")
+    p.add_argument("--queries", type=positive, default=200_000, help="GJK queries")
+    p.add_argument("--states", type=positive, default=131_072, help="exact_check states")
+
+
+def _guard_flags(p) -> None:
+    p.add_argument("--commands", type=positive, default=2000, help="commands per kind")
+    p.add_argument(
+        "--soak",
+        type=seconds,
+        metavar="SECONDS",
+        help="a soak instead: 50 Hz commands along a moving path for SECONDS, bounds on "
+        "missed deadlines, memory growth and verdicts (exit 1 if one fails)",
+    )
+    p.add_argument("--warmup", type=seconds, default=5.0, help="--soak: warm-up seconds")
+    p.add_argument(
+        "--verdict-every",
+        type=positive,
+        default=50,
+        help="--soak: check every Nth command against exact_check (default 50)",
+    )
+    p.add_argument(
+        "--rt-priority",
+        type=positive,
+        help="--soak: SCHED_FIFO priority (1-99) of the process's threads during the loop "
+        "(root or CAP_SYS_NICE; default: the scheduling it was started with)",
+    )
+    p.add_argument(
+        "--wait",
+        choices=["sleep", "spin"],
+        default="sleep",
+        help="--soak: sleep between commands, or busy-wait (a reserved real-time core)",
+    )
+    p.add_argument("--plot", help="--soak: folder for its PNG")
+
+
+def _urdf_flags(p) -> None:
+    p.add_argument("--states", type=positive, default=65_536, help="random states")
+
+
+def _motions_flags(p) -> None:
+    p.add_argument("--motions", type=positive, default=4096, help="planner motions")
+
+
+def _plan_flags(p) -> None:
+    p.add_argument("--problems", type=positive, default=5, help="start/goal pairs per robot")
+    p.add_argument("--seeds", type=positive, default=3, help="OMPL seeds per problem")
+    p.add_argument("--time-limit", type=positive_number, default=30.0, help="seconds per plan")
+    p.add_argument("--planner", default="RRTConnect", help="an ompl.geometric planner")
+
+
+class Bench(NamedTuple):
+    """One `dlgjk bench` sub-command."""
+
+    name: str
+    help: str
+    flags: Callable
+    run: Callable
+    robot: str | None = "four_arm"
+    """Its default `--robot` (None: `plan`'s two example robots)."""
+
+
+BENCHES = (
+    Bench("paper", "the paper's Tables 3-8 and Fig. 18, with baselines", _paper_flags, run_paper),
+    Bench("gjk", "GJK queries and exact_check against coal", _gjk_flags, run_gjk),
+    Bench("dlnet", "DLNet inference over the whole grid", lambda p: None, run_dlnet),
+    Bench("guard", "latency of one Guard.allow command; --soak: 50 Hz", _guard_flags, run_guard),
+    Bench(
+        "urdf",
+        "a URDF robot against Pinocchio + coal",
+        _urdf_flags,
+        run_urdf,
+        robot="example:baxter",
+    ),
+    Bench(
+        "motions",
+        "certified motion checks against discrete checking at OMPL's resolution",
+        _motions_flags,
+        run_motions,
+    ),
+    Bench(
+        "plan",
+        "OMPL planning with our checkers against a reference with discrete motions "
+        "(four_arm and example:baxter, or --robot; the planning extra)",
+        _plan_flags,
+        run_plan,
+        robot=None,
+    ),
+)
+
+
+def add_bench(sub, parents: Callable[[], list]) -> None:
+    """`dlgjk bench BENCH [flags]` on the command parser's subparsers `sub`.
+
+    `parents()` makes fresh parent parsers of the robot and output options for each
+    benchmark (argparse shares a parent's actions with its children, so each
+    benchmark's own `--robot` default needs its own copy)."""
+    bench = sub.add_parser("bench", help="benchmarks that print their figures")
+    benches = bench.add_subparsers(
+        dest="what", required=True, metavar="BENCH", parser_class=type(bench)
+    )
+    for b in BENCHES:
+        p = benches.add_parser(b.name, parents=parents(), help=b.help, description=b.help)
+        b.flags(p)
+        p.set_defaults(func=b.run, robot=b.robot)
