@@ -218,6 +218,27 @@ def test_a_model_whose_k_is_below_its_rounding_slack_is_refused(tmp_path):
         load_model(_resaved(tmp_path, model, rounding_slack=-0.1), ROBOT)
 
 
+def test_a_tampered_normaliser_or_grid_is_refused(tmp_path):
+    """The rounding bound assumes every grid input in [-1, 1]: a normaliser that is not
+    the grid's, or a grid axis that is not finite, is refused on load (a false "free"
+    through an infinite input would otherwise be possible)."""
+    model = shipped()
+    meta = model.metadata
+    norm = meta["normaliser"]
+    axes = meta["grid"]["axes"]
+    bad_axes = [dict(axes[0], step=0.0), *axes[1:]]
+    cases = {
+        "does not map": {"normaliser": {**norm, "center": [0.1, *norm["center"][1:]]}},
+        "finite centres": {"normaliser": {**norm, "center": [float("inf"), 0.0, 0.0]}},
+        r"axes\[0\]: needs finite": {"grid": {**meta["grid"], "axes": bad_axes}},
+    }
+    for message, change in cases.items():
+        path = tmp_path / "m.dlnet"
+        save_model(PairModel(model.params, {**meta, **change}), path)
+        with pytest.raises(ModelError, match=message):
+            load_model(path, ROBOT)
+
+
 @pytest.mark.slow
 def test_a_shipped_k_covers_the_rounding_slack_recomputed_over_its_whole_grid():
     """One pair (13 s; `tools/rethreshold_models.py` computed all three the same way;

@@ -185,11 +185,14 @@ def test_bad_first_level_tables_are_refused():
     widths[0, -1] = 2
     grid = good.grid.copy()
     grid[2, 1, 0] = 0.0  # a step of 0
+    infinite = good.grid.copy()
+    infinite[0, 3, 1] = np.inf  # an infinite centre
     for bad in (
         good._replace(joints=joints),
         good._replace(widths=widths),
         good._replace(param_offset=good.param_offset + len(good.params)),
         good._replace(grid=grid),
+        good._replace(grid=infinite),
     ):
         direct = state_check.StateCheck(robot, robot.pairs, first_level=bad)
         with pytest.raises(RuntimeError, match="refused"):

@@ -113,7 +113,8 @@ class Guard:
         arr = arr.astype(joint_dtype(arr.dtype), copy=False)  # refuses complex q
         if self._wraps:
             arr = wrap_continuous(self.robot, arr)
-        if self._direct is not None:  # one C call: limits, first level, exact step
+        if self._direct is not None and arr.dtype.itemsize <= 8:  # one C call: limits,
+            # first level, exact step (float16/32/64: exact in float64; wider: NumPy)
             step = self._direct.guard_step(np.asarray(arr, np.float64, order="C"), arr.dtype)
             if step != state_check.GUARD_INVALID:
                 return step <= state_check.GUARD_CERTIFIED_FREE

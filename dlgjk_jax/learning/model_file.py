@@ -129,10 +129,41 @@ def _check_metadata(meta, path: pathlib.Path) -> None:
     if not isinstance(meta["threshold"].get("logit_k"), (int, float)):
         raise ModelError(f"{path}: metadata.threshold.logit_k: missing or not a number")
     if mode in ("certified", "paper"):
+        _check_grid_inputs(meta, path)
         _check_rounding_slack(meta["threshold"], path)
     norm = meta["normaliser"]
     if not all(isinstance(norm.get(k), list) for k in ("center", "half_range")):
         raise ModelError(f"{path}: metadata.normaliser: needs center and half_range lists")
+
+
+def _check_grid_inputs(meta: dict, path: pathlib.Path) -> None:
+    """A grid model's grid axes are finite with steps > 0, and its normaliser is the
+    one of that grid (`Normaliser.from_grid`, so every grid input lies in [-1, 1], as
+    the rounding bound of `threshold` assumes); raise ModelError naming the field."""
+    axes = meta["grid"].get("axes")
+    if not isinstance(axes, list) or len(axes) != 3:
+        raise ModelError(f"{path}: metadata.grid.axes: expected three axes")
+    for k, a in enumerate(axes):
+        ok = isinstance(a, dict) and all(
+            isinstance(a.get(f), (int, float)) and not isinstance(a.get(f), bool)
+            for f in ("lower", "step", "count")
+        )
+        if not ok or not (np.isfinite(a["lower"]) and np.isfinite(a["step"]) and a["step"] > 0):
+            raise ModelError(f"{path}: metadata.grid.axes[{k}]: needs finite lower, step > 0")
+        if not (isinstance(a["count"], int) and a["count"] >= 1):
+            raise ModelError(f"{path}: metadata.grid.axes[{k}].count: not an integer >= 1")
+    norm = meta["normaliser"]
+    values = np.asarray([*norm["center"], *norm["half_range"]], dtype=object)
+    if len(values) != 6 or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in values
+    ):
+        raise ModelError(f"{path}: metadata.normaliser: needs three finite centres and ranges")
+    lower = np.array([a["lower"] for a in axes], float)
+    upper = lower + np.array([(a["count"] - 1) * a["step"] for a in axes], float)
+    want = ((lower + upper) / 2, np.maximum((upper - lower) / 2, 1e-12))
+    got = (np.asarray(norm["center"], float), np.asarray(norm["half_range"], float))
+    if not all(np.allclose(g, w, rtol=1e-9, atol=1e-12) for g, w in zip(got, want, strict=True)):
+        raise ModelError(f"{path}: metadata.normaliser: does not map the model's grid to [-1, 1]")
 
 
 def _check_rounding_slack(threshold: dict, path: pathlib.Path) -> None:

@@ -40,8 +40,11 @@ it, in any order of the sums, with or without fused multiply-adds:
   (`grids.snap_to_axes`, then `dlnet.Normaliser`), or in float64 and then rounds.
   With u = 2^-24, M = |lower| + top * step and |x*| <= 1, the float32 rule gives
   |x - x*| <= 4u (M + |c|) / h + 4u per axis (c, h: the normaliser's centre and half
-  range; three roundings for the grid value, three for the normalisation, each
-  relative u). `grid_input_error` doubles it.
+  range, checked on load to be the grid's; three roundings for the grid value, up to
+  four for the normalisation, XLA writing x / h as x * fl(1 / h), each relative u).
+  `grid_input_error` doubles it. Paper-mode models see unrounded coordinates, for
+  which this input bound is not proven; their "no risk" is trusted on grid states
+  only (`trust="grid-only"`).
 - A layer z = W a + b: a sum of n + 1 terms (n products and the bias) in any order
   is within gamma_{n+1} (|W| |a| + |b|) of the exact sum of the same terms,
   gamma_k = k u / (1 - k u) (Higham, Accuracy and Stability of Numerical Algorithms,

@@ -416,11 +416,14 @@ def _grid_inference(model, x: np.ndarray, backend: str | None = None) -> tuple[f
     warm-up call."""
     from ..learning.dlnet import evaluate
 
+    out = []
+
     def run():
-        return evaluate(model.params, x, model.hidden, backend=backend)
+        out[:] = [evaluate(model.params, x, model.hidden, backend=backend)]
+        return out[0]
 
     evaluate(model.params, x[: 1 << 20], model.hidden, backend=backend)  # compile
-    return _best_of(run, 2), np.asarray(run())
+    return _best_of(run, 2), np.asarray(out[0])  # the logits of the last timed run
 
 
 def bench_dlnet(robot: Robot) -> dict:

@@ -98,7 +98,8 @@ int state_collides(const T* q, int64_t n_joints, const int32_t* links, const T* 
 //   risk[p] = !(logit(x) > logit_k[p])                (NaN is at risk)
 // in float32, each operation rounded once (no FMA), DLNet by dlnet_math.h. Returns 0,
 // or -1 before any work for malformed tables (a joint index out of range, widths that
-// do not fit, parameters outside the buffer, a step or half range that is not > 0).
+// do not fit, parameters outside the buffer, a grid value that is not finite, a step
+// or half range that is not > 0).
 int first_level(const float* q, int64_t n_joints, const int32_t* joints, const float* grid,
                 const bool* rounded, const float* params, int64_t n_params,
                 const int64_t* param_offset, const int32_t* widths, int64_t n_widths,
@@ -112,6 +113,7 @@ int first_level(const float* q, int64_t n_joints, const int32_t* joints, const f
     for (int64_t l = 1; l < n_widths; ++l) size += int64_t{w[l - 1]} * w[l] + w[l];
     const float* g = grid + 15 * p;
     bool axes_ok = true;
+    for (int k = 0; k < 15; ++k) axes_ok = axes_ok && std::isfinite(g[k]);
     for (int k = 0; k < 3; ++k) axes_ok = axes_ok && g[3 + k] > 0 && g[6 + k] >= 0 && g[12 + k] > 0;
     if (!dlgjk::dlnet::check_widths(w, n_widths, 3, size).empty() || param_offset[p] < 0 ||
         param_offset[p] > n_params - size || !axes_ok) {
