@@ -419,7 +419,8 @@ def _grid_inference(model, x: np.ndarray, backend: str | None = None) -> tuple[f
     out = []
 
     def run():
-        out[:] = [evaluate(model.params, x, model.hidden, backend=backend)]
+        out.clear()  # the previous logits freed first: the same memory as a fresh run
+        out.append(evaluate(model.params, x, model.hidden, backend=backend))
         return out[0]
 
     evaluate(model.params, x[: 1 << 20], model.hidden, backend=backend)  # compile
