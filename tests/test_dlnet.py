@@ -207,3 +207,22 @@ def test_shipped_models_verified_on_a_sample(robot, pair):
         assert not (judged & (res.collision | (res.distance <= margin))).any()
         assert judged.mean() > 0.3  # it does skip GJK
     assert pathlib.Path(path).stat().st_size < 100_000
+
+
+def test_verify_holds_k_to_the_rounding_bound_by_the_labels(coarse, coarse_data, coarse_model):  # noqa: F811
+    """verify's rounding check uses the dataset's labels, not the stored K_min: with K
+    moved to K_min (no slack), some unsafe state's float64 logit plus its proven rounding
+    bound exceeds K, and verification fails; the model as fitted passes."""
+    from dlgjk_jax.learning.model_file import _worst_unsafe_logit
+
+    th = coarse_model.metadata["threshold"]
+    free = coarse_data.free(coarse_model.metadata["margin_m"]).reshape(-1)
+    reduced = coarse_data.grid.reduced(np.arange(free.size))
+    worst = _worst_unsafe_logit(coarse_model, reduced[~free])
+    assert th["logit_k_min"] < worst <= th["logit_k"]  # the bound is real, and covered
+    bare = model.PairModel(
+        coarse_model.params,
+        {**coarse_model.metadata, "threshold": {**th, "logit_k": th["logit_k_min"]}},
+    )
+    report = model.verify_model(coarse, bare, coarse_data, samples=200)
+    assert not report.rounding_slack_ok and not report.ok

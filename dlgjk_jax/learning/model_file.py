@@ -441,6 +441,25 @@ def model_rounding_slack(model: PairModel) -> float:
     )
 
 
+def _worst_unsafe_logit(model: PairModel, reduced: np.ndarray) -> float:
+    """The largest logit any float32 evaluation can give an unsafe grid state: over the
+    (N, 3) reduced coordinates of the unsafe states, max of the float64 network plus
+    its rounding bound (`threshold.logit_error_bound`); -inf for none. K covers float32
+    rounding in every evaluation order iff it is at least this (by the labels, without
+    trusting the stored K_min)."""
+    from .dlnet import dense_layers
+    from .threshold import grid_input_error, logit_error_bound
+
+    if len(reduced) == 0:
+        return -np.inf
+    lower, step, top = grid_axes(model)
+    norm = model.normaliser
+    x = norm(snap_to_grid(model, np.asarray(reduced, np.float64)))  # exact grid inputs
+    error = grid_input_error(lower, step, top, norm.center, norm.half_range)
+    bound, logits = logit_error_bound(dense_layers(model.params), x, error)
+    return float(np.max(logits + bound))
+
+
 def pair_logits(model: PairModel, reduced: np.ndarray) -> np.ndarray:
     """(N, 3) reduced coordinates (m, rad, rad) -> (N,) float32 logits of p_free, with
     the model's grid rounding (certified mode) and normalisation."""
@@ -473,9 +492,12 @@ class VerifyReport(NamedTuple):
     false_free: int
     """Sum of the three false-"free" counts."""
     rounding_slack: float
-    """The proven float32 rounding slack, recomputed from the weights (logit)."""
+    """How far above K_min a float32 evaluation in any order can lift an unsafe grid
+    state (logit): the largest float64 logit plus rounding bound over the states the
+    dataset labels unsafe, less K_min."""
     rounding_slack_ok: bool
-    """K is at least K_min plus that slack."""
+    """K is at least K_min plus that slack: no float32 evaluation passes an unsafe
+    grid state."""
     ok: bool
     """No false "free" anywhere, and K covers the rounding slack."""
 
@@ -544,10 +566,10 @@ def verify_model(
     out["false_free"] = (
         out["grid_false_free"] + out["uniform_false_free"] + out["near_contact_false_free"]
     )
-    slack = model_rounding_slack(model)
+    worst = _worst_unsafe_logit(model, reduced[~free])
     threshold = model.metadata["threshold"]
-    out["rounding_slack"] = slack
-    out["rounding_slack_ok"] = bool(threshold["logit_k"] >= threshold["logit_k_min"] + slack)
+    out["rounding_slack"] = worst - threshold["logit_k_min"]
+    out["rounding_slack_ok"] = bool(worst <= threshold["logit_k"])
     # any false "free", on the grid or off it, or a K below the rounding slack, fails
     out["ok"] = out["false_free"] == 0 and out["rounding_slack_ok"]
     return VerifyReport(**out)
