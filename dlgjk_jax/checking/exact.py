@@ -38,7 +38,7 @@ from ..geometry import grouped
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk_batch
 from ..geometry.native_library import NATIVE_TARGETS, native_disabled, native_unavailable_reason
 from ..geometry.posed import pose_points
-from ..robots.types import Robot, joint_dtype
+from ..robots.types import Robot
 from .colliders import (
     collider_poses,
     collider_tables,
@@ -47,7 +47,7 @@ from .colliders import (
     used_colliders,
 )
 from .limits import robot_home, validate_q, within_limits
-from .pair_distances import certified_free, free_tolerance, pair_kernel
+from .pair_distances import certified_free, free_tolerance, one_configuration, pair_kernel
 
 DEFAULT_CHUNK = 16384
 """States per compiled chunk in `exact_check` (bounds memory; one compilation)."""
@@ -124,13 +124,7 @@ def check_state(
       ValueError: q is not one configuration of shape (n_joints,), or not real
         (`limits.joint_dtype`).
     """
-    q = jnp.asarray(q)
-    q = q.astype(joint_dtype(q.dtype))
-    if q.shape != (robot.n_joints,):
-        raise ValueError(
-            f"check_state checks one configuration: q must have shape ({robot.n_joints},), "
-            f"got {q.shape}; use exact_check (or jax.vmap(check_state)) for batches"
-        )
+    q = one_configuration(robot, q, "check_state", "exact_check (or jax.vmap(check_state))")
     return _check_state(robot, q, pairs=robot.select_pairs(pairs), iterations=iterations)
 
 

@@ -89,14 +89,21 @@ def collider_pair_distances(
     Raises:
       ValueError: q is not one configuration of shape (n_joints,), or not real.
     """
+    q = one_configuration(robot, q, "collider_pair_distances", "jax.vmap")
+    return pair_kernel(robot, q, pairs=robot.select_pairs(pairs), iterations=iterations)
+
+
+def one_configuration(robot: Robot, q, who: str, batches: str) -> jax.Array:
+    """q as one (n_joints,) real configuration (`joint_dtype`), the input rule of the
+    one-state kernels; ValueError naming `who` and what to use for `batches`."""
     q = jnp.asarray(q)
     q = q.astype(joint_dtype(q.dtype))
     if q.shape != (robot.n_joints,):
         raise ValueError(
-            f"one configuration: q must have shape ({robot.n_joints},), got {q.shape}; "
-            f"use jax.vmap for batches"
+            f"{who} checks one configuration: q must have shape ({robot.n_joints},), "
+            f"got {q.shape}; use {batches} for batches"
         )
-    return pair_kernel(robot, q, pairs=robot.select_pairs(pairs), iterations=iterations)
+    return q
 
 
 @functools.partial(jax.jit, static_argnames=("robot", "pairs", "iterations"))
