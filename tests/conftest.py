@@ -75,3 +75,9 @@ def kernel(request, monkeypatch):
         monkeypatch.setenv("DLGJK_NATIVE", "0")
     assert kernel_backend() == request.param
     return request.param
+
+
+def pytest_collection_modifyitems(config, items):
+    """The long tests (marked `slow`) first, in their own order, so that with
+    pytest-xdist they start early instead of one of them running alone at the end."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

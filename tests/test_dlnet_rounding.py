@@ -7,10 +7,6 @@ under test are float32 in several summation orders, with inputs computed by the
 float32 grid rule, as the guard and the jitted first level compute them.
 """
 
-import os
-import subprocess
-import sys
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -151,22 +147,15 @@ def test_native_logits_agree_with_flax_within_the_bound_and_keep_nan():
 
 
 @needs_native
-def test_the_avx_and_sse_kernels_agree_bit_for_bit():
-    code = (
-        "import numpy as np, jax.numpy as jnp\n"
-        "from dlgjk_jax.learning.dlnet import batched_logits, init_params\n"
-        "p = init_params((12, 24, 6), seed=5)\n"
-        "x = np.random.default_rng(0).uniform(-1, 1, (3001, 3)).astype(np.float32)\n"
-        "y = batched_logits(p, jnp.asarray(x), (12, 24, 6), 'native')\n"
-        "np.save('/dev/stdout', np.asarray(y))\n"
-    )
+def test_the_avx_and_sse_kernels_agree_bit_for_bit(monkeypatch):
+    """The kernel reads DLGJK_SIMD at each call: the same compiled call, both widths."""
+    params = init_params((12, 24, 6), seed=5)
+    x = jnp.asarray(np.random.default_rng(0).uniform(-1, 1, (3001, 3)).astype(np.float32))
+    call = jax.jit(lambda v: batched_logits(params, v, (12, 24, 6), "native"))
     outs = []
     for simd in ("sse", "auto"):
-        env = {**os.environ, "DLGJK_SIMD": simd}
-        done = subprocess.run(
-            [sys.executable, "-c", code], env=env, capture_output=True, check=True
-        )
-        outs.append(np.frombuffer(done.stdout[-3001 * 4 :], np.float32))
+        monkeypatch.setenv("DLGJK_SIMD", simd)
+        outs.append(np.asarray(call(x)))
     assert np.array_equal(outs[0], outs[1])
 
 
@@ -239,12 +228,30 @@ def test_a_tampered_normaliser_or_grid_is_refused(tmp_path):
             load_model(path, ROBOT)
 
 
-@pytest.mark.slow
-def test_a_shipped_k_covers_the_rounding_slack_recomputed_over_its_whole_grid():
-    """One pair (13 s; `tools/rethreshold_models.py` computed all three the same way;
-    `load_model` holds every K to its stored slack)."""
-    model = shipped(("LF", "RF"))
+@pytest.mark.parametrize("pair", [("LF", "RF"), ("RF", "RS"), ("LF", "LS")])
+def test_each_shipped_k_covers_the_rounding_slack_over_a_sample_of_its_grid(pair):
+    """The slack over 300,000 random grid states is a lower bound of the slack over the
+    whole grid (`tools/rethreshold_models.py` computed that): the stored one must reach
+    it, and K must sit it above K_min."""
+    model = shipped(pair)
     th = model.metadata["threshold"]
-    slack = model_rounding_slack(model)
-    assert slack > 0
-    assert th["logit_k"] >= th["logit_k_min"] + slack
+    lower, step, top = grid_axes(model)
+    idx = np.random.default_rng(7).integers(0, top + 1, (300_000, 3))
+    norm = model.normaliser
+    x = (lower + idx * step - np.asarray(norm.center)) / np.asarray(norm.half_range)
+    error = threshold.grid_input_error(lower, step, top, norm.center, norm.half_range)
+    bound, logits = threshold.logit_error_bound(dense_layers(model.params), x, error)
+    near = logits <= th["logit_k_min"] + bound
+    sampled = 2 * float(bound[near].max())
+    assert near.any() and 0 < sampled <= th["rounding_slack"]
+    assert th["logit_k"] >= th["logit_k_min"] + th["rounding_slack"]
+
+
+@pytest.mark.slow
+def test_model_rounding_slack_recomputes_the_stored_one_over_the_whole_grid():
+    """The whole-grid recomputation, as `tools/rethreshold_models.py` does it, on one
+    pair (13 s alone)."""
+    model = shipped(("LF", "RF"))
+    assert model_rounding_slack(model) == pytest.approx(
+        model.metadata["threshold"]["rounding_slack"], rel=1e-12
+    )

@@ -102,15 +102,22 @@ def test_forward_kinematics_equals_pinocchio(real, rng, backend):
             np.testing.assert_allclose(trans[s, i], placement.translation, atol=1e-12)
 
 
-def test_verdicts_equal_pinocchio_on_10000_random_states(real, rng, kernel):
+@pytest.fixture(scope="module")
+def judged(real):
+    """(q, distance, collision) of STATES random states by the float64 judge, once per
+    robot for both kernels."""
+    robot, reference = real
+    q = np.random.default_rng(12345).uniform(*robot.sample_range, (STATES, robot.n_joints))
+    return q, reference.distances(q).min(1), reference.collisions(q)[:, 0]
+
+
+def test_verdicts_equal_pinocchio_on_10000_random_states(real, judged, kernel):
     """float32 exact_check against computeDistances and computeCollisions: verdicts
     equal wherever the reference distance is farther than VERDICT_TOLERANCE_M from
     zero; free states' distances within GJK's relative gap + the absolute allowance."""
-    robot, reference = real
-    q = rng.uniform(*robot.sample_range, (STATES, robot.n_joints))
+    robot, _ = real
+    q, dist, coll = judged
     res = dlgjk_jax.exact_check(robot, q.astype(np.float32))
-    dist = reference.distances(q).min(1)
-    coll = reference.collisions(q)[:, 0]
     assert 100 < coll.sum() < STATES - 100  # both verdicts are exercised
     # float32 GJK that stops short of its gap criterion (rounding makes it cycle) says
     # "collision" by the safety rule: a false alarm, allowed, and rare (PR2: 1 state in
