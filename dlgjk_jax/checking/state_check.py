@@ -216,12 +216,13 @@ class StateCheck:
 
     def _limits(self, dtype) -> tuple[np.ndarray, np.ndarray]:
         """`checked_limits` of `dtype` as float64 C arrays (exact), cached per dtype."""
-        limits = self._limit_cache.get(dtype)
+        key = np.dtype(dtype)
+        limits = self._limit_cache.get(key)
         if limits is None:
             limits = tuple(
-                np.ascontiguousarray(x, np.float64) for x in checked_limits(self._robot, dtype)
+                np.ascontiguousarray(x, np.float64) for x in checked_limits(self._robot, key)
             )
-            self._limit_cache[np.dtype(dtype)] = limits
+            self._limit_cache[key] = limits
         return limits
 
     def _first_level_input(self, q: np.ndarray, dtype=np.float32) -> tuple:

@@ -69,7 +69,6 @@ class Guard:
         self.certified = self._cascade.certified
         """Every True of `allow` holds for the command as given (see `DLGJK`)."""
         pairs, models = self._cascade.pairs, self._cascade.models
-        self._wraps = any(t == "continuous" for t in robot.joint_types)
         self._direct = None  # the native guard step: first level and exact step in C
         # exact_step: which exact step runs, the direct native call or `guard_exact`
         if kernel_backend() == "native" and state_check.available():
@@ -111,8 +110,7 @@ class Guard:
         if arr.shape != (self.robot.n_joints,):
             raise ValueError(f"q must have shape ({self.robot.n_joints},), got {arr.shape}")
         arr = arr.astype(joint_dtype(arr.dtype), copy=False)  # refuses complex q
-        if self._wraps:
-            arr = wrap_continuous(self.robot, arr)
+        arr = wrap_continuous(self.robot, arr)  # q itself where no joint is continuous
         if self._direct is not None and arr.dtype.itemsize <= 8:  # one C call: limits,
             # first level, exact step (float16/32/64: exact in float64; wider: NumPy)
             step = self._direct.guard_step(np.asarray(arr, np.float64, order="C"), arr.dtype)
