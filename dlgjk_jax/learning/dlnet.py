@@ -96,15 +96,14 @@ def logit_free(
         return DLNet(hidden).apply(params, v)
 
     def native(v):
-        layers = [params["params"][f"Dense_{i}"] for i in range(len(hidden) + 1)]
-        flat = jnp.concatenate([jnp.ravel(t) for d in layers for t in (d["kernel"], d["bias"])])
+        flat = flat_parameters(params)
         widths = jnp.asarray([v.shape[-1], *hidden, 1], jnp.int32)
         rows = v.reshape(-1, v.shape[-1]).astype(jnp.float32)
         out = jax.ShapeDtypeStruct(rows.shape[:1], jnp.float32)
         call = jax.ffi.ffi_call(
             DLNET_LOGITS_TARGETS[np.dtype(np.float32)][0], out, vmap_method="expand_dims"
         )
-        logits = call(rows, flat[None].astype(jnp.float32), widths[None])
+        logits = call(rows, flat[None], widths[None])
         return logits.reshape(v.shape[:-1])
 
     return dispatch(backend, native, reference, x)
@@ -119,14 +118,27 @@ def batched_logits(
     return jax.vmap(lambda row: logit_free(params, row, hidden, backend))(x)
 
 
-def dense_layers(params) -> list[tuple[np.ndarray, np.ndarray]]:
-    """[(kernel (n_in, n_out), bias (n_out,)), ...] of a DLNet's parameters, input to
-    output: the one place that knows Flax's `Dense_i` names (for NumPy twins)."""
+def _dense(params) -> list:
+    """[(kernel, bias), ...] of a DLNet's parameters, input to output, as stored (JAX
+    or NumPy, traceable): the one place that knows Flax's `Dense_i` names."""
     layers = params["params"]
     return [
-        (np.asarray(layers[f"Dense_{i}"]["kernel"]), np.asarray(layers[f"Dense_{i}"]["bias"]))
-        for i in range(len(layers))
+        (layers[f"Dense_{i}"]["kernel"], layers[f"Dense_{i}"]["bias"]) for i in range(len(layers))
     ]
+
+
+def dense_layers(params) -> list[tuple[np.ndarray, np.ndarray]]:
+    """[(kernel (n_in, n_out), bias (n_out,)), ...] of a DLNet's parameters, input to
+    output, as NumPy arrays (for NumPy twins)."""
+    return [(np.asarray(k), np.asarray(b)) for k, b in _dense(params)]
+
+
+def flat_parameters(params) -> jax.Array:
+    """(P,) float32: per layer the kernel (row-major) then the bias, input to output,
+    the layout of the native kernels (`native/dlnet_math.h`). Traceable."""
+    return jnp.concatenate([jnp.ravel(t) for k, b in _dense(params) for t in (k, b)]).astype(
+        jnp.float32
+    )
 
 
 def evaluate(

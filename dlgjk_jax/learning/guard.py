@@ -38,7 +38,7 @@ from ..geometry.gjk_distance import DEFAULT_ITERATIONS, constants, init, step
 from ..geometry.grouped import grouped_check
 from ..robots.types import Robot, joint_dtype
 from .cascade import DLGJK
-from .dlnet import dense_layers
+from .dlnet import dense_layers, flat_parameters
 from .grids import snap_to_axes
 from .model_file import PairModel, grid_axes
 from .reduction import pair_joints
@@ -132,7 +132,7 @@ def first_level_tables(robot: Robot, pairs, models: Sequence[PairModel]):
     from the same per-pair arrays as `_BlockNetwork`."""
     t = _first_level_arrays(robot, pairs, models)
     layers = [dense_layers(m.params) for m in models]
-    flat = [np.concatenate([a.reshape(-1) for k, b in ls for a in (k, b)]) for ls in layers]
+    flat = [np.asarray(flat_parameters(m.params)) for m in models]
     widths = [[ls[0][0].shape[0], *(k.shape[1] for k, _ in ls)] for ls in layers]
     if len({len(w) for w in widths}) != 1:
         raise ValueError("the pairs' DLNets must have the same number of layers")
