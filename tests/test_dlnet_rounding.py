@@ -231,7 +231,7 @@ def test_a_tampered_normaliser_or_grid_is_refused(tmp_path):
 @pytest.mark.parametrize("pair", [("LF", "RF"), ("RF", "RS"), ("LF", "LS")])
 def test_each_shipped_k_covers_the_rounding_slack_over_a_sample_of_its_grid(pair):
     """The slack over 300,000 random grid states is a lower bound of the slack over the
-    whole grid (`tools/rethreshold_models.py` computed that): the stored one must reach
+    whole grid (`tools/relabel_models.py` computed that): the stored one must reach
     it, and K must sit it above K_min."""
     model = shipped(pair)
     th = model.metadata["threshold"]
@@ -249,7 +249,7 @@ def test_each_shipped_k_covers_the_rounding_slack_over_a_sample_of_its_grid(pair
 
 @pytest.mark.slow
 def test_model_rounding_slack_recomputes_the_stored_one_over_the_whole_grid():
-    """The whole-grid recomputation, as `tools/rethreshold_models.py` does it, on one
+    """The whole-grid recomputation, as `tools/relabel_models.py` does it, on one
     pair (13 s alone)."""
     model = shipped(("LF", "RF"))
     assert model_rounding_slack(model) == pytest.approx(

@@ -22,8 +22,9 @@ from ..robots.types import Robot, joint_dtype
 
 LIMIT_TOLERANCE = 1e-7
 """Joint values this far (m or rad) outside a limit still count as inside: rounding of
-values written as text or in float32 (float32(pi / 2) - pi / 2 = 4.4e-8). Collider
-points then move < 0.3 um beyond the grid, inside `threshold.ROUNDING_SLACK_M`.
+values written as text or in float32 (float32(pi / 2) - pi / 2 = 4.4e-8). The
+certified margin of grid models covers the reach beyond the grid this allows
+(`threshold.coordinate_rounding_bound`).
 Limits are first rounded to the dtype of the joint values, so the float32 rounding of
 a limit (e.g. float32(pi / 2) > pi / 2) is inside."""
 

@@ -26,6 +26,7 @@ from ..files import unknown_key_hint
 from ..robots.types import Robot
 from .dlnet import Normaliser, init_params
 from .grids import snap_to_axes
+from .threshold import MARGIN_ATOL_M, certified_margin
 
 FORMAT = "dlgjk-dlnet"
 FORMAT_VERSION = 1
@@ -280,10 +281,6 @@ def load_model(path, robot: Robot | None = None, pair=None) -> PairModel:
     return PairModel(params=params, metadata=meta)
 
 
-MARGIN_ATOL_M = 1e-9
-"""A certified model's stored margin may fall this far short of the margin recomputed
-now: float rounding of the motion bound (0.1 nm seen), far inside the micrometre
-slack the margin already holds (`threshold.ROUNDING_SLACK_M`)."""
 TRUST_LEVELS = ("certified", "grid-only")
 """What a first level may be trusted with: `"certified"` (the default: "no risk"
 implies free for every configuration within the limits) or `"grid-only"` (also
@@ -305,7 +302,6 @@ def require_trusted(model: PairModel, robot: Robot, trust: str = "certified") ->
         opt in where opting in is possible.
     """
     from .grids import dl_train_grid
-    from .threshold import certified_margin
 
     if trust not in TRUST_LEVELS:
         raise ValueError(f"trust must be one of {TRUST_LEVELS}, got {trust!r}")
@@ -374,8 +370,7 @@ def fit_pair_model(
       in its metadata.
     """
     from .._version import __version__
-    from .dlnet import TrainConfig, evaluate, train
-    from .threshold import bisect_k_min, certified_margin, gate_curve, select_threshold
+    from .dlnet import TrainConfig, train
 
     if mode not in ("certified", "paper"):
         raise ValueError(f"mode must be 'certified' or 'paper', got {mode!r}")
@@ -387,13 +382,7 @@ def fit_pair_model(
     margin = certified_margin(robot, dataset.grid) if mode == "certified" else 0.0
     free = dataset.free(margin).reshape(-1)
     norm = Normaliser.from_grid(dataset.grid)
-    x = norm(dataset.reduced())
-    params, losses, seconds, rounds = train(x, free, cfg, progress=progress)
-    logits = evaluate(params, x, cfg.hidden, backend="jax")
-    grid = dataset.metadata["grid"]
-    sel = select_threshold(logits, free, functools.partial(_rounding_slack, params, grid, norm))
-    bisected = bisect_k_min(logits, free)
-    curve = gate_curve(logits, free, dataset.distance.reshape(-1))
+    params, losses, seconds, rounds = train(norm(dataset.reduced()), free, cfg, progress=progress)
     meta = {
         "robot": robot.name,
         "robot_fingerprint": robot.fingerprint,
@@ -402,22 +391,53 @@ def fit_pair_model(
         "normaliser": {"center": list(norm.center), "half_range": list(norm.half_range)},
         "grid": dataset.metadata["grid"],
         "mode": mode,
-        "margin_m": margin,
-        "threshold": sel,
-        "k_min_bisection": float(1 / (1 + np.exp(-bisected))),
-        "logit_k_min_bisection": float(bisected),
-        "gate_curve": curve,
+        **threshold_metadata(robot, dataset, params, cfg.hidden, mode),
         "loss_curve": losses.tolist(),
         "training": {
             **dataclasses.asdict(cfg),
             "seconds": seconds,
-            "states": int(len(x)),
+            "states": int(dataset.grid.size),
             "hard_rounds_effect": rounds,
         },
-        "dataset_sha256": dataset.metadata["sha256"],
         "dlgjk_version": __version__,
     }
     return PairModel(params=params, metadata=meta)
+
+
+def threshold_metadata(robot: Robot, dataset, params, hidden, mode: str) -> dict:
+    """The labels' and threshold's part of a grid model's metadata, for a network on
+    its DL-Train dataset: the margin (`threshold.certified_margin` in certified mode,
+    0 in paper mode), K_min, K (K_min + the proven rounding slack), P, P_unsafe, the
+    paper's bisection, the P/K curve and the dataset's digests.
+
+    Args:
+      robot: the robot the dataset was built for.
+      dataset: a DL-Train `dataset.Dataset`.
+      params: the network's Flax parameters; hidden: its hidden widths.
+      mode: `"certified"` or `"paper"`.
+
+    Returns:
+      dict with `margin_m`, `threshold`, `k_min_bisection`, `logit_k_min_bisection`,
+      `gate_curve` and `dataset_sha256`.
+    """
+    from .dlnet import evaluate
+    from .threshold import bisect_k_min, gate_curve, select_threshold
+
+    margin = certified_margin(robot, dataset.grid) if mode == "certified" else 0.0
+    free = dataset.free(margin).reshape(-1)
+    norm = Normaliser.from_grid(dataset.grid)
+    logits = evaluate(params, norm(dataset.reduced()), tuple(hidden), backend="jax")
+    grid = dataset.metadata["grid"]
+    sel = select_threshold(logits, free, functools.partial(_rounding_slack, params, grid, norm))
+    bisected = bisect_k_min(logits, free)
+    return {
+        "margin_m": margin,
+        "threshold": sel,
+        "k_min_bisection": float(1 / (1 + np.exp(-bisected))),
+        "logit_k_min_bisection": float(bisected),
+        "gate_curve": gate_curve(logits, free, dataset.distance.reshape(-1)),
+        "dataset_sha256": dataset.metadata["sha256"],
+    }
 
 
 def _rounding_slack(params, grid: dict, norm: Normaliser, logit_k_min: float) -> float:

@@ -28,6 +28,27 @@ its shoulder axis. Distances are 1-Lipschitz under such motions, so
 distance exceeds delta, and evaluating the network at `g`, makes "no risk" imply
 "free" for every configuration, not only for grid states.
 
+Float32 rounding of the coordinates (`coordinate_rounding_bound`, added to delta).
+The grid state the checkers pick is computed in float32: q is cast to float32 (when
+given in float64), `Hvalue = q[lift_a] - q[lift_b]`, then `round((r - lower) / step)`
+by `grids.nearest_grid_index` (or with `* (1 / step)`, as XLA may write it), and a
+joint value may lie `limits.LIMIT_TOLERANCE` beyond its limit, where clipping picks
+the last grid point. Each rounding of a value v errs by at most u |v| (u = 2^-24), so
+along an axis of first value L whose coordinates stay within |r| <= R,
+
+    |r* - g| <= step / 2 + e + o,  e = e_r + u |L| + 6 u (R + |L|),
+
+where r* is the exact coordinate of the configuration as given, g the picked grid
+value, e_r the error of r (cast: u per joint value; the lift difference: u R more),
+u |L| the rounding of L, and 6 u (R + |L|) the subtraction and the division (with
+the rounding of step and of its reciprocal). o is how far the checked range reaches
+beyond the grid's ends: the tolerance, the float32 rounding of the limits (3 u |q|)
+and any part of the joint range the grid does not cover. The labels are computed at
+the float32 configuration of each grid state, so their coordinates err by u |q| more.
+The coordinate errors move collider points by e_H + rho_a e_a + rho_b e_b (the
+lift-difference and shoulder terms as for delta); first-order terms in u, inflated
+by 1 % and by `MARGIN_ATOL_M`. For `four_arm` this is about 2.6 um.
+
 Float32 rounding (the rounding slack, grid models). K_min is the largest unsafe logit
 as training's evaluation computed it, in float32 and in one summation order. Every
 other path (the native kernel, XLA's batched dots, the guard's NumPy twin, another
@@ -69,12 +90,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..checking.limits import LIMIT_TOLERANCE
 from ..robots.kinematics import motion_bounds
 from ..robots.types import Robot
 
-ROUNDING_SLACK_M = 1e-6
-"""Added to delta: float32 rounding of the reduced coordinates may pick a grid
-neighbour slightly more than half a step away (micrometres at metre scale)."""
+MARGIN_ATOL_M = 1e-9
+"""A certified model's stored margin may fall this far short of the margin recomputed
+now (float rounding of the motion bound, 0.1 nm seen); `coordinate_rounding_bound`
+adds it, so the shortfall stays covered."""
 GATE_SLACK_LOGIT = 1e-3
 """Sampled models' threshold sits this far above their largest unsafe logit (their
 bound is statistical; grid models use the proven `rounding_slack` instead)."""
@@ -95,11 +118,49 @@ def shoulder_radius(robot: Robot, arm: str) -> float:
 
 
 def certified_margin(robot: Robot, grid) -> float:
-    """delta (m) of the module docstring for a DL-Train grid."""
+    """delta (m) of the module docstring for a DL-Train grid (`grids.PairGrid`),
+    `coordinate_rounding_bound` included."""
     arm_a, arm_b = grid.pair
     h, sa, sb = grid.axes
     rho_a, rho_b = shoulder_radius(robot, arm_a), shoulder_radius(robot, arm_b)
-    return h.step / 2 + (rho_a * sa.step + rho_b * sb.step) / 2 + ROUNDING_SLACK_M
+    half_steps = h.step / 2 + (rho_a * sa.step + rho_b * sb.step) / 2
+    return half_steps + coordinate_rounding_bound(robot, grid)
+
+
+def coordinate_rounding_bound(robot: Robot, grid) -> float:
+    """How far (m) float32 rounding of the coordinates can move a collider point
+    beyond the half-step box of delta (module docstring), for a DL-Train grid.
+
+    Args:
+      robot: the robot; its checked range (`Robot.sample_range`) bounds |q|.
+      grid: the pair's DL-Train `grids.PairGrid`.
+
+    Returns:
+      e_H + rho_a e_a + rho_b e_b (module docstring), in metres, inflated.
+    """
+    u, tol = UNIT_ROUNDOFF_F32, LIMIT_TOLERANCE
+    low, high = robot.sample_range
+    la, sa, lb, sb = grid.joints
+    counts = {la: grid.lift_counts[0], lb: grid.lift_counts[1]}
+    counts.update({sa: grid.axes[1].count, sb: grid.axes[2].count})
+    size = {j: (max(abs(low[j]), abs(high[j])) + tol) * (1 + 4 * u) for j in counts}
+    reach = {  # how far the checked range extends beyond the grid's ends
+        j: max(high[j] - (robot.lower[j] + (n - 1) * robot.step[j]), robot.lower[j] - low[j], 0.0)
+        + tol
+        + 3 * u * size[j]
+        for j, n in counts.items()
+    }
+
+    def axis(lower: float, joints: tuple[int, ...]) -> float:
+        r_max = sum(size[j] for j in joints)
+        e_r = u * r_max + (u * r_max if len(joints) == 2 else 0.0)  # casts, difference
+        e = e_r + u * abs(lower) + 6 * u * (r_max + abs(lower)) * (1 + 2 * u)
+        return e + sum(reach[j] for j in joints) + u * r_max  # + the labels' rounding
+
+    rho_a, rho_b = shoulder_radius(robot, grid.pair[0]), shoulder_radius(robot, grid.pair[1])
+    h, ax_a, ax_b = grid.axes
+    motion = axis(h.lower, (la, lb)) + rho_a * axis(ax_a.lower, (sa,)) + rho_b * axis(ax_b.lower, (sb,))
+    return 1.01 * motion + MARGIN_ATOL_M
 
 
 def select_threshold(logits: np.ndarray, free: np.ndarray, slack=None) -> dict:
