@@ -9,7 +9,15 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax.learning.guard import Guard
-from dlgjk_jax.tools.bench_soak import PRISMATIC_SPEED, REVOLUTE_SPEED, soak_guard, soak_path
+from dlgjk_jax.tools.bench_soak import (
+    PRISMATIC_SPEED,
+    REVOLUTE_SPEED,
+    WAITS,
+    _Record,
+    _run,
+    soak_guard,
+    soak_path,
+)
 
 from .helpers import run_cli, run_json
 
@@ -124,3 +132,25 @@ def test_soak_flags_belong_to_bench_guard_alone(capsys):
     err = capsys.readouterr().err
     assert stop.value.code == 2 and "unrecognized arguments: --soak 1" in err
     assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("wait", WAITS)
+def test_each_wait_starts_every_command_at_or_after_its_release(wait):
+    """The loop's pacing, timed by the clock it uses: no command starts before its
+    absolute release time, and none drifts (20 commands at 100 Hz in about 0.2 s)."""
+    rec = _Record(20)
+    t0 = time.perf_counter() + 0.01
+    _run(lambda q: True, np.zeros((20, 1)), 0.01, t0, rec, wait)
+    assert (rec.late >= 0).all(), rec.late.min()
+    assert np.median(rec.late) < 0.005  # started on time, not a period late
+    assert 0.19 <= time.perf_counter() - t0 < 0.35
+
+
+def test_cli_wait_choices_are_the_loop_waits(capsys):
+    from dlgjk_jax.tools.cli import build_parser
+
+    for wait in WAITS:
+        assert build_parser().parse_args(["bench", "guard", "--wait", wait]).wait == wait
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["bench", "guard", "--wait", "nap"])
+    assert ", ".join(repr(w) for w in WAITS) in capsys.readouterr().err

@@ -56,6 +56,11 @@ class Guard:
     `guard_exact`. Verdicts equal `DLGJK.check`'s (the same certified
     models, the same certified sphere-and-capsule bound and GJK rule as
     `exact_check`).
+
+    In a loop that sleeps between commands, the first command after each sleep runs
+    with cold caches (hundreds of microseconds where it takes tens warm). Waking about
+    2 ms early and calling `allow` on the previous command, dropping its verdict,
+    brings the tables back (`dlgjk bench guard --soak 60 --wait warm` measures it).
     """
 
     def __init__(self, robot: Robot, models: Sequence[PairModel], *, trust: str = "certified"):

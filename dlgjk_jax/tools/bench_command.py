@@ -182,9 +182,10 @@ def _guard_flags(p) -> None:
     )
     p.add_argument(
         "--wait",
-        choices=["sleep", "spin"],
+        choices=["sleep", "spin", "warm"],
         default="sleep",
-        help="--soak: sleep between commands, or busy-wait (a reserved real-time core)",
+        help="--soak: sleep between commands, busy-wait (a reserved real-time core), or "
+        "sleep, then 2 ms before each release resend the previous command and busy-wait",
     )
     p.add_argument("--plot", help="--soak: folder for its PNG")
 

@@ -227,10 +227,15 @@ class _Record:
 
 THREAD_VARIABLES = ("XLA_FLAGS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
 """Environment variables that set the threads XLA and NumPy hand work to (reported)."""
-WAITS = ("sleep", "spin")
+WAITS = ("sleep", "spin", "warm")
 """How the loop waits for the next release: `sleep` (the OS wakes it; the CPU may idle,
-and a virtual machine's host may wake it late) or `spin` (busy-waits the slack on its
-core, as a real-time loop on a reserved core does; one core at 100 %)."""
+and a virtual machine's host may wake it late), `spin` (busy-waits the slack on its
+core, as a real-time loop on a reserved core does; one core at 100 %) or `warm`
+(sleeps until `WARM_AHEAD_S` before the release, sends the previous command again,
+whose verdict it drops, to bring the guard's tables and code back into the caches,
+then busy-waits to the release: about a tenth of a core at 50 Hz)."""
+WARM_AHEAD_S = 0.002
+"""How long before each release the `warm` wait wakes (s)."""
 
 
 def _run(allow, q, period, t0, rec: _Record, wait: str = "sleep") -> None:
@@ -239,15 +244,18 @@ def _run(allow, q, period, t0, rec: _Record, wait: str = "sleep") -> None:
     decision (in the slack, outside the timed call) host steal and this thread's
     context switches and page faults; every `rec.rss_every` commands the RSS."""
     perf, sleep, every = time.perf_counter, time.sleep, rec.rss_every
-    spin = wait == "spin"
+    spin, warm = wait == "spin", wait == "warm"
+    early = WARM_AHEAD_S if warm else 0.0
     rec.steal[0], rec.usage[0] = _steal_ticks(), _thread_usage()
     for k in range(len(q)):
         release = t0 + k * period
-        if spin:
+        if not spin and release - perf() > early:
+            sleep(release - early - perf())
+        if warm and k:
+            allow(q[k - 1])  # the previous command, never this one: its verdict is dropped
+        if spin or warm:
             while perf() < release:
                 pass
-        elif release > perf():
-            sleep(release - perf())
         start = perf()
         rec.allowed[k] = allow(q[k])
         end = perf()
@@ -302,7 +310,7 @@ def soak_guard(
         scanned again), so collections during the run only scan new objects.
       rt_priority: SCHED_FIFO priority of all the process's threads during the
         warm-up and the run (`realtime`); None: the scheduling it was started with.
-      wait: `"sleep"` or `"spin"` between commands (`WAITS`).
+      wait: `"sleep"`, `"spin"` or `"warm"` between commands (`WAITS`).
     """
     from ..learning.guard import Guard
 
