@@ -13,9 +13,9 @@ import textwrap
 import numpy as np
 
 import dlgjk_jax
+from dlgjk_jax import cli
 from dlgjk_jax.learning import dataset as ds
 from dlgjk_jax.learning import grids
-from dlgjk_jax.tools import cli
 
 from .robot_files import CHUNK
 
@@ -231,7 +231,7 @@ FOUR_ARM_FIXED = ["--fixed", "RS.wrist=0.1"]
 RUN_CLI = """
 import os, signal, sys, time
 from dlgjk_jax.learning import partial_run
-from dlgjk_jax.tools import cli
+from dlgjk_jax import cli
 
 kill_after, wait_for, argv = int(sys.argv[1]), sys.argv[2], sys.argv[3:]
 write_chunk, written = partial_run.write_chunk, []

@@ -83,7 +83,7 @@ def test_processes_sharing_a_cold_cache_agree_with_an_uncached_run(robot, tmp_pa
     path = path_file(
         tmp_path / "path.csv", robot, rng.uniform(*robot.sample_range, (300, robot.n_joints))
     )
-    cmd = [sys.executable, "-m", "dlgjk_jax.tools.cli", "check", str(path), "--exact", "--json"]
+    cmd = [sys.executable, "-m", "dlgjk_jax.cli", "check", str(path), "--exact", "--json"]
     env = dict(os.environ, DLGJK_CACHE_DIR=str(tmp_path / "shared"))
     procs = [subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True) for _ in range(2)]
     outs = [p.communicate(timeout=600)[0] for p in procs]

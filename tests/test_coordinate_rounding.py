@@ -25,7 +25,9 @@ def _adversarial_q(robot, pair, rng) -> np.ndarray:
 
     def place(joint, axis_lower, step, count, n):
         kind = rng.integers(0, 3, n)
-        mid = axis_lower + (rng.integers(0, count - 1, n) + 0.5) * step + rng.uniform(-1e-6, 1e-6, n)
+        mid = (
+            axis_lower + (rng.integers(0, count - 1, n) + 0.5) * step + rng.uniform(-1e-6, 1e-6, n)
+        )
         out = np.where(kind == 1, hi[joint] + rng.uniform(0, LIMIT_TOLERANCE, n), mid)
         return np.where(kind == 2, lo[joint] - rng.uniform(0, LIMIT_TOLERANCE, n), out)
 
@@ -69,7 +71,11 @@ def test_picked_grid_state_within_the_rounding_bound(robot, rng, pair, given):
     lower = np.array([a.lower for a in grid.axes])
     step = np.array([a.step for a in grid.axes])
     rho = np.array(
-        [1.0, threshold.shoulder_radius(robot, grid.pair[0]), threshold.shoulder_radius(robot, grid.pair[1])]
+        [
+            1.0,
+            threshold.shoulder_radius(robot, grid.pair[0]),
+            threshold.shoulder_radius(robot, grid.pair[1]),
+        ]
     )
     bound = threshold.coordinate_rounding_bound(robot, grid)
     for name, index in _picks(reduced32, grid).items():
@@ -83,4 +89,6 @@ def test_picked_grid_state_within_the_rounding_bound(robot, rng, pair, given):
         label_motion = label[:, la] + label[:, lb] + rho[1] * label[:, sa] + rho[2] * label[:, sb]
         motion = beyond @ rho + label_motion
         assert motion.max() <= bound, (name, motion.max(), bound)
-        assert (beyond > 0).any(), name  # rounding does pick beyond half a step: the bound is needed
+        assert (beyond > 0).any(), (
+            name
+        )  # rounding does pick beyond half a step: the bound is needed

@@ -95,7 +95,7 @@ with exclusive_lock(sys.argv[1], "model file"):
 
 def _train_command(robot_file, data_dir, out_dir, seed: int):
     return [
-        sys.executable, "-m", "dlgjk_jax.tools.cli", "train", "--robot", str(robot_file),
+        sys.executable, "-m", "dlgjk_jax.cli", "train", "--robot", str(robot_file),
         "--pair", "LF-RF", "--data", str(data_dir), "--out-dir", str(out_dir), "--epochs", "3",
         "--hard-rounds", "0", "--samples", "2000", "--seed", str(seed), "--no-progress",
     ]  # fmt: skip

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
+from dlgjk_jax import cli
 from dlgjk_jax.checking import path_files, ros_messages
 from dlgjk_jax.checking.path_files import read_path_file
-from dlgjk_jax.tools import cli
 
 from .helpers import run_cli
 
@@ -424,8 +424,8 @@ def test_robot_without_arms_suggests_them_from_the_tree(twin):
     """Every link was "none" with no hint; now the subtrees below the tree's branching
     at the torso are suggested, by their names' prefixes, and the suggestion loads and
     claims every moving collision link."""
+    from dlgjk_jax.cli.options import parse_arms
     from dlgjk_jax.robots.link_survey import survey_links
-    from dlgjk_jax.tools.robot_options import parse_arms
 
     rc, out, err = run_cli(["robot", str(twin)])
     assert rc == 0, err

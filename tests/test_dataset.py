@@ -190,7 +190,7 @@ def test_two_runs_into_one_out(coarse, coarse_data, tmp_path):
         time.sleep(0.1)
     assert config.exists(), first.communicate()[1].decode()[-2000:]
     second = subprocess.run(
-        [sys.executable, "-m", "dlgjk_jax.tools.cli", *dataset_args(coarse, out)],
+        [sys.executable, "-m", "dlgjk_jax.cli", *dataset_args(coarse, out)],
         env=ENV,
         capture_output=True,
         text=True,
@@ -226,7 +226,7 @@ def test_lock_is_per_process_index(coarse, tmp_path):
 
 
 def test_dataset_refuses_zero_samples_and_chunks(capsys):
-    from dlgjk_jax.tools.cli import build_parser
+    from dlgjk_jax.cli import build_parser
 
     for option in ("--samples", "--chunk-size", "--num-processes"):
         with pytest.raises(SystemExit) as stop:

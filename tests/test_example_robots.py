@@ -17,9 +17,9 @@ import pytest
 pytest.importorskip("pinocchio", reason="Pinocchio and example-robot-data are in the 'test' extra")
 
 import dlgjk_jax  # noqa: E402
+from dlgjk_jax import cli  # noqa: E402
 from dlgjk_jax.judges import PinocchioReference  # noqa: E402
 from dlgjk_jax.robots import examples  # noqa: E402
-from dlgjk_jax.tools import cli  # noqa: E402
 
 from .helpers import path_file, run_cli
 

@@ -580,7 +580,7 @@ def test_hostile_trajectory_files_are_refused_or_checked_soundly(tmp_path, data,
 
 
 def _commands():
-    from dlgjk_jax.tools.cli import build_parser
+    from dlgjk_jax.cli import build_parser
 
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     out = {}
@@ -646,12 +646,13 @@ def test_every_command_refuses_hostile_arguments_in_one_line(
 def test_an_internal_error_is_one_line_with_its_own_exit_code(monkeypatch, capsys):
     """A bug (an exception that is not bad input) is reported in one line with exit
     code 70 (EX_SOFTWARE) and the advice to rerun with --debug."""
-    from dlgjk_jax.tools import cli, commands
+    from dlgjk_jax import cli
+    from dlgjk_jax.cli import robot as robot_command
 
     def broken(args):
         raise TypeError("a bug")
 
-    monkeypatch.setattr(commands, "cmd_robot", broken)
+    monkeypatch.setattr(robot_command, "run", broken)
     rc = cli.main(["robot"])
     err = capsys.readouterr().err
     assert rc == 70 and err.count("\n") == 1 and "internal error" in err and "--debug" in err

@@ -11,13 +11,15 @@ import sys
 import pytest
 
 PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "dlgjk_jax"
-LAYERS = ("geometry", "robots", "checking", "learning", "planning", "tools")
+LAYERS = ("geometry", "robots", "checking", "learning", "planning", "tools", "cli")
 """Bottom to top: a module may import its own layer and those before it."""
 BOTTOM = ("_version", "batching", "compilation_cache", "files")
 """Top-level modules below every layer (they import no layer)."""
+FACES = ("tools", "cli")
+"""The faces: the benchmarks, viewer and figures, and the command line on top."""
 FACES_ONLY = ("judges", "__init__")
 """The test judges (coal, Pinocchio) and the root's public names: only the faces
-(`tools`) import them."""
+import them."""
 KNOWN: dict[str, set[str]] = {}
 """Breaches still to mend, each named (none)."""
 MODULES = {p.stem for p in (pathlib.Path(__file__).resolve().parent.parent / "dlgjk_jax").iterdir()}
@@ -66,7 +68,7 @@ def test_imports_follow_the_layers(path):
         allowed = set(BOTTOM)
     else:
         allowed = set(BOTTOM) | set(LAYERS[: LAYERS.index(own)])
-    if own == "tools":
+    if own in FACES:
         allowed |= set(FACES_ONLY)
     allowed |= KNOWN.get(str(path.relative_to(PACKAGE)), set())
     bad = sorted(t for t in targets if t not in allowed)
@@ -76,7 +78,7 @@ def test_imports_follow_the_layers(path):
 def test_plain_import_loads_no_face_or_plotting():
     code = (
         "import sys, dlgjk_jax; "
-        "faces = ('matplotlib', 'dlgjk_jax.tools', 'chex'); "
+        "faces = ('matplotlib', 'dlgjk_jax.tools', 'dlgjk_jax.cli', 'chex'); "
         "bad = [m for m in sys.modules if m.startswith(faces)]; "
         "print(bad)"
     )

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
+from dlgjk_jax import cli
+from dlgjk_jax.cli.options import parse_arms
 from dlgjk_jax.robots.link_survey import survey_links
 from dlgjk_jax.robots.types import RobotFileError
 from dlgjk_jax.robots.urdf_reader import UnclaimedLinksWarning, urdf_colliders
-from dlgjk_jax.tools import cli
-from dlgjk_jax.tools.robot_options import parse_arms
 
 from .helpers import path_file, run_cli
 from .robot_files import ARMS, TWO_ARMS

@@ -125,7 +125,7 @@ def test_cli_soak_bad_options_are_one_line_errors(args, message):
 def test_soak_flags_belong_to_bench_guard_alone(capsys):
     """Each benchmark parses its own flags: --soak given to bench gjk is refused by
     argparse, in one line, before any work."""
-    from dlgjk_jax.tools import cli
+    from dlgjk_jax import cli
 
     with pytest.raises(SystemExit) as stop:
         cli.main(["bench", "gjk", "--soak", "1"])
@@ -147,7 +147,7 @@ def test_each_wait_starts_every_command_at_or_after_its_release(wait):
 
 
 def test_cli_wait_choices_are_the_loop_waits(capsys):
-    from dlgjk_jax.tools.cli import build_parser
+    from dlgjk_jax.cli import build_parser
 
     for wait in WAITS:
         assert build_parser().parse_args(["bench", "guard", "--wait", wait]).wait == wait

@@ -18,8 +18,9 @@ from scipy.spatial import ConvexHull
 
 import dlgjk_jax
 from dlgjk_jax.checking.path_files import read_path_csv
+from dlgjk_jax.cli.view import path_states
 from dlgjk_jax.judges import coal_pair_distances
-from dlgjk_jax.tools.viewer import MAX_VIEW_STATES, path_states, scene_state, shown_indices
+from dlgjk_jax.tools.viewer import MAX_VIEW_STATES, scene_state, shown_indices
 
 from .helpers import run_cli
 
@@ -213,7 +214,7 @@ def test_view_page_in_a_headless_browser(robot, tmp_path):
     q = demo_states(robot, (0, 320, 500))  # free, colliding (RF-RS), free
     path = write_path_csv(robot, q, tmp_path / "path.csv")
     q = read_path_csv(robot, path).astype(np.float32)
-    command = [sys.executable, "-m", "dlgjk_jax.tools.cli", "view", str(path)]
+    command = [sys.executable, "-m", "dlgjk_jax.cli", "view", str(path)]
     command += ["--robot", "four_arm", "--port", "0", "--duration", "120", "--json"]
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

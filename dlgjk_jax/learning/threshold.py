@@ -159,7 +159,9 @@ def coordinate_rounding_bound(robot: Robot, grid) -> float:
 
     rho_a, rho_b = shoulder_radius(robot, grid.pair[0]), shoulder_radius(robot, grid.pair[1])
     h, ax_a, ax_b = grid.axes
-    motion = axis(h.lower, (la, lb)) + rho_a * axis(ax_a.lower, (sa,)) + rho_b * axis(ax_b.lower, (sb,))
+    motion = (
+        axis(h.lower, (la, lb)) + rho_a * axis(ax_a.lower, (sa,)) + rho_b * axis(ax_b.lower, (sb,))
+    )
     return 1.01 * motion + MARGIN_ATOL_M
 
 

@@ -1,15 +1,12 @@
-"""The faces: the `dlgjk` command line, the benchmarks and the figures. Nothing in the
-package imports them.
+"""The faces beyond the command line: the benchmarks (`dlgjk bench`), the 3D viewer
+(`dlgjk view`) and the figures. Nothing in the package's core imports them.
 
-Public names: `main` (the `dlgjk` command line, callable from Python with an
-argument list), and the viewer's `Viewer` and `scene_state` (`dlgjk view`). They are
-imported on first use, so that `python -m dlgjk_jax.tools.cli` runs the module it
-names without a second copy.
+Public names: the viewer's `Viewer` and `scene_state`, imported on first use.
 """
 
-__all__ = ["main", "Viewer", "scene_state"]
+__all__ = ["Viewer", "scene_state"]
 """The public names, for `import *` and the API reference."""
-_HOMES = {"main": "cli", "Viewer": "viewer", "scene_state": "viewer"}
+_HOMES = {"Viewer": "viewer", "scene_state": "viewer"}
 
 
 def __getattr__(name: str):

@@ -22,8 +22,6 @@ import contextlib
 import dataclasses
 import functools
 import io
-import json
-import time
 
 import jax
 import jax.numpy as jnp
@@ -32,7 +30,7 @@ import numpy as np
 from ..batching import padded_chunks
 from ..checking.colliders import pair_tables, posed_colliders, used_colliders
 from ..checking.exact import exact_check
-from ..checking.limits import InvalidJointValueError, robot_home, validate_q
+from ..checking.limits import robot_home, validate_q
 from ..checking.pair_distances import pair_kernel
 from ..compilation_cache import persistent_kernel
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS
@@ -233,26 +231,6 @@ def hull_faces(points: np.ndarray) -> np.ndarray:
     return faces.astype(np.uint32)
 
 
-def path_states(robot: Robot, path, fixed=None) -> tuple[np.ndarray, np.ndarray | None]:
-    """(q (T, n_joints) SI, times (T,) seconds or None) of a path file (CSV or a ROS
-    trajectory), read as `dlgjk check` reads it; `fixed`: `--fixed NAME=VALUE` items.
-
-    Raises:
-      ValueError: what `read_path_file` raises, or a NaN, infinite or out-of-limit
-        value, named as `dlgjk check` names it (state, line or field, joint, limits).
-    """
-    from ..checking.path_files import parse_fixed, read_path_file
-    from .check_command import invalid_state_message
-
-    fixed = parse_fixed(fixed, path)
-    traj = read_path_file(robot, path, fixed=fixed)
-    try:
-        validate_q(robot, traj.positions)
-    except InvalidJointValueError as err:  # dlgjk view has no --on-invalid
-        raise ValueError(invalid_state_message(path, traj, err, fixed, hint=False)) from None
-    return traj.positions, traj.time_from_start
-
-
 def shown_indices(collision: np.ndarray, limit: int = MAX_VIEW_STATES) -> np.ndarray:
     """(S,) sorted path indices put on the slider: all of them up to `limit`, else
     `limit` evenly spaced ones (the first and last among them) and the first colliding
@@ -430,74 +408,3 @@ def view_home(robot: Robot) -> tuple[np.ndarray, str]:
     span = np.maximum(upper - lower, 1e-12)
     nearest = free[np.argmin(np.abs((free - home) / span).max(1))]
     return nearest, f"{robot.name}: free state nearest the home (mid-range joints collide: {hits})"
-
-
-def cmd_view(args) -> int:
-    """Serve the 3D view of a path (or the robot's home) until Ctrl-C or `--duration`."""
-    from .robot_options import robot_from_args
-
-    import_viser()
-    check_address(args.host, args.port)
-    if args.path and args.demo:
-        raise ValueError("give a PATH or --demo, not both")
-    robot = robot_from_args(args)
-    times = None
-    if args.demo:
-        from ..checking.paths import demo_path, has_demo_path
-
-        if not has_demo_path(robot):
-            raise ValueError(f"--demo shows four_arm's working path; robot {robot.name!r} has none")
-        q, title = demo_path(robot), "demo path"
-    elif args.path:
-        q, times = path_states(robot, args.path, args.fixed)
-        title = str(args.path)
-    else:
-        home, title = view_home(robot)
-        q = home[None]
-    q = validate_q(robot, np.asarray(q)).astype(np.float32)  # wrapped in float64, then cast
-    # A path that fits on the slider is checked once, by scene_state; a longer one is
-    # checked whole first, to pick the states shown (and its first collision among them).
-    collision = exact_check(robot, q).collision if len(q) > MAX_VIEW_STATES else None
-    index = np.arange(len(q)) if collision is None else shown_indices(collision)
-    scene = scene_state(robot, q[index])
-    collision = scene.collision if collision is None else collision
-    viewer = Viewer(
-        robot,
-        scene,
-        host=args.host,
-        port=args.port,
-        index=index,
-        times=None if times is None else times[index],
-        title=title,
-    )
-    hits = np.flatnonzero(collision)
-    summary = {
-        "url": viewer.url,
-        "robot": robot.name,
-        "states": len(q),
-        "shown_states": len(index),
-        "colliding_states": len(hits),
-        "first_collision": int(hits[0]) if len(hits) else None,
-    }
-    if args.json:
-        print(json.dumps(summary), flush=True)
-    else:
-        print(f"dlgjk view: serving {viewer.url}", flush=True)
-        shown = f", {len(index)} shown" if len(index) < len(q) else ""
-        print(
-            f"{title}: {len(q)} state{'s' * (len(q) != 1)}{shown}, {len(hits)} colliding"
-            + (f" (first at {hits[0]})" if len(hits) else "")
-            + ("; Ctrl-C stops" if args.duration is None else ""),
-            flush=True,
-        )
-    try:
-        if args.duration is None:
-            while True:
-                time.sleep(3600)
-        else:
-            time.sleep(args.duration)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        viewer.stop()
-    return 0

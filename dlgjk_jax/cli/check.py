@@ -9,10 +9,30 @@ import math
 
 from ..checking.limits import InvalidJointValueError, validate_q
 from ..checking.path_files import Trajectory, parse_fixed, path_format, read_path_file
-from .robot_options import robot_from_args
+from .options import add_fixed, robot_from_args
 
 
-def cmd_check(args) -> int:
+def add_parser(sub, parents) -> None:
+    """`dlgjk check` and its flags (`parents()`: fresh parent parsers)."""
+    p = sub.add_parser(
+        "check", parents=parents(), help="check a planned path: CSV or ROS trajectory (YAML, JSON)"
+    )
+    p.add_argument(
+        "path",
+        help="PATH.csv (header of joint names, one row per state) or PATH.yaml / .yml / "
+        ".json (ROS JointTrajectory, MoveIt RobotTrajectory or DisplayTrajectory; SI units)",
+    )
+    p.add_argument("--motor-units", action="store_true", help="CSV: mm and degrees")
+    add_fixed(p)
+    p.add_argument("--segments", action="store_true", help="certify between states")
+    p.add_argument(
+        "--exact", action="store_true", help="global GJK instead of DLGJK (always for URDF robots)"
+    )
+    p.add_argument("--on-invalid", choices=["raise", "collision"], default="raise")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
     from ..checking.paths import check_path
     from ..learning.cascade import DLGJK
 

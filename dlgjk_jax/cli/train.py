@@ -1,5 +1,5 @@
-"""The `dlgjk` commands of learned models: `train` and `verify` (each takes the parsed
-arguments, `cli.build_parser`, and returns the exit code)."""
+"""`dlgjk train`: a pair's DLNet trained on its dataset (grid robots) or on sampled states
+(URDF robots), its threshold K selected, the model verified and written."""
 
 from __future__ import annotations
 
@@ -10,20 +10,57 @@ import pathlib
 import sys
 
 from ..files import exclusive_lock
-from .robot_options import pairs_arg, require_grid_robot, robot_from_args
+from .arg_types import non_negative, positive, positive_number, rate
+from .model_report import dataset_for, format_model, model_report
+from .options import pairs_arg, robot_from_args
 
 
-def _dataset_for(robot, pair, args):
-    from ..learning.dataset import build_dataset, dataset_path, load_dataset
+def add_parser(sub, parents) -> None:
+    """`dlgjk train` and its flags (`parents()`: fresh parent parsers)."""
+    from ..learning.sampled import SAMPLED_CONFIG, SAMPLED_STATES
 
-    path = dataset_path(args.data, robot, pair)
-    if not path.exists():
-        print(f"{path} not found: building it (dlgjk dataset --pair {'-'.join(pair)})")
-        build_dataset(robot, pair, args.data, progress=not args.no_progress)
-    return load_dataset(path, robot)
+    train = sub.add_parser(
+        "train", parents=parents(), help="train a pair's DLNet and select its threshold K"
+    )
+    train.add_argument("--pair", help="arm pair, or 'all' (default: the first)")
+    train.add_argument("--data", default="datasets", help="folder of DL-Train datasets")
+    train.add_argument("--out-dir", default="models", help="where the .dlnet file goes")
+    train.add_argument("--mode", choices=["certified", "paper"], default="certified")
+    sampled = ",".join(map(str, SAMPLED_CONFIG.hidden))
+    train.add_argument("--hidden", help=f"hidden layer sizes (default 12,24,6; URDF {sampled})")
+    train.add_argument("--epochs", type=positive, help=f"default 30 (URDF {SAMPLED_CONFIG.epochs})")
+    train.add_argument("--batch-size", type=positive, help="default 1024")
+    train.add_argument("--lr", type=positive_number, help="SGD learning rate (default 0.05)")
+    train.add_argument(
+        "--unsafe-weight", type=positive_number, help="loss weight of not-free states"
+    )
+    train.add_argument(
+        "--hard-rounds", type=int, help="hard-example rounds (not-free states called free)"
+    )
+    train.add_argument(
+        "--hard-weight", type=positive_number, help="weight of hard examples (default 30)"
+    )
+    train.add_argument("--seed", type=int, help="training seed (default 0)")
+    train.add_argument(
+        "--samples",
+        type=non_negative,
+        default=100_000,
+        help="off-grid states checked by verification",
+    )
+    train.add_argument(
+        "--max-false-free-rate",
+        type=rate,
+        help="URDF: exit 3 when the held-out 95%% bound on the false-'free' rate exceeds it "
+        "(any held-out false 'free' always exits 3)",
+    )
+    for kind, n in SAMPLED_STATES.items():
+        train.add_argument(
+            f"--{kind}-states", type=positive, default=n, help=f"URDF (default {n:,})"
+        )
+    train.set_defaults(func=run)
 
 
-def cmd_train(args) -> int:
+def run(args) -> int:
     from ..learning.dlnet import TrainConfig
     from ..learning.sampled import SAMPLED_CONFIG
 
@@ -59,7 +96,7 @@ def _train_grid(robot, pairs, cfg, args) -> int:
 
     reports, failed = [], False
     for pair in pairs:
-        data = _dataset_for(robot, pair, args)
+        data = dataset_for(robot, pair, args)
         model = fit_pair_model(robot, data, cfg, mode=args.mode, progress=not args.no_progress)
         check = verify_model(robot, model, data, samples=args.samples)
         name = "-".join(pair)
@@ -73,12 +110,12 @@ def _train_grid(robot, pairs, cfg, args) -> int:
             return 1
         out = _model_out(robot, pair, args)
         save_model(model, out)
-        report = _model_report(out, model, check)
+        report = model_report(out, model, check)
         report["final_loss"] = model.metadata["loss_curve"][-1]
         report["training_s"] = model.metadata["training"]["seconds"]
         reports.append(report)
         if not args.json:
-            print(_format_model(report))
+            print(format_model(report))
         if not check.ok:  # paper mode: free on the grid, not off it
             failed = True
             print(
@@ -167,61 +204,3 @@ def _sampled_problem(bound: dict, max_rate: float | None) -> str | None:
             f"--holdout-states)"
         )
     return None
-
-
-def _model_report(path, model, check) -> dict:
-    meta = model.metadata
-    return {
-        "model": str(path),
-        "pair": meta["pair"],
-        "mode": meta["mode"],
-        "margin_m": meta["margin_m"],
-        **meta["threshold"],
-        "k_min_bisection": meta["k_min_bisection"],
-        "verification": check._asdict(),
-    }
-
-
-def _format_model(r: dict) -> str:
-    v = r["verification"]
-    return "\n".join(
-        [
-            f"{r['pair']} ({r['mode']} mode, margin {r['margin_m'] * 1000:.2f} mm): "
-            f"{r.get('model', '')}",
-            f"  K_min {r['k_min']:.6f} (bisection {r['k_min_bisection']:.6f}); K {r['k']:.6f}",
-            f"  float32 rounding slack {v['rounding_slack']:.4f} in logit (K above K_min by "
-            f"{r['logit_k'] - r['logit_k_min']:.4f}: "
-            f"{'covered' if v['rounding_slack_ok'] else 'NOT covered'})",
-            f"  GJK-call rate P {r['p']:.2%}; floor P_unsafe {r['p_unsafe']:.2%}",
-            f"  grid: {v['grid_states']:,} states, {v['grid_false_free']} false 'free'",
-            f"  off grid: {v['uniform_states']:,} uniform "
-            f"({v['uniform_false_free']} false 'free'), {v['near_contact_states']:,} near "
-            f"contact ({v['near_contact_false_free']} false 'free')",
-        ]
-    )
-
-
-def cmd_verify(args) -> int:
-    from ..learning.model_file import load_model, model_path, verify_model
-
-    robot = robot_from_args(args)
-    require_grid_robot(
-        robot,
-        "verify re-checks certified grid models; a URDF robot's models are sampled, "
-        "and dlgjk train checks their statistical bound on held-out states",
-    )
-    pairs = pairs_arg(robot, args.pair)
-    reports, ok = [], True
-    for pair in pairs:
-        path = args.model or model_path(robot, pair)
-        model = load_model(path, robot, pair)
-        check = verify_model(robot, model, _dataset_for(robot, pair, args), samples=args.samples)
-        report = _model_report(path, model, check)
-        reports.append(report)
-        ok &= check.ok
-        if not args.json:
-            print(_format_model(report))
-            print("  OK" if check.ok else "  FAILED: false 'free' verdicts, or K below its slack")
-    if args.json:
-        print(json.dumps(reports, indent=2))
-    return 0 if ok else 1

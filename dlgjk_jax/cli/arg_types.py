@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 import math
 
+from ..tools.viewer import MAX_PORT
+
 
 def integer_at_least(text: str, minimum: int) -> int:
     """An argparse value: an integer >= minimum."""
@@ -56,4 +58,12 @@ def rate(text: str) -> float:
     value = _float(text)
     if not 0 < value <= 1:
         raise argparse.ArgumentTypeError(f"{value} is not in (0, 1]")
+    return value
+
+
+def port(text: str) -> int:
+    """An argparse type: a TCP port, 1 to 65535, or 0 for a free one the system picks."""
+    value = integer_at_least(text, 0)
+    if value > MAX_PORT:
+        raise argparse.ArgumentTypeError(f"{value} is not a port (0 to {MAX_PORT}; 0: a free one)")
     return value

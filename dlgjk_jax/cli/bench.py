@@ -12,7 +12,7 @@ import json
 from typing import Callable, NamedTuple
 
 from .arg_types import positive, positive_number, seconds
-from .robot_options import pairs_arg, parse_arms, require_grid_robot, robot_from_args
+from .options import pairs_arg, parse_arms, require_grid_robot, robot_from_args
 
 
 def _print(res: dict, args, text: Callable[[dict], str]) -> None:
@@ -20,7 +20,7 @@ def _print(res: dict, args, text: Callable[[dict], str]) -> None:
 
 
 def run_paper(args) -> int:
-    from .bench_paper import bench_paper, format_paper
+    from ..tools.bench_paper import bench_paper, format_paper
 
     robot = robot_from_args(args)
     require_grid_robot(robot, "bench paper times the shipped certified models")
@@ -32,7 +32,7 @@ def run_paper(args) -> int:
         progress=not args.no_progress,
     )
     if args.plot:
-        from .plotting import plot_fig18
+        from ..tools.plotting import plot_fig18
 
         res["fig18"]["plot"] = str(plot_fig18(res["fig18"], robot, args.plot))
     if not args.json:
@@ -42,7 +42,7 @@ def run_paper(args) -> int:
 
 
 def run_gjk(args) -> int:
-    from .bench import bench_gjk, format_gjk
+    from ..tools.bench import bench_gjk, format_gjk
 
     robot = robot_from_args(args)
     pair = robot.pairs[robot.pair_index(args.pair)] if args.pair else robot.pairs[0]
@@ -51,7 +51,7 @@ def run_gjk(args) -> int:
 
 
 def run_dlnet(args) -> int:
-    from .bench import bench_dlnet, format_dlnet
+    from ..tools.bench import bench_dlnet, format_dlnet
 
     robot = robot_from_args(args)
     require_grid_robot(robot, "bench dlnet times the shipped certified models")
@@ -63,11 +63,11 @@ def run_guard(args) -> int:
     robot = robot_from_args(args)
     require_grid_robot(robot, "bench guard times the shipped certified models")
     if args.soak is None:
-        from .bench import bench_guard, format_guard
+        from ..tools.bench import bench_guard, format_guard
 
         _print(bench_guard(robot, commands=args.commands), args, format_guard)
         return 0
-    from .bench_soak import format_soak, plot_soak, soak_guard
+    from ..tools.bench_soak import format_soak, plot_soak, soak_guard
 
     res = soak_guard(
         robot,
@@ -85,7 +85,7 @@ def run_guard(args) -> int:
 
 
 def run_urdf(args) -> int:
-    from .bench import bench_urdf, format_urdf
+    from ..tools.bench import bench_urdf, format_urdf
 
     robot = robot_from_args(args)
     if robot.has_motor_grid:
@@ -96,7 +96,7 @@ def run_urdf(args) -> int:
 
 
 def run_motions(args) -> int:
-    from .bench_motions import bench_motions, format_motions
+    from ..tools.bench_motions import bench_motions, format_motions
 
     robot = robot_from_args(args)
     res = bench_motions(robot, motions=args.motions, package_dirs=args.package_dir)
@@ -106,7 +106,7 @@ def run_motions(args) -> int:
 
 def run_plan(args) -> int:
     from ..planning import planner_names
-    from .bench_plan import bench_plan, format_plan
+    from ..tools.bench_plan import bench_plan, format_plan
 
     if args.planner not in planner_names():
         raise ValueError(
@@ -245,7 +245,7 @@ BENCHES = (
 )
 
 
-def add_bench(sub, parents: Callable[[], list]) -> None:
+def add_parser(sub, parents: Callable[[], list]) -> None:
     """`dlgjk bench BENCH [flags]` on the command parser's subparsers `sub`.
 
     `parents()` makes fresh parent parsers of the robot and output options for each

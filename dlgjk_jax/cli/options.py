@@ -1,4 +1,6 @@
-"""The robot options every `dlgjk` command takes, and the one loader behind them.
+"""The options every `dlgjk` command takes (the robot options, and the output options
+`--json`, `--no-progress`, `--debug`, `--no-compilation-cache`), the one robot loader
+behind them, and `--fixed` of the commands that read path files.
 
     --robot NAME | FILE.toml | FILE.urdf | example:NAME
     --arms NAME=PATTERN[,PATTERN...][,NAME=PATTERN...]   (repeatable)
@@ -132,3 +134,36 @@ def pairs_arg(robot, pair: str | None) -> list[tuple[str, str]]:
     if pair is None:
         return [robot.pairs[0]]
     return list(robot.pairs) if pair == "all" else [robot.pairs[robot.pair_index(pair)]]
+
+
+def output_parser() -> argparse.ArgumentParser:
+    """The output options of every command, as an argparse parent parser."""
+    parent = argparse.ArgumentParser(add_help=False)
+    parent.add_argument("--json", action="store_true", help="machine-readable output")
+    parent.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parent.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    parent.add_argument(
+        "--no-compilation-cache",
+        action="store_true",
+        help="do not use the persistent XLA compilation cache (see dlgjk_jax.compilation_cache; "
+        "or set DLGJK_COMPILATION_CACHE=0)",
+    )
+    return parent
+
+
+def parents() -> list[argparse.ArgumentParser]:
+    """Fresh parent parsers of every command: the robot options and the output options
+    (argparse shares a parent's actions, so each command gets its own)."""
+    return [robot_parser(), output_parser()]
+
+
+def add_fixed(parser) -> None:
+    """`--fixed NAME=VALUE` of the commands that read path files (`dlgjk check`, `view`)."""
+    parser.add_argument(
+        "--fixed",
+        action="append",
+        metavar="NAME=VALUE",
+        help="pin a robot joint the file lacks to VALUE (SI units) or to its home "
+        "(NAME=home) in every state; `--fixed home` pins every joint the file and its "
+        "trajectory_start lack at home (mid-range); repeatable",
+    )

@@ -1,0 +1,7 @@
+"""`python -m dlgjk_jax.cli ARGS`: the `dlgjk` command line."""
+
+import sys
+
+from .main import main
+
+sys.exit(main())
