@@ -72,11 +72,11 @@ from .learning.grids import space_col_grid as space_col_grid
 from .learning.guard import Guard as Guard
 from .learning.model_file import ModelError as ModelError
 from .learning.model_file import PairModel as PairModel
-from .learning.model_file import fit_pair_model as fit_pair_model
+from .learning.model_fit import fit_pair_model as fit_pair_model
 from .learning.model_file import load_model as load_model
 from .learning.model_file import save_model as save_model
-from .learning.model_file import VerifyReport as VerifyReport
-from .learning.model_file import verify_model as verify_model
+from .learning.model_fit import VerifyReport as VerifyReport
+from .learning.model_fit import verify_model as verify_model
 from .learning.sampled import check_statistical as check_statistical
 from .learning.sampled import fit_sampled_model as fit_sampled_model
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.learning import dlnet, grids, reduction, threshold
+from dlgjk_jax.learning import dlnet, grids, model_fit, reduction, threshold
 from dlgjk_jax.learning import model_file as model
 
 TRAIN = dlnet.TrainConfig(epochs=12, batch_size=256, learning_rate=0.05)
@@ -129,7 +129,7 @@ def test_certified_margin_bounds_collider_motion(robot, rng):
 
 @pytest.fixture(scope="module")
 def coarse_model(coarse, coarse_data):  # noqa: F811
-    return model.fit_pair_model(coarse, coarse_data, TRAIN, progress=False)
+    return model_fit.fit_pair_model(coarse, coarse_data, TRAIN, progress=False)
 
 
 @pytest.mark.slow
@@ -151,7 +151,7 @@ def test_fit_selects_a_safe_threshold(coarse, coarse_data, coarse_model):  # noq
 
 @pytest.mark.slow
 def test_verify_checks_off_grid_with_the_exact_checker(coarse, coarse_data, coarse_model):  # noqa: F811
-    report = model.verify_model(coarse, coarse_model, coarse_data, samples=3000)
+    report = model_fit.verify_model(coarse, coarse_model, coarse_data, samples=3000)
     assert report.ok and report.grid_false_free == 0
     assert report.uniform_false_free == 0 and report.near_contact_false_free == 0
     assert report.near_contact_no_risk > 100  # states judged free near contact were checked
@@ -160,9 +160,9 @@ def test_verify_checks_off_grid_with_the_exact_checker(coarse, coarse_data, coar
 
 @pytest.mark.slow
 def test_paper_mode_is_selectable(coarse, coarse_data):  # noqa: F811
-    paper = model.fit_pair_model(coarse, coarse_data, TRAIN, mode="paper", progress=False)
+    paper = model_fit.fit_pair_model(coarse, coarse_data, TRAIN, mode="paper", progress=False)
     assert paper.metadata["margin_m"] == 0 and not paper.rounded
-    report = model.verify_model(coarse, paper, coarse_data, samples=500)
+    report = model_fit.verify_model(coarse, paper, coarse_data, samples=500)
     assert report.grid_false_free == 0
 
 
@@ -213,7 +213,7 @@ def test_verify_holds_k_to_the_rounding_bound_by_the_labels(coarse, coarse_data,
     """verify's rounding check uses the dataset's labels, not the stored K_min: with K
     moved to K_min (no slack), some unsafe state's float64 logit plus its proven rounding
     bound exceeds K, and verification fails; the model as fitted passes."""
-    from dlgjk_jax.learning.model_file import _worst_unsafe_logit
+    from dlgjk_jax.learning.model_fit import _worst_unsafe_logit
 
     th = coarse_model.metadata["threshold"]
     free = coarse_data.free(coarse_model.metadata["margin_m"]).reshape(-1)
@@ -224,5 +224,5 @@ def test_verify_holds_k_to_the_rounding_bound_by_the_labels(coarse, coarse_data,
         coarse_model.params,
         {**coarse_model.metadata, "threshold": {**th, "logit_k": th["logit_k_min"]}},
     )
-    report = model.verify_model(coarse, bare, coarse_data, samples=200)
+    report = model_fit.verify_model(coarse, bare, coarse_data, samples=200)
     assert not report.rounding_slack_ok and not report.ok

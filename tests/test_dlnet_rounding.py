@@ -22,9 +22,9 @@ from dlgjk_jax.learning.model_file import (
     grid_axes,
     load_model,
     model_path,
-    model_rounding_slack,
     save_model,
 )
+from dlgjk_jax.learning.model_fit import model_rounding_slack
 from dlgjk_jax.robots.io import load_robot
 
 needs_native = pytest.mark.skipif(

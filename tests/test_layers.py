@@ -11,12 +11,12 @@ import sys
 import pytest
 
 PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "dlgjk_jax"
-LAYERS = ("geometry", "robots", "checking", "learning", "planning", "tools", "cli")
+LAYERS = ("geometry", "robots", "checking", "learning", "planning", "tools", "bench", "cli")
 """Bottom to top: a module may import its own layer and those before it."""
 BOTTOM = ("_version", "batching", "compilation_cache", "files")
 """Top-level modules below every layer (they import no layer)."""
-FACES = ("tools", "cli")
-"""The faces: the benchmarks, viewer and figures, and the command line on top."""
+FACES = ("tools", "bench", "cli")
+"""The faces: the viewer and figures, the benchmarks, and the command line on top."""
 FACES_ONLY = ("judges", "__init__")
 """The test judges (coal, Pinocchio) and the root's public names: only the faces
 import them."""
@@ -78,7 +78,7 @@ def test_imports_follow_the_layers(path):
 def test_plain_import_loads_no_face_or_plotting():
     code = (
         "import sys, dlgjk_jax; "
-        "faces = ('matplotlib', 'dlgjk_jax.tools', 'dlgjk_jax.cli', 'chex'); "
+        "faces = ('matplotlib', 'dlgjk_jax.tools', 'dlgjk_jax.bench', 'dlgjk_jax.cli', 'chex'); "
         "bad = [m for m in sys.modules if m.startswith(faces)]; "
         "print(bad)"
     )

@@ -12,7 +12,8 @@ from dlgjk_jax import cli
 from dlgjk_jax.cli.options import parse_arms
 from dlgjk_jax.robots.link_survey import survey_links
 from dlgjk_jax.robots.types import RobotFileError
-from dlgjk_jax.robots.urdf_reader import UnclaimedLinksWarning, urdf_colliders
+from dlgjk_jax.robots.urdf_arms import UnclaimedLinksWarning
+from dlgjk_jax.robots.urdf_reader import urdf_colliders
 
 from .helpers import path_file, run_cli
 from .robot_files import ARMS, TWO_ARMS

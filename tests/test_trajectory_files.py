@@ -338,9 +338,9 @@ def test_binary_garbage_is_refused_in_one_line(robot, tmp_path, data, message):
 
 
 def test_a_file_over_the_size_bound_is_refused_before_parsing(robot, tmp_path, monkeypatch):
-    from dlgjk_jax.checking import path_files
+    from dlgjk_jax.checking import documents
 
-    monkeypatch.setattr(path_files, "MAX_FILE_BYTES", 64)
+    monkeypatch.setattr(documents, "MAX_FILE_BYTES", 64)
     path = _write(tmp_path, "big.yaml", _doc())
     with pytest.raises(ValueError, match=r"big\.yaml: larger than"):
         read_trajectory(robot, path)

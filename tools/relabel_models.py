@@ -7,7 +7,7 @@ margin grows (the float32 coordinate rounding bound, `threshold.
 coordinate_rounding_bound`), `load_model` refuses files labelled with the smaller one.
 This script keeps each file's network, relabels the model's DL-Train dataset at the
 margin computed now, and selects K_min, K, P and the P/K curve again
-(`model_file.threshold_metadata`, the rule training uses). The files then record the
+(`model_fit.threshold_metadata`, the rule training uses). The files then record the
 digests of the dataset they were thresholded on.
 
     dlgjk dataset --pair all --out datasets
@@ -32,8 +32,8 @@ from dlgjk_jax.learning.model_file import (
     PairModel,
     load_model,
     save_model,
-    threshold_metadata,
 )
+from dlgjk_jax.learning.model_fit import threshold_metadata
 from dlgjk_jax.robots.io import load_robot
 
 

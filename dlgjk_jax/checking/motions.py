@@ -169,27 +169,33 @@ def certify_motions(
         colliding[s[dead]] = True
         report([x[dead] for x in todo])
         keep = ~dead
-        s, t0, t1, a, b, da, db, inner, dm = (x[keep] for x in (*todo, inner, dm))
-        nodes_q = np.concatenate([a[:, None], inner, b[:, None]], 1)  # (P, k + 2, n_joints)
-        nodes_d = np.concatenate([da[:, None], dm, db[:, None]], 1)
-        nodes_t = np.concatenate(
-            [t0[:, None], t0[:, None] + frac * (t1 - t0)[:, None], t1[:, None]], 1
-        )
-
-        def pieces(x, end):  # (P, k + 2, ...) nodes -> (P * (k + 1), ...) piece ends
-            x = x[:, 1:] if end else x[:, :-1]
-            return x.reshape((-1,) + x.shape[2:])
-
-        todo = (
-            np.repeat(s, k + 1),
-            pieces(nodes_t, False),
-            pieces(nodes_t, True),
-            pieces(nodes_q, False),
-            pieces(nodes_q, True),
-            pieces(nodes_d, False),
-            pieces(nodes_d, True),
-        )
+        todo = _pieces([x[keep] for x in todo], inner[keep], dm[keep], frac)
     return certified, _merged(uncertified), colliding
+
+
+def _pieces(items, inner: np.ndarray, dm: np.ndarray, frac: np.ndarray) -> tuple:
+    """The next round's work items: each of the P motions' pieces `items` (motion index,
+    t0, t1, q0, q1, d0, d1) cut at its k interior points `inner` (P, k, n_joints), of
+    clearances `dm` (P, k, n_pairs), at the fractions `frac` (k,) -> P * (k + 1) pieces."""
+    s, t0, t1, a, b, da, db = items
+    k = len(frac)
+    nodes_q = np.concatenate([a[:, None], inner, b[:, None]], 1)  # (P, k + 2, n_joints)
+    nodes_d = np.concatenate([da[:, None], dm, db[:, None]], 1)
+    nodes_t = np.concatenate([t0[:, None], t0[:, None] + frac * (t1 - t0)[:, None], t1[:, None]], 1)
+
+    def ends(x, end):  # (P, k + 2, ...) nodes -> (P * (k + 1), ...) piece ends
+        x = x[:, 1:] if end else x[:, :-1]
+        return x.reshape((-1,) + x.shape[2:])
+
+    return (
+        np.repeat(s, k + 1),
+        ends(nodes_t, False),
+        ends(nodes_t, True),
+        ends(nodes_q, False),
+        ends(nodes_q, True),
+        ends(nodes_d, False),
+        ends(nodes_d, True),
+    )
 
 
 def end_clearances(robot: Robot, states: np.ndarray, *, progress=False):

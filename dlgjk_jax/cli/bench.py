@@ -20,7 +20,7 @@ def _print(res: dict, args, text: Callable[[dict], str]) -> None:
 
 
 def run_paper(args) -> int:
-    from ..tools.bench_paper import bench_paper, format_paper
+    from ..bench.paper import bench_paper, format_paper
 
     robot = robot_from_args(args)
     require_grid_robot(robot, "bench paper times the shipped certified models")
@@ -42,7 +42,7 @@ def run_paper(args) -> int:
 
 
 def run_gjk(args) -> int:
-    from ..tools.bench import bench_gjk, format_gjk
+    from ..bench.gjk import bench_gjk, format_gjk
 
     robot = robot_from_args(args)
     pair = robot.pairs[robot.pair_index(args.pair)] if args.pair else robot.pairs[0]
@@ -51,7 +51,7 @@ def run_gjk(args) -> int:
 
 
 def run_dlnet(args) -> int:
-    from ..tools.bench import bench_dlnet, format_dlnet
+    from ..bench.dlnet import bench_dlnet, format_dlnet
 
     robot = robot_from_args(args)
     require_grid_robot(robot, "bench dlnet times the shipped certified models")
@@ -63,11 +63,12 @@ def run_guard(args) -> int:
     robot = robot_from_args(args)
     require_grid_robot(robot, "bench guard times the shipped certified models")
     if args.soak is None:
-        from ..tools.bench import bench_guard, format_guard
+        from ..bench.guard import bench_guard, format_guard
 
         _print(bench_guard(robot, commands=args.commands), args, format_guard)
         return 0
-    from ..tools.bench_soak import format_soak, plot_soak, soak_guard
+    from ..bench.soak import soak_guard
+    from ..bench.soak_report import format_soak, plot_soak
 
     res = soak_guard(
         robot,
@@ -85,7 +86,7 @@ def run_guard(args) -> int:
 
 
 def run_urdf(args) -> int:
-    from ..tools.bench import bench_urdf, format_urdf
+    from ..bench.urdf import bench_urdf, format_urdf
 
     robot = robot_from_args(args)
     if robot.has_motor_grid:
@@ -96,7 +97,7 @@ def run_urdf(args) -> int:
 
 
 def run_motions(args) -> int:
-    from ..tools.bench_motions import bench_motions, format_motions
+    from ..bench.motions import bench_motions, format_motions
 
     robot = robot_from_args(args)
     res = bench_motions(robot, motions=args.motions, package_dirs=args.package_dir)
@@ -105,8 +106,8 @@ def run_motions(args) -> int:
 
 
 def run_plan(args) -> int:
+    from ..bench.plan import bench_plan, format_plan
     from ..planning import planner_names
-    from ..tools.bench_plan import bench_plan, format_plan
 
     if args.planner not in planner_names():
         raise ValueError(

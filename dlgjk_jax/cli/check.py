@@ -33,8 +33,9 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args) -> int:
+    """Check the path file: every state, and with `--segments` between states; print the
+    figures (text or JSON) and return the exit code (`_exit_code`)."""
     from ..checking.paths import check_path
-    from ..learning.cascade import DLGJK
 
     path_format(args.path)  # an unknown suffix is refused before the robot loads
     fixed = parse_fixed(args.fixed, args.path)
@@ -48,16 +49,7 @@ def run(args) -> int:
             raise ValueError(
                 invalid_state_message(args.path, path, err, fixed, motor_units=args.motor_units)
             ) from None
-    from ..learning.model_file import model_path
-
-    shipped = robot.has_motor_grid and all(model_path(robot, p).is_file() for p in robot.pairs)
-    # segments need every state's exact clearance: DLGJK's first level would save nothing
-    checker = DLGJK.pretrained(robot) if shipped and not (args.exact or args.segments) else None
-    if not shipped and not args.exact and not args.json:
-        print(
-            f"(robot {robot.name!r} has no shipped certified DLNet models: "
-            "exact GJK on every state)"
-        )
+    checker = _checker(robot, args)
     try:
         res = check_path(
             robot,
@@ -69,15 +61,39 @@ def run(args) -> int:
         )
     except ValueError as err:  # name the file too
         raise ValueError(f"{args.path}: {err}") from None
+    out = _figures(robot, args, path, fixed, res, checker)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        _print_text(out, args, path, res)
+    return _exit_code(out, args, res)
+
+
+def _checker(robot, args):
+    """DLGJK with the shipped certified models where the robot has them and neither
+    `--exact` nor `--segments` is given (segments need every state's exact clearance:
+    the first level would save nothing), else None (exact GJK on every state)."""
+    from ..learning.cascade import DLGJK
+    from ..learning.model_file import model_path
+
+    shipped = robot.has_motor_grid and all(model_path(robot, p).is_file() for p in robot.pairs)
+    if not shipped and not args.exact and not args.json:
+        print(
+            f"(robot {robot.name!r} has no shipped certified DLNet models: "
+            "exact GJK on every state)"
+        )
+    return DLGJK.pretrained(robot) if shipped and not (args.exact or args.segments) else None
+
+
+def _figures(robot, args, path: Trajectory, fixed, res, checker) -> dict:
+    """What `dlgjk check --json` prints."""
+    first = None if res.first_collision < 0 else res.first_collision  # JSON's "none": null
     out = {
         "path": args.path,
-        "states": len(q),
+        "states": len(path.positions),
         "colliding_states": int(res.collision.sum()),
-        # JSON's own "none": null where no state collides
-        "first_collision": None if res.first_collision < 0 else res.first_collision,
-        "first_collision_time": None
-        if res.first_collision < 0
-        else path.time_at(res.first_collision),
+        "first_collision": first,
+        "first_collision_time": None if first is None else path.time_at(first),
         "ignored_joints": list(path.ignored_joints),
         "fixed": fixed,
         "pinned_joints": dict(path.pinned or {}),  # joint -> "--fixed", "trajectory_start", "home"
@@ -96,9 +112,11 @@ def run(args) -> int:
             span = [path.time_at(i, t0), path.time_at(i, t1)]
         out["first_uncertified_time"] = span and span[0]
         out["first_uncertified_time_interval"] = span
-    if args.json:
-        print(json.dumps(out))
-        return _exit_code(out, args, res)
+    return out
+
+
+def _print_text(out: dict, args, path: Trajectory, res) -> None:
+    """`dlgjk check`'s text: states, collisions, GJK calls, ignored joints, segments."""
     first = ""
     if out["first_collision"] is not None:
         first = f" (first at {out['first_collision']}{_seconds(out['first_collision_time'])})"
@@ -110,11 +128,10 @@ def run(args) -> int:
         print(f"  ignored (not joints of the robot): {list(path.ignored_joints)}")
     if args.segments:
         print(
-            f"  segments certified free: {out['segments_certified']} of {len(q) - 1}; "
+            f"  segments certified free: {out['segments_certified']} of {out['states'] - 1}; "
             f"uncertified: {res.uncertified[:10]}"
             f"{_seconds(out['first_uncertified_time'], 'first from ')}"
         )
-    return _exit_code(out, args, res)
 
 
 def invalid_state_message(

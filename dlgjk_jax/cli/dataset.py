@@ -51,36 +51,14 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args) -> int:
-    from ..learning.dataset import build_dataset, load_dataset
+    """Build the datasets of the asked pairs; print what was built (text or JSON)."""
+    from ..learning.dataset import build_dataset
 
     _init_distributed(args)
     robot = robot_from_args(args)
     pairs = pairs_arg(robot, args.pair)
     if not robot.has_motor_grid:  # URDF robot: uniform samples, not a motor grid
-        from ..learning.sampled import build_sampled_dataset
-
-        if _process_count() > 1:
-            raise ValueError(
-                f"robot {robot.name!r} has no motor grid: its sampled dataset is built by "
-                "one process (drop --distributed)"
-            )
-
-        out = [
-            build_sampled_dataset(
-                robot, pair, args.samples, args.out, seed=args.seed, progress=not args.no_progress
-            )
-            for pair in pairs
-        ]
-        print(
-            json.dumps(out, indent=2)
-            if args.json
-            else "\n".join(
-                f"{o['path']}: {o['states']:,} sampled states of {o['pair']}, "
-                f"{o['collision_fraction']:.1%} colliding, {o['states_per_s']:,.0f} states/s"
-                for o in out
-            )
-        )
-        return 0
+        return _sampled(robot, pairs, args)
     summaries = []
     for pair in pairs:
         path = build_dataset(
@@ -94,47 +72,71 @@ def run(args) -> int:
             restart=args.restart,
             progress=not args.no_progress,
         )
-        if _process_index() != 0:  # under jax.distributed process 0 reports
-            continue
-        ds = load_dataset(path, robot)
-        meta = ds.metadata
-        summary = {
-            "path": str(path),
-            "pair": meta["pair"],
-            "kind": ds.grid.kind,
-            "shape": list(ds.grid.shape),
-            "states": meta["states"],
-            "wall_time_s": meta["wall_time_s"],
-            "states_per_s": meta["states_per_s"],
-            "devices": meta["devices"],
-            "collision_fraction": meta["collision_fraction"],
-            "reduction_check": meta["reduction_check"],
-        }
-        if args.plot:
-            from ..tools.plotting import plot_collision_maps
-
-            if ds.grid.kind == "dl-train":
-                png = path.with_suffix(".png")
-                plot_collision_maps(ds, path=png)
-                summary["plot"] = str(png)
-        summaries.append(summary)
-        if not args.json:
-            red = meta["reduction_check"]
-            print(
-                f"{path}: {meta['states']:,} states {tuple(ds.grid.shape)} in "
-                f"{meta['wall_time_s']:.1f} s = {meta['states_per_s']:,.0f} states/s on "
-                f"{meta['devices']} device(s); {meta['collision_fraction']:.2%} colliding"
-            )
-            if red:
-                print(
-                    f"  reduction check: {red['samples']:,} Space-Col states, max |distance "
-                    f"difference| {red['max_abs_diff_m']:.2e} m (tolerance {red['atol_m']:.0e} m)"
-                )
-            if "plot" in summary:
-                print(f"  collision maps: {summary['plot']}")
+        if _process_index() == 0:  # under jax.distributed process 0 reports
+            summaries.append(_summary(robot, path, args))
     if args.json:
         print(json.dumps(summaries, indent=2))
     return 0
+
+
+def _sampled(robot, pairs, args) -> int:
+    """The sampled datasets of a robot without a motor grid (one process)."""
+    from ..learning.sampled import build_sampled_dataset
+
+    if _process_count() > 1:
+        raise ValueError(
+            f"robot {robot.name!r} has no motor grid: its sampled dataset is built by "
+            "one process (drop --distributed)"
+        )
+    out = [
+        build_sampled_dataset(
+            robot, pair, args.samples, args.out, seed=args.seed, progress=not args.no_progress
+        )
+        for pair in pairs
+    ]
+    print(
+        json.dumps(out, indent=2)
+        if args.json
+        else "\n".join(
+            f"{o['path']}: {o['states']:,} sampled states of {o['pair']}, "
+            f"{o['collision_fraction']:.1%} colliding, {o['states_per_s']:,.0f} states/s"
+            for o in out
+        )
+    )
+    return 0
+
+
+def _summary(robot, path, args) -> dict:
+    """One built grid dataset's figures (and its collision maps with `--plot`), printed
+    as text unless `--json`."""
+    from ..learning.dataset import load_dataset
+
+    ds = load_dataset(path, robot)
+    meta = ds.metadata
+    keys = ("pair", "states", "wall_time_s", "states_per_s", "devices", "collision_fraction")
+    summary = {"path": str(path), "kind": ds.grid.kind, "shape": list(ds.grid.shape)}
+    summary.update({k: meta[k] for k in keys}, reduction_check=meta["reduction_check"])
+    if args.plot and ds.grid.kind == "dl-train":
+        from ..tools.plotting import plot_collision_maps
+
+        png = path.with_suffix(".png")
+        plot_collision_maps(ds, path=png)
+        summary["plot"] = str(png)
+    if not args.json:
+        red = meta["reduction_check"]
+        print(
+            f"{path}: {meta['states']:,} states {tuple(ds.grid.shape)} in "
+            f"{meta['wall_time_s']:.1f} s = {meta['states_per_s']:,.0f} states/s on "
+            f"{meta['devices']} device(s); {meta['collision_fraction']:.2%} colliding"
+        )
+        if red:
+            print(
+                f"  reduction check: {red['samples']:,} Space-Col states, max |distance "
+                f"difference| {red['max_abs_diff_m']:.2e} m (tolerance {red['atol_m']:.0e} m)"
+            )
+        if "plot" in summary:
+            print(f"  collision maps: {summary['plot']}")
+    return summary
 
 
 def _init_distributed(args) -> None:

@@ -92,7 +92,8 @@ def _model_out(robot, pair, args) -> pathlib.Path:
 
 
 def _train_grid(robot, pairs, cfg, args) -> int:
-    from ..learning.model_file import fit_pair_model, save_model, verify_model
+    from ..learning.model_file import save_model
+    from ..learning.model_fit import fit_pair_model, verify_model
 
     reports, failed = [], False
     for pair in pairs:

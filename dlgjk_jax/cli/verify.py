@@ -23,7 +23,8 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args) -> int:
-    from ..learning.model_file import load_model, model_path, verify_model
+    from ..learning.model_file import load_model, model_path
+    from ..learning.model_fit import verify_model
 
     robot = robot_from_args(args)
     require_grid_robot(

@@ -60,19 +60,7 @@ def run(args) -> int:
     if args.path and args.demo:
         raise ValueError("give a PATH or --demo, not both")
     robot = robot_from_args(args)
-    times = None
-    if args.demo:
-        from ..checking.paths import demo_path, has_demo_path
-
-        if not has_demo_path(robot):
-            raise ValueError(f"--demo shows four_arm's working path; robot {robot.name!r} has none")
-        q, title = demo_path(robot), "demo path"
-    elif args.path:
-        q, times = path_states(robot, args.path, args.fixed)
-        title = str(args.path)
-    else:
-        home, title = view_home(robot)
-        q = home[None]
+    q, times, title = _states(robot, args)
     q = validate_q(robot, np.asarray(q)).astype(np.float32)  # wrapped in float64, then cast
     # A path that fits on the slider is checked once, by scene_state; a longer one is
     # checked whole first, to pick the states shown (and its first collision among them).
@@ -120,6 +108,22 @@ def run(args) -> int:
     finally:
         viewer.stop()
     return 0
+
+
+def _states(robot, args):
+    """(q (T, n_joints), times (T,) s or None, title) of what to show: `--demo`'s path,
+    the path file, or the robot's home (a free state near it where it collides)."""
+    if args.demo:
+        from ..checking.paths import demo_path, has_demo_path
+
+        if not has_demo_path(robot):
+            raise ValueError(f"--demo shows four_arm's working path; robot {robot.name!r} has none")
+        return demo_path(robot), None, "demo path"
+    if args.path:
+        q, times = path_states(robot, args.path, args.fixed)
+        return q, times, str(args.path)
+    home, title = view_home(robot)
+    return home[None], None, title
 
 
 def path_states(robot: Robot, path, fixed=None) -> tuple[np.ndarray, np.ndarray | None]:

@@ -173,18 +173,7 @@ def _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a,
     if need is None:
         need = jnp.ones(m, bool)
     need = jnp.asarray(need)
-    n_poses = {}
-    for side, rot, pose in (("a", rot_a, pose_a), ("b", rot_b, pose_b)):
-        if pose is None:
-            n_poses[side] = m
-            continue
-        shape = jnp.shape(rot)
-        if len(shape) != 3 or shape[1:] != (3, 3):
-            raise ValueError(
-                f"rot_{side} must be a (P, 3, 3) table of rotations (pose_{side} indexes it), "
-                f"got {shape}"
-            )
-        n_poses[side] = shape[0]
+    n_poses = {"a": _pose_count("a", rot_a, pose_a, m), "b": _pose_count("b", rot_b, pose_b, m)}
     pose_of = {"a": pose_a, "b": pose_b}
     out = {"table": table}
     for name, x, shape in (
@@ -223,6 +212,20 @@ def _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a,
             x = x.astype(table.dtype)
         out[name] = x
     return tuple(out.values())
+
+
+def _pose_count(side: str, rot, pose, m: int) -> int:
+    """P, the number of poses of shape `side` ("a" or "b"): M without pose indices, else
+    the length of the (P, 3, 3) rotation table they index (checked)."""
+    if pose is None:
+        return m
+    shape = jnp.shape(rot)
+    if len(shape) != 3 or shape[1:] != (3, 3):
+        raise ValueError(
+            f"rot_{side} must be a (P, 3, 3) table of rotations (pose_{side} indexes it), "
+            f"got {shape}"
+        )
+    return shape[0]
 
 
 def _check_indices(name, index, size, what, holder) -> None:

@@ -124,17 +124,40 @@ def fit_sampled_model(
       held-out count, false "free" count and the 95 % upper bound on their rate, and
       `metadata["threshold"]` K, K_min (calibration) and P on the held-out sample.
     """
+    a, b = robot.pairs[robot.pair_index(pair)]
+    meta = _sampled_metadata(robot, (a, b), cfg)
+    sizes = {"train": train_states, "calibrate": calibrate_states, "holdout": holdout_states}
+    start = time.perf_counter()
+    sets = {
+        name: _labelled_sample(robot, (a, b), n, seed + 1000 * (k + 1), progress and name)
+        for k, (name, n) in enumerate(sizes.items())
+    }
+    label_s = time.perf_counter() - start
+    x_train = _inputs(meta, sets["train"][0])
+    params, losses, seconds, _ = train(x_train, sets["train"][1], cfg, progress=progress)
+    model = PairModel(params=params, metadata=meta)
+    meta.update(_sampled_threshold(model, sets["calibrate"], sets["holdout"]))
+    meta.update(
+        {
+            "samples": {**sizes, "seed": seed, "labelling_s": label_s},
+            "loss_curve": [float(v) for v in losses],
+            "training": {"seconds": seconds, "epochs": cfg.epochs, "lr": cfg.learning_rate},
+        }
+    )
+    return PairModel(params=params, metadata=meta)
+
+
+def _sampled_metadata(robot: Robot, pair: tuple[str, str], cfg: TrainConfig) -> dict:
+    """A sampled model's robot, pair, network, joint inputs and their normaliser."""
     from .._version import __version__
 
-    a, b = robot.pairs[robot.pair_index(pair)]
-    pairs = ((a, b),)
     joints = moving_joints(robot, pair)
     lower, upper = robot.sample_range
     center, half = (lower + upper) / 2, np.maximum((upper - lower) / 2, 1e-12)
-    meta = {
+    return {
         "robot": robot.name,
         "robot_fingerprint": robot.fingerprint,
-        "pair": f"{a}-{b}",
+        "pair": "-".join(pair),
         "mode": "sampled",
         "hidden": list(cfg.hidden),
         "n_inputs": int(len(joints)),
@@ -147,58 +170,46 @@ def fit_sampled_model(
         "margin_m": 0.0,
         "dlgjk_version": __version__,
     }
-    sets = {}
-    start = time.perf_counter()
-    for k, (name, n) in enumerate(
-        (("train", train_states), ("calibrate", calibrate_states), ("holdout", holdout_states))
-    ):
-        q = sample_states(robot, pair, n, seed + 1000 * (k + 1))
-        free = ~exact_check(robot, q, pairs=pairs, progress=progress and f"label {name}").collision
-        sets[name] = (q, free)
-    label_s = time.perf_counter() - start
-    x_train = _inputs(meta, sets["train"][0])
-    params, losses, seconds, _ = train(x_train, sets["train"][1], cfg, progress=progress)
-    model = PairModel(params=params, metadata=meta)
 
-    logits_cal = sampled_logits(model, sets["calibrate"][0])
-    unsafe_cal = np.asarray(logits_cal[~sets["calibrate"][1]], np.float64)
+
+def _labelled_sample(robot: Robot, pair, n: int, seed: int, progress):
+    """(q (n, n_joints), free (n,) bool): `sample_states` labelled by `exact_check`;
+    `progress`: False or the name of the sample."""
+    q = sample_states(robot, pair, n, seed)
+    label = progress and f"label {progress}"
+    return q, ~exact_check(robot, q, pairs=(tuple(pair),), progress=label).collision
+
+
+def _sampled_threshold(model: PairModel, calibrate, holdout) -> dict:
+    """K from the calibration sample (largest unsafe logit plus `TAIL_SCALES` tail
+    scales), and the false "free" count and its 95 % bound on the held-out sample."""
+    q_c, free_c = calibrate
+    unsafe_cal = np.asarray(sampled_logits(model, q_c)[~free_c], np.float64)
     logit_k_min = float(unsafe_cal.max()) if len(unsafe_cal) else -np.inf
     tail = tail_scale(unsafe_cal)
     # too few unsafe calibration states to measure a tail: K = +inf (all at risk)
     logit_k = np.inf if np.isinf(tail) else logit_k_min + TAIL_SCALES * tail + GATE_SLACK_LOGIT
-    q_h, free_h = sets["holdout"]
+    q_h, free_h = holdout
     logits_h = sampled_logits(model, q_h)
     false_free = int(np.sum(~free_h & (logits_h > logit_k)))
-    meta.update(
-        {
-            "threshold": {
-                "logit_k_min": logit_k_min,
-                "tail_scale_logit": tail,
-                "logit_k": logit_k,
-                "k_min": float(1 / (1 + np.exp(-logit_k_min))),
-                "k": float(1 / (1 + np.exp(-logit_k))),
-                "p": float(np.mean(logits_h <= logit_k)),
-                "p_unsafe": float(np.mean(~free_h)),
-            },
-            "statistical_bound": {
-                "kind": "statistical (uniform held-out sample), not certified",
-                "holdout_states": int(len(q_h)),
-                "false_free": false_free,
-                "confidence": CONFIDENCE,
-                "false_free_rate_upper": false_free_bound(false_free, len(q_h)),
-            },
-            "samples": {
-                "train": train_states,
-                "calibrate": calibrate_states,
-                "holdout": holdout_states,
-                "seed": seed,
-                "labelling_s": label_s,
-            },
-            "loss_curve": [float(v) for v in losses],
-            "training": {"seconds": seconds, "epochs": cfg.epochs, "lr": cfg.learning_rate},
-        }
-    )
-    return PairModel(params=params, metadata=meta)
+    return {
+        "threshold": {
+            "logit_k_min": logit_k_min,
+            "tail_scale_logit": tail,
+            "logit_k": logit_k,
+            "k_min": float(1 / (1 + np.exp(-logit_k_min))),
+            "k": float(1 / (1 + np.exp(-logit_k))),
+            "p": float(np.mean(logits_h <= logit_k)),
+            "p_unsafe": float(np.mean(~free_h)),
+        },
+        "statistical_bound": {
+            "kind": "statistical (uniform held-out sample), not certified",
+            "holdout_states": int(len(q_h)),
+            "false_free": false_free,
+            "confidence": CONFIDENCE,
+            "false_free_rate_upper": false_free_bound(false_free, len(q_h)),
+        },
+    }
 
 
 def build_sampled_dataset(robot: Robot, pair, n: int, out_dir, *, seed: int = 0, progress=True):

@@ -14,7 +14,8 @@ import pathlib
 from collections.abc import Mapping
 from typing import NamedTuple
 
-from .urdf_reader import _arm_groups, _read, unclaimed_links
+from .urdf_arms import arm_groups, unclaimed_links
+from .urdf_reader import _read
 
 
 class LinkRow(NamedTuple):
@@ -47,7 +48,7 @@ def survey_links(path, arms: Mapping | None = None) -> list[LinkRow]:
     """
     path = pathlib.Path(path)
     robot = _read(path).robot
-    group = _arm_groups(path, [k.name for k in robot.links], arms) if arms else {}
+    group = arm_groups(path, [k.name for k in robot.links], arms) if arms else {}
     by_child = {j.child: j for j in robot.joints}
     left_out = unclaimed_links(robot, group)
     rows = []

@@ -119,13 +119,8 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
             )
         rows = []
         for j, joint in enumerate(joints):
-            jw = f"{where}.joints[{j}]"
-            jname, jtype, limits, row = _read_joint(rd, joint, jw, to_m, to_rad)
-            if f"{arm_name}.{jname}" in joint_names:
-                rd.fail(
-                    f"{jw}.name",
-                    f"duplicate joint name {jname!r}: joint {arm_name}.{jname} is defined twice",
-                )
+            jname, jtype, limits, row = _read_joint(rd, joint, f"{where}.joints[{j}]", to_m, to_rad)
+            _check_new_joint(rd, f"{where}.joints[{j}]", arm_name, jname, joint_names)
             joint_names.append(f"{arm_name}.{jname}")
             joint_types.append(jtype)
             for values, v in zip((lower, upper, step), limits, strict=True):
@@ -138,16 +133,7 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
         links += _dh_links(arm_name, base[-1], rows, types, first, len(lower) - len(rows))
         colliders += _read_colliders(rd, arm, where, arm_name, n_arm_joints, first, to_m)
 
-    pairs = []
-    listed = rd.get(data, "pairs", "", list)
-    if not listed:
-        rd.fail("pairs", 'name at least one arm pair to check, e.g. pairs = [["LF", "RF"]]')
-    for p, pair in enumerate(listed):
-        problem = pair_problem(pair, arm_names, colliders)
-        if problem:
-            rd.fail(f"pairs[{p}]", problem)
-        pairs.append((pair[0], pair[1]))
-
+    pairs = _read_pairs(rd, data, arm_names, colliders)
     return Robot(
         name=name,
         source=source,
@@ -164,6 +150,29 @@ def robot_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Robot:
         dh=np.array(dh),
         base=np.array(base),
     )
+
+
+def _check_new_joint(rd: _Reader, jw: str, arm_name: str, jname: str, joint_names) -> None:
+    """Refuse a joint name the arm already has."""
+    if f"{arm_name}.{jname}" in joint_names:
+        rd.fail(
+            f"{jw}.name",
+            f"duplicate joint name {jname!r}: joint {arm_name}.{jname} is defined twice",
+        )
+
+
+def _read_pairs(rd: _Reader, data: dict, arm_names, colliders) -> list[tuple[str, str]]:
+    """The `pairs` list: at least one, each by the one pair rule (`types.pair_problem`)."""
+    listed = rd.get(data, "pairs", "", list)
+    if not listed:
+        rd.fail("pairs", 'name at least one arm pair to check, e.g. pairs = [["LF", "RF"]]')
+    pairs = []
+    for p, pair in enumerate(listed):
+        problem = pair_problem(pair, arm_names, colliders)
+        if problem:
+            rd.fail(f"pairs[{p}]", problem)
+        pairs.append((pair[0], pair[1]))
+    return pairs
 
 
 def _read_units(rd: _Reader, data: dict) -> tuple[float, float]:

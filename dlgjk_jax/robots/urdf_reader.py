@@ -16,10 +16,9 @@ link pairs.
 
 from __future__ import annotations
 
-import fnmatch
+import dataclasses
 import itertools
 import pathlib
-import warnings
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple, cast
 
@@ -27,6 +26,7 @@ import numpy as np
 
 from ..geometry import hull
 from .types import Collider, Link, Robot, RobotFileError, fingerprint_of, pair_problem
+from .urdf_arms import arm_groups, warn_unclaimed
 from .urdf_geometry import geometry_points
 
 
@@ -207,8 +207,8 @@ def robot_from_urdf(
     robot = model.robot
     by_child = {j.child: j for j in robot.joints}
     link_names = [link.name for link in robot.links]
-    group = _arm_groups(path, link_names, arms)
-    _warn_unclaimed(path, robot, group)
+    group = arm_groups(path, link_names, arms)
+    warn_unclaimed(path, robot, group)
     mine = _model_colliders(model, path, package_dirs, max_vertices, links=set(group))
     for arm in arms:
         if not any(group[c.link] == arm for c in mine):
@@ -222,16 +222,67 @@ def robot_from_urdf(
     q_index = {j.name: i for i, j in enumerate(q_joints)}
     links = [_tree_link(path, n, by_child.get(n), index, q_index) for n in order]
 
+    colliders = _arm_colliders(mine, group, index, arms)
+    arm_names = tuple(arms)
+    pairs = _requested_pairs(path, arm_names, colliders, pairs, self_collision)
+    disabled = frozenset() if srdf is None else read_srdf_disabled(srdf, set(link_names))
+    content = {
+        "urdf": path.name,
+        "links": [_link_content(lk) for lk in links],
+        "joints": [
+            [j.name, t, lo, hi] for j, t, lo, hi in zip(q_joints, types, lower, upper, strict=True)
+        ],
+        "colliders": [[c.arm, c.link, c.name, c.points.tolist()] for c in colliders],
+        "disabled": sorted(sorted(d) for d in disabled),
+    }
+    robot_out = Robot(
+        name=name or robot.name,
+        source=str(path),
+        fingerprint="",
+        arm_names=arm_names,
+        joint_names=tuple(j.name for j in q_joints),
+        joint_types=tuple(types),
+        lower=np.array(lower, float),
+        upper=np.array(upper, float),
+        step=np.zeros(len(q_joints)),
+        links=tuple(links),
+        pairs=tuple(pairs),
+        colliders=tuple(colliders),
+        disabled=disabled,
+    )
+    if self_collision:  # arms with checkable pairs within themselves
+        pairs += [(a, a) for a in arm_names if robot_out.collider_pairs(a, a)]
+    for a, b in pairs:
+        if not robot_out.collider_pairs(a, b):
+            raise RobotFileError(f"{path}: arm pair {a}-{b}: every collider pair is disabled")
+    fingerprint = fingerprint_of({**content, "pairs": pairs})
+    return dataclasses.replace(robot_out, pairs=tuple(pairs), fingerprint=fingerprint)
+
+
+def _arm_colliders(mine, group, index, arms) -> list[Collider]:
+    """`Collider`s of the link colliders `mine` (file order), numbered within each arm;
+    `index`: link name -> its index in the link tree."""
     per_arm = {arm: 0 for arm in arms}
     colliders = []
     for c in mine:
         arm = group[c.link]
         colliders.append(Collider(arm, per_arm[arm], c.name, c.points, index[c.link]))
         per_arm[arm] += 1
-    arm_names = tuple(arms)
+    return colliders
+
+
+def _link_content(lk: Link) -> list:
+    """A tree link as it enters the robot's fingerprint."""
+    return [lk.name, lk.parent, lk.origin.tolist(), lk.axis.tolist(), lk.joint, lk.prismatic,
+            lk.scale, lk.offset]  # fmt: skip
+
+
+def _requested_pairs(path, arm_names, colliders, pairs, self_collision) -> list[tuple[str, str]]:
+    """The arm pairs asked for (default: every pair of different arms, in the order of
+    `arm_names`), each checked by the one pair rule (`types.pair_problem`)."""
     if pairs is None:
         pairs = list(itertools.combinations(arm_names, 2))
-    pairs = [cast(tuple[str, str], tuple(p)) for p in pairs]  # checked by pair_problem
+    pairs = [cast(tuple[str, str], tuple(p)) for p in pairs]
     if not pairs and not self_collision:
         raise RobotFileError(
             f"{path}: arms: {list(arm_names)} make no pair to check: name two arms or more "
@@ -241,140 +292,7 @@ def robot_from_urdf(
         problem = pair_problem(p, arm_names, colliders)
         if problem:
             raise RobotFileError(f"{path}: pairs: {p!r}: {problem}")
-    disabled = frozenset() if srdf is None else read_srdf_disabled(srdf, set(link_names))
-
-    def build(pairs):
-        content = {
-            "urdf": path.name,
-            "links": [
-                [
-                    lk.name,
-                    lk.parent,
-                    lk.origin.tolist(),
-                    lk.axis.tolist(),
-                    lk.joint,
-                    lk.prismatic,
-                    lk.scale,
-                    lk.offset,
-                ]
-                for lk in links
-            ],
-            "joints": [
-                [j.name, t, lo, hi]
-                for j, t, lo, hi in zip(q_joints, types, lower, upper, strict=True)
-            ],
-            "colliders": [[c.arm, c.link, c.name, c.points.tolist()] for c in colliders],
-            "pairs": pairs,
-            "disabled": sorted(sorted(d) for d in disabled),
-        }
-        return Robot(
-            name=name or robot.name,
-            source=str(path),
-            fingerprint=fingerprint_of(content),
-            arm_names=arm_names,
-            joint_names=tuple(j.name for j in q_joints),
-            joint_types=tuple(types),
-            lower=np.array(lower, float),
-            upper=np.array(upper, float),
-            step=np.zeros(len(q_joints)),
-            links=tuple(links),
-            pairs=tuple(pairs),
-            colliders=tuple(colliders),
-            disabled=disabled,
-        )
-
-    robot_out = build(pairs)
-    if self_collision:  # arms with checkable pairs within themselves
-        pairs += [(a, a) for a in arm_names if robot_out.collider_pairs(a, a)]
-        robot_out = build(pairs)
-    for a, b in pairs:
-        if not robot_out.collider_pairs(a, b):
-            raise RobotFileError(f"{path}: arm pair {a}-{b}: every collider pair is disabled")
-    return robot_out
-
-
-def _arm_groups(path, link_names: list[str], arms) -> dict[str, str]:
-    """{link: arm} from `arms` ({arm: pattern or patterns}); each link in one arm."""
-    if not arms:
-        raise RobotFileError(f"{path}: arms: name at least one arm (a group of links)")
-    group = {}
-    for arm, patterns in arms.items():
-        patterns = [patterns] if isinstance(patterns, str) else list(patterns)
-        for pattern in patterns:
-            matched = fnmatch.filter(link_names, pattern)
-            if not matched:
-                raise RobotFileError(f"{path}: arms[{arm!r}]: no link matches {pattern!r}")
-            for link in matched:
-                if group.setdefault(link, arm) != arm:
-                    raise RobotFileError(
-                        f"{path}: link {link!r} is in arms {group[link]!r} and {arm!r}"
-                    )
-    return group
-
-
-class UnclaimedLinksWarning(UserWarning):
-    """Collision links that move with one arm belong to no arm: they are not checked
-    (a hand or an upper arm left out of `arms`, say)."""
-
-
-def unclaimed_links(robot, group: Mapping[str, str]) -> dict[str, str]:
-    """`{link: arm}` of the collision links that no arm claims but that move with one
-    arm: below one of its links in the tree, or moved by a joint (the first movable one
-    above the link) that moves that arm's links and no other arm's. In the file's link
-    order.
-
-    Args:
-      robot: a yourdfpy `Robot` (the parsed URDF).
-      group: `{link: arm}` of the claimed links.
-    """
-    by_child = {j.child: j for j in robot.joints}
-    children = {}
-    for j in robot.joints:
-        children.setdefault(j.parent, []).append(j.child)
-    arms_below = {}  # link -> arms of the claimed links in its subtree (itself included)
-
-    def subtree_arms(link):
-        if link not in arms_below:
-            found = {group[link]} if link in group else set()
-            for child in children.get(link, []):
-                found |= subtree_arms(child)
-            arms_below[link] = found
-        return arms_below[link]
-
-    for root in {k.name for k in robot.links} - set(by_child):
-        subtree_arms(root)
-    out = {}
-    for link in robot.links:
-        if link.name in group or not link.collisions:
-            continue
-        node, moved = link.name, False
-        while node in by_child:  # up the chain: a claimed ancestor, or the arms below
-            joint = by_child[node]  # the first movable joint that moves the link
-            node = joint.parent
-            if node in group:
-                out[link.name] = group[node]
-                break
-            if joint.type != "fixed" and not moved:
-                moved = True
-                if len(arms_below[joint.child]) == 1:
-                    out[link.name] = next(iter(arms_below[joint.child]))
-                    break
-    return out
-
-
-def _warn_unclaimed(path, robot, group) -> None:
-    left_out = list(unclaimed_links(robot, group))
-    if left_out:
-        shown = ", ".join(left_out[:6])
-        if len(left_out) > 6:
-            shown += f" and {len(left_out) - 6} more"
-        warnings.warn(
-            f"{path}: {len(left_out)} collision link(s) that move with an arm belong to no "
-            f"arm and are not checked: {shown} (add patterns to arms; list them with "
-            f"`dlgjk robot`)",
-            UnclaimedLinksWarning,
-            stacklevel=3,
-        )
+    return pairs
 
 
 def _link_order(collider_links: list[str], by_child, link_names: list[str]) -> list[str]:

@@ -184,7 +184,7 @@ def plot_fig18(fig18: dict, robot: Robot, out_dir) -> pathlib.Path:
     global GJK against DLGJK, for LF-RF and for the four-arm robot.
 
     Args:
-      fig18: `bench_paper(...)["fig18"]` (needs its per-state `at_risk` (T, n_pairs)).
+      fig18: `bench.paper.bench_paper(...)["fig18"]` (needs its per-state `at_risk` (T, n_pairs)).
       robot: the robot (pair names).
       out_dir: folder; the figure is written there as `fig18_gjk_calls.png`.
 

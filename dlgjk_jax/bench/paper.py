@@ -13,14 +13,9 @@ import numpy as np
 
 from ..learning.grids import nearest_grid_index
 from ..robots.types import Robot
-from .bench import (
-    _best_of,
-    _coal_seconds_per_state,
-    _coal_shapes,
-    _grid_inference,
-    _grid_inputs,
-    _latency_us,
-)
+from .coal_peer import coal_seconds_per_state, coal_shapes
+from .dlnet import grid_inference, grid_inputs
+from .timing import best_of, latency_us
 
 
 def _lookup_table(model, dataset):
@@ -72,7 +67,7 @@ def bench_paper(
     """
     rng = np.random.default_rng(seed)
     pairs = list(robot.select_pairs(pairs))
-    shapes = _coal_shapes(robot)
+    shapes = coal_shapes(robot)
     out: dict[str, Any] = {
         "robot": robot.name,
         "device": str(jax.devices()[0]),
@@ -108,7 +103,7 @@ def _paper_pair(robot, pair, rng, *, states, data_dir, chunk, coal_states, singl
             table = _lookup_table(model, load_dataset(path, robot))
 
     # Table 3 (DLNet): inference over the whole grid, batched.
-    t_dl_grid, logits = _grid_inference(model, _grid_inputs(model, grid))
+    t_dl_grid, logits = grid_inference(model, grid_inputs(model, grid))
     p_grid = float(np.mean(~(logits > model.logit_k)))
     del logits
 
@@ -133,11 +128,11 @@ def _paper_pair(robot, pair, rng, *, states, data_dir, chunk, coal_states, singl
     if shapes is not None:
         risky_q = np.array(loop["risky_sample"][:coal_states])
         uniform_q = grid.configurations(robot, rng.choice(grid.size, coal_states), np.float32)
-        t_coal_risky = _coal_seconds_per_state(robot, pair, risky_q, shapes)
+        t_coal_risky = coal_seconds_per_state(robot, pair, risky_q, shapes)
         row["baselines"]["coal_second_level"] = {
             "states": len(risky_q),
             "s_per_at_risk_state": t_coal_risky,
-            "s_per_state": _coal_seconds_per_state(robot, pair, uniform_q, shapes),
+            "s_per_state": coal_seconds_per_state(robot, pair, uniform_q, shapes),
             "dlgjk_coal_s_per_state": row["t_dl_batched_s"] + row["p"] * t_coal_risky,
             "dlgjk_gjk_s_per_state": loop["t"]["dlgjk"] / loop["n"],
         }
@@ -213,7 +208,7 @@ def _paper_loop(robot, pair, grid, flat, checker, table, rng, *, chunk, coal_sta
             nb = jax.jit(jax.vmap(lambda s, p=(pair,): check_state(robot, s, pairs=p).collision))
             part = jnp.asarray(q[: min(len(q), 65536)])
             jax.block_until_ready(nb(part))
-            t["no_broadphase"] = _best_of(lambda f=nb, part=part: f(part), 1)
+            t["no_broadphase"] = best_of(lambda f=nb, part=part: f(part), 1)
             out["no_broadphase_states"] = int(part.shape[0])
     return out
 
@@ -245,8 +240,8 @@ def _paper_row(robot, pair, model, grid, loop, rng, *, t_dl_grid, p_grid, sample
         "t_dl_batched_s": t_dl,
         "t_dl_grid_s": t_dl_grid,
         "t_gjk_batched_s": t_gjk,
-        "t_dl_single_us": _latency_us(first_one, single_q),
-        "t_gjk_single_us": _latency_us(exact_one, single_q),
+        "t_dl_single_us": latency_us(first_one, single_q),
+        "t_gjk_single_us": latency_us(exact_one, single_q),
         "t1_s": t_dl,
         "t2_s": t_dl + t_gjk,
         "p": p,

@@ -1,0 +1,167 @@
+"""`dlgjk bench urdf`: `exact_check` on a URDF robot against Pinocchio + coal, on our hulls
+and on the URDF's original geometry, verdicts compared."""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import numpy as np
+
+from ..checking import exact
+from ..robots.types import Robot
+from .timing import VERDICT_TOLERANCE_M, best_of
+
+
+def bench_urdf(
+    robot: Robot, *, states: int = 65_536, threads: int = 2, seed: int = 0, package_dirs=None
+):
+    """`exact_check` on a URDF robot (`robot_from_urdf`, `example_robot`) against
+    Pinocchio + coal, same colliders (our hulls), same collider pairs, same random
+    states; returns figures. `package_dirs`: as for `robot_from_urdf`, for Pinocchio's
+    reading of the original meshes.
+
+    Peers (one state per call unless stated, from Python): `computeDistances` (all
+    pair distances, like `exact_check`), `computeCollisions` (verdicts, all pairs), and
+    `computeCollisionsInParallel` over a GeometryPool of `threads` C++ threads (whole
+    batch in one call, stops at a state's first colliding pair); and `computeCollisions`
+    on the URDF's original collision geometry (what a user would run without our
+    hulls), which also judges our verdicts: no state it calls colliding may be free.
+    """
+    from ..judges import PinocchioReference
+
+    ref = PinocchioReference(robot)
+    # read the original geometry first: a mesh it cannot find fails here, not minutes in
+    orig = PinocchioReference(robot, package_dirs, geometry="original")  # what a user runs
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(*robot.sample_range, (states, robot.n_joints))
+    q32 = q.astype(np.float32)
+    chunk = exact.DEFAULT_CHUNK
+    start = time.perf_counter()
+    exact.exact_check(robot, q32[:chunk])  # traces and compiles, or loads from the cache
+    first_s = time.perf_counter() - start
+    t_ours = best_of(lambda: exact.exact_check(robot, q32), 2)
+    ours = exact.exact_check(robot, q32)
+    configs = ref.configurations(q)
+    peer = min(states, 20_000)
+    t_dist = best_of(lambda: ref.distance_loop(configs[:, :peer]), 2)
+    t_coll = best_of(lambda: ref.collision_loop(configs[:, :peer]), 2)
+    t_par = best_of(lambda: ref.collisions_parallel(configs, threads), 2)
+    par = ref.collisions_parallel(configs, threads)
+    check = min(states, 10_000)
+    dist = ref.distances(q[:check])
+    differ = np.flatnonzero(ours.collision != par)
+    near = np.abs(ref.distances(q[differ]).min(1)) <= VERDICT_TOLERANCE_M
+    alarm = ~ours.converged[differ] & ours.collision[differ]  # float32 GJK gave up: "collision"
+    unsafe = differ[~ours.collision[differ]]  # we say free, Pinocchio collides
+    n_pairs = sum(len(robot.collider_pairs(*p)) for p in robot.pairs)
+    rate = states / t_ours
+    orig_configs = configs[:, : min(states, 5_000)]
+    t_orig = best_of(lambda: orig.collision_loop(orig_configs), 2)
+    all_orig = orig.configurations(q)
+    t_orig_par = best_of(lambda: orig.collisions_parallel(all_orig, threads), 2)
+    orig_hit = orig.collisions(q[:check]).any(1)
+    return {
+        "original_geometry_pairs": len(orig.pair_owner),
+        "original_collisions_states_per_s": orig_configs.shape[1] / t_orig,
+        "over_original_collisions": rate / (orig_configs.shape[1] / t_orig),
+        "original_parallel_states_per_s": states / t_orig_par,
+        "over_original_parallel": rate / (states / t_orig_par),
+        "original_false_free": int(np.sum(orig_hit & ~ours.collision[:check])),
+        "original_checked_states": check,
+        "robot": robot.name,
+        "device": str(jax.devices()[0]),
+        "n_devices": jax.device_count(),
+        "collider_pairs": n_pairs,
+        "states": states,
+        "colliding_fraction": float(np.mean(ours.collision)),
+        "exact_check_states_per_s": rate,
+        "exact_check_first_call_s": first_s,
+        "compute_distances_states_per_s": peer / t_dist,
+        "compute_collisions_states_per_s": peer / t_coll,
+        "collisions_parallel_states_per_s": states / t_par,
+        "threads": threads,
+        "over_compute_distances": rate / (peer / t_dist),
+        "over_compute_collisions": rate / (peer / t_coll),
+        "over_collisions_parallel": rate / (states / t_par),
+        "verdict_mismatches": int(np.sum(~near & ~alarm)),
+        "verdict_differences_near_contact": int(np.sum(near & ~alarm)),
+        "false_alarms_not_converged": int(np.sum(alarm)),
+        "false_free": int(len(unsafe)),
+        "verdict_tolerance_m": VERDICT_TOLERANCE_M,
+        "max_distance_error_m": float(
+            np.max(np.abs(ours.distance[:check] - dist.min(1))[~ours.collision[:check]])
+        ),
+    }
+
+
+def format_urdf(res: dict) -> str:
+    rows = [
+        (
+            f"exact_check states/s (float32, {res['collider_pairs']} pairs)",
+            f"{res['exact_check_states_per_s']:,.0f}",
+        ),
+        (
+            "Pinocchio computeDistances states/s (loop)",
+            f"{res['compute_distances_states_per_s']:,.0f}",
+        ),
+        (
+            "Pinocchio computeCollisions states/s (loop)",
+            f"{res['compute_collisions_states_per_s']:,.0f}",
+        ),
+        (
+            f"Pinocchio computeCollisionsInParallel states/s ({res['threads']} threads)",
+            f"{res['collisions_parallel_states_per_s']:,.0f}",
+        ),
+        ("ratio exact_check / computeDistances", f"{res['over_compute_distances']:.2f}x"),
+        ("ratio exact_check / computeCollisions", f"{res['over_compute_collisions']:.2f}x"),
+        (
+            "ratio exact_check / computeCollisionsInParallel",
+            f"{res['over_collisions_parallel']:.2f}x",
+        ),
+        (
+            f"Pinocchio computeCollisions, original geometry "
+            f"({res['original_geometry_pairs']} pairs), states/s",
+            f"{res['original_collisions_states_per_s']:,.0f}",
+        ),
+        ("ratio exact_check / original-geometry loop", f"{res['over_original_collisions']:.2f}x"),
+        (
+            f"Pinocchio computeCollisionsInParallel, original geometry ({res['threads']} "
+            "threads), states/s",
+            f"{res['original_parallel_states_per_s']:,.0f}",
+        ),
+        (
+            "ratio exact_check / original-geometry parallel",
+            f"{res['over_original_parallel']:.2f}x",
+        ),
+        (
+            f"original geometry colliding, ours free ({res['original_checked_states']:,} "
+            f"states; must be 0)",
+            f"{res['original_false_free']}",
+        ),
+        (
+            f"exact_check first call, {exact.DEFAULT_CHUNK:,} states (s)",
+            f"{res['exact_check_first_call_s']:.1f}",
+        ),
+        ("colliding states", f"{res['colliding_fraction']:.1%}"),
+        (
+            f"verdicts differing, |d| > {res['verdict_tolerance_m']:g} m (must be 0)",
+            f"{res['verdict_mismatches']}",
+        ),
+        (
+            f"verdicts differing, |d| <= {res['verdict_tolerance_m']:g} m",
+            f"{res['verdict_differences_near_contact']}",
+        ),
+        (
+            "verdicts differing: float32 GJK not converged, so 'collision'",
+            f"{res['false_alarms_not_converged']}",
+        ),
+        ("of all differing: ours free, Pinocchio colliding", f"{res['false_free']}"),
+        ("max |distance - coal| on free states (m)", f"{res['max_distance_error_m']:.1e}"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    head = (
+        f"dlgjk bench urdf -- robot {res['robot']}, {res['states']:,} random states, "
+        f"{res['device']} x{res['n_devices']}"
+    )
+    return "\n".join([head] + [f"  {k:<{width}}  {v:>12}" for k, v in rows])
