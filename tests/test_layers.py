@@ -132,3 +132,31 @@ def test_notebooks_import_public_names_only(notebook):
             used.update(alias.name for alias in node.names)
     ours = {m for m in used if m.split(".")[0] == "dlgjk_jax"}
     assert ours <= public_modules(), sorted(ours - public_modules())
+
+
+KERNELS = ("geometry/gjk_distance.py",)
+"""The GJK kernel, exempt from the size limits (one algorithm, read as a whole)."""
+MAX_MODULE_LINES = 450
+MAX_FUNCTION_LINES = 60
+
+
+def _code_lines(node) -> int:
+    """Lines of a function's code, its docstring left out."""
+    body = node.body
+    first = body[0]
+    has_doc = isinstance(first, ast.Expr) and isinstance(getattr(first, "value", None), ast.Constant)
+    start = first.end_lineno + 1 if has_doc and isinstance(first.value.value, str) else first.lineno
+    return node.end_lineno - start + 1
+
+
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_modules_and_functions_stay_small(path):
+    """docs/architecture.md's size rule: no module over 450 lines, no function over 60
+    lines of code (docstrings excluded), outside the GJK kernel."""
+    if str(path.relative_to(PACKAGE)) in KERNELS:
+        return
+    text = path.read_text()
+    assert len(text.splitlines()) <= MAX_MODULE_LINES, path
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            assert _code_lines(node) <= MAX_FUNCTION_LINES, (path.name, node.name)

@@ -67,56 +67,67 @@ def bench_gjk(
     # the profile's unit: one GJK iteration of one query (support points, sub-algorithm)
     result["gjk_ns_per_query_iteration"] = 1e9 / (gjk_rate * result["gjk_mean_iterations"])
     result.update(native)
-    shapes = coal_shapes(robot)
-    model_rate = coal_model_rate(robot, poses[:coal_queries], len(robot.collider_pairs(*pair)))
+    result.update(_coal_figures(robot, pair, poses[:coal_queries], out, result))
+    result.update(_exact_check_figures(robot, pair, rng, states, result))
+    return result
+
+
+def _coal_figures(robot: Robot, pair, poses, out, ours_rates: dict) -> dict:
+    """coal on the same queries `poses`: through a `GeometryModel` (`computeDistances`)
+    and per query (`coal.distance`), the ratios to our rates in `ours_rates`, and the
+    distance differences from our `out` (the pure-JAX `gjk` results); {} without coal."""
+    n_pairs = len(robot.collider_pairs(*pair))
+    result = {}
+    model_rate = coal_model_rate(robot, poses, n_pairs)
     if model_rate is not None:
         result["coal_model_queries_per_s"] = model_rate
         for key in ("native", "native_check"):
-            if f"{key}_queries_per_s" in result:
-                result[f"{key}_over_coal_model"] = result[f"{key}_queries_per_s"] / model_rate
-    if shapes is not None:
-        coal = shapes[0]
-        req = coal.DistanceRequest()
-        calls = coal_calls(shapes, poses[:coal_queries])
-        start = time.perf_counter()
-        coal_d = []
-        for ha, ta, hb, tb in calls:  # a DistanceResult keeps its minimum: one per query
-            coal_d.append(coal.distance(ha, ta, hb, tb, req, coal.DistanceResult()))
-        t_coal = time.perf_counter() - start
-        coal_rate = len(calls) / t_coal
-        ours = np.asarray(out.distance)[: len(calls)]
-        result.update(
-            {
-                "coal_queries": len(calls),
-                "coal_queries_per_s": coal_rate,
-                "gjk_over_coal": gjk_rate / coal_rate,
-                # coal answers one arm pair by querying all its collider pairs:
-                "coal_pair_states_per_s": coal_rate / n_pairs,
-                "max_abs_diff_vs_coal_m": float(np.max(np.abs(ours - np.maximum(coal_d, 0)))),
-                # <= 1: within GJK's stopping rule, RELATIVE_GAP_EPS * eps * d + 10 um
-                "max_diff_over_gjk_tolerance": float(
-                    np.max(np.abs(ours - np.maximum(coal_d, 0)) / gjk_tolerance(coal_d))
-                ),
-            }
-        )
+            if f"{key}_queries_per_s" in ours_rates:
+                result[f"{key}_over_coal_model"] = ours_rates[f"{key}_queries_per_s"] / model_rate
+    shapes = coal_shapes(robot)
+    if shapes is None:
+        return result
+    coal = shapes[0]
+    req = coal.DistanceRequest()
+    calls = coal_calls(shapes, poses)
+    start = time.perf_counter()
+    coal_d = []
+    for ha, ta, hb, tb in calls:  # a DistanceResult keeps its minimum: one per query
+        coal_d.append(coal.distance(ha, ta, hb, tb, req, coal.DistanceResult()))
+    coal_rate = len(calls) / (time.perf_counter() - start)
+    ours = np.asarray(out.distance)[: len(calls)]
+    diff = np.abs(ours - np.maximum(coal_d, 0))
+    result.update(
+        {
+            "coal_queries": len(calls),
+            "coal_queries_per_s": coal_rate,
+            "gjk_over_coal": ours_rates["gjk_queries_per_s"] / coal_rate,
+            # coal answers one arm pair by querying all its collider pairs:
+            "coal_pair_states_per_s": coal_rate / n_pairs,
+            "max_abs_diff_vs_coal_m": float(np.max(diff)),
+            # <= 1: within GJK's stopping rule, RELATIVE_GAP_EPS * eps * d + 10 um
+            "max_diff_over_gjk_tolerance": float(np.max(diff / gjk_tolerance(coal_d))),
+        }
+    )
+    return result
 
+
+def _exact_check_figures(robot: Robot, pair, rng, states: int, rates: dict) -> dict:
+    """`exact_check` states/s on `states` uniform states of one arm pair (steady state),
+    its cold compile time, and the ratio to coal's pair states/s in `rates`."""
     qs = rng.uniform(*robot.sample_range, (states, robot.n_joints)).astype(np.float32)
     chunk = exact.DEFAULT_CHUNK
     pairs = (tuple(pair),)
     compile_s = _cold_compile_seconds(robot, pairs, chunk)
     exact.exact_check(robot, qs[:chunk], pairs=pairs)  # warm the cache
     t_check = best_of(lambda: exact.exact_check(robot, qs, pairs=pairs), 2)
-    result.update(
-        {
-            "exact_check_states": states,
-            "exact_check_states_per_s": states / t_check,
-            "exact_check_compile_s": compile_s,
-        }
-    )
-    if "coal_pair_states_per_s" in result:
-        result["exact_check_over_coal"] = (
-            result["exact_check_states_per_s"] / result["coal_pair_states_per_s"]
-        )
+    result = {
+        "exact_check_states": states,
+        "exact_check_states_per_s": states / t_check,
+        "exact_check_compile_s": compile_s,
+    }
+    if "coal_pair_states_per_s" in rates:
+        result["exact_check_over_coal"] = states / t_check / rates["coal_pair_states_per_s"]
     return result
 
 

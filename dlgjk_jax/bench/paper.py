@@ -151,7 +151,7 @@ def _paper_loop(robot, pair, grid, flat, checker, table, rng, *, chunk, coal_sta
     from tqdm.auto import tqdm
 
     from ..checking.colliders import sphere_bounds
-    from ..checking.exact import bucket_sizes, check_state, exact_check, free_tolerance
+    from ..checking.exact import bucket_sizes, exact_check, free_tolerance
     from ..learning.reduction import reduced_coordinates
 
     sphere_kernel = jax.jit(
@@ -179,7 +179,6 @@ def _paper_loop(robot, pair, grid, flat, checker, table, rng, *, chunk, coal_sta
         ref = exact_check(robot, q, pairs=[pair])
         t["global"] += time.perf_counter() - t0
         out["colliding"] += int(ref.collision.sum())
-
         t0 = time.perf_counter()
         two = checker.check(q)
         t["dlgjk"] += time.perf_counter() - t0
@@ -190,7 +189,6 @@ def _paper_loop(robot, pair, grid, flat, checker, table, rng, *, chunk, coal_sta
             out["risky_sample"].extend(
                 q[rng.choice(risky, min(len(risky), coal_states), replace=False)]
             )
-
         for key in ("sphere", "lookup") if table is not None else ("sphere",):
             t0 = time.perf_counter()  # a baseline first level, then exact_check
             if key == "sphere":
@@ -203,14 +201,20 @@ def _paper_loop(robot, pair, grid, flat, checker, table, rng, *, chunk, coal_sta
             t[key] += time.perf_counter() - t0
             calls[key] += int(flag.sum())
             mismatch[key] += int(np.sum(verdict != ref.collision))
-
         if start == 0:  # the paper's global GJK: every collider pair, no broadphase
-            nb = jax.jit(jax.vmap(lambda s, p=(pair,): check_state(robot, s, pairs=p).collision))
-            part = jnp.asarray(q[: min(len(q), 65536)])
-            jax.block_until_ready(nb(part))
-            t["no_broadphase"] = best_of(lambda f=nb, part=part: f(part), 1)
-            out["no_broadphase_states"] = int(part.shape[0])
+            t["no_broadphase"], out["no_broadphase_states"] = _no_broadphase(robot, pair, q)
     return out
+
+
+def _no_broadphase(robot, pair, q: np.ndarray) -> tuple[float, int]:
+    """(seconds, states): the paper's global GJK, every collider pair of `pair` without
+    the broadphase (`check_state`), on up to 65,536 of the states `q`."""
+    from ..checking.exact import check_state
+
+    nb = jax.jit(jax.vmap(lambda s, p=(pair,): check_state(robot, s, pairs=p).collision))
+    part = jnp.asarray(q[: min(len(q), 65536)])
+    jax.block_until_ready(nb(part))
+    return best_of(lambda: nb(part), 1), int(part.shape[0])
 
 
 def _paper_row(robot, pair, model, grid, loop, rng, *, t_dl_grid, p_grid, sample,
@@ -304,6 +308,22 @@ def format_paper(res: dict) -> str:
             f"{r['t_gjk_batched_s'] * 1e6:>11.2f} us {r['t_dl_single_us']:>10.0f} us "
             f"{r['t_gjk_single_us']:>11.0f} us"
         )
+    lines += _expectation_lines(res) + _baseline_lines(res)
+    f = res["fig18"]
+    lines += [
+        "",
+        f"Fig. 18: GJK calls on the {f['states']}-state demo path (dlgjk demo)",
+        f"  LF-RF     global GJK {f['lf_rf']['global']:>5}   DLGJK {f['lf_rf']['dlgjk']:>5}"
+        "   (paper: 800 -> 156)",
+        f"  four-arm  global GJK {f['four_arm']['global']:>5}   DLGJK {f['four_arm']['dlgjk']:>5}"
+        "   (paper: 2400 -> 496)",
+    ]
+    return "\n".join(lines)
+
+
+def _expectation_lines(res: dict) -> list[str]:
+    """Tables 5-8 of `format_paper`: E(T) and the measured DLGJK time."""
+    lines: list[str] = []
     lines += [
         "",
         "Tables 5-8: time expectation E(T) = T1 (1 - P) + T2 P and measured DLGJK time",
@@ -324,6 +344,12 @@ def format_paper(res: dict) -> str:
         + ", ".join(f"{n} {r['p_unsafe']:.1%}" for n, r in res["pairs"].items())
         + "; bound: measured speed-up >= 0.8 x expected)"
     )
+    return lines
+
+
+def _baseline_lines(res: dict) -> list[str]:
+    """The baselines of `format_paper` on the same states."""
+    lines: list[str] = []
     lines += [
         "",
         "Baselines on the same states (time over all states, speed-up vs global GJK)",
@@ -368,13 +394,4 @@ def format_paper(res: dict) -> str:
                 f"grid state; DLNet + coal {c['dlgjk_coal_s_per_state'] * 1e6:.2f} us/state vs "
                 f"DLNet + exact_check {c['dlgjk_gjk_s_per_state'] * 1e6:.2f} us/state"
             )
-    f = res["fig18"]
-    lines += [
-        "",
-        f"Fig. 18: GJK calls on the {f['states']}-state demo path (dlgjk demo)",
-        f"  LF-RF     global GJK {f['lf_rf']['global']:>5}   DLGJK {f['lf_rf']['dlgjk']:>5}"
-        "   (paper: 800 -> 156)",
-        f"  four-arm  global GJK {f['four_arm']['global']:>5}   DLGJK {f['four_arm']['dlgjk']:>5}"
-        "   (paper: 2400 -> 496)",
-    ]
-    return "\n".join(lines)
+    return lines

@@ -34,6 +34,36 @@ def format_soak(res: dict) -> str:
             f"  {label:<30} {r['p50_us']:>8.0f} {r['p99_us']:>8.0f} {r['p999_us']:>8.0f} "
             f"{r['max_us']:>8.0f}"
         )
+    lines += _window_lines(res)
+    lines.append(
+        f"  RSS {res['rss_start_mb']:.1f} MB after warm-up -> {res['rss_end_mb']:.1f} MB at "
+        f"the end (largest growth {res['rss_max_growth_mb']:+.2f} MB); gc passes "
+        f"{res['gc_passes']}, {res['gc_seconds'] * 1e3:.1f} ms, longest "
+        f"{res['gc_longest_us']:.0f} us"
+    )
+    lines.append(
+        f"  host steal {res['host_steal_s']:.2f} s (all CPUs); loop thread: "
+        f"{res['involuntary_switches']} involuntary context switches, page faults "
+        f"{res['minor_page_faults']} minor, {res['major_page_faults']} major"
+    )
+    lines += _miss_lines(res)
+    lines.append(
+        f"  verdicts: 1 command in {res['verdict_every']}, {res['verdicts_checked']:,} "
+        f"checked by exact_check ({res['verdicts_colliding']:,} colliding, "
+        f"{res['verdicts_near_contact']:,} free within 5 mm); false alarms "
+        f"{res['false_alarms']}"
+    )
+    for name, b in res["bounds"].items():
+        value = f"{b['value']:+.2f}" if isinstance(b["value"], float) else f"{b['value']}"
+        lines.append(f"  {'PASS' if b['pass'] else 'FAIL'}  {name} = {value} (bound {b['bound']})")
+    if "plot" in res:
+        lines.append(f"  plot: {res['plot']}")
+    return "\n".join(lines)
+
+
+def _window_lines(res: dict) -> list[str]:
+    """The start-lateness row and the per-window table of a soak's text."""
+    lines = []
     s = res["start_lateness_us"]
     lines.append(
         f"  {'start lateness (wake-up)':<30} {s['p50_us']:>8.0f} {s['p99_us']:>8.0f} "
@@ -49,17 +79,12 @@ def format_soak(res: dict) -> str:
             f"{w['p50_us']:>7.0f} {w['p99_us']:>7.0f} {w['p999_us']:>7.0f} {w['max_us']:>7.0f} "
             f"{w['rss_mb']:>8.1f}"
         )
-    lines.append(
-        f"  RSS {res['rss_start_mb']:.1f} MB after warm-up -> {res['rss_end_mb']:.1f} MB at "
-        f"the end (largest growth {res['rss_max_growth_mb']:+.2f} MB); gc passes "
-        f"{res['gc_passes']}, {res['gc_seconds'] * 1e3:.1f} ms, longest "
-        f"{res['gc_longest_us']:.0f} us"
-    )
-    lines.append(
-        f"  host steal {res['host_steal_s']:.2f} s (all CPUs); loop thread: "
-        f"{res['involuntary_switches']} involuntary context switches, page faults "
-        f"{res['minor_page_faults']} minor, {res['major_page_faults']} major"
-    )
+    return lines
+
+
+def _miss_lines(res: dict) -> list[str]:
+    """What the missed deadlines had in common, and the ten worst, for a soak's text."""
+    lines: list[str] = []
     if res["misses"]:
         lines.append(
             f"  missed deadlines: {res['missed_late_start']} started late (lateness > "
@@ -77,18 +102,7 @@ def format_soak(res: dict) -> str:
                 f"{'yes' if m['exact_fallback'] else 'no':>8} {m['host_steal_ticks']:>11} "
                 f"{m['involuntary_switches']:>9} {m['page_faults']:>6}"
             )
-    lines.append(
-        f"  verdicts: 1 command in {res['verdict_every']}, {res['verdicts_checked']:,} "
-        f"checked by exact_check ({res['verdicts_colliding']:,} colliding, "
-        f"{res['verdicts_near_contact']:,} free within 5 mm); false alarms "
-        f"{res['false_alarms']}"
-    )
-    for name, b in res["bounds"].items():
-        value = f"{b['value']:+.2f}" if isinstance(b["value"], float) else f"{b['value']}"
-        lines.append(f"  {'PASS' if b['pass'] else 'FAIL'}  {name} = {value} (bound {b['bound']})")
-    if "plot" in res:
-        lines.append(f"  plot: {res['plot']}")
-    return "\n".join(lines)
+    return lines
 
 
 def plot_soak(res: dict, out_dir) -> "os.PathLike":

@@ -49,13 +49,32 @@ def bench_urdf(
     t_par = best_of(lambda: ref.collisions_parallel(configs, threads), 2)
     par = ref.collisions_parallel(configs, threads)
     check = min(states, 10_000)
-    dist = ref.distances(q[:check])
-    differ = np.flatnonzero(ours.collision != par)
-    near = np.abs(ref.distances(q[differ]).min(1)) <= VERDICT_TOLERANCE_M
-    alarm = ~ours.converged[differ] & ours.collision[differ]  # float32 GJK gave up: "collision"
-    unsafe = differ[~ours.collision[differ]]  # we say free, Pinocchio collides
-    n_pairs = sum(len(robot.collider_pairs(*p)) for p in robot.pairs)
     rate = states / t_ours
+    return {
+        **_original_figures(orig, q, configs, ours, rate, threads, check),
+        "robot": robot.name,
+        "device": str(jax.devices()[0]),
+        "n_devices": jax.device_count(),
+        "collider_pairs": sum(len(robot.collider_pairs(*p)) for p in robot.pairs),
+        "states": states,
+        "colliding_fraction": float(np.mean(ours.collision)),
+        "exact_check_states_per_s": rate,
+        "exact_check_first_call_s": first_s,
+        "compute_distances_states_per_s": peer / t_dist,
+        "compute_collisions_states_per_s": peer / t_coll,
+        "collisions_parallel_states_per_s": states / t_par,
+        "threads": threads,
+        "over_compute_distances": rate / (peer / t_dist),
+        "over_compute_collisions": rate / (peer / t_coll),
+        "over_collisions_parallel": rate / (states / t_par),
+        **_verdict_figures(ref, q, ours, par, check),
+    }
+
+
+def _original_figures(orig, q, configs, ours, rate: float, threads: int, check: int) -> dict:
+    """Pinocchio on the URDF's original geometry: its rates (loop and parallel), our
+    ratios to them, and the states it calls colliding that we call free (of `check`)."""
+    states = len(q)
     orig_configs = configs[:, : min(states, 5_000)]
     t_orig = best_of(lambda: orig.collision_loop(orig_configs), 2)
     all_orig = orig.configurations(q)
@@ -69,34 +88,43 @@ def bench_urdf(
         "over_original_parallel": rate / (states / t_orig_par),
         "original_false_free": int(np.sum(orig_hit & ~ours.collision[:check])),
         "original_checked_states": check,
-        "robot": robot.name,
-        "device": str(jax.devices()[0]),
-        "n_devices": jax.device_count(),
-        "collider_pairs": n_pairs,
-        "states": states,
-        "colliding_fraction": float(np.mean(ours.collision)),
-        "exact_check_states_per_s": rate,
-        "exact_check_first_call_s": first_s,
-        "compute_distances_states_per_s": peer / t_dist,
-        "compute_collisions_states_per_s": peer / t_coll,
-        "collisions_parallel_states_per_s": states / t_par,
-        "threads": threads,
-        "over_compute_distances": rate / (peer / t_dist),
-        "over_compute_collisions": rate / (peer / t_coll),
-        "over_collisions_parallel": rate / (states / t_par),
+    }
+
+
+def _verdict_figures(ref, q, ours, par, check: int) -> dict:
+    """Our verdicts against Pinocchio's on our hulls (`par`, every state): differences
+    beyond and within `VERDICT_TOLERANCE_M` of contact, false alarms of non-converged
+    GJK, false "free"; the largest distance error on the first `check` free states."""
+    differ = np.flatnonzero(ours.collision != par)
+    near = np.abs(ref.distances(q[differ]).min(1)) <= VERDICT_TOLERANCE_M
+    alarm = ~ours.converged[differ] & ours.collision[differ]  # float32 GJK gave up: "collision"
+    unsafe = differ[~ours.collision[differ]]  # we say free, Pinocchio collides
+    dist = ref.distances(q[:check])
+    free = ~ours.collision[:check]
+    return {
         "verdict_mismatches": int(np.sum(~near & ~alarm)),
         "verdict_differences_near_contact": int(np.sum(near & ~alarm)),
         "false_alarms_not_converged": int(np.sum(alarm)),
         "false_free": int(len(unsafe)),
         "verdict_tolerance_m": VERDICT_TOLERANCE_M,
-        "max_distance_error_m": float(
-            np.max(np.abs(ours.distance[:check] - dist.min(1))[~ours.collision[:check]])
-        ),
+        "max_distance_error_m": float(np.max(np.abs(ours.distance[:check] - dist.min(1))[free])),
     }
 
 
 def format_urdf(res: dict) -> str:
-    rows = [
+    """`bench_urdf`'s figures as a two-column table."""
+    rows = _rate_rows(res) + _verdict_rows(res)
+    width = max(len(r[0]) for r in rows)
+    head = (
+        f"dlgjk bench urdf -- robot {res['robot']}, {res['states']:,} random states, "
+        f"{res['device']} x{res['n_devices']}"
+    )
+    return "\n".join([head] + [f"  {k:<{width}}  {v:>12}" for k, v in rows])
+
+
+def _rate_rows(res: dict) -> list[tuple[str, str]]:
+    """The rates and ratios of `format_urdf`'s table."""
+    return [
         (
             f"exact_check states/s (float32, {res['collider_pairs']} pairs)",
             f"{res['exact_check_states_per_s']:,.0f}",
@@ -139,6 +167,12 @@ def format_urdf(res: dict) -> str:
             f"states; must be 0)",
             f"{res['original_false_free']}",
         ),
+    ]
+
+
+def _verdict_rows(res: dict) -> list[tuple[str, str]]:
+    """The first call, colliding share and verdict rows of `format_urdf`'s table."""
+    return [
         (
             f"exact_check first call, {exact.DEFAULT_CHUNK:,} states (s)",
             f"{res['exact_check_first_call_s']:.1f}",
@@ -159,9 +193,3 @@ def format_urdf(res: dict) -> str:
         ("of all differing: ours free, Pinocchio colliding", f"{res['false_free']}"),
         ("max |distance - coal| on free states (m)", f"{res['max_distance_error_m']:.1e}"),
     ]
-    width = max(len(r[0]) for r in rows)
-    head = (
-        f"dlgjk bench urdf -- robot {res['robot']}, {res['states']:,} random states, "
-        f"{res['device']} x{res['n_devices']}"
-    )
-    return "\n".join([head] + [f"  {k:<{width}}  {v:>12}" for k, v in rows])

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 
 def dataset_for(robot, pair, args):
+    """The DL-Train dataset of `pair` in `--data`, built first when the folder lacks it."""
     from ..learning.dataset import build_dataset, dataset_path, load_dataset
 
     path = dataset_path(args.data, robot, pair)
@@ -15,6 +16,8 @@ def dataset_for(robot, pair, args):
 
 
 def model_report(path, model, check) -> dict:
+    """A model's figures for `--json`: its file, pair, mode, margin (m), threshold fields
+    (K_min, K, P, P_unsafe, the rounding slack) and `verify_model`'s report `check`."""
     meta = model.metadata
     return {
         "model": str(path),
@@ -28,6 +31,7 @@ def model_report(path, model, check) -> dict:
 
 
 def format_model(r: dict) -> str:
+    """`model_report`'s figures as text (margin in mm, rates in %)."""
     v = r["verification"]
     return "\n".join(
         [
