@@ -16,7 +16,7 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import cli
-from dlgjk_jax.checking import path_files, ros_messages
+from dlgjk_jax.checking import documents, path_files, ros_messages
 from dlgjk_jax.checking.path_files import read_path_file
 
 from .helpers import run_cli
@@ -118,7 +118,7 @@ def test_a_flat_list_of_aliases_is_refused(robot, tmp_path):
     path.write_text(text)
     with within(QUICK_S), pytest.raises(ValueError, match="aliases") as err:
         read_path_file(robot, path)
-    assert f"{path_files.MAX_ALIAS_NODES:,}" in str(err.value)
+    assert f"{documents.MAX_ALIAS_NODES:,}" in str(err.value)
 
 
 def test_a_node_holding_itself_is_refused_naming_the_line(robot, tmp_path):

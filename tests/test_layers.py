@@ -144,7 +144,9 @@ def _code_lines(node) -> int:
     """Lines of a function's code, its docstring left out."""
     body = node.body
     first = body[0]
-    has_doc = isinstance(first, ast.Expr) and isinstance(getattr(first, "value", None), ast.Constant)
+    has_doc = isinstance(first, ast.Expr) and isinstance(
+        getattr(first, "value", None), ast.Constant
+    )
     start = first.end_lineno + 1 if has_doc and isinstance(first.value.value, str) else first.lineno
     return node.end_lineno - start + 1
 

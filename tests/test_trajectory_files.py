@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
+from dlgjk_jax.checking.documents import MAX_FILE_BYTES
 from dlgjk_jax.checking.path_files import (
-    MAX_FILE_BYTES,
     parse_fixed,
     read_path_file,
     read_trajectory,

@@ -22,10 +22,11 @@ short (`ros_messages.short_repr`).
 `save_trajectory` writes a path as a ROS 2 JointTrajectory file.
 
 Bounds, each refused in one line before the work it would cost: a file over
-`MAX_FILE_BYTES` (before parsing); over `ros_messages.MAX_STATES` states (CSV rows,
-ROS points) or, ROS, `ros_messages.MAX_VALUES` joint values; YAML aliases (`*name`)
-repeating more than `MAX_ALIAS_NODES` nodes, or an alias inside the node it names
-(both counted on the parsed node graph, before any Python object is built).
+`documents.MAX_FILE_BYTES` (before parsing); over `ros_messages.MAX_STATES` states (CSV
+rows, ROS points) or, ROS, `ros_messages.MAX_VALUES` joint values; YAML aliases
+(`*name`) repeating more than `documents.MAX_ALIAS_NODES` nodes, or an alias inside the
+node it names (both counted on the parsed node graph, before any Python object is
+built); duplicate keys (`documents.parse_document`).
 """
 
 from __future__ import annotations
