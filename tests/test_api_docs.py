@@ -28,5 +28,6 @@ def test_the_api_reference_builds_with_the_public_names(tmp_path):
     assert 'id="HullJudge"' in (tmp_path / "dlgjk_jax" / "judges.html").read_text()
     assert 'id="rounding_slack"' in (tmp_path / "dlgjk_jax" / "learning.html").read_text()
     pages = {p.stem for p in (tmp_path / "dlgjk_jax").glob("*.html")}
-    assert pages == {"cli", "judges", "learning", "planning", "tools"}, pages
+    assert pages == {"bench", "cli", "judges", "learning", "planning", "tools"}, pages
+    assert 'id="SoakResult"' in (tmp_path / "dlgjk_jax" / "bench.html").read_text()
     assert 'id="main"' in (tmp_path / "dlgjk_jax" / "cli.html").read_text()

@@ -37,26 +37,26 @@ def test_soak_path_is_smooth_within_limits_and_crosses_contact(robot):
 @pytest.mark.slow
 def test_soak_reports_and_its_verdicts_agree_with_exact_check(robot, guard):
     res = soak_guard(robot, 2.0, warmup_s=0, verdict_every=1, seed=5, guard=guard)
-    assert res["commands_sent"] == 100 and res["period_ms"] == 20
-    assert 1.9 < res["wall_s"] < 2.5  # absolute release times: 50 Hz, no drift
-    lat = res["latency"]
+    assert res.commands_sent == 100 and res.period_ms == 20
+    assert 1.9 < res.wall_s < 2.5  # absolute release times: 50 Hz, no drift
+    lat = res.latency
     assert 0 < lat["p50_us"] <= lat["p99_us"] <= lat["p999_us"] <= lat["max_us"]
-    assert len(res["windows"]) == 10 and sum(w["commands"] for w in res["windows"]) == 100
-    assert res["rss_start_mb"] > 0 and "rss_growth_mb" in res
-    assert set(res["bounds"]) == {
+    assert len(res.windows) == 10 and sum(w["commands"] for w in res.windows) == 100
+    assert res.rss_start_mb > 0 and res.rss_growth_mb is not None
+    assert set(res.bounds) == {
         "missed_deadlines",
         "rss_growth_mb",
         "false_free",
         "verdict_mismatches",
     }
     # the judge: exact_check on every command of the run, not only the bench's sample
-    s = res["series"]
+    s = res.series
     truth = dlgjk_jax.exact_check(robot, s["commands"]).collision
     np.testing.assert_array_equal(s["allowed"], ~truth)
     assert truth.any() and (~truth).any()
-    assert res["verdicts_checked"] == 100 and res["verdicts_colliding"] == int(truth.sum())
-    assert res["false_free"] == 0 and res["verdict_mismatches"] == 0
-    assert res["bounds"]["false_free"]["pass"] and res["bounds"]["verdict_mismatches"]["pass"]
+    assert res.verdicts_checked == 100 and res.verdicts_colliding == int(truth.sum())
+    assert res.false_free == 0 and res.verdict_mismatches == 0
+    assert res.bounds["false_free"]["pass"] and res.bounds["verdict_mismatches"]["pass"]
 
 
 @pytest.mark.slow
@@ -69,14 +69,14 @@ def test_a_guard_slower_than_the_period_misses_deadlines(robot, guard, monkeypat
 
     monkeypatch.setattr(guard, "allow", slow)
     res = soak_guard(robot, 2.0, warmup_s=0, verdict_every=1, seed=5, guard=guard)
-    assert res["commands_sent"] == 100 and res["missed_deadlines"] == 100
-    assert res["latency"]["p50_us"] > 30_000 and res["achieved_hz"] < 34
-    assert len(res["misses"]) == 100 and min(m["latency_us"] for m in res["misses"]) > 30_000
+    assert res.commands_sent == 100 and res.missed_deadlines == 100
+    assert res.latency["p50_us"] > 30_000 and res.achieved_hz < 34
+    assert len(res.misses) == 100 and min(m["latency_us"] for m in res.misses) > 30_000
     # absolute release times: the schedule falls behind by >= 10 ms a command, and says so
-    assert res["missed_long_call"] + res["missed_late_start"] == 100
-    assert res["misses"][0]["late_us"] < res["misses"][0]["latency_us"]
-    assert res["misses"][-1]["late_us"] > 99 * 10_000
-    assert not res["bounds"]["missed_deadlines"]["pass"] and not res["passed"]
+    assert res.missed_long_call + res.missed_late_start == 100
+    assert res.misses[0]["late_us"] < res.misses[0]["latency_us"]
+    assert res.misses[-1]["late_us"] > 99 * 10_000
+    assert not res.bounds["missed_deadlines"]["pass"] and not res.passed
 
 
 @pytest.mark.slow
@@ -84,9 +84,9 @@ def test_a_wrong_verdict_fails_the_bound(robot, guard, monkeypatch):
     """A guard that lets everything through is caught by exact_check's verdicts."""
     monkeypatch.setattr(guard, "allow", lambda q, **kwargs: True)
     res = soak_guard(robot, 2.0, warmup_s=0, verdict_every=1, seed=5, guard=guard)
-    truth = dlgjk_jax.exact_check(robot, res["series"]["commands"]).collision
-    assert res["false_free"] == res["verdict_mismatches"] == int(truth.sum()) > 0
-    assert not res["bounds"]["false_free"]["pass"] and not res["passed"]
+    truth = dlgjk_jax.exact_check(robot, res.series["commands"]).collision
+    assert res.false_free == res.verdict_mismatches == int(truth.sum()) > 0
+    assert not res.bounds["false_free"]["pass"] and not res.passed
 
 
 @pytest.mark.slow

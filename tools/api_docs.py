@@ -1,5 +1,5 @@
 """Build the API reference from the docstrings with pdoc: the public modules only
-(the package root, `judges`, `learning`, `planning`, `tools`, `cli`), as HTML.
+(the package root, `judges`, `learning`, `planning`, `tools`, `bench`, `cli`), as HTML.
 
     python tools/api_docs.py             # writes docs/api/ (not kept in the repository)
     python tools/api_docs.py -o FOLDER
@@ -21,10 +21,11 @@ PUBLIC = (
     "dlgjk_jax.learning",
     "dlgjk_jax.planning",
     "dlgjk_jax.tools",
+    "dlgjk_jax.bench",
     "dlgjk_jax.cli",
 )
 """The modules whose names are public; every other module is an implementation detail."""
-PRIVATE = r"!dlgjk_jax\.(?!judges$|learning$|planning$|tools$|cli$).*"
+PRIVATE = r"!dlgjk_jax\.(?!judges$|learning$|planning$|tools$|bench$|cli$).*"
 """pdoc's pattern that leaves out every other submodule."""
 
 

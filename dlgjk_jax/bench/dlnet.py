@@ -3,12 +3,14 @@ with the shipped models' figures."""
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import jax
 import numpy as np
 
 from ..robots.types import Robot
+from .result import BenchResult
 from .timing import best_of
 
 INPUT_CHUNK = 1 << 20
@@ -43,7 +45,21 @@ def grid_inference(model, x: np.ndarray, backend: str | None = None) -> tuple[fl
     return best_of(run, 2), np.asarray(out[0])  # the logits of the last timed run
 
 
-def bench_dlnet(robot: Robot) -> dict:
+@dataclasses.dataclass(frozen=True)
+class DlnetResult(BenchResult):
+    """`bench_dlnet`'s figures: per arm pair the whole grid's inference time (native and pure
+    JAX), the logit differences, P recomputed and the model file's."""
+
+    robot: str
+    device: str
+    backend: str
+    pairs: dict[str, Any]
+
+    def text(self) -> str:
+        return _text(self.to_json())
+
+
+def bench_dlnet(robot: Robot) -> DlnetResult:
     """Inference time of each shipped DLNet over its pair's whole DL-Train grid
     (13.2 million states for `four_arm`), batched on the CPU, after a warm-up call,
     with the kernel in use (`seconds`, the native one where built) and the pure-JAX
@@ -81,10 +97,10 @@ def bench_dlnet(robot: Robot) -> dict:
             "margin_m": model.metadata["margin_m"],
             "training_s": model.metadata["training"]["seconds"],
         }
-    return out
+    return DlnetResult.from_figures(out)
 
 
-def format_dlnet(res: dict) -> str:
+def _text(res: dict) -> str:
     lines = [
         f"dlgjk bench dlnet -- robot {res['robot']}, {res['device']}; shipped models, "
         f"inference over the whole DL-Train grid, {res['backend']} kernel and pure JAX",

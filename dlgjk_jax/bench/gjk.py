@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import pathlib
 import time
@@ -23,7 +24,47 @@ from ..checking import colliders, exact
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, gjk, gjk_batch
 from ..robots.types import Robot
 from .coal_peer import coal_calls, coal_model_rate, coal_shapes
+from .result import BenchResult
 from .timing import best_of, gjk_tolerance, posed_pairs
+
+
+@dataclasses.dataclass(frozen=True)
+class GjkResult(BenchResult):
+    """`bench_gjk`'s figures: GJK pair queries/s (pure JAX, native distance and check mode),
+    coal's on the same queries, `exact_check` states/s; the native and coal figures are None
+    where that kernel or coal is missing."""
+
+    robot: str
+    pair: str
+    kernel: str
+    device: str
+    n_devices: int
+    gjk_queries: int
+    gjk_queries_per_s: float
+    gjk_vmap_queries_per_s: float
+    gjk_converged_fraction: float
+    gjk_mean_iterations: float
+    gjk_ns_per_query_iteration: float
+    exact_check_states: int
+    exact_check_states_per_s: float
+    exact_check_compile_s: float
+    native_queries_per_s: float | None = None
+    native_verdict_differences: int | None = None
+    native_check_queries_per_s: float | None = None
+    native_check_verdict_differences: int | None = None
+    coal_model_queries_per_s: float | None = None
+    native_over_coal_model: float | None = None
+    native_check_over_coal_model: float | None = None
+    coal_queries: int | None = None
+    coal_queries_per_s: float | None = None
+    gjk_over_coal: float | None = None
+    coal_pair_states_per_s: float | None = None
+    max_abs_diff_vs_coal_m: float | None = None
+    max_diff_over_gjk_tolerance: float | None = None
+    exact_check_over_coal: float | None = None
+
+    def text(self) -> str:
+        return _text(self.to_json())
 
 
 def bench_gjk(
@@ -34,8 +75,9 @@ def bench_gjk(
     coal_queries: int = 20_000,
     states: int = 131_072,
     seed: int = 0,
-) -> dict:
-    """Run the GJK and exact-check benchmark; returns a dict of figures."""
+) -> GjkResult:
+    """Run the GJK and exact-check benchmark on `queries` collider-pair queries of one
+    arm pair and `states` uniform states; returns its `GjkResult`."""
     rng = np.random.default_rng(seed)
     n_pairs = len(robot.collider_pairs(*pair))
     q = rng.uniform(*robot.sample_range, (-(-queries // n_pairs), robot.n_joints))
@@ -69,7 +111,7 @@ def bench_gjk(
     result.update(native)
     result.update(_coal_figures(robot, pair, poses[:coal_queries], out, result))
     result.update(_exact_check_figures(robot, pair, rng, states, result))
-    return result
+    return GjkResult.from_figures(result)
 
 
 def _coal_figures(robot: Robot, pair, poses, out, ours_rates: dict) -> dict:
@@ -200,14 +242,14 @@ print(time.perf_counter() - start)
 """
 
 
-def format_gjk(res: dict) -> str:
+def _text(res: dict) -> str:
     rows = [
         ("GJK queries/s, vmap(gjk) (float32)", f"{res['gjk_vmap_queries_per_s']:,.0f}"),
         ("GJK queries/s, gjk_batch (compacted)", f"{res['gjk_queries_per_s']:,.0f}"),
         ("GJK iterations per query, mean", f"{res['gjk_mean_iterations']:.2f}"),
         ("gjk_batch ns per query-iteration", f"{res['gjk_ns_per_query_iteration']:,.0f}"),
     ]
-    if "native_queries_per_s" in res:
+    if res.get("native_queries_per_s") is not None:
         rows += [
             ("GJK queries/s, native kernel", f"{res['native_queries_per_s']:,.0f}"),
             (
@@ -219,14 +261,14 @@ def format_gjk(res: dict) -> str:
                 f"{res['native_verdict_differences']}, {res['native_check_verdict_differences']}",
             ),
         ]
-    if "coal_model_queries_per_s" in res:
+    if res.get("coal_model_queries_per_s") is not None:
         rows += [
             (
                 "coal queries/s, Pinocchio computeDistances",
                 f"{res['coal_model_queries_per_s']:,.0f}",
             ),
         ]
-        if "native_over_coal_model" in res:
+        if res.get("native_over_coal_model") is not None:
             rows += [
                 ("ratio native / coal (computeDistances)", f"{res['native_over_coal_model']:.2f}x"),
                 (
@@ -234,7 +276,7 @@ def format_gjk(res: dict) -> str:
                     f"{res['native_check_over_coal_model']:.2f}x",
                 ),
             ]
-    if "coal_queries_per_s" in res:
+    if res.get("coal_queries_per_s") is not None:
         rows += [
             ("coal.distance queries/s (Python loop)", f"{res['coal_queries_per_s']:,.0f}"),
             ("ratio gjk_batch / coal", f"{res['gjk_over_coal']:.2f}x"),
@@ -244,7 +286,7 @@ def format_gjk(res: dict) -> str:
         (f"exact_check states/s ({res['pair']})", f"{res['exact_check_states_per_s']:,.0f}"),
         ("exact_check compile time, cold (s)", f"{res['exact_check_compile_s']:.1f}"),
     ]
-    if "exact_check_over_coal" in res:
+    if res.get("exact_check_over_coal") is not None:
         rows += [
             (
                 f"coal, all {res['pair']} collider pairs, states/s",

@@ -3,15 +3,34 @@ soak is `soak.py`)."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from typing import Any
 
 import numpy as np
 
 from ..checking import exact
 from ..robots.types import Robot
+from .result import BenchResult
 
 
-def bench_guard(robot: Robot, *, commands: int = 2000, seed: int = 0) -> dict:
+@dataclasses.dataclass(frozen=True)
+class GuardResult(BenchResult):
+    """`bench_guard`'s figures: `Guard.allow` latency percentiles (us) and allowed share per
+    kind of command, and `exact_check` on one state."""
+
+    robot: str
+    commands: int
+    exact_step: str
+    uniform: dict[str, Any]
+    near_contact: dict[str, Any]
+    exact_check_single: dict[str, Any]
+
+    def text(self) -> str:
+        return _text(self.to_json())
+
+
+def bench_guard(robot: Robot, *, commands: int = 2000, seed: int = 0) -> GuardResult:
     """Latency of `Guard.allow` for single commands (the paper's 50 Hz mode), after
     warm-up, on uniformly random commands and on commands near contact (grid states
     of each pair moved off the grid), side by side with a single-state `exact_check`."""
@@ -60,10 +79,10 @@ def bench_guard(robot: Robot, *, commands: int = 2000, seed: int = 0) -> dict:
         "p50_us": float(np.percentile(lat, 50)),
         "p99_us": float(np.percentile(lat, 99)),
     }
-    return out
+    return GuardResult.from_figures(out)
 
 
-def format_guard(res: dict) -> str:
+def _text(res: dict) -> str:
     lines = [
         f"dlgjk bench guard -- robot {res['robot']}, latency of one command after warm-up, "
         f"exact step: {res['exact_step']}"

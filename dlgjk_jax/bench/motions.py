@@ -26,7 +26,9 @@ although they collide between its checked states.
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from typing import Any
 
 import numpy as np
 
@@ -38,6 +40,7 @@ from ..checking.motions import (
     joint_box_extent,
 )
 from ..robots.types import Robot
+from .result import BenchResult
 
 OMPL_RANGE_FRACTION = 0.2
 """RRTConnect's default range (`configurePlannerRange`), a fraction of the maximum extent."""
@@ -123,7 +126,30 @@ def _collides_between(peer, q0, q1, intervals) -> bool:
     return any(peer.collides(s) for s in peer.prepare(q0 + t * (q1 - q0)))
 
 
-def bench_motions(robot: Robot, *, motions: int = 4096, seed: int = 0, package_dirs=None) -> dict:
+@dataclasses.dataclass(frozen=True)
+class MotionsResult(BenchResult):
+    """`bench_motions`'s figures: certified motions/s and latency, and each discrete peer's
+    rate and false "free" count."""
+
+    robot: str
+    motions: int
+    step: float
+    discrete_resolution: float
+    discrete_states_per_motion: float
+    certified_motions_per_s: float
+    single_motion_latency_ms: float
+    first_call_s: float
+    certified: int
+    known_colliding: int
+    peers: list[Any]
+
+    def text(self) -> str:
+        return _text(self.to_json())
+
+
+def bench_motions(
+    robot: Robot, *, motions: int = 4096, seed: int = 0, package_dirs=None
+) -> MotionsResult:
     """Motions per second, certified (ours) and discrete (the peers), and verdicts."""
     q0, q1 = planner_motions(robot, motions, seed)
     start = time.perf_counter()
@@ -184,10 +210,10 @@ def bench_motions(robot: Robot, *, motions: int = 4096, seed: int = 0, package_d
                 sum(_collides_between(peer, q0[i], q1[i], intervals[i]) for i in judged)
             )
         out["peers"].append(row)
-    return out
+    return MotionsResult.from_figures(out)
 
 
-def format_motions(res: dict) -> str:
+def _text(res: dict) -> str:
     lines = [
         f"robot {res['robot']}: {res['motions']} planner motions (free start, an RRTConnect "
         f"step of {res['step']:.3g} in a random direction); discrete checking at OMPL's "

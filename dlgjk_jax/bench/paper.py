@@ -3,6 +3,7 @@ measured in one run per arm pair, with baselines beside them on the same states.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from typing import Any
@@ -15,6 +16,7 @@ from ..learning.grids import nearest_grid_index
 from ..robots.types import Robot
 from .coal_peer import coal_seconds_per_state, coal_shapes
 from .dlnet import grid_inference, grid_inputs
+from .result import BenchResult
 from .timing import best_of, latency_us
 
 
@@ -34,6 +36,21 @@ def _lookup_at_risk(grid, table, reduced: np.ndarray) -> np.ndarray:
     return ~table[np.ravel_multi_index(tuple(idx.T), grid.shape)]
 
 
+@dataclasses.dataclass(frozen=True)
+class PaperResult(BenchResult):
+    """`bench_paper`'s figures: per arm pair the paper's Tables 3-8 and the baselines, and Fig.
+    18's GJK calls (`fig18`, with `plot` where drawn)."""
+
+    robot: str
+    device: str
+    n_devices: int
+    pairs: dict[str, Any]
+    fig18: dict[str, Any]
+
+    def text(self) -> str:
+        return _text(self.to_json())
+
+
 def bench_paper(
     robot: Robot,
     *,
@@ -45,7 +62,7 @@ def bench_paper(
     single_states: int = 300,
     seed: int = 0,
     progress: bool = True,
-) -> dict:
+) -> PaperResult:
     """The paper's experiments (section 5), measured in one run per arm pair.
 
     For each pair, on the DL-Train grid (all 13,162,421 states of `four_arm`, or a
@@ -81,7 +98,7 @@ def bench_paper(
             progress=progress,
         )  # fmt: skip
     out["fig18"] = _fig18(robot)
-    return out
+    return PaperResult.from_figures(out)
 
 
 def _paper_pair(robot, pair, rng, *, states, data_dir, chunk, coal_states, single_states,
@@ -293,7 +310,7 @@ def _fig18(robot) -> dict:
     }
 
 
-def format_paper(res: dict) -> str:
+def _text(res: dict) -> str:
     """Paper-style tables of `bench_paper`'s result."""
     lines = [
         f"dlgjk bench paper -- robot {res['robot']}, {res['device']} x{res['n_devices']}",
@@ -322,7 +339,7 @@ def format_paper(res: dict) -> str:
 
 
 def _expectation_lines(res: dict) -> list[str]:
-    """Tables 5-8 of `format_paper`: E(T) and the measured DLGJK time."""
+    """Tables 5-8 of `_text`: E(T) and the measured DLGJK time."""
     lines: list[str] = []
     lines += [
         "",
@@ -348,7 +365,7 @@ def _expectation_lines(res: dict) -> list[str]:
 
 
 def _baseline_lines(res: dict) -> list[str]:
-    """The baselines of `format_paper` on the same states."""
+    """The baselines of `_text` on the same states."""
     lines: list[str] = []
     lines += [
         "",

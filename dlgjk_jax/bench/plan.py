@@ -21,6 +21,7 @@ each motion we cannot certify is sampled densely by the reference itself, so a
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 import pathlib
 import pickle
@@ -36,6 +37,7 @@ from ..checking.motions import motion_samples
 from ..checking.paths import check_path
 from ..planning.problems import swap_problems
 from ..robots.types import Robot
+from .result import BenchResult
 
 JUDGE_STEP = 1e-3
 """Dense samples of an uncertified motion: max joint change (rad or m) between samples."""
@@ -152,6 +154,23 @@ def _median(xs) -> float | None:
     return float(np.median(xs)) if len(xs) else None
 
 
+@dataclasses.dataclass(frozen=True)
+class PlanResult(BenchResult):
+    """`bench_plan`'s figures: the planner, problems, seeds and time limit, the machine,
+    and per robot and checker the runs, solutions, median time (s), state and motion
+    checks, and the reference's judgement of every path."""
+
+    planner: str
+    problems: int
+    seeds: int
+    time_limit_s: float
+    machine: str
+    robots: list[Any]
+
+    def text(self) -> str:
+        return _text(self.to_json())
+
+
 def bench_plan(
     specs: list[dict],
     *,
@@ -159,7 +178,7 @@ def bench_plan(
     seeds: int = 3,
     planner: str = "RRTConnect",
     time_limit: float = 30.0,
-) -> dict:
+) -> PlanResult:
     """Plan `problems` x `seeds` per robot with both checkers and judge the paths.
 
     Args:
@@ -226,10 +245,10 @@ def bench_plan(
             segments_reference_colliding=sum(j["reference_colliding"] for j in theirs),
         )
         out["robots"].append(row)
-    return out
+    return PlanResult.from_figures(out)
 
 
-def format_plan(res: dict) -> str:
+def _text(res: dict) -> str:
     """The figures of `bench_plan` as a text table."""
     lines = [
         f"dlgjk bench plan -- {res['planner']}, {res['problems']} problems x {res['seeds']} "

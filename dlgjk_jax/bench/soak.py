@@ -31,6 +31,7 @@ import numpy as np
 from ..checking.exact import exact_check
 from ..robots.types import Robot
 from .soak_path import PERIOD_S, soak_path
+from .soak_result import SoakResult
 
 RSS_BOUND_MB = 10.0
 """Bound on resident memory growth after the warm-up (MB, 10^6 bytes)."""
@@ -223,11 +224,9 @@ def soak_guard(
     freeze_gc: bool = True,
     rt_priority: int | None = None,
     wait: str = "sleep",
-) -> dict:
-    """Run the soak; returns a dict of figures and, under `"series"`, the per-command
-    arrays of the measured run (`commands` (n, n_joints) float32, `allowed` (n,) bool,
-    `latency_s` and `late_s` (n,) s, `exact_fallback` (n,) bool, `rss_bytes` once a
-    second) for `plot_soak` and for tests.
+) -> SoakResult:
+    """Run the soak; returns its `SoakResult` (the figures, and the per-command arrays
+    of the measured run under `series`).
 
     Args:
       robot: a robot with shipped certified models (`Guard.pretrained`).
@@ -273,7 +272,7 @@ def soak_guard(
     }
     out["bounds"] = _bounds(out)
     out["passed"] = all(b["pass"] for b in out["bounds"].values())
-    out["series"] = {
+    series = {
         "commands": q,
         "allowed": run.rec.allowed,
         "latency_s": run.rec.latency,
@@ -282,7 +281,7 @@ def soak_guard(
         "rss_bytes": run.rec.rss,
         "rss_every": run.rec.rss_every,
     }
-    return out
+    return SoakResult.from_figures({**out, "series": series})
 
 
 def _check_options(n: int, seconds: float, period_s: float, wait: str, rt_priority) -> None:

@@ -7,9 +7,10 @@ import os
 import numpy as np
 
 from .soak import RSS_BOUND_MB
+from .soak_result import SoakResult
 
 
-def format_soak(res: dict) -> str:
+def text(res: dict) -> str:
     """Human-readable lines of `soak_guard`'s figures."""
     lat = res["latency"]
     lines = [
@@ -105,7 +106,7 @@ def _miss_lines(res: dict) -> list[str]:
     return lines
 
 
-def plot_soak(res: dict, out_dir) -> "os.PathLike":
+def plot_soak(res: SoakResult, out_dir) -> "os.PathLike":
     """Latency of every command over the run (log scale, the exact-fallback commands
     marked, the deadline drawn, each missed deadline at its decision time since its
     release) and RSS growth over the run; written to
@@ -125,8 +126,8 @@ def plot_soak(res: dict, out_dir) -> "os.PathLike":
 
     plt = pyplot(to_file=True)
 
-    s = res["series"]
-    period = res["period_ms"] / 1e3
+    s = res.series
+    period = res.period_ms / 1e3
     lat = np.asarray(s["latency_s"]) * 1e3
     t = np.arange(len(lat)) * period
     risky = np.asarray(s["exact_fallback"], bool)
@@ -135,8 +136,8 @@ def plot_soak(res: dict, out_dir) -> "os.PathLike":
     )
     ax.scatter(t[~risky], lat[~risky], s=1, color="0.55", label="first level only")
     ax.scatter(t[risky], lat[risky], s=1, color="k", label="exact fallback")
-    deadline = f"{res['period_ms']:g} ms deadline"
-    miss = (np.asarray(s["late_s"]) * 1e3 + lat) > res["period_ms"]
+    deadline = f"{res.period_ms:g} ms deadline"
+    miss = (np.asarray(s["late_s"]) * 1e3 + lat) > res.period_ms
     ax.scatter(
         t[miss],
         (np.asarray(s["late_s"]) * 1e3 + lat)[miss],
@@ -145,12 +146,12 @@ def plot_soak(res: dict, out_dir) -> "os.PathLike":
         color="r",
         label="missed: decision time after release",
     )
-    ax.axhline(res["period_ms"], color="r", ls="--", lw=1, label=deadline)
+    ax.axhline(res.period_ms, color="r", ls="--", lw=1, label=deadline)
     ax.set_yscale("log")
     ax.set_ylabel("Guard.allow latency (ms)")  # misses: time since release
     ax.set_title(
-        f"{res['robot']}: {res['commands_sent']:,} commands at {res['rate_hz']:g} Hz, "
-        f"{res['missed_deadlines']} missed; {res['scheduling']}"
+        f"{res.robot}: {res.commands_sent:,} commands at {res.rate_hz:g} Hz, "
+        f"{res.missed_deadlines} missed; {res.scheduling}"
     )
     ax.legend(loc="upper right", markerscale=6)
     rss = (np.asarray(s["rss_bytes"]) - s["rss_bytes"][0]) / 1e6

@@ -3,6 +3,7 @@ and on the URDF's original geometry, verdicts compared."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import jax
@@ -10,12 +11,51 @@ import numpy as np
 
 from ..checking import exact
 from ..robots.types import Robot
+from .result import BenchResult
 from .timing import VERDICT_TOLERANCE_M, best_of
+
+
+@dataclasses.dataclass(frozen=True)
+class UrdfResult(BenchResult):
+    """`bench_urdf`'s figures: `exact_check` states/s against Pinocchio + coal on our hulls and
+    on the URDF's original geometry, and the verdicts compared."""
+
+    original_geometry_pairs: int
+    original_collisions_states_per_s: float
+    over_original_collisions: float
+    original_parallel_states_per_s: float
+    over_original_parallel: float
+    original_false_free: int
+    original_checked_states: int
+    robot: str
+    device: str
+    n_devices: int
+    collider_pairs: int
+    states: int
+    colliding_fraction: float
+    exact_check_states_per_s: float
+    exact_check_first_call_s: float
+    compute_distances_states_per_s: float
+    compute_collisions_states_per_s: float
+    collisions_parallel_states_per_s: float
+    threads: int
+    over_compute_distances: float
+    over_compute_collisions: float
+    over_collisions_parallel: float
+    verdict_mismatches: int
+    verdict_differences_near_contact: int
+    false_alarms_not_converged: int
+    false_free: int
+    verdict_tolerance_m: float
+    max_distance_error_m: float
+
+    def text(self) -> str:
+        return _text(self.to_json())
 
 
 def bench_urdf(
     robot: Robot, *, states: int = 65_536, threads: int = 2, seed: int = 0, package_dirs=None
-):
+) -> UrdfResult:
     """`exact_check` on a URDF robot (`robot_from_urdf`, `example_robot`) against
     Pinocchio + coal, same colliders (our hulls), same collider pairs, same random
     states; returns figures. `package_dirs`: as for `robot_from_urdf`, for Pinocchio's
@@ -50,25 +90,27 @@ def bench_urdf(
     par = ref.collisions_parallel(configs, threads)
     check = min(states, 10_000)
     rate = states / t_ours
-    return {
-        **_original_figures(orig, q, configs, ours, rate, threads, check),
-        "robot": robot.name,
-        "device": str(jax.devices()[0]),
-        "n_devices": jax.device_count(),
-        "collider_pairs": sum(len(robot.collider_pairs(*p)) for p in robot.pairs),
-        "states": states,
-        "colliding_fraction": float(np.mean(ours.collision)),
-        "exact_check_states_per_s": rate,
-        "exact_check_first_call_s": first_s,
-        "compute_distances_states_per_s": peer / t_dist,
-        "compute_collisions_states_per_s": peer / t_coll,
-        "collisions_parallel_states_per_s": states / t_par,
-        "threads": threads,
-        "over_compute_distances": rate / (peer / t_dist),
-        "over_compute_collisions": rate / (peer / t_coll),
-        "over_collisions_parallel": rate / (states / t_par),
-        **_verdict_figures(ref, q, ours, par, check),
-    }
+    return UrdfResult.from_figures(
+        {
+            **_original_figures(orig, q, configs, ours, rate, threads, check),
+            "robot": robot.name,
+            "device": str(jax.devices()[0]),
+            "n_devices": jax.device_count(),
+            "collider_pairs": sum(len(robot.collider_pairs(*p)) for p in robot.pairs),
+            "states": states,
+            "colliding_fraction": float(np.mean(ours.collision)),
+            "exact_check_states_per_s": rate,
+            "exact_check_first_call_s": first_s,
+            "compute_distances_states_per_s": peer / t_dist,
+            "compute_collisions_states_per_s": peer / t_coll,
+            "collisions_parallel_states_per_s": states / t_par,
+            "threads": threads,
+            "over_compute_distances": rate / (peer / t_dist),
+            "over_compute_collisions": rate / (peer / t_coll),
+            "over_collisions_parallel": rate / (states / t_par),
+            **_verdict_figures(ref, q, ours, par, check),
+        }
+    )
 
 
 def _original_figures(orig, q, configs, ours, rate: float, threads: int, check: int) -> dict:
@@ -111,7 +153,7 @@ def _verdict_figures(ref, q, ours, par, check: int) -> dict:
     }
 
 
-def format_urdf(res: dict) -> str:
+def _text(res: dict) -> str:
     """`bench_urdf`'s figures as a two-column table."""
     rows = _rate_rows(res) + _verdict_rows(res)
     width = max(len(r[0]) for r in rows)
@@ -123,7 +165,7 @@ def format_urdf(res: dict) -> str:
 
 
 def _rate_rows(res: dict) -> list[tuple[str, str]]:
-    """The rates and ratios of `format_urdf`'s table."""
+    """The rates and ratios of `_text`'s table."""
     return [
         (
             f"exact_check states/s (float32, {res['collider_pairs']} pairs)",
@@ -171,7 +213,7 @@ def _rate_rows(res: dict) -> list[tuple[str, str]]:
 
 
 def _verdict_rows(res: dict) -> list[tuple[str, str]]:
-    """The first call, colliding share and verdict rows of `format_urdf`'s table."""
+    """The first call, colliding share and verdict rows of `_text`'s table."""
     return [
         (
             f"exact_check first call, {exact.DEFAULT_CHUNK:,} states (s)",

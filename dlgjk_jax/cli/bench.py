@@ -8,6 +8,7 @@ benchmark reaches another, and no command rewrites its arguments.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from typing import Callable, NamedTuple
 
@@ -15,12 +16,13 @@ from .arg_types import positive, positive_number, seconds
 from .options import pairs_arg, parse_arms, require_grid_robot, robot_from_args
 
 
-def _print(res: dict, args, text: Callable[[dict], str]) -> None:
-    print(json.dumps(res, indent=2) if args.json else text(res))
+def _print(res, args) -> None:
+    """A benchmark's `BenchResult`: its JSON with `--json`, else its text."""
+    print(json.dumps(res.to_json(), indent=2) if args.json else res.text())
 
 
 def run_paper(args) -> int:
-    from ..bench.paper import bench_paper, format_paper
+    from ..bench.paper import bench_paper
 
     robot = robot_from_args(args)
     require_grid_robot(robot, "bench paper times the shipped certified models")
@@ -34,28 +36,27 @@ def run_paper(args) -> int:
     if args.plot:
         from ..tools.plotting import plot_fig18
 
-        res["fig18"]["plot"] = str(plot_fig18(res["fig18"], robot, args.plot))
-    if not args.json:
-        del res["fig18"]["at_risk"]
-    _print(res, args, format_paper)
-    return 1 if sum(r["verdict_mismatches"] for r in res["pairs"].values()) else 0
+        plot = str(plot_fig18(res.fig18, robot, args.plot))
+        res = dataclasses.replace(res, fig18={**res.fig18, "plot": plot})
+    _print(res, args)
+    return 1 if sum(r["verdict_mismatches"] for r in res.pairs.values()) else 0
 
 
 def run_gjk(args) -> int:
-    from ..bench.gjk import bench_gjk, format_gjk
+    from ..bench.gjk import bench_gjk
 
     robot = robot_from_args(args)
     pair = robot.pairs[robot.pair_index(args.pair)] if args.pair else robot.pairs[0]
-    _print(bench_gjk(robot, pair=pair, queries=args.queries, states=args.states), args, format_gjk)
+    _print(bench_gjk(robot, pair=pair, queries=args.queries, states=args.states), args)
     return 0
 
 
 def run_dlnet(args) -> int:
-    from ..bench.dlnet import bench_dlnet, format_dlnet
+    from ..bench.dlnet import bench_dlnet
 
     robot = robot_from_args(args)
     require_grid_robot(robot, "bench dlnet times the shipped certified models")
-    _print(bench_dlnet(robot), args, format_dlnet)
+    _print(bench_dlnet(robot), args)
     return 0
 
 
@@ -63,12 +64,12 @@ def run_guard(args) -> int:
     robot = robot_from_args(args)
     require_grid_robot(robot, "bench guard times the shipped certified models")
     if args.soak is None:
-        from ..bench.guard import bench_guard, format_guard
+        from ..bench.guard import bench_guard
 
-        _print(bench_guard(robot, commands=args.commands), args, format_guard)
+        _print(bench_guard(robot, commands=args.commands), args)
         return 0
     from ..bench.soak import soak_guard
-    from ..bench.soak_report import format_soak, plot_soak
+    from ..bench.soak_report import plot_soak
 
     res = soak_guard(
         robot,
@@ -79,34 +80,33 @@ def run_guard(args) -> int:
         wait=args.wait,
     )
     if args.plot:
-        res["plot"] = str(plot_soak(res, args.plot))
-    del res["series"]
-    _print(res, args, format_soak)
-    return 0 if res["passed"] else 1
+        res = dataclasses.replace(res, plot=str(plot_soak(res, args.plot)))
+    _print(res, args)
+    return 0 if res.passed else 1
 
 
 def run_urdf(args) -> int:
-    from ..bench.urdf import bench_urdf, format_urdf
+    from ..bench.urdf import bench_urdf
 
     robot = robot_from_args(args)
     if robot.has_motor_grid:
         raise ValueError(f"robot {robot.name!r} has no URDF for Pinocchio to read")
     res = bench_urdf(robot, states=args.states, package_dirs=args.package_dir)
-    _print(res, args, format_urdf)
-    return 1 if res["verdict_mismatches"] or res["false_free"] or res["original_false_free"] else 0
+    _print(res, args)
+    return 1 if res.verdict_mismatches or res.false_free or res.original_false_free else 0
 
 
 def run_motions(args) -> int:
-    from ..bench.motions import bench_motions, format_motions
+    from ..bench.motions import bench_motions
 
     robot = robot_from_args(args)
     res = bench_motions(robot, motions=args.motions, package_dirs=args.package_dir)
-    _print(res, args, format_motions)
-    return 1 if any(p["false_free"] for p in res["peers"]) else 0
+    _print(res, args)
+    return 1 if any(p["false_free"] for p in res.peers) else 0
 
 
 def run_plan(args) -> int:
-    from ..bench.plan import bench_plan, format_plan
+    from ..bench.plan import bench_plan
     from ..planning import planner_names
 
     if args.planner not in planner_names():
@@ -138,7 +138,7 @@ def run_plan(args) -> int:
         planner=args.planner,
         time_limit=args.time_limit,
     )
-    _print(res, args, format_plan)
+    _print(res, args)
     return 0
 
 
