@@ -77,6 +77,7 @@ from .learning.model_file import load_model as load_model
 from .learning.model_file import save_model as save_model
 from .learning.model_fit import VerifyReport as VerifyReport
 from .learning.model_fit import verify_model as verify_model
+from .learning.sampled import StatisticalResult as StatisticalResult
 from .learning.sampled import check_statistical as check_statistical
 from .learning.sampled import fit_sampled_model as fit_sampled_model
 
@@ -141,6 +142,7 @@ __all__ = [
     "VerifyReport",
     "verify_model",
     "check_statistical",
+    "StatisticalResult",
     "fit_sampled_model",
 ]
 """The public names (explicit re-exports above), for `import *` and the API reference."""

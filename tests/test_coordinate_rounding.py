@@ -37,6 +37,13 @@ def _adversarial_q(robot, pair, rng) -> np.ndarray:
     q[:, lb] = place(lb, lo[lb], robot.step[lb], grid.lift_counts[1], N)
     q[:, la] = q[:, lb] + place(la, h.lower, h.step, h.count, N)  # Hvalue half a step off
     tol = LIMIT_TOLERANCE
+    # both lifts out at opposite limits: Hvalue up to two tolerances beyond the grid's ends
+    out = rng.integers(0, 8, N) == 0
+    up = rng.integers(0, 2, N).astype(bool)
+    q[out & up, la] = hi[la] + rng.uniform(0, tol, (out & up).sum())
+    q[out & up, lb] = lo[lb] - rng.uniform(0, tol, (out & up).sum())
+    q[out & ~up, la] = lo[la] - rng.uniform(0, tol, (out & ~up).sum())
+    q[out & ~up, lb] = hi[lb] + rng.uniform(0, tol, (out & ~up).sum())
     inside = (q[:, la] >= lo[la] - tol) & (q[:, la] <= hi[la] + tol)
     return q[inside]
 
@@ -78,6 +85,7 @@ def test_picked_grid_state_within_the_rounding_bound(robot, rng, pair, given):
         ]
     )
     bound = threshold.coordinate_rounding_bound(robot, grid)
+    axes = threshold.coordinate_rounding_axes(robot, grid)
     for name, index in _picks(reduced32, grid).items():
         picked = lower + index.astype(np.float64) * step
         beyond = np.maximum(np.abs(exact - picked) - step / 2, 0.0)
@@ -86,9 +94,9 @@ def test_picked_grid_state_within_the_rounding_bound(robot, rng, pair, given):
         c64 = grid.configurations(robot, flat, np.float64)
         c32 = grid.configurations(robot, flat, np.float32).astype(np.float64)
         label = np.abs(c32 - c64)
-        label_motion = label[:, la] + label[:, lb] + rho[1] * label[:, sa] + rho[2] * label[:, sb]
-        motion = beyond @ rho + label_motion
+        per_axis = beyond + np.stack([label[:, la] + label[:, lb], label[:, sa], label[:, sb]], -1)
+        assert (per_axis <= axes).all(), (name, per_axis.max(0), axes)  # each axis alone
+        motion = per_axis @ rho
         assert motion.max() <= bound, (name, motion.max(), bound)
-        assert (beyond > 0).any(), (
-            name
-        )  # rounding does pick beyond half a step: the bound is needed
+        # rounding does pick grid values beyond half a step: the bound is needed
+        assert (beyond > 0).any(), name

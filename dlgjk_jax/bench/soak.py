@@ -183,9 +183,10 @@ def _run(allow, q, period, t0, rec: _Record, wait: str = "sleep") -> None:
     rec.steal[0], rec.usage[0] = _steal_ticks(), _thread_usage()
     for k in range(len(q)):
         release = t0 + k * period
-        if not spin and release - perf() > early:
-            sleep(release - early - perf())
-        if warm and k:
+        slack = release - early - perf()
+        if not spin and slack > 0:
+            sleep(slack)
+        if warm and k and slack > 0:  # woken early (not already late): warm the caches
             allow(q[k - 1])  # the previous command, never this one: its verdict is dropped
         if spin or warm:
             while perf() < release:

@@ -57,7 +57,7 @@ def text(res: dict) -> str:
     for name, b in res["bounds"].items():
         value = f"{b['value']:+.2f}" if isinstance(b["value"], float) else f"{b['value']}"
         lines.append(f"  {'PASS' if b['pass'] else 'FAIL'}  {name} = {value} (bound {b['bound']})")
-    if "plot" in res:
+    if res.get("plot") is not None:
         lines.append(f"  plot: {res['plot']}")
     return "\n".join(lines)
 

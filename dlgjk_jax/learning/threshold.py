@@ -47,7 +47,7 @@ and any part of the joint range the grid does not cover. The labels are computed
 the float32 configuration of each grid state, so their coordinates err by u |q| more.
 The coordinate errors move collider points by e_H + rho_a e_a + rho_b e_b (the
 lift-difference and shoulder terms as for delta); first-order terms in u, inflated
-by 1 % and by `MARGIN_ATOL_M`. For `four_arm` this is about 2.6 um.
+by 1 % and by `MARGIN_ATOL_M`. For `four_arm` this is 2.79 um.
 
 Float32 rounding (the rounding slack, grid models). K_min is the largest unsafe logit
 as training's evaluation computed it, in float32 and in one summation order. Every
@@ -136,7 +136,18 @@ def coordinate_rounding_bound(robot: Robot, grid) -> float:
       grid: the pair's DL-Train `grids.PairGrid`.
 
     Returns:
-      e_H + rho_a e_a + rho_b e_b (module docstring), in metres, inflated.
+      e_H + rho_a e_a + rho_b e_b (`coordinate_rounding_axes`), in metres, plus
+      `MARGIN_ATOL_M`.
+    """
+    e_h, e_a, e_b = coordinate_rounding_axes(robot, grid)
+    rho_a, rho_b = shoulder_radius(robot, grid.pair[0]), shoulder_radius(robot, grid.pair[1])
+    return float(e_h + rho_a * e_a + rho_b * e_b) + MARGIN_ATOL_M
+
+
+def coordinate_rounding_axes(robot: Robot, grid) -> np.ndarray:
+    """(3,) e of the module docstring per axis of a DL-Train grid: how far beyond half
+    a step from the exact coordinate the float32 rule's grid value can lie, the labels'
+    rounding included, `[Hvalue (m), shoulder_a (rad), shoulder_b (rad)]`, inflated by 1 %.
     """
     u, tol = UNIT_ROUNDOFF_F32, LIMIT_TOLERANCE
     low, high = robot.sample_range
@@ -157,12 +168,9 @@ def coordinate_rounding_bound(robot: Robot, grid) -> float:
         e = e_r + u * abs(lower) + 6 * u * (r_max + abs(lower)) * (1 + 2 * u)
         return e + sum(reach[j] for j in joints) + u * r_max  # + the labels' rounding
 
-    rho_a, rho_b = shoulder_radius(robot, grid.pair[0]), shoulder_radius(robot, grid.pair[1])
     h, ax_a, ax_b = grid.axes
-    motion = (
-        axis(h.lower, (la, lb)) + rho_a * axis(ax_a.lower, (sa,)) + rho_b * axis(ax_b.lower, (sb,))
-    )
-    return 1.01 * motion + MARGIN_ATOL_M
+    e = [axis(h.lower, (la, lb)), axis(ax_a.lower, (sa,)), axis(ax_b.lower, (sb,))]
+    return 1.01 * np.array(e)
 
 
 def select_threshold(logits: np.ndarray, free: np.ndarray, slack=None) -> dict:
