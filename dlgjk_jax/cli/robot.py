@@ -3,9 +3,14 @@ arm patterns suggested from the kinematic tree."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import shlex
+import sys
 
+from ..checking.pair_survey import ALWAYS_FRACTION, SURVEY_STATES
+from ..robots.types import RobotFileError
+from .arg_types import non_negative
 from .options import robot_from_args
 
 
@@ -17,39 +22,32 @@ def add_parser(sub, parents) -> None:
         help="list a robot's collision links: chain from the root, joint, arm",
     )
     p.add_argument("file", nargs="?", help="a .urdf file (same as --robot FILE)")
+    p.add_argument(
+        "--samples",
+        type=non_negative,
+        default=SURVEY_STATES,
+        help="states sampled to find collider pairs that collide in almost every state "
+        f"(default {SURVEY_STATES:,}; 0: skip)",
+    )
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     """List a robot's collision links (URDF: every one, with chain, joint and arm; and
-    without `--arms`, arms suggested from the kinematic tree)."""
-    from ..robots.link_survey import suggest_arms, survey_links
-
+    without `--arms`, arms suggested from the kinematic tree), and the collider pairs
+    that collide in almost every sampled state."""
     if args.file:
         if args.robot != "four_arm":
             raise ValueError(f"give the robot once: {args.file} or --robot {args.robot}")
-        args.robot = args.file
-    if str(args.robot).lower().endswith(".urdf") or args.robot.startswith("example:"):
-        from .options import parse_arms
-
-        arms = parse_arms(args.arms)
-        path = args.robot
-        if args.robot.startswith("example:"):
-            from ..robots.examples import EXAMPLE_ROBOTS, example_urdf
-
-            name = args.robot.split(":", 1)[1]
-            path = example_urdf(name)
-            arms = arms or EXAMPLE_ROBOTS[name].arms
-        rows = [r._asdict() for r in survey_links(path, arms)]
-        suggestion = None if arms else suggest_arms(path)
-    else:
-        robot = robot_from_args(args)
-        rows = [_collider_row(robot, c) for c in robot.colliders]
-        path, suggestion = robot.source, None
+        args = argparse.Namespace(**{**vars(args), "robot": args.file})
+    rows, path, suggestion, loaded = _links(args)
+    always = _always_colliding(loaded, args.samples)
     if args.json:
         out = {"robot": str(path), "links": rows}
         if suggestion is not None:
             out["suggested_arms"] = suggestion.option()
+        if always is not None:
+            out["nearly_always_colliding"] = [p._asdict() for p in always]
         print(json.dumps(out, indent=2))
         return 0
     kind = "collider(s)" if rows and rows[0]["geometry"] == ["hull"] else "collision link(s)"
@@ -70,7 +68,69 @@ def run(args) -> int:
         )
     if suggestion is not None:
         print(_arms_hint(args.robot, suggestion))
+    if always is not None:
+        print(_always_text(always, args.samples))
     return 0
+
+
+def _links(args):
+    """(rows, path, suggestion, robot): the collision-link rows (URDF: every collision
+    link, with chain, joint and arm; others: the colliders), the file, the arms suggested
+    for a URDF given without `--arms`, and the loaded robot (None where no arm is named,
+    so no pair is checked)."""
+    from ..robots.link_survey import suggest_arms, survey_links
+
+    if not (str(args.robot).lower().endswith(".urdf") or args.robot.startswith("example:")):
+        robot = robot_from_args(args)
+        return [_collider_row(robot, c) for c in robot.colliders], robot.source, None, robot
+    from .options import parse_arms
+
+    arms = parse_arms(args.arms)
+    path = args.robot
+    if args.robot.startswith("example:"):
+        from ..robots.examples import EXAMPLE_ROBOTS, example_urdf
+
+        name = args.robot.split(":", 1)[1]
+        path = example_urdf(name)
+        arms = arms or EXAMPLE_ROBOTS[name].arms
+    rows = [r._asdict() for r in survey_links(path, arms)]
+    if not arms:
+        return rows, path, suggest_arms(path), None
+    try:
+        return rows, path, None, robot_from_args(args)
+    except RobotFileError as err:  # listed all the same; the pairs cannot be surveyed
+        print(f"  (collider pairs not surveyed: {err})", file=sys.stderr)
+        return rows, path, None, None
+
+
+def _always_colliding(robot, samples: int):
+    """`pair_survey.nearly_always_colliding` of the robot on `samples` states, or None
+    (no robot loaded, or `--samples 0`)."""
+    if robot is None or samples == 0:
+        return None
+    from ..checking.pair_survey import nearly_always_colliding
+
+    return nearly_always_colliding(robot, states=samples)
+
+
+def _always_text(pairs, samples: int) -> str:
+    """`dlgjk robot`'s lines on the pairs that collide in almost every state."""
+    from ..checking.pair_survey import srdf_lines
+
+    head = f"  collider pairs colliding in >= {ALWAYS_FRACTION:.0%} of {samples:,} sampled states:"
+    if not pairs:
+        return f"{head} none"
+    lines = [head]
+    lines += [
+        f"    {p.link_a}: {p.collider_a}  ~  {p.link_b}: {p.collider_b}  {p.fraction:.1%}"
+        for p in pairs
+    ]
+    lines.append(
+        "  every state with them is 'collision'. If they can never touch on the real robot "
+        "(meshes overlapping at a joint), disable them in an SRDF (--srdf FILE):"
+    )
+    lines += [f"    {line}" for line in srdf_lines(pairs)]
+    return "\n".join(lines)
 
 
 def _arms_hint(robot: str, suggestion) -> str:

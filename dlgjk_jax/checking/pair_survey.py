@@ -1,0 +1,106 @@
+"""Collider pairs that collide in almost every state (MoveIt's "Always" pairs).
+
+Meshes that overlap at a joint, or a bumper inside a base, make a pair collide wherever
+the robot is: every state of such a robot is called "collision". The checker never drops
+such a pair on its own (that would be a silent "free"); `dlgjk robot` lists them, with
+the fraction of sampled states in which each collides, and the SRDF lines that disable
+them, for the user to decide.
+
+`colliding_fractions` checks `states` uniform states of the robot's checked range
+(`Robot.sample_range`) with `collider_pair_distances`' kernel, every collider pair of
+the checked arm pairs, in the order of `pair_distances.collider_pair_table`.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..geometry.gjk_distance import DEFAULT_ITERATIONS
+from ..robots.types import Robot
+from .pair_distances import collider_pair_table, pair_kernel
+
+ALWAYS_FRACTION = 0.95
+"""A pair colliding in at least this fraction of the sampled states is listed."""
+SURVEY_STATES = 1000
+"""States sampled by default."""
+SURVEY_CHUNK = 256
+"""States per compiled call."""
+
+
+class CollidingPair(NamedTuple):
+    """A collider pair and the fraction of sampled states in which it collides."""
+
+    link_a: str
+    link_b: str
+    collider_a: str
+    collider_b: str
+    fraction: float
+    """In [0, 1]."""
+
+
+def colliding_fractions(robot: Robot, *, states: int = SURVEY_STATES, seed: int = 0) -> np.ndarray:
+    """(K,) fraction of `states` uniform states (seeded) in which each checked collider
+    pair collides (not certified free: the checker's rule), `collider_pair_table` order.
+
+    Raises:
+      ValueError: `states` < 1.
+    """
+    if states < 1:
+        raise ValueError(f"states must be at least 1, got {states}")
+    lower, upper = robot.sample_range
+    q = np.random.default_rng(seed).uniform(lower, upper, (states, robot.n_joints))
+    q = q.astype(np.float32)
+    pad = -len(q) % SURVEY_CHUNK
+    q = np.concatenate([q, np.repeat(q[:1], pad, 0)])
+    hits = 0
+    for start in range(0, len(q), SURVEY_CHUNK):
+        collide = np.asarray(_chunk_collisions(robot, jnp.asarray(q[start : start + SURVEY_CHUNK])))
+        valid = min(SURVEY_CHUNK, states - start)
+        hits = hits + collide[: max(valid, 0)].sum(0)
+    return np.asarray(hits, float) / states
+
+
+@functools.partial(jax.jit, static_argnames=("robot",))
+def _chunk_collisions(robot: Robot, q: jax.Array) -> jax.Array:
+    """(S, K) bool: every checked collider pair's verdict at S states (one compiled call)."""
+    kernel = functools.partial(
+        pair_kernel, robot, pairs=robot.select_pairs(None), iterations=DEFAULT_ITERATIONS
+    )
+    return jax.vmap(lambda x: kernel(x).collision)(q)
+
+
+def nearly_always_colliding(
+    robot: Robot,
+    *,
+    states: int = SURVEY_STATES,
+    seed: int = 0,
+    fraction: float = ALWAYS_FRACTION,
+) -> list[CollidingPair]:
+    """The collider pairs colliding in at least `fraction` of `states` sampled states,
+    most often first."""
+    fractions = colliding_fractions(robot, states=states, seed=seed)
+    col_a, col_b, _ = collider_pair_table(robot)
+    out = []
+    for k in np.flatnonzero(fractions >= fraction):
+        a, b = robot.colliders[col_a[k]], robot.colliders[col_b[k]]
+        out.append(
+            CollidingPair(
+                robot.links[a.link].name,
+                robot.links[b.link].name,
+                a.name,
+                b.name,
+                float(fractions[k]),
+            )  # fmt: skip
+        )
+    return sorted(out, key=lambda p: -p.fraction)
+
+
+def srdf_lines(pairs: list[CollidingPair]) -> list[str]:
+    """The SRDF `<disable_collisions>` lines of the pairs' links (one per link pair)."""
+    links = dict.fromkeys((p.link_a, p.link_b) for p in pairs)
+    return [f'<disable_collisions link1="{a}" link2="{b}" reason="Always"/>' for a, b in links]
