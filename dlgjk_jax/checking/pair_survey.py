@@ -7,8 +7,9 @@ the fraction of sampled states in which each collides, and the SRDF lines that d
 them, for the user to decide.
 
 `colliding_fractions` checks `states` uniform states of the robot's checked range
-(`Robot.sample_range`) with `collider_pair_distances`' kernel, every collider pair of
-the checked arm pairs, in the order of `pair_distances.collider_pair_table`.
+(`Robot.sample_range`) with the exact checker's fused kernel (`grouped_check`, each
+collider pair a group of its own): every collider pair of the checked arm pairs, by
+the checker's rule, in the order of `pair_distances.collider_pair_table`.
 """
 
 from __future__ import annotations
@@ -20,9 +21,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..geometry import grouped
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS
 from ..robots.types import Robot
-from .pair_distances import collider_pair_table, pair_kernel
+from .colliders import collider_poses, collider_tables
+from .pair_distances import collider_pair_table, free_tolerance
 
 ALWAYS_FRACTION = 0.95
 """A pair colliding in at least this fraction of the sampled states is listed."""
@@ -67,11 +70,28 @@ def colliding_fractions(robot: Robot, *, states: int = SURVEY_STATES, seed: int 
 
 @functools.partial(jax.jit, static_argnames=("robot",))
 def _chunk_collisions(robot: Robot, q: jax.Array) -> jax.Array:
-    """(S, K) bool: every checked collider pair's verdict at S states (one compiled call)."""
-    kernel = functools.partial(
-        pair_kernel, robot, pairs=robot.select_pairs(None), iterations=DEFAULT_ITERATIONS
-    )
-    return jax.vmap(lambda x: kernel(x).collision)(q)
+    """(S, K) bool: every checked collider pair's verdict at S states, one compiled call:
+    `grouped.grouped_check` with each collider pair a group of its own (distance mode,
+    so no pair stops another), on the native kernels where built."""
+    col_a, col_b, _ = collider_pair_table(robot)
+    everything = tuple(range(len(robot.colliders)))
+    tables = collider_tables(robot)
+    static = [
+        jnp.asarray(tables[name], q.dtype)
+        for name in ("points", "center", "radius", "segment", "capsule_radius")
+    ]
+    owner = np.arange(len(col_a), dtype=np.int32)
+
+    def one(x):
+        rot, trans = collider_poses(robot, x, everything, backend=None)
+        res = grouped.grouped_check(
+            *static, rot, trans, jnp.asarray(col_a, jnp.int32), jnp.asarray(col_b, jnp.int32),
+            jnp.asarray(owner), n_groups=len(owner), iterations=DEFAULT_ITERATIONS,
+            free_tolerance=free_tolerance(q.dtype),
+        )  # fmt: skip
+        return res.collide
+
+    return jax.vmap(one)(q)
 
 
 def nearly_always_colliding(
