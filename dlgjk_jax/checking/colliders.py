@@ -57,6 +57,24 @@ def collider_tables(robot: Robot):
     }
 
 
+GROUPED_TABLES = ("points", "center", "radius", "segment", "capsule_radius")
+"""The `collider_tables` entries `geometry.grouped.grouped_check` takes, in its order."""
+
+
+def grouped_tables(
+    robot: Robot, colliders=None, dtype=jnp.float32
+) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
+    """`grouped_check`'s static collider operands (`GROUPED_TABLES`: points, center,
+    radius, segment, capsule_radius) as `dtype` arrays, for the colliders at indices
+    `colliders` (default all, in `robot.colliders` order)."""
+    tables = collider_tables(robot)
+    rows = slice(None) if colliders is None else list(colliders)
+    points, center, radius, segment, capsule_radius = (
+        jnp.asarray(tables[name][rows], dtype) for name in GROUPED_TABLES
+    )
+    return points, center, radius, segment, capsule_radius
+
+
 @functools.lru_cache(maxsize=None)
 def pair_tables(robot: Robot, pairs: tuple[tuple[str, str], ...]):
     """Collider index pairs for the given arm pairs.

@@ -42,6 +42,7 @@ from ..robots.types import Robot
 from .colliders import (
     collider_poses,
     collider_tables,
+    grouped_tables,
     pair_bounds,
     pair_tables,
     used_colliders,
@@ -282,11 +283,7 @@ def _native_chunk(q, col_a, col_b, owner, n_pairs, robot, iterations):
     (`kinematics.link_poses`), then one `grouped_check` call over all states and arm
     pairs, two custom calls in all."""
     everything = tuple(range(len(robot.colliders)))
-    tables = collider_tables(robot)
-    static = [
-        jnp.asarray(tables[name], q.dtype)
-        for name in ("points", "center", "radius", "segment", "capsule_radius")
-    ]
+    static = grouped_tables(robot, dtype=q.dtype)
 
     def one(x):
         rot, trans = collider_poses(robot, x, everything, backend="native")

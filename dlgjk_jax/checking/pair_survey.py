@@ -24,7 +24,7 @@ import numpy as np
 from ..geometry import grouped
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS
 from ..robots.types import Robot
-from .colliders import collider_poses, collider_tables
+from .colliders import collider_poses, grouped_tables
 from .pair_distances import collider_pair_table, free_tolerance
 
 ALWAYS_FRACTION = 0.95
@@ -75,11 +75,7 @@ def _chunk_collisions(robot: Robot, q: jax.Array) -> jax.Array:
     so no pair stops another), on the native kernels where built."""
     col_a, col_b, _ = collider_pair_table(robot)
     everything = tuple(range(len(robot.colliders)))
-    tables = collider_tables(robot)
-    static = [
-        jnp.asarray(tables[name], q.dtype)
-        for name in ("points", "center", "radius", "segment", "capsule_radius")
-    ]
+    static = grouped_tables(robot, dtype=q.dtype)
     owner = np.arange(len(col_a), dtype=np.int32)
 
     def one(x):

@@ -33,7 +33,7 @@ from ..geometry.gjk_distance import DEFAULT_ITERATIONS
 from ..geometry.native_library import native_library
 from ..robots.kinematics import link_tables, robot_centre
 from ..robots.types import Robot
-from .colliders import collider_tables, pair_tables, used_colliders
+from .colliders import GROUPED_TABLES, collider_tables, pair_tables, used_colliders
 from .exact import free_tolerance
 from .limits import checked_limits
 
@@ -135,10 +135,7 @@ class StateCheck:
             "transforms": np.ascontiguousarray(transforms, f32),
             "motion": np.ascontiguousarray(motion, f32),
             "collider_links": np.ascontiguousarray(tables["link"][used], i32),
-            **{
-                name: np.ascontiguousarray(tables[name][used], f32)
-                for name in ("points", "center", "radius", "segment", "capsule_radius")
-            },
+            **{name: np.ascontiguousarray(tables[name][used], f32) for name in GROUPED_TABLES},
             "col_a": np.ascontiguousarray(col_a, i32),
             "col_b": np.ascontiguousarray(col_b, i32),
             "owner": np.ascontiguousarray(owner, i32),

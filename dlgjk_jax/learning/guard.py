@@ -21,7 +21,7 @@ import numpy as np
 from ..checking import state_check
 from ..checking.colliders import (
     collider_poses,
-    collider_tables,
+    grouped_tables,
     pair_tables,
     sphere_bounds,
     used_colliders,
@@ -233,14 +233,10 @@ def guard_exact(
     col_a, col_b, owner, _ = pair_tables(robot, pairs)
     if (backend or kernel_backend()) == "native":
         used = used_colliders(robot, pairs)
-        tables = collider_tables(robot)
-        points, center, radius, segment, capsule_radius = (
-            jnp.asarray(tables[name][list(used)], q.dtype)
-            for name in ("points", "center", "radius", "segment", "capsule_radius")
-        )
+        static = grouped_tables(robot, used, q.dtype)
         rot, trans = collider_poses(robot, q, used, backend="native")
         res = grouped_check(
-            points, center, radius, segment, capsule_radius, rot, trans, col_a, col_b, owner,
+            *static, rot, trans, col_a, col_b, owner,
             risk, check_only=True, free_tolerance=free_tolerance(q.dtype), backend="native",
         )  # fmt: skip
         return jnp.any(res.collide) | ~within_limits(robot, q)
