@@ -124,16 +124,21 @@ def coal_pair_distances(robot: Robot, q) -> np.ndarray:
 class PinocchioReference:
     """Pinocchio's model of a URDF robot with the robot's own colliders and pairs."""
 
-    def __init__(self, robot: Robot, package_dirs=None, *, geometry: str = "ours"):
+    def __init__(self, robot: Robot, package_dirs=None, *, geometry: str = "ours", srdf=None):
         """
         Args:
           robot: a robot from `robot_from_urdf` (its `source` is the URDF).
-          package_dirs: folders for `package://` meshes (`geometry="original"`; the
-            installed example-robot-data is always added).
+          package_dirs: folders for `package://` meshes (`geometry="original"` or
+            `"whole"`; the installed example-robot-data is always added).
           geometry: `"ours"`: our hulls (`Robot.colliders`) on their links, exactly
             our collider pairs; `"original"`: the URDF's own collision geometry as
             Pinocchio builds it (boxes, cylinders, spheres, triangle meshes), every
-            pair of elements on the link pairs we check.
+            pair of elements on the link pairs we check; `"whole"`: that geometry
+            with the pairs chosen by Pinocchio's own joint tree, not ours: every pair
+            of elements on different joints that are not parent and child, minus
+            `srdf`'s (`pinocchio.removeCollisionPairs`). Its `pair_owner` is all 0:
+            one group.
+          srdf: the SRDF file of `geometry="whole"` (None: none).
         """
         import pinocchio as pin
 
@@ -144,8 +149,10 @@ class PinocchioReference:
             self.geometry, self.pair_owner = self._our_geometry()
         elif geometry == "original":
             self.geometry, self.pair_owner = self._original_geometry(package_dirs)
+        elif geometry == "whole":
+            self.geometry, self.pair_owner = self._whole_geometry(package_dirs, srdf)
         else:
-            raise ValueError(f"geometry must be 'ours' or 'original', got {geometry!r}")
+            raise ValueError(f"geometry must be 'ours', 'original' or 'whole', got {geometry!r}")
         self.data = self.model.createData()
         self.geometry_data = pin.GeometryData(self.geometry)
         self._slots = []  # (our joint index, scale, offset, pinocchio idx_q, nq)
@@ -188,6 +195,40 @@ class PinocchioReference:
     def _original_geometry(self, package_dirs):
         """(the URDF's GeometryModel, (K,) arm pair index of each collision pair): a
         pair of elements for every link pair that one of our collider pairs joins."""
+        robot = self.robot
+        geometry = self._urdf_geometry(package_dirs)
+        link_of = [self.model.frames[o.parentFrame].name for o in geometry.geometryObjects]
+        owner_of = {}
+        for p, (arm_a, arm_b) in enumerate(robot.pairs):
+            for i, j in robot.collider_pairs(arm_a, arm_b):
+                a, b = (robot.links[robot.colliders[k].link].name for k in (i, j))
+                owner_of.setdefault(frozenset((a, b)), p)
+        owner = []
+        for i, j in itertools.combinations(range(len(link_of)), 2):
+            key = frozenset((link_of[i], link_of[j]))
+            if len(key) == 2 and key in owner_of:
+                geometry.addCollisionPair(self._pin.CollisionPair(i, j))
+                owner.append(owner_of[key])
+        return geometry, np.array(owner)
+
+    def _whole_geometry(self, package_dirs, srdf):
+        """(the URDF's GeometryModel with the whole robot's pairs by Pinocchio's joint
+        tree, (K,) zeros): elements on different joints, not parent and child (MoveIt's
+        adjacent links; fixed joints merge links into one joint), minus the SRDF's."""
+        pin, model = self._pin, self.model
+        geometry = self._urdf_geometry(package_dirs)
+        joint = [o.parentJoint for o in geometry.geometryObjects]
+        for i, j in itertools.combinations(range(len(joint)), 2):
+            a, b = joint[i], joint[j]
+            if a != b and model.parents[a] != b and model.parents[b] != a:
+                geometry.addCollisionPair(pin.CollisionPair(i, j))
+        if srdf is not None:
+            pin.removeCollisionPairs(model, geometry, str(srdf))
+        return geometry, np.zeros(len(geometry.collisionPairs), int)
+
+    def _urdf_geometry(self, package_dirs):
+        """The URDF's collision GeometryModel as Pinocchio builds it, without pairs;
+        meshes resolved as `robot_from_urdf` resolves them."""
         from .robots.examples import example_robot_share
         from .robots.urdf_geometry import package_folders
 
@@ -212,19 +253,7 @@ class PinocchioReference:
                 f"{robot.source}: Pinocchio cannot read its collision geometry ({first}); "
                 f"searched {dirs}; give the mesh folders with --package-dir"
             ) from err
-        link_of = [self.model.frames[o.parentFrame].name for o in geometry.geometryObjects]
-        owner_of = {}
-        for p, (arm_a, arm_b) in enumerate(robot.pairs):
-            for i, j in robot.collider_pairs(arm_a, arm_b):
-                a, b = (robot.links[robot.colliders[k].link].name for k in (i, j))
-                owner_of.setdefault(frozenset((a, b)), p)
-        owner = []
-        for i, j in itertools.combinations(range(len(link_of)), 2):
-            key = frozenset((link_of[i], link_of[j]))
-            if len(key) == 2 and key in owner_of:
-                geometry.addCollisionPair(pin.CollisionPair(i, j))
-                owner.append(owner_of[key])
-        return geometry, np.array(owner)
+        return geometry
 
     def pin_configuration(self, q: np.ndarray) -> np.ndarray:
         """(nq,) Pinocchio configuration for our (n_joints,) q (others at neutral)."""

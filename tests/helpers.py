@@ -149,8 +149,8 @@ FOUR_ARM_JSON = """\
 """  # noqa: E501
 
 # Baxter, ROS 2 `ros2 topic echo` of a moveit_msgs/DisplayTrajectory: both arms swing
-# their shoulders (s0) inwards; head_pan (not in a checked arm) and the mimic finger
-# l_gripper_r_finger_joint are ignored; r_gripper_l_finger_joint is pinned by --fixed.
+# their shoulders (s0) inwards; the mimic finger l_gripper_r_finger_joint is ignored;
+# r_gripper_l_finger_joint is pinned by --fixed.
 BAXTER_YAML = """\
 model_id: baxter
 trajectory:

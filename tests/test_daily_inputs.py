@@ -439,6 +439,7 @@ def test_robot_without_arms_suggests_them_from_the_tree(twin):
     rows = survey_links(twin, arms)
     assert {r.link: r.arm for r in rows if r.arm is None} == {"base": None}  # the fixed root
     assert not any(r.below for r in rows)
-    assert len(dlgjk_jax.robot_from_urdf(twin, arms=arms).pairs) == 3
+    assert len(dlgjk_jax.robot_from_urdf(twin, arms=arms, pairs="arms").pairs) == 3
+    assert ("body", "body") not in dlgjk_jax.robot_from_urdf(twin, arms=arms).pairs  # base only
     rc, out, _ = run_cli(["robot", str(twin), "--arms", "left=l_*", "--arms", "right=r_*"])
     assert rc == 0 and "no --arms" not in out

@@ -158,8 +158,10 @@ def test_complex_and_boolean_q_are_refused_by_every_checker(robot):
         dlgjk_jax.forward_kinematics(robot, home + 0.5j)
 
 
-def test_train_on_a_one_arm_urdf_is_a_one_line_error(twin):
-    rc, _, err = run_cli(["train", "--robot", str(twin), "--arms", "left=l_*", "--no-progress"])
+def test_train_on_a_one_arm_urdf_with_arm_pairs_only_is_a_one_line_error(twin):
+    rc, _, err = run_cli(
+        ["train", "--robot", str(twin), "--arms", "left=l_*", "--pairs", "arms", "--no-progress"]
+    )
     assert rc == 2 and err.count("\n") == 1 and "make no pair to check" in err, err
 
 

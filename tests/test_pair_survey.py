@@ -1,7 +1,8 @@
 """Collider pairs that collide in almost every state (`checking.pair_survey`, `dlgjk
 robot`): judged by the geometry of a robot built so that one pair always overlaps
-(a cylinder turning about its own axis inside a plate), one never does, and one
-sometimes does; then disabled by the SRDF lines the command prints."""
+(a cylinder turning about its own axis inside a plate, on a short lift so that the two
+are not joined by one joint), one never does, and one sometimes does; then disabled by
+the SRDF lines the command prints."""
 
 import numpy as np
 import pytest
@@ -24,9 +25,12 @@ CELL = """<?xml version="1.0"?>
   <joint name="l_turn" type="revolute"><parent link="plate"/><child link="l_arm"/>
     <origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>
     <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
-  <joint name="r_spin" type="revolute"><parent link="world"/><child link="r_root"/>
+  <link name="r_mount"/>
+  <joint name="r_lift" type="prismatic"><parent link="world"/><child link="r_mount"/>
+    <axis xyz="0 0 1"/><limit lower="0" upper="0.02" effort="1" velocity="1"/></joint>
+  <joint name="r_spin" type="revolute"><parent link="r_mount"/><child link="r_root"/>
     <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
-  <joint name="r_slide" type="prismatic"><parent link="world"/><child link="r_far"/>
+  <joint name="r_slide" type="prismatic"><parent link="r_mount"/><child link="r_far"/>
     <origin xyz="0 0 2"/><axis xyz="1 0 0"/>
     <limit lower="0" upper="1" effort="1" velocity="1"/></joint>
 </robot>

@@ -135,20 +135,31 @@ def test_meshes_of_links_outside_the_arms_are_not_read(tmp_path):
     )
     (tmp_path / "cube.obj").write_text(CUBE_OBJ)
     urdf = _mesh_urdf(tmp_path, "cube.obj", extra_link=bad)
-    robot = dlgjk_jax.load_robot(urdf, arms=ARMS)
+    robot = dlgjk_jax.load_robot(urdf, arms=ARMS, pairs="arms")
     assert "cart" not in {robot.links[c.link].name for c in robot.colliders}
     with pytest.raises(RobotFileError, match="link 'cart'.*missing.stl"):
         urdf_colliders(urdf)  # every link: the broken mesh is found
+    with pytest.raises(RobotFileError, match="link 'cart'.*missing.stl"):
+        dlgjk_jax.load_robot(urdf, arms=ARMS)  # the whole robot checks the cart: read
 
 
 def test_collision_links_below_an_arm_that_no_arm_claims_are_warned_about(twin_file):
+    """Arms only, unclaimed links are not checked: warned. The whole robot checks them
+    in the body group: no warning."""
+    arms_only = {"pairs": "arms"}
     with pytest.warns(UnclaimedLinksWarning, match=r"1 collision link.*l_hand"):
-        dlgjk_jax.load_robot(twin_file, arms={"left": ["l_upper", "l_fore"], "right": "r_*"})
+        dlgjk_jax.load_robot(
+            twin_file, arms={"left": ["l_upper", "l_fore"], "right": "r_*"}, **arms_only
+        )
     with pytest.warns(UnclaimedLinksWarning, match=r"4 collision link.*l_upper, l_fore, r_upper"):
-        dlgjk_jax.load_robot(twin_file, arms={"left": "l_hand", "right": "r_finger"})  # above
+        dlgjk_jax.load_robot(twin_file, arms={"left": "l_hand", "right": "r_finger"}, **arms_only)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        dlgjk_jax.load_robot(twin_file, arms=ARMS)  # whole arms claimed: no warning
+        dlgjk_jax.load_robot(twin_file, arms=ARMS, **arms_only)  # whole arms claimed
+        whole = dlgjk_jax.load_robot(twin_file, arms={"left": "l_hand", "right": "r_finger"})
+    assert {whole.links[c.link].name for c in whole.colliders if c.arm == "body"} >= {
+        "l_upper", "l_fore", "r_upper", "r_fore"
+    }
 
 
 def test_the_link_lister_shows_chain_joint_and_arm(twin_file):
@@ -206,9 +217,18 @@ def test_check_takes_a_urdf_file_with_arms(twin_file, tmp_path, rng):
 
 
 def test_a_forgotten_arm_name_is_an_error_not_one_merged_arm(twin_file):
-    """`--arms left=l_*,r_*` (the `right=` forgotten) is one arm: no pair to check."""
-    rc, _, err = run_cli(["check", "x.csv", "--robot", twin_file, "--arms", "left=l_*,r_*"])
+    """`--arms left=l_*,r_*` (the `right=` forgotten) is one arm: arm against arm, no pair
+    to check, an error; the whole robot checks the merged arm against itself, so the
+    left-right link pairs are still checked."""
+    arms = ["--arms", "left=l_*,r_*"]
+    rc, _, err = run_cli(["check", "x.csv", "--robot", twin_file, *arms, "--pairs", "arms"])
     assert rc == 2 and err.count("\n") == 1 and "make no pair to check" in err, err
+    merged = dlgjk_jax.load_robot(twin_file, arms={"left": ["l_*", "r_*"]})
+    names = {
+        frozenset(merged.links[merged.colliders[k].link].name for k in ij)
+        for ij in merged.collider_pairs("left", "left")
+    }
+    assert frozenset(("l_hand", "r_finger")) in names
 
 
 def test_a_flat_mesh_is_a_one_line_error(tmp_path):

@@ -66,11 +66,12 @@ def test_baxter_trajectory_reads_as_written(tmp_path):
     got = read_trajectory(baxter, path, fixed={"r_gripper_l_finger_joint": 0.02})
     want = {"left_s0": [-0.6, -0.95, -1.1, -1.2], "right_s0": [0.6, 0.95, 1.1, 1.2],
             "left_s1": -0.3, "right_s1": -0.3, "left_e1": 1.0, "right_e1": 1.0,
-            "l_gripper_l_finger_joint": 0.01, "r_gripper_l_finger_joint": 0.02}  # fmt: skip
+            "l_gripper_l_finger_joint": 0.01, "r_gripper_l_finger_joint": 0.02,
+            "head_pan": 0.1}  # fmt: skip  (the head is checked against the arms: read)
     for k, name in enumerate(baxter.joint_names):
         np.testing.assert_array_equal(got.positions[:, k], np.broadcast_to(want.get(name, 0.0), 4))
     np.testing.assert_allclose(got.time_from_start, [0.0, 0.8, 1.2, 1.6], rtol=0, atol=1e-15)
-    assert got.ignored_joints == ("head_pan", "l_gripper_r_finger_joint")  # mimic: ignored
+    assert got.ignored_joints == ("l_gripper_r_finger_joint",)  # mimic: ignored
 
 
 def test_times_as_plain_seconds_and_an_unparameterized_path(robot, tmp_path):
@@ -145,7 +146,7 @@ def test_baxter_verdict_judged_by_pinocchio_on_the_original_geometry(tmp_path):
     pytest.importorskip("pinocchio", reason="Pinocchio is in the 'test' extra")
     from dlgjk_jax.judges import PinocchioReference
 
-    baxter = dlgjk_jax.load_robot("example:baxter")
+    baxter = dlgjk_jax.load_robot("example:baxter", pairs="arms")  # arm against arm
     path = _write(tmp_path, "display.yaml", BAXTER_YAML)
     fixed = {"r_gripper_l_finger_joint": 0.02}
     q = read_trajectory(baxter, path, fixed=fixed).positions
@@ -155,8 +156,8 @@ def test_baxter_verdict_judged_by_pinocchio_on_the_original_geometry(tmp_path):
     assert np.all(np.where(hit, distance < -CLEAR_M, distance > CLEAR_M))  # clear verdicts
     assert hit.tolist() == [False, False, True, True]  # free into collision
     rc, out, err = run_cli(
-        ["check", str(path), "--robot", "example:baxter", "--json", "--no-progress"]
-        + ["--fixed", "r_gripper_l_finger_joint=0.02"]
+        ["check", str(path), "--robot", "example:baxter", "--pairs", "arms", "--json"]
+        + ["--no-progress", "--fixed", "r_gripper_l_finger_joint=0.02"]
     )
     res = json.loads(out)
     ours = np.array(res["collision"], bool)

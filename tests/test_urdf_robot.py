@@ -31,9 +31,44 @@ def _yourdfpy_frames(path, robot, q):
     return {lk.name: model.get_transform(lk.name, "base") for lk in robot.links}
 
 
-def test_loads_arms_joints_and_pairs(twin):
+def test_the_whole_robot_is_checked_by_default(twin):
+    """The base and the head, in no arm, form the body group; head_pan joins q. Every
+    collider pair whose links can move apart is checked: not the same rigid body, not
+    joined by one joint (closed form on the twin's tree: torso carries both shoulders
+    and the head; l_fore-l_hand is one rigid body)."""
     robot = dlgjk_jax.load_robot(twin, arms=ARMS)
-    # the head moves no arm collider and the base is not in an arm: both left out
+    assert robot.arm_names == ("left", "right", "body")
+    assert robot.joint_names == (
+        "waist", "head_pan", "l_shoulder", "l_elbow", "r_shoulder", "r_slide",
+    )  # fmt: skip
+    assert [c.arm for c in robot.colliders] == ["body"] + ["left"] * 3 + ["right"] * 3 + ["body"]
+
+    def links(a, b):
+        return {
+            frozenset(robot.links[robot.colliders[k].link].name for k in ij)
+            for ij in robot.collider_pairs(a, b)
+        }
+
+    assert robot.pairs == (
+        ("left", "right"), ("left", "body"), ("right", "body"), ("right", "right"),
+        ("body", "body"),
+    )  # fmt: skip
+    assert len(links("left", "right")) == 9
+    # the upper arms hang from torso, torso from base: base-upper arm pairs are checked
+    assert links("left", "body") == {
+        frozenset(p) for p in [("base", "l_upper"), ("base", "l_fore"), ("base", "l_hand"),
+                               ("head", "l_upper"), ("head", "l_fore"), ("head", "l_hand")]
+    }  # fmt: skip
+    assert links("right", "right") == {frozenset(("r_upper", "r_finger"))}
+    assert links("body", "body") == {frozenset(("base", "head"))}  # base - torso - head
+    assert "left" not in {a for a, b in robot.pairs if a == b}  # l_fore+l_hand: one body
+    arms_only = dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms")
+    assert robot.select_pairs("arms") == arms_only.pairs == (("left", "right"),)
+
+
+def test_loads_arms_joints_and_pairs(twin):
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms")
+    # arms only: the head moves no arm collider and the base is not in an arm: left out
     assert robot.joint_names == ("waist", "l_shoulder", "l_elbow", "r_shoulder", "r_slide")
     assert robot.joint_types == ("revolute", "revolute", "continuous", "revolute", "prismatic")
     assert robot.lower[2] == -np.inf and robot.upper[2] == np.inf
@@ -48,7 +83,7 @@ def test_loads_arms_joints_and_pairs(twin):
 
 
 def test_forward_kinematics_equals_yourdfpy(twin, rng):
-    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms")
     for q in _random_q(robot, rng, 20):
         ours = np.asarray(dlgjk_jax.forward_kinematics(robot, q))
         theirs = _yourdfpy_frames(twin, robot, q)
@@ -63,7 +98,7 @@ def test_forward_kinematics_jit_batches_and_gradient(twin, rng, batch):
     import jax
     import jax.numpy as jnp
 
-    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms")
     q = _random_q(robot, rng, int(np.prod(batch))).reshape(batch + (robot.n_joints,))
     got = np.asarray(jax.jit(lambda x: dlgjk_jax.forward_kinematics(robot, x))(q))
     assert got.shape == batch + (len(robot.links), 4, 4)
@@ -90,7 +125,7 @@ def test_forward_kinematics_jit_batches_and_gradient(twin, rng, batch):
 @pytest.mark.slow
 def test_exact_check_equals_coal_on_posed_hulls(twin, rng):
     """Verdicts and distances against coal on the hulls posed by yourdfpy."""
-    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms")
     q = _random_q(robot, rng, 300)
     q[:, robot.joint_names.index("waist")] = 0.0
     q[:100, 1], q[:100, 3] = 1.2, -1.2  # arms swung towards each other: contacts
@@ -121,7 +156,7 @@ def test_exact_check_equals_coal_on_posed_hulls(twin, rng):
 def test_srdf_disables_pairs_and_self_collision_skips_adjacent_links(twin, tmp_path):
     srdf = tmp_path / "twin.srdf"
     srdf.write_text(SRDF)
-    robot = dlgjk_jax.load_robot(twin, arms=ARMS, srdf=srdf, self_collision=True)
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms", srdf=srdf, self_collision=True)
     names = {(robot.links[robot.colliders[i].link].name,
               robot.links[robot.colliders[j].link].name)
              for a, b in robot.pairs for i, j in robot.collider_pairs(a, b)}  # fmt: skip
@@ -135,7 +170,7 @@ def test_srdf_disables_pairs_and_self_collision_skips_adjacent_links(twin, tmp_p
 
 def test_motion_bound_holds_on_the_tree(twin, rng):
     """No collider point moves more than sum_k |dq_k| rho_k over a straight segment."""
-    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms")
     rho = motion_bounds(robot)
     assert np.all(rho[[0, 1, 2, 3]] > 0) and rho[4] == 1.0
     for _ in range(20):
@@ -182,7 +217,7 @@ def test_bad_srdf_and_joints_are_errors(twin, tmp_path):
 
 @pytest.mark.slow
 def test_out_of_range_and_nan_are_refused(twin):
-    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms")
     q = np.zeros(robot.n_joints)
     q[robot.joint_names.index("r_slide")] = 0.2  # above 0.15
     with pytest.raises(ValueError, match="r_slide"):
@@ -199,7 +234,7 @@ def test_out_of_range_and_nan_are_refused(twin):
 def test_check_path_segments_on_a_urdf_robot(twin, rng):
     """Segment certification on the tree: no segment certified free holds a colliding
     state (40 interior states of each, by exact_check), and some segments are not."""
-    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms")
     start = _random_q(robot, rng, 1)[0]
     steps = rng.normal(scale=0.08, size=(60, robot.n_joints))
     path = np.clip(start + np.cumsum(steps, 0), *robot.sample_range)

@@ -13,7 +13,7 @@ import json
 from typing import Callable, NamedTuple
 
 from .arg_types import positive, positive_number, seconds
-from .options import pairs_arg, parse_arms, require_grid_robot, robot_from_args
+from .options import is_urdf_robot, pairs_arg, require_grid_robot, robot_from_args, urdf_options
 
 
 def _print(res, args) -> None:
@@ -119,15 +119,9 @@ def run_plan(args) -> int:
     else:
         robot_from_args(args)  # bad robot options fail here, in one line
         names = [args.robot]
-    options = {
-        "arms": parse_arms(args.arms),
-        "srdf": True if args.srdf == "package" else args.srdf,
-        "package_dirs": args.package_dir,
-        "self_collision": args.self_collision or None,
-    }
-    options = {k: v for k, v in options.items() if v is not None}
+    options = urdf_options(args)
     specs = [
-        {"robot": n, "options": options if n.startswith("example:") or n.endswith(".urdf") else {},
+        {"robot": n, "options": options if is_urdf_robot(n) else {},
          "compilation_cache": not args.no_compilation_cache}
         for n in names
     ]  # fmt: skip

@@ -156,7 +156,13 @@ def _init_distributed(args) -> None:
         )
     import jax
 
-    jax.distributed.initialize(**{k: v for k, v in explicit.items() if v is not None})
+    try:
+        jax.distributed.initialize(**{k: v for k, v in explicit.items() if v is not None})
+    except (RuntimeError, ValueError) as err:  # a bad address, a missing count, too late
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0]
+        raise ValueError(
+            f"--distributed/--coordinator: cannot join the jax.distributed job: {first}"
+        ) from err
 
 
 def _process_index() -> int:

@@ -6,6 +6,7 @@ behind them, and `--fixed` of the commands that read path files.
     --arms NAME=PATTERN[,PATTERN...][,NAME=PATTERN...]   (repeatable)
     --srdf FILE | package
     --package-dir FOLDER                                  (repeatable)
+    --pairs whole | arms
     --self-collision
 
 `--arms` groups a URDF's links into arms by shell-style patterns over link names: an
@@ -42,8 +43,8 @@ def robot_parser() -> argparse.ArgumentParser:
     group.add_argument(
         "--srdf",
         metavar="FILE",
-        help="URDF: SRDF whose <disable_collisions> pairs are skipped "
-        "('package': an example robot's own)",
+        help="URDF: SRDF whose <disable_collisions> pairs are skipped ('package': an "
+        "example robot's own, its default where it ships one; 'none': no SRDF)",
     )
     group.add_argument(
         "--package-dir",
@@ -53,7 +54,17 @@ def robot_parser() -> argparse.ArgumentParser:
         "installed example-robot-data is always searched)",
     )
     group.add_argument(
-        "--self-collision", action="store_true", help="URDF: also check each arm against itself"
+        "--pairs",
+        choices=("whole", "arms"),
+        default="whole",
+        help="URDF: 'whole' (default): every link pair that can move apart, the links "
+        "outside every arm as the group 'body', MoveIt's rule; 'arms': arm against arm "
+        "only (the paper's check)",
+    )
+    group.add_argument(
+        "--self-collision",
+        action="store_true",
+        help="URDF, with --pairs arms: also check each arm against itself",
     )
     return parent
 
@@ -88,6 +99,25 @@ def parse_arms(values: list[str] | None) -> dict[str, list[str]] | None:
     return arms
 
 
+def is_urdf_robot(robot: str) -> bool:
+    """Whether `--robot` names a URDF robot (a `.urdf` file or `example:NAME`)."""
+    return str(robot).startswith("example:") or str(robot).lower().endswith(".urdf")
+
+
+def urdf_options(args) -> dict:
+    """`robot_from_urdf`'s keyword arguments from the robot options of `args`, the ones
+    given only (`--srdf package` is `srdf=True`)."""
+    options = {
+        "arms": parse_arms(getattr(args, "arms", None)),
+        "srdf": getattr(args, "srdf", None),
+        "package_dirs": getattr(args, "package_dir", None),
+        "self_collision": getattr(args, "self_collision", False) or None,
+        "pairs": "arms" if getattr(args, "pairs", "whole") == "arms" else None,
+    }
+    options["srdf"] = {"package": True, "none": False}.get(options["srdf"], options["srdf"])
+    return {k: v for k, v in options.items() if v is not None}
+
+
 def robot_from_args(args):
     """The `Robot` the robot options of `args` name (one loader for every command).
 
@@ -97,21 +127,14 @@ def robot_from_args(args):
     """
     from ..robots.io import load_robot
 
-    options = {
-        "arms": parse_arms(getattr(args, "arms", None)),
-        "srdf": getattr(args, "srdf", None),
-        "package_dirs": getattr(args, "package_dir", None),
-        "self_collision": getattr(args, "self_collision", False),
-    }
-    is_example = str(args.robot).startswith("example:")
-    if options["srdf"] == "package":
-        if not is_example:
-            raise ValueError("--srdf package: only an example:NAME robot has its own SRDF")
-        options["srdf"] = True
-    if is_example or str(args.robot).lower().endswith(".urdf"):
-        return load_robot(args.robot, **{k: v for k, v in options.items() if v is not None})
+    options = urdf_options(args)
+    if options.get("srdf") is True and not str(args.robot).startswith("example:"):
+        raise ValueError("--srdf package: only an example:NAME robot has its own SRDF")
+    if is_urdf_robot(args.robot):
+        return load_robot(args.robot, **options)
     flags = {"arms": "--arms", "srdf": "--srdf", "package_dirs": "--package-dir"}
-    given = [flags.get(k, "--self-collision") for k, v in options.items() if v]
+    flags |= {"self_collision": "--self-collision", "pairs": "--pairs"}
+    given = [flags[k] for k, v in options.items() if v]
     if given:
         raise ValueError(f"--robot {args.robot}: {', '.join(given)} apply to URDF robots only")
     return load_robot(args.robot)

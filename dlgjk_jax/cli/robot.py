@@ -41,9 +41,14 @@ def run(args) -> int:
             raise ValueError(f"give the robot once: {args.file} or --robot {args.robot}")
         args = argparse.Namespace(**{**vars(args), "robot": args.file})
     rows, path, suggestion, loaded = _links(args)
+    _label_body(rows, loaded)
     always = _always_colliding(loaded, args.samples)
+    checked = _checked_pairs(loaded)
     if args.json:
         out = {"robot": str(path), "links": rows}
+        if loaded is not None:
+            out["joints"] = list(loaded.joint_names)
+            out["pairs"] = checked
         if suggestion is not None:
             out["suggested_arms"] = suggestion.option()
         if always is not None:
@@ -68,6 +73,10 @@ def run(args) -> int:
         )
     if suggestion is not None:
         print(_arms_hint(args.robot, suggestion))
+    if loaded is not None:
+        listed = ", ".join(f"{p['pair']} {p['collider_pairs']:,}" for p in checked)
+        total = sum(p["collider_pairs"] for p in checked)
+        print(f"  checked: {total:,} collider pairs ({listed}); {loaded.n_joints} joints in q")
     if always is not None:
         print(_always_text(always, args.samples))
     return 0
@@ -101,6 +110,30 @@ def _links(args):
     except RobotFileError as err:  # listed all the same; the pairs cannot be surveyed
         print(f"  (collider pairs not surveyed: {err})", file=sys.stderr)
         return rows, path, None, None
+
+
+def _label_body(rows: list[dict], robot) -> None:
+    """Rows of collision links in no arm that the loaded robot checks as its body group
+    get the arm `BODY_GROUP`."""
+    from ..robots.types import BODY_GROUP
+
+    if robot is None or BODY_GROUP not in robot.arm_names:
+        return
+    body = {robot.links[c.link].name for c in robot.colliders if c.arm == BODY_GROUP}
+    for r in rows:
+        if r["arm"] is None and r["link"] in body:
+            r["arm"], r["below"] = BODY_GROUP, None
+
+
+def _checked_pairs(robot) -> list[dict]:
+    """`[{"pair": "left-body", "collider_pairs": n}, ...]` of the loaded robot, in its
+    pair order ([] without one)."""
+    if robot is None:
+        return []
+    return [
+        {"pair": f"{a}-{b}", "collider_pairs": len(robot.collider_pairs(a, b))}
+        for a, b in robot.pairs
+    ]
 
 
 def _always_colliding(robot, samples: int):

@@ -150,13 +150,16 @@ def example_urdf(name: str) -> pathlib.Path:
     return example_robot_share() / "example-robot-data" / "robots" / EXAMPLE_ROBOTS[name].urdf
 
 
-def example_robot(name: str = "baxter", *, srdf=False, arms=None, **options) -> Robot:
+def example_robot(name: str = "baxter", *, srdf=None, arms=None, **options) -> Robot:
     """An example robot loaded from the installed `example-robot-data`.
 
     Args:
       name: a key of `EXAMPLE_ROBOTS`.
-      srdf: True: apply the package's SRDF disabled pairs; a path: that SRDF; False:
-        none.
+      srdf: None (default): the package's SRDF where it ships one (its disabled pairs
+        are the robot maker's: links that overlap at a joint by design, such as
+        Baxter's elbow covers, would otherwise make every state "collision"), else
+        none; True: the package's SRDF (an error where it ships none); a path: that
+        SRDF; False: none.
       arms: arm groups to use instead of the robot's own (`robot_from_urdf`'s `arms`).
       **options: passed to `robot_from_urdf` (`self_collision=True`, `package_dirs`;
         `name` defaults to the key).
@@ -170,6 +173,8 @@ def example_robot(name: str = "baxter", *, srdf=False, arms=None, **options) -> 
 
     urdf = example_urdf(name)
     entry = EXAMPLE_ROBOTS[name]
+    if srdf is None:
+        srdf = entry.srdf is not None
     if srdf is True:
         if entry.srdf is None:
             raise RobotFileError(f"example robot {name!r} ships no SRDF")

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from typing import NamedTuple
 
 from .urdf_arms import arm_groups, unclaimed_links
-from .urdf_reader import _read
+from .urdf_tree import read_urdf
 
 
 class LinkRow(NamedTuple):
@@ -47,7 +47,7 @@ def survey_links(path, arms: Mapping | None = None) -> list[LinkRow]:
       RobotFileError: a missing or malformed file, or a pattern that matches no link.
     """
     path = pathlib.Path(path)
-    robot = _read(path).robot
+    robot = read_urdf(path).robot
     group = arm_groups(path, [k.name for k in robot.links], arms) if arms else {}
     by_child = {j.child: j for j in robot.joints}
     left_out = unclaimed_links(robot, group)
@@ -109,7 +109,7 @@ def suggest_arms(path) -> ArmSuggestion:
     Raises:
       RobotFileError: a missing or malformed file.
     """
-    robot = _read(pathlib.Path(path)).robot
+    robot = read_urdf(pathlib.Path(path)).robot
     names = [k.name for k in robot.links]
     collides = {k.name for k in robot.links if k.collisions}
     children: dict[str, list] = {}

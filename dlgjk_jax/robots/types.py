@@ -15,11 +15,17 @@ compiled program.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 from typing import Any
 
 import numpy as np
+
+BODY_GROUP = "body"
+"""The link group of a URDF robot's collision links outside every named arm (torso,
+head, base, legs): checked against each arm, and within itself where joints move its
+links apart. It is not a name a user's arm can take."""
 
 
 class RobotFileError(ValueError):
@@ -97,7 +103,8 @@ class Robot:
     """The kinematic tree, parents before children."""
     pairs: tuple[tuple[str, str], ...]
     """Arm pairs to check, e.g. `(("LF", "RF"), ...)`; `("A", "A")` checks arm A
-    against itself (links neither equal nor joined by one joint)."""
+    against itself; an arm is also `BODY_GROUP` (see `collider_pairs` for which
+    collider pairs each checks)."""
     colliders: tuple[Collider, ...]
     dh: np.ndarray | None = None
     """(n_arms, n_arm_joints, 4) D-H rows [theta offset rad, d offset m, a m, alpha rad]
@@ -165,12 +172,34 @@ class Robot:
                 link = self.links[link].parent
         return out
 
+    @functools.cached_property
+    def _bodies(self) -> tuple[np.ndarray, np.ndarray]:
+        """(body, parent_body), each (n_links,) int: the rigid body of each link (the
+        link itself when a joint moves it or it is a root, else its parent's body) and
+        the body its body hangs from (-1 for a root's)."""
+        body = np.arange(len(self.links))
+        for i, link in enumerate(self.links):  # parents come before children
+            if link.joint < 0 and link.parent >= 0:
+                body[i] = body[link.parent]
+        parent = np.array([-1 if lk.parent < 0 else body[lk.parent] for lk in self.links], int)
+        return body, parent[body]
+
+    def links_move_apart(self, link_a: int, link_b: int) -> bool:
+        """True if the links can move relative to each other with a checkable pair: on
+        different rigid bodies (links joined by fixed joints are one body) that are not
+        adjacent (joined by a single joint). MoveIt's rule for pairs it never checks;
+        each root of the tree is a body of its own (a D-H arm's base)."""
+        body, parent = self._bodies
+        a, b = body[link_a], body[link_b]
+        return bool(a != b and parent[a] != b and parent[b] != a)
+
     def collider_pairs(self, arm_a: str, arm_b: str) -> list[tuple[int, int]]:
         """Collider index pairs checked for the arm pair (arm_a, arm_b).
 
-        Different arms: every collider of one against every collider of the other.
-        One arm against itself: pairs on different links not joined by one joint.
-        Both minus the link pairs in `disabled`.
+        Every collider of one arm against every collider of the other (for one arm
+        against itself, each unordered pair once) whose links move apart
+        (`links_move_apart`: not one rigid body, not joined by one joint), minus the
+        link pairs in `disabled`.
         """
         out = []
         for i, ci in enumerate(self.colliders):
@@ -179,12 +208,10 @@ class Robot:
             for j, cj in enumerate(self.colliders):
                 if cj.arm != arm_b or (arm_a == arm_b and j <= i):
                     continue
-                la, lb = self.links[ci.link], self.links[cj.link]
-                if arm_a == arm_b and (
-                    ci.link == cj.link or la.parent == cj.link or lb.parent == ci.link
-                ):
+                if not self.links_move_apart(ci.link, cj.link):
                     continue
-                if frozenset((la.name, lb.name)) in self.disabled:
+                names = frozenset((self.links[ci.link].name, self.links[cj.link].name))
+                if names in self.disabled:
                     continue
                 out.append((i, j))
         return out
@@ -207,8 +234,10 @@ class Robot:
 
     def select_pairs(self, pairs=None) -> tuple[tuple[str, str], ...]:
         """The arm pairs a caller asked for, in canonical form: None gives every pair
-        of `robot.pairs`; otherwise a non-empty sequence of `("LF", "RF")` or
-        `"LF-RF"` items, each one of `robot.pairs` (a bare `"LF-RF"` is one pair).
+        of `robot.pairs`; `"arms"` the pairs of two different named arms (no arm
+        against itself, nothing with the `BODY_GROUP`: the paper's arm-versus-arm
+        check); otherwise a non-empty sequence of `("LF", "RF")` or `"LF-RF"` items,
+        each one of `robot.pairs` (a bare `"LF-RF"` is one pair).
 
         Raises:
           ValueError: an empty selection, or an item that is not an arm pair of the
@@ -216,8 +245,13 @@ class Robot:
         """
         if pairs is None:
             return self.pairs
-        items = [pairs] if isinstance(pairs, str) else list(pairs)
         names = ", ".join("-".join(p) for p in self.pairs)
+        if isinstance(pairs, str) and pairs == "arms":
+            arm_pairs = tuple(p for p in self.pairs if p[0] != p[1] and BODY_GROUP not in p)
+            if not arm_pairs:
+                raise ValueError(f"pairs: 'arms': {self.name!r} has no pair of two arms ({names})")
+            return arm_pairs
+        items = [pairs] if isinstance(pairs, str) else list(pairs)
         if not items:
             raise ValueError(f"pairs: name at least one arm pair of {self.name!r} ({names})")
         out = []

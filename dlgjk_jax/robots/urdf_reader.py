@@ -17,17 +17,18 @@ link pairs.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import pathlib
 from collections.abc import Mapping, Sequence
-from typing import NamedTuple, cast
+from typing import NamedTuple
 
 import numpy as np
 
 from ..geometry import hull
-from .types import Collider, Link, Robot, RobotFileError, fingerprint_of, pair_problem
+from .types import BODY_GROUP, Collider, Link, Robot, RobotFileError, fingerprint_of
 from .urdf_arms import arm_groups, warn_unclaimed
 from .urdf_geometry import geometry_points
+from .urdf_pairs import completed_pairs, read_srdf_disabled, requested_pairs, whole_robot
+from .urdf_tree import read_urdf
 
 
 class LinkCollider(NamedTuple):
@@ -64,7 +65,7 @@ def urdf_colliders(
         the message names the file and the link.
     """
     path = pathlib.Path(path)
-    return _model_colliders(_read(path), path, package_dirs, max_vertices)
+    return _model_colliders(read_urdf(path), path, package_dirs, max_vertices)
 
 
 def _model_colliders(
@@ -88,90 +89,14 @@ def _model_colliders(
     return out
 
 
-def _read(path: pathlib.Path):
-    """The yourdfpy model of a URDF file, after a strict XML check."""
-    import yourdfpy
-    from lxml import etree
-
-    if not path.is_file():
-        raise RobotFileError(f"{path}: no such URDF file")
-    try:  # strict first: yourdfpy recovers from broken XML, and a truncated file
-        etree.parse(str(path))  # would silently lose its colliders
-    except etree.XMLSyntaxError as err:
-        raise RobotFileError(f"{path}: not well-formed XML: {err}") from err
-    try:
-        model = yourdfpy.URDF.load(
-            str(path),
-            build_scene_graph=False,
-            build_collision_scene_graph=False,
-            load_meshes=False,
-            load_collision_meshes=False,
-        )
-    except Exception as err:  # lxml and yourdfpy raise many kinds
-        raise RobotFileError(f"{path}: not a readable URDF: {err}") from err
-    _check_tree(model.robot, path)
-    return model
-
-
-def _check_tree(robot, path: pathlib.Path) -> None:
-    """A URDF's links and joints must form one tree (as urdfdom requires): unique link
-    and joint names, joints between existing links, one parent joint per link, one
-    root, and no cycle. Everything that walks the tree relies on it.
-
-    Raises:
-      RobotFileError: naming the file and the offending link or joint.
-    """
-    for kind, names in (
-        ("link", [k.name for k in robot.links]),
-        ("joint", [j.name for j in robot.joints]),
-    ):
-        seen = set()
-        for n in names:
-            if n in seen:
-                raise RobotFileError(f"{path}: {kind} name {n!r} is used twice")
-            seen.add(n)
-    links = {k.name for k in robot.links}
-    parent_joint = {}
-    for j in robot.joints:
-        for role, link in (("parent", j.parent), ("child", j.child)):
-            if link not in links:
-                raise RobotFileError(
-                    f"{path}: joint {j.name!r}: {role} link {link!r} does not exist"
-                )
-        if j.child in parent_joint:
-            raise RobotFileError(
-                f"{path}: link {j.child!r} has two parent joints, {parent_joint[j.child]!r} and "
-                f"{j.name!r}: a URDF is a tree"
-            )
-        parent_joint[j.child] = j.name
-    roots = [k.name for k in robot.links if k.name not in parent_joint]
-    if len(roots) > 1:
-        raise RobotFileError(
-            f"{path}: {len(roots)} root links {roots[:6]}: a URDF has one root "
-            f"(join them with fixed joints)"
-        )
-    children = {}
-    for j in robot.joints:
-        children.setdefault(j.parent, []).append(j.child)
-    reached, todo = set(roots), list(roots)
-    while todo:
-        for child in children.get(todo.pop(), []):
-            if child not in reached:
-                reached.add(child)
-                todo.append(child)
-    if len(reached) != len(links):
-        loop = sorted(parent_joint[n] for n in links - reached)
-        raise RobotFileError(f"{path}: the joints {loop[:6]} form a cycle: a URDF is a tree")
-
-
 def robot_from_urdf(
     path,
     *,
     arms: Mapping[str, str | Sequence[str]],
-    pairs: Sequence[tuple[str, str]] | None = None,
+    pairs: Sequence[tuple[str, str]] | str | None = None,
     srdf=None,
     package_dirs: Mapping[str, str] | Sequence[str] | None = None,
-    self_collision: bool = False,
+    self_collision: bool | None = None,
     max_vertices: int = hull.MAX_VERTICES,
     name: str | None = None,
 ) -> Robot:
@@ -181,15 +106,26 @@ def robot_from_urdf(
       path: the `.urdf` file.
       arms: `{arm name: link name pattern or list of patterns}` (shell-style, as
         `fnmatch`: `"left_*"`); a link may belong to one arm only. Links without
-        collision elements are ignored; every arm needs at least one collider.
-      pairs: arm pairs to check, e.g. `[("left", "right")]`; default every pair of
-        different arms, in the order of `arms`.
+        collision elements are ignored; every arm needs at least one collider. The
+        name `BODY_GROUP` ("body") is taken.
+      pairs: what is checked.
+        - None (default), the whole robot: the collision links outside every arm
+          form the `BODY_GROUP`, and every pair of groups is checked, each group
+          against itself too. Within each, the collider pairs whose links move apart
+          (`Robot.links_move_apart`: not one rigid body, not joined by one joint)
+          are checked, minus the SRDF's: MoveIt's semantics. Pairs with no such
+          collider pair are left out.
+        - `"arms"`: arm against arm only (the paper's check): every pair of
+          different named arms; links outside every arm are not loaded, and joints
+          that move only them are not in q.
+        - a list of group pairs, e.g. `[("left", "right"), ("left", "body")]`
+          (naming "body" builds the body group).
       srdf: optional SRDF file; its `<disable_collisions link1 link2>` pairs are not
         checked (MoveIt writes "Never" for pairs it never saw colliding in sampling:
         a disabled pair is the caller's decision, not a checked one).
       package_dirs: where `package://` meshes live (see `urdf_colliders`).
-      self_collision: also check each arm against itself (`("A", "A")` pairs: colliders
-        on different links not joined by one joint, minus the SRDF's pairs).
+      self_collision: also check each group against itself (`("A", "A")` pairs).
+        Default: True for the whole robot, False for `"arms"` or a list.
       max_vertices: vertex bound of every collider (`hull.bounded_hull`).
       name: robot name (default: the URDF's `<robot name>`).
 
@@ -199,16 +135,22 @@ def robot_from_urdf(
 
     Raises:
       RobotFileError: a malformed file, unknown links in the SRDF, an arm without
-        colliders or a link in two arms, unsupported joint types (floating, planar);
-        the message names the file and the element.
+        colliders or a link in two arms, an arm named "body", unsupported joint
+        types (floating, planar), a requested pair with nothing to check; the
+        message names the file and the element.
     """
     path = pathlib.Path(path)
-    model = _read(path)
+    model = read_urdf(path)
     robot = model.robot
     by_child = {j.child: j for j in robot.joints}
     link_names = [link.name for link in robot.links]
+    whole = whole_robot(path, arms, pairs)
     group = arm_groups(path, link_names, arms)
-    warn_unclaimed(path, robot, group)
+    if whole:
+        body = [k.name for k in robot.links if k.collisions and k.name not in group]
+        group.update(dict.fromkeys(body, BODY_GROUP))
+    else:
+        warn_unclaimed(path, robot, group)
     mine = _model_colliders(model, path, package_dirs, max_vertices, links=set(group))
     for arm in arms:
         if not any(group[c.link] == arm for c in mine):
@@ -222,10 +164,11 @@ def robot_from_urdf(
     q_index = {j.name: i for i, j in enumerate(q_joints)}
     links = [_tree_link(path, n, by_child.get(n), index, q_index) for n in order]
 
-    colliders = _arm_colliders(mine, group, index, arms)
-    arm_names = tuple(arms)
-    pairs = _requested_pairs(path, arm_names, colliders, pairs, self_collision)
-    disabled = frozenset() if srdf is None else read_srdf_disabled(srdf, set(link_names))
+    arm_names = tuple(arms) + ((BODY_GROUP,) if BODY_GROUP in group.values() else ())
+    colliders = _arm_colliders(mine, group, index, arm_names)
+    asked = None if pairs is None or pairs == "arms" else pairs
+    pairs = requested_pairs(path, tuple(arms) if not whole else arm_names, colliders, asked)
+    disabled = read_srdf_disabled(srdf, set(link_names)) if srdf else frozenset()
     content = {
         "urdf": path.name,
         "links": [_link_content(lk) for lk in links],
@@ -250,11 +193,10 @@ def robot_from_urdf(
         colliders=tuple(colliders),
         disabled=disabled,
     )
-    if self_collision:  # arms with checkable pairs within themselves
-        pairs += [(a, a) for a in arm_names if robot_out.collider_pairs(a, a)]
-    for a, b in pairs:
-        if not robot_out.collider_pairs(a, b):
-            raise RobotFileError(f"{path}: arm pair {a}-{b}: every collider pair is disabled")
+    generated = whole and asked is None
+    if self_collision is None:
+        self_collision = generated
+    pairs = completed_pairs(path, robot_out, pairs, self_collision, generated)
     fingerprint = fingerprint_of({**content, "pairs": pairs})
     return dataclasses.replace(robot_out, pairs=tuple(pairs), fingerprint=fingerprint)
 
@@ -275,24 +217,6 @@ def _link_content(lk: Link) -> list:
     """A tree link as it enters the robot's fingerprint."""
     return [lk.name, lk.parent, lk.origin.tolist(), lk.axis.tolist(), lk.joint, lk.prismatic,
             lk.scale, lk.offset]  # fmt: skip
-
-
-def _requested_pairs(path, arm_names, colliders, pairs, self_collision) -> list[tuple[str, str]]:
-    """The arm pairs asked for (default: every pair of different arms, in the order of
-    `arm_names`), each checked by the one pair rule (`types.pair_problem`)."""
-    if pairs is None:
-        pairs = list(itertools.combinations(arm_names, 2))
-    pairs = [cast(tuple[str, str], tuple(p)) for p in pairs]
-    if not pairs and not self_collision:
-        raise RobotFileError(
-            f"{path}: arms: {list(arm_names)} make no pair to check: name two arms or more "
-            f"(or set self_collision)"
-        )
-    for p in pairs:
-        problem = pair_problem(p, arm_names, colliders)
-        if problem:
-            raise RobotFileError(f"{path}: pairs: {p!r}: {problem}")
-    return pairs
 
 
 def _link_order(collider_links: list[str], by_child, link_names: list[str]) -> list[str]:
@@ -349,34 +273,6 @@ def _tree_link(path, name: str, joint, index: dict, q_index: dict) -> Link:
     )
 
 
-def read_srdf_disabled(srdf, links: set[str] | None = None) -> frozenset:
-    """`frozenset({link1, link2})` of every `<disable_collisions>` of an SRDF file.
-
-    Raises:
-      RobotFileError: missing or not well-formed file, an element without link1/link2,
-        or (given `links`) a link name the URDF does not have.
-    """
-    from lxml import etree
-
-    srdf = pathlib.Path(srdf)
-    if not srdf.is_file():
-        raise RobotFileError(f"{srdf}: no such SRDF file")
-    try:
-        root = etree.parse(str(srdf)).getroot()
-    except etree.XMLSyntaxError as err:
-        raise RobotFileError(f"{srdf}: not well-formed XML: {err}") from err
-    out = set()
-    for k, element in enumerate(root.iter("disable_collisions")):
-        a, b = element.get("link1"), element.get("link2")
-        if not a or not b:
-            raise RobotFileError(f"{srdf}: disable_collisions[{k}] needs link1 and link2")
-        for n in (a, b):
-            if links is not None and n not in links:
-                raise RobotFileError(f"{srdf}: disable_collisions[{k}]: no link {n!r} in the URDF")
-        out.add(frozenset((a, b)))
-    return frozenset(out)
-
-
 def _depth(link: str, by_child) -> int:
     depth = 0
     while link in by_child:
@@ -422,14 +318,15 @@ def _axis(joint, path) -> np.ndarray:
 
 
 def _limits(joint, path) -> tuple[float, float]:
-    """(lower, upper) of a movable joint: -inf, inf for continuous ones."""
+    """(lower, upper) of a movable joint: -inf, inf for continuous ones. A `<limit>`
+    without `lower` or `upper` reads them as 0, as urdfdom and Pinocchio do (the URDF
+    specification's default): such a joint is checked at 0 only, and other values are
+    out of its limits."""
     if joint.type == "continuous":
         return -np.inf, np.inf
     limit = joint.limit
-    if limit is None or limit.lower is None or limit.upper is None:
-        raise RobotFileError(
-            f"{path}: joint {joint.name!r}: a {joint.type} joint needs <limit lower upper>"
-        )
+    if limit is None:
+        raise RobotFileError(f"{path}: joint {joint.name!r}: a {joint.type} joint needs <limit>")
     where = f"{path}: joint {joint.name!r}: <limit>"
     lo, hi = (
         _number(limit.lower, 0.0, f"{where} lower"),
