@@ -20,7 +20,7 @@ from .geometry.gjk_distance import gjk_batch as gjk_batch
 from .geometry.hull import bounded_hull as bounded_hull
 
 # robots
-from .robots.io import load_robot as load_robot
+from .checking.loading import load_robot as load_robot
 from .robots.kinematics import forward_kinematics as forward_kinematics
 from .robots.types import Collider as Collider
 from .robots.types import Link as Link

@@ -88,6 +88,18 @@ class HullJudge:
 
         return np.array([min(distance(i, j) for i, j in pairs) for pairs in self.pairs])
 
+    def collider_pair_distances(self, q) -> np.ndarray:
+        """(K,) coal's signed distance (m) of every checked collider pair at one state,
+        in `robot.pairs` order, each arm pair's `collider_pairs` order."""
+        poses = self.poses(np.asarray(q, np.float64)[None])[0]
+        hulls = self.hulls
+        out = []
+        for pairs in self.pairs:
+            for i, j in pairs:
+                req, res = coal.DistanceRequest(), coal.DistanceResult()
+                out.append(coal.distance(hulls[i], poses[i], hulls[j], poses[j], req, res))
+        return np.array(out)
+
     def collides_posed(self, poses) -> bool:
         """True if some checked collider pair overlaps or touches (coal `collide`,
         stopping at the first) at one state's `poses`."""

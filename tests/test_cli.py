@@ -136,7 +136,8 @@ def test_dataset_and_train_for_a_urdf_robot(twin, tmp_path, capsys):
     data = np.load(out["path"])
     assert json.loads(str(data["metadata"]))["robot_fingerprint"] == robot.fingerprint
     res = dlgjk_jax.exact_check(robot, data["q"])
-    np.testing.assert_array_equal(data["collision"], res.collision)
+    assert robot.pairs[0] == ("left", "right")  # the default --pair: the first
+    np.testing.assert_array_equal(data["collision"], res.pair_collision[:, 0])
     sizes = ["--train-states", "5000", "--calibrate-states", "20000", "--holdout-states", "5000"]
     rest = ["--epochs", "2", "--hidden", "16", "--out-dir", str(tmp_path), "--no-progress"]
     rc = cli.main(["train", "--robot", str(twin), "--arms", arms, *sizes, *rest, "--json"])
@@ -190,9 +191,11 @@ def test_bench_urdf_agrees_with_pinocchio():
     pytest.importorskip("pinocchio", reason="Pinocchio is in the 'test' extra")
     rc, res = run_json(["bench", "urdf", "--robot", "example:baxter", "--states", "2048"])
     assert rc == 0
-    assert res["collider_pairs"] == 289
+    baxter = dlgjk_jax.load_robot("example:baxter")  # the whole robot, its SRDF
+    pairs = sum(len(baxter.collider_pairs(*p)) for p in baxter.pairs)
+    assert res["collider_pairs"] == pairs == 519
     assert res["verdict_mismatches"] == 0 and res["false_free"] == 0
-    assert res["original_false_free"] == 0 and res["original_geometry_pairs"] >= 289
+    assert res["original_false_free"] == 0 and res["original_geometry_pairs"] >= pairs
     assert res["exact_check_states_per_s"] > 0 and res["compute_distances_states_per_s"] > 0
 
 

@@ -4,7 +4,9 @@ them), not on our hulls.
 
 Our hulls contain the original shapes, so every state in which the original geometry
 of two arms collides must be "collision" for us: on uniform states, and on states
-bisected (by the judge) to within a few tenths of a millimetre of contact.
+bisected (by the judge) to within a few tenths of a millimetre of contact. These sweeps
+load arm against arm (`ARMS_ONLY`), which covers every arm mesh of every robot;
+tests/test_whole_robot.py judges the whole robot, body and SRDF included.
 Needs the `robots` extra; skipped without it.
 """
 
@@ -34,6 +36,7 @@ UNIFORM = 3000  # judged uniform states (our check sees the first CHECKED of the
 CHECKED = 600
 NEAR = 120  # segments bisected towards contact
 BISECTIONS = 14
+ARMS_ONLY = {"pairs": "arms", "srdf": False}
 
 
 def near_contact(ref, q_free, q_hit, steps: int = BISECTIONS):
@@ -52,7 +55,7 @@ def near_contact(ref, q_free, q_hit, steps: int = BISECTIONS):
 def test_example_robot_never_calls_a_colliding_state_free(name):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the arms cover the hands: nothing unclaimed
-        robot = examples.example_robot(name)
+        robot = examples.example_robot(name, **ARMS_ONLY)
     ref = PinocchioReference(robot, geometry="original")
     rng = np.random.default_rng(0)
     q = rng.uniform(*robot.sample_range, (UNIFORM, robot.n_joints))
@@ -74,7 +77,7 @@ def test_example_robot_never_calls_a_colliding_state_free(name):
 
 def test_every_example_robot_is_listed_by_the_cli(capsys):
     for name in examples.EXAMPLE_ROBOTS:
-        assert cli.main(["robot", "--robot", f"example:{name}", "--json"]) == 0
+        assert cli.main(["robot", "--robot", f"example:{name}", "--json", "--samples", "0"]) == 0
         out = capsys.readouterr().out
         assert '"below": "left"' not in out and '"below": "right"' not in out, name
 
@@ -120,7 +123,7 @@ def test_arms_hold_every_collision_element_their_own_joints_move(name):
     """Coverage judged by Pinocchio's tree, not by our unclaimed-link rule: every
     original collision element moved by a joint that moves one arm's colliders and no
     other arm's lies on a link of that arm."""
-    robot = examples.example_robot(name)
+    robot = examples.example_robot(name, **ARMS_ONLY)
     ref = PinocchioReference(robot, geometry="original")
     model = ref.model
     joint_of = {lk.name: model.frames[model.getFrameId(lk.name)].parentJoint for lk in robot.links}
@@ -199,8 +202,9 @@ def test_pr2_near_contact_states_are_certified_free():
     """On PR2's mesh hulls, the replayed hard states plus 256 uniform ones, judged by coal
     (float64, our hulls, Pinocchio's kinematics): every state coal puts more than the free
     tolerance plus GJK's gap tolerance apart comes back free and converged, every overlap
-    comes back "collision", and no state that did not converge is free."""
-    robot = examples.example_robot("pr2")
+    comes back "collision", and no state that did not converge is free. (Arm against
+    arm: the hard states were found on those pairs.)"""
+    robot = examples.example_robot("pr2", **ARMS_ONLY)
     rng = np.random.default_rng(2)
     sample = rng.uniform(*robot.sample_range, (256, robot.n_joints))
     states = np.concatenate([PR2_HARD_STATES, sample]).astype(np.float32)

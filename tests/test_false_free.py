@@ -65,7 +65,7 @@ def test_continuous_joints_many_turns_out_keep_their_verdicts(twin):
     elbow turns by 0.03 rad, float32's spacing at 100,000 turns), with the elbow 1,000
     to 100,000 turns out in float64: every checker entry (and the view) says collision
     where the judge sees overlap, and free where it sees clearance."""
-    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms")  # the judge: arm against arm
     elbow = robot.joint_names.index("l_elbow")
     rng = np.random.default_rng(7)
     q = rng.uniform(*robot.sample_range, (6000, robot.n_joints))
@@ -94,7 +94,7 @@ def test_continuous_joints_many_turns_out_keep_their_verdicts(twin):
 @pytest.mark.slow
 def test_unwrapped_continuous_values_inside_jit_count_as_colliding(twin):
     """The jitted kernel gets no wrapping: a value beyond [-pi, pi] is out of range."""
-    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms")  # the judge: arm against arm
     q = np.zeros(robot.n_joints, np.float32)
     q[robot.joint_names.index("l_elbow")] = np.float32(2 * np.pi * 1000 + 0.1)
     assert bool(dlgjk_jax.check_state(robot, q).collision)
@@ -104,7 +104,7 @@ def test_unwrapped_continuous_values_inside_jit_count_as_colliding(twin):
 def test_path_segments_follow_the_unwrapped_motion(twin):
     """3.1 -> 3.2 rad on a continuous joint is a short turn: the segment is judged on
     the short turn, whatever the wrapped states look like."""
-    robot = dlgjk_jax.load_robot(twin, arms=ARMS)
+    robot = dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms")  # the judge: arm against arm
     elbow = robot.joint_names.index("l_elbow")
     q = np.zeros((2, robot.n_joints))
     q[:, elbow] = [3.1, 3.2]

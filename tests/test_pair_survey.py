@@ -4,11 +4,13 @@ robot`): judged by the geometry of a robot built so that one pair always overlap
 are not joined by one joint), one never does, and one sometimes does; then disabled by
 the SRDF lines the command prints."""
 
+import warnings
+
 import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking import pair_survey
+from dlgjk_jax.checking import pair_survey, state_check
 
 from .helpers import run_json
 
@@ -96,3 +98,23 @@ def test_dlgjk_robot_prints_the_srdf_lines_that_disable_them(cell, tmp_path):
     assert rc == 0 and res["nearly_always_colliding"] == []
     rc, res = run_json(["robot", str(cell), *arms, "--samples", "0"])
     assert rc == 0 and "nearly_always_colliding" not in res
+
+
+@pytest.mark.skipif(not state_check.available(), reason="the load-time survey needs the native kernel")
+def test_loading_warns_once_about_pairs_that_always_collide(cell, tmp_path):
+    """One warning at load, naming the always-colliding pair and `dlgjk robot`; none
+    once an SRDF disables it; none for a robot where no pair always collides."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        dlgjk_jax.load_robot(cell, arms=ARMS)
+    (warning,) = [w for w in caught if issubclass(w.category, pair_survey.AlwaysCollidingWarning)]
+    assert "1 collider pair(s)" in str(warning.message) and "plate-r_root" in str(warning.message)
+    assert "dlgjk robot" in str(warning.message)
+    srdf = tmp_path / "cell.srdf"
+    srdf.write_text('<robot name="cell"><disable_collisions link1="plate" link2="r_root"/></robot>')
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        dlgjk_jax.load_robot(cell, arms=ARMS, srdf=srdf)
+        dlgjk_jax.load_robot("example:baxter")  # its SRDF disables its overlapping covers
+    with pytest.warns(pair_survey.AlwaysCollidingWarning, match="left_upper_elbow_visual"):
+        dlgjk_jax.load_robot("example:baxter", srdf=False)

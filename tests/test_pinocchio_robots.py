@@ -39,9 +39,13 @@ except ImportError as err:
 STATES = 10_000
 
 
+ARMS_ONLY = {"pairs": "arms", "srdf": False}
+"""Arm against arm, no SRDF: the pair counts of the arms alone."""
+
+
 @pytest.fixture(scope="module")
 def baxter():
-    return examples.example_robot("baxter")
+    return examples.example_robot("baxter", **ARMS_ONLY)
 
 
 @pytest.fixture(scope="module")
@@ -52,13 +56,13 @@ def reference(baxter):
 @pytest.fixture(scope="module", params=["baxter", "pr2"])
 def real(request):
     """(robot, reference): Baxter (primitives) and PR2 (meshes, mimic fingers, a torso
-    lift shared by both arms)."""
+    lift shared by both arms), whole robots with their SRDFs, as loaded by default."""
     robot = examples.example_robot(request.param)
     return robot, PinocchioReference(robot)
 
 
 def test_pr2_loads_with_its_shared_torso_and_mimic_fingers():
-    pr2 = examples.example_robot("pr2")
+    pr2 = examples.example_robot("pr2", **ARMS_ONLY)
     assert pr2.n_joints == 17 and len(pr2.collider_pairs("left", "right")) == 169
     torso = pr2.joint_names.index("torso_lift_joint")
     assert pr2.arm_joints()[:, torso].all()  # moves both arms
@@ -108,7 +112,7 @@ def judged(real):
     robot for both kernels."""
     robot, reference = real
     q = np.random.default_rng(12345).uniform(*robot.sample_range, (STATES, robot.n_joints))
-    return q, reference.distances(q).min(1), reference.collisions(q)[:, 0]
+    return q, reference.distances(q).min(1), reference.collisions(q).any(1)
 
 
 def test_verdicts_equal_pinocchio_on_10000_random_states(real, judged, kernel):
@@ -141,7 +145,7 @@ def test_srdf_disables_the_pairs_pinocchio_removes(reference, tmp_path):
     """Our SRDF reading against pinocchio.removeCollisionPairs on the same geometry."""
     share = examples.example_robot_share()
     srdf = share / "example-robot-data/robots" / examples.EXAMPLE_ROBOTS["baxter"].srdf
-    ours = examples.example_robot("baxter", srdf=True)
+    ours = examples.example_robot("baxter", pairs="arms", srdf=True)
     model, geometry = reference.model, reference.geometry.copy()
     pin.removeCollisionPairs(model, geometry, str(srdf))
     theirs = {

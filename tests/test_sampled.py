@@ -22,7 +22,7 @@ SMALL = TrainConfig(hidden=(32, 16), epochs=8, unsafe_weight=20.0, hard_rounds=1
 
 @pytest.fixture(scope="module")
 def robot(twin):
-    return dlgjk_jax.load_robot(twin, arms=ARMS)
+    return dlgjk_jax.load_robot(twin, arms=ARMS, pairs="arms")  # the model is left-right
 
 
 @pytest.fixture(scope="module")
@@ -109,3 +109,14 @@ def test_tail_scale_recovers_an_exponential_tail():
         est = tail_scale(rng.normal(size=5000).clip(max=0) + rng.exponential(scale, 5000))
         assert abs(est - scale) < 4 * scale / np.sqrt(TAIL_ORDER)
     assert tail_scale(np.array([1.0])) == np.inf and tail_scale(np.array([])) == np.inf
+
+
+def test_pairs_without_a_model_are_checked_by_gjk(twin):
+    """A whole robot's pairs that no model covers (here all: the body's, the arms') are
+    checked by GJK in every state: the verdicts are exact_check's, the judge of record
+    on these hulls (tests/test_urdf_robot.py holds it to coal)."""
+    whole = dlgjk_jax.load_robot(twin, arms=ARMS)
+    q = sampled.sample_states(whole, "left-body", 500, seed=5)
+    collision, at_risk = sampled.check_statistical(whole, [], q)
+    np.testing.assert_array_equal(collision, dlgjk_jax.exact_check(whole, q).collision)
+    assert at_risk.shape == (500, 0) and 0 < collision.mean() < 1

@@ -8,7 +8,7 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax.checking import state_check
-from dlgjk_jax.judges import coal_pair_distances
+from dlgjk_jax.judges import coal_pair_distances, hull_judge
 from dlgjk_jax.learning.guard import guard_exact
 
 pytest.importorskip("coal")
@@ -205,3 +205,26 @@ def test_bad_first_level_tables_are_refused():
     assert (
         direct.guard_step(np.full(robot.n_joints, np.nan), np.float64) == state_check.GUARD_INVALID
     )
+
+
+@needs_native
+@pytest.mark.sanitize
+@pytest.mark.parametrize("robot_name", ["four_arm", "example:baxter"])
+def test_pair_verdicts_are_each_collider_pairs_own(robot_name):
+    """Each collider pair's verdict, with no stop at the first colliding pair: equal to
+    the pure-JAX fused kernel with one group per collider pair (distance mode), and
+    never "free" where coal on the same hulls (float64) puts the pair in contact."""
+    from dlgjk_jax.checking import pair_survey
+
+    robot = dlgjk_jax.load_robot(robot_name)
+    direct = state_check.StateCheck(robot, robot.pairs)
+    q = states(robot, 12, seed=21)
+    got = np.array([direct.pair_verdicts(x) for x in q])
+    assert got.shape == (len(q), direct.n_collider_pairs)
+    want = np.asarray(pair_survey._chunk_collisions(robot, jnp.asarray(q), backend="jax"))
+    np.testing.assert_array_equal(got, want)
+    judge = np.array([hull_judge(robot).collider_pair_distances(x) for x in q])
+    assert judge.shape == got.shape and not ((judge <= 0) & ~got).any(), "a false 'free'"
+    assert got.any() and (~got).any()
+    with pytest.raises(ValueError, match="q must be a float32 array"):
+        direct.pair_verdicts(q[0][:-1])

@@ -124,6 +124,9 @@ class StateCheck:
         self._function = lib.DlgjkStateCollidesF32
         self._function.argtypes = _ARGTYPES
         self._function.restype = ctypes.c_int
+        self._pair_function = lib.DlgjkPairVerdictsF32
+        self._pair_function.argtypes = _ARGTYPES[:-7] + _ARGTYPES[-5:] + [_POINTER]  # no check, G
+        self._pair_function.restype = ctypes.c_int
         f32, i32 = np.float32, np.int32
         pairs = tuple(tuple(p) for p in pairs)
         used = list(used_colliders(robot, pairs))
@@ -139,6 +142,7 @@ class StateCheck:
             "col_a": np.ascontiguousarray(col_a, i32),
             "col_b": np.ascontiguousarray(col_b, i32),
             "owner": np.ascontiguousarray(owner, i32),
+            "no_groups": np.zeros(len(owner), i32),  # pair_verdicts: one group
         }
         n_links, (n_col, n_vert), k = len(robot.links), tables["points"][used].shape[:2], len(col_a)
         _check_tables(self._arrays, n_links, n_col, n_vert, k)
@@ -149,6 +153,8 @@ class StateCheck:
             (a["points"], n_col, n_vert, a["center"], a["radius"], a["segment"]),
             (a["capsule_radius"], a["col_a"], a["col_b"], a["owner"], k),
         )
+        self._pair_statics = (a["capsule_radius"], a["col_a"], a["col_b"], a["no_groups"], k)
+        self.n_collider_pairs = k
         self._constants = (
             int(iterations),
             float(gjk_distance.TOLERANCE_EPS),
@@ -251,6 +257,30 @@ class StateCheck:
         if out < 0:
             raise RuntimeError("the native state check refused the robot's tables")
         return bool(out)
+
+
+    def pair_verdicts(self, q: np.ndarray) -> np.ndarray:
+        """(K,) bool, each collider pair's own verdict (True: collides or cannot be
+        certified free), K = `n_collider_pairs` in `colliders.pair_tables` order: no
+        stop at the first colliding pair (the survey of always-colliding pairs).
+
+        Args:
+          q: (n_joints,) float32 C-contiguous joint values, SI units, validated.
+
+        Raises:
+          ValueError: q of the wrong shape, dtype or layout.
+          RuntimeError: the native entry refused the robot's tables.
+        """
+        _check_buffer("q", q, (self.n_joints,), np.float32)
+        out = np.zeros(self.n_collider_pairs, np.bool_)
+        first, second, _ = self._statics
+        code = self._pair_function(
+            q.ctypes.data, self.n_joints, *first, *second, *self._pair_statics,
+            *self._constants, out.ctypes.data,
+        )  # fmt: skip
+        if code < 0:
+            raise RuntimeError("the native pair verdicts refused the robot's tables")
+        return out
 
 
 def _check_buffer(name: str, x: np.ndarray, shape: tuple[int, ...], dtype) -> None:

@@ -125,7 +125,7 @@ def robot_from_args(args):
       ValueError (RobotFileError), KeyError, ImportError: bad options or files; the
         message names the option or file.
     """
-    from ..robots.io import load_robot
+    from ..checking.loading import load_robot
 
     options = urdf_options(args)
     if options.get("srdf") is True and not str(args.robot).startswith("example:"):

@@ -276,7 +276,9 @@ def check_statistical(robot: Robot, models, q, *, on_invalid: str = "raise"):
 
     Args:
       robot: the robot the models were trained for (checked by fingerprint).
-      models: `PairModel`s with mode "sampled", one per pair to check.
+      models: `PairModel`s with mode "sampled", at most one per arm pair. The pairs of
+        `robot.pairs` without a model (a whole robot's body pairs, say) are checked
+        by GJK in every valid state: nothing the robot checks goes unchecked.
       q: (S, n_joints) joint values, SI units.
 
     Returns:
@@ -298,4 +300,9 @@ def check_statistical(robot: Robot, models, q, *, on_invalid: str = "raise"):
         if len(idx):
             pair = (tuple(meta["pair"].split("-")),)
             collision[idx] |= exact_check(robot, q[idx], pairs=pair).collision
+    modelled = {tuple(m.metadata["pair"].split("-")) for m in models}
+    rest = tuple(p for p in robot.pairs if p not in modelled)
+    idx = np.flatnonzero(valid)
+    if rest and len(idx):
+        collision[idx] |= exact_check(robot, q[idx], pairs=rest).collision
     return StatisticalResult(collision, at_risk)

@@ -18,7 +18,8 @@
 // certified), 0 where every checked group is certified free, and -1, before any
 // work, for malformed tables: a size < 1 where one is needed, a parent not before its
 // child, or a joint, link, collider or group index out of range (and -1 if its scratch
-// cannot be allocated). No global state: the call allocates its own scratch and may
+// cannot be allocated). DlgjkPairVerdictsF32 (below) gives each collider pair's own
+// verdict instead. No global state: the call allocates its own scratch and may
 // run on any thread. It cannot check buffer lengths: the Python side
 // (checking/state_check.py) checks every table's shape against the sizes it passes.
 #include <cmath>
@@ -55,7 +56,7 @@ int state_collides(const T* q, int64_t n_joints, const int32_t* links, const T* 
                    const int32_t* col_a, const int32_t* col_b, const int32_t* owner,
                    int64_t n_pairs, const bool* check, int64_t n_groups, int64_t iterations,
                    double tolerance_eps, double relative_gap_eps, double margin_eps,
-                   double free_tolerance) {
+                   double free_tolerance, bool* pair_collide = nullptr) {
   if (n_links < 1 || n_col < 1 || n_vert < 1 || n_pairs < 0 || n_groups < 1 || iterations < 1 ||
       !tree_ok(links, n_links, n_joints) || !in_range(collider_links, n_col, 0, n_links) ||
       !in_range(col_a, n_pairs, 0, n_col) || !in_range(col_b, n_pairs, 0, n_col) ||
@@ -79,6 +80,13 @@ int state_collides(const T* q, int64_t n_joints, const int32_t* links, const T* 
                              static_cast<T>(free_tolerance));
   const typename dlgjk::StateCheck<T>::Pose pose{0, rot.data(), trans.data(), col_a, col_b};
   state.bounds(pose, dlgjk::bounds::Shapes<T>{center, radius, segment, capsule_radius});
+  if (pair_collide != nullptr) {  // per collider pair: no groups, no stop
+    state.pair_verdicts(pose, pair_collide);
+    for (int64_t p = 0; p < n_pairs; ++p) {
+      if (pair_collide[p]) return 1;
+    }
+    return 0;
+  }
   std::vector<T> distance(n_groups), lower(n_groups);
   std::unique_ptr<bool[]> collide(new bool[n_groups]()), converged(new bool[n_groups]());
   state.verdicts(pose, owner, check, distance.data(), lower.data(), collide.get(),
@@ -166,6 +174,32 @@ int first_level(const float* q, int64_t n_joints, const int32_t* joints, const f
 
 DLGJK_DIRECT(DlgjkStateCollidesF32, float)
 DLGJK_DIRECT(DlgjkStateCollidesF64, double)
+
+// int DlgjkPairVerdictsF32(the arguments of DlgjkStateCollidesF32 but check and G,
+//     collide (K,) bool, written)
+// Each collider pair's own check-mode verdict for one state (no groups, no stop at
+// the first colliding one): collide[p] is true where pair p collides or cannot be
+// certified free. Returns 1 where some pair does, 0 where none does, -1 for malformed
+// tables (as DlgjkStateCollidesF32).
+DLGJK_EXPORT int DlgjkPairVerdictsF32(
+    const float* q, int64_t n_joints, const int32_t* links, const float* transforms,
+    const float* motion, int64_t n_links, const int32_t* collider_links, const float* table,
+    int64_t n_col, int64_t n_vert, const float* center, const float* radius,
+    const float* segment, const float* capsule_radius, const int32_t* col_a,
+    const int32_t* col_b, const int32_t* owner, int64_t n_pairs, int64_t iterations,
+    double tolerance_eps, double relative_gap_eps, double margin_eps, double free_tolerance,
+    bool* collide) {
+  try {
+    const bool check[1] = {true};
+    return state_collides<float>(q, n_joints, links, transforms, motion, n_links,
+                                 collider_links, table, n_col, n_vert, center, radius, segment,
+                                 capsule_radius, col_a, col_b, owner, n_pairs, check, 1,
+                                 iterations, tolerance_eps, relative_gap_eps, margin_eps,
+                                 free_tolerance, collide);
+  } catch (...) {  // out of memory: no C++ exception crosses the C boundary
+    return -1;
+  }
+}
 
 // int DlgjkFirstLevelF32(q (J,), J, joints (P, 4) int32, grid (P, 5, 3), rounded (P,) bool,
 //     params (N,), N, param_offset (P,) int64, widths (P, W) int32, W, logit_k (P,)

@@ -122,6 +122,21 @@ struct StateCheck {
     }
   }
 
+  // Check mode per collider pair, without groups and without the stop: out_collide[p]
+  // is true where pair p collides or cannot be certified free (its bound, else its GJK
+  // lower bound, not above free_tolerance, or GJK not converged). The survey of pairs
+  // that collide in almost every state runs it.
+  void pair_verdicts(const Pose& s, bool* out_collide) {
+    for (int64_t p = 0; p < n_pairs; ++p) {
+      bool collide = !(bound[p] > free_tolerance);
+      if (collide) {
+        query(s, p);
+        collide = !(conv[p] && lower[p] > free_tolerance);
+      }
+      out_collide[p] = collide;
+    }
+  }
+
   // Check mode (see the file comment).
   void verdicts(const Pose& s, const int32_t* owner, const bool* check, T* out_dist,
                 T* out_lower, bool* out_collide, bool* out_conv) {
