@@ -100,7 +100,7 @@ def test_dlgjk_robot_prints_the_srdf_lines_that_disable_them(cell, tmp_path):
     assert rc == 0 and "nearly_always_colliding" not in res
 
 
-@pytest.mark.skipif(not state_check.available(), reason="the load-time survey needs the native kernel")
+@pytest.mark.skipif(not state_check.available(), reason="load-time survey: native kernel")
 def test_loading_warns_once_about_pairs_that_always_collide(cell, tmp_path):
     """One warning at load, naming the always-colliding pair and `dlgjk robot`; none
     once an SRDF disables it; none for a robot where no pair always collides."""

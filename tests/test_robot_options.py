@@ -158,7 +158,10 @@ def test_collision_links_below_an_arm_that_no_arm_claims_are_warned_about(twin_f
         dlgjk_jax.load_robot(twin_file, arms=ARMS, **arms_only)  # whole arms claimed
         whole = dlgjk_jax.load_robot(twin_file, arms={"left": "l_hand", "right": "r_finger"})
     assert {whole.links[c.link].name for c in whole.colliders if c.arm == "body"} >= {
-        "l_upper", "l_fore", "r_upper", "r_fore"
+        "l_upper",
+        "l_fore",
+        "r_upper",
+        "r_fore",
     }
 
 

@@ -64,10 +64,17 @@ def test_baxter_trajectory_reads_as_written(tmp_path):
     baxter = dlgjk_jax.load_robot("example:baxter")
     path = _write(tmp_path, "display.yml", BAXTER_YAML)
     got = read_trajectory(baxter, path, fixed={"r_gripper_l_finger_joint": 0.02})
-    want = {"left_s0": [-0.6, -0.95, -1.1, -1.2], "right_s0": [0.6, 0.95, 1.1, 1.2],
-            "left_s1": -0.3, "right_s1": -0.3, "left_e1": 1.0, "right_e1": 1.0,
-            "l_gripper_l_finger_joint": 0.01, "r_gripper_l_finger_joint": 0.02,
-            "head_pan": 0.1}  # fmt: skip  (the head is checked against the arms: read)
+    want = {
+        "left_s0": [-0.6, -0.95, -1.1, -1.2],
+        "right_s0": [0.6, 0.95, 1.1, 1.2],
+        "left_s1": -0.3,
+        "right_s1": -0.3,
+        "left_e1": 1.0,
+        "right_e1": 1.0,
+        "l_gripper_l_finger_joint": 0.01,
+        "r_gripper_l_finger_joint": 0.02,
+        "head_pan": 0.1,
+    }  # fmt: skip  (the head is checked against the arms: read)
     for k, name in enumerate(baxter.joint_names):
         np.testing.assert_array_equal(got.positions[:, k], np.broadcast_to(want.get(name, 0.0), 4))
     np.testing.assert_allclose(got.time_from_start, [0.0, 0.8, 1.2, 1.6], rtol=0, atol=1e-15)

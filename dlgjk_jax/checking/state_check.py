@@ -258,7 +258,6 @@ class StateCheck:
             raise RuntimeError("the native state check refused the robot's tables")
         return bool(out)
 
-
     def pair_verdicts(self, q: np.ndarray) -> np.ndarray:
         """(K,) bool, each collider pair's own verdict (True: collides or cannot be
         certified free), K = `n_collider_pairs` in `colliders.pair_tables` order: no
