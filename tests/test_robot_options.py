@@ -174,10 +174,14 @@ def test_the_link_lister_shows_chain_joint_and_arm(twin_file):
     assert rows["l_hand"].arm is None and rows["l_hand"].below == "left"
     assert rows["l_fore"].arm == "left" and rows["r_fore"].arm is None
     assert rows["r_fore"].below is None and rows["base"].joint is None
-    rc, out, err = run_cli(["robot", twin_file, "--arms", "left=l_upper,l_fore", "--json"])
+    arms = ["--arms", "left=l_upper,l_fore"]
+    rc, out, err = run_cli(["robot", twin_file, *arms, "--pairs", "arms", "--json"])
     assert rc == 0
     listed = {r["link"]: r for r in json.loads(out)["links"]}
     assert listed["l_hand"]["below"] == "left" and listed["r_finger"]["geometry"] == ["box"]
+    rc, out, err = run_cli(["robot", twin_file, *arms, "--json"])  # the whole robot
+    listed = {r["link"]: r for r in json.loads(out)["links"]}
+    assert rc == 0 and listed["l_hand"]["arm"] == "body" and listed["l_hand"]["below"] is None
 
 
 @pytest.mark.parametrize("command", COMMANDS, ids=lambda c: "-".join(c))

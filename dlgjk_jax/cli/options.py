@@ -7,6 +7,7 @@ behind them, and `--fixed` of the commands that read path files.
     --srdf FILE | package
     --package-dir FOLDER                                  (repeatable)
     --pairs whole | arms
+    --scene FILE
     --self-collision
 
 `--arms` groups a URDF's links into arms by shell-style patterns over link names: an
@@ -60,6 +61,12 @@ def robot_parser() -> argparse.ArgumentParser:
         help="URDF: 'whole' (default): every link pair that can move apart, the links "
         "outside every arm as the group 'body', MoveIt's rule; 'arms': arm against arm "
         "only (the paper's check)",
+    )
+    group.add_argument(
+        "--scene",
+        metavar="FILE",
+        help="obstacles and attached objects: a YAML/JSON scene or MoveIt .scene file, "
+        "checked against every link (docs/scenes.md)",
     )
     group.add_argument(
         "--self-collision",
@@ -130,14 +137,15 @@ def robot_from_args(args):
     options = urdf_options(args)
     if options.get("srdf") is True and not str(args.robot).startswith("example:"):
         raise ValueError("--srdf package: only an example:NAME robot has its own SRDF")
+    scene = getattr(args, "scene", None)
     if is_urdf_robot(args.robot):
-        return load_robot(args.robot, **options)
+        return load_robot(args.robot, scene=scene, **options)
     flags = {"arms": "--arms", "srdf": "--srdf", "package_dirs": "--package-dir"}
     flags |= {"self_collision": "--self-collision", "pairs": "--pairs"}
     given = [flags[k] for k, v in options.items() if v]
     if given:
         raise ValueError(f"--robot {args.robot}: {', '.join(given)} apply to URDF robots only")
-    return load_robot(args.robot)
+    return load_robot(args.robot, scene=scene)
 
 
 def require_grid_robot(robot, why: str) -> None:

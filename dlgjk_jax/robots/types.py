@@ -26,6 +26,9 @@ BODY_GROUP = "body"
 """The link group of a URDF robot's collision links outside every named arm (torso,
 head, base, legs): checked against each arm, and within itself where joints move its
 links apart. It is not a name a user's arm can take."""
+OTHER_GROUPS = (BODY_GROUP, "world", "attached")
+"""The groups that are not arms: the body, a scene's obstacles and attached objects
+(`scene.WORLD_GROUP`, `scene.ATTACHED_GROUP`)."""
 
 
 class RobotFileError(ValueError):
@@ -55,6 +58,9 @@ class Link:
     """Joint value offset (URDF mimic joints; 0 otherwise), metres or radians."""
     post: np.ndarray | None = None
     """(4, 4) fixed transform after the motion (the D-H row's fixed part), or None."""
+    own_body: bool = False
+    """True: a rigid body of its own although fixed to its parent (an attached object,
+    `scene.Attached`): adjacent to its parent only, so checked against the rest."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -179,7 +185,7 @@ class Robot:
         the body its body hangs from (-1 for a root's)."""
         body = np.arange(len(self.links))
         for i, link in enumerate(self.links):  # parents come before children
-            if link.joint < 0 and link.parent >= 0:
+            if link.joint < 0 and link.parent >= 0 and not link.own_body:
                 body[i] = body[link.parent]
         parent = np.array([-1 if lk.parent < 0 else body[lk.parent] for lk in self.links], int)
         return body, parent[body]
@@ -235,8 +241,8 @@ class Robot:
     def select_pairs(self, pairs=None) -> tuple[tuple[str, str], ...]:
         """The arm pairs a caller asked for, in canonical form: None gives every pair
         of `robot.pairs`; `"arms"` the pairs of two different named arms (no arm
-        against itself, nothing with the `BODY_GROUP`: the paper's arm-versus-arm
-        check); otherwise a non-empty sequence of `("LF", "RF")` or `"LF-RF"` items,
+        against itself, nothing with the body or a scene, `OTHER_GROUPS`: the paper's
+        arm-versus-arm check); otherwise a non-empty sequence of `("LF", "RF")` or `"LF-RF"` items,
         each one of `robot.pairs` (a bare `"LF-RF"` is one pair).
 
         Raises:
@@ -247,7 +253,9 @@ class Robot:
             return self.pairs
         names = ", ".join("-".join(p) for p in self.pairs)
         if isinstance(pairs, str) and pairs == "arms":
-            arm_pairs = tuple(p for p in self.pairs if p[0] != p[1] and BODY_GROUP not in p)
+            arm_pairs = tuple(
+                p for p in self.pairs if p[0] != p[1] and not set(p) & set(OTHER_GROUPS)
+            )
             if not arm_pairs:
                 raise ValueError(f"pairs: 'arms': {self.name!r} has no pair of two arms ({names})")
             return arm_pairs

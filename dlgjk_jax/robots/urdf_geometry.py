@@ -46,7 +46,7 @@ def _points(geometry, where, folder, package_dirs, max_vertices) -> np.ndarray:
         if not geometry.mesh.filename:
             raise RobotFileError(f"{where}: <mesh> needs a filename attribute")
         file = resolve_mesh(geometry.mesh.filename, folder, package_dirs, where)
-        vertices = _mesh_vertices(file, where)
+        vertices = mesh_vertices(file, where)
         scale = 1.0 if geometry.mesh.scale is None else geometry.mesh.scale
         scale = hull.check_lengths(scale, "mesh scale")
         return hull.bounded_hull(vertices * scale, max_vertices=max_vertices)
@@ -119,7 +119,7 @@ def _installed_share() -> pathlib.Path | None:
         return None
 
 
-def _mesh_vertices(file: pathlib.Path, where: str) -> np.ndarray:
+def mesh_vertices(file: pathlib.Path, where: str) -> np.ndarray:
     """(n, 3) vertices of a mesh file (any format trimesh reads: STL, OBJ, DAE, ...): the
     vertices its faces use (all of them for a point cloud), as written in the file.
 

@@ -9,7 +9,7 @@ import itertools
 import pathlib
 from typing import cast
 
-from .types import BODY_GROUP, Robot, RobotFileError, pair_problem
+from .types import BODY_GROUP, OTHER_GROUPS, Robot, RobotFileError, pair_problem
 
 
 def completed_pairs(path, robot: Robot, pairs, self_collision: bool, generated: bool):
@@ -41,11 +41,12 @@ def completed_pairs(path, robot: Robot, pairs, self_collision: bool, generated: 
 def whole_robot(path, arms, pairs) -> bool:
     """Whether `robot_from_urdf` builds the body group: for the whole robot (`pairs`
     None) or a pair list that names it; and the arm names must leave it free."""
-    if BODY_GROUP in arms:
-        raise RobotFileError(
-            f"{path}: arms: {BODY_GROUP!r} names the links outside every arm; call the arm "
-            f"something else"
-        )
+    for group in OTHER_GROUPS:
+        if group in arms:
+            raise RobotFileError(
+                f"{path}: arms: {group!r} is taken (the links outside every arm, a scene's "
+                f"obstacles, attached objects); call the arm something else"
+            )
     if isinstance(pairs, str):
         if pairs != "arms":
             raise RobotFileError(
