@@ -132,6 +132,61 @@ def test_mutated_srdf_loads_soundly_or_is_refused_naming_the_file(tmp_path, data
     _assert_sound_robot(robot)
 
 
+TWIN_SCENE = """\
+base_pose: {xyz: [0, 0, 0.01], rpy: [0, 0, 0.2]}
+objects:
+  - {name: table, box: [0.6, 0.6, 0.04], pose: {xyz: [0.4, 0, 0.2], rpy: [0, 0.1, 0]}}
+  - {name: post, cylinder: [0.03, 0.5], pose: {xyz: [0.3, 0.3, 0.25], quat: [0, 0, 0, 1]}}
+  - {name: ball, sphere: 0.05, frame: base, pose: {xyz: [0.1, -0.3, 0.6]}}
+attached:
+  - {name: tool, capsule: [0.02, 0.1], link: l_hand, pose: {xyz: [0.05, 0, 0]},
+     touch_links: [l_fore]}
+"""
+TWIN_MOVEIT_SCENE = """\
+cell
+* bench
+0.5 0 0.2
+0 0 0.7071068 0.7071068
+2
+box
+0.4 0.2 0.1
+0 0 0
+0 0 0 1
+0 0 0 0
+mesh
+4 4
+0 0 0
+0.1 0 0
+0 0.1 0
+0 0 0.1
+0 1 2
+0 1 3
+0 2 3
+1 2 3
+0.1 0 0.2
+0 0 0 1
+0.5 0.5 0.5 1
+0
+.
+"""
+
+
+@FUZZ
+@given(data=st.data())
+@pytest.mark.parametrize("name, text", [("s.yaml", TWIN_SCENE), ("s.scene", TWIN_MOVEIT_SCENE)])
+def test_mutated_scene_files_load_soundly_or_are_refused_naming_the_file(
+    tmp_path, data, twin, name, text
+):
+    path = tmp_path / name
+    path.write_text(data.draw(text_mutation(text)))
+    try:
+        robot = dlgjk_jax.load_robot(twin, arms=ARMS, scene=path)
+    except Exception as err:
+        assert _refused(err, path)
+        return
+    _assert_sound_robot(robot)
+
+
 def _leaves(tree, prefix=()):
     """Every (key path, value) of a parsed TOML document."""
     items = tree.items() if isinstance(tree, dict) else enumerate(tree)

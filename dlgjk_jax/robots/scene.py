@@ -9,9 +9,9 @@ by taking that robot:
 - each obstacle is a root link of its own at its pose in T0, carrying one collider in
   the group `WORLD_GROUP`; a root is a rigid body of its own, so an obstacle is checked
   against every link of the robot, the base included;
-- each attached object is a fixed link under its link that starts a rigid body of its
-  own (`Link.own_body`): it is checked against every other link and the obstacles,
-  except its own link (it sits on it) and its `touch_links` (disabled pairs);
+- each attached object is a fixed link under its link (`Link.own_body`): it is checked
+  against every other link and the obstacles, except the link that carries it and its
+  `touch_links` (disabled pairs), MoveIt's rule;
 - every group of the robot is paired with `WORLD_GROUP` and `ATTACHED_GROUP`, and those
   two with each other, wherever a collider pair is left to check.
 
@@ -119,7 +119,8 @@ SHAPES = ("box", "sphere", "cylinder", "capsule", "cone", "points")
 
 
 def shape_points(kind: str, size, *, max_vertices: int = hull.MAX_VERTICES) -> np.ndarray:
-    """(n, 3) vertices whose convex hull contains the shape, centred at its frame, metres.
+    """(n, 3) vertices whose convex hull contains the shape, centred at its frame, metres;
+    a solid (`hull.check_solid`: the checker needs volume).
 
     Args:
       kind: "box" (size: 3 edge lengths), "sphere" (radius), "cylinder", "capsule" and
@@ -128,8 +129,15 @@ def shape_points(kind: str, size, *, max_vertices: int = hull.MAX_VERTICES) -> n
       size: as above, metres.
 
     Raises:
-      ValueError: an unknown kind, or sizes that are not positive finite lengths.
+      ValueError: an unknown kind, sizes that are not positive finite lengths, or a
+        shape too thin to have volume.
     """
+    points = _shape_points(kind, size, max_vertices)
+    hull.check_solid(points)
+    return points
+
+
+def _shape_points(kind: str, size, max_vertices: int) -> np.ndarray:
     size = np.asarray(size, np.float64)
     if kind == "box":
         return hull.box_points(size.reshape(3))

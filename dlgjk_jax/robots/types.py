@@ -59,8 +59,8 @@ class Link:
     post: np.ndarray | None = None
     """(4, 4) fixed transform after the motion (the D-H row's fixed part), or None."""
     own_body: bool = False
-    """True: a rigid body of its own although fixed to its parent (an attached object,
-    `scene.Attached`): adjacent to its parent only, so checked against the rest."""
+    """True: an attached object (`scene.Attached`), fixed to its parent link but checked
+    against every other link (`Robot.links_move_apart`)."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -194,7 +194,13 @@ class Robot:
         """True if the links can move relative to each other with a checkable pair: on
         different rigid bodies (links joined by fixed joints are one body) that are not
         adjacent (joined by a single joint). MoveIt's rule for pairs it never checks;
-        each root of the tree is a body of its own (a D-H arm's base)."""
+        each root of the tree is a body of its own (a D-H arm's base). A link with
+        `own_body` (an attached object) moves apart from every link but its parent
+        link and itself, as MoveIt checks an attached object against every link but
+        the one that carries it."""
+        for x, y in ((link_a, link_b), (link_b, link_a)):
+            if self.links[x].own_body:
+                return x != y and self.links[x].parent != y
         body, parent = self._bodies
         a, b = body[link_a], body[link_b]
         return bool(a != b and parent[a] != b and parent[b] != a)
