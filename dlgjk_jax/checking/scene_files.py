@@ -69,7 +69,8 @@ def read_scene(path) -> sc.Scene:
     except RobotFileError:
         raise
     except ValueError as err:
-        raise RobotFileError(str(err) if str(err).startswith(str(path)) else f"{path}: {err}") from None
+        message = str(err) if str(err).startswith(str(path)) else f"{path}: {err}"
+        raise RobotFileError(message) from None
 
 
 def _document_scene(path: pathlib.Path, doc) -> sc.Scene:
@@ -306,4 +307,6 @@ class _Tokens:
                 f"{self.path}: line {self.line}: object {name!r}: a plane is unbounded; give "
                 f"a thin box instead"
             )
-        raise RobotFileError(f"{self.path}: line {self.line}: object {name!r}: unknown shape {kind!r}")
+        raise RobotFileError(
+            f"{self.path}: line {self.line}: object {name!r}: unknown shape {kind!r}"
+        )
