@@ -32,12 +32,13 @@ from .robots.urdf_reader import robot_from_urdf as robot_from_urdf
 
 # checking
 from .checking.exact import CheckResult as CheckResult
-from .checking.exact import backend_info as backend_info
+from .checking.backend import backend_info as backend_info
 from .checking.exact import check_state as check_state
 from .checking.pair_distances import ColliderPairDistances as ColliderPairDistances
 from .checking.pair_distances import collider_pair_distances as collider_pair_distances
 from .checking.pair_distances import collider_pair_table as collider_pair_table
 from .checking.exact import exact_check as exact_check
+from .checking.verdicts import exact_collides as exact_collides
 from .checking.limits import validate_q as validate_q
 from .checking.motions import MotionResult as MotionResult
 from .checking.motions import check_motions as check_motions
@@ -104,6 +105,7 @@ __all__ = [
     "collider_pair_distances",
     "collider_pair_table",
     "exact_check",
+    "exact_collides",
     "validate_q",
     "MotionResult",
     "check_motions",

@@ -188,13 +188,9 @@ class PinocchioReference:
         geometry = pin.GeometryModel()
         ids = []
         for c in robot.colliders:
-            frame_id = self.model.getFrameId(robot.links[c.link].name)
-            if frame_id >= self.model.nframes:
-                raise ValueError(f"Pinocchio has no frame {robot.links[c.link].name!r}")
-            frame = self.model.frames[frame_id]
-            shape = coal_hull(c.points)
+            joint, frame_id, placement = self._placement(c.link)
             obj = pin.GeometryObject(
-                f"{c.arm}/{c.name}", frame.parentJoint, frame_id, frame.placement, shape
+                f"{c.arm}/{c.name}", joint, frame_id, placement, coal_hull(c.points)
             )
             ids.append(geometry.addGeometryObject(obj))
         owner = []
@@ -210,6 +206,7 @@ class PinocchioReference:
         robot = self.robot
         geometry = self._urdf_geometry(package_dirs)
         link_of = [self.model.frames[o.parentFrame].name for o in geometry.geometryObjects]
+        link_of += self._add_scene_objects(geometry)
         owner_of = {}
         for p, (arm_a, arm_b) in enumerate(robot.pairs):
             for i, j in robot.collider_pairs(arm_a, arm_b):
@@ -222,6 +219,38 @@ class PinocchioReference:
                 geometry.addCollisionPair(self._pin.CollisionPair(i, j))
                 owner.append(owner_of[key])
         return geometry, np.array(owner)
+
+    def _placement(self, k: int):
+        """(parent joint, parent frame, placement) in Pinocchio's model of our link k:
+        its own frame, or, for a scene's link (not in the URDF), its origin composed
+        onto the nearest ancestor Pinocchio has (the universe for an obstacle)."""
+        pin, model, pose = self._pin, self.model, np.eye(4)
+        while k >= 0:
+            link = self.robot.links[k]
+            frame_id = model.getFrameId(link.name)
+            if frame_id < model.nframes:
+                frame = model.frames[frame_id]
+                return frame.parentJoint, frame_id, frame.placement * pin.SE3(pose)
+            if link.joint >= 0:
+                raise ValueError(f"Pinocchio has no frame {link.name!r}")
+            pose = link.origin @ pose
+            k = link.parent
+        return 0, 0, pin.SE3(pose)
+
+    def _add_scene_objects(self, geometry) -> list[str]:
+        """Adds the colliders of a scene's links (obstacles, attached objects: not in
+        the URDF) to the URDF's geometry as coal hulls of our points; their link names."""
+        names = []
+        for c in self.robot.colliders:
+            link = self.robot.links[c.link].name
+            if self.model.getFrameId(link) < self.model.nframes:
+                continue
+            joint, frame_id, placement = self._placement(c.link)
+            geometry.addGeometryObject(
+                self._pin.GeometryObject(link, joint, frame_id, placement, coal_hull(c.points))
+            )
+            names.append(link)
+        return names
 
     def _whole_geometry(self, package_dirs, srdf):
         """(the URDF's GeometryModel with the whole robot's pairs by Pinocchio's joint

@@ -63,7 +63,7 @@ def rng():
 def kernel(request, monkeypatch):
     """Runs a test once on each GJK kernel: the native CPU lowering and the pure-JAX
     kernel (`DLGJK_NATIVE=0`), on the same states, against the same judge."""
-    from dlgjk_jax.checking.exact import kernel_backend
+    from dlgjk_jax.checking.backend import kernel_backend
     from dlgjk_jax.geometry.native_library import native_unavailable_reason
 
     if request.param == "native":

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking import exact, limits
+from dlgjk_jax.checking import backend, exact, limits
 from dlgjk_jax.judges import coal_pair_distances
 from dlgjk_jax.learning.reduction import pair_joints
 
 ATOL_M = 5e-5  # float32 GJK on metre-scale colliders
-STATIC = ("robot", "iterations", "block", "backend")  # _check_chunk's static arguments
+STATIC = ("robot", "iterations", "block", "backend")  # check_chunk's static arguments
 LIFT_ATOL_M = 2e-5  # float32 rounding of poses 0.5 m apart
 
 
@@ -117,9 +117,9 @@ def test_batch_shapes(robot, rng, batch):
 @pytest.mark.slow
 def test_no_retrace_in_steady_state(robot, rng, monkeypatch):
     """Batches of 100 to 250 states pad to one size: one trace, then none (chex)."""
-    kernel = exact._check_chunk
+    kernel = exact.check_chunk
     counted = chex.assert_max_traces(kernel.__wrapped__, n=1)
-    monkeypatch.setattr(exact, "_check_chunk", jax.jit(counted, static_argnames=STATIC))
+    monkeypatch.setattr(exact, "check_chunk", jax.jit(counted, static_argnames=STATIC))
     for n in (100, 150, 250, 100):
         q = rng.uniform(robot.lower, robot.upper, (n, 16)).astype(np.float32)
         res = dlgjk_jax.exact_check(robot, q)
@@ -198,7 +198,7 @@ def test_the_two_kernels_give_the_same_verdicts(robot, monkeypatch):
     runs = {}
     for name, flag in (("native", "1"), ("jax", "0")):
         monkeypatch.setenv("DLGJK_NATIVE", flag)
-        assert exact.kernel_backend() == name
+        assert backend.kernel_backend() == name
         runs[name] = dlgjk_jax.exact_check(robot, q)
     a, b = runs["native"], runs["jax"]
     np.testing.assert_array_equal(a.pair_collision, b.pair_collision)

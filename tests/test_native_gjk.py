@@ -539,7 +539,7 @@ def test_pose_indices_gradients_match_the_gathered_form():
 
 
 def robot_bounds(robot_name, dtype, n_states, seed):
-    """The poses and pair tables of `exact._check_chunk`'s broadphase: (robot, rot
+    """The poses and pair tables of `exact.check_chunk`'s broadphase: (robot, rot
     (n, C, 3, 3), trans (n, C, 3), col_a, col_b (K,) int32 into all the colliders)."""
     robot = dlgjk_jax.load_robot(robot_name)
     lower, upper = robot.sample_range

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..checking import colliders, exact
+from ..checking import backend, colliders, exact
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, gjk, gjk_batch
 from ..robots.types import Robot
 from .coal_peer import coal_calls, coal_model_rate, coal_shapes
@@ -97,7 +97,7 @@ def bench_gjk(
     result = {
         "robot": robot.name,
         "pair": "-".join(pair),
-        "kernel": exact.backend_info()["kernel"],
+        "kernel": backend.backend_info()["kernel"],
         "device": str(jax.devices()[0]),
         "n_devices": jax.device_count(),
         "gjk_queries": len(pa),
@@ -228,13 +228,13 @@ def _cold_compile_seconds(robot: Robot, pairs, chunk: int) -> float:
 _COLD_COMPILE = """
 import pickle, sys, time
 import jax.numpy as jnp
-from dlgjk_jax.checking import exact
+from dlgjk_jax.checking import backend, exact
 from dlgjk_jax.geometry.gjk_distance import DEFAULT_ITERATIONS
 robot, pairs, chunk = pickle.load(open(sys.argv[1], "rb"))
-lowered = exact._check_chunk.lower(
+lowered = exact.check_chunk.lower(
     jnp.zeros((chunk, robot.n_joints), jnp.float32), *exact._chunk_tables(robot, pairs),
     robot=robot, iterations=DEFAULT_ITERATIONS, block=chunk // 8,
-    backend=exact.kernel_backend(),
+    backend=backend.kernel_backend(),
 )
 start = time.perf_counter()
 lowered.compile()

@@ -9,7 +9,7 @@ import time
 import jax
 import numpy as np
 
-from ..checking import exact
+from ..checking import exact, verdicts
 from ..robots.types import Robot
 from .result import BenchResult
 from .timing import VERDICT_TOLERANCE_M, best_of
@@ -27,6 +27,10 @@ class UrdfResult(BenchResult):
     over_original_parallel: float
     original_false_free: int
     original_checked_states: int
+    exact_collides_states_per_s: float
+    collides_over_collisions_parallel: float
+    collides_over_original_parallel: float
+    collides_verdict_differences: int
     robot: str
     device: str
     n_devices: int
@@ -44,6 +48,7 @@ class UrdfResult(BenchResult):
     over_collisions_parallel: float
     verdict_mismatches: int
     verdict_differences_near_contact: int
+    peer_verdicts_contradicting_its_distance: int
     false_alarms_not_converged: int
     false_free: int
     verdict_tolerance_m: float
@@ -82,6 +87,9 @@ def bench_urdf(
     first_s = time.perf_counter() - start
     t_ours = best_of(lambda: exact.exact_check(robot, q32), 2)
     ours = exact.exact_check(robot, q32)
+    verdicts.exact_collides(robot, q32[:chunk])  # compiles
+    t_collides = best_of(lambda: verdicts.exact_collides(robot, q32), 2)
+    collides = verdicts.exact_collides(robot, q32)
     configs = ref.configurations(q)
     peer = min(states, 20_000)
     t_dist = best_of(lambda: ref.distance_loop(configs[:, :peer]), 2)
@@ -90,9 +98,11 @@ def bench_urdf(
     par = ref.collisions_parallel(configs, threads)
     check = min(states, 10_000)
     rate = states / t_ours
+    original = _original_figures(orig, q, configs, ours, rate, threads, check)
+    parallel = (states / t_par, original["original_parallel_states_per_s"])
     return UrdfResult.from_figures(
         {
-            **_original_figures(orig, q, configs, ours, rate, threads, check),
+            **original,
             "robot": robot.name,
             "device": str(jax.devices()[0]),
             "n_devices": jax.device_count(),
@@ -109,8 +119,22 @@ def bench_urdf(
             "over_compute_collisions": rate / (peer / t_coll),
             "over_collisions_parallel": rate / (states / t_par),
             **_verdict_figures(ref, q, ours, par, check),
+            **_collides_figures(states / t_collides, parallel, collides, ours),
         }
     )
+
+
+def _collides_figures(rate: float, parallel: tuple[float, float], collides, ours) -> dict:
+    """`exact_collides` (verdicts only, stopping at a state's first colliding pair, as
+    `computeCollisionsInParallel` does): its rate, its ratios to the `parallel` rates
+    (on our hulls, on the original geometry) and its verdicts against `exact_check`'s
+    (must be 0 apart)."""
+    return {
+        "exact_collides_states_per_s": rate,
+        "collides_over_collisions_parallel": rate / parallel[0],
+        "collides_over_original_parallel": rate / parallel[1],
+        "collides_verdict_differences": int(np.sum(collides != ours.collision)),
+    }
 
 
 def _original_figures(orig, q, configs, ours, rate: float, threads: int, check: int) -> dict:
@@ -138,13 +162,16 @@ def _verdict_figures(ref, q, ours, par, check: int) -> dict:
     beyond and within `VERDICT_TOLERANCE_M` of contact, false alarms of non-converged
     GJK, false "free"; the largest distance error on the first `check` free states."""
     differ = np.flatnonzero(ours.collision != par)
-    near = np.abs(ref.distances(q[differ]).min(1)) <= VERDICT_TOLERANCE_M
+    signed = ref.distances(q[differ]).min(1)  # coal's own distance: the judge of the two
+    near = np.abs(signed) <= VERDICT_TOLERANCE_M
     alarm = ~ours.converged[differ] & ours.collision[differ]  # float32 GJK gave up: "collision"
     unsafe = differ[~ours.collision[differ]]  # we say free, Pinocchio collides
+    peer_wrong = ~near & ((signed < 0) == ours.collision[differ])  # coal's distance sides with us
     dist = ref.distances(q[:check])
     free = ~ours.collision[:check]
     return {
-        "verdict_mismatches": int(np.sum(~near & ~alarm)),
+        "verdict_mismatches": int(np.sum(~near & ~alarm & ~peer_wrong)),
+        "peer_verdicts_contradicting_its_distance": int(np.sum(peer_wrong)),
         "verdict_differences_near_contact": int(np.sum(near & ~alarm)),
         "false_alarms_not_converged": int(np.sum(alarm)),
         "false_free": int(len(unsafe)),
@@ -209,6 +236,19 @@ def _rate_rows(res: dict) -> list[tuple[str, str]]:
             f"states; must be 0)",
             f"{res['original_false_free']}",
         ),
+        ("exact_collides states/s (verdicts only)", f"{res['exact_collides_states_per_s']:,.0f}"),
+        (
+            "ratio exact_collides / computeCollisionsInParallel",
+            f"{res['collides_over_collisions_parallel']:.2f}x",
+        ),
+        (
+            "ratio exact_collides / original-geometry parallel",
+            f"{res['collides_over_original_parallel']:.2f}x",
+        ),
+        (
+            "exact_collides verdicts differing from exact_check (must be 0)",
+            f"{res['collides_verdict_differences']}",
+        ),
     ]
 
 
@@ -227,6 +267,11 @@ def _verdict_rows(res: dict) -> list[tuple[str, str]]:
         (
             f"verdicts differing, |d| <= {res['verdict_tolerance_m']:g} m",
             f"{res['verdict_differences_near_contact']}",
+        ),
+        (
+            "verdicts differing where coal's distance sides with ours (computeCollisions "
+            "missed an overlap)",
+            f"{res['peer_verdicts_contradicting_its_distance']}",
         ),
         (
             "verdicts differing: float32 GJK not converged, so 'collision'",

@@ -24,7 +24,6 @@ the distances of pairs that cannot be the minimum are not computed.
 from __future__ import annotations
 
 import functools
-import os
 from typing import NamedTuple, Sequence
 
 import jax
@@ -36,9 +35,10 @@ from ..batching import padded_chunks, padded_sizes
 from ..compilation_cache import persistent_kernel
 from ..geometry import grouped
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk_batch
-from ..geometry.native_library import NATIVE_TARGETS, native_disabled, native_unavailable_reason
+from ..geometry.native_library import NATIVE_TARGETS
 from ..geometry.posed import pose_points
 from ..robots.types import Robot
+from .backend import kernel_backend
 from .colliders import (
     collider_poses,
     collider_tables,
@@ -166,51 +166,8 @@ def _compacted_gjk(gather, need, iterations, block):
     return compacted_update(need, block, init, run)
 
 
-def kernel_backend() -> str:
-    """The GJK kernel `exact_check` runs: `"native"` (the C++ lowering of
-    `geometry.posed_gjk`) where it is built and JAX computes on the CPU, else `"jax"`
-    (the pure-JAX kernel: GPUs, TPUs, and builds without a C++ compiler), or when
-    `DLGJK_NATIVE=0` asks for it (read at each call). On a CPU without the native
-    kernel, one warning per process says why and how to get it."""
-    if jax.default_backend() != "cpu":
-        return "jax"
-    reason = native_unavailable_reason()
-    if reason is None:
-        return "native"
-    if not native_disabled():  # asked for: nothing to say
-        _say_no_native(reason)
-    return "jax"
-
-
-@functools.cache
-def _say_no_native(reason: str) -> None:
-    """The one warning of a process (per reason) that the native kernel is missing."""
-    import warnings
-
-    warnings.warn(f"dlgjk_jax: {reason}", RuntimeWarning, stacklevel=4)
-
-
-def backend_info() -> dict:
-    """Which kernel checks run on, and why: `{"kernel": "native" | "jax", "jax_backend":
-    jax.default_backend(), "threads": the native kernel's worker threads or None,
-    "reason": None, or one line on why the native kernel is not in use}`."""
-    kernel = kernel_backend()
-    reason = native_unavailable_reason()
-    if reason is None and kernel != "native":
-        reason = f"JAX computes on {jax.default_backend()}: the pure-JAX kernel runs there"
-    threads = os.environ.get("DLGJK_THREADS", "").strip()
-    return {
-        "kernel": kernel,
-        "jax_backend": jax.default_backend(),
-        "threads": (int(threads) if threads.isdigit() and int(threads) > 0 else os.cpu_count())
-        if kernel == "native"
-        else None,
-        "reason": reason,
-    }
-
-
 @functools.partial(jax.jit, static_argnames=("robot", "iterations", "block", "backend"))
-def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, backend="jax"):
+def check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, backend="jax"):
     """Broadphase + two GJK rounds for a (N, n_joints) chunk.
 
     Round 1 runs GJK, for every state and arm pair, on the collider pair with the
@@ -279,7 +236,7 @@ def _check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, ba
 
 
 def _native_chunk(q, col_a, col_b, owner, n_pairs, robot, iterations):
-    """`_check_chunk` on the native kernels: the (N, n_joints) chunk's collider poses
+    """`check_chunk` on the native kernels: the (N, n_joints) chunk's collider poses
     (`kinematics.link_poses`), then one `grouped_check` call over all states and arm
     pairs, two custom calls in all."""
     everything = tuple(range(len(robot.colliders)))
@@ -305,7 +262,7 @@ def _native_chunk(q, col_a, col_b, owner, n_pairs, robot, iterations):
 
 
 def _chunk_tables(robot: Robot, pairs) -> tuple[jax.Array, ...]:
-    """`_check_chunk`'s traced pair tables: (col_a, col_b, owner, groups) as int32
+    """`check_chunk`'s traced pair tables: (col_a, col_b, owner, groups) as int32
     arrays, the collider indices into all of `robot.colliders`."""
     col_a, col_b, owner, groups = pair_tables(robot, pairs)
     used = np.asarray(used_colliders(robot, pairs))
@@ -387,6 +344,23 @@ def exact_check_validated(
     Returns:
       `CheckResult` with leading shape (N,), as NumPy arrays.
     """
+    return chunked(
+        check_chunk, "exact_check", robot, flat, pairs, chunk_size, progress,
+        iterations=iterations, block=block,
+    )  # fmt: skip
+
+
+def chunked(kernel, name, robot, flat, pairs, chunk_size, progress, **static):
+    """`kernel` (`check_chunk`, or `verdicts`' chunk) over padded chunks of the (N,
+    n_joints) validated states, sharded over the local devices, through the persistent
+    kernel cache (`name`: its file prefix); results of shape (N, ...) as NumPy arrays.
+
+    Args:
+      kernel: a jitted chunk function `(q, col_a, col_b, owner, groups, *, robot,
+        backend, **static)`.
+      pairs: canonical arm pairs. chunk_size, progress: as `exact_check`'s.
+      **static: the kernel's other static options (`block=None`: an eighth of a chunk).
+    """
     n = flat.shape[0]
     n_dev = jax.local_device_count()  # under jax.distributed each process checks its own batch
     sharding = _sharding(n_dev)
@@ -394,7 +368,7 @@ def exact_check_validated(
     tables = _chunk_tables(robot, pairs)
     chunks = padded_chunks(n, chunk_size)
     backend = kernel_backend()
-    desc = progress if isinstance(progress, str) else "exact_check"
+    desc = progress if isinstance(progress, str) else name
     show = bool(progress) and len(chunks) > 1
     for start, stop, size in tqdm(chunks, desc=desc, unit="chunk", disable=not show, leave=False):
         part = flat[start:stop]
@@ -408,19 +382,26 @@ def exact_check_validated(
             jax.tree.map(
                 np.asarray,
                 persistent_kernel(
-                    _check_chunk,
-                    "exact_check",
+                    kernel,
+                    name,
                     part,
                     *tables,
                     robot=robot,
-                    iterations=iterations,
-                    block=block or max(64, size // 8),
                     backend=backend,
                     custom_calls=NATIVE_TARGETS if backend == "native" else (),
+                    **_static_options(static, size),
                 ),
             )
         )
     return jax.tree.map(lambda *xs: np.concatenate(xs)[:n], *outs)
+
+
+def _static_options(static: dict, size: int) -> dict:
+    """The chunk kernel's static options: `block` (when it takes one) defaults to an
+    eighth of the chunk."""
+    if "block" in static:
+        return {**static, "block": static["block"] or max(64, size // 8)}
+    return static
 
 
 def bucket_sizes(chunk_size: int = DEFAULT_CHUNK) -> list[int]:

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..checking import state_check
+from ..checking.backend import kernel_backend
 from ..checking.colliders import (
     collider_poses,
     grouped_tables,
@@ -26,7 +27,7 @@ from ..checking.colliders import (
     sphere_bounds,
     used_colliders,
 )
-from ..checking.exact import free_tolerance, kernel_backend
+from ..checking.exact import free_tolerance
 from ..checking.limits import (
     invalid_values,
     robot_home,

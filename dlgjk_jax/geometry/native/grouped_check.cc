@@ -28,7 +28,7 @@
 //   converged (B..., G) bool.
 //
 // Distance mode (check_only false), per state, exactly the rounds of
-// dlgjk_jax.checking.exact._check_chunk:
+// dlgjk_jax.checking.exact.check_chunk:
 //   1. every pair's lower bound (bounds_math.h);
 //   2. round 1: per checked group, GJK on its first pair of smallest lower bound (a NaN
 //      bound is smallest, as jnp.argmin has it), giving d1;
