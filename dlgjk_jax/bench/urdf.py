@@ -269,8 +269,7 @@ def _verdict_rows(res: dict) -> list[tuple[str, str]]:
             f"{res['verdict_differences_near_contact']}",
         ),
         (
-            "verdicts differing where coal's distance sides with ours (computeCollisions "
-            "missed an overlap)",
+            "verdicts differing: computeCollisions missed an overlap coal measures",
             f"{res['peer_verdicts_contradicting_its_distance']}",
         ),
         (

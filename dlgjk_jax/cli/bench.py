@@ -93,7 +93,8 @@ def run_urdf(args) -> int:
         raise ValueError(f"robot {robot.name!r} has no URDF for Pinocchio to read")
     res = bench_urdf(robot, states=args.states, package_dirs=args.package_dir)
     _print(res, args)
-    return 1 if res.verdict_mismatches or res.false_free or res.original_false_free else 0
+    failed = res.verdict_mismatches or res.false_free or res.original_false_free
+    return 1 if failed or res.collides_verdict_differences else 0
 
 
 def run_motions(args) -> int:
