@@ -12,7 +12,11 @@ from dlgjk_jax.judges import hull_judge
 pytest.importorskip("coal")
 
 
-@pytest.mark.parametrize("robot_name", ["four_arm", "example:baxter"])
+@pytest.mark.parametrize(
+    "robot_name, kernel",
+    [("four_arm", "native"), ("four_arm", "jax"), ("example:baxter", "native")],
+    indirect=["kernel"],
+)  # the pure-JAX path is exact_check's own kernel: one robot suffices there
 def test_verdicts_equal_exact_check_and_coal(robot_name, kernel, tmp_path):
     scene = tmp_path / "table.yaml"
     scene.write_text("objects:\n  - {name: table, box: [0.9, 1.6, 0.05], frame: base, "
