@@ -257,3 +257,25 @@ def _add_scene_to_judge(pin, coal, judge, scene):
     owner = np.zeros(len(geometry.collisionPairs), int)  # 0: the robot's pairs
     owner[len(judge.pair_owner) :] = 1  # 1: the scene's
     judge.pair_owner = owner
+
+
+def test_dlgjk_takes_a_scene_with_the_robots_own_models(tmp_path):
+    """`DLGJK.pretrained` on four_arm with a scene: the certified models of its arm pairs
+    (a scene moves no arm collider) and GJK in every state for the scene's pairs; the
+    verdicts are `exact_check`'s. The guard refuses a scene in one line."""
+    scene = tmp_path / "post.yaml"
+    scene.write_text("objects:\n  - {name: post, cylinder: [0.3, 3.0], frame: base}\n")
+    robot = dlgjk_jax.load_robot("four_arm", scene=scene)
+    checker = dlgjk_jax.DLGJK.pretrained(robot)
+    q = np.random.default_rng(8).uniform(robot.lower, robot.upper, (500, 16)).astype(np.float32)
+    res = checker.check(q)
+    want = dlgjk_jax.exact_check(robot, q)
+    np.testing.assert_array_equal(res.collision, want.collision)
+    np.testing.assert_array_equal(res.pair_collision, want.pair_collision)
+    world = [i for i, p in enumerate(robot.pairs) if "world" in p]
+    arms = [i for i, p in enumerate(robot.pairs) if "world" not in p]
+    assert (res.gjk_calls[world] == len(q)).all()  # the scene's pairs: every state
+    assert (res.gjk_calls[arms] < len(q)).all()  # the arm pairs: the models skip some
+    assert want.pair_collision[:, world].any()
+    with pytest.raises(ValueError, match="has a scene"):
+        dlgjk_jax.Guard.pretrained(robot)

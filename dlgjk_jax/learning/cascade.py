@@ -29,7 +29,7 @@ import numpy as np
 from ..batching import padded_chunks
 from ..checking.exact import exact_check_validated
 from ..checking.limits import robot_home, validate_q, within_limits
-from ..robots.types import Robot
+from ..robots.types import SCENE_GROUPS, Robot
 from .dlnet import logit_free
 from .model_file import PairModel, load_model, model_path, require_trusted, snap_to_grid
 from .reduction import pair_joints
@@ -69,6 +69,12 @@ def first_level_logit(model: PairModel, joints, q: jax.Array) -> jax.Array:
     return logit_free(model.params, x, model.hidden, backend=None)
 
 
+def scene_pair(pair) -> bool:
+    """Whether an arm pair involves a scene's group (`robots.types.SCENE_GROUPS`): no
+    model gates it; GJK checks it in every state."""
+    return bool(set(pair) & set(SCENE_GROUPS))
+
+
 class DLGJK:
     """Two-level self-collision checker of a robot: DLNet gate, then exact GJK."""
 
@@ -97,10 +103,14 @@ class DLGJK:
         self.robot = robot
         by_pair = {m.metadata["pair"]: m for m in models}
         self.pairs = robot.select_pairs(pairs)
-        missing = ["-".join(p) for p in self.pairs if "-".join(p) not in by_pair]
+        missing = [
+            "-".join(p) for p in self.pairs if "-".join(p) not in by_pair and not scene_pair(p)
+        ]
         if missing:
             raise ValueError(f"no DLNet model for pair(s) {missing} of robot {robot.name!r}")
-        self.models = tuple(by_pair["-".join(p)] for p in self.pairs)
+        self.exact_pairs = tuple(p for p in self.pairs if "-".join(p) not in by_pair)
+        """The scene's pairs without a model: GJK checks them in every state."""
+        self.models = tuple(by_pair["-".join(p)] for p in self.pairs if p not in self.exact_pairs)
         for m in self.models:
             require_trusted(m, robot, trust)
         self.trust = trust
@@ -115,8 +125,10 @@ class DLGJK:
 
     @classmethod
     def pretrained(cls, robot: Robot) -> "DLGJK":
-        """The models shipped with the package (`dlgjk_jax/models/`), verified on load."""
-        return cls(robot, [load_model(model_path(robot, p), robot, p) for p in robot.pairs])
+        """The models shipped with the package (`dlgjk_jax/models/`), verified on load;
+        with a scene, the robot's own models for its arm pairs and GJK for the scene's."""
+        paths = [(model_path(robot, p), p) for p in robot.pairs if not scene_pair(p)]
+        return cls(robot, [load_model(path, robot, p) for path, p in paths])
 
     @classmethod
     def from_files(cls, robot: Robot, paths, *, trust: str = "certified") -> "DLGJK":
@@ -126,7 +138,12 @@ class DLGJK:
     def _first_level_impl(self, q: jax.Array) -> jax.Array:
         """(N, n_joints) -> (N, n_pairs) bool at risk (GJK needed)."""
         risks = []
-        for pair, m in zip(self.pairs, self.models, strict=True):
+        models = iter(self.models)
+        for pair in self.pairs:
+            if pair in self.exact_pairs:  # no model: always at risk
+                risks.append(jnp.ones(q.shape[0], bool))
+                continue
+            m = next(models)
             kernel = functools.partial(first_level_logit, m, pair_joints(self.robot, pair))
             logits = jax.vmap(kernel)(q)
             risks.append(~(logits > m.logit_k))  # NaN logits are at risk

@@ -71,6 +71,11 @@ class Guard:
         trust: as `DLGJK`'s (`"grid-only"` sets `certified` False).
         """
         self._cascade = DLGJK(robot, models, trust=trust)
+        if self._cascade.exact_pairs:
+            raise ValueError(
+                f"Guard: robot {robot.name!r} has a scene; the guard's first level covers "
+                f"arm pairs only: gate its commands with DLGJK.check or exact_collides"
+            )
         self.robot = robot
         self.certified = self._cascade.certified
         """Every True of `allow` holds for the command as given (see `DLGJK`)."""

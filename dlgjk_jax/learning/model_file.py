@@ -249,7 +249,7 @@ def load_model(path, robot: Robot | None = None, pair=None) -> PairModel:
     except json.JSONDecodeError as err:
         raise ModelError(f"{path}: metadata is not valid JSON: {err}") from None
     _check_metadata(meta, path)
-    if robot is not None and meta["robot_fingerprint"] != robot.fingerprint:
+    if robot is not None and not trained_for(meta, robot):
         raise ModelError(
             f"{path}: trained for robot {meta['robot']!r} (fingerprint "
             f"{meta['robot_fingerprint'][:12]}...), not for {robot.name!r} from {robot.source} "
@@ -285,6 +285,14 @@ implies free for every configuration within the limits) or `"grid-only"` (also
 paper-mode models, whose "no risk" is verified on the grid states only)."""
 
 
+def trained_for(meta: dict, robot: Robot) -> bool:
+    """Whether a model's metadata names `robot`: its fingerprint, or that of the robot
+    without its scene (`Robot.scene_base`), whose arm pairs a scene leaves as they are.
+    The one robot rule of every model reader."""
+    trained = meta.get("robot_fingerprint")
+    return trained == robot.fingerprint or (bool(robot.scene_base) and trained == robot.scene_base)
+
+
 def require_trusted(model: PairModel, robot: Robot, trust: str = "certified") -> None:
     """Refuse a model that may not gate "free" verdicts of `robot` at level `trust`.
 
@@ -305,7 +313,7 @@ def require_trusted(model: PairModel, robot: Robot, trust: str = "certified") ->
         raise ValueError(f"trust must be one of {TRUST_LEVELS}, got {trust!r}")
     meta = model.metadata
     name = f"model for {meta.get('robot')!r} pair {meta.get('pair')}"
-    if meta.get("robot_fingerprint") != robot.fingerprint:
+    if not trained_for(meta, robot):
         raise ModelError(f"{name}: trained for another robot description than {robot.name!r}")
     mode = meta.get("mode")
     if mode == "certified":

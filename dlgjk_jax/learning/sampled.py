@@ -33,7 +33,7 @@ from ..checking.limits import invalid_values, validate_q
 from ..files import atomic_path
 from ..robots.types import Robot
 from .dlnet import Normaliser, TrainConfig, evaluate, train
-from .model_file import PairModel
+from .model_file import PairModel, trained_for
 from .threshold import GATE_SLACK_LOGIT
 
 SAMPLED_HIDDEN = (64, 64, 16)
@@ -290,7 +290,7 @@ def check_statistical(robot: Robot, models, q, *, on_invalid: str = "raise"):
     at_risk = np.zeros((len(q), len(models)), bool)
     for m, model in enumerate(models):
         meta = model.metadata
-        if meta.get("mode") != "sampled" or meta["robot_fingerprint"] != robot.fingerprint:
+        if meta.get("mode") != "sampled" or not trained_for(meta, robot):
             raise ValueError(
                 f"model for {meta['robot']!r} {meta['pair']}: not a sampled model of this robot"
             )

@@ -28,12 +28,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..geometry import hull
-from .types import OTHER_GROUPS, Collider, Link, Robot, RobotFileError, fingerprint_of
+from .types import SCENE_GROUPS, Collider, Link, Robot, RobotFileError, fingerprint_of
 
-WORLD_GROUP = OTHER_GROUPS[1]
-"""The group of a scene's obstacles: "world"."""
-ATTACHED_GROUP = OTHER_GROUPS[2]
-"""The group of the objects attached to the robot's links: "attached"."""
+WORLD_GROUP, ATTACHED_GROUP = SCENE_GROUPS
+"""The groups of a scene's obstacles ("world") and of the objects attached to the
+robot's links ("attached")."""
 FRAMES = ("world", "base")
 """Where an obstacle's pose is given: the world frame (the robot's base is at
 `Scene.base_pose` in it), or the robot's base frame T0."""
@@ -187,7 +186,10 @@ def with_scene(robot: Robot, scene: Scene) -> Robot:
     pairs = list(robot.pairs) + _scene_pairs(robot.arm_names, groups)
     pairs = [(a, b) for a, b in pairs if out.collider_pairs(a, b)]
     content = {"robot": robot.fingerprint, "scene": _scene_content(scene), "pairs": pairs}
-    return dataclasses.replace(out, pairs=tuple(pairs), fingerprint=fingerprint_of(content))
+    return dataclasses.replace(
+        out, pairs=tuple(pairs), fingerprint=fingerprint_of(content),
+        scene_base=robot.scene_base or robot.fingerprint,
+    )  # fmt: skip
 
 
 def _add_obstacles(scene: Scene, links: list, colliders: list, seen: set, where: str) -> None:

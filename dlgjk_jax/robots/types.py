@@ -26,9 +26,11 @@ BODY_GROUP = "body"
 """The link group of a URDF robot's collision links outside every named arm (torso,
 head, base, legs): checked against each arm, and within itself where joints move its
 links apart. It is not a name a user's arm can take."""
-OTHER_GROUPS = (BODY_GROUP, "world", "attached")
-"""The groups that are not arms: the body, a scene's obstacles and attached objects
-(`scene.WORLD_GROUP`, `scene.ATTACHED_GROUP`)."""
+SCENE_GROUPS = ("world", "attached")
+"""The groups of a scene: its obstacles and its attached objects (`scene.WORLD_GROUP`,
+`scene.ATTACHED_GROUP`)."""
+OTHER_GROUPS = (BODY_GROUP,) + SCENE_GROUPS
+"""The groups that are not arms: the body and a scene's."""
 
 
 class RobotFileError(ValueError):
@@ -119,6 +121,10 @@ class Robot:
     """(n_arms, 4, 4) fixed transform from T0 to each D-H arm's frame 0 (or None)."""
     disabled: frozenset = frozenset()
     """Link-name pairs `frozenset({a, b})` never checked (an SRDF's disable_collisions)."""
+    scene_base: str = ""
+    """The fingerprint of this robot without its scene ("" for a robot without one):
+    a scene adds colliders and pairs but moves no arm collider, so models trained for
+    that robot's arm pairs serve this one (`model_file.trained_for`)."""
 
     def __hash__(self) -> int:
         return hash(self.fingerprint)
