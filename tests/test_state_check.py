@@ -208,7 +208,6 @@ def test_bad_first_level_tables_are_refused():
 
 
 @needs_native
-@pytest.mark.sanitize
 @pytest.mark.parametrize("robot_name", ["four_arm", "example:baxter"])
 def test_pair_verdicts_are_each_collider_pairs_own(robot_name):
     """Each collider pair's verdict, with no stop at the first colliding pair: equal to
@@ -228,3 +227,23 @@ def test_pair_verdicts_are_each_collider_pairs_own(robot_name):
     assert got.any() and (~got).any()
     with pytest.raises(ValueError, match="q must be a float32 array"):
         direct.pair_verdicts(q[0][:-1])
+
+
+@needs_native
+@pytest.mark.sanitize
+def test_pair_verdicts_agree_with_the_state_verdict():
+    """The direct per-pair entry under the sanitizers: some pair collides exactly where
+    the state's check says so, and every pair that a NaN joint moves is not free."""
+    robot = dlgjk_jax.load_robot("four_arm")
+    direct = state_check.StateCheck(robot, robot.pairs)
+    every = np.ones(len(robot.pairs), bool)
+    for x in states(robot, 8, seed=22):
+        assert direct.pair_verdicts(x).any() == direct.collides(x, every)
+    nan = states(robot, 1, seed=23)[0]
+    joint = int(np.flatnonzero(robot.arm_joints().any(0))[0])  # a joint that moves colliders
+    nan[joint] = np.nan
+    moved = robot.arm_joints()[:, joint]  # the arms it moves
+    col_a, col_b, _ = dlgjk_jax.collider_pair_table(robot)
+    arm = np.array([robot.arm_index(c.arm) for c in robot.colliders])
+    touched = moved[arm[col_a]] | moved[arm[col_b]]
+    assert touched.any() and direct.pair_verdicts(nan)[touched].all()

@@ -216,10 +216,11 @@ def test_view_page_in_a_headless_browser(robot, tmp_path):
     q = read_path_csv(robot, path).astype(np.float32)
     command = [sys.executable, "-m", "dlgjk_jax.cli", "view", str(path)]
     command += ["--robot", "four_arm", "--port", "0", "--duration", "120", "--json"]
-    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    errors = open(tmp_path / "stderr.txt", "w+")  # a file: a full pipe cannot block it
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=errors, text=True)
     try:
         first = json.loads(proc.stdout.readline() or "{}")
-        assert "url" in first, proc.stderr.read()
+        assert "url" in first, (tmp_path / "stderr.txt").read_text()
         assert first["url"].startswith("http://127.0.0.1:")  # loopback by default
         assert first["states"] == 3 and first["colliding_states"] == 1
         with sync_playwright() as p:
@@ -243,11 +244,12 @@ def test_view_page_in_a_headless_browser(robot, tmp_path):
             assert np.abs(after.astype(int) - before.astype(int)).max() > 0
             browser.close()
         proc.send_signal(signal.SIGINT)  # Ctrl-C: a clean stop
-        assert proc.wait(timeout=30) == 0, proc.stderr.read()
+        assert proc.wait(timeout=30) == 0, (tmp_path / "stderr.txt").read_text()
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+        errors.close()
 
 
 def _wait_rendered(page, timeout=20.0):

@@ -22,6 +22,7 @@ import contextlib
 import dataclasses
 import functools
 import io
+import threading
 
 import jax
 import jax.numpy as jnp
@@ -334,9 +335,18 @@ class Viewer:
         host = f"[{host}]" if ":" in host else host
         return f"http://{host}:{self.server.get_port()}/"
 
-    def stop(self) -> None:
-        with contextlib.redirect_stdout(io.StringIO()):
-            self.server.stop()
+    def stop(self, timeout: float = 5.0) -> None:
+        """Stops the server, waiting at most `timeout` seconds: viser's shutdown joins its
+        event loop, which a slow or half-closed browser connection can hold, and Ctrl-C
+        must end `dlgjk view` promptly (its threads are daemons and die with it)."""
+
+        def quiet_stop():
+            with contextlib.redirect_stdout(io.StringIO()):
+                self.server.stop()
+
+        worker = threading.Thread(target=quiet_stop, daemon=True)
+        worker.start()
+        worker.join(timeout)
 
 
 def import_viser():
