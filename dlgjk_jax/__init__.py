@@ -39,6 +39,13 @@ from .checking.pair_distances import collider_pair_distances as collider_pair_di
 from .checking.pair_distances import collider_pair_table as collider_pair_table
 from .checking.exact import exact_check as exact_check
 from .checking.verdicts import exact_collides as exact_collides
+from .checking.scene_files import read_scene as read_scene
+from .robots.scene import Attached as Attached
+from .robots.scene import Obstacle as Obstacle
+from .robots.scene import Scene as Scene
+from .robots.scene import pose_matrix as pose_matrix
+from .robots.scene import shape_points as shape_points
+from .robots.scene import with_scene as with_scene
 from .checking.limits import validate_q as validate_q
 from .checking.motions import MotionResult as MotionResult
 from .checking.motions import check_motions as check_motions
@@ -106,6 +113,13 @@ __all__ = [
     "collider_pair_table",
     "exact_check",
     "exact_collides",
+    "read_scene",
+    "Attached",
+    "Obstacle",
+    "Scene",
+    "pose_matrix",
+    "shape_points",
+    "with_scene",
     "validate_q",
     "MotionResult",
     "check_motions",
