@@ -259,10 +259,11 @@ def _add_scene_to_judge(pin, coal, judge, scene):
     judge.pair_owner = owner
 
 
-def test_dlgjk_takes_a_scene_with_the_robots_own_models(tmp_path):
-    """`DLGJK.pretrained` on four_arm with a scene: the certified models of its arm pairs
-    (a scene moves no arm collider) and GJK in every state for the scene's pairs; the
-    verdicts are `exact_check`'s. The guard refuses a scene in one line."""
+def test_dlgjk_and_the_guard_take_a_scene_with_the_robots_own_models(tmp_path, kernel):
+    """`DLGJK.pretrained` and `Guard.pretrained` on four_arm with a scene: the certified
+    models of its arm pairs (a scene moves no arm collider) and GJK in every state for
+    the scene's pairs; the verdicts are `exact_check`'s, on both kernels (the guard's
+    direct native call and its jitted fallback)."""
     scene = tmp_path / "post.yaml"
     scene.write_text("objects:\n  - {name: post, cylinder: [0.3, 3.0], frame: base}\n")
     robot = dlgjk_jax.load_robot("four_arm", scene=scene)
@@ -277,5 +278,12 @@ def test_dlgjk_takes_a_scene_with_the_robots_own_models(tmp_path):
     assert (res.gjk_calls[world] == len(q)).all()  # the scene's pairs: every state
     assert (res.gjk_calls[arms] < len(q)).all()  # the arm pairs: the models skip some
     assert want.pair_collision[:, world].any()
-    with pytest.raises(ValueError, match="has a scene"):
-        dlgjk_jax.Guard.pretrained(robot)
+    guard = dlgjk_jax.Guard.pretrained(robot)
+    assert guard.pairs[-len(world) :] == tuple(robot.pairs[i] for i in world)
+    allowed = np.array([guard.allow(x) for x in q[:200]])
+    np.testing.assert_array_equal(allowed, ~want.collision[:200])
+    assert guard.at_risk(q[0])[-len(world) :].all()  # no model: always at risk
+    by_post = want.pair_collision[:200][:, world].any(1) & ~want.pair_collision[:200][:, arms].any(
+        1
+    )
+    assert by_post.any() and not allowed[by_post].any()  # refused for the post alone

@@ -62,7 +62,7 @@ _GUARD_ARGTYPES = (
     + [_POINTER, _POINTER, _POINTER, _SIZE, _POINTER]  # links .. collider_links
     + [_POINTER, _SIZE, _SIZE]
     + [_POINTER] * 4  # table, C, V, the four bound tables
-    + [_POINTER, _POINTER, _POINTER, _SIZE]  # col_a, col_b, owner, K
+    + [_POINTER, _POINTER, _POINTER, _SIZE, _SIZE]  # col_a, col_b, owner, K, n_always
     + [_SIZE, _REAL, _REAL, _REAL, _REAL]  # iterations, the constants, free_tolerance
 )
 GUARD_NO_RISK, GUARD_CERTIFIED_FREE, GUARD_REFUSED, GUARD_INVALID = 0, 1, 2, 3
@@ -112,7 +112,9 @@ class StateCheck:
         robot: the robot.
         pairs: the arm pairs, in the order of `check`.
         iterations: GJK iteration bound.
-        first_level: the pairs' first level (for `at_risk` and `guard_step`).
+        first_level: the first level of the first P pairs (for `at_risk` and
+          `guard_step`); the pairs after them have none and are at risk in every
+          command (a scene's pairs).
 
         Raises:
           RuntimeError: the native library is not available (see `available`).
@@ -164,7 +166,10 @@ class StateCheck:
         )
         self._first = None
         if first_level is not None:
-            self._first = _first_level_arguments(first_level, self.n_pairs)
+            self._n_first = len(first_level.logit_k)  # P pairs with a first level
+            if not 1 <= self._n_first <= self.n_pairs:
+                raise ValueError(f"first_level covers {self._n_first} of {self.n_pairs} pairs")
+            self._first = _first_level_arguments(first_level, self._n_first)
             self._first_tables = first_level  # kept alive: the pointers point into it
             self._first_function = lib.DlgjkFirstLevelF32
             self._first_function.argtypes = _FIRST_ARGTYPES + [_POINTER]
@@ -186,7 +191,7 @@ class StateCheck:
           RuntimeError: the native entry refused the first level's tables.
         """
         first_level = self._first_level_input(q)
-        risk = np.zeros(self.n_pairs, np.bool_)
+        risk = np.ones(self.n_pairs, np.bool_)  # the pairs without a first level: at risk
         if self._first_function(q.ctypes.data, self.n_joints, *first_level, risk.ctypes.data) < 0:
             raise RuntimeError("the native first level refused its tables")
         return risk
@@ -211,7 +216,8 @@ class StateCheck:
         first, second, third = self._statics
         out = self._guard_function(
             q.ctypes.data, self.n_joints, lower.ctypes.data, upper.ctypes.data,
-            *self._limits32, *first_level, *first, *second, *third, *self._constants,
+            *self._limits32, *first_level, *first, *second, *third,
+            self.n_pairs - self._n_first, *self._constants,
         )  # fmt: skip
         if out < 0:
             raise RuntimeError("the native guard step refused its tables")

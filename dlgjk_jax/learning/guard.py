@@ -71,20 +71,18 @@ class Guard:
         trust: as `DLGJK`'s (`"grid-only"` sets `certified` False).
         """
         self._cascade = DLGJK(robot, models, trust=trust)
-        if self._cascade.exact_pairs:
-            raise ValueError(
-                f"Guard: robot {robot.name!r} has a scene; the guard's first level covers "
-                f"arm pairs only: gate its commands with DLGJK.check or exact_collides"
-            )
         self.robot = robot
         self.certified = self._cascade.certified
         """Every True of `allow` holds for the command as given (see `DLGJK`)."""
         pairs, models = self._cascade.pairs, self._cascade.models
+        # a scene's pairs have no model: after the modelled ones, at risk in every command
+        modelled = tuple(p for p in pairs if p not in self._cascade.exact_pairs)
+        pairs = modelled + self._cascade.exact_pairs
         self._direct = None  # the native guard step: first level and exact step in C
         # exact_step: which exact step runs, the direct native call or `guard_exact`
         if kernel_backend() == "native" and state_check.available():
             direct = state_check.StateCheck(
-                robot, pairs, first_level=first_level_tables(robot, pairs, models)
+                robot, pairs, first_level=first_level_tables(robot, modelled, models)
             )
 
             def exact(q, risk):  # one C call, no JAX dispatch; guard_exact's limit rule
@@ -93,19 +91,26 @@ class Guard:
             self._direct, self._first, self._kernel = direct, direct.at_risk, exact
             self.exact_step = "native (one direct call, with the first level)"
         else:
-            self._first = _BlockNetwork(robot, pairs, models)
-            kernel = functools.partial(guard_exact, robot, self._cascade.pairs)
-            example = (jnp.zeros(robot.n_joints, jnp.float32), jnp.ones(len(models), bool))
+            network, always = (
+                _BlockNetwork(robot, modelled, models),
+                np.ones(len(pairs) - len(modelled), bool),
+            )
+            self._first = lambda q: np.concatenate([network(q), always])
+            kernel = functools.partial(guard_exact, robot, pairs)
+            example = (jnp.zeros(robot.n_joints, jnp.float32), jnp.ones(len(pairs), bool))
             self._kernel = jax.jit(kernel).lower(*example).compile()
             self.exact_step = f"jitted guard_exact ({kernel_backend()} kernel)"
-        self._kernel(robot_home(robot, np.float32), np.ones(len(models), bool))  # warm-up
+        self.pairs = pairs
+        """The checked pairs in the order of `at_risk`: the modelled ones, then a scene's."""
+        self._kernel(robot_home(robot, np.float32), np.ones(len(pairs), bool))  # warm-up
 
     @classmethod
     def pretrained(cls, robot: Robot) -> "Guard":
         return cls(robot, DLGJK.pretrained(robot).models)
 
     def at_risk(self, q) -> np.ndarray:
-        """(n_pairs,) bool, the first level's verdict for one valid (n_joints,) command."""
+        """(n_pairs,) bool, the first level's verdict for one valid (n_joints,) command,
+        in the order of `pairs` (a scene's pairs, without a model, are always at risk)."""
         return self._first(wrap_continuous(self.robot, np.asarray(q)).astype(np.float32))
 
     def allow(self, q, *, on_invalid: str = "raise") -> bool:

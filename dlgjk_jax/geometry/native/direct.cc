@@ -230,7 +230,9 @@ bool outside(const T* q, const T* lower, const T* upper, int64_t n_joints) {
 //     to float64 (limits.checked_limits), lower32, upper32 (J,) float32: the float32
 //     limits,
 //     then the arguments of DlgjkFirstLevelF32 after J but risk, then those of
-//     DlgjkStateCollidesF32 after J but check and G: the groups are the P pairs)
+//     DlgjkStateCollidesF32 after J but check and G, with n_always after K: the groups
+//     are the P pairs of the first level, then n_always groups without one (a scene's
+//     pairs), at risk in every command)
 // One guard command in one call (learning/guard.py, Guard.allow): the limit check of
 // q as given, the cast to float32 (round to nearest), the first level, and, for the
 // pairs at risk, the exact step with guard_exact's float32 limit check. Returns
@@ -248,24 +250,26 @@ DLGJK_EXPORT int DlgjkGuardStepF32(
     const int32_t* collider_links, const float* table, int64_t n_col, int64_t n_vert,
     const float* center, const float* radius, const float* segment,
     const float* capsule_radius, const int32_t* col_a, const int32_t* col_b,
-    const int32_t* owner, int64_t n_collider_pairs, int64_t iterations, double tolerance_eps,
-    double relative_gap_eps, double margin_eps, double free_tolerance) {
+    const int32_t* owner, int64_t n_collider_pairs, int64_t n_always, int64_t iterations,
+    double tolerance_eps, double relative_gap_eps, double margin_eps, double free_tolerance) {
   try {
-    if (n_joints < 1 || n_pairs < 1) return -1;
+    if (n_joints < 1 || n_pairs < 1 || n_always < 0) return -1;
     if (outside(q, lower, upper, n_joints)) return 3;
     std::vector<float> q32(q, q + n_joints);  // float32, rounded to nearest
-    std::unique_ptr<bool[]> risk(new bool[n_pairs]());
+    const int64_t n_groups = n_pairs + n_always;  // groups without a first level: at risk
+    std::unique_ptr<bool[]> risk(new bool[n_groups]());
     if (first_level(q32.data(), n_joints, joints, grid, rounded, params, n_params, param_offset,
                     widths, n_widths, logit_k, n_pairs, risk.get()) < 0) {
       return -1;
     }
+    for (int64_t g = n_pairs; g < n_groups; ++g) risk[g] = true;
     bool any = false;
-    for (int64_t p = 0; p < n_pairs; ++p) any = any || risk[p];
+    for (int64_t g = 0; g < n_groups; ++g) any = any || risk[g];
     if (!any) return 0;
     const int out = state_collides<float>(
         q32.data(), n_joints, links, transforms, motion, n_links, collider_links, table, n_col,
         n_vert, center, radius, segment, capsule_radius, col_a, col_b, owner, n_collider_pairs,
-        risk.get(), n_pairs, iterations, tolerance_eps, relative_gap_eps, margin_eps,
+        risk.get(), n_groups, iterations, tolerance_eps, relative_gap_eps, margin_eps,
         free_tolerance);
     if (out < 0) return -1;
     return out == 1 || outside(q32.data(), lower32, upper32, n_joints) ? 2 : 1;
