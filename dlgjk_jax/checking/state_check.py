@@ -166,21 +166,26 @@ class StateCheck:
         )
         self._first = None
         if first_level is not None:
-            self._n_first = len(first_level.logit_k)  # P pairs with a first level
-            if not 1 <= self._n_first <= self.n_pairs:
-                raise ValueError(f"first_level covers {self._n_first} of {self.n_pairs} pairs")
-            self._first = _first_level_arguments(first_level, self._n_first)
-            self._first_tables = first_level  # kept alive: the pointers point into it
-            self._first_function = lib.DlgjkFirstLevelF32
-            self._first_function.argtypes = _FIRST_ARGTYPES + [_POINTER]
-            self._first_function.restype = ctypes.c_int
-            self._guard_function = lib.DlgjkGuardStepF32
-            self._guard_function.argtypes = _GUARD_ARGTYPES
-            self._guard_function.restype = ctypes.c_int
-            self._robot, self._limit_cache = robot, {}
-            limits32 = [np.ascontiguousarray(x) for x in checked_limits(robot, np.float32)]
-            self._limits32_arrays = limits32  # kept alive
-            self._limits32 = tuple(x.ctypes.data for x in limits32)
+            self._set_first_level(lib, robot, first_level)
+
+    def _set_first_level(self, lib, robot: Robot, first_level: FirstLevelTables) -> None:
+        """The first level's C entries and tables, for `at_risk` and `guard_step`: it
+        covers the first P pairs; the rest are at risk in every command."""
+        self._n_first = len(first_level.logit_k)  # P pairs with a first level
+        if not 1 <= self._n_first <= self.n_pairs:
+            raise ValueError(f"first_level covers {self._n_first} of {self.n_pairs} pairs")
+        self._first = _first_level_arguments(first_level, self._n_first)
+        self._first_tables = first_level  # kept alive: the pointers point into it
+        self._first_function = lib.DlgjkFirstLevelF32
+        self._first_function.argtypes = _FIRST_ARGTYPES + [_POINTER]
+        self._first_function.restype = ctypes.c_int
+        self._guard_function = lib.DlgjkGuardStepF32
+        self._guard_function.argtypes = _GUARD_ARGTYPES
+        self._guard_function.restype = ctypes.c_int
+        self._robot, self._limit_cache = robot, {}
+        limits32 = [np.ascontiguousarray(x) for x in checked_limits(robot, np.float32)]
+        self._limits32_arrays = limits32  # kept alive
+        self._limits32 = tuple(x.ctypes.data for x in limits32)
 
     def at_risk(self, q: np.ndarray) -> np.ndarray:
         """(n_pairs,) bool, the first level's verdict for one (n_joints,) float32
