@@ -217,7 +217,9 @@ def test_view_page_in_a_headless_browser(robot, tmp_path):
     command = [sys.executable, "-m", "dlgjk_jax.cli", "view", str(path)]
     command += ["--robot", "four_arm", "--port", "0", "--duration", "120", "--json"]
     errors = open(tmp_path / "stderr.txt", "w+")  # a file: a full pipe cannot block it
-    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=errors, text=True)
+    proc = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=errors, text=True, preexec_fn=_interruptible
+    )
     try:
         first = json.loads(proc.stdout.readline() or "{}")
         assert "url" in first, (tmp_path / "stderr.txt").read_text()
@@ -250,6 +252,13 @@ def test_view_page_in_a_headless_browser(robot, tmp_path):
             proc.kill()
             proc.wait()
         errors.close()
+
+
+def _interruptible() -> None:
+    """In the child: SIGINT back to its default, so Python turns Ctrl-C into
+    KeyboardInterrupt. A suite started in the background by a non-interactive shell
+    inherits SIGINT ignored, and the view would then never see the test's Ctrl-C."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _wait_rendered(page, timeout=20.0):
