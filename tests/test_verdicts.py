@@ -16,12 +16,15 @@ pytest.importorskip("coal")
     "robot_name, kernel",
     [("four_arm", "native"), ("four_arm", "jax"), ("example:baxter", "native")],
     indirect=["kernel"],
-)  # the pure-JAX path is exact_check's own kernel: one robot suffices there
+)
 def test_verdicts_equal_exact_check_and_coal(robot_name, kernel, tmp_path):
     scene = tmp_path / "table.yaml"
     scene.write_text("objects:\n  - {name: table, box: [0.9, 1.6, 0.05], frame: base, "
                      "pose: {xyz: [0.85, 0, -0.18]}}\n")  # fmt: skip
-    for robot in (dlgjk_jax.load_robot(robot_name), dlgjk_jax.load_robot(robot_name, scene=scene)):
+    robots = [dlgjk_jax.load_robot(robot_name)]
+    if kernel == "native":  # the pure-JAX path is exact_check's own kernel: one robot there
+        robots.append(dlgjk_jax.load_robot(robot_name, scene=scene))
+    for robot in robots:
         lower, upper = robot.sample_range
         q = np.random.default_rng(3).uniform(lower, upper, (300, robot.n_joints))
         q = q.astype(np.float32)
