@@ -306,3 +306,40 @@ def hold_locks(paths) -> subprocess.Popen:
     )
     assert holder.stdout.readline() == b"held\n"
     return holder
+
+
+# MoveIt's newer `.scene` text: one object of three shapes (a box at the object's pose, a
+# cylinder 0.1 m along the object's y and 0.2 m up, a tetrahedron mesh), the object
+# turned 90 degrees about z.
+MOVEIT_SCENE = """\
+cell
+* bench
+0.5 0 0.2
+0 0 0.7071068 0.7071068
+3
+box
+0.4 0.2 0.1
+0 0 0
+0 0 0 1
+0 0 0 0
+cylinder
+0.05 0.3
+0.1 0 0.2
+0 0 0 1
+0.5 0.5 0.5 1
+mesh
+4 4
+0 0 0
+0.1 0 0
+0 0.1 0
+0 0 0.1
+0 1 2
+0 1 3
+0 2 3
+1 2 3
+0 0 0.5
+0 0 0 1
+0 0 0 0
+0
+.
+"""

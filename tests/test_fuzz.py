@@ -29,7 +29,7 @@ from dlgjk_jax.learning.model_file import ModelError, load_model, model_path
 from dlgjk_jax.robots.toml_reader import robot_from_dict
 from dlgjk_jax.robots.types import RobotFileError
 
-from .helpers import run_cli
+from .helpers import MOVEIT_SCENE, run_cli
 from .robot_files import ARMS, SHIPPED, SRDF, TWO_ARMS
 
 pytest.importorskip("yourdfpy")
@@ -142,38 +142,11 @@ attached:
   - {name: tool, capsule: [0.02, 0.1], link: l_hand, pose: {xyz: [0.05, 0, 0]},
      touch_links: [l_fore]}
 """
-TWIN_MOVEIT_SCENE = """\
-cell
-* bench
-0.5 0 0.2
-0 0 0.7071068 0.7071068
-2
-box
-0.4 0.2 0.1
-0 0 0
-0 0 0 1
-0 0 0 0
-mesh
-4 4
-0 0 0
-0.1 0 0
-0 0.1 0
-0 0 0.1
-0 1 2
-0 1 3
-0 2 3
-1 2 3
-0.1 0 0.2
-0 0 0 1
-0.5 0.5 0.5 1
-0
-.
-"""
 
 
 @FUZZ
 @given(data=st.data())
-@pytest.mark.parametrize("name, text", [("s.yaml", TWIN_SCENE), ("s.scene", TWIN_MOVEIT_SCENE)])
+@pytest.mark.parametrize("name, text", [("s.yaml", TWIN_SCENE), ("s.scene", MOVEIT_SCENE)])
 def test_mutated_scene_files_load_soundly_or_are_refused_naming_the_file(
     tmp_path, data, twin, name, text
 ):

@@ -20,7 +20,7 @@ from dlgjk_jax.checking.scene_files import read_scene
 from dlgjk_jax.robots import examples
 from dlgjk_jax.robots import scene as sc
 
-from .helpers import path_file, run_cli
+from .helpers import MOVEIT_SCENE, path_file, run_cli
 
 TABLE_SIZE, TABLE_XYZ = (0.9, 1.6, 0.05), (0.85, 0.0, -0.18)
 BOX_SIZE, BOX_LINK, BOX_XYZ = (0.04, 0.04, 0.06), "left_gripper_base_link", (0.0, 0.0, 0.09)
@@ -85,27 +85,6 @@ def test_world_frame_and_base_frame_poses_agree():
     )
 
 
-MOVEIT_SCENE = """\
-cell
-* bench
-0.5 0 0.2
-0 0 0.7071068 0.7071068
-2
-box
-0.4 0.2 0.1
-0 0 0
-0 0 0 1
-0 0 0 0
-cylinder
-0.05 0.3
-0.1 0 0.2
-0 0 0 1
-0.5 0.5 0.5 1
-0
-.
-"""
-
-
 def test_a_moveit_scene_file_reads_as_moveit_writes_it(tmp_path):
     """MoveIt's newer text format: the object pose composes with each shape's pose
     (closed form: the box centre at the object's position, the cylinder's axis turned
@@ -113,12 +92,14 @@ def test_a_moveit_scene_file_reads_as_moveit_writes_it(tmp_path):
     path = tmp_path / "cell.scene"
     path.write_text(MOVEIT_SCENE)
     scene = read_scene(path)
-    assert [o.name for o in scene.obstacles] == ["bench/0", "bench/1"]
-    box, cylinder = scene.obstacles
+    assert [o.name for o in scene.obstacles] == ["bench/0", "bench/1", "bench/2"]
+    box, cylinder, mesh = scene.obstacles
     np.testing.assert_allclose(box.pose[:3, 3], [0.5, 0, 0.2], atol=1e-7)
     np.testing.assert_allclose(cylinder.pose[:3, 3], [0.5, 0.1, 0.4], atol=1e-6)
     np.testing.assert_allclose(box.pose[:3, 0], [0, 1, 0], atol=1e-6)  # yaw 90 degrees
     np.testing.assert_allclose(np.ptp(box.points, 0), [0.4, 0.2, 0.1], atol=1e-12)
+    np.testing.assert_allclose(mesh.pose[:3, 3], [0.5, 0, 0.7], atol=1e-7)
+    np.testing.assert_allclose(np.sort(mesh.points, 0)[[0, -1]], [[0, 0, 0], [0.1, 0.1, 0.1]])
     old = "cell\n* bench\n1\nsphere\n0.2\n1 2 3\n0 0 0 1\n0 0 0 0\n.\n"  # older format
     path.write_text(old)
     (ball,) = read_scene(path).obstacles
