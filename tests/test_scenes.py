@@ -17,6 +17,7 @@ import pytest
 import dlgjk_jax
 from dlgjk_jax import RobotFileError
 from dlgjk_jax.checking.scene_files import read_scene
+from dlgjk_jax.geometry.native_library import native_available
 from dlgjk_jax.robots import examples
 from dlgjk_jax.robots import scene as sc
 
@@ -240,31 +241,44 @@ def _add_scene_to_judge(pin, coal, judge, scene):
     judge.pair_owner = owner
 
 
-def test_dlgjk_and_the_guard_take_a_scene_with_the_robots_own_models(tmp_path, kernel):
-    """`DLGJK.pretrained` and `Guard.pretrained` on four_arm with a scene: the certified
-    models of its arm pairs (a scene moves no arm collider) and GJK in every state for
-    the scene's pairs; the verdicts are `exact_check`'s, on both kernels (the guard's
-    direct native call and its jitted fallback)."""
+def _post_robot(tmp_path):
+    """four_arm with a post through the arms' workspace, and 500 uniform states."""
     scene = tmp_path / "post.yaml"
     scene.write_text("objects:\n  - {name: post, cylinder: [0.3, 3.0], frame: base}\n")
     robot = dlgjk_jax.load_robot("four_arm", scene=scene)
-    checker = dlgjk_jax.DLGJK.pretrained(robot)
     q = np.random.default_rng(8).uniform(robot.lower, robot.upper, (500, 16)).astype(np.float32)
-    res = checker.check(q)
+    world = [i for i, p in enumerate(robot.pairs) if "world" in p]
+    arms = [i for i, p in enumerate(robot.pairs) if "world" not in p]
+    return robot, q, world, arms
+
+
+def test_dlgjk_takes_a_scene_with_the_robots_own_models(tmp_path):
+    """`DLGJK.pretrained` on four_arm with a scene: the certified models of its arm pairs
+    (a scene moves no arm collider) and GJK in every state for the scene's pairs; the
+    verdicts are `exact_check`'s."""
+    robot, q, world, arms = _post_robot(tmp_path)
+    res = dlgjk_jax.DLGJK.pretrained(robot).check(q)
     want = dlgjk_jax.exact_check(robot, q)
     np.testing.assert_array_equal(res.collision, want.collision)
     np.testing.assert_array_equal(res.pair_collision, want.pair_collision)
-    world = [i for i, p in enumerate(robot.pairs) if "world" in p]
-    arms = [i for i, p in enumerate(robot.pairs) if "world" not in p]
     assert (res.gjk_calls[world] == len(q)).all()  # the scene's pairs: every state
     assert (res.gjk_calls[arms] < len(q)).all()  # the arm pairs: the models skip some
     assert want.pair_collision[:, world].any()
+
+
+def test_the_guard_takes_a_scene(tmp_path, kernel, monkeypatch):
+    """`Guard.pretrained` with a scene, on both kernels (its direct native call and its
+    jitted fallback): the scene's pairs are at risk in every command, and the verdicts
+    are `exact_check`'s (computed on the native kernel where it is built)."""
+    robot, q, world, arms = _post_robot(tmp_path)
+    q = q[:200]
+    monkeypatch.setenv("DLGJK_NATIVE", "1" if native_available() else "0")
+    want = dlgjk_jax.exact_check(robot, q)
+    monkeypatch.setenv("DLGJK_NATIVE", "1" if kernel == "native" else "0")
     guard = dlgjk_jax.Guard.pretrained(robot)
     assert guard.pairs[-len(world) :] == tuple(robot.pairs[i] for i in world)
-    allowed = np.array([guard.allow(x) for x in q[:200]])
-    np.testing.assert_array_equal(allowed, ~want.collision[:200])
+    allowed = np.array([guard.allow(x) for x in q])
+    np.testing.assert_array_equal(allowed, ~want.collision)
     assert guard.at_risk(q[0])[-len(world) :].all()  # no model: always at risk
-    by_post = want.pair_collision[:200][:, world].any(1) & ~want.pair_collision[:200][:, arms].any(
-        1
-    )
-    assert by_post.any() and not allowed[by_post].any()  # refused for the post alone
+    post_only = want.pair_collision[:, world].any(1) & ~want.pair_collision[:, arms].any(1)
+    assert post_only.any() and not allowed[post_only].any()  # refused for the post alone
