@@ -169,29 +169,54 @@ def test_dlgjk_check_takes_a_scene(tmp_path):
     assert (want & ~plain).any(), "the post must add collisions"
 
 
+JUDGED_CELLS = {
+    "baxter": (TABLE_XYZ, BOX_LINK, BOX_XYZ),
+    "talos": ((0.6, 0.0, -0.25), "gripper_left_base_link", (0.0, 0.0, -0.1)),
+}
+"""Per robot: where the table is (world frame), the link that carries the box and
+where on it; its touch links are every link below the carrier (the gripper). Not TIAGo
+dual: its judge finds 3 of 400 uniform whole-robot states free (its hands' 72 joints
+collide), too few to bracket contacts with the scene."""
+
+
+def _cell_scene(robot, name: str) -> sc.Scene:
+    table_xyz, link, box_xyz = JUDGED_CELLS[name]
+    carrier = robot.link_index(link)
+    below, touch = {carrier}, []
+    for k, lk in enumerate(robot.links):  # parents come first
+        if lk.parent in below:
+            below.add(k)
+            touch.append(lk.name)
+    table = sc.Obstacle("table", sc.shape_points("box", TABLE_SIZE), sc.pose_matrix(table_xyz))
+    part = sc.Attached("part", sc.shape_points("box", BOX_SIZE), link, sc.pose_matrix(box_xyz),
+                       tuple(touch))  # fmt: skip
+    return sc.Scene((table,), (part,))
+
+
 @pytest.mark.slow
-def test_baxter_with_a_table_and_a_carried_box_is_judged_by_pinocchio(tmp_path):
+@pytest.mark.parametrize("name", sorted(JUDGED_CELLS))
+def test_a_table_and_a_carried_box_are_judged_by_pinocchio(name):
     """0 false "free" on uniform states and on states bisected to within 1e-4 rad of
-    contact, against the judge of the module docstring; the table and the carried box
-    both cause collisions the robot alone does not have."""
+    a contact with the scene, against the judge of the module docstring; the table and
+    the carried box both cause collisions the robot alone does not have."""
     pin = pytest.importorskip("pinocchio")
     coal = pytest.importorskip("coal")
     from dlgjk_jax.judges import PinocchioReference
 
-    (tmp_path / "s.yaml").write_text(SCENE_YAML)
     srdf = examples.example_robot_share() / (
-        "example-robot-data/robots/" + examples.EXAMPLE_ROBOTS["baxter"].srdf
+        "example-robot-data/robots/" + examples.EXAMPLE_ROBOTS[name].srdf
     )
-    bare = dlgjk_jax.load_robot("example:baxter")
-    robot = dlgjk_jax.load_robot("example:baxter", scene=tmp_path / "s.yaml")
+    bare = dlgjk_jax.load_robot(f"example:{name}")  # with that SRDF, by default
+    scene = _cell_scene(bare, name)
+    robot = sc.with_scene(bare, scene)
     judge = PinocchioReference(bare, geometry="whole", srdf=srdf)
-    _add_scene_to_judge(pin, coal, judge, read_scene(tmp_path / "s.yaml"))
+    _add_scene_to_judge(pin, coal, judge, scene)
     rng = np.random.default_rng(11)
     q = rng.uniform(*robot.sample_range, (400, robot.n_joints))
     judged_pairs = judge.collisions(q)  # column 1: the scene's pairs
     hit = judged_pairs.any(1)
     free, colliding = q[~hit], q[judged_pairs[:, 1] & ~judged_pairs[:, 0]]  # by the scene
-    assert len(colliding) >= 5
+    assert len(free) >= 5 and len(colliding) >= 5, (len(free), len(colliding))
     near = []
     for k in range(40):
         lo, hi = free[k % len(free)], colliding[rng.integers(len(colliding))]
@@ -203,13 +228,13 @@ def test_baxter_with_a_table_and_a_carried_box_is_judged_by_pinocchio(tmp_path):
     judged = judge.collisions(states).any(1)
     ours = dlgjk_jax.exact_check(robot, states.astype(np.float32))
     assert not (judged & ~ours.collision).any(), "a false 'free'"
+    for group in ("world", "attached"):
+        cols = [i for i, p in enumerate(robot.pairs) if group in p]
+        assert ours.pair_collision[:, cols].any(), group
     scene_pairs = [i for i, p in enumerate(robot.pairs) if set(p) & {"world", "attached"}]
     alone = dlgjk_jax.exact_check(bare, q.astype(np.float32)).collision
     by_scene = ours.pair_collision[: len(q)][:, scene_pairs].any(1)
     assert (by_scene & ~alone).sum() >= 5
-    for group in ("world", "attached"):
-        cols = [i for i, p in enumerate(robot.pairs) if group in p]
-        assert ours.pair_collision[:, cols].any(), group
 
 
 def _add_scene_to_judge(pin, coal, judge, scene):
