@@ -79,14 +79,8 @@ class HullJudge:
 
     def pair_distances(self, q) -> np.ndarray:
         """(n_pairs,) coal's minimum signed distance (m) per arm pair at one state."""
-        poses = self.poses(np.asarray(q, np.float64)[None])[0]
-        hulls = self.hulls
-
-        def distance(i, j):
-            req, res = coal.DistanceRequest(), coal.DistanceResult()
-            return coal.distance(hulls[i], poses[i], hulls[j], poses[j], req, res)
-
-        return np.array([min(distance(i, j) for i, j in pairs) for pairs in self.pairs])
+        distances = iter(self.collider_pair_distances(q))
+        return np.array([min(next(distances) for _ in pairs) for pairs in self.pairs])
 
     def collider_pair_distances(self, q) -> np.ndarray:
         """(K,) coal's signed distance (m) of every checked collider pair at one state,

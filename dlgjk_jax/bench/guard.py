@@ -34,16 +34,16 @@ def bench_guard(robot: Robot, *, commands: int = 2000, seed: int = 0) -> GuardRe
     """Latency of `Guard.allow` for single commands (the paper's 50 Hz mode), after
     warm-up, on uniformly random commands and on commands near contact (grid states
     of each pair moved off the grid), side by side with a single-state `exact_check`."""
-    from ..learning.cascade import scene_pair
     from ..learning.grids import dl_train_grid
     from ..learning.guard import Guard
+    from ..robots.types import is_scene_pair
 
     rng = np.random.default_rng(seed)
     guard = Guard.pretrained(robot)
     uniform = rng.uniform(robot.lower, robot.upper, (commands, robot.n_joints))
     near = []
     for pair in guard.pairs:
-        if scene_pair(pair):  # no grid: its states come with the uniform ones
+        if is_scene_pair(pair):  # no grid: its states come with the uniform ones
             continue
         grid = dl_train_grid(robot, pair)
         q = grid.configurations(robot, rng.integers(0, grid.size, commands // 3), np.float64)

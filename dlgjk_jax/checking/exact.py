@@ -396,11 +396,16 @@ def chunked(kernel, name, robot, flat, pairs, chunk_size, progress, **static):
     return jax.tree.map(lambda *xs: np.concatenate(xs)[:n], *outs)
 
 
+def default_block(size: int) -> int:
+    """The GJK compaction block of a chunk of `size` states: an eighth of it, 64 at least."""
+    return max(64, size // 8)
+
+
 def _static_options(static: dict, size: int) -> dict:
-    """The chunk kernel's static options: `block` (when it takes one) defaults to an
-    eighth of the chunk."""
+    """The chunk kernel's static options: `block` (when it takes one) defaults to
+    `default_block`."""
     if "block" in static:
-        return {**static, "block": static["block"] or max(64, size // 8)}
+        return {**static, "block": static["block"] or default_block(size)}
     return static
 
 

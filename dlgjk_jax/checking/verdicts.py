@@ -19,7 +19,7 @@ from ..geometry import grouped
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS
 from ..robots.types import Robot
 from .colliders import collider_poses, grouped_tables
-from .exact import DEFAULT_CHUNK, check_chunk, chunked
+from .exact import DEFAULT_CHUNK, check_chunk, chunked, default_block
 from .limits import validate_q, within_limits
 from .pair_distances import free_tolerance
 
@@ -60,10 +60,10 @@ def _collides_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, backen
     """(N,) bool verdicts of a chunk: the fused native kernel in check mode, or the
     verdicts of `check_chunk`."""
     if backend != "native":
-        block = max(64, q.shape[0] // 8)
         return check_chunk(
-            q, col_a, col_b, owner, groups, robot=robot, iterations=iterations, block=block
-        ).collision
+            q, col_a, col_b, owner, groups, robot=robot, iterations=iterations,
+            block=default_block(q.shape[0]),
+        ).collision  # fmt: skip
     everything = tuple(range(len(robot.colliders)))
     static = grouped_tables(robot, dtype=q.dtype)
 

@@ -162,20 +162,20 @@ def require_grid_robot(robot, why: str) -> None:
 def pairs_arg(robot, pair: str | None) -> list[tuple[str, str]]:
     """`--pair` of the commands that learn or time a pair's model: one arm pair such as
     "LF-RF", "all" (the robot's pairs, its order), or None (the robot's first pair); a
-    scene's pairs have no model (`learning.cascade.scene_pair`) and are not among them.
+    scene's pairs have no model (`robots.types.is_scene_pair`) and are not among them.
 
     Raises:
       ValueError: a scene's pair named, or an unknown pair (KeyError's message).
     """
-    from ..learning.cascade import scene_pair
+    from ..robots.types import is_scene_pair
 
-    pairs = [p for p in robot.pairs if not scene_pair(p)]
+    pairs = [p for p in robot.pairs if not is_scene_pair(p)]
     if pair is None:
         return pairs[:1]
     if pair == "all":
         return pairs
     chosen = robot.pairs[robot.pair_index(pair)]
-    if scene_pair(chosen):
+    if is_scene_pair(chosen):
         raise ValueError(f"--pair {pair}: a scene's pair has no model; GJK checks it always")
     return [chosen]
 

@@ -29,7 +29,7 @@ import numpy as np
 from ..batching import padded_chunks
 from ..checking.exact import exact_check_validated
 from ..checking.limits import robot_home, validate_q, within_limits
-from ..robots.types import SCENE_GROUPS, Robot
+from ..robots.types import Robot, is_scene_pair
 from .dlnet import logit_free
 from .model_file import PairModel, load_model, model_path, require_trusted, snap_to_grid
 from .reduction import pair_joints
@@ -69,12 +69,6 @@ def first_level_logit(model: PairModel, joints, q: jax.Array) -> jax.Array:
     return logit_free(model.params, x, model.hidden, backend=None)
 
 
-def scene_pair(pair) -> bool:
-    """Whether an arm pair involves a scene's group (`robots.types.SCENE_GROUPS`): no
-    model gates it; GJK checks it in every state."""
-    return bool(set(pair) & set(SCENE_GROUPS))
-
-
 class DLGJK:
     """Two-level self-collision checker of a robot: DLNet gate, then exact GJK."""
 
@@ -104,7 +98,7 @@ class DLGJK:
         by_pair = {m.metadata["pair"]: m for m in models}
         self.pairs = robot.select_pairs(pairs)
         missing = [
-            "-".join(p) for p in self.pairs if "-".join(p) not in by_pair and not scene_pair(p)
+            "-".join(p) for p in self.pairs if "-".join(p) not in by_pair and not is_scene_pair(p)
         ]
         if missing:
             raise ValueError(f"no DLNet model for pair(s) {missing} of robot {robot.name!r}")
@@ -127,7 +121,7 @@ class DLGJK:
     def pretrained(cls, robot: Robot) -> "DLGJK":
         """The models shipped with the package (`dlgjk_jax/models/`), verified on load;
         with a scene, the robot's own models for its arm pairs and GJK for the scene's."""
-        paths = [(model_path(robot, p), p) for p in robot.pairs if not scene_pair(p)]
+        paths = [(model_path(robot, p), p) for p in robot.pairs if not is_scene_pair(p)]
         return cls(robot, [load_model(path, robot, p) for path, p in paths])
 
     @classmethod

@@ -33,6 +33,12 @@ OTHER_GROUPS = (BODY_GROUP,) + SCENE_GROUPS
 """The groups that are not arms: the body and a scene's."""
 
 
+def is_scene_pair(pair) -> bool:
+    """Whether a group pair involves a scene's group (`SCENE_GROUPS`): no learned model
+    gates it, so GJK checks it in every state."""
+    return bool(set(pair) & set(SCENE_GROUPS))
+
+
 class RobotFileError(ValueError):
     """A robot description file is malformed; the message names the file and field."""
 
