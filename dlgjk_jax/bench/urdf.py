@@ -11,6 +11,7 @@ import numpy as np
 
 from ..checking import exact, verdicts
 from ..robots.types import Robot
+from . import conservativeness as cons
 from .result import BenchResult
 from .timing import VERDICT_TOLERANCE_M, best_of
 
@@ -53,6 +54,16 @@ class UrdfResult(BenchResult):
     false_free: int
     verdict_tolerance_m: float
     max_distance_error_m: float
+    uniform_free_states: int
+    false_alarm_fraction: float | None
+    """Of the uniform states the original geometry calls free, the share we call colliding."""
+    boundary_states: int
+    boundary_clearance_p50_m: float | None
+    """Median true clearance (original geometry) of states at our contact boundary."""
+    boundary_clearance_p90_m: float | None
+    boundary_clearance_p99_m: float | None
+    boundary_clearance_max_m: float | None
+    boundary_false_free: int
 
     def text(self) -> str:
         return _text(self.to_json())
@@ -98,7 +109,9 @@ def bench_urdf(
     par = ref.collisions_parallel(configs, threads)
     check = min(states, 10_000)
     rate = states / t_ours
-    original = _original_figures(orig, q, configs, ours, rate, threads, check)
+    orig_hit = orig.collisions(q[:check]).any(1)
+    original = _original_figures(orig, q, configs, ours, rate, threads, orig_hit)
+    tight = cons.conservativeness(robot, orig, q[:check], ours.collision[:check], orig_hit)
     parallel = (states / t_par, original["original_parallel_states_per_s"])
     return UrdfResult.from_figures(
         {
@@ -120,6 +133,7 @@ def bench_urdf(
             "over_collisions_parallel": rate / (states / t_par),
             **_verdict_figures(ref, q, ours, par, check),
             **_collides_figures(states / t_collides, parallel, collides, ours),
+            **cons.figures(tight),
         }
     )
 
@@ -137,15 +151,16 @@ def _collides_figures(rate: float, parallel: tuple[float, float], collides, ours
     }
 
 
-def _original_figures(orig, q, configs, ours, rate: float, threads: int, check: int) -> dict:
+def _original_figures(orig, q, configs, ours, rate: float, threads: int, orig_hit) -> dict:
     """Pinocchio on the URDF's original geometry: its rates (loop and parallel), our
-    ratios to them, and the states it calls colliding that we call free (of `check`)."""
+    ratios to them, and the states `orig_hit` ((check,) bool, its verdicts at the first
+    states) calls colliding that we call free."""
+    check = len(orig_hit)
     states = len(q)
     orig_configs = configs[:, : min(states, 5_000)]
     t_orig = best_of(lambda: orig.collision_loop(orig_configs), 2)
     all_orig = orig.configurations(q)
     t_orig_par = best_of(lambda: orig.collisions_parallel(all_orig, threads), 2)
-    orig_hit = orig.collisions(q[:check]).any(1)
     return {
         "original_geometry_pairs": len(orig.pair_owner),
         "original_collisions_states_per_s": orig_configs.shape[1] / t_orig,
@@ -278,4 +293,5 @@ def _verdict_rows(res: dict) -> list[tuple[str, str]]:
         ),
         ("of all differing: ours free, Pinocchio colliding", f"{res['false_free']}"),
         ("max |distance - coal| on free states (m)", f"{res['max_distance_error_m']:.1e}"),
+        *cons.rows(res),
     ]

@@ -94,6 +94,7 @@ def run_urdf(args) -> int:
     res = bench_urdf(robot, states=args.states, package_dirs=args.package_dir)
     _print(res, args)
     failed = res.verdict_mismatches or res.false_free or res.original_false_free
+    failed = failed or res.boundary_false_free
     return 1 if failed or res.collides_verdict_differences else 0
 
 

@@ -9,6 +9,7 @@ behind them, and `--fixed` of the commands that read path files.
     --pairs whole | arms
     --scene FILE
     --self-collision
+    --max-vertices N
 
 `--arms` groups a URDF's links into arms by shell-style patterns over link names: an
 item `NAME=PATTERN` starts the arm NAME, a following item without `=` adds a pattern
@@ -73,6 +74,13 @@ def robot_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="URDF, with --pairs arms: also check each arm against itself",
     )
+    group.add_argument(
+        "--max-vertices",
+        type=_vertex_bound,
+        metavar="N",
+        help="URDF: vertex bound of each collider, >= 8 (default 256; fewer is faster and "
+        "coarser: each collider still contains its mesh; `dlgjk robot` prints what each adds)",
+    )
     return parent
 
 
@@ -111,6 +119,17 @@ def is_urdf_robot(robot: str) -> bool:
     return str(robot).startswith("example:") or str(robot).lower().endswith(".urdf")
 
 
+def _vertex_bound(text: str) -> int:
+    """`--max-vertices`: an integer >= 8 (a box's corners)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 8, got {text!r}") from None
+    if value < 8:
+        raise argparse.ArgumentTypeError(f"must be >= 8 (a box's 8 corners), got {value}")
+    return value
+
+
 def urdf_options(args) -> dict:
     """`robot_from_urdf`'s keyword arguments from the robot options of `args`, the ones
     given only (`--srdf package` is `srdf=True`)."""
@@ -120,6 +139,7 @@ def urdf_options(args) -> dict:
         "package_dirs": getattr(args, "package_dir", None),
         "self_collision": getattr(args, "self_collision", False) or None,
         "pairs": "arms" if getattr(args, "pairs", "whole") == "arms" else None,
+        "max_vertices": getattr(args, "max_vertices", None),
     }
     options["srdf"] = {"package": True, "none": False}.get(options["srdf"], options["srdf"])
     return {k: v for k, v in options.items() if v is not None}
@@ -142,6 +162,7 @@ def robot_from_args(args):
         return load_robot(args.robot, scene=scene, **options)
     flags = {"arms": "--arms", "srdf": "--srdf", "package_dirs": "--package-dir"}
     flags |= {"self_collision": "--self-collision", "pairs": "--pairs"}
+    flags |= {"max_vertices": "--max-vertices"}
     given = [flags[k] for k, v in options.items() if v]
     if given:
         raise ValueError(f"--robot {args.robot}: {', '.join(given)} apply to URDF robots only")

@@ -42,6 +42,7 @@ def run(args) -> int:
         args = argparse.Namespace(**{**vars(args), "robot": args.file})
     rows, path, suggestion, loaded = _links(args)
     _label_body(rows, loaded)
+    _label_added(rows, loaded)
     always = _always_colliding(loaded, args.samples)
     checked = _checked_pairs(loaded)
     if args.json:
@@ -57,14 +58,16 @@ def run(args) -> int:
         return 0
     kind = "collider(s)" if rows and rows[0]["geometry"] == ["hull"] else "collision link(s)"
     print(f"{path}: {len(rows)} {kind}")
-    print(f"  {'link':<28} {'arm':<10} {'joint':<36} geometry / chain from the root")
+    print(f"  {'link':<28} {'arm':<10} {'joint':<36} {'adds':>8}  geometry / chain from the root")
     for r in rows:
         arm = r["arm"] or (f"NONE<{r['below']}" if r["below"] else "none")
         chain = " > ".join(r["chain"]) if r["chain"] else ""
+        adds = "" if r.get("added_mm") is None else f"{r['added_mm']:.2f} mm"
         print(
-            f"  {r['link']:<28} {arm:<10} {r['joint'] or '(root)':<36} "
+            f"  {r['link']:<28} {arm:<10} {r['joint'] or '(root)':<36} {adds:>8}  "
             f"{','.join(r['geometry'])}  {chain}"
         )
+    print(_added_line(rows))
     left_out = [r["link"] for r in rows if r["below"]]
     if left_out:
         print(
@@ -123,6 +126,33 @@ def _label_body(rows: list[dict], robot) -> None:
     for r in rows:
         if r["arm"] is None and r["link"] in body:
             r["arm"], r["below"] = BODY_GROUP, None
+
+
+def _label_added(rows: list[dict], robot) -> None:
+    """Each row's `added_mm`: the most any of its link's colliders adds to the shape it
+    contains (`Collider.added_m`), millimetres; None for links the robot did not load."""
+    if robot is None:
+        return
+    worst: dict[str, float] = {}
+    for c in robot.colliders:
+        name = robot.links[c.link].name
+        worst[name] = max(worst.get(name, 0.0), c.added_m)
+    for r in rows:
+        link = r["link"].split(": ", 1)[0]  # TOML rows: "link: collider"
+        r["added_mm"] = round(1e3 * worst[link], 3) if link in worst else None
+
+
+def _added_line(rows: list[dict]) -> str:
+    """The line on the coarsest colliders: the largest `added_mm` and its link."""
+    measured = [r for r in rows if r.get("added_mm") is not None]
+    if not measured:
+        return "  adds: not measured (no robot loaded)"
+    top = max(measured, key=lambda r: r["added_mm"])
+    return (
+        f"  adds: the most a collider adds to its shape (a 'collision' verdict can have up "
+        f"to both colliders' figures of true clearance): {top['added_mm']:.2f} mm, at "
+        f"{top['link']}; --max-vertices N trades it against speed"
+    )
 
 
 def _checked_pairs(robot) -> list[dict]:

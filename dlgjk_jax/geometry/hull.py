@@ -25,8 +25,13 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
-MAX_VERTICES = 64
-"""Default vertex bound of one collider."""
+MAX_VERTICES = 256
+"""Default vertex bound of one collider. The native kernel scans each collider's own
+vertices (not the padding of a table whose widest collider has more), so only the
+colliders that need many pay for them; at 256 most link meshes of the example robots
+are their exact hulls (Talos: 1.3 mm added at the 90th percentile, 23 mm at 64). The
+pure-JAX kernel scans the padded table: pass `max_vertices=64` there when speed matters
+more than tightness."""
 OUTWARD_REL = 1e-9
 """Supporting planes are pushed out by this fraction of the shape's diameter, so that
 floating-point rounding of the polytope's vertices cannot cut an original point off."""
@@ -86,18 +91,33 @@ def bounded_hull(points, *, max_vertices: int = MAX_VERTICES) -> np.ndarray:
       ValueError: `max_vertices` < 8, or the points are too few, flat, not finite or
         beyond `MAX_LENGTH_M`.
     """
+    return containing_hull(points, max_vertices=max_vertices)[0]
+
+
+def containing_hull(points, *, max_vertices: int = MAX_VERTICES) -> tuple[np.ndarray, float]:
+    """`bounded_hull(points)` and how much it adds: (vertices (m, 3), metres >= 0), the
+    second the Hausdorff distance of the polytope from conv(points) (`added_distance`;
+    0.0 when the hull's own vertices are few enough to be the result)."""
     if max_vertices < 8:
         raise ValueError(f"max_vertices must be >= 8 (the bounding box), got {max_vertices}")
     pts = check_lengths(points, "collider points").reshape(-1, 3)
     check_solid(pts)
     if len(pts) > MAX_QHULL_POINTS:  # a huge mesh: planes from a sample's hull
-        hull = ConvexHull(_sample_with_extremes(pts, MAX_QHULL_POINTS))
-        vertices = pts
-    else:
-        hull = ConvexHull(pts)
-        vertices = pts[np.sort(hull.vertices)]
-        if len(vertices) <= max_vertices:
-            return vertices
+        sample = ConvexHull(_sample_with_extremes(pts, MAX_QHULL_POINTS))
+        vertices = _outer_polytope(sample, pts, max_vertices)
+        # the sample's hull lies inside the points' hull: an upper bound on the distance
+        return vertices, _hull_distance(vertices, sample)
+    qhull = ConvexHull(pts)
+    own = pts[np.sort(qhull.vertices)]
+    if len(own) <= max_vertices:
+        return own, 0.0
+    vertices = _outer_polytope(qhull, own, max_vertices)
+    return vertices, _hull_distance(vertices, qhull)
+
+
+def _outer_polytope(qhull: ConvexHull, vertices: np.ndarray, max_vertices: int) -> np.ndarray:
+    """The greedy outer approximation (module docstring) of the (n, 3) `vertices`, with
+    candidate planes from the facets of `qhull` (their hull, or a sample's)."""
     center = vertices.mean(0)
     local = vertices - center
     diameter = 2 * np.linalg.norm(local, axis=1).max()
@@ -110,7 +130,7 @@ def bounded_hull(points, *, max_vertices: int = MAX_VERTICES) -> np.ndarray:
     # million-triangle mesh has a million). Their offsets come from Qhull's facet
     # equations and serve only to pick planes; every plane of the result gets its
     # exact support over all points (`support`), which alone makes containment.
-    facets, offsets = _candidate_facets(hull.equations)
+    facets, offsets = _candidate_facets(qhull.equations)
     facet_support = -offsets - facets @ center + pad
     axes = np.linalg.svd(local, full_matrices=False)[2]  # principal axes (rows)
     normals = np.concatenate([axes, -axes])  # the oriented bounding box
@@ -137,6 +157,66 @@ hull of a sample of them (and their extreme points); each plane still gets its e
 support over all points, so the result still contains every point."""
 MAX_CANDIDATE_FACETS = 20_000
 """Hull facets the greedy construction chooses planes from (evenly spaced beyond it)."""
+
+
+def added_distance(vertices, points) -> float:
+    """Hausdorff distance, metres, of conv(vertices) from conv(points) when the first
+    contains the second: the largest distance of a point of the polytope from the
+    original hull. The distance to a convex set is a convex function, so its maximum
+    over the polytope is at one of its (m, 3) `vertices`; each vertex's distance is the
+    smallest of its distances to the triangles of the hull of the (n, 3) `points`
+    (exact closed forms, float64)."""
+    return _hull_distance(np.asarray(vertices, np.float64), ConvexHull(np.asarray(points, float)))
+
+
+def _hull_distance(vertices: np.ndarray, qhull: ConvexHull) -> float:
+    """`added_distance` from a Qhull hull: only vertices outside its planes are measured,
+    in chunks that bound the (chunk, triangles) arrays."""
+    outside = (vertices @ qhull.equations[:, :3].T + qhull.equations[:, 3]).max(1) > 0
+    triangles = qhull.points[qhull.simplices]  # (t, 3, 3)
+    worst = 0.0
+    chunk = max(1, 2_000_000 // max(len(triangles), 1))
+    far = vertices[outside]
+    for start in range(0, len(far), chunk):
+        d = _point_triangle_distances(far[start : start + chunk], triangles)
+        worst = max(worst, float(d.min(1).max()))
+    return worst
+
+
+def _point_triangle_distances(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(n, t) distances, metres, of (n, 3) points from (t, 3, 3) triangles: the closest
+    point by the triangle's Voronoi regions (vertex, edge, face; Ericson, *Real-Time
+    Collision Detection*, 5.1.5)."""
+    a, b, c = (tri[None, :, k] for k in range(3))
+    x = p[:, None]
+    ab, ac = b - a, c - a
+    d1, d2 = _dots(ab, x - a), _dots(ac, x - a)
+    d3, d4 = _dots(ab, x - b), _dots(ac, x - b)
+    d5, d6 = _dots(ab, x - c), _dots(ac, x - c)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        total = va + vb + vc
+        near = a + ab * (vb / total)[..., None] + ac * (vc / total)[..., None]  # the face
+        regions = (  # later entries win: vertices, then edges, over the face
+            ((va <= 0) & (d4 >= d3) & (d5 >= d6), b + (c - b) * _ratio(d4 - d3, d5 - d6)),
+            ((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + ac * (d2 / (d2 - d6))[..., None]),
+            ((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + ab * (d1 / (d1 - d3))[..., None]),
+            ((d6 >= 0) & (d5 <= d6), c),
+            ((d3 >= 0) & (d4 <= d3), b),
+            ((d1 <= 0) & (d2 <= 0), a),
+        )  # fmt: skip
+        for mask, point in regions:
+            near = np.where(mask[..., None], point, near)
+    return np.linalg.norm(x - near, axis=-1)
+
+
+def _ratio(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(..., 1) x / (x + y): where the closest point splits the edge from b to c."""
+    return (x / (x + y))[..., None]
+
+
+def _dots(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.einsum("...k,...k->...", u, v)
 
 
 def _sample_with_extremes(points: np.ndarray, n: int) -> np.ndarray:
@@ -177,7 +257,9 @@ def box_points(size) -> np.ndarray:
 
 def cylinder_points(radius: float, length: float, *, sides: int = 16) -> np.ndarray:
     """(2 * sides, 3) vertices of a prism circumscribing a cylinder along z, centred at
-    the origin (URDF's convention): a regular `sides`-gon whose edges touch the circle."""
+    the origin (URDF's convention): a regular `sides`-gon whose edges touch the circle.
+    It adds `radius * (1 / cos(pi / sides) - 1)` (its vertices' distance from the
+    cylinder: 2 % of the radius at 16 sides, 0.5 % at 32)."""
     check_lengths([radius, length], "cylinder radius and length")
     if not (radius > 0 and length > 0):
         raise ValueError(f"cylinder radius and length must be positive, got {radius}, {length}")
@@ -189,17 +271,27 @@ def cylinder_points(radius: float, length: float, *, sides: int = 16) -> np.ndar
     )
 
 
+def cylinder_sides(max_vertices: int) -> int:
+    """Sides of the prism of a cylinder under a vertex bound: a quarter of it, 8 to 32
+    (16 at the bound 64, 32 from 128 up)."""
+    return int(min(32, max(8, max_vertices // 4)))
+
+
 def sphere_points(radius: float, *, max_vertices: int = MAX_VERTICES) -> np.ndarray:
     """(m, 3) vertices, m <= max_vertices, of a polytope circumscribing a sphere centred
-    at the origin: the intersection of the tangent half-spaces at near-uniform
-    (Fibonacci) directions, whose number keeps the vertex count within the bound."""
+    at the origin: near-uniform (Fibonacci) points on the unit sphere, scaled so that
+    their hull's nearest facet plane is at `radius` (pushed out by `OUTWARD_REL`): every
+    facet then lies outside the sphere, so the hull contains it. With m vertices its
+    triangles are about half as wide as the faces of a tangent-plane polytope of as many
+    vertices, so it adds about half as much (about 1 % of the radius at 256)."""
     check_lengths(radius, "sphere radius")
     if not radius > 0:
         raise ValueError(f"sphere radius must be positive, got {radius}")
-    n = (max_vertices + 4) // 2  # a simple polytope with n faces has 2n - 4 vertices
+    n = max(8, int(max_vertices))
     i = np.arange(n) + 0.5
     z = 1 - 2 * i / n
     phi = np.pi * (1 + 5**0.5) * i
     rxy = np.sqrt(1 - z**2)
-    normals = np.stack([rxy * np.cos(phi), rxy * np.sin(phi), z], -1)
-    return _polytope(normals, np.full(n, radius * (1 + OUTWARD_REL)))
+    unit = np.stack([rxy * np.cos(phi), rxy * np.sin(phi), z], -1)
+    nearest = -ConvexHull(unit).equations[:, 3].max()  # the nearest facet plane's distance
+    return unit * (radius * (1 + OUTWARD_REL) / nearest)

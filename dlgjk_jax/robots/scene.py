@@ -144,7 +144,9 @@ def _shape_points(kind: str, size, max_vertices: int) -> np.ndarray:
         return hull.sphere_points(float(size.reshape(())), max_vertices=max_vertices)
     if kind in ("cylinder", "cone"):  # a cone lies inside its cylinder
         radius, length = size.reshape(2)
-        return hull.cylinder_points(float(radius), float(length))
+        return hull.cylinder_points(
+            float(radius), float(length), sides=hull.cylinder_sides(max_vertices)
+        )
     if kind == "capsule":
         radius, length = size.reshape(2)
         ball = hull.sphere_points(float(radius), max_vertices=max(max_vertices // 2, 8))

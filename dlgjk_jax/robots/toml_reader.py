@@ -221,9 +221,9 @@ def _read_colliders(rd, arm: dict, where: str, arm_name: str, n_frames: int, fir
         frame = rd.get(col, "frame", cw, int)
         if not 0 <= frame <= n_frames:
             rd.fail(f"{cw}.frame", f"frame {frame} outside 0..{n_frames}")
-        points = _read_points(rd, col, cw, to_m)
+        points, added = _read_points(rd, col, cw, to_m)
         name_k = rd.get(col, "name", cw, str, f"c{k}")
-        out.append(Collider(arm_name, frame, name_k, points, first + frame))
+        out.append(Collider(arm_name, frame, name_k, points, first + frame, added))
     return out
 
 
@@ -293,10 +293,11 @@ def _read_base(rd: _Reader, arm: dict, where: str, to_m: float, to_rad: float) -
     return transform
 
 
-def _read_points(rd: _Reader, col: dict, where: str, to_m: float) -> np.ndarray:
+def _read_points(rd: _Reader, col: dict, where: str, to_m: float) -> tuple[np.ndarray, float]:
     """Collider points in metres as an (n, 3) array of convex polytope vertices, n <=
     `hull.MAX_VERTICES`: the hull vertices themselves, or a containing polytope
-    (`hull.bounded_hull`, never smaller) for larger point sets; rejects flat or short sets."""
+    (`hull.containing_hull`, never smaller) for larger point sets, with the metres it
+    adds; rejects flat or short sets."""
     raw = rd.get(col, "points", where, list)
     for r, row in enumerate(raw):
         if not (isinstance(row, list) and len(row) == 3):
@@ -306,6 +307,6 @@ def _read_points(rd: _Reader, col: dict, where: str, to_m: float) -> np.ndarray:
                 rd.fail(f"{where}.points[{r}]", f"not a finite number: {v!r}")
     points = np.array(raw, dtype=float).reshape(-1, 3) * to_m
     try:
-        return hull.bounded_hull(points)
+        return hull.containing_hull(points)
     except ValueError as err:
         rd.fail(f"{where}.points", str(err))

@@ -86,6 +86,11 @@ class Collider:
     """(n, 3) hull vertices in the link frame, metres (interior points are dropped)."""
     link: int = -1
     """Index of its link in `Robot.links`."""
+    added_m: float = 0.0
+    """How much the collider adds to the shape it stands for, metres: the largest
+    distance of a point of it from that shape (0 where it is the shape's exact hull;
+    see `hull.containing_hull`). A verdict of "collision" may come from a pair whose
+    true clearance is up to the two colliders' `added_m` together."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -20,13 +20,18 @@ from ..geometry import hull
 from .types import RobotFileError
 
 
-def geometry_points(geometry, where, folder, package_dirs, max_vertices) -> np.ndarray:
-    """(n, 3) vertices of one URDF `<geometry>` in its own frame, metres; a solid
-    (`hull.check_solid`: at least 4 points, not flat)."""
+def geometry_points(
+    geometry, where, folder, package_dirs, max_vertices
+) -> tuple[np.ndarray, float]:
+    """((n, 3) vertices, added metres) of one URDF `<geometry>` in its own frame: a
+    solid (`hull.check_solid`: at least 4 points, not flat) that contains the element,
+    and the largest distance of a point of it from the element (a box adds 0; a
+    cylinder its prism's `radius (1 / cos(pi / sides) - 1)`; a sphere its polytope's
+    farthest vertex; a mesh `hull.containing_hull`'s distance from the mesh's hull)."""
     try:
-        points = _points(geometry, where, folder, package_dirs, max_vertices)
+        points, added = _points(geometry, where, folder, package_dirs, max_vertices)
         hull.check_solid(points)
-        return points
+        return points, added
     except RobotFileError:  # already names the file and the link
         raise
     except (ValueError, RuntimeError) as err:  # RuntimeError: Qhull on a degenerate mesh
@@ -34,14 +39,17 @@ def geometry_points(geometry, where, folder, package_dirs, max_vertices) -> np.n
         raise RobotFileError(f"{where}: {first}") from err
 
 
-def _points(geometry, where, folder, package_dirs, max_vertices) -> np.ndarray:
+def _points(geometry, where, folder, package_dirs, max_vertices) -> tuple[np.ndarray, float]:
     if geometry.box is not None:
-        return hull.box_points(geometry.box.size)
+        return hull.box_points(geometry.box.size), 0.0
     if geometry.cylinder is not None:
-        c = geometry.cylinder
-        return hull.cylinder_points(float(c.radius), float(c.length))
+        radius, sides = float(geometry.cylinder.radius), hull.cylinder_sides(max_vertices)
+        points = hull.cylinder_points(radius, float(geometry.cylinder.length), sides=sides)
+        return points, radius * (1 / np.cos(np.pi / sides) - 1)
     if geometry.sphere is not None:
-        return hull.sphere_points(float(geometry.sphere.radius), max_vertices=max_vertices)
+        radius = float(geometry.sphere.radius)
+        points = hull.sphere_points(radius, max_vertices=max_vertices)
+        return points, float(np.linalg.norm(points, axis=1).max() - radius)
     if geometry.mesh is not None:
         if not geometry.mesh.filename:
             raise RobotFileError(f"{where}: <mesh> needs a filename attribute")
@@ -49,7 +57,7 @@ def _points(geometry, where, folder, package_dirs, max_vertices) -> np.ndarray:
         vertices = mesh_vertices(file, where)
         scale = 1.0 if geometry.mesh.scale is None else geometry.mesh.scale
         scale = hull.check_lengths(scale, "mesh scale")
-        return hull.bounded_hull(vertices * scale, max_vertices=max_vertices)
+        return hull.containing_hull(vertices * scale, max_vertices=max_vertices)
     raise RobotFileError(f"{where}: no box, cylinder, sphere or mesh geometry")
 
 

@@ -40,6 +40,8 @@ class LinkCollider(NamedTuple):
     """The collision element's name, or `"LINK/collision[i]"` when unnamed."""
     points: np.ndarray
     """(n, 3) float64 vertices in the link frame, metres, n <= max_vertices."""
+    added_m: float = 0.0
+    """Largest distance of a point of the collider from the element it contains, metres."""
 
 
 def urdf_colliders(
@@ -80,10 +82,12 @@ def _model_colliders(
         for i, col in enumerate(link.collisions):
             where = f"{path}: link {link.name!r} collision[{i}]"
             name = col.name or f"{link.name}/collision[{i}]"
-            local = geometry_points(col.geometry, where, path.parent, package_dirs, max_vertices)
+            local, added = geometry_points(
+                col.geometry, where, path.parent, package_dirs, max_vertices
+            )
             origin = _pose(col.origin, f"{where}: <origin>")
             points = local @ origin[:3, :3].T + origin[:3, 3]
-            out.append(LinkCollider(link.name, name, points))
+            out.append(LinkCollider(link.name, name, points, added))
     if not out:
         raise RobotFileError(f"{path}: no <collision> elements: nothing to check")
     return out
@@ -208,7 +212,7 @@ def _arm_colliders(mine, group, index, arms) -> list[Collider]:
     colliders = []
     for c in mine:
         arm = group[c.link]
-        colliders.append(Collider(arm, per_arm[arm], c.name, c.points, index[c.link]))
+        colliders.append(Collider(arm, per_arm[arm], c.name, c.points, index[c.link], c.added_m))
         per_arm[arm] += 1
     return colliders
 

@@ -48,6 +48,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -70,7 +71,9 @@ struct PosedHull {
   const T* points;   // (n, 3) link-frame vertices, metres, row-major
   int64_t n;         // number of vertices, >= 1
   const T* columns;  // (3, n_padded) the same vertices by coordinate (`soa_columns`)
-  int64_t n_padded;  // n rounded up to whole vector lanes (kLanesBytes)
+  int64_t n_padded;  // n rounded up to whole vector lanes (kLanesBytes): the column stride
+  int64_t n_scan;    // columns the scans read: the vertices before the table's padding
+                     // (`distinct_count`), rounded up to whole lanes; <= n_padded
   const T* rot;      // (3, 3) row-major rotation, world = rot @ p + trans
   const T* trans;    // (3,) translation, metres
 };
@@ -185,7 +188,7 @@ inline int64_t argmax_score(const PosedHull<T>& h, const T* dl) {
   Real best = Real{} - std::numeric_limits<T>::infinity();
   Index best_index = Index{}, index = Index{}, nan = Index{};
   for (int64_t k = 0; k < L; ++k) index[k] = k;
-  for (int64_t j = 0; j < h.n_padded; j += L) {
+  for (int64_t j = 0; j < h.n_scan; j += L) {
     Real x, y, z;
     __builtin_memcpy(&x, xs + j, sizeof(Real));
     __builtin_memcpy(&y, ys + j, sizeof(Real));
@@ -449,7 +452,7 @@ inline bool score_range(const PosedHull<T>& h, const T* dir, T* lo, T* hi) {
   const Real d0 = Real{} + dir[0], d1 = Real{} + dir[1], d2 = Real{} + dir[2];
   Real top = Real{} - std::numeric_limits<T>::infinity(), bottom = -top;
   Index nan = Index{};
-  for (int64_t j = 0; j < h.n_padded; j += L) {
+  for (int64_t j = 0; j < h.n_scan; j += L) {
     Real x, y, z;
     __builtin_memcpy(&x, xs + j, sizeof(Real));
     __builtin_memcpy(&y, ys + j, sizeof(Real));
@@ -608,6 +611,19 @@ inline ColliderInfo<T> collider_info(const T* points, int64_t n) {
   return info;
 }
 
+// 1 + the last row of (n, 3) vertices that differs from row 0 (bitwise): the rows after
+// it are the padding of a table whose colliders have fewer vertices than its widest
+// (`collider_tables` repeats a collider's first vertex). A copy of vertex 0 never beats
+// vertex 0 in a scan (the first maximum is kept; a NaN row 0 is found first), so the
+// scans skip them and give the same index; means and bounds still read all n rows.
+template <typename T>
+inline int64_t distinct_count(const T* points, int64_t n) {
+  for (int64_t j = n - 1; j > 0; --j) {
+    if (std::memcmp(points + 3 * j, points, 3 * sizeof(T)) != 0) return j + 1;
+  }
+  return 1;
+}
+
 // Every collider of a (S, C, V, 3) vertex table (S slices of C colliders, S = 1 unless
 // the table is batched) prepared once per call: its `collider_info` and its
 // coordinate columns (`soa_columns`), so that `posed` makes a query's PosedHull.
@@ -620,9 +636,11 @@ class HullTable {
         n_vert_(n_vert),
         n_padded_(padded_count<T>(n_vert)),
         info_(n_slices * n_col),
+        scan_(n_slices * n_col),
         columns_(n_slices * n_col * 3 * n_padded_) {
     for (int64_t s = 0; s < n_slices * n_col; ++s) {
       info_[s] = collider_info(data + s * n_vert * 3, n_vert);
+      scan_[s] = padded_count<T>(distinct_count(data + s * n_vert * 3, n_vert));
       soa_columns(data + s * n_vert * 3, n_vert, columns_.data() + s * 3 * n_padded_);
     }
   }
@@ -631,7 +649,7 @@ class HullTable {
   PosedHull<T> posed(int64_t slice, int64_t k, const T* rot, const T* trans) const {
     const int64_t s = slice * n_col_ + k;
     return PosedHull<T>{data_ + s * n_vert_ * 3, n_vert_, columns_.data() + s * 3 * n_padded_,
-                        n_padded_, rot, trans};
+                        n_padded_, scan_[s], rot, trans};
   }
 
   const ColliderInfo<T>& info(int64_t slice, int64_t k) const { return info_[slice * n_col_ + k]; }
@@ -640,6 +658,7 @@ class HullTable {
   const T* data_;
   int64_t n_col_, n_vert_, n_padded_;
   std::vector<ColliderInfo<T>> info_;
+  std::vector<int64_t> scan_;  // PosedHull::n_scan of each collider
   std::vector<T> columns_;
 };
 
