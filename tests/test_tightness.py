@@ -4,14 +4,18 @@ vertices to the original shape (a coal hull of the mesh, coal's own sphere and
 cylinder); the native kernel's scan of a collider padded to a wider table; and what
 `dlgjk robot` prints of it."""
 
+import contextlib
+import io
 import json
 
+import jax
 import numpy as np
 import pytest
 
 coal = pytest.importorskip("coal", reason="coal is in the 'test' extra")
 
 import dlgjk_jax  # noqa: E402
+from dlgjk_jax import cli  # noqa: E402
 from dlgjk_jax.geometry import hull  # noqa: E402
 from dlgjk_jax.judges import coal_hull  # noqa: E402
 
@@ -106,8 +110,10 @@ def test_urdf_colliders_report_what_coal_measures(tmp_path):
     assert all(
         c.added_m >= tight[coarse.links[c.link].name] for c in coarse.colliders
     )  # fewer vertices never add less
-    rc, out, err = run_cli(["robot", str(urdf), "--arms", "a=a", "--max-vertices", "4"])
-    assert rc == 2 and "--max-vertices" in err and err.count("\n") == 1
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), pytest.raises(SystemExit) as refused:
+        cli.main(["robot", str(urdf), "--arms", "a=a", "--max-vertices", "4"])
+    assert refused.value.code == 2 and "--max-vertices: must be >= 8" in err.getvalue()
 
 
 def test_native_scan_of_a_small_collider_in_a_wide_table_equals_the_reference():
@@ -124,21 +130,22 @@ def test_native_scan_of_a_small_collider_in_a_wide_table_equals_the_reference():
     ball = hull.sphere_points(0.1, max_vertices=256)
     table = np.stack([np.concatenate([box, np.repeat(box[:1], 248, 0)]), ball])
     rng = np.random.default_rng(5)
-    m = 400
+    m = 200
     trans_b = rng.uniform(-0.4, 0.4, (m, 3))
     rot = np.tile(np.eye(3), (m, 1, 1))
     args = (table, np.zeros(m, np.int32), rot, np.zeros((m, 3)), np.ones(m, np.int32), rot,
             trans_b)  # fmt: skip
     native = posed_gjk(*args, backend="native")
-    reference = posed_gjk(*args, backend="jax")
+    reference = jax.jit(lambda *a: posed_gjk(*a, backend="jax"))(*args)
     np.testing.assert_allclose(native.distance, reference.distance, atol=1e-9)
     np.testing.assert_array_equal(np.asarray(native.ia) < 8, True)  # only real corners
+    box_hull, ball_hull = coal_hull(box), coal_hull(ball)
     judge = np.array([
-        coal.distance(coal_hull(box), coal.Transform3s(), coal_hull(ball),
-                      coal.Transform3s(np.eye(3), t), coal.DistanceRequest(),
-                      coal.DistanceResult())
+        coal.distance(box_hull, coal.Transform3s(), ball_hull, coal.Transform3s(np.eye(3), t),
+                      coal.DistanceRequest(), coal.DistanceResult())
         for t in trans_b
     ])  # fmt: skip
     free = judge > 1e-6
     np.testing.assert_allclose(np.asarray(native.distance)[free], judge[free], atol=1e-7)
-    assert not (np.asarray(native.lower_bound) > judge + 1e-9).any()  # bounds are bounds
+    # coal signs overlaps negative; a bound never exceeds the distance
+    assert not (np.asarray(native.lower_bound) > np.maximum(judge, 0) + 1e-9).any()

@@ -12,6 +12,7 @@ import yourdfpy  # noqa: E402
 
 import dlgjk_jax  # noqa: E402
 from dlgjk_jax import RobotFileError  # noqa: E402
+from dlgjk_jax.geometry import hull  # noqa: E402
 from dlgjk_jax.judges import coal_hull  # noqa: E402
 from dlgjk_jax.robots.kinematics import motion_bounds  # noqa: E402
 
@@ -75,7 +76,7 @@ def test_loads_arms_joints_and_pairs(twin):
     assert robot.pairs == (("left", "right"),)
     assert [c.arm for c in robot.colliders] == ["left"] * 3 + ["right"] * 3
     assert len(robot.collider_pairs("left", "right")) == 9
-    assert all(len(c.points) <= 64 for c in robot.colliders)
+    assert all(len(c.points) <= hull.MAX_VERTICES for c in robot.colliders)
     # the waist moves both arms; r_grip follows l_shoulder (mimic): l_shoulder moves both
     moves = robot.arm_joints()
     assert moves[:, 0].all() and moves[:, 1].all()

@@ -143,7 +143,11 @@ def _outer_polytope(qhull: ConvexHull, vertices: np.ndarray, max_vertices: int) 
         if outside[worst] <= pad:
             break  # the polytope is the original hull (up to the padding)
         plane = facets[worst[1]][None]
-        trial, trial_offsets = np.concatenate([normals, plane]), np.append(offsets, support(plane))
+        offset = support(plane)
+        # A sample's facet (a huge mesh) can sit inside the points' support: from now on
+        # measure against the plane as added, or the same facet is picked forever.
+        facet_support[worst[1]] = offset[0] + pad
+        trial, trial_offsets = np.concatenate([normals, plane]), np.append(offsets, offset)
         candidate = _polytope(trial, trial_offsets)
         if len(candidate) > max_vertices:
             break
