@@ -10,6 +10,8 @@ behind them, and `--fixed` of the commands that read path files.
     --scene FILE
     --self-collision
     --max-vertices N
+    --geometry auto | hull | decomposed
+    --tolerance-mm MM
 
 `--arms` groups a URDF's links into arms by shell-style patterns over link names: an
 item `NAME=PATTERN` starts the arm NAME, a following item without `=` adds a pattern
@@ -81,6 +83,20 @@ def robot_parser() -> argparse.ArgumentParser:
         help="URDF: vertex bound of each collider, >= 8 (default 256; fewer is faster and "
         "coarser: each collider still contains its mesh; `dlgjk robot` prints what each adds)",
     )
+    group.add_argument(
+        "--geometry",
+        choices=("auto", "hull", "decomposed"),
+        help="URDF meshes: 'auto' (default): one containing hull, or convex pieces whose "
+        "union contains the mesh where the hull adds more than --tolerance-mm; 'hull': one "
+        "hull each; 'decomposed': the pieces that add least",
+    )
+    group.add_argument(
+        "--tolerance-mm",
+        type=_tolerance_mm,
+        metavar="MM",
+        help="URDF, --geometry auto: what one hull may add before the mesh is cut into "
+        "pieces, millimetres (default 2)",
+    )
     return parent
 
 
@@ -130,6 +146,17 @@ def _vertex_bound(text: str) -> int:
     return value
 
 
+def _tolerance_mm(text: str) -> float:
+    """`--tolerance-mm`: a finite number >= 0, millimetres, read as metres."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected millimetres, got {text!r}") from None
+    if not (value >= 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0 (mm), got {text}")
+    return value / 1000.0
+
+
 def urdf_options(args) -> dict:
     """`robot_from_urdf`'s keyword arguments from the robot options of `args`, the ones
     given only (`--srdf package` is `srdf=True`)."""
@@ -140,6 +167,8 @@ def urdf_options(args) -> dict:
         "self_collision": getattr(args, "self_collision", False) or None,
         "pairs": "arms" if getattr(args, "pairs", "whole") == "arms" else None,
         "max_vertices": getattr(args, "max_vertices", None),
+        "geometry": getattr(args, "geometry", None),
+        "geometry_tolerance": getattr(args, "tolerance_mm", None),
     }
     options["srdf"] = {"package": True, "none": False}.get(options["srdf"], options["srdf"])
     return {k: v for k, v in options.items() if v is not None}
@@ -162,7 +191,8 @@ def robot_from_args(args):
         return load_robot(args.robot, scene=scene, **options)
     flags = {"arms": "--arms", "srdf": "--srdf", "package_dirs": "--package-dir"}
     flags |= {"self_collision": "--self-collision", "pairs": "--pairs"}
-    flags |= {"max_vertices": "--max-vertices"}
+    flags |= {"max_vertices": "--max-vertices", "geometry": "--geometry"}
+    flags |= {"geometry_tolerance": "--tolerance-mm"}
     given = [flags[k] for k, v in options.items() if v]
     if given:
         raise ValueError(f"--robot {args.robot}: {', '.join(given)} apply to URDF robots only")

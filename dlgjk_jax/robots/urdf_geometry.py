@@ -1,8 +1,9 @@
 """URDF `<geometry>` elements as point sets, and the mesh files they name.
 
-`geometry_points` turns one element into the vertices of a bounded convex collider
-(`geometry/hull.py`: a box exactly, a cylinder as a prism, a sphere as a tangent-plane
-polytope, a mesh simplified by `bounded_hull`, which never shrinks a shape), in the
+`geometry_points` turns one element into the vertices of bounded convex colliders
+(`geometry/hull.py`: a box exactly, a cylinder as a prism, a sphere as a containing
+polytope, a mesh as one containing hull or, where `Shapes` asks, as convex pieces whose
+union contains it, `geometry/decompose.py`; nothing ever shrinks a shape), in the
 element's own frame, metres. `resolve_mesh` finds the file a mesh reference names
 (`package://`, `package:///`, `file://`, relative), `package_folders` reads the forms
 a caller may give the package folders in.
@@ -13,25 +14,53 @@ from __future__ import annotations
 import os
 import pathlib
 from collections.abc import Mapping
+from typing import NamedTuple
 
 import numpy as np
 
-from ..geometry import hull
+from ..geometry import decompose, hull
 from .types import RobotFileError
 
 
-def geometry_points(
-    geometry, where, folder, package_dirs, max_vertices
-) -> tuple[np.ndarray, float]:
-    """((n, 3) vertices, added metres) of one URDF `<geometry>` in its own frame: a
-    solid (`hull.check_solid`: at least 4 points, not flat) that contains the element,
-    and the largest distance of a point of it from the element (a box adds 0; a
-    cylinder its prism's `radius (1 / cos(pi / sides) - 1)`; a sphere its polytope's
-    farthest vertex; a mesh `hull.containing_hull`'s distance from the mesh's hull)."""
+class Shapes(NamedTuple):
+    """How URDF elements become colliders."""
+
+    max_vertices: int = hull.MAX_VERTICES
+    """Vertex bound of each collider (`hull.containing_hull`)."""
+    geometry: str = "hull"
+    """`"hull"`: one containing hull per element; `"decomposed"`: meshes as the convex
+    pieces that add least (`decompose.decompose`, tolerance 0); `"auto"`: a mesh is
+    decomposed where its single hull adds more than `tolerance`."""
+    tolerance: float = 0.002
+    """Metres, for `"auto"` (`TOLERANCE_M`)."""
+
+    def check(self) -> Shapes:
+        if self.geometry not in GEOMETRIES:
+            raise ValueError(f"geometry must be one of {', '.join(GEOMETRIES)}, got "
+                             f"{self.geometry!r}")  # fmt: skip
+        if not (np.isfinite(self.tolerance) and self.tolerance >= 0):
+            raise ValueError(f"geometry_tolerance must be >= 0 metres, got {self.tolerance!r}")
+        return self
+
+
+GEOMETRIES = ("hull", "decomposed", "auto")
+TOLERANCE_M = Shapes._field_defaults["tolerance"]
+"""What a mesh's single hull may add before `"auto"` decomposes it, metres."""
+
+
+def geometry_points(geometry, where, folder, package_dirs, shapes: Shapes) -> list:
+    """[((n, 3) vertices, added metres), ...] of one URDF `<geometry>` in its own frame:
+    solids (`hull.check_solid`: at least 4 points, not flat) whose union contains the
+    element (one, unless a mesh is decomposed), and the largest distance of a point of
+    each from the element (a box adds 0; a cylinder its prism's `radius (1 / cos(pi /
+    sides) - 1)`; a sphere its polytope's farthest vertex; a mesh's hull
+    `hull.containing_hull`'s distance from the mesh's hull, a piece its measured
+    concavity, `decompose.concavity`)."""
     try:
-        points, added = _points(geometry, where, folder, package_dirs, max_vertices)
-        hull.check_solid(points)
-        return points, added
+        out = _points(geometry, where, folder, package_dirs, shapes)
+        for points, _ in out:
+            hull.check_solid(points)
+        return out
     except RobotFileError:  # already names the file and the link
         raise
     except (ValueError, RuntimeError) as err:  # RuntimeError: Qhull on a degenerate mesh
@@ -39,25 +68,31 @@ def geometry_points(
         raise RobotFileError(f"{where}: {first}") from err
 
 
-def _points(geometry, where, folder, package_dirs, max_vertices) -> tuple[np.ndarray, float]:
+def _points(geometry, where, folder, package_dirs, shapes: Shapes) -> list:
+    max_vertices = shapes.max_vertices
     if geometry.box is not None:
-        return hull.box_points(geometry.box.size), 0.0
+        return [(hull.box_points(geometry.box.size), 0.0)]
     if geometry.cylinder is not None:
         radius, sides = float(geometry.cylinder.radius), hull.cylinder_sides(max_vertices)
         points = hull.cylinder_points(radius, float(geometry.cylinder.length), sides=sides)
-        return points, radius * (1 / np.cos(np.pi / sides) - 1)
+        return [(points, radius * (1 / np.cos(np.pi / sides) - 1))]
     if geometry.sphere is not None:
         radius = float(geometry.sphere.radius)
         points = hull.sphere_points(radius, max_vertices=max_vertices)
-        return points, float(np.linalg.norm(points, axis=1).max() - radius)
+        return [(points, float(np.linalg.norm(points, axis=1).max() - radius))]
     if geometry.mesh is not None:
         if not geometry.mesh.filename:
             raise RobotFileError(f"{where}: <mesh> needs a filename attribute")
         file = resolve_mesh(geometry.mesh.filename, folder, package_dirs, where)
-        vertices = mesh_vertices(file, where)
+        vertices, faces = mesh_triangles(file, where)
         scale = 1.0 if geometry.mesh.scale is None else geometry.mesh.scale
-        scale = hull.check_lengths(scale, "mesh scale")
-        return hull.containing_hull(vertices * scale, max_vertices=max_vertices)
+        vertices = vertices * hull.check_lengths(scale, "mesh scale")
+        if shapes.geometry == "hull" or len(faces) == 0:  # a point cloud: its hull
+            return [hull.containing_hull(vertices, max_vertices=max_vertices)]
+        tolerance = 0.0 if shapes.geometry == "decomposed" else shapes.tolerance
+        pieces = decompose.decompose(vertices, faces, tolerance=tolerance,
+                                     max_vertices=max_vertices)  # fmt: skip
+        return [(p.points, p.added_m) for p in pieces]
     raise RobotFileError(f"{where}: no box, cylinder, sphere or mesh geometry")
 
 
@@ -128,8 +163,14 @@ def _installed_share() -> pathlib.Path | None:
 
 
 def mesh_vertices(file: pathlib.Path, where: str) -> np.ndarray:
-    """(n, 3) vertices of a mesh file (any format trimesh reads: STL, OBJ, DAE, ...): the
-    vertices its faces use (all of them for a point cloud), as written in the file.
+    """(n, 3) vertices of a mesh file: `mesh_triangles`' vertices."""
+    return mesh_triangles(file, where)[0]
+
+
+def mesh_triangles(file: pathlib.Path, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """((n, 3) vertices, (f, 3) triangles into them) of a mesh file (any format trimesh
+    reads: STL, OBJ, DAE, ...): the vertices its faces use (all of them for a point
+    cloud, then f = 0), as written in the file.
 
     Read unprocessed, so that a NaN or infinite vertex is an error rather than
     silently dropped (trimesh's processing removes it, shrinking the shape)."""
@@ -149,7 +190,8 @@ def mesh_vertices(file: pathlib.Path, where: str) -> np.ndarray:
             raise RobotFileError(f"{where}: mesh {file}: a face names a vertex it does not have")
         used = np.zeros(len(vertices), bool)
         used[faces] = True
-        vertices = vertices[used]
+        renumber = np.cumsum(used) - 1
+        vertices, faces = vertices[used], renumber[faces]
     if len(vertices) < 4:
         raise RobotFileError(f"{where}: mesh {file} has {len(vertices)} vertices (< 4)")
-    return vertices
+    return vertices, faces.reshape(-1, 3)

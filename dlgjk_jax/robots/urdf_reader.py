@@ -26,7 +26,7 @@ import numpy as np
 from ..geometry import hull
 from .types import BODY_GROUP, Collider, Link, Robot, RobotFileError, fingerprint_of
 from .urdf_arms import arm_groups, warn_unclaimed
-from .urdf_geometry import geometry_points
+from .urdf_geometry import TOLERANCE_M, Shapes, geometry_points
 from .urdf_pairs import completed_pairs, read_srdf_disabled, requested_pairs, whole_robot
 from .urdf_tree import read_urdf
 
@@ -49,6 +49,8 @@ def urdf_colliders(
     *,
     package_dirs: Mapping[str, str] | Sequence[str] | None = None,
     max_vertices: int = hull.MAX_VERTICES,
+    geometry: str = "hull",
+    geometry_tolerance: float = TOLERANCE_M,
 ) -> list[LinkCollider]:
     """Every collision element of a URDF as a bounded convex collider.
 
@@ -67,11 +69,12 @@ def urdf_colliders(
         the message names the file and the link.
     """
     path = pathlib.Path(path)
-    return _model_colliders(read_urdf(path), path, package_dirs, max_vertices)
+    shapes = Shapes(max_vertices, geometry, geometry_tolerance).check()
+    return _model_colliders(read_urdf(path), path, package_dirs, shapes)
 
 
 def _model_colliders(
-    model, path: pathlib.Path, package_dirs, max_vertices, links=None
+    model, path: pathlib.Path, package_dirs, shapes: Shapes, links=None
 ) -> list[LinkCollider]:
     """`urdf_colliders` of an already parsed yourdfpy model of the file `path`, for the
     links named in `links` only (default: all; meshes of other links are not read)."""
@@ -82,12 +85,12 @@ def _model_colliders(
         for i, col in enumerate(link.collisions):
             where = f"{path}: link {link.name!r} collision[{i}]"
             name = col.name or f"{link.name}/collision[{i}]"
-            local, added = geometry_points(
-                col.geometry, where, path.parent, package_dirs, max_vertices
-            )
+            pieces = geometry_points(col.geometry, where, path.parent, package_dirs, shapes)
             origin = _pose(col.origin, f"{where}: <origin>")
-            points = local @ origin[:3, :3].T + origin[:3, 3]
-            out.append(LinkCollider(link.name, name, points, added))
+            for k, (local, added) in enumerate(pieces):
+                points = local @ origin[:3, :3].T + origin[:3, 3]
+                piece = name if len(pieces) == 1 else f"{name}#{k}"
+                out.append(LinkCollider(link.name, piece, points, added))
     if not out:
         raise RobotFileError(f"{path}: no <collision> elements: nothing to check")
     return out
@@ -102,6 +105,8 @@ def robot_from_urdf(
     package_dirs: Mapping[str, str] | Sequence[str] | None = None,
     self_collision: bool | None = None,
     max_vertices: int = hull.MAX_VERTICES,
+    geometry: str = "auto",
+    geometry_tolerance: float = TOLERANCE_M,
     name: str | None = None,
 ) -> Robot:
     """A `Robot` from a URDF file: arms are named groups of links.
@@ -130,7 +135,12 @@ def robot_from_urdf(
       package_dirs: where `package://` meshes live (see `urdf_colliders`).
       self_collision: also check each group against itself (`("A", "A")` pairs).
         Default: True for the whole robot, False for `"arms"` or a list.
-      max_vertices: vertex bound of every collider (`hull.bounded_hull`).
+      max_vertices: vertex bound of every collider (`hull.containing_hull`).
+      geometry: how meshes become colliders: `"auto"` (default): one containing hull,
+        or, where it adds more than `geometry_tolerance`, convex pieces whose union
+        contains the mesh (`geometry/decompose.py`, with the proof); `"hull"`: always
+        one hull; `"decomposed"`: always the pieces that add least.
+      geometry_tolerance: metres, for `"auto"` (default 2 mm).
       name: robot name (default: the URDF's `<robot name>`).
 
     Returns:
@@ -155,7 +165,8 @@ def robot_from_urdf(
         group.update(dict.fromkeys(body, BODY_GROUP))
     else:
         warn_unclaimed(path, robot, group)
-    mine = _model_colliders(model, path, package_dirs, max_vertices, links=set(group))
+    shapes = Shapes(max_vertices, geometry, geometry_tolerance).check()
+    mine = _model_colliders(model, path, package_dirs, shapes, links=set(group))
     for arm in arms:
         if not any(group[c.link] == arm for c in mine):
             raise RobotFileError(f"{path}: arms[{arm!r}]: its links have no collision elements")
