@@ -86,9 +86,9 @@ def robot_parser() -> argparse.ArgumentParser:
     group.add_argument(
         "--geometry",
         choices=("auto", "hull", "decomposed"),
-        help="URDF meshes: 'auto' (default): one containing hull, or convex pieces whose "
-        "union contains the mesh where the hull adds more than --tolerance-mm; 'hull': one "
-        "hull each; 'decomposed': the pieces that add least",
+        help="URDF meshes: 'hull' (default): one containing hull each; 'auto': convex pieces "
+        "whose union contains the mesh where one hull adds more than --tolerance-mm; "
+        "'decomposed': the pieces that add least (slower to load, more pairs to check)",
     )
     group.add_argument(
         "--tolerance-mm",

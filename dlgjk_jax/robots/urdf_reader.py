@@ -105,7 +105,7 @@ def robot_from_urdf(
     package_dirs: Mapping[str, str] | Sequence[str] | None = None,
     self_collision: bool | None = None,
     max_vertices: int = hull.MAX_VERTICES,
-    geometry: str = "auto",
+    geometry: str = "hull",
     geometry_tolerance: float = TOLERANCE_M,
     name: str | None = None,
 ) -> Robot:
@@ -136,10 +136,12 @@ def robot_from_urdf(
       self_collision: also check each group against itself (`("A", "A")` pairs).
         Default: True for the whole robot, False for `"arms"` or a list.
       max_vertices: vertex bound of every collider (`hull.containing_hull`).
-      geometry: how meshes become colliders: `"auto"` (default): one containing hull,
-        or, where it adds more than `geometry_tolerance`, convex pieces whose union
-        contains the mesh (`geometry/decompose.py`, with the proof); `"hull"`: always
-        one hull; `"decomposed"`: always the pieces that add least.
+      geometry: how meshes become colliders: `"hull"` (default): one containing hull
+        each; `"auto"`: one hull, or, where it adds more than `geometry_tolerance`,
+        convex pieces whose union contains the mesh (`geometry/decompose.py`, with
+        the proof); `"decomposed"`: always the pieces that add least. Pieces make
+        loading slower and multiply the collider pairs (Talos: 34 s and 4,131 pairs
+        with "auto", against 5 s and 883).
       geometry_tolerance: metres, for `"auto"` (default 2 mm).
       name: robot name (default: the URDF's `<robot name>`).
 

@@ -1,0 +1,130 @@
+"""Decomposed meshes keep "free" true: the union of the pieces contains the solid, not
+only its surface. Judged by closed forms of the solids (a U-shaped block, an open box
+shell), by coal's distances in float64, and on a robot by Pinocchio + coal on the
+original meshes."""
+
+import numpy as np
+import pytest
+
+coal = pytest.importorskip("coal", reason="coal is in the 'test' extra")
+trimesh = pytest.importorskip("trimesh")
+
+import dlgjk_jax  # noqa: E402
+from dlgjk_jax.geometry import decompose, hull  # noqa: E402
+from dlgjk_jax.judges import coal_hull  # noqa: E402
+
+U_OUTER = (0.30, 0.10, 0.20)
+U_SLOT = (0.20, 0.12, 0.15)  # through the block in y, open at the top
+U_SLOT_Z = 0.04
+
+
+def u_block():
+    """A watertight U-shaped block (a box minus a slot open at the top), metres."""
+    outer = trimesh.creation.box(U_OUTER)
+    slot = trimesh.creation.box(U_SLOT)
+    slot.apply_translation([0, 0, U_SLOT_Z])
+    solid = outer.difference(slot)
+    assert solid.is_watertight
+    return solid
+
+
+def in_u(p):
+    """(n,) bool: the closed-form U block holds the (n, 3) points."""
+    half, slot = np.array(U_OUTER) / 2, np.array(U_SLOT) / 2
+    inside = np.all(np.abs(p) <= half, axis=1)
+    in_slot = (np.abs(p[:, 0]) < slot[0]) & (p[:, 2] > U_SLOT_Z - slot[2])
+    return inside & ~in_slot
+
+
+def covered(pieces, p, tol=1e-9):
+    """(n,) bool: some piece's hull holds each point (its facet planes, from Qhull)."""
+    from scipy.spatial import ConvexHull
+
+    out = np.zeros(len(p), bool)
+    for piece in pieces:
+        eq = ConvexHull(piece.points).equations
+        out |= np.all(p @ eq[:, :3].T + eq[:, 3] <= tol, axis=1)
+    return out
+
+
+@pytest.mark.parametrize("grid", decompose.GRIDS)
+def test_every_grid_contains_the_whole_solid(grid):
+    """Points of the U block's solid (by its closed form), its surface and its corners
+    lie in the union of the pieces, for every grid."""
+    solid = u_block()
+    pieces = decompose.decompose(solid.vertices, solid.faces, tolerance=0.0, grids=(grid,))
+    rng = np.random.default_rng(sum(grid))
+    p = rng.uniform(-0.16, 0.16, (40_000, 3))
+    inside = p[in_u(p)]
+    assert len(inside) > 3_000
+    assert covered(pieces, inside).all()
+    surface = trimesh.sample.sample_surface(solid, 5_000, seed=1)[0]
+    assert covered(pieces, surface).all()
+    assert covered(pieces, solid.vertices).all()
+
+
+def test_a_body_wholly_inside_the_solid_meets_a_piece():
+    """A small box deep inside the U's base touches no triangle of the mesh; coal finds
+    it overlapping one of the pieces (distance <= 0), and the single hull too."""
+    solid = u_block()
+    pieces = decompose.decompose(solid.vertices, solid.faces, tolerance=0.0, grids=((4, 2),))
+    assert len(pieces) > 1
+    inner = hull.box_points([0.02, 0.02, 0.02]) + [0.0, 0.0, -0.08]  # in the base
+    assert in_u(inner).all()
+    assert trimesh.proximity.signed_distance(solid, inner).min() > 0.005  # off the surface
+    inner_hull = coal_hull(inner)
+    gaps = [_coal_distance(coal_hull(p.points), inner_hull) for p in pieces]
+    assert min(gaps) <= 0
+
+
+def test_decomposition_is_tighter_where_the_hull_is_loose():
+    """The U's single hull covers its slot (above the slot's middle, its boundary is
+    100 mm from the walls); the pieces add much less, and a point in the middle of the
+    slot, 50 mm or more from the solid by its closed form, is outside them."""
+    solid = u_block()
+    single = decompose.decompose(solid.vertices, solid.faces, tolerance=0.0, grids=((1, 1),))
+    assert len(single) == 1 and single[0].added_m >= 0.05
+    pieces = decompose.decompose(solid.vertices, solid.faces, tolerance=0.002)
+    assert max(p.added_m for p in pieces) < single[0].added_m / 2
+    slot_middle = np.array([[0.0, 0.0, 0.08]])
+    assert not in_u(slot_middle).any() and not covered(pieces, slot_middle).any()
+
+
+def test_an_open_shell_is_covered_on_its_surface():
+    """An open mesh (a box without its top) has no solid: its surface is what is
+    contained, for every grid."""
+    box = trimesh.creation.box([0.2, 0.1, 0.1])
+    top = box.face_normals[:, 2] > 0.9
+    shell = trimesh.Trimesh(box.vertices, box.faces[~top], process=False)
+    surface = trimesh.sample.sample_surface(shell, 3_000, seed=2)[0]
+    for grid in decompose.GRIDS:
+        pieces = decompose.decompose(shell.vertices, shell.faces, tolerance=0.0, grids=(grid,))
+        assert covered(pieces, surface).all(), grid
+
+
+def _coal_distance(a, b) -> float:
+    res = coal.DistanceResult()
+    return coal.distance(a, coal.Transform3s(), b, coal.Transform3s(), coal.DistanceRequest(), res)
+
+
+@pytest.mark.slow
+def test_decomposed_baxter_never_calls_a_colliding_state_free():
+    """Baxter with its meshes decomposed (the default, `geometry="auto"`), judged by
+    Pinocchio + coal on the original geometry: uniform states and both ends of
+    bisections to the checker's own boundary, 0 false "free"."""
+    from dlgjk_jax.bench.conservativeness import bisect_to_boundary
+    from dlgjk_jax.judges import PinocchioReference
+
+    robot = dlgjk_jax.load_robot("example:baxter", geometry="decomposed")
+    assert any("#" in c.name for c in robot.colliders)  # meshes in pieces
+    judge = PinocchioReference(robot, geometry="original")
+    rng = np.random.default_rng(11)
+    q = rng.uniform(*robot.sample_range, (2_000, robot.n_joints))
+    ours = np.asarray(dlgjk_jax.exact_collides(robot, q.astype(np.float32)))
+    assert not (judge.collisions(q).any(1) & ~ours).any()
+    k = 60
+    free, hit = bisect_to_boundary(
+        robot, q[~ours][rng.integers((~ours).sum(), size=k)],
+        q[ours][rng.integers(ours.sum(), size=k)],
+    )  # fmt: skip
+    assert not judge.collisions(free).any()
