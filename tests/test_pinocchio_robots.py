@@ -129,7 +129,12 @@ def test_verdicts_equal_pinocchio_on_10000_random_states(real, judged, kernel):
     alarms = ~res.converged
     assert alarms.mean() < 1e-3 and np.all(res.collision[alarms])
     assert robot.name != "baxter" or not alarms.any()
-    clear = (np.abs(dist) > VERDICT_TOLERANCE_M) & ~alarms
+    # coal's computeCollisions can miss an overlap its own computeDistances measures
+    # (Baxter at seed 12345: 1 state, 15.5 mm deep, with 256-vertex hulls): there the
+    # judge contradicts itself, and "collision" is the verdict (either judge collides)
+    peer_split = (dist < 0) != coll
+    assert peer_split.sum() <= 2 and np.all(res.collision[peer_split])
+    clear = (np.abs(dist) > VERDICT_TOLERANCE_M) & ~alarms & ~peer_split
     np.testing.assert_array_equal(res.collision[clear], coll[clear])
     assert not np.any(~res.collision & coll)  # no free verdict where coal collides
     free = ~res.collision
