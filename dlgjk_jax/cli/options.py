@@ -76,27 +76,7 @@ def robot_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="URDF, with --pairs arms: also check each arm against itself",
     )
-    group.add_argument(
-        "--max-vertices",
-        type=_vertex_bound,
-        metavar="N",
-        help="URDF: vertex bound of each collider, >= 8 (default 256; fewer is faster and "
-        "coarser: each collider still contains its mesh; `dlgjk robot` prints what each adds)",
-    )
-    group.add_argument(
-        "--geometry",
-        choices=("auto", "hull", "decomposed"),
-        help="URDF meshes: 'hull' (default): one containing hull each; 'auto': convex pieces "
-        "whose union contains the mesh where one hull adds more than --tolerance-mm; "
-        "'decomposed': the pieces that add least (slower to load, more pairs to check)",
-    )
-    group.add_argument(
-        "--tolerance-mm",
-        type=_tolerance_mm,
-        metavar="MM",
-        help="URDF, --geometry auto: what one hull may add before the mesh is cut into "
-        "pieces, millimetres (default 2)",
-    )
+    _add_geometry_options(group)
     return parent
 
 
@@ -133,6 +113,31 @@ def parse_arms(values: list[str] | None) -> dict[str, list[str]] | None:
 def is_urdf_robot(robot: str) -> bool:
     """Whether `--robot` names a URDF robot (a `.urdf` file or `example:NAME`)."""
     return str(robot).startswith("example:") or str(robot).lower().endswith(".urdf")
+
+
+def _add_geometry_options(group) -> None:
+    """`--max-vertices`, `--geometry`, `--tolerance-mm`: how URDF shapes become colliders."""
+    group.add_argument(
+        "--max-vertices",
+        type=_vertex_bound,
+        metavar="N",
+        help="URDF: vertex bound of each collider, >= 8 (default 256; fewer is faster and "
+        "coarser: each collider still contains its mesh; `dlgjk robot` prints what each adds)",
+    )
+    group.add_argument(
+        "--geometry",
+        choices=("auto", "hull", "decomposed"),
+        help="URDF meshes: 'hull' (default): one containing hull each; 'auto': convex pieces "
+        "whose union contains the mesh where one hull adds more than --tolerance-mm; "
+        "'decomposed': the pieces that add least (slower to load, more pairs to check)",
+    )
+    group.add_argument(
+        "--tolerance-mm",
+        type=_tolerance_mm,
+        metavar="MM",
+        help="URDF, --geometry auto: what one hull may add before the mesh is cut into "
+        "pieces, millimetres (default 2)",
+    )
 
 
 def _vertex_bound(text: str) -> int:

@@ -81,11 +81,11 @@ def decompose(vertices, faces, *, tolerance: float, max_vertices: int = hull.MAX
     f = np.asarray(faces, np.int64).reshape(-1, 3)
     frame = _principal_frame(v)
     surface = _surface_tree(v, f)
-    best = None
+    best: tuple[float, list[Piece]] = (np.inf, [])
     for grid in grids:
         pieces = _grid_pieces(v, f, frame, grid, max_vertices, surface)
         worst = max(p.added_m for p in pieces)
-        if best is None or worst < best[0]:
+        if not best[1] or worst < best[0]:
             best = (worst, pieces)
         if worst <= tolerance:
             break

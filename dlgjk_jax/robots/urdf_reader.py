@@ -167,11 +167,9 @@ def robot_from_urdf(
         group.update(dict.fromkeys(body, BODY_GROUP))
     else:
         warn_unclaimed(path, robot, group)
-    shapes = Shapes(max_vertices, geometry, geometry_tolerance).check()
-    mine = _model_colliders(model, path, package_dirs, shapes, links=set(group))
-    for arm in arms:
-        if not any(group[c.link] == arm for c in mine):
-            raise RobotFileError(f"{path}: arms[{arm!r}]: its links have no collision elements")
+    shapes = Shapes(max_vertices, geometry, geometry_tolerance)
+    mine = _model_colliders(model, path, package_dirs, shapes.check(), links=set(group))
+    _check_arms_have_colliders(path, arms, group, mine)
     order = _link_order([c.link for c in mine], by_child, link_names)
     q_joints = _movable_joints(path, robot, [by_child[n] for n in order if n in by_child])
     types = [j.type for j in q_joints]  # revolute, continuous or prismatic: Robot's names
@@ -216,6 +214,13 @@ def robot_from_urdf(
     pairs = completed_pairs(path, robot_out, pairs, self_collision, generated)
     fingerprint = fingerprint_of({**content, "pairs": pairs})
     return dataclasses.replace(robot_out, pairs=tuple(pairs), fingerprint=fingerprint)
+
+
+def _check_arms_have_colliders(path, arms, group, mine) -> None:
+    """Refuse an arm none of whose links has a collision element (`mine`: the colliders)."""
+    for arm in arms:
+        if not any(group[c.link] == arm for c in mine):
+            raise RobotFileError(f"{path}: arms[{arm!r}]: its links have no collision elements")
 
 
 def _arm_colliders(mine, group, index, arms) -> list[Collider]:
