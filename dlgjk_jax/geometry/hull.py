@@ -136,21 +136,29 @@ def _outer_polytope(qhull: ConvexHull, vertices: np.ndarray, max_vertices: int) 
     normals = np.concatenate([axes, -axes])  # the oriented bounding box
     offsets = support(normals)  # one matrix product per plane, never repeated
     best = _polytope(normals, offsets)
+    batch = 8  # planes added per step while far from the bound (one near it)
     while True:
         # Distance of each polytope vertex outside the original hull (its worst facet).
         outside = best @ facets.T - facet_support[None]
-        worst = np.unravel_index(np.argmax(outside), outside.shape)
-        if outside[worst] <= pad:
+        worst_facet, worst = outside.argmax(1), outside.max(1)
+        if worst.max() <= pad:
             break  # the polytope is the original hull (up to the padding)
-        plane = facets[worst[1]][None]
-        offset = support(plane)
+        # the worst facets of the vertices farthest out, one plane each, distinct
+        order = np.argsort(-worst)
+        chosen = list(dict.fromkeys(worst_facet[order[worst[order] > pad]].tolist()))
+        step = max(1, min(batch, (max_vertices - len(best)) // 4))
+        planes = facets[chosen[:step]]
+        added = support(planes)
         # A sample's facet (a huge mesh) can sit inside the points' support: from now on
         # measure against the plane as added, or the same facet is picked forever.
-        facet_support[worst[1]] = offset[0] + pad
-        trial, trial_offsets = np.concatenate([normals, plane]), np.append(offsets, offset)
+        facet_support[chosen[:step]] = added + pad
+        trial, trial_offsets = np.concatenate([normals, planes]), np.append(offsets, added)
         candidate = _polytope(trial, trial_offsets)
         if len(candidate) > max_vertices:
-            break
+            if step == 1:
+                break
+            batch = 1  # near the bound: one plane at a time
+            continue
         normals, offsets, best = trial, trial_offsets, candidate
     return best + center
 
@@ -174,16 +182,15 @@ def added_distance(vertices, points) -> float:
 
 
 def _hull_distance(vertices: np.ndarray, qhull: ConvexHull) -> float:
-    """`added_distance` from a Qhull hull: only vertices outside its planes are measured,
-    in chunks that bound the (chunk, triangles) arrays."""
-    outside = (vertices @ qhull.equations[:, :3].T + qhull.equations[:, 3]).max(1) > 0
+    """`added_distance` from a Qhull hull: the nearest point of a convex polytope to an
+    outside point lies on a facet whose plane the point is outside of, so each vertex
+    outside is measured against those triangles only."""
+    planes = vertices @ qhull.equations[:, :3].T + qhull.equations[:, 3]  # (m, t)
     triangles = qhull.points[qhull.simplices]  # (t, 3, 3)
     worst = 0.0
-    chunk = max(1, 2_000_000 // max(len(triangles), 1))
-    far = vertices[outside]
-    for start in range(0, len(far), chunk):
-        d = _point_triangle_distances(far[start : start + chunk], triangles)
-        worst = max(worst, float(d.min(1).max()))
+    for k in np.flatnonzero(planes.max(1) > 0):
+        seen = triangles[planes[k] > 0]
+        worst = max(worst, float(_point_triangle_distances(vertices[k : k + 1], seen).min()))
     return worst
 
 
