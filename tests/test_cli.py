@@ -189,7 +189,8 @@ def test_paper_mode_fails_verification_off_the_grid(coarse, coarse_data, tmp_pat
 @pytest.mark.slow
 def test_bench_urdf_agrees_with_pinocchio():
     pytest.importorskip("pinocchio", reason="Pinocchio is in the 'test' extra")
-    rc, res = run_json(["bench", "urdf", "--robot", "example:baxter", "--states", "2048"])
+    args = ["bench", "urdf", "--robot", "example:baxter", "--states", "2048", "--boundary", "40"]
+    rc, res = run_json(args)
     assert rc == 0
     baxter = dlgjk_jax.load_robot("example:baxter")  # the whole robot, its SRDF
     pairs = sum(len(baxter.collider_pairs(*p)) for p in baxter.pairs)
@@ -197,6 +198,12 @@ def test_bench_urdf_agrees_with_pinocchio():
     assert res["verdict_mismatches"] == 0 and res["false_free"] == 0
     assert res["original_false_free"] == 0 and res["original_geometry_pairs"] >= pairs
     assert res["exact_check_states_per_s"] > 0 and res["compute_distances_states_per_s"] > 0
+    # the conservativeness, judged by the original geometry: no free state at our boundary
+    # collides there, and the clearance of its colliding ends is that of near-contact states
+    assert res["boundary_states"] == 40 and res["boundary_false_free"] == 0
+    assert 0 <= res["false_alarm_fraction"] < 1
+    clearance = [res[f"boundary_clearance_{k}_m"] for k in ("p50", "p90", "p99", "max")]
+    assert clearance == sorted(clearance) and -1e-3 < clearance[0] and clearance[-1] < 0.1
 
 
 @pytest.mark.slow

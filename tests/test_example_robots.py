@@ -103,7 +103,7 @@ def test_every_command_takes_example_talos(tmp_path):
         "figure": ["figure", "--out", str(tmp_path / "talos.png")],
         # sizes in one padded batch size (1,024), so the commands share compiled kernels
         "dataset": ["dataset", "--samples", "1000", "--out", str(tmp_path)],
-        "bench urdf": ["bench", "urdf", "--states", "1000", "--json"],
+        "bench urdf": ["bench", "urdf", "--states", "1000", "--boundary", "10", "--json"],
         "bench gjk": ["bench", "gjk", "--queries", "500", "--states", "1000"],  # text output
     }
     for name, args in runs.items():

@@ -70,12 +70,14 @@ class UrdfResult(BenchResult):
 
 
 def bench_urdf(
-    robot: Robot, *, states: int = 65_536, threads: int = 2, seed: int = 0, package_dirs=None
-) -> UrdfResult:
+    robot: Robot, *, states: int = 65_536, boundary: int = 200, threads: int = 2, seed: int = 0,
+    package_dirs=None,
+) -> UrdfResult:  # fmt: skip
     """`exact_check` on a URDF robot (`robot_from_urdf`, `example_robot`) against
     Pinocchio + coal, same colliders (our hulls), same collider pairs, same random
     states; returns figures. `package_dirs`: as for `robot_from_urdf`, for Pinocchio's
-    reading of the original meshes.
+    reading of the original meshes. `boundary`: states bisected to our own contact
+    boundary for the conservativeness figures (`bench.conservativeness`).
 
     Peers (one state per call unless stated, from Python): `computeDistances` (all
     pair distances, like `exact_check`), `computeCollisions` (verdicts, all pairs), and
@@ -111,7 +113,9 @@ def bench_urdf(
     rate = states / t_ours
     orig_hit = orig.collisions(q[:check]).any(1)
     original = _original_figures(orig, q, configs, ours, rate, threads, orig_hit)
-    tight = cons.conservativeness(robot, orig, q[:check], ours.collision[:check], orig_hit)
+    tight = cons.conservativeness(
+        robot, orig, q[:check], ours.collision[:check], orig_hit, boundary=boundary
+    )
     parallel = (states / t_par, original["original_parallel_states_per_s"])
     return UrdfResult.from_figures(
         {

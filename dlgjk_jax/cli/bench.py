@@ -12,7 +12,7 @@ import dataclasses
 import json
 from typing import Callable, NamedTuple
 
-from .arg_types import positive, positive_number, seconds
+from .arg_types import non_negative, positive, positive_number, seconds
 from .options import is_urdf_robot, pairs_arg, require_grid_robot, robot_from_args, urdf_options
 
 
@@ -91,7 +91,9 @@ def run_urdf(args) -> int:
     robot = robot_from_args(args)
     if robot.has_motor_grid:
         raise ValueError(f"robot {robot.name!r} has no URDF for Pinocchio to read")
-    res = bench_urdf(robot, states=args.states, package_dirs=args.package_dir)
+    res = bench_urdf(
+        robot, states=args.states, boundary=args.boundary, package_dirs=args.package_dir
+    )
     _print(res, args)
     failed = res.verdict_mismatches or res.false_free or res.original_false_free
     failed = failed or res.boundary_false_free
@@ -189,6 +191,13 @@ def _guard_flags(p) -> None:
 
 def _urdf_flags(p) -> None:
     p.add_argument("--states", type=positive, default=65_536, help="random states")
+    p.add_argument(
+        "--boundary",
+        type=non_negative,
+        default=200,
+        help="states bisected to the checker's own boundary, for the true clearance there "
+        "(default 200; 0: skip)",
+    )
 
 
 def _motions_flags(p) -> None:

@@ -140,8 +140,8 @@ def robot_from_urdf(
         each; `"auto"`: one hull, or, where it adds more than `geometry_tolerance`,
         convex pieces whose union contains the mesh (`geometry/decompose.py`, with
         the proof); `"decomposed"`: always the pieces that add least. Pieces make
-        loading slower and multiply the collider pairs (Talos: 34 s and 4,131 pairs
-        with "auto", against 5 s and 883).
+        loading slower and multiply the collider pairs (Talos: 11 s and 3,866 pairs
+        with "auto", against 1.1 s and 883).
       geometry_tolerance: metres, for `"auto"` (default 2 mm).
       name: robot name (default: the URDF's `<robot name>`).
 
