@@ -76,8 +76,10 @@ def test_example_robot_never_calls_a_colliding_state_free(name):
 
 
 def test_every_example_robot_is_listed_by_the_cli(capsys):
+    # the listing does not depend on the colliders' vertex bound: a small one loads fast
     for name in examples.EXAMPLE_ROBOTS:
-        assert cli.main(["robot", "--robot", f"example:{name}", "--json", "--samples", "0"]) == 0
+        args = ["robot", "--robot", f"example:{name}", "--json", "--samples", "0"]
+        assert cli.main([*args, "--max-vertices", "16"]) == 0
         out = capsys.readouterr().out
         assert '"below": "left"' not in out and '"below": "right"' not in out, name
 
