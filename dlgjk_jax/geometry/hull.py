@@ -29,7 +29,7 @@ MAX_VERTICES = 256
 """Default vertex bound of one collider. The native kernel scans each collider's own
 vertices (not the padding of a table whose widest collider has more), so only the
 colliders that need many pay for them; at 256 most link meshes of the example robots
-are their exact hulls (Talos: 1.4 mm added at the 90th percentile, 23 mm at 64). The
+are their exact hulls (Talos: 1.4 mm added at the 90th percentile, 10.4 mm at 64). The
 pure-JAX kernel scans the padded table: pass `max_vertices=64` there when speed matters
 more than tightness."""
 OUTWARD_REL = 1e-9
