@@ -11,7 +11,7 @@ trimesh = pytest.importorskip("trimesh")
 
 import dlgjk_jax  # noqa: E402
 from dlgjk_jax.geometry import decompose, hull  # noqa: E402
-from dlgjk_jax.judges import coal_hull  # noqa: E402
+from dlgjk_jax.judges import coal_distance, coal_hull  # noqa: E402
 
 U_OUTER = (0.30, 0.10, 0.20)
 U_SLOT = (0.20, 0.12, 0.15)  # through the block in y, open at the top
@@ -73,7 +73,7 @@ def test_a_body_wholly_inside_the_solid_meets_a_piece():
     assert in_u(inner).all()
     assert trimesh.proximity.signed_distance(solid, inner).min() > 0.005  # off the surface
     inner_hull = coal_hull(inner)
-    gaps = [_coal_distance(coal_hull(p.points), inner_hull) for p in pieces]
+    gaps = [coal_distance(p.points, inner_hull) for p in pieces]
     assert min(gaps) <= 0
 
 
@@ -100,11 +100,6 @@ def test_an_open_shell_is_covered_on_its_surface():
     for grid in decompose.GRIDS:
         pieces = decompose.decompose(shell.vertices, shell.faces, tolerance=0.0, grids=(grid,))
         assert covered(pieces, surface).all(), grid
-
-
-def _coal_distance(a, b) -> float:
-    res = coal.DistanceResult()
-    return coal.distance(a, coal.Transform3s(), b, coal.Transform3s(), coal.DistanceRequest(), res)
 
 
 @pytest.mark.slow

@@ -81,9 +81,10 @@ def decompose(vertices, faces, *, tolerance: float, max_vertices: int = hull.MAX
     f = np.asarray(faces, np.int64).reshape(-1, 3)
     frame = _principal_frame(v)
     surface = _surface_tree(v, f)
+    edges = np.unique(np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), 1), axis=0)
     best: tuple[float, list[Piece]] = (np.inf, [])
     for grid in grids:
-        pieces = _grid_pieces(v, f, frame, grid, max_vertices, surface)
+        pieces = _grid_pieces(v, f, edges, frame, grid, max_vertices, surface)
         worst = max(p.added_m for p in pieces)
         if not best[1] or worst < best[0]:
             best = (worst, pieces)
@@ -98,14 +99,14 @@ def _principal_frame(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, np.linalg.svd(v - mean, full_matrices=False)[2]
 
 
-def _grid_pieces(v, f, frame, grid, max_vertices, surface) -> list[Piece]:
-    """The pieces of one grid of cells, each with its measured concavity."""
+def _grid_pieces(v, f, edges, frame, grid, max_vertices, surface) -> list[Piece]:
+    """The pieces of one grid of cells, each with its measured concavity (`edges`: the
+    mesh's (e, 2) unique edges)."""
     mean, axes = frame
     s = (v - mean) @ axes.T  # mesh in the principal frame
     lo, hi = s.min(0), s.max(0)
     cuts = [lo[k] + (hi[k] - lo[k]) * np.arange(1, grid[k]) / grid[k] for k in (0, 1)]
     tol = 1e-9 * float(np.max(hi - lo))
-    edges = np.unique(np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), 1), axis=0)
     out = []
     for i in range(grid[0]):
         for j in range(grid[1]):
