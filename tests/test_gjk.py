@@ -364,3 +364,44 @@ def test_gjk_batch_overflow_is_not_certified():
     for a, b in overflowing_pairs():
         res = gjk_mod.gjk_batch(jnp.asarray(a)[None], jnp.asarray(b)[None])
         assert not bool(res.converged[0]) and float(res.distance_lower_bound[0]) == 0.0
+
+
+def test_posed_hulls_read_in_their_own_frame_match_the_posed_points():
+    """`support.Posed` (support points found in the hull's frame, only the chosen vertex
+    posed) against the closed form on posed points, in float64: the same support index
+    and point, vertices and mean; its coordinate bound is never below the true largest
+    coordinate; and the pure-JAX `posed_gjk` on such hulls is judged by coal."""
+    from scipy.spatial.transform import Rotation
+
+    from dlgjk_jax.geometry import support
+    from dlgjk_jax.geometry.posed import posed_gjk
+
+    rng = np.random.default_rng(7)
+    n = 20
+    local = rng.normal(size=(n, 40, 3)) * rng.uniform(0.02, 0.4, (n, 1, 3))
+    rot = Rotation.random(n, random_state=7).as_matrix()
+    trans = rng.normal(size=(n, 3)) * 0.8
+    points = np.einsum("mij,mvj->mvi", rot, local) + trans[:, None]
+    others = rng.normal(size=(n, 40, 3)) * 0.1 + rng.normal(size=(n, 1, 3)) * 0.6
+    d = rng.normal(size=(n, 3))
+    idx = np.array([3, 0, 17, 39])
+    with jax.enable_x64():
+        hulls = jax.vmap(support.posed)(*(jnp.asarray(x) for x in (local, rot, trans)))
+        j, p = jax.vmap(support.support)(hulls, jnp.asarray(d))
+        assert np.array_equal(np.asarray(j), np.argmax(np.einsum("mvi,mi->mv", points, d), 1))
+        np.testing.assert_allclose(np.asarray(p), points[np.arange(n), np.asarray(j)], atol=1e-12)
+        got = jax.vmap(support.vertices, (0, None))(hulls, jnp.asarray(idx))
+        np.testing.assert_allclose(np.asarray(got), points[:, idx], atol=1e-12)
+        np.testing.assert_allclose(np.asarray(jax.vmap(support.mean)(hulls)), points.mean(1))
+        bound = np.asarray(jax.vmap(support.scale)(hulls))
+        assert np.all(bound >= np.max(np.abs(points), (1, 2)) - 1e-12)
+        cols = jnp.arange(n, dtype=jnp.int32)
+        res = posed_gjk(
+            jnp.asarray(np.concatenate([local, others])), cols, jnp.asarray(rot),
+            jnp.asarray(trans), cols + n, jnp.asarray(np.repeat(np.eye(3)[None], n, 0)),
+            jnp.zeros((n, 3)), backend="jax",
+        )  # fmt: skip
+    for m in range(n):
+        want = max(coal_distance(points[m], others[m]), 0.0)
+        assert abs(float(res.distance[m]) - want) < 1e-9 + 1e-9 * want, m
+        assert float(res.lower_bound[m]) <= want + 1e-12, m

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dlgjk_jax.geometry import gjk_distance as gjk
+from dlgjk_jax.geometry import support
 
 M = 65536
 rng = np.random.default_rng(0)
@@ -49,7 +50,9 @@ def unrolled(p, d):
     return j, point
 
 
-report("support: argmax + one-hot pick (the kernel's)", jax.vmap(gjk._support), points, direction)
+report(
+    "support: argmax + one-hot pick (the kernel's)", jax.vmap(support.support), points, direction
+)
 report("support: argmax only", jax.vmap(lambda p, d: jnp.argmax(scores(p, d))), points, direction)
 report("support: max only", jax.vmap(lambda p, d: jnp.max(scores(p, d))), points, direction)
 report("support: argmax as max + min", jax.vmap(argmax_by_max), points, direction)

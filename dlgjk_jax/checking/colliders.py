@@ -16,7 +16,7 @@ import numpy as np
 
 from ..geometry.capsule import fit_capsule
 from ..geometry.pair_bounds import pair_bounds as bounds_of_pairs
-from ..geometry.posed import pose_points
+from ..geometry.support import pose_points
 from ..robots.kinematics import link_poses, robot_centre
 from ..robots.types import Robot
 

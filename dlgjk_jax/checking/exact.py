@@ -34,9 +34,9 @@ from tqdm.auto import tqdm
 from ..batching import padded_chunks, padded_sizes
 from ..compilation_cache import persistent_kernel
 from ..geometry import grouped
-from ..geometry.gjk_distance import DEFAULT_ITERATIONS, compacted_update, gjk_batch
+from ..geometry.gjk_distance import DEFAULT_ITERATIONS, batched, compacted_update
 from ..geometry.native_library import NATIVE_TARGETS
-from ..geometry.posed import pose_points
+from ..geometry.support import posed
 from ..robots.types import Robot
 from .backend import kernel_backend
 from .colliders import (
@@ -146,8 +146,8 @@ def _compacted_gjk(gather, need, iterations, block):
     """GJK on the entries where `need`, gathered into fixed-size blocks.
 
     Args:
-      gather: maps (block,) flat query indices to ((block, n, 3), (block, n, 3))
-        collider vertices.
+      gather: maps (block,) flat query indices to the two `support.Posed` hulls of
+        those queries (fields with a leading (block,) axis).
       need: (M,) bool, queries to run; the others get distance +inf, free.
       iterations: GJK iteration bound.
       block: static block size.
@@ -156,11 +156,11 @@ def _compacted_gjk(gather, need, iterations, block):
       (distance, lower_bound, converged), each (M,).
     """
     m = need.shape[0]
-    dtype = gather(jnp.zeros(1, jnp.int32))[0].dtype
+    dtype = gather(jnp.zeros(1, jnp.int32))[0].rot.dtype
     init = (jnp.full(m, jnp.inf, dtype), jnp.full(m, jnp.inf, dtype), jnp.ones(m, bool))
 
     def run(idx, _):
-        res = gjk_batch(*gather(idx), iterations=iterations)
+        res = batched(*gather(idx), iterations)
         return res.distance, res.distance_lower_bound, res.converged
 
     return compacted_update(need, block, init, run)
@@ -198,14 +198,16 @@ def check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, bac
 
     rot, trans, bound_lower, _ = jax.vmap(poses_and_bounds)(q)
     local = jnp.asarray(collider_tables(robot)["points"], dtype)
+    mean = jnp.mean(local, 1)  # (C, 3), (C,): once per collider (`support.Posed`)
+    radius = jnp.sqrt(jnp.max(jnp.sum((local - mean[:, None]) ** 2, -1), -1))
     n, k = bound_lower.shape
     n_pairs = groups.shape[0]
 
-    def gather(idx):  # vertices of the (state, collider pair) queries idx (block,)
+    def gather(idx):  # the posed hulls of the (state, collider pair) queries idx (block,)
         state, pair = idx // k, idx % k
         return tuple(
-            pose_points(local[col[pair]], rot[state, col[pair]], trans[state, col[pair]])
-            for col in (col_a, col_b)
+            jax.vmap(posed)(local[c], rot[state, c], trans[state, c], mean[c], radius[c])
+            for c in (col_a[pair], col_b[pair])
         )
 
     padded = jnp.concatenate([bound_lower, jnp.full((n, 1), jnp.inf, dtype)], 1)

@@ -32,6 +32,10 @@ plane's normal for a triangle (relative error eps / sin of its angle at vertex 0
 projected once more off the edge for an edge, the vertex for a vertex; u equals v in
 exact arithmetic, so GJK's iteration is unchanged.
 
+Shapes. `gjk` and `gjk_batch` take point sets; `init`, `step`, `finish` and
+`constants` also take hulls posed by a rigid motion (`support.Posed`), whose support
+points are found in the hull's own frame without posing every vertex (`support.py`).
+
 Frame. The iterations run on the points minus `centre` (the midpoint of the two sets'
 first points), so float rounding of the support products scales with the pair's size
 and gap, not with its distance from the world origin; `finish` adds it back to the
@@ -68,6 +72,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import support as shapes
+from .support import Shape
+
 DEFAULT_ITERATIONS = 32
 """Upper bound on GJK iterations; polytopes of a few dozen vertices need < 15."""
 MIN_BLOCK = 256
@@ -97,12 +104,13 @@ class GJKResult(NamedTuple):
     """() int32 iterations used."""
 
 
-def default_tolerance(points_a: jax.Array, points_b: jax.Array) -> jax.Array:
+def default_tolerance(points_a: Shape, points_b: Shape) -> jax.Array:
     """TOLERANCE_EPS * eps * max(1 m, largest coordinate magnitude), metres (float
-    rounding of the support products), for points already in the pair's frame
-    (`centre` subtracted, as `constants` does)."""
-    eps = jnp.finfo(points_a.dtype).eps
-    scale = jnp.maximum(jnp.max(jnp.abs(points_a)), jnp.max(jnp.abs(points_b)))
+    rounding of the support products), for shapes already in the pair's frame
+    (`centre` subtracted, as `constants` does); for a posed hull the magnitude is
+    `support.scale`'s bound."""
+    scale = jnp.maximum(shapes.scale(points_a), shapes.scale(points_b))
+    eps = jnp.finfo(scale.dtype).eps
     return TOLERANCE_EPS * eps * jnp.maximum(scale, 1.0)
 
 
@@ -210,15 +218,6 @@ def nearest_on_simplex(vertices: jax.Array, mask: jax.Array):
     return lam, lam @ vertices, member, direction
 
 
-def _support(points: jax.Array, direction: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(index, (3,) point) of the support point of a point set in `direction`
-    (paper Eq. 11); the point is selected by a one-hot sum, not a gather."""
-    score = points[:, 0] * direction[0] + points[:, 1] * direction[1] + points[:, 2] * direction[2]
-    j = jnp.argmax(score).astype(jnp.int32)
-    pick = jnp.arange(points.shape[0]) == j
-    return j, jnp.sum(jnp.where(pick[:, None], points, 0.0), 0)
-
-
 class State(NamedTuple):
     """Loop state of one GJK query (it can be gathered and resumed).
 
@@ -239,10 +238,10 @@ class State(NamedTuple):
     done: jax.Array  # () bool converged or cycling
 
 
-def init(a: jax.Array, b: jax.Array) -> State:
+def init(a: Shape, b: Shape) -> State:
     """Loop state of one query: the support point of the centroid difference."""
-    v0 = jnp.mean(a, 0) - jnp.mean(b, 0)
-    (ja, pa), (jb, pb) = _support(a, -v0), _support(b, v0)
+    v0 = shapes.mean(a) - shapes.mean(b)
+    (ja, pa), (jb, pb) = shapes.support(a, -v0), shapes.support(b, v0)
     false = jnp.bool_(False)
     first = jnp.arange(4) == 0
     return State(
@@ -251,8 +250,8 @@ def init(a: jax.Array, b: jax.Array) -> State:
         ib=jnp.where(first, jb, 0),
         simplex=jnp.where(first[:, None], pa - pb, 0.0),
         mask=first,
-        lam=first.astype(a.dtype),
-        lower=jnp.zeros((), a.dtype),
+        lam=first.astype(pa.dtype),
+        lower=jnp.zeros((), pa.dtype),
         overlap=false,
         converged=false,
         done=false,
@@ -266,8 +265,8 @@ def _reorder(x: jax.Array, to: jax.Array) -> jax.Array:
     return jnp.sum(jnp.where(to, x[:, None], 0), 0).astype(x.dtype)
 
 
-def step(a: jax.Array, b: jax.Array, st: State, tol: jax.Array) -> State:
-    """One GJK iteration (paper Eqs. 11-12) of one query on constant points
+def step(a: Shape, b: Shape, st: State, tol: jax.Array) -> State:
+    """One GJK iteration (paper Eqs. 11-12) of one query on constant shapes
     (`constants`); callers stop iterating once `st.done`."""
     lam, v, member, u = nearest_on_simplex(st.simplex, st.mask)
     vv = jnp.dot(v, v)
@@ -275,7 +274,7 @@ def step(a: jax.Array, b: jax.Array, st: State, tol: jax.Array) -> State:
     uu = jnp.dot(u, u)
     u = jnp.where(uu > 0, u, v)  # the face's search direction (v in exact arithmetic)
     norm_u = jnp.sqrt(jnp.where(uu > 0, uu, vv))
-    (ja, pa), (jb, pb) = _support(a, -u), _support(b, u)
+    (ja, pa), (jb, pb) = shapes.support(a, -u), shapes.support(b, u)
     w = pa - pb
     uw = _safe_div(jnp.dot(u, w), norm_u, norm_u > 0)  # <u, w> / |u|: certified bound
     lower = jnp.maximum(st.lower, uw)
@@ -309,8 +308,8 @@ def step(a: jax.Array, b: jax.Array, st: State, tol: jax.Array) -> State:
     )
 
 
-def _iterate(a: jax.Array, b: jax.Array, state: State, tol: jax.Array, until) -> State:
-    """GJK iterations (paper Eqs. 11-12) on constant points until `state.i == until`
+def _iterate(a: Shape, b: Shape, state: State, tol: jax.Array, until) -> State:
+    """GJK iterations (paper Eqs. 11-12) on constant shapes until `state.i == until`
     or the query is done."""
 
     def cond(st):
@@ -319,14 +318,15 @@ def _iterate(a: jax.Array, b: jax.Array, state: State, tol: jax.Array, until) ->
     return jax.lax.while_loop(cond, lambda st: step(a, b, st, tol), state)
 
 
-def finish(points_a: jax.Array, points_b: jax.Array, st: State) -> GJKResult:
-    """Result from the final state, differentiable in the points: the nearest point
+def finish(points_a: Shape, points_b: Shape, st: State) -> GJKResult:
+    """Result from the final state, differentiable in the shapes: the nearest point
     is recomputed from the input coordinates with the final weights fixed (the
     envelope theorem: the weights' own derivative does not change the distance), in
     the pair's recentred frame (`centre`, as the iterations ran)."""
     lam = jax.lax.stop_gradient(st.lam)
     c = centre(points_a, points_b)
-    near_a, near_b = lam @ (points_a[st.ia] - c[None]), lam @ (points_b[st.ib] - c[None])
+    near_a = lam @ (shapes.vertices(points_a, st.ia) - c[None])
+    near_b = lam @ (shapes.vertices(points_b, st.ib) - c[None])
     v = near_a - near_b
     vv = jnp.dot(v, v)
     positive = (vv > 0) & ~st.overlap
@@ -334,7 +334,7 @@ def finish(points_a: jax.Array, points_b: jax.Array, st: State) -> GJKResult:
     lower = jnp.where(st.overlap, 0.0, jnp.clip(st.lower, 0.0, None))
     # NaN or infinite input, or an overflow on the way (shapes some 1e19 m apart in
     # float32): nothing is certified.
-    finite = jnp.all(jnp.isfinite(points_a)) & jnp.all(jnp.isfinite(points_b))
+    finite = shapes.finite(points_a) & shapes.finite(points_b)
     certain = finite & jnp.isfinite(vv) & jnp.isfinite(st.lower)
     return GJKResult(
         distance=jnp.where(finite, distance, jnp.nan),
@@ -423,27 +423,28 @@ def _tolerance_ok(tolerance) -> jax.Array:
     return jnp.isfinite(tol) & (tol >= 0)
 
 
-def centre(points_a: jax.Array, points_b: jax.Array) -> jax.Array:
+def centre(points_a: Shape, points_b: Shape) -> jax.Array:
     """(3,) midpoint of the two point sets' first points (a point of each hull), metres,
     gradient stopped: the origin of the frame GJK iterates in. Float rounding of the
     support points then scales with the pair's size and gap, not with its distance from
     the world origin (a pair 1 km out would otherwise carry eps * 1 km in every support
     product). Elementwise, not a mean: no reduction whose order a compiler may change,
     so every caller that poses the same points iterates on the same numbers."""
-    mid = 0.5 * points_a[0] + 0.5 * points_b[0]
+    first = jnp.zeros(1, jnp.int32)
+    mid = 0.5 * shapes.vertices(points_a, first)[0] + 0.5 * shapes.vertices(points_b, first)[0]
     return jax.lax.stop_gradient(mid)
 
 
-def constants(points_a, points_b, tolerance):
-    """(a, b, tol): the points moved to the pair's frame (`centre`) and the tolerance,
+def constants(points_a: Shape, points_b: Shape, tolerance):
+    """(a, b, tol): the shapes moved to the pair's frame (`centre`) and the tolerance,
     gradients stopped: what `init` and `step` read (the differentiable distance is
     recomputed by `finish`). The default tolerance is taken in the pair's frame, so it
     does not grow with the pair's distance from the world origin."""
     c = centre(points_a, points_b)
-    a, b = jax.lax.stop_gradient(points_a - c[None]), jax.lax.stop_gradient(points_b - c[None])
+    a, b = shapes.recentred(points_a, c), shapes.recentred(points_b, c)
     if tolerance is None:
         tolerance = default_tolerance(a, b)
-    tol = jax.lax.stop_gradient(jnp.asarray(tolerance, points_a.dtype))
+    tol = jax.lax.stop_gradient(jnp.asarray(tolerance, c.dtype))
     return a, b, tol
 
 
@@ -479,8 +480,15 @@ def gjk_batch(
     """
     points_a, points_b = _points(points_a, points_b, batched=True)
     _check_iterations(iterations)
-    m = points_a.shape[0]
-    a, b, tol = jax.vmap(lambda x, y: constants(x, y, None))(points_a, points_b)
+    return batched(points_a, points_b, iterations, first_stage, bucket_divisor)
+
+
+def batched(shapes_a, shapes_b, iterations: int, first_stage: int = 5, bucket_divisor: int = 16):
+    """`gjk_batch`'s rounds on M shapes of either kind (`support.Shape` with a leading
+    (M,) axis: (M, n, 3) points, or a `Posed` of (M, ...) fields), unchecked; its
+    `GJKResult` has a leading (M,) axis."""
+    m = jax.tree.leaves(shapes_a)[0].shape[0]
+    a, b, tol = jax.vmap(lambda x, y: constants(x, y, None))(shapes_a, shapes_b)
     stage = max(1, min(first_stage, iterations))
     block = max(-(-m // bucket_divisor), min(m, MIN_BLOCK))
 
@@ -492,16 +500,19 @@ def gjk_batch(
     def unfinished(st):
         return ~st.done & (st.i < iterations)
 
+    def take(tree, idx):
+        return jax.tree.map(lambda x: x[idx], tree)
+
     def round_(st):
         return compacted_update(
             unfinished(st),
             block,
             st,
-            lambda idx, s: resume(a[idx], b[idx], jax.tree.map(lambda x: x[idx], s), tol[idx]),
+            lambda idx, s: resume(take(a, idx), take(b, idx), take(s, idx), tol[idx]),
         )
 
     state = jax.lax.while_loop(lambda st: jnp.any(unfinished(st)), round_, jax.vmap(init)(a, b))
-    return jax.vmap(finish)(points_a, points_b, state)
+    return jax.vmap(finish)(shapes_a, shapes_b, state)
 
 
 def compacted_update(need: jax.Array, block: int, values, fn):

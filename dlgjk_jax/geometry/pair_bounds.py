@@ -29,7 +29,7 @@ import numpy as np
 
 from . import capsule
 from .native_library import PAIR_BOUNDS_TARGETS, check_backend, dispatch
-from .posed import pose_points
+from .support import pose_points
 
 
 def pair_bounds(center, radius, segment, capsule_radius, rot, trans, col_a, col_b, *,

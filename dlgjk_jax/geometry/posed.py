@@ -12,7 +12,11 @@ an arm pair's minimum and never collide), as `exact._compacted_gjk` treats them.
 
 Backends, one contract (the same arguments, shapes, dtypes and results):
   * "jax": the reference, the vmapped pure-JAX kernel (`gjk_distance.init`,
-    `_iterate`, `finish`) on the posed points; every platform.
+    `_iterate`, `finish`) on the posed hulls (`support.Posed`: support points found in
+    each collider's own frame, as the native kernel does); every platform. Its default
+    tolerance takes the largest coordinate from `support.scale`'s bound, the same
+    tolerance wherever that bound is <= 1 m, else at most the bound's excess larger;
+    the certified lower bound does not depend on it.
   * "native": the XLA FFI custom call `dlgjk_posed_gjk_f32` / `_f64` (C++17,
     `geometry/native/gjk_posed.cc`, built by setup.py as
     `dlgjk_jax.geometry._gjk_native`), CPU only. It finds support points in each
@@ -52,6 +56,7 @@ from . import gjk_distance
 from .gjk_distance import DEFAULT_ITERATIONS
 from .native_library import POSED_GJK_TARGETS as _TARGETS
 from .native_library import check_backend, dispatch
+from .support import pose_points, posed
 
 
 class PosedGJKResult(NamedTuple):
@@ -142,14 +147,6 @@ def posed_gjk(
     frozen = [jax.lax.stop_gradient(x) for x in ops]
     raw = dispatch(backend, native, reference, *frozen)
     return raw._replace(distance=_differentiable(raw.distance, *ops, raw.ia, raw.ib, raw.lam))
-
-
-def pose_points(local: jax.Array, rot: jax.Array, trans: jax.Array) -> jax.Array:
-    """(..., n, 3) points `rot @ p + trans`, metres, for local points (..., n, 3), rot
-    (..., 3, 3) and trans (..., 3) (broadcast-and-sum: fuses across batches on CPU). The
-    one posing rule: `checking.colliders` poses with it too, so both kernels and the
-    broadphase see the same float numbers."""
-    return jnp.sum(local[..., :, None, :] * rot[..., None, :, :], -1) + trans[..., None, :]
 
 
 def _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a, pose_b):
@@ -280,23 +277,27 @@ def _native_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, po
 
 def _jax_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a, pose_b, *,
                 iterations, free_tolerance) -> PosedGJKResult:  # fmt: skip
-    """The pure-JAX reference: `gjk` of `gjk_distance.py` on the posed points, vmapped."""
+    """The pure-JAX reference: `gjk` of `gjk_distance.py` on the posed hulls (support
+    points found in each hull's own frame, `support.Posed`), vmapped."""
     n_colliders = table.shape[0]
     valid = (col_a >= 0) & (col_a < n_colliders) & (col_b >= 0) & (col_b < n_colliders)
     valid &= _valid_pose(pose_a, rot_a) & _valid_pose(pose_b, rot_b)
     rot_a, trans_a = _gathered(rot_a, trans_a, pose_a)
     rot_b, trans_b = _gathered(rot_b, trans_b, pose_b)
 
+    mean = jnp.mean(table, 1)  # (C, 3): once per collider, not once per query
+    radius = jnp.sqrt(jnp.max(jnp.sum((table - mean[:, None]) ** 2, -1), -1))
+
     def one(ka, ra, ta, kb, rb, tb):
-        points_a = pose_points(table[ka], ra, ta)
-        points_b = pose_points(table[kb], rb, tb)
-        a, b, tol = gjk_distance.constants(points_a, points_b, None)
+        hull_a = posed(table[ka], ra, ta, mean[ka], radius[ka])
+        hull_b = posed(table[kb], rb, tb, mean[kb], radius[kb])
+        a, b, tol = gjk_distance.constants(hull_a, hull_b, None)
         state = gjk_distance.init(a, b)
         if free_tolerance is None:
             state = gjk_distance._iterate(a, b, state, tol, iterations)
         else:
             state = _iterate_until_free(a, b, state, tol, iterations, free_tolerance)
-        res = gjk_distance.finish(points_a, points_b, state)
+        res = gjk_distance.finish(hull_a, hull_b, state)
         return PosedGJKResult(
             distance=res.distance,
             lower_bound=res.distance_lower_bound,
