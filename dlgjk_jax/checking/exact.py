@@ -142,8 +142,9 @@ def _check_state(robot, q, *, pairs, iterations):
     )
 
 
-def _compacted_gjk(gather, need, iterations, block):
-    """GJK on the entries where `need`, gathered into fixed-size blocks.
+def _compacted_gjk(gather, need, iterations, block, free_tolerance=None):
+    """GJK on the entries where `need`, gathered into fixed-size blocks (in check mode
+    where `free_tolerance` is given: `gjk_distance._iterate`).
 
     Args:
       gather: maps (block,) flat query indices to the two `support.Posed` hulls of
@@ -160,10 +161,58 @@ def _compacted_gjk(gather, need, iterations, block):
     init = (jnp.full(m, jnp.inf, dtype), jnp.full(m, jnp.inf, dtype), jnp.ones(m, bool))
 
     def run(idx, _):
-        res = batched(*gather(idx), iterations)
+        res = batched(*gather(idx), iterations, free_tolerance=free_tolerance)
         return res.distance, res.distance_lower_bound, res.converged
 
     return compacted_update(need, block, init, run)
+
+
+def _poses_and_bounds(robot: Robot, q, col_a, col_b):
+    """(N, C, 3, 3) rotations and (N, C, 3) translations of every collider at the
+    (N, n_joints) states, and the (N, K) sphere-or-capsule lower bounds, metres, of the
+    K collider pairs `col_a`, `col_b` (pure JAX)."""
+    everything = tuple(range(len(robot.colliders)))
+
+    def one(x):
+        rot, trans = collider_poses(robot, x, everything)
+        return (rot, trans) + pair_bounds(robot, everything, rot, trans, col_a, col_b, "jax")
+
+    rot, trans, bound_lower, _ = jax.vmap(one)(q)
+    return rot, trans, bound_lower
+
+
+def _gatherer(robot: Robot, rot, trans, col_a, col_b):
+    """`_compacted_gjk`'s gather for the (N, K) queries (state, collider pair), flat
+    index state * K + pair: the two `support.Posed` hulls of a (block,) index array,
+    read in their own frames from the robot's collider table."""
+    local = jnp.asarray(collider_tables(robot)["points"], rot.dtype)
+    mean = jnp.mean(local, 1)  # (C, 3), (C,): once per collider
+    radius = jnp.sqrt(jnp.max(jnp.sum((local - mean[:, None]) ** 2, -1), -1))
+    k = col_a.shape[0]
+
+    def gather(idx):
+        state, pair = idx // k, idx % k
+        return tuple(
+            jax.vmap(posed)(local[c], rot[state, c], trans[state, c], mean[c], radius[c])
+            for c in (col_a[pair], col_b[pair])
+        )
+
+    return gather
+
+
+def verdicts_chunk(q, col_a, col_b, *, robot, iterations, block):
+    """(N,) bool verdicts of `check_chunk` (pure JAX), verdicts only, sooner: GJK runs
+    in check mode (a query stops at its first certified separation) on the collider
+    pairs whose sphere-or-capsule lower bound is not > `free_tolerance` (or is NaN); every
+    other pair is certified free by its bound. One round, no distances."""
+    rot, trans, bound_lower = _poses_and_bounds(robot, q, col_a, col_b)
+    tol = free_tolerance(q.dtype)
+    need = ~(bound_lower > tol)
+    _, lower, conv = _compacted_gjk(
+        _gatherer(robot, rot, trans, col_a, col_b), need.reshape(-1), iterations, block, tol
+    )
+    free = ~need.reshape(-1) | certified_free(conv, lower, q.dtype)
+    return jnp.any(~free.reshape(need.shape), -1) | ~within_limits(robot, q)
 
 
 @functools.partial(jax.jit, static_argnames=("robot", "iterations", "block", "backend"))
@@ -188,27 +237,12 @@ def check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, bac
     single arm pair of `four_arm`) shares one compiled program.
     """
     dtype = q.dtype
-    everything = tuple(range(len(robot.colliders)))
     if backend == "native":
         return _native_chunk(q, col_a, col_b, owner, groups.shape[0], robot, iterations)
-
-    def poses_and_bounds(x):
-        rot, trans = collider_poses(robot, x, everything)
-        return (rot, trans) + pair_bounds(robot, everything, rot, trans, col_a, col_b, backend)
-
-    rot, trans, bound_lower, _ = jax.vmap(poses_and_bounds)(q)
-    local = jnp.asarray(collider_tables(robot)["points"], dtype)
-    mean = jnp.mean(local, 1)  # (C, 3), (C,): once per collider (`support.Posed`)
-    radius = jnp.sqrt(jnp.max(jnp.sum((local - mean[:, None]) ** 2, -1), -1))
+    rot, trans, bound_lower = _poses_and_bounds(robot, q, col_a, col_b)
+    gather = _gatherer(robot, rot, trans, col_a, col_b)
     n, k = bound_lower.shape
     n_pairs = groups.shape[0]
-
-    def gather(idx):  # the posed hulls of the (state, collider pair) queries idx (block,)
-        state, pair = idx // k, idx % k
-        return tuple(
-            jax.vmap(posed)(local[c], rot[state, c], trans[state, c], mean[c], radius[c])
-            for c in (col_a[pair], col_b[pair])
-        )
 
     padded = jnp.concatenate([bound_lower, jnp.full((n, 1), jnp.inf, dtype)], 1)
     first = groups[jnp.arange(n_pairs), jnp.argmin(padded[:, groups], -1)]

@@ -2,8 +2,9 @@
 distances, sooner. With the native kernel each state runs the fused check in check
 mode (`geometry.grouped.grouped_check(check_only=True)`): a collider pair's GJK stops
 at the first certified separation, and a state at its first colliding arm pair, as
-Pinocchio's `computeCollisionsInParallel` stops; the safety rule is the same. The
-pure-JAX path is `exact_check`'s kernel.
+Pinocchio's `computeCollisionsInParallel` stops; the safety rule is the same. On the
+pure-JAX path GJK runs in check mode on the collider pairs whose sphere-or-capsule
+bound does not already certify them free, in one round (`exact.verdicts_chunk`).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from ..geometry import grouped
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS
 from ..robots.types import Robot
 from .colliders import collider_poses, grouped_tables
-from .exact import DEFAULT_CHUNK, check_chunk, chunked, default_block
+from .exact import DEFAULT_CHUNK, chunked, default_block, verdicts_chunk
 from .limits import validate_q, within_limits
 from .pair_distances import free_tolerance
 
@@ -57,13 +58,13 @@ def exact_collides(
 
 @functools.partial(jax.jit, static_argnames=("robot", "iterations", "backend"))
 def _collides_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, backend="jax"):
-    """(N,) bool verdicts of a chunk: the fused native kernel in check mode, or the
-    verdicts of `check_chunk`."""
+    """(N,) bool verdicts of a chunk: the fused native kernel in check mode, or its
+    pure-JAX twin `exact.verdicts_chunk` (check-mode GJK on the pairs its bounds do not
+    clear)."""
     if backend != "native":
-        return check_chunk(
-            q, col_a, col_b, owner, groups, robot=robot, iterations=iterations,
-            block=default_block(q.shape[0]),
-        ).collision  # fmt: skip
+        return verdicts_chunk(
+            q, col_a, col_b, robot=robot, iterations=iterations, block=default_block(q.shape[0])
+        )
     everything = tuple(range(len(robot.colliders)))
     static = grouped_tables(robot, dtype=q.dtype)
 

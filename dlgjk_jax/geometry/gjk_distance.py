@@ -308,14 +308,24 @@ def step(a: Shape, b: Shape, st: State, tol: jax.Array) -> State:
     )
 
 
-def _iterate(a: Shape, b: Shape, state: State, tol: jax.Array, until) -> State:
+def _iterate(a: Shape, b: Shape, state: State, tol: jax.Array, until,
+             free_tolerance=None) -> State:  # fmt: skip
     """GJK iterations (paper Eqs. 11-12) on constant shapes until `state.i == until`
-    or the query is done."""
+    or the query is done. Check mode (`free_tolerance` given, metres): a query is also
+    done, converged, once its certified lower bound exceeds `free_tolerance`; its
+    verdict is then final and its distance only an upper bound."""
 
     def cond(st):
         return (st.i < until) & ~st.done
 
-    return jax.lax.while_loop(cond, lambda st: step(a, b, st, tol), state)
+    def body(st):
+        st = step(a, b, st, tol)
+        if free_tolerance is None:
+            return st
+        free = ~st.overlap & (st.lower > free_tolerance)
+        return st._replace(converged=st.converged | free, done=st.done | free)
+
+    return jax.lax.while_loop(cond, body, state)
 
 
 def finish(points_a: Shape, points_b: Shape, st: State) -> GJKResult:
@@ -483,17 +493,19 @@ def gjk_batch(
     return batched(points_a, points_b, iterations, first_stage, bucket_divisor)
 
 
-def batched(shapes_a, shapes_b, iterations: int, first_stage: int = 5, bucket_divisor: int = 16):
+def batched(shapes_a, shapes_b, iterations: int, first_stage: int = 5, bucket_divisor: int = 16,
+            free_tolerance=None):  # fmt: skip
     """`gjk_batch`'s rounds on M shapes of either kind (`support.Shape` with a leading
-    (M,) axis: (M, n, 3) points, or a `Posed` of (M, ...) fields), unchecked; its
-    `GJKResult` has a leading (M,) axis."""
+    (M,) axis: (M, n, 3) points, or a `Posed` of (M, ...) fields), unchecked, in check
+    mode where `free_tolerance` is given (`_iterate`); its `GJKResult` has a leading
+    (M,) axis."""
     m = jax.tree.leaves(shapes_a)[0].shape[0]
     a, b, tol = jax.vmap(lambda x, y: constants(x, y, None))(shapes_a, shapes_b)
     stage = max(1, min(first_stage, iterations))
     block = max(-(-m // bucket_divisor), min(m, MIN_BLOCK))
 
     def more(x, y, st, t):  # up to `stage` more iterations of one query
-        return _iterate(x, y, st, t, jnp.minimum(st.i + stage, iterations))
+        return _iterate(x, y, st, t, jnp.minimum(st.i + stage, iterations), free_tolerance)
 
     resume = jax.vmap(more)
 

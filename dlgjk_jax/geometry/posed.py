@@ -293,10 +293,7 @@ def _jax_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_
         hull_b = posed(table[kb], rb, tb, mean[kb], radius[kb])
         a, b, tol = gjk_distance.constants(hull_a, hull_b, None)
         state = gjk_distance.init(a, b)
-        if free_tolerance is None:
-            state = gjk_distance._iterate(a, b, state, tol, iterations)
-        else:
-            state = _iterate_until_free(a, b, state, tol, iterations, free_tolerance)
+        state = gjk_distance._iterate(a, b, state, tol, iterations, free_tolerance)
         res = gjk_distance.finish(hull_a, hull_b, state)
         return PosedGJKResult(
             distance=res.distance,
@@ -325,21 +322,6 @@ def _gathered(rot, trans, pose):
         trans = jnp.zeros((1, 3), trans.dtype)
     idx = jnp.clip(pose, 0, rot.shape[0] - 1)
     return rot[idx], trans[idx]
-
-
-def _iterate_until_free(a, b, state, tol, iterations, free_tolerance):
-    """`gjk_distance._iterate`, stopping also once the certified lower bound exceeds
-    `free_tolerance` (check mode; the separation is then certified: converged)."""
-
-    def cond(st):
-        return (st.i < iterations) & ~st.done
-
-    def body(st):
-        st = gjk_distance.step(a, b, st, tol)
-        free = ~st.overlap & (st.lower > free_tolerance)
-        return st._replace(converged=st.converged | free, done=st.done | free)
-
-    return jax.lax.while_loop(cond, body, state)
 
 
 def _masked(raw: PosedGJKResult, need, valid) -> PosedGJKResult:
