@@ -224,7 +224,8 @@ def test_gjk_batch_matches_coal_and_reports_like_gjk(dtype):
 def test_gjk_batch_non_convergence_and_gradient():
     rng = np.random.default_rng(6)
     a, b = (jnp.asarray(x) for x in random_pairs(rng, 300))
-    capped = jax.tree.map(np.asarray, gjk_mod.gjk_batch(a, b, iterations=3, first_stage=1))
+    capped_batch = jax.jit(lambda x, y: gjk_mod.gjk_batch(x, y, iterations=3, first_stage=1))
+    capped = jax.tree.map(np.asarray, capped_batch(a, b))
     assert (~capped.converged).sum() > 20 and (capped.iterations <= 3).all()
     grad_batch = jax.grad(lambda x, y: gjk_mod.gjk_batch(x, y).distance.sum(), argnums=(0, 1))
     grad_plain = jax.vmap(jax.grad(lambda x, y: dlgjk_jax.gjk(x, y).distance, argnums=(0, 1)))
@@ -361,8 +362,9 @@ def test_overflow_is_not_certified():
 
 @pytest.mark.slow
 def test_gjk_batch_overflow_is_not_certified():
+    run = jax.jit(gjk_mod.gjk_batch)  # one compile per shape, not op by op
     for a, b in overflowing_pairs():
-        res = gjk_mod.gjk_batch(jnp.asarray(a)[None], jnp.asarray(b)[None])
+        res = run(jnp.asarray(a)[None], jnp.asarray(b)[None])
         assert not bool(res.converged[0]) and float(res.distance_lower_bound[0]) == 0.0
 
 
@@ -385,22 +387,28 @@ def test_posed_hulls_read_in_their_own_frame_match_the_posed_points():
     others = rng.normal(size=(n, 40, 3)) * 0.1 + rng.normal(size=(n, 1, 3)) * 0.6
     d = rng.normal(size=(n, 3))
     idx = np.array([3, 0, 17, 39])
-    with jax.enable_x64():
-        hulls = jax.vmap(support.posed)(*(jnp.asarray(x) for x in (local, rot, trans)))
-        j, p = jax.vmap(support.support)(hulls, jnp.asarray(d))
-        assert np.array_equal(np.asarray(j), np.argmax(np.einsum("mvi,mi->mv", points, d), 1))
-        np.testing.assert_allclose(np.asarray(p), points[np.arange(n), np.asarray(j)], atol=1e-12)
+    cols = np.arange(n, dtype=np.int32)
+    table = np.concatenate([local, others])
+
+    @jax.jit
+    def evaluate(local, rot, trans, d, table, eye):
+        hulls = jax.vmap(support.posed)(local, rot, trans)
+        j, p = jax.vmap(support.support)(hulls, d)
         got = jax.vmap(support.vertices, (0, None))(hulls, jnp.asarray(idx))
-        np.testing.assert_allclose(np.asarray(got), points[:, idx], atol=1e-12)
-        np.testing.assert_allclose(np.asarray(jax.vmap(support.mean)(hulls)), points.mean(1))
-        bound = np.asarray(jax.vmap(support.scale)(hulls))
-        assert np.all(bound >= np.max(np.abs(points), (1, 2)) - 1e-12)
-        cols = jnp.arange(n, dtype=jnp.int32)
-        res = posed_gjk(
-            jnp.asarray(np.concatenate([local, others])), cols, jnp.asarray(rot),
-            jnp.asarray(trans), cols + n, jnp.asarray(np.repeat(np.eye(3)[None], n, 0)),
-            jnp.zeros((n, 3)), backend="jax",
-        )  # fmt: skip
+        parts = (j, p, got, jax.vmap(support.mean)(hulls), jax.vmap(support.scale)(hulls))
+        res = posed_gjk(table, cols, rot, trans, cols + n, eye, jnp.zeros_like(trans),
+                        backend="jax")  # fmt: skip
+        return parts, res
+
+    with jax.enable_x64():
+        eye = np.repeat(np.eye(3)[None], n, 0)
+        parts, res = jax.tree.map(np.asarray, evaluate(local, rot, trans, d, table, eye))
+    j, p, got, mean, bound = parts
+    assert np.array_equal(j, np.argmax(np.einsum("mvi,mi->mv", points, d), 1))
+    np.testing.assert_allclose(p, points[np.arange(n), j], atol=1e-12)
+    np.testing.assert_allclose(got, points[:, idx], atol=1e-12)
+    np.testing.assert_allclose(mean, points.mean(1))
+    assert np.all(bound >= np.max(np.abs(points), (1, 2)) - 1e-12)
     for m in range(n):
         want = max(coal_distance(points[m], others[m]), 0.0)
         assert abs(float(res.distance[m]) - want) < 1e-9 + 1e-9 * want, m
