@@ -343,3 +343,40 @@ mesh
 0
 .
 """
+
+
+U_OUTER = (0.30, 0.10, 0.20)
+U_SLOT = (0.20, 0.12, 0.15)  # through the block in y, open at the top
+U_SLOT_Z = 0.04
+
+
+def u_block():
+    """A watertight U-shaped block (a box minus a slot open at the top), metres."""
+    import trimesh
+
+    outer = trimesh.creation.box(U_OUTER)
+    slot = trimesh.creation.box(U_SLOT)
+    slot.apply_translation([0, 0, U_SLOT_Z])
+    solid = outer.difference(slot)
+    assert solid.is_watertight
+    return solid
+
+
+def in_u(p):
+    """(n,) bool: the closed-form U block holds the (n, 3) points."""
+    half, slot = np.array(U_OUTER) / 2, np.array(U_SLOT) / 2
+    inside = np.all(np.abs(p) <= half, axis=1)
+    in_slot = (np.abs(p[:, 0]) < slot[0]) & (p[:, 2] > U_SLOT_Z - slot[2])
+    return inside & ~in_slot
+
+
+def covered(pieces, p, tol=1e-9):
+    """(n,) bool: some piece's hull holds each point (its facet planes, from Qhull);
+    `pieces` are (m, 3) vertex arrays or objects with `points`."""
+    from scipy.spatial import ConvexHull
+
+    out = np.zeros(len(p), bool)
+    for piece in pieces:
+        eq = ConvexHull(getattr(piece, "points", piece)).equations
+        out |= np.all(p @ eq[:, :3].T + eq[:, 3] <= tol, axis=1)
+    return out

@@ -13,38 +13,7 @@ import dlgjk_jax  # noqa: E402
 from dlgjk_jax.geometry import decompose, hull  # noqa: E402
 from dlgjk_jax.judges import coal_distance, coal_hull  # noqa: E402
 
-U_OUTER = (0.30, 0.10, 0.20)
-U_SLOT = (0.20, 0.12, 0.15)  # through the block in y, open at the top
-U_SLOT_Z = 0.04
-
-
-def u_block():
-    """A watertight U-shaped block (a box minus a slot open at the top), metres."""
-    outer = trimesh.creation.box(U_OUTER)
-    slot = trimesh.creation.box(U_SLOT)
-    slot.apply_translation([0, 0, U_SLOT_Z])
-    solid = outer.difference(slot)
-    assert solid.is_watertight
-    return solid
-
-
-def in_u(p):
-    """(n,) bool: the closed-form U block holds the (n, 3) points."""
-    half, slot = np.array(U_OUTER) / 2, np.array(U_SLOT) / 2
-    inside = np.all(np.abs(p) <= half, axis=1)
-    in_slot = (np.abs(p[:, 0]) < slot[0]) & (p[:, 2] > U_SLOT_Z - slot[2])
-    return inside & ~in_slot
-
-
-def covered(pieces, p, tol=1e-9):
-    """(n,) bool: some piece's hull holds each point (its facet planes, from Qhull)."""
-    from scipy.spatial import ConvexHull
-
-    out = np.zeros(len(p), bool)
-    for piece in pieces:
-        eq = ConvexHull(piece.points).equations
-        out |= np.all(p @ eq[:, :3].T + eq[:, 3] <= tol, axis=1)
-    return out
+from .helpers import covered, in_u, u_block  # noqa: E402
 
 
 @pytest.mark.parametrize("grid", decompose.GRIDS)
@@ -123,3 +92,15 @@ def test_decomposed_baxter_never_calls_a_colliding_state_free():
         q[ours][rng.integers(ours.sum(), size=k)],
     )  # fmt: skip
     assert not judge.collisions(free).any()
+
+
+@pytest.mark.parametrize("grid", decompose.GRIDS)
+def test_slivers_of_a_small_mesh_are_thickened_not_refused(grid):
+    """A 10 cm tetrahedron cut by every grid: some cells hold slivers that Qhull calls
+    flat; they are thickened into solids, and the pieces still hold the mesh."""
+    v = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]], float)
+    f = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+    pieces = decompose.decompose(v, f, tolerance=0.0, grids=(grid,))
+    rng = np.random.default_rng(1)
+    w = rng.dirichlet(np.ones(4), 2_000)
+    assert covered(pieces, np.concatenate([v, w @ v])).all()

@@ -37,18 +37,22 @@ from ..files import unknown_key_hint
 from ..geometry import hull
 from ..robots import scene as sc
 from ..robots.types import RobotFileError
-from ..robots.urdf_geometry import mesh_vertices
+from ..robots.urdf_geometry import GEOMETRIES, TOLERANCE_M, Shapes, mesh_pieces, mesh_triangles
 from .documents import parse_document, read_text
 
 SHAPE_KEYS = ("box", "sphere", "cylinder", "capsule", "cone", "mesh", "points")
 KEYS = {
     "scene": ("base_pose", "objects", "attached"),
-    "object": ("name", "pose", "frame", "scale") + SHAPE_KEYS,
+    "object": ("name", "pose", "frame", "scale", "geometry", "tolerance_mm") + SHAPE_KEYS,
     "attached": ("name", "pose", "link", "touch_links", "scale") + SHAPE_KEYS,
     "pose": ("xyz", "rpy", "quat"),
 }
 MAX_OBJECTS = 10_000
 """The most objects a scene file may hold."""
+MESH_GEOMETRY = "auto"
+"""How a mesh obstacle becomes colliders unless its `geometry` says (`urdf_geometry.
+Shapes`): decomposed into convex pieces where its single hull adds more than
+`tolerance_mm` (default `TOLERANCE_M`), so that a bin or a fixture keeps its opening."""
 
 
 def read_scene(path) -> sc.Scene:
@@ -80,17 +84,44 @@ def _document_scene(path: pathlib.Path, doc) -> sc.Scene:
     base = _pose(path, doc.get("base_pose"), "base_pose")
     objects = _items(path, doc, "objects")
     attached = _items(path, doc, "attached")
-    obstacles = tuple(
-        sc.Obstacle(
-            _name(path, item, f"objects[{k}]"),
-            _shape(path, item, f"objects[{k}]"),
-            _pose(path, item.get("pose"), f"objects[{k}].pose"),
-            _string(path, item.get("frame", "world"), f"objects[{k}].frame"),
-        )
-        for k, item in enumerate(objects)
-    )
+    obstacles = tuple(o for k, item in enumerate(objects) for o in _obstacles(path, item, k))
     carried = tuple(_attached(path, item, f"attached[{k}]") for k, item in enumerate(attached))
     return sc.Scene(obstacles, carried, base, str(path))
+
+
+def _obstacles(path, item: dict, k: int) -> list[sc.Obstacle]:
+    """The obstacles of `objects[k]`: one, or one per convex piece of a decomposed mesh,
+    named NAME#0, NAME#1, ..."""
+    where = f"objects[{k}]"
+    name = _name(path, item, where)
+    pieces = _shape(path, item, where, _mesh_shapes(path, item, where))
+    pose = _pose(path, item.get("pose"), f"{where}.pose")
+    frame = _string(path, item.get("frame", "world"), f"{where}.frame")
+    return [
+        sc.Obstacle(name if len(pieces) == 1 else f"{name}#{j}", points, pose, frame, added)
+        for j, (points, added) in enumerate(pieces)
+    ]
+
+
+def _mesh_shapes(path, item: dict, where: str) -> Shapes:
+    """How the object's mesh becomes colliders (`geometry`, `tolerance_mm`)."""
+    if "mesh" not in item:
+        for key in ("geometry", "tolerance_mm"):
+            if key in item:
+                raise RobotFileError(f"{path}: {where}.{key}: only a mesh takes {key}")
+    geometry = item.get("geometry", MESH_GEOMETRY)
+    if geometry not in GEOMETRIES:
+        raise RobotFileError(
+            f"{path}: {where}.geometry must be one of {', '.join(GEOMETRIES)}, got {geometry!r}"
+        )
+    tolerance = item.get("tolerance_mm", TOLERANCE_M * 1e3)
+    if (
+        isinstance(tolerance, bool)
+        or not isinstance(tolerance, int | float)
+        or not (np.isfinite(tolerance) and tolerance >= 0)
+    ):
+        raise RobotFileError(f"{path}: {where}.tolerance_mm must be a number >= 0 (millimetres)")
+    return Shapes(geometry=geometry, tolerance=float(tolerance) * 1e-3)
 
 
 def _attached(path, item: dict, where: str) -> sc.Attached:
@@ -99,12 +130,14 @@ def _attached(path, item: dict, where: str) -> sc.Attached:
         raise RobotFileError(f"{path}: {where}.touch_links must be a list of link names")
     if "link" not in item:
         raise RobotFileError(f"{path}: {where}: needs link (the link that carries it)")
+    ((points, added),) = _shape(path, item, where, Shapes(geometry="hull"))
     return sc.Attached(
         _name(path, item, where),
-        _shape(path, item, where),
+        points,
         _string(path, item["link"], f"{where}.link"),
         _pose(path, item.get("pose"), f"{where}.pose"),
         tuple(touch),
+        added,
     )
 
 
@@ -143,8 +176,9 @@ def _string(path, value, where: str) -> str:
     return value
 
 
-def _shape(path: pathlib.Path, item: dict, where: str) -> np.ndarray:
-    """The object's one shape as containing points (`scene.shape_points`)."""
+def _shape(path: pathlib.Path, item: dict, where: str, shapes: Shapes) -> list:
+    """The object's one shape as [(containing points, added metres), ...]
+    (`scene.shape_collider`; a mesh as `shapes` asks, `urdf_geometry.mesh_pieces`)."""
     given = [k for k in SHAPE_KEYS if k in item]
     if len(given) != 1:
         raise RobotFileError(
@@ -158,10 +192,14 @@ def _shape(path: pathlib.Path, item: dict, where: str) -> np.ndarray:
             if not file.is_file():
                 raise RobotFileError(f"{path}: {where}.mesh: no such file {file}")
             scale = hull.check_lengths(item.get("scale", [1, 1, 1]), "scale").reshape(3)
-            return sc.shape_points("points", mesh_vertices(file, f"{path}: {where}.mesh") * scale)
+            vertices, faces = mesh_triangles(file, f"{path}: {where}.mesh")
+            pieces = mesh_pieces(vertices * scale, faces, shapes)
+            for points, _ in pieces:
+                hull.check_solid(points)
+            return pieces
         if "scale" in item:
             raise RobotFileError(f"{path}: {where}.scale: only a mesh takes a scale")
-        return sc.shape_points(kind, _numbers(item[kind]))
+        return [sc.shape_collider(kind, _numbers(item[kind]))]
     except ValueError as err:
         if isinstance(err, RobotFileError) and str(err).startswith(str(path)):
             raise
@@ -214,12 +252,14 @@ def _moveit_scene(path: pathlib.Path, text: str) -> sc.Scene:
         if not 0 <= shapes <= MAX_OBJECTS:
             raise RobotFileError(f"{path}: object {name!r}: {shapes} shapes")
         for k in range(shapes):
-            points = reader.shape(name)
+            pieces = reader.shape(name)
             shape_pose = reader.pose()
             for _ in range(4):
                 reader.number("a colour value")
             label = name if shapes == 1 else f"{name}/{k}"
-            obstacles.append(sc.Obstacle(label, points, pose @ shape_pose))
+            for j, (points, added) in enumerate(pieces):
+                piece = label if len(pieces) == 1 else f"{label}#{j}"
+                obstacles.append(sc.Obstacle(piece, points, pose @ shape_pose, "world", added))
         if new_format:
             for _ in range(int(reader.number("the subframe count"))):
                 reader.word("a subframe name")
@@ -280,22 +320,34 @@ class _Tokens:
         except ValueError as err:
             raise RobotFileError(f"{self.path}: line {self.line}: {err}") from None
 
-    def shape(self, name: str) -> np.ndarray:
+    def shape(self, name: str) -> list:
+        """[(points, added metres), ...] of the next shape (a mesh as `MESH_GEOMETRY`)."""
         kind = self.word("a shape")
         sizes = {"box": 3, "sphere": 1, "cylinder": 2, "cone": 2}
         try:
             if kind in sizes:
                 size = [self.number(f"a {kind} size") for _ in range(sizes[kind])]
-                return sc.shape_points(kind, size[0] if kind == "sphere" else size)
+                return [sc.shape_collider(kind, size[0] if kind == "sphere" else size)]
             if kind == "mesh":
                 n_vertices = int(self.number("the mesh's vertex count"))
                 n_triangles = int(self.number("the mesh's triangle count"))
                 if not (4 <= n_vertices <= 10_000_000 and 0 <= n_triangles <= 20_000_000):
                     raise ValueError(f"{n_vertices} vertices and {n_triangles} triangles")
                 vertices = [self.number("a mesh vertex") for _ in range(3 * n_vertices)]
-                for _ in range(3 * n_triangles):
-                    self.number("a mesh triangle")
-                return sc.shape_points("points", np.reshape(vertices, (-1, 3)))
+                corners = [self.number("a mesh triangle") for _ in range(3 * n_triangles)]
+                faces = np.reshape(np.asarray(corners, np.int64), (-1, 3))
+                if (
+                    not np.array_equal(faces.reshape(-1), corners)
+                    or faces.size
+                    and not (0 <= faces.min() and faces.max() < n_vertices)
+                ):
+                    raise ValueError("a triangle names a vertex the mesh does not have")
+                points = np.reshape(vertices, (-1, 3))
+                hull.check_solid(points)
+                pieces = mesh_pieces(points, faces, Shapes(geometry=MESH_GEOMETRY))
+                for piece, _ in pieces:
+                    hull.check_solid(piece)
+                return pieces
         except ValueError as err:
             if isinstance(err, RobotFileError):
                 raise

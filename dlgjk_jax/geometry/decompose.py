@@ -42,7 +42,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy.spatial import ConvexHull, cKDTree
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from . import hull
 
@@ -114,8 +114,9 @@ def _grid_pieces(v, f, edges, frame, grid, max_vertices, surface) -> list[Piece]
             pts = _cell_points(s, f, edges, cuts, cell, tol)
             if len(pts) == 0:
                 continue
-            local = _solid(pts, tol)
-            points, _ = hull.containing_hull(local @ axes + mean, max_vertices=max_vertices)
+            whole = grid == (1, 1)  # the mesh itself, not its round trip through the frame
+            source = v if whole else _solid(pts, tol) @ axes + mean
+            points, _ = hull.containing_hull(_solid(source, tol), max_vertices=max_vertices)
             added = concavity(points, (points - mean) @ axes.T, cell, surface, tol)
             out.append(Piece(points, added))
     return out
@@ -176,11 +177,13 @@ def _line_hits(s, f, c0: float, c1: float, tol: float) -> np.ndarray:
 
 def _solid(pts: np.ndarray, tol: float) -> np.ndarray:
     """The points, with the corners of their bounding box grown by `tol` (at least 1e-6
-    m) added where they are too few or flat for a 3-D hull: still a superset."""
+    m) added where they are too few or too flat for a 3-D hull (`hull.check_solid`, or
+    Qhull's own precision test): still a superset."""
     try:
         hull.check_solid(pts)
+        ConvexHull(pts)
         return pts
-    except ValueError:
+    except (ValueError, QhullError):
         pad = max(tol, 1e-6)
         lo, hi = pts.min(0) - pad, pts.max(0) + pad
         box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])

@@ -16,8 +16,10 @@ by taking that robot:
   two with each other, wherever a collider pair is left to check.
 
 Shapes become convex point sets that contain them, as the robot's collision elements
-do (`shape_points`: a box exactly, spheres, cylinders, capsules and cones circumscribed,
-meshes by their bounded hull). Lengths in metres, angles in radians.
+do (`shape_points`: a box exactly, spheres, cylinders, capsules and cones circumscribed;
+a mesh obstacle by its bounded hull or by convex pieces whose union contains it, read
+by `checking.scene_files`), each with what it adds to its shape (`shape_collider`).
+Lengths in metres, angles in radians.
 """
 
 from __future__ import annotations
@@ -49,6 +51,8 @@ class Obstacle:
     """(4, 4) its frame in `frame`, metres."""
     frame: str = "world"
     """One of `FRAMES`."""
+    added_m: float = 0.0
+    """How much `points`' hull adds to the obstacle, metres (`Collider.added_m`)."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -64,6 +68,8 @@ class Attached:
     """(4, 4) its frame in the link's frame, metres."""
     touch_links: tuple[str, ...] = ()
     """Links it may touch (the gripper's fingers): never checked against it."""
+    added_m: float = 0.0
+    """How much `points`' hull adds to the object, metres (`Collider.added_m`)."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -119,7 +125,7 @@ SHAPES = ("box", "sphere", "cylinder", "capsule", "cone", "points")
 
 def shape_points(kind: str, size, *, max_vertices: int = hull.MAX_VERTICES) -> np.ndarray:
     """(n, 3) vertices whose convex hull contains the shape, centred at its frame, metres;
-    a solid (`hull.check_solid`: the checker needs volume).
+    a solid (`hull.check_solid`: the checker needs volume). `shape_collider`'s first part.
 
     Args:
       kind: "box" (size: 3 edge lengths), "sphere" (radius), "cylinder", "capsule" and
@@ -131,22 +137,35 @@ def shape_points(kind: str, size, *, max_vertices: int = hull.MAX_VERTICES) -> n
       ValueError: an unknown kind, sizes that are not positive finite lengths, or a
         shape too thin to have volume.
     """
-    points = _shape_points(kind, size, max_vertices)
+    return shape_collider(kind, size, max_vertices=max_vertices)[0]
+
+
+def shape_collider(kind: str, size, *, max_vertices: int = hull.MAX_VERTICES):
+    """((n, 3) vertices, added metres): `shape_points`' vertices and the largest
+    distance of a point of their hull from the shape (`Collider.added_m`): 0 for a box,
+    a cylinder's prism `r (1 / cos(pi / sides) - 1)`, a polytope's farthest vertex from
+    a sphere or capsule, for a cone the farthest prism vertex from the cone, for points
+    `hull.containing_hull`'s distance. Arguments and errors as `shape_points`'."""
+    points, added = _shape_points(kind, size, max_vertices)
     hull.check_solid(points)
-    return points
+    return points, float(added)
 
 
-def _shape_points(kind: str, size, max_vertices: int) -> np.ndarray:
+def _shape_points(kind: str, size, max_vertices: int) -> tuple[np.ndarray, float]:
     size = np.asarray(size, np.float64)
     if kind == "box":
-        return hull.box_points(size.reshape(3))
+        return hull.box_points(size.reshape(3)), 0.0
     if kind == "sphere":
-        return hull.sphere_points(float(size.reshape(())), max_vertices=max_vertices)
+        radius = float(size.reshape(()))
+        points = hull.sphere_points(radius, max_vertices=max_vertices)
+        return points, np.linalg.norm(points, axis=1).max() - radius
     if kind in ("cylinder", "cone"):  # a cone lies inside its cylinder
-        radius, length = size.reshape(2)
-        return hull.cylinder_points(
-            float(radius), float(length), sides=hull.cylinder_sides(max_vertices)
-        )
+        radius, length = (float(x) for x in size.reshape(2))
+        sides = hull.cylinder_sides(max_vertices)
+        points = hull.cylinder_points(radius, length, sides=sides)
+        if kind == "cone":
+            return points, _cone_added(radius, length, radius / np.cos(np.pi / sides))
+        return points, radius * (1 / np.cos(np.pi / sides) - 1)
     if kind == "capsule":
         radius, length = size.reshape(2)
         ball = hull.sphere_points(float(radius), max_vertices=max(max_vertices // 2, 8))
@@ -154,12 +173,33 @@ def _shape_points(kind: str, size, max_vertices: int) -> np.ndarray:
         if not length > 0:
             raise ValueError(f"capsule length must be positive, got {length}")
         ends = np.concatenate([ball - [0, 0, length / 2], ball + [0, 0, length / 2]])
-        return hull.bounded_hull(ends, max_vertices=max_vertices)
+        points = hull.bounded_hull(ends, max_vertices=max_vertices)
+        axial = np.clip(points[:, 2], -length / 2, length / 2)
+        off_axis = np.hypot(np.hypot(points[:, 0], points[:, 1]), points[:, 2] - axial)
+        return points, max(float(off_axis.max() - radius), 0.0)
     if kind == "points":
         points = hull.check_lengths(size, "points").reshape(-1, 3)
         hull.check_solid(points)
-        return hull.bounded_hull(points, max_vertices=max_vertices)
+        return hull.containing_hull(points, max_vertices=max_vertices)
     raise ValueError(f"unknown shape {kind!r}; shapes: {', '.join(SHAPES)}")
+
+
+def _cone_added(radius: float, length: float, rho: float) -> float:
+    """Metres: the largest distance from the solid cone (base radius `radius` at
+    z = -length/2, apex at +length/2) of its prism's vertices (at distance `rho` from
+    the axis, z = +-length/2): in the (distance from the axis, z) half-plane the cone
+    is the triangle (0, -l/2), (r, -l/2), (0, l/2), the vertices (rho, +-l/2)."""
+    tri = np.array([[0.0, -length / 2], [radius, -length / 2], [0.0, length / 2]])
+
+    def to_segment(p, a, b):
+        t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+        return float(np.linalg.norm(p - (a + t * (b - a))))
+
+    far = 0.0
+    for z in (-length / 2, length / 2):
+        p = np.array([rho, z])
+        far = max(far, min(to_segment(p, tri[i], tri[(i + 1) % 3]) for i in range(3)))
+    return far
 
 
 def with_scene(robot: Robot, scene: Scene) -> Robot:
@@ -206,7 +246,8 @@ def _add_obstacles(scene: Scene, links: list, colliders: list, seen: set, where:
         pose = obstacle.pose if obstacle.frame == "base" else to_base @ obstacle.pose
         name = _new_name(f"{WORLD_GROUP}/{obstacle.name}", seen, where)
         links.append(Link(name, -1, np.asarray(pose, np.float64), np.array([1.0, 0, 0]), -1))
-        colliders.append(Collider(WORLD_GROUP, k, obstacle.name, obstacle.points, len(links) - 1))
+        colliders.append(Collider(WORLD_GROUP, k, obstacle.name, obstacle.points, len(links) - 1,
+                                  float(obstacle.added_m)))  # fmt: skip
 
 
 def _add_attached(robot, scene, links: list, colliders: list, seen: set, where: str) -> set:
@@ -219,7 +260,8 @@ def _add_attached(robot, scene, links: list, colliders: list, seen: set, where: 
         name = _new_name(f"{ATTACHED_GROUP}/{item.name}", seen, where)
         origin = np.asarray(item.pose, np.float64)
         links.append(Link(name, carrier, origin, np.array([1.0, 0, 0]), -1, own_body=True))
-        colliders.append(Collider(ATTACHED_GROUP, k, item.name, item.points, len(links) - 1))
+        colliders.append(Collider(ATTACHED_GROUP, k, item.name, item.points, len(links) - 1,
+                                  float(item.added_m)))  # fmt: skip
         for touch in item.touch_links:
             _tree_link(robot, names, touch, f"{where}: attached {item.name!r}: touch link")
             disabled.add(frozenset((name, touch)))

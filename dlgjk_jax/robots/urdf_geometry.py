@@ -86,14 +86,21 @@ def _points(geometry, where, folder, package_dirs, shapes: Shapes) -> list:
         file = resolve_mesh(geometry.mesh.filename, folder, package_dirs, where)
         vertices, faces = mesh_triangles(file, where)
         scale = 1.0 if geometry.mesh.scale is None else geometry.mesh.scale
-        vertices = vertices * hull.check_lengths(scale, "mesh scale")
-        if shapes.geometry == "hull" or len(faces) == 0:  # a point cloud: its hull
-            return [hull.containing_hull(vertices, max_vertices=max_vertices)]
-        tolerance = 0.0 if shapes.geometry == "decomposed" else shapes.tolerance
-        pieces = decompose.decompose(vertices, faces, tolerance=tolerance,
-                                     max_vertices=max_vertices)  # fmt: skip
-        return [(p.points, p.added_m) for p in pieces]
+        return mesh_pieces(vertices * hull.check_lengths(scale, "mesh scale"), faces, shapes)
     raise RobotFileError(f"{where}: no box, cylinder, sphere or mesh geometry")
+
+
+def mesh_pieces(vertices: np.ndarray, faces: np.ndarray, shapes: Shapes) -> list:
+    """[((n, 3) vertices, added metres), ...] of a mesh ((v, 3) vertices, metres, (f, 3)
+    triangles), as `shapes` asks: one containing hull (`hull.containing_hull`; always
+    for a point cloud, f = 0), or convex pieces whose union contains its solid
+    (`decompose.decompose`). The one rule for robot links and scene meshes."""
+    if shapes.geometry == "hull" or len(faces) == 0:
+        return [hull.containing_hull(vertices, max_vertices=shapes.max_vertices)]
+    tolerance = 0.0 if shapes.geometry == "decomposed" else shapes.tolerance
+    pieces = decompose.decompose(vertices, faces, tolerance=tolerance,
+                                 max_vertices=shapes.max_vertices)  # fmt: skip
+    return [(p.points, p.added_m) for p in pieces]
 
 
 def package_folders(package_dirs) -> Mapping[str, pathlib.Path] | list[pathlib.Path]:
