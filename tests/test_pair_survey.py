@@ -4,6 +4,7 @@ robot`): judged by the geometry of a robot built so that one pair always overlap
 are not joined by one joint), one never does, and one sometimes does; then disabled by
 the SRDF lines the command prints."""
 
+import json
 import warnings
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 import dlgjk_jax
 from dlgjk_jax.checking import pair_survey, state_check
 
-from .helpers import run_json
+from .helpers import run_cli, run_json
 
 CELL = """<?xml version="1.0"?>
 <robot name="cell">
@@ -84,9 +85,12 @@ def test_fractions_agree_with_pinocchio_on_the_same_states(cell):
 
 
 def test_dlgjk_robot_prints_the_srdf_lines_that_disable_them(cell, tmp_path):
+    """The pairs, once: the command's own survey, without the load-time warning (which
+    `--samples 0`, no survey, keeps)."""
     arms = ["--arms", "left=plate,l_arm", "--arms", "right=r_root,r_far"]
-    rc, res = run_json(["robot", str(cell), *arms, "--samples", "300"])
-    assert rc == 0
+    rc, out, err = run_cli(["robot", str(cell), *arms, "--samples", "300", "--json"])
+    res = json.loads(out)
+    assert rc == 0 and "collide in all" not in err, err
     (pair,) = res["nearly_always_colliding"]
     assert (pair["link_a"], pair["link_b"], pair["fraction"]) == ("plate", "r_root", 1.0)
     srdf = tmp_path / "cell.srdf"
@@ -96,8 +100,9 @@ def test_dlgjk_robot_prints_the_srdf_lines_that_disable_them(cell, tmp_path):
     )
     rc, res = run_json(["robot", str(cell), *arms, "--srdf", str(srdf), "--samples", "300"])
     assert rc == 0 and res["nearly_always_colliding"] == []
-    rc, res = run_json(["robot", str(cell), *arms, "--samples", "0"])
-    assert rc == 0 and "nearly_always_colliding" not in res
+    rc, out, err = run_cli(["robot", str(cell), *arms, "--samples", "0", "--json"])
+    assert rc == 0 and "nearly_always_colliding" not in json.loads(out)
+    assert "collide in all" in err or not state_check.available(), err
 
 
 @pytest.mark.skipif(not state_check.available(), reason="load-time survey: native kernel")

@@ -7,6 +7,7 @@ import argparse
 import json
 import shlex
 import sys
+import warnings
 
 from ..checking.pair_survey import ALWAYS_FRACTION, SURVEY_STATES
 from ..robots.types import RobotFileError
@@ -93,7 +94,7 @@ def _links(args):
     from ..robots.link_survey import suggest_arms, survey_links
 
     if not (str(args.robot).lower().endswith(".urdf") or args.robot.startswith("example:")):
-        robot = robot_from_args(args)
+        robot = _load(args)
         return [_collider_row(robot, c) for c in robot.colliders], robot.source, None, robot
     from .options import parse_arms
 
@@ -109,10 +110,22 @@ def _links(args):
     if not arms:
         return rows, path, suggest_arms(path), None
     try:
-        return rows, path, None, robot_from_args(args)
+        return rows, path, None, _load(args)
     except RobotFileError as err:  # listed all the same; the pairs cannot be surveyed
         print(f"  (collider pairs not surveyed: {err})", file=sys.stderr)
         return rows, path, None, None
+
+
+def _load(args):
+    """The robot, without the load-time warning of always-colliding pairs where this
+    command surveys them itself (`--samples` > 0): the pairs are printed once."""
+    if not args.samples:
+        return robot_from_args(args)
+    from ..checking.pair_survey import AlwaysCollidingWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", AlwaysCollidingWarning)
+        return robot_from_args(args)
 
 
 def _label_body(rows: list[dict], robot) -> None:
