@@ -380,3 +380,17 @@ def covered(pieces, p, tol=1e-9):
         eq = ConvexHull(getattr(piece, "points", piece)).equations
         out |= np.all(p @ eq[:, :3].T + eq[:, 3] <= tol, axis=1)
     return out
+
+
+def survey_srdf(name, folder):
+    """The SRDF of the pairs `dlgjk robot`'s survey finds colliding in almost every
+    state of `example:NAME` (for robots that ship none), written in `folder`."""
+    from dlgjk_jax.checking import pair_survey
+
+    robot = dlgjk_jax.load_robot(f"example:{name}")
+    lines = pair_survey.srdf_lines(pair_survey.nearly_always_colliding(robot))
+    path = folder / f"{name}.srdf"
+    path.write_text(
+        f'<?xml version="1.0"?>\n<robot name="{name}">\n' + "\n".join(lines) + "\n</robot>\n"
+    )
+    return path

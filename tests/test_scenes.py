@@ -21,7 +21,7 @@ from dlgjk_jax.geometry.native_library import native_available
 from dlgjk_jax.robots import examples
 from dlgjk_jax.robots import scene as sc
 
-from .helpers import MOVEIT_SCENE, path_file, run_cli
+from .helpers import MOVEIT_SCENE, path_file, run_cli, survey_srdf
 
 TABLE_SIZE, TABLE_XYZ = (0.9, 1.6, 0.05), (0.85, 0.0, -0.18)
 BOX_SIZE, BOX_LINK, BOX_XYZ = (0.04, 0.04, 0.06), "left_gripper_base_link", (0.0, 0.0, 0.09)
@@ -172,11 +172,25 @@ def test_dlgjk_check_takes_a_scene(tmp_path):
 JUDGED_CELLS = {
     "baxter": (TABLE_XYZ, BOX_LINK, BOX_XYZ),
     "talos": ((0.6, 0.0, -0.25), "gripper_left_base_link", (0.0, 0.0, -0.1)),
+    "tiago_dual": ((0.65, 0.0, 0.45), "hand_left_palm_link", (0.0, 0.0, 0.12)),
 }
 """Per robot: where the table is (world frame), the link that carries the box and
-where on it; its touch links are every link below the carrier (the gripper). Not TIAGo
-dual: its judge finds 3 of 400 uniform whole-robot states free (its hands' 72 joints
-collide), too few to bracket contacts with the scene."""
+where on it; its touch links are every link below the carrier (the hand)."""
+HAND_POSE = {"tiago_dual": 0.2}
+"""Robots whose hand joints (`hand_*`) are held at this fraction of their range: TIAGo
+dual's hands collide with themselves in almost every uniform state (its judge finds 3
+of 400 free), too few to bracket contacts with the scene; at a fifth of their range
+about 80 % of uniform states are free. It ships no SRDF: the survey's is used."""
+
+
+def _cell_states(robot, name: str, rng, n: int) -> np.ndarray:
+    """(n, n_joints) uniform states, the hand joints held where `HAND_POSE` says."""
+    lower, upper = robot.sample_range
+    q = rng.uniform(lower, upper, (n, robot.n_joints))
+    if name in HAND_POSE:
+        hand = np.array([j.startswith("hand_") for j in robot.joint_names])
+        q[:, hand] = lower[hand] + HAND_POSE[name] * (upper[hand] - lower[hand])
+    return q
 
 
 def _cell_scene(robot, name: str) -> sc.Scene:
@@ -195,7 +209,7 @@ def _cell_scene(robot, name: str) -> sc.Scene:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(JUDGED_CELLS))
-def test_a_table_and_a_carried_box_are_judged_by_pinocchio(name):
+def test_a_table_and_a_carried_box_are_judged_by_pinocchio(name, tmp_path):
     """0 false "free" on uniform states and on states bisected to within 1e-4 rad of
     a contact with the scene, against the judge of the module docstring; the table and
     the carried box both cause collisions the robot alone does not have."""
@@ -203,22 +217,25 @@ def test_a_table_and_a_carried_box_are_judged_by_pinocchio(name):
     coal = pytest.importorskip("coal")
     from dlgjk_jax.judges import PinocchioReference
 
-    srdf = examples.example_robot_share() / (
-        "example-robot-data/robots/" + examples.EXAMPLE_ROBOTS[name].srdf
-    )
-    bare = dlgjk_jax.load_robot(f"example:{name}")  # with that SRDF, by default
+    if examples.EXAMPLE_ROBOTS[name].srdf:
+        srdf = examples.example_robot_share() / (
+            "example-robot-data/robots/" + examples.EXAMPLE_ROBOTS[name].srdf
+        )
+    else:
+        srdf = survey_srdf(name, tmp_path)
+    bare = dlgjk_jax.load_robot(f"example:{name}", srdf=srdf)
     scene = _cell_scene(bare, name)
     robot = sc.with_scene(bare, scene)
     judge = PinocchioReference(bare, geometry="whole", srdf=srdf)
     _add_scene_to_judge(pin, coal, judge, scene)
     rng = np.random.default_rng(11)
-    q = rng.uniform(*robot.sample_range, (400, robot.n_joints))
+    q = _cell_states(robot, name, rng, 400)
     judged_pairs = judge.collisions(q)  # column 1: the scene's pairs
     hit = judged_pairs.any(1)
     free, colliding = q[~hit], q[judged_pairs[:, 1] & ~judged_pairs[:, 0]]  # by the scene
     assert len(free) >= 5 and len(colliding) >= 5, (len(free), len(colliding))
     near = []
-    for k in range(40):
+    for k in range(16 if name == "tiago_dual" else 40):  # its judge: 5,982 pairs a state
         lo, hi = free[k % len(free)], colliding[rng.integers(len(colliding))]
         while np.abs(hi - lo).max() > 1e-4:
             mid = 0.5 * (lo + hi)

@@ -15,10 +15,11 @@ import pytest
 pin = pytest.importorskip("pinocchio", reason="Pinocchio is in the 'test' extra")
 
 import dlgjk_jax  # noqa: E402
-from dlgjk_jax.checking import pair_survey  # noqa: E402
 from dlgjk_jax.judges import PinocchioReference  # noqa: E402
 from dlgjk_jax.robots import examples  # noqa: E402
 from dlgjk_jax.robots.types import BODY_GROUP  # noqa: E402
+
+from .helpers import survey_srdf  # noqa: E402
 
 try:
     examples.example_robot_share()
@@ -38,22 +39,11 @@ def _shipped_srdf(name):
     )
 
 
-def _survey_srdf(name, tmp_path):
-    """The SRDF of the pairs `dlgjk robot`'s survey finds colliding in almost every state."""
-    robot = dlgjk_jax.load_robot(f"example:{name}")
-    lines = pair_survey.srdf_lines(pair_survey.nearly_always_colliding(robot))
-    path = tmp_path / f"{name}.srdf"
-    path.write_text(
-        f'<?xml version="1.0"?>\n<robot name="{name}">\n' + "\n".join(lines) + "\n</robot>\n"
-    )
-    return path
-
-
 @pytest.fixture(scope="module", params=["baxter", "talos", "tiago_dual"])
 def whole(request, tmp_path_factory):
     """(robot, judge): the robot as loaded by default, and the independent judge."""
     name = request.param
-    srdf = _shipped_srdf(name) or _survey_srdf(name, tmp_path_factory.mktemp(name))
+    srdf = _shipped_srdf(name) or survey_srdf(name, tmp_path_factory.mktemp(name))
     robot = dlgjk_jax.load_robot(f"example:{name}", srdf=srdf)
     return robot, PinocchioReference(robot, geometry="whole", srdf=srdf)
 
