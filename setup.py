@@ -2,13 +2,14 @@
 
 Everything else (metadata, dependencies, packages) is in pyproject.toml; setuptools
 reads this file's `ext_modules` alongside it. The extension
-`dlgjk_jax.geometry._gjk_native` is a C++17 library of XLA FFI handlers
-(dlgjk_jax/geometry/native/gjk_posed.cc, pair_bounds.cc for
-`dlgjk_jax.geometry.pair_bounds`, grouped_check.cc for `dlgjk_jax.geometry.grouped`
-link_poses.cc for `dlgjk_jax.robots.kinematics.link_poses`, dlnet_logits.cc for
-`dlgjk_jax.learning.dlnet.logit_free`, and direct.cc, the
-one-state entries of `dlgjk_jax.checking.state_check`) built against the vendored XLA FFI headers
-(dlgjk_jax/geometry/native/include), so the build needs a C++17 compiler but no
+`dlgjk_jax._src.geometry._gjk_native` is a C++17 library of XLA FFI handlers
+(dlgjk_jax/_src/geometry/native/gjk_posed.cc, pair_bounds.cc for
+`dlgjk_jax._src.geometry.pair_bounds`, grouped_check.cc for `dlgjk_jax._src.geometry.grouped`
+link_poses.cc for `dlgjk_jax._src.robots.kinematics.link_poses`, dlnet_logits.cc for
+`dlgjk_jax._src.learning.dlnet.logit_free`, and direct.cc, the
+one-state entries of `dlgjk_jax._src.checking.state_check`) built against the vendored
+XLA FFI headers (dlgjk_jax/_src/geometry/native/include), so the build needs a C++17
+compiler but no
 jaxlib. It is optional: without a working compiler, `pip install` prints a one-line
 notice and succeeds, and `posed_gjk` runs its pure-JAX kernel
 (`dlgjk_jax.backend_info()` says which).
@@ -29,7 +30,7 @@ import platform
 from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
-NATIVE = "dlgjk_jax/geometry/native"
+NATIVE = "dlgjk_jax/_src/geometry/native"
 NATIVE_HEADERS = (
     "bounds_math",
     "dlnet_math",
@@ -84,7 +85,7 @@ class OptionalBuildExt(build_ext):
 setup(
     ext_modules=[
         Extension(
-            "dlgjk_jax.geometry._gjk_native",
+            "dlgjk_jax._src.geometry._gjk_native",
             sources=[f"{NATIVE}/{name}.cc" for name in NATIVE_SOURCES],
             depends=[
                 *(f"{NATIVE}/{name}.h" for name in NATIVE_HEADERS),

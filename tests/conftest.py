@@ -37,7 +37,7 @@ def coarse(tmp_path_factory):
 @pytest.fixture(scope="session")
 def coarse_data(coarse, tmp_path_factory):
     """The coarse robot's LF-RF DL-Train dataset, built once (an uninterrupted run)."""
-    from dlgjk_jax.learning import dataset
+    from dlgjk_jax._src.learning import dataset
 
     out = tmp_path_factory.mktemp("data")
     path = dataset.build_dataset(
@@ -63,8 +63,8 @@ def rng():
 def kernel(request, monkeypatch):
     """Runs a test once on each GJK kernel: the native CPU lowering and the pure-JAX
     kernel (`DLGJK_NATIVE=0`), on the same states, against the same judge."""
-    from dlgjk_jax.checking.backend import kernel_backend
-    from dlgjk_jax.geometry.native_library import native_unavailable_reason
+    from dlgjk_jax._src.checking.backend import kernel_backend
+    from dlgjk_jax._src.geometry.native_library import native_unavailable_reason
 
     if request.param == "native":
         reason = native_unavailable_reason()

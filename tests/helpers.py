@@ -14,8 +14,8 @@ import numpy as np
 
 import dlgjk_jax
 from dlgjk_jax import cli
-from dlgjk_jax.learning import dataset as ds
-from dlgjk_jax.learning import grids
+from dlgjk_jax._src.learning import dataset as ds
+from dlgjk_jax._src.learning import grids
 
 from .robot_files import CHUNK
 
@@ -230,7 +230,7 @@ FOUR_ARM_FIXED = ["--fixed", "RS.wrist=0.1"]
 
 RUN_CLI = """
 import os, signal, sys, time
-from dlgjk_jax.learning import partial_run
+from dlgjk_jax._src.learning import partial_run
 from dlgjk_jax import cli
 
 kill_after, wait_for, argv = int(sys.argv[1]), sys.argv[2], sys.argv[3:]
@@ -385,7 +385,7 @@ def covered(pieces, p, tol=1e-9):
 def survey_srdf(name, folder):
     """The SRDF of the pairs `dlgjk robot`'s survey finds colliding in almost every
     state of `example:NAME` (for robots that ship none), written in `folder`."""
-    from dlgjk_jax.checking import pair_survey
+    from dlgjk_jax._src.checking import pair_survey
 
     robot = dlgjk_jax.load_robot(f"example:{name}")
     lines = pair_survey.srdf_lines(pair_survey.nearly_always_colliding(robot))

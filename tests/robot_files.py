@@ -5,7 +5,7 @@ import pathlib
 
 import dlgjk_jax
 
-SHIPPED = pathlib.Path(dlgjk_jax.__file__).parent / "robots" / "four_arm.toml"
+SHIPPED = pathlib.Path(dlgjk_jax.__file__).parent / "_src" / "robots" / "four_arm.toml"
 CHUNK = 512  # states per chunk in dataset tests: 8 chunks on the coarse grid
 
 

@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax import compilation_cache
+from dlgjk_jax._src import compilation_cache
+from dlgjk_jax._src.robots.toml_reader import robot_from_dict
 from dlgjk_jax.judges import coal_pair_distances
-from dlgjk_jax.robots.toml_reader import robot_from_dict
 
 CONTACT_M = 1e-3  # 1 mm: far above float32 GJK's error and exact_check's 1e-5 m free tolerance
 MOVE_MM = 100.0  # LF's base moved this far towards RF (+y; LF sits at y = -125 mm, RF at +125)

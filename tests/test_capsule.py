@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dlgjk_jax.geometry import capsule
+from dlgjk_jax._src.geometry import capsule
 from dlgjk_jax.judges import coal_hull
 
 
@@ -33,7 +33,7 @@ def test_fit_capsule_contains_hull(rng):
 def test_fit_capsule_is_tight_for_a_cylinder():
     """A cylinder along z (radius 0.05, length 0.4): the capsule's radius is the
     cylinder's (not the bounding sphere's 0.206)."""
-    from dlgjk_jax.geometry.hull import cylinder_points
+    from dlgjk_jax._src.geometry.hull import cylinder_points
 
     p0, p1, radius = capsule.fit_capsule(cylinder_points(0.05, 0.4))
     assert radius < 0.05 / np.cos(np.pi / 16) + 1e-9  # the prism's circumradius

@@ -12,7 +12,7 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import cli
-from dlgjk_jax.learning.model_file import load_model, model_path
+from dlgjk_jax._src.learning.model_file import load_model, model_path
 
 from .helpers import near_contact_states, path_file, run_cli, run_json
 from .robot_files import ARMS, CHUNK
@@ -158,7 +158,7 @@ def test_dataset_and_train_for_a_urdf_robot(twin, tmp_path, capsys):
 
 
 def test_train_names_held_out_false_free_verdicts():
-    from dlgjk_jax.cli.train import _sampled_problem
+    from dlgjk_jax._src.cli.train import _sampled_problem
 
     bound = {"false_free": 2, "holdout_states": 200_000, "false_free_rate_upper": 3e-5}
     assert "2 of 200,000 held-out" in _sampled_problem(bound, None)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax import compilation_cache
+from dlgjk_jax._src import compilation_cache
 from dlgjk_jax.judges import coal_pair_distances
 
 from .helpers import path_file

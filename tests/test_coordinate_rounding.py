@@ -9,8 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dlgjk_jax.checking.limits import LIMIT_TOLERANCE
-from dlgjk_jax.learning import grids, reduction, threshold
+from dlgjk_jax._src.checking.limits import LIMIT_TOLERANCE
+from dlgjk_jax._src.learning import grids, reduction, threshold
 
 N = 200_000
 

@@ -10,8 +10,8 @@ import time
 import numpy as np
 import pytest
 
-from dlgjk_jax.files import LockedError, atomic_write, exclusive_lock
-from dlgjk_jax.learning.model_file import load_model
+from dlgjk_jax._src.files import LockedError, atomic_write, exclusive_lock
+from dlgjk_jax._src.learning.model_file import load_model
 
 from .robot_files import coarse_toml
 
@@ -20,7 +20,7 @@ KILL_AFTER_S = (0.0, 0.01, 0.03, 0.07, 0.15)
 
 WRITER = """
 import sys
-from dlgjk_jax.files import atomic_write
+from dlgjk_jax._src.files import atomic_write
 target, a, b = sys.argv[1:]
 payloads = [open(a, "rb").read(), open(b, "rb").read()]
 atomic_write(target, payloads[0])
@@ -60,7 +60,7 @@ def test_a_killed_atomic_write_leaves_the_old_or_the_new_file(tmp_path, after_s)
 def test_atomic_write_replaces_and_cleans_up_on_error(tmp_path):
     target = atomic_write(tmp_path / "x.json", "old")
     with pytest.raises(ZeroDivisionError):
-        from dlgjk_jax.files import atomic_path
+        from dlgjk_jax._src.files import atomic_path
 
         with atomic_path(target) as tmp:
             tmp.write_text("half")
@@ -86,7 +86,7 @@ def test_a_second_writer_is_refused_while_the_first_holds_the_lock(tmp_path):
 
 HOLDER = """
 import sys, time
-from dlgjk_jax.files import exclusive_lock
+from dlgjk_jax._src.files import exclusive_lock
 with exclusive_lock(sys.argv[1], "model file"):
     print("locked", flush=True)
     time.sleep(600)

@@ -16,8 +16,8 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import cli
-from dlgjk_jax.checking import documents, path_files, ros_messages
-from dlgjk_jax.checking.path_files import read_path_file
+from dlgjk_jax._src.checking import documents, path_files, ros_messages
+from dlgjk_jax._src.checking.path_files import read_path_file
 
 from .helpers import run_cli
 
@@ -312,7 +312,7 @@ def test_plan_refuses_an_invalid_start_or_goal_at_once(robot, planning, end, bad
 def test_plan_refuses_a_colliding_start_or_goal_naming_it_and_the_pair(
     robot, planning, checker, end
 ):
-    from dlgjk_jax.checking.exact import exact_check
+    from dlgjk_jax._src.checking.exact import exact_check
     from dlgjk_jax.planning import plan
 
     states, hit = planning
@@ -424,8 +424,8 @@ def test_robot_without_arms_suggests_them_from_the_tree(twin):
     """Every link was "none" with no hint; now the subtrees below the tree's branching
     at the torso are suggested, by their names' prefixes, and the suggestion loads and
     claims every moving collision link."""
-    from dlgjk_jax.cli.options import parse_arms
-    from dlgjk_jax.robots.link_survey import survey_links
+    from dlgjk_jax._src.cli.options import parse_arms
+    from dlgjk_jax._src.robots.link_survey import survey_links
 
     rc, out, err = run_cli(["robot", str(twin)])
     assert rc == 0, err

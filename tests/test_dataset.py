@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
+from dlgjk_jax._src.learning import dataset as ds
+from dlgjk_jax._src.learning import grids, reduction
+from dlgjk_jax._src.robots.toml_reader import robot_from_dict
 from dlgjk_jax.judges import coal_pair_distances
-from dlgjk_jax.learning import dataset as ds
-from dlgjk_jax.learning import grids, reduction
-from dlgjk_jax.robots.toml_reader import robot_from_dict
 
 from .helpers import ENV, assert_same_data, dataset_args, hold_locks, start_cli
 from .robot_files import CHUNK, SHIPPED, coarse_toml
@@ -208,8 +208,8 @@ def test_two_runs_into_one_out(coarse, coarse_data, tmp_path):
 def test_lock_is_per_process_index(coarse, tmp_path):
     """Another process holding index 1's lock (`NAME.partial.1.lock`) refuses index 1,
     not index 0."""
-    from dlgjk_jax.files import LockedError
-    from dlgjk_jax.learning.partial_run import process_lock
+    from dlgjk_jax._src.files import LockedError
+    from dlgjk_jax._src.learning.partial_run import process_lock
 
     final = ds.dataset_path(tmp_path, coarse, "LF-RF")
     holder = hold_locks([final.with_suffix(".partial.1.lock")])
@@ -239,7 +239,7 @@ def test_dataset_refuses_zero_samples_and_chunks(capsys):
 def test_two_host_devices_give_the_same_dataset(coarse, coarse_data, tmp_path):
     code = textwrap.dedent(f"""
         import sys, jax, dlgjk_jax
-        from dlgjk_jax.learning.dataset import build_dataset
+        from dlgjk_jax._src.learning.dataset import build_dataset
         assert jax.device_count() == 2, jax.devices()
         build_dataset(dlgjk_jax.load_robot(sys.argv[1]), "LF-RF", sys.argv[2],
                       chunk_size={CHUNK}, check_samples=0, progress=False)

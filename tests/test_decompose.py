@@ -10,7 +10,7 @@ coal = pytest.importorskip("coal", reason="coal is in the 'test' extra")
 trimesh = pytest.importorskip("trimesh")
 
 import dlgjk_jax  # noqa: E402
-from dlgjk_jax.geometry import decompose, hull  # noqa: E402
+from dlgjk_jax._src.geometry import decompose, hull  # noqa: E402
 from dlgjk_jax.judges import coal_distance, coal_hull  # noqa: E402
 
 from .helpers import covered, in_u, u_block  # noqa: E402
@@ -76,7 +76,7 @@ def test_decomposed_baxter_never_calls_a_colliding_state_free():
     """Baxter with its meshes decomposed (the default, `geometry="auto"`), judged by
     Pinocchio + coal on the original geometry: uniform states and both ends of
     bisections to the checker's own boundary, 0 false "free"."""
-    from dlgjk_jax.bench.conservativeness import bisect_to_boundary
+    from dlgjk_jax._src.bench.conservativeness import bisect_to_boundary
     from dlgjk_jax.judges import PinocchioReference
 
     robot = dlgjk_jax.load_robot("example:baxter", geometry="decomposed")

@@ -8,7 +8,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from dlgjk_jax.learning import dataset as ds
+from dlgjk_jax._src.learning import dataset as ds
 
 from .helpers import assert_same_data, dataset_args, hold_locks, start_cli
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.learning import dlnet, grids, model_fit, reduction, threshold
-from dlgjk_jax.learning import model_file as model
+from dlgjk_jax._src.learning import dlnet, grids, model_fit, reduction, threshold
+from dlgjk_jax._src.learning import model_file as model
 
 TRAIN = dlnet.TrainConfig(epochs=12, batch_size=256, learning_rate=0.05)
 
@@ -213,7 +213,7 @@ def test_verify_holds_k_to_the_rounding_bound_by_the_labels(coarse, coarse_data,
     """verify's rounding check uses the dataset's labels, not the stored K_min: with K
     moved to K_min (no slack), some unsafe state's float64 logit plus its proven rounding
     bound exceeds K, and verification fails; the model as fitted passes."""
-    from dlgjk_jax.learning.model_fit import _worst_unsafe_logit
+    from dlgjk_jax._src.learning.model_fit import _worst_unsafe_logit
 
     th = coarse_model.metadata["threshold"]
     free = coarse_data.free(coarse_model.metadata["margin_m"]).reshape(-1)

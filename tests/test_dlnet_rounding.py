@@ -12,11 +12,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dlgjk_jax.geometry import native_library
-from dlgjk_jax.learning import threshold
-from dlgjk_jax.learning.dlnet import batched_logits, dense_layers, init_params, logit_free
-from dlgjk_jax.learning.grids import snap_to_axes
-from dlgjk_jax.learning.model_file import (
+from dlgjk_jax._src.geometry import native_library
+from dlgjk_jax._src.learning import threshold
+from dlgjk_jax._src.learning.dlnet import batched_logits, dense_layers, init_params, logit_free
+from dlgjk_jax._src.learning.grids import snap_to_axes
+from dlgjk_jax._src.learning.model_file import (
     ModelError,
     PairModel,
     grid_axes,
@@ -24,8 +24,8 @@ from dlgjk_jax.learning.model_file import (
     model_path,
     save_model,
 )
-from dlgjk_jax.learning.model_fit import model_rounding_slack
-from dlgjk_jax.robots.io import load_robot
+from dlgjk_jax._src.learning.model_fit import model_rounding_slack
+from dlgjk_jax._src.robots.io import load_robot
 
 needs_native = pytest.mark.skipif(
     not native_library.native_available(), reason=str(native_library.native_unavailable_reason())

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking import backend, exact, limits
+from dlgjk_jax._src.checking import backend, exact, limits
+from dlgjk_jax._src.learning.reduction import pair_joints
 from dlgjk_jax.judges import coal_pair_distances
-from dlgjk_jax.learning.reduction import pair_joints
 
 ATOL_M = 5e-5  # float32 GJK on metre-scale colliders
 STATIC = ("robot", "iterations", "block", "backend")  # check_chunk's static arguments
@@ -185,7 +185,7 @@ def test_the_two_kernels_give_the_same_verdicts(robot, monkeypatch):
     """exact_check on the native kernel and on the pure-JAX kernel, on the same uniform
     and near-contact states: the same verdicts per arm pair, distances and certified
     bounds within float32 rounding, and the native bound never above coal's."""
-    from dlgjk_jax.geometry.native_library import native_unavailable_reason
+    from dlgjk_jax._src.geometry.native_library import native_unavailable_reason
 
     if native_unavailable_reason():
         pytest.skip(native_unavailable_reason())

@@ -20,8 +20,8 @@ pytest.importorskip("pinocchio", reason="Pinocchio and example-robot-data are in
 
 import dlgjk_jax  # noqa: E402
 from dlgjk_jax import cli  # noqa: E402
+from dlgjk_jax._src.robots import examples  # noqa: E402
 from dlgjk_jax.judges import PinocchioReference  # noqa: E402
-from dlgjk_jax.robots import examples  # noqa: E402
 
 from .helpers import path_file, run_cli
 

@@ -16,12 +16,12 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import DLGJK, Guard, RobotFileError
-from dlgjk_jax.checking import path_files
+from dlgjk_jax._src.checking import path_files
+from dlgjk_jax._src.learning import grids, reduction
+from dlgjk_jax._src.learning.model_file import PairModel
+from dlgjk_jax._src.robots.toml_reader import robot_from_dict
+from dlgjk_jax._src.tools.viewer import scene_state
 from dlgjk_jax.judges import coal_hull
-from dlgjk_jax.learning import grids, reduction
-from dlgjk_jax.learning.model_file import PairModel
-from dlgjk_jax.robots.toml_reader import robot_from_dict
-from dlgjk_jax.tools.viewer import scene_state
 
 from .helpers import _write_csv, path_file, run_cli
 from .robot_files import ARMS, SHIPPED, TWO_ARMS

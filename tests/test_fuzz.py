@@ -22,12 +22,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import dlgjk_jax
-from dlgjk_jax.checking.path_files import read_path_csv
-from dlgjk_jax.geometry import hull
-from dlgjk_jax.learning.dataset import DatasetError, load_dataset
-from dlgjk_jax.learning.model_file import ModelError, load_model, model_path
-from dlgjk_jax.robots.toml_reader import robot_from_dict
-from dlgjk_jax.robots.types import RobotFileError
+from dlgjk_jax._src.checking.path_files import read_path_csv
+from dlgjk_jax._src.geometry import hull
+from dlgjk_jax._src.learning.dataset import DatasetError, load_dataset
+from dlgjk_jax._src.learning.model_file import ModelError, load_model, model_path
+from dlgjk_jax._src.robots.toml_reader import robot_from_dict
+from dlgjk_jax._src.robots.types import RobotFileError
 
 from .helpers import MOVEIT_SCENE, run_cli
 from .robot_files import ARMS, SHIPPED, SRDF, TWO_ARMS
@@ -336,7 +336,7 @@ def test_damaged_model_files_are_refused(tmp_path, data, robot, model_bytes):
 def _rewritten_model(tmp_path, model_bytes, edit) -> pathlib.Path:
     """A model file with its document edited by `edit(doc, meta)` and a valid checksum:
     what another writer, an older or newer package, or a careful forger produces."""
-    from dlgjk_jax.learning.model_file import _digest
+    from dlgjk_jax._src.learning.model_file import _digest
 
     doc = flax.serialization.msgpack_restore(model_bytes)
     meta = json.loads(doc["metadata"])
@@ -579,7 +579,7 @@ def test_hostile_trajectory_files_are_refused_or_checked_soundly(tmp_path, data,
     file, or verdicts of which none is "free" where coal (float64, our hulls) finds
     contact, and a first-collision time that is the time stamp of the first colliding
     state."""
-    from dlgjk_jax.checking.path_files import parse_fixed, read_trajectory
+    from dlgjk_jax._src.checking.path_files import parse_fixed, read_trajectory
     from dlgjk_jax.judges import coal_pair_distances
 
     raw, suffix, fixed = data.draw(trajectory_file(robot))
@@ -675,7 +675,7 @@ def test_an_internal_error_is_one_line_with_its_own_exit_code(monkeypatch, capsy
     """A bug (an exception that is not bad input) is reported in one line with exit
     code 70 (EX_SOFTWARE) and the advice to rerun with --debug."""
     from dlgjk_jax import cli
-    from dlgjk_jax.cli import robot as robot_command
+    from dlgjk_jax._src.cli import robot as robot_command
 
     def broken(args):
         raise TypeError("a bug")

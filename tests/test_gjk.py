@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 import dlgjk_jax
 from dlgjk_jax.judges import coal_distance
 
-gjk_mod = importlib.import_module("dlgjk_jax.geometry.gjk_distance")
+gjk_mod = importlib.import_module("dlgjk_jax._src.geometry.gjk_distance")
 ATOL = {np.float32: 5e-5, np.float64: 1e-9}  # m; float32 rounding on metre-scale shapes
 FREE_TOL = {np.float32: 1e-5, np.float64: 1e-9}  # same as collision.free_tolerance
 
@@ -375,8 +375,8 @@ def test_posed_hulls_read_in_their_own_frame_match_the_posed_points():
     coordinate; and the pure-JAX `posed_gjk` on such hulls is judged by coal."""
     from scipy.spatial.transform import Rotation
 
-    from dlgjk_jax.geometry import support
-    from dlgjk_jax.geometry.posed import posed_gjk
+    from dlgjk_jax._src.geometry import support
+    from dlgjk_jax._src.geometry.posed import posed_gjk
 
     rng = np.random.default_rng(7)
     n = 20

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking.colliders import collider_poses, collider_tables
-from dlgjk_jax.checking.exact import _chunk_tables, free_tolerance
-from dlgjk_jax.geometry import grouped, native_library
+from dlgjk_jax._src.checking.colliders import collider_poses, collider_tables
+from dlgjk_jax._src.checking.exact import _chunk_tables, free_tolerance
+from dlgjk_jax._src.geometry import grouped, native_library
 from dlgjk_jax.judges import coal_pair_distances
 
 pytest.importorskip("coal")

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking.exact import check_state, exact_check
-from dlgjk_jax.checking.limits import robot_home
+from dlgjk_jax._src.checking.exact import check_state, exact_check
+from dlgjk_jax._src.checking.limits import robot_home
+from dlgjk_jax._src.robots.types import RobotFileError
 from dlgjk_jax.judges import coal_pair_distances
-from dlgjk_jax.robots.types import RobotFileError
 
 from .helpers import run_cli
 from .robot_files import ARMS, SHIPPED, TWO_ARMS
@@ -177,7 +177,7 @@ def test_train_on_a_one_arm_urdf_with_arm_pairs_only_is_a_one_line_error(twin):
 def test_bad_pair_selections_are_one_value_error_naming_pairs(robot, pairs, message):
     """Every entry that takes `pairs=` refuses an empty or unknown selection in one
     ValueError; `"LF-RF"` (alone or in a list) is one pair, not its characters."""
-    from dlgjk_jax.checking.repair import repair_path
+    from dlgjk_jax._src.checking.repair import repair_path
 
     q = robot_home(robot)[None].astype(np.float32)
     for call in (

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from dlgjk_jax.geometry import hull
+from dlgjk_jax._src.geometry import hull
 from dlgjk_jax.judges import coal_hull
 
 CONTAIN_ATOL_M = 1e-12  # rounding of Qhull's plane equations on ~0.1 m shapes

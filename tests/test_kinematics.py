@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.robots.kinematics import robot_frames
+from dlgjk_jax._src.robots.kinematics import robot_frames
 
 ATOL_M = 1e-12  # float64 closed forms
 
@@ -89,8 +89,8 @@ LINK_POSE_ATOL_M = {np.float32: 2e-6, np.float64: 1e-12}  # rounding of ~10 comp
 def test_native_link_poses_equal_the_closed_forms_and_link_frames(robot_name, dtype):
     """The native lowering of `link_poses` against Eq. (5) (four_arm's T2) and against
     `link_frames` on every link, with the robot's centre shift, under vmap."""
-    from dlgjk_jax.geometry.native_library import native_available, native_unavailable_reason
-    from dlgjk_jax.robots.kinematics import link_poses, robot_centre
+    from dlgjk_jax._src.geometry.native_library import native_available, native_unavailable_reason
+    from dlgjk_jax._src.robots.kinematics import link_poses, robot_centre
 
     if not native_available():
         pytest.skip(native_unavailable_reason())

@@ -11,25 +11,27 @@ import sys
 import pytest
 
 PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "dlgjk_jax"
+INTERNAL = PACKAGE / "_src"
+"""The implementation; the package's other files are its public names, re-exported."""
 LAYERS = ("geometry", "robots", "checking", "learning", "planning", "tools", "bench", "cli")
 """Bottom to top: a module may import its own layer and those before it."""
 BOTTOM = ("_version", "batching", "compilation_cache", "files")
 """Top-level modules below every layer (they import no layer)."""
 FACES = ("tools", "bench", "cli")
 """The faces: the viewer and figures, the benchmarks, and the command line on top."""
-FACES_ONLY = ("judges", "__init__")
-"""The test judges (coal, Pinocchio) and the root's public names: only the faces
+FACES_ONLY = ("judges", "public")
+"""The test judges (coal, Pinocchio) and the package's public names: only the faces
 import them."""
 KNOWN: dict[str, set[str]] = {}
 """Breaches still to mend, each named (none)."""
-MODULES = {p.stem for p in (pathlib.Path(__file__).resolve().parent.parent / "dlgjk_jax").iterdir()}
+MODULES = {p.stem for p in INTERNAL.iterdir()}
 
 
 def imported_modules(path: pathlib.Path) -> set[str]:
     """Every module a source file imports, as absolute `dlgjk_jax...` names (relative
     imports resolved), at any depth of the file."""
     parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
-    package = parts[:-1] if parts[-1] != "__init__" else parts
+    package = parts[:-1]  # a module's package; an __init__'s own package
     out = set()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
@@ -43,26 +45,27 @@ def imported_modules(path: pathlib.Path) -> set[str]:
 
 
 def layer_of(module: str) -> str | None:
-    """The layer (sub-package or top-level module) a `dlgjk_jax...` name is in; a name
-    of the root package itself (`from .. import exact_check`) is "__init__"."""
+    """The layer (sub-package or top-level module of `_src`) a `dlgjk_jax...` name is
+    in; a public name (`dlgjk_jax`, `dlgjk_jax.planning`, ...) is "public"."""
     parts = module.split(".")
     if parts[0] != "dlgjk_jax":
         return None
-    if len(parts) < 2:
-        return "__init__"
-    return parts[1] if parts[1] in MODULES else "__init__"
+    if len(parts) < 3 or parts[1] != "_src":
+        return "public"
+    return parts[2] if parts[2] in MODULES else "public"
 
 
-SOURCES = sorted(PACKAGE.rglob("*.py"))
+SOURCES = sorted(INTERNAL.rglob("*.py"))
+PUBLIC_FILES = sorted(p for p in PACKAGE.rglob("*.py") if INTERNAL not in p.parents)
 
 
-@pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(PACKAGE)))
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(INTERNAL)))
 def test_imports_follow_the_layers(path):
-    own = path.relative_to(PACKAGE).parts[0].removesuffix(".py")
+    own = path.relative_to(INTERNAL).parts[0].removesuffix(".py")
     imports = imported_modules(path)
     assert not any(m == "jax._src" or m.startswith("jax._src.") for m in imports)
-    if own == "__init__" or own == "judges":
-        return  # the public names re-export every layer; the judges read every layer
+    if own in ("__init__", "judges"):
+        return  # the judges read every layer
     targets = {layer_of(m) for m in imports} - {None, own}
     if own in BOTTOM:
         allowed = set(BOTTOM)
@@ -70,15 +73,31 @@ def test_imports_follow_the_layers(path):
         allowed = set(BOTTOM) | set(LAYERS[: LAYERS.index(own)])
     if own in FACES:
         allowed |= set(FACES_ONLY)
-    allowed |= KNOWN.get(str(path.relative_to(PACKAGE)), set())
+    allowed |= KNOWN.get(str(path.relative_to(INTERNAL)), set())
     bad = sorted(t for t in targets if t not in allowed)
-    assert not bad, f"{path.relative_to(PACKAGE)} imports {bad} (layer {own})"
+    assert not bad, f"{path.relative_to(INTERNAL)} imports {bad} (layer {own})"
+
+
+@pytest.mark.parametrize("path", PUBLIC_FILES, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_public_modules_only_re_export_the_implementation(path):
+    """Outside `_src`, the package holds its public names and nothing else: imports from
+    `_src` (and the standard library), no function or class of its own but a PEP 562
+    `__getattr__` that fetches a public name."""
+    tree = ast.parse(path.read_text(), str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ClassDef | ast.AsyncFunctionDef):
+            raise AssertionError(f"{path.name} defines {node.name}")
+        if isinstance(node, ast.FunctionDef):
+            assert node.name == "__getattr__", f"{path.name} defines {node.name}"
+    ours = {m for m in imported_modules(path) if m.startswith("dlgjk_jax")}
+    assert all(m.startswith("dlgjk_jax._src") for m in ours), sorted(ours)
 
 
 def test_plain_import_loads_no_face_or_plotting():
     code = (
         "import sys, dlgjk_jax; "
-        "faces = ('matplotlib', 'dlgjk_jax.tools', 'dlgjk_jax.bench', 'dlgjk_jax.cli', 'chex'); "
+        "faces = ('matplotlib', 'dlgjk_jax.tools', 'dlgjk_jax.bench', 'dlgjk_jax.cli', 'chex', "
+        "'dlgjk_jax._src.tools', 'dlgjk_jax._src.bench', 'dlgjk_jax._src.cli'); "
         "bad = [m for m in sys.modules if m.startswith(faces)]; "
         "print(bad)"
     )
@@ -151,11 +170,11 @@ def _code_lines(node) -> int:
     return node.end_lineno - start + 1
 
 
-@pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(PACKAGE)))
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(INTERNAL)))
 def test_modules_and_functions_stay_small(path):
     """docs/architecture.md's size rule: no module over 450 lines, no function over 60
     lines of code (docstrings excluded), outside the GJK kernel."""
-    if str(path.relative_to(PACKAGE)) in KERNELS:
+    if str(path.relative_to(INTERNAL)) in KERNELS:
         return
     text = path.read_text()
     assert len(text.splitlines()) <= MAX_MODULE_LINES, path

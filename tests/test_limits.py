@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking.limits import LIMIT_TOLERANCE, robot_home
-from dlgjk_jax.learning import sampled
-from dlgjk_jax.learning.dlnet import TrainConfig
+from dlgjk_jax._src.checking.limits import LIMIT_TOLERANCE, robot_home
+from dlgjk_jax._src.learning import sampled
+from dlgjk_jax._src.learning.dlnet import TrainConfig
 
 from .robot_files import ARMS
 

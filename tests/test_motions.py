@@ -6,11 +6,11 @@ the batch)."""
 import numpy as np
 import pytest
 
-from dlgjk_jax.checking import motions, paths
-from dlgjk_jax.checking.exact import exact_check
-from dlgjk_jax.checking.limits import robot_home
+from dlgjk_jax._src.checking import motions, paths
+from dlgjk_jax._src.checking.exact import exact_check
+from dlgjk_jax._src.checking.limits import robot_home
+from dlgjk_jax._src.robots import examples
 from dlgjk_jax.judges import PinocchioReference, coal_pair_distances
-from dlgjk_jax.robots import examples
 
 JUDGE_STATES = 40  # interpolated states per certified motion that the reference checks
 STEP_RAD = 0.25  # largest joint change of the random motions (a planner's step)

@@ -18,17 +18,17 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking.colliders import (
+from dlgjk_jax._src.checking.colliders import (
     collider_poses,
     collider_tables,
     pair_bounds,
     pair_tables,
     used_colliders,
 )
-from dlgjk_jax.checking.exact import certified_free, free_tolerance
-from dlgjk_jax.geometry import gjk_distance, native_library
-from dlgjk_jax.geometry import pair_bounds as bounds_mod
-from dlgjk_jax.geometry.posed import posed_gjk
+from dlgjk_jax._src.checking.exact import certified_free, free_tolerance
+from dlgjk_jax._src.geometry import gjk_distance, native_library
+from dlgjk_jax._src.geometry import pair_bounds as bounds_mod
+from dlgjk_jax._src.geometry.posed import posed_gjk
 from dlgjk_jax.judges import coal_distance, coal_hull
 
 coal = pytest.importorskip("coal")
@@ -389,7 +389,7 @@ def test_native_status_line():
 
 FALLBACK = """
 import numpy as np
-from dlgjk_jax.geometry import native_library as lib, posed as m
+from dlgjk_jax._src.geometry import native_library as lib, posed as m
 table = np.zeros((1, 2, 3), np.float32)
 col, rot = np.zeros(1, np.int32), np.eye(3, dtype=np.float32)[None]
 res = m.posed_gjk(table, col, rot, np.zeros((1, 3), np.float32), col, rot,

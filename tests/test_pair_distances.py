@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial import ConvexHull
 
 import dlgjk_jax
-from dlgjk_jax.geometry.gjk_distance import RELATIVE_GAP_EPS
+from dlgjk_jax._src.geometry.gjk_distance import RELATIVE_GAP_EPS
 from dlgjk_jax.judges import coal_pair_distances
 
 pytest.importorskip("coal")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking import pair_survey, state_check
+from dlgjk_jax._src.checking import pair_survey, state_check
 
 from .helpers import run_cli, run_json
 

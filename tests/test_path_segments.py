@@ -4,8 +4,8 @@ interval per uncertified stretch, and every certified segment free by coal."""
 import numpy as np
 import pytest
 
-from dlgjk_jax.checking import motions, paths
-from dlgjk_jax.checking.exact import exact_check
+from dlgjk_jax._src.checking import motions, paths
+from dlgjk_jax._src.checking.exact import exact_check
 from dlgjk_jax.judges import coal_pair_distances
 
 ON_SEGMENT_M = 1e-5  # a float32 midpoint lies this close (m or rad) to its float64 segment

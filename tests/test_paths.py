@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking import paths
-from dlgjk_jax.robots.kinematics import motion_bounds
+from dlgjk_jax._src.checking import paths
+from dlgjk_jax._src.robots.kinematics import motion_bounds
 
 
 def collider_points(robot, q):

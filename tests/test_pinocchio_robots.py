@@ -21,13 +21,13 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import dlgjk_jax  # noqa: E402
-from dlgjk_jax.bench.timing import VERDICT_TOLERANCE_M  # noqa: E402
-from dlgjk_jax.checking.motions import DISTANCE_ABSOLUTE_ERROR, certified_clearance  # noqa: E402
-from dlgjk_jax.geometry.gjk_distance import RELATIVE_GAP_EPS  # noqa: E402
-from dlgjk_jax.geometry.native_library import native_available, native_unavailable_reason  # noqa: E402
+from dlgjk_jax._src.bench.timing import VERDICT_TOLERANCE_M  # noqa: E402
+from dlgjk_jax._src.checking.motions import DISTANCE_ABSOLUTE_ERROR, certified_clearance  # noqa: E402
+from dlgjk_jax._src.geometry.gjk_distance import RELATIVE_GAP_EPS  # noqa: E402
+from dlgjk_jax._src.geometry.native_library import native_available, native_unavailable_reason  # noqa: E402
+from dlgjk_jax._src.robots import examples  # noqa: E402
+from dlgjk_jax._src.robots.kinematics import link_poses  # noqa: E402
 from dlgjk_jax.judges import PinocchioReference  # noqa: E402
-from dlgjk_jax.robots import examples  # noqa: E402
-from dlgjk_jax.robots.kinematics import link_poses  # noqa: E402
 
 pytestmark = pytest.mark.slow  # minutes of compilation or training
 

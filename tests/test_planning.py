@@ -7,7 +7,8 @@ import pytest
 
 pytest.importorskip("ompl", reason="OMPL is in the 'planning' and 'test' extras")
 
-from dlgjk_jax.checking.paths import check_path  # noqa: E402
+from dlgjk_jax._src.checking.paths import check_path  # noqa: E402
+from dlgjk_jax._src.robots.io import load_robot  # noqa: E402
 from dlgjk_jax.judges import reference_checker  # noqa: E402
 from dlgjk_jax.planning import (  # noqa: E402
     MotionChecker,
@@ -15,7 +16,6 @@ from dlgjk_jax.planning import (  # noqa: E402
     make_problem,
     plan,
 )
-from dlgjk_jax.robots.io import load_robot  # noqa: E402
 
 DENSE_STEP = 2e-3  # rad or m between the reference's samples of a motion
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking.repair import repair_path
+from dlgjk_jax._src.checking.repair import repair_path
 
 from .helpers import colliding_path
 

@@ -9,8 +9,8 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import RobotFileError
-from dlgjk_jax.robots.io import ROBOTS_DIR
-from dlgjk_jax.robots.toml_reader import robot_from_dict
+from dlgjk_jax._src.robots.io import ROBOTS_DIR
+from dlgjk_jax._src.robots.toml_reader import robot_from_dict
 
 MM = 1e-3
 DEG = math.pi / 180

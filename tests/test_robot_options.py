@@ -9,11 +9,11 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import cli
-from dlgjk_jax.cli.options import parse_arms
-from dlgjk_jax.robots.link_survey import survey_links
-from dlgjk_jax.robots.types import RobotFileError
-from dlgjk_jax.robots.urdf_arms import UnclaimedLinksWarning
-from dlgjk_jax.robots.urdf_reader import urdf_colliders
+from dlgjk_jax._src.cli.options import parse_arms
+from dlgjk_jax._src.robots.link_survey import survey_links
+from dlgjk_jax._src.robots.types import RobotFileError
+from dlgjk_jax._src.robots.urdf_arms import UnclaimedLinksWarning
+from dlgjk_jax._src.robots.urdf_reader import urdf_colliders
 
 from .helpers import path_file, run_cli
 from .robot_files import ARMS, TWO_ARMS

@@ -9,9 +9,9 @@ import pytest
 pytest.importorskip("yourdfpy", reason="yourdfpy is in the 'test' extra")
 
 import dlgjk_jax  # noqa: E402
-from dlgjk_jax.learning import sampled
-from dlgjk_jax.learning.dlnet import TrainConfig  # noqa: E402
-from dlgjk_jax.learning.model_file import ModelError, load_model, save_model  # noqa: E402
+from dlgjk_jax._src.learning import sampled
+from dlgjk_jax._src.learning.dlnet import TrainConfig  # noqa: E402
+from dlgjk_jax._src.learning.model_file import ModelError, load_model, save_model  # noqa: E402
 
 from .robot_files import ARMS  # noqa: E402
 
@@ -102,7 +102,7 @@ def test_model_file_round_trip_and_wrong_robot(robot, model, tmp_path, twin):
 def test_tail_scale_recovers_an_exponential_tail():
     """The mean excess of the top k over the (k+1)-th of an exponential sample is the
     exponential's scale (memorylessness), with standard error scale / sqrt(k)."""
-    from dlgjk_jax.learning.sampled import TAIL_ORDER, tail_scale
+    from dlgjk_jax._src.learning.sampled import TAIL_ORDER, tail_scale
 
     rng = np.random.default_rng(3)
     for scale in (0.3, 2.0):

@@ -11,8 +11,8 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import RobotFileError
-from dlgjk_jax.checking.colliders import collider_poses
-from dlgjk_jax.checking.scene_files import read_scene
+from dlgjk_jax._src.checking.colliders import collider_poses
+from dlgjk_jax._src.checking.scene_files import read_scene
 
 from .helpers import U_SLOT_Z, covered, in_u, u_block
 from .robot_files import ARMS, TWO_ARMS

@@ -16,10 +16,10 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import RobotFileError
-from dlgjk_jax.checking.scene_files import read_scene
-from dlgjk_jax.geometry.native_library import native_available
-from dlgjk_jax.robots import examples
-from dlgjk_jax.robots import scene as sc
+from dlgjk_jax._src.checking.scene_files import read_scene
+from dlgjk_jax._src.geometry.native_library import native_available
+from dlgjk_jax._src.robots import examples
+from dlgjk_jax._src.robots import scene as sc
 
 from .helpers import MOVEIT_SCENE, path_file, run_cli, survey_srdf
 

@@ -11,8 +11,8 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import RobotFileError
+from dlgjk_jax._src.learning.model_file import ModelError, load_model
 from dlgjk_jax.judges import coal_pair_distances
-from dlgjk_jax.learning.model_file import ModelError, load_model
 
 from .helpers import FOUR_ARM_FIXED, FOUR_ARM_JSON, FOUR_ARM_YAML, run_cli
 from .robot_files import SHIPPED
@@ -63,7 +63,7 @@ def test_unknown_keys_are_refused_in_every_robot_table(tmp_path, table, where):
 
 def test_an_unknown_model_metadata_field_is_refused(tmp_path):
     """A model file whose metadata holds a field no writer writes (checksum intact)."""
-    from dlgjk_jax.learning import model_file
+    from dlgjk_jax._src.learning import model_file
 
     src = next((SHIPPED.parent.parent / "learning" / "models").glob("four_arm_LF-RF.dlnet"))
     doc = flax.serialization.msgpack_restore(src.read_bytes())
@@ -105,7 +105,7 @@ def test_repair_at_zero_clearance_is_not_ok_for_a_colliding_path(robot, clearanc
     """A path through a colliding waypoint, repaired with (almost) no clearance and a
     step too small to move it: not "ok" (it used to be, after 0 steps, because the
     clipped clearance 0 >= 0). Where a repair is "ok", coal finds every state free."""
-    from dlgjk_jax.checking.repair import repair_path
+    from dlgjk_jax._src.checking.repair import repair_path
 
     from .helpers import colliding_path
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.bench.soak import WAITS, _Record, _run, soak_guard
-from dlgjk_jax.bench.soak_path import PRISMATIC_SPEED, REVOLUTE_SPEED, soak_path
-from dlgjk_jax.learning.guard import Guard
+from dlgjk_jax._src.bench.soak import WAITS, _Record, _run, soak_guard
+from dlgjk_jax._src.bench.soak_path import PRISMATIC_SPEED, REVOLUTE_SPEED, soak_path
+from dlgjk_jax._src.learning.guard import Guard
 
 from .helpers import run_cli, run_json
 

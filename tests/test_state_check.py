@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking import state_check
+from dlgjk_jax._src.checking import state_check
+from dlgjk_jax._src.learning.guard import guard_exact
 from dlgjk_jax.judges import coal_pair_distances, hull_judge
-from dlgjk_jax.learning.guard import guard_exact
 
 pytest.importorskip("coal")
 
@@ -91,10 +91,10 @@ def test_the_c_first_level_equals_the_numpy_twin_beyond_the_rounding_bound(monke
     """Both first levels sum DLNet in float32 in different orders; they must agree on
     every state whose exact logit is farther from K than the proven bound
     (`threshold.logit_error_bound`), and those close to K must be rare."""
-    from dlgjk_jax.learning import threshold
-    from dlgjk_jax.learning.dlnet import dense_layers
-    from dlgjk_jax.learning.model_file import snap_to_grid
-    from dlgjk_jax.learning.reduction import reduced_coordinates
+    from dlgjk_jax._src.learning import threshold
+    from dlgjk_jax._src.learning.dlnet import dense_layers
+    from dlgjk_jax._src.learning.model_file import snap_to_grid
+    from dlgjk_jax._src.learning.reduction import reduced_coordinates
 
     from .helpers import grid_states
 
@@ -167,7 +167,7 @@ def test_guard_allow_in_one_c_call_equals_the_fallback_guard_and_exact_check(mon
 @pytest.mark.sanitize
 def test_bad_first_level_tables_are_refused():
     from dlgjk_jax import Guard
-    from dlgjk_jax.learning.guard import first_level_tables
+    from dlgjk_jax._src.learning.guard import first_level_tables
 
     robot = dlgjk_jax.load_robot("four_arm")
     guard = Guard.pretrained(robot)
@@ -213,7 +213,7 @@ def test_pair_verdicts_are_each_collider_pairs_own(robot_name):
     """Each collider pair's verdict, with no stop at the first colliding pair: equal to
     the pure-JAX fused kernel with one group per collider pair (distance mode), and
     never "free" where coal on the same hulls (float64) puts the pair in contact."""
-    from dlgjk_jax.checking import pair_survey
+    from dlgjk_jax._src.checking import pair_survey
 
     robot = dlgjk_jax.load_robot(robot_name)
     direct = state_check.StateCheck(robot, robot.pairs)

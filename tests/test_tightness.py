@@ -16,7 +16,7 @@ coal = pytest.importorskip("coal", reason="coal is in the 'test' extra")
 
 import dlgjk_jax  # noqa: E402
 from dlgjk_jax import cli  # noqa: E402
-from dlgjk_jax.geometry import hull  # noqa: E402
+from dlgjk_jax._src.geometry import hull  # noqa: E402
 from dlgjk_jax.judges import coal_hull  # noqa: E402
 
 from .helpers import run_cli  # noqa: E402
@@ -121,8 +121,8 @@ def test_native_scan_of_a_small_collider_in_a_wide_table_equals_the_reference():
     `collider_tables` pads) against a 256-vertex ball: the native kernel, which scans
     the box's 8 corners only, gives the pure-JAX kernel's verdicts and distances, and
     coal's distances."""
-    from dlgjk_jax.geometry.native_library import native_unavailable_reason
-    from dlgjk_jax.geometry.posed import posed_gjk
+    from dlgjk_jax._src.geometry.native_library import native_unavailable_reason
+    from dlgjk_jax._src.geometry.posed import posed_gjk
 
     if native_unavailable_reason():
         pytest.skip(native_unavailable_reason())

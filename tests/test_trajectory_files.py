@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.checking.documents import MAX_FILE_BYTES
-from dlgjk_jax.checking.path_files import (
+from dlgjk_jax._src.checking.documents import MAX_FILE_BYTES
+from dlgjk_jax._src.checking.path_files import (
     parse_fixed,
     read_path_file,
     read_trajectory,
@@ -346,7 +346,7 @@ def test_binary_garbage_is_refused_in_one_line(robot, tmp_path, data, message):
 
 
 def test_a_file_over_the_size_bound_is_refused_before_parsing(robot, tmp_path, monkeypatch):
-    from dlgjk_jax.checking import documents
+    from dlgjk_jax._src.checking import documents
 
     monkeypatch.setattr(documents, "MAX_FILE_BYTES", 64)
     path = _write(tmp_path, "big.yaml", _doc())

@@ -10,7 +10,7 @@ pytest.importorskip("yourdfpy", reason="yourdfpy is in the 'test' extra")
 trimesh = pytest.importorskip("trimesh", reason="trimesh is in the 'test' extra")
 
 from dlgjk_jax import RobotFileError  # noqa: E402
-from dlgjk_jax.robots.urdf_reader import urdf_colliders  # noqa: E402
+from dlgjk_jax._src.robots.urdf_reader import urdf_colliders  # noqa: E402
 
 CONTAIN_ATOL_M = 1e-9  # rounding of hull planes and of the origin transform
 

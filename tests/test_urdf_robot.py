@@ -12,9 +12,9 @@ import yourdfpy  # noqa: E402
 
 import dlgjk_jax  # noqa: E402
 from dlgjk_jax import RobotFileError  # noqa: E402
-from dlgjk_jax.geometry import hull  # noqa: E402
+from dlgjk_jax._src.geometry import hull  # noqa: E402
+from dlgjk_jax._src.robots.kinematics import motion_bounds  # noqa: E402
 from dlgjk_jax.judges import coal_hull  # noqa: E402
-from dlgjk_jax.robots.kinematics import motion_bounds  # noqa: E402
 
 from .robot_files import ARMS, SRDF, TWO_ARMS  # noqa: E402
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax.geometry.native_library import native_unavailable_reason
+from dlgjk_jax._src.geometry.native_library import native_unavailable_reason
 from dlgjk_jax.judges import hull_judge
 
 pytest.importorskip("coal")

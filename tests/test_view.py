@@ -17,10 +17,10 @@ import pytest
 from scipy.spatial import ConvexHull
 
 import dlgjk_jax
-from dlgjk_jax.checking.path_files import read_path_csv
-from dlgjk_jax.cli.view import path_states
+from dlgjk_jax._src.checking.path_files import read_path_csv
+from dlgjk_jax._src.cli.view import path_states
+from dlgjk_jax._src.tools.viewer import MAX_VIEW_STATES, scene_state, shown_indices
 from dlgjk_jax.judges import coal_pair_distances
-from dlgjk_jax.tools.viewer import MAX_VIEW_STATES, scene_state, shown_indices
 
 from .helpers import run_cli
 
@@ -298,8 +298,8 @@ def test_the_view_opens_on_a_free_state(robot, tmp_path, lf_y_mm):
     and otherwise on a free state near it, saying so: four_arm with LF's base 400 mm
     towards LS, where the mid-range home has LF and LS in contact (coal agrees). The
     state shown is free by coal."""
-    from dlgjk_jax.checking.limits import robot_home
-    from dlgjk_jax.tools.viewer import view_home
+    from dlgjk_jax._src.checking.limits import robot_home
+    from dlgjk_jax._src.tools.viewer import view_home
 
     from .robot_files import SHIPPED
 

@@ -15,9 +15,9 @@ import pytest
 pin = pytest.importorskip("pinocchio", reason="Pinocchio is in the 'test' extra")
 
 import dlgjk_jax  # noqa: E402
+from dlgjk_jax._src.robots import examples  # noqa: E402
+from dlgjk_jax._src.robots.types import BODY_GROUP  # noqa: E402
 from dlgjk_jax.judges import PinocchioReference  # noqa: E402
-from dlgjk_jax.robots import examples  # noqa: E402
-from dlgjk_jax.robots.types import BODY_GROUP  # noqa: E402
 
 from .helpers import survey_srdf  # noqa: E402
 

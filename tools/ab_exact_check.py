@@ -8,8 +8,8 @@ import time
 
 import numpy as np
 
-from dlgjk_jax.checking.exact import exact_check
-from dlgjk_jax.robots.io import load_robot
+from dlgjk_jax._src.checking.exact import exact_check
+from dlgjk_jax._src.robots.io import load_robot
 
 robot = load_robot("four_arm")
 states = np.random.default_rng(0).uniform(*robot.sample_range, (131072, robot.n_joints))

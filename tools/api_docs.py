@@ -24,7 +24,7 @@ PUBLIC = (
     "dlgjk_jax.bench",
     "dlgjk_jax.cli",
 )
-"""The modules whose names are public; every other module is an implementation detail."""
+"""The modules whose names are public; `dlgjk_jax._src` is the implementation."""
 PRIVATE = r"!dlgjk_jax\.(?!judges$|learning$|planning$|tools$|bench$|cli$).*"
 """pdoc's pattern that leaves out every other submodule."""
 

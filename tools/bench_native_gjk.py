@@ -31,17 +31,17 @@ import jax.numpy as jnp
 import numpy as np
 
 import dlgjk_jax
-from dlgjk_jax.checking.colliders import (
+from dlgjk_jax._src.checking.colliders import (
     collider_poses,
     collider_tables,
     pair_tables,
     pose_points,
     used_colliders,
 )
-from dlgjk_jax.checking.exact import certified_free, free_tolerance
-from dlgjk_jax.geometry import native_library
-from dlgjk_jax.geometry import posed as posed_mod
-from dlgjk_jax.geometry.gjk_distance import gjk_batch
+from dlgjk_jax._src.checking.exact import certified_free, free_tolerance
+from dlgjk_jax._src.geometry import native_library
+from dlgjk_jax._src.geometry import posed as posed_mod
+from dlgjk_jax._src.geometry.gjk_distance import gjk_batch
 
 
 @dataclasses.dataclass(frozen=True)

@@ -28,7 +28,7 @@ PLAN = """
 import json, sys, time
 import numpy as np
 import dlgjk_jax
-from dlgjk_jax.planning.ompl_problem import plan
+from dlgjk_jax._src.planning.ompl_problem import plan
 robot = dlgjk_jax.load_robot(sys.argv[1])
 start, goal = np.array(json.loads(sys.argv[2]))
 t0 = time.perf_counter()

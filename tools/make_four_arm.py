@@ -1,4 +1,4 @@
-"""Write `dlgjk_jax/robots/four_arm.toml`, the paper's four-manipulator robot.
+"""Write `dlgjk_jax/_src/robots/four_arm.toml`, the paper's four-manipulator robot.
 
 The joint table and the D-H rows of LF and RF are the paper's Table 1 and Table 2
 verbatim. The collider point sets are this project's model: the paper's own
@@ -16,7 +16,7 @@ import pathlib
 
 import numpy as np
 
-OUT = pathlib.Path(__file__).resolve().parents[1] / "dlgjk_jax" / "robots" / "four_arm.toml"
+OUT = pathlib.Path(__file__).resolve().parents[1] / "dlgjk_jax/_src/robots/four_arm.toml"
 SEED = 20230103  # Sensors 23(1):523, published 3 January 2023.
 
 

@@ -16,10 +16,10 @@ import time
 
 import numpy as np
 
-from dlgjk_jax.checking.exact import exact_check, free_tolerance
-from dlgjk_jax.geometry.gjk_distance import TOLERANCE_EPS
+from dlgjk_jax._src.checking.exact import exact_check, free_tolerance
+from dlgjk_jax._src.geometry.gjk_distance import TOLERANCE_EPS
+from dlgjk_jax._src.robots.io import load_robot
 from dlgjk_jax.judges import coal_pair_distances
-from dlgjk_jax.robots.io import load_robot
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--robot", default="example:pr2")

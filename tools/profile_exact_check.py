@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import dlgjk_jax
-from dlgjk_jax.checking import colliders, exact
+from dlgjk_jax._src.checking import colliders, exact
 
 BACKEND = sys.argv[1] if len(sys.argv) > 1 else "native"
 STATES = 16384

@@ -8,8 +8,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dlgjk_jax.geometry import gjk_distance as gjk
-from dlgjk_jax.geometry import support
+from dlgjk_jax._src.geometry import gjk_distance as gjk
+from dlgjk_jax._src.geometry import support
 
 M = 65536
 rng = np.random.default_rng(0)

@@ -8,10 +8,10 @@ import time
 import jax.numpy as jnp
 import numpy as np
 
-from dlgjk_jax.checking import state_check
-from dlgjk_jax.checking.limits import invalid_values, wrap_continuous
-from dlgjk_jax.learning.guard import Guard
-from dlgjk_jax.robots.io import load_robot
+from dlgjk_jax._src.checking import state_check
+from dlgjk_jax._src.checking.limits import invalid_values, wrap_continuous
+from dlgjk_jax._src.learning.guard import Guard
+from dlgjk_jax._src.robots.io import load_robot
 
 
 def percentiles(f, commands) -> str:

@@ -12,8 +12,8 @@ import time
 import numpy as np
 
 import dlgjk_jax
-from dlgjk_jax.checking.limits import invalid_values, wrap_continuous
-from dlgjk_jax.learning.guard import Guard
+from dlgjk_jax._src.checking.limits import invalid_values, wrap_continuous
+from dlgjk_jax._src.learning.guard import Guard
 
 
 def main():

@@ -25,16 +25,16 @@ import sys
 import flax.serialization
 import jax
 
-from dlgjk_jax.learning.dataset import dataset_path, load_dataset
-from dlgjk_jax.learning.dlnet import init_params
-from dlgjk_jax.learning.model_file import (
+from dlgjk_jax._src.learning.dataset import dataset_path, load_dataset
+from dlgjk_jax._src.learning.dlnet import init_params
+from dlgjk_jax._src.learning.model_file import (
     MODELS_DIR,
     PairModel,
     load_model,
     save_model,
 )
-from dlgjk_jax.learning.model_fit import threshold_metadata
-from dlgjk_jax.robots.io import load_robot
+from dlgjk_jax._src.learning.model_fit import threshold_metadata
+from dlgjk_jax._src.robots.io import load_robot
 
 
 def _read(path: pathlib.Path) -> PairModel:

@@ -50,10 +50,10 @@ MARKERS = ("ERROR: AddressSanitizer", "runtime error:", "SUMMARY: UndefinedBehav
 
 BOOT = """
 import importlib.util, sys
-spec = importlib.util.spec_from_file_location("dlgjk_jax.geometry._gjk_native", {lib!r})
+spec = importlib.util.spec_from_file_location("dlgjk_jax._src.geometry._gjk_native", {lib!r})
 module = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(module)
-sys.modules["dlgjk_jax.geometry._gjk_native"] = module
+sys.modules["dlgjk_jax._src.geometry._gjk_native"] = module
 import pytest
 sys.exit(pytest.main(sys.argv[1:]))
 """

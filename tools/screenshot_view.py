@@ -35,8 +35,8 @@ def main() -> None:
     from playwright.sync_api import sync_playwright
 
     import dlgjk_jax
-    from dlgjk_jax.files import atomic_write
-    from dlgjk_jax.tools.viewer import Viewer, scene_state
+    from dlgjk_jax._src.files import atomic_write
+    from dlgjk_jax._src.tools.viewer import Viewer, scene_state
 
     robot = dlgjk_jax.load_robot("four_arm")
     q = dlgjk_jax.demo_path(robot).astype(np.float32)

@@ -1,15 +1,8 @@
-"""The `dlgjk` command line: one module per command (`demo`, `bench`, `dataset`,
-`train`, `verify`, `check`, `view`, `figure`, `robot`), each with its own flags and
-`set_defaults(func=...)`, assembled by `main.build_parser`; the options every command
-shares in `options.py`, the flags' types in `arg_types.py`. Nothing in the package
-imports it.
+"""The `dlgjk` command line: `main` (callable from Python with an argument list) and
+`build_parser`; `python -m dlgjk_jax.cli ARGS` runs it.
 
-Public names: `main` (the `dlgjk` command line, callable from Python with an argument
-list) and `build_parser`.
+The public names of `dlgjk_jax._src.cli`, re-exported.
 """
 
-from .main import build_parser as build_parser
-from .main import main as main
-
-__all__ = ["main", "build_parser"]
-"""The public names, for `import *` and the API reference."""
+from .._src.cli import *  # noqa: F403
+from .._src.cli import __all__ as __all__

@@ -1,18 +1,16 @@
-"""The faces beyond the command line: the benchmarks (`dlgjk bench`), the 3D viewer
-(`dlgjk view`) and the figures. Nothing in the package's core imports them.
+"""The faces beyond the command line: the 3D viewer's `Viewer` and `scene_state`
+(`dlgjk view`; optional extra `view`), imported on first use.
 
-Public names: the viewer's `Viewer` and `scene_state`, imported on first use.
+The public names of `dlgjk_jax._src.tools`, re-exported lazily (PEP 562).
 """
 
-__all__ = ["Viewer", "scene_state"]
-"""The public names, for `import *` and the API reference."""
-_HOMES = {"Viewer": "viewer", "scene_state": "viewer"}
+from .._src.tools import __all__ as __all__
 
 
 def __getattr__(name: str):
-    """The public names, from their modules on first use (PEP 562)."""
-    if name not in _HOMES:
+    """The public names, from `dlgjk_jax._src.tools` on first use."""
+    if name not in __all__:
         raise AttributeError(f"module 'dlgjk_jax.tools' has no attribute {name!r}")
-    import importlib
+    from .._src import tools
 
-    return getattr(importlib.import_module(f".{_HOMES[name]}", __name__), name)
+    return getattr(tools, name)

@@ -33,7 +33,7 @@ def _timed(fn, repeats: int = 3):
 def run(args) -> int:
     """The main job: an 800-state working path checked by global GJK and by DLGJK,
     for LF-RF alone and for the whole robot (paper section 5.3, Fig. 18)."""
-    from .. import exact_check
+    from ..checking.exact import exact_check
     from ..checking.paths import demo_path, has_demo_path
     from ..learning.cascade import DLGJK
 

@@ -19,7 +19,7 @@ Backends, one contract (the same arguments, shapes, dtypes and results):
     the certified lower bound does not depend on it.
   * "native": the XLA FFI custom call `dlgjk_posed_gjk_f32` / `_f64` (C++17,
     `geometry/native/gjk_posed.cc`, built by setup.py as
-    `dlgjk_jax.geometry._gjk_native`), CPU only. It finds support points in each
+    `dlgjk_jax._src.geometry._gjk_native`), CPU only. It finds support points in each
     collider's own frame (only the search direction is rotated, not the V vertices
     posed) and shares the queries over `DLGJK_THREADS` (default: all cores) threads.
     It rounds as the Python text does, without XLA's fused multiply-adds, so results

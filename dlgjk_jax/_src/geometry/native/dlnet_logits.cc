@@ -1,7 +1,7 @@
-// XLA FFI lowering (CPU) of dlgjk_jax.learning.dlnet.logit_free: DLNet's logit, a
+// XLA FFI lowering (CPU) of dlgjk_jax._src.learning.dlnet.logit_free: DLNet's logit, a
 // fully connected ReLU network with one output, for a batch of normalised inputs.
 //
-// The JAX function `logit_free` (dlgjk_jax/learning/dlnet.py, Flax's nn.Dense layers)
+// The JAX function `logit_free` (dlgjk_jax/_src/learning/dlnet.py, Flax's nn.Dense layers)
 // is the contract; this file is its CPU lowering, called through `jax.ffi.ffi_call`
 // with target "dlgjk_dlnet_logits_f32" (handler symbol DlgjkDlnetLogitsF32).
 //
@@ -19,7 +19,7 @@
 // false for it). The states are processed kLanes at a time so that the compiler
 // vectorises across states; every state sees the same operations as the scalar loop.
 // The order differs from XLA's batched dots, so logits agree with the JAX kernel to
-// float32 rounding, not bit for bit: `dlgjk_jax.learning.threshold` proves the bound
+// float32 rounding, not bit for bit: `dlgjk_jax._src.learning.threshold` proves the bound
 // on that difference for any order, and every shipped threshold covers it.
 //
 // SIMD: 4-float vectors (SSE, the build's baseline) or, chosen at run time where the

@@ -245,8 +245,8 @@ def output_parser() -> argparse.ArgumentParser:
     parent.add_argument(
         "--no-compilation-cache",
         action="store_true",
-        help="do not use the persistent XLA compilation cache (see dlgjk_jax.compilation_cache; "
-        "or set DLGJK_COMPILATION_CACHE=0)",
+        help="do not use the persistent XLA compilation cache "
+        "(dlgjk_jax.enable_compilation_cache; or set DLGJK_COMPILATION_CACHE=0)",
     )
     return parent
 

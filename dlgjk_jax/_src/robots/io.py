@@ -22,7 +22,7 @@ def load_robot(name_or_path: str | pathlib.Path, **urdf_options) -> Robot:
     Args:
       name_or_path: a shipped robot's name (`"four_arm"`), a path to a `.toml` file,
         a path to a `.urdf` file, or `"example:NAME"` for a robot of
-        example-robot-data (`dlgjk_jax.robots.examples.EXAMPLE_ROBOTS`).
+        example-robot-data (`dlgjk_jax._src.robots.examples.EXAMPLE_ROBOTS`).
       **urdf_options: for a URDF: `arms` (required for a file, optional for an
         example robot), `pairs`, `srdf`, `package_dirs`, `self_collision`,
         `max_vertices`; see `dlgjk_jax.robot_from_urdf`.

@@ -228,8 +228,8 @@ def _cold_compile_seconds(robot: Robot, pairs, chunk: int) -> float:
 _COLD_COMPILE = """
 import pickle, sys, time
 import jax.numpy as jnp
-from dlgjk_jax.checking import backend, exact
-from dlgjk_jax.geometry.gjk_distance import DEFAULT_ITERATIONS
+from dlgjk_jax._src.checking import backend, exact
+from dlgjk_jax._src.geometry.gjk_distance import DEFAULT_ITERATIONS
 robot, pairs, chunk = pickle.load(open(sys.argv[1], "rb"))
 lowered = exact.check_chunk.lower(
     jnp.zeros((chunk, robot.n_joints), jnp.float32), *exact._chunk_tables(robot, pairs),

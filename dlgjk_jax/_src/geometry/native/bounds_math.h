@@ -1,5 +1,5 @@
 // The broadphase bounds of one state's collider pairs, shared by pair_bounds.cc and
-// grouped_check.cc: a C++ lowering of dlgjk_jax/geometry/pair_bounds.py's `_jax_bounds`
+// grouped_check.cc: a C++ lowering of dlgjk_jax/_src/geometry/pair_bounds.py's `_jax_bounds`
 // (and capsule.lower_bound / capsule.segment_distance), operation for operation.
 //
 // For the C colliders of one state, with m the posed bounding-sphere centres and s

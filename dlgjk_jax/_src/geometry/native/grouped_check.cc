@@ -1,8 +1,8 @@
-// XLA FFI lowering (CPU) of dlgjk_jax.geometry.grouped: the check of one state's
+// XLA FFI lowering (CPU) of dlgjk_jax._src.geometry.grouped: the check of one state's
 // groups of collider pairs (a robot's arm pairs), fused: the pair bounds, both GJK
 // rounds and the reduction per group, in one pass per state.
 //
-// The JAX function `grouped_check` (dlgjk_jax/geometry/grouped.py) is the contract;
+// The JAX function `grouped_check` (dlgjk_jax/_src/geometry/grouped.py) is the contract;
 // this file is its CPU lowering, called through `jax.ffi.ffi_call` with targets
 // "dlgjk_grouped_check_f32" / "dlgjk_grouped_check_f64" (handler symbols
 // DlgjkGroupedCheckF32, DlgjkGroupedCheckF64). The work of one state is
@@ -28,7 +28,7 @@
 //   converged (B..., G) bool.
 //
 // Distance mode (check_only false), per state, exactly the rounds of
-// dlgjk_jax.checking.exact.check_chunk:
+// dlgjk_jax._src.checking.exact.check_chunk:
 //   1. every pair's lower bound (bounds_math.h);
 //   2. round 1: per checked group, GJK on its first pair of smallest lower bound (a NaN
 //      bound is smallest, as jnp.argmin has it), giving d1;

@@ -1,7 +1,7 @@
-// XLA FFI lowering (CPU) of dlgjk_jax.robots.kinematics.link_poses: the poses of
+// XLA FFI lowering (CPU) of dlgjk_jax._src.robots.kinematics.link_poses: the poses of
 // chosen links of a kinematic tree at one configuration.
 //
-// The JAX function `link_poses` (dlgjk_jax/robots/kinematics.py, whose maths is
+// The JAX function `link_poses` (dlgjk_jax/_src/robots/kinematics.py, whose maths is
 // `link_frames`) is the contract; this file is its CPU lowering, called through
 // `jax.ffi.ffi_call` with targets "dlgjk_link_poses_f32" / "dlgjk_link_poses_f64"
 // (handler symbols DlgjkLinkPosesF32, DlgjkLinkPosesF64). The tree knows no robot

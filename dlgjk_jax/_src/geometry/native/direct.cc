@@ -2,7 +2,7 @@
 // real-time guard's exact step without JAX's dispatch. They run the same code as the
 // custom calls: kinematics_math.h's `tree_frames` (link_poses.cc) for the colliders'
 // poses, then grouped_math.h's `StateCheck` in check mode (grouped_check.cc) for the
-// verdict. dlgjk_jax.checking.state_check is their Python side; its tests hold them
+// verdict. dlgjk_jax._src.checking.state_check is their Python side; its tests hold them
 // equal to the custom calls.
 //
 // int DlgjkStateCollidesF32 / F64(

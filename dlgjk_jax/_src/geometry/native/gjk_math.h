@@ -1,5 +1,5 @@
 // The GJK maths of one posed query, shared by the distance and the check mode of
-// gjk_posed.cc: a C++ lowering of dlgjk_jax/geometry/gjk_distance.py (`gjk`, `init`,
+// gjk_posed.cc: a C++ lowering of dlgjk_jax/_src/geometry/gjk_distance.py (`gjk`, `init`,
 // `step`, `nearest_on_simplex`, `finish`, `constants`, `centre`,
 // `default_tolerance`), operation for operation, for one pair of posed hulls.
 //

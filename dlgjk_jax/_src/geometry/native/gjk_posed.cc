@@ -1,8 +1,8 @@
-// XLA FFI lowering (CPU) of dlgjk_jax.geometry.posed: GJK distances between
+// XLA FFI lowering (CPU) of dlgjk_jax._src.geometry.posed: GJK distances between
 // posed colliders, one query per (collider A, pose A, collider B, pose B), the poses
 // read by index from pose tables.
 //
-// The JAX function `posed_gjk` (dlgjk_jax/geometry/posed.py) is the contract;
+// The JAX function `posed_gjk` (dlgjk_jax/_src/geometry/posed.py) is the contract;
 // this file is its CPU lowering, called through `jax.ffi.ffi_call` with targets
 // "dlgjk_posed_gjk_f32" / "dlgjk_posed_gjk_f64" (handler symbols DlgjkPosedGjkF32,
 // DlgjkPosedGjkF64). The maths of one query is gjk_math.h.
@@ -217,16 +217,16 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(DlgjkPosedGjkF32, posed_gjk<ffi::F32>, bind<ffi::F
 XLA_FFI_DEFINE_HANDLER_SYMBOL(DlgjkPosedGjkF64, posed_gjk<ffi::F64>, bind<ffi::F64>());
 
 // A Python module only so that setuptools builds, installs and finds the library
-// like any extension (`dlgjk_jax.geometry._gjk_native`); the handlers are read from
+// like any extension (`dlgjk_jax._src.geometry._gjk_native`); the handlers are read from
 // it with ctypes. KERNEL_VERSION changes whenever the FFI signature does, so a stale
 // build is refused rather than called with the wrong operands.
 static struct PyModuleDef kModule = {
     PyModuleDef_HEAD_INIT, "_gjk_native",
-    "XLA FFI handlers DlgjkPosedGjkF32/F64 of dlgjk_jax.geometry.posed and "
-    "DlgjkPairBoundsF32/F64 of dlgjk_jax.geometry.pair_bounds, "
-    "DlgjkGroupedCheckF32/F64 of dlgjk_jax.geometry.grouped and "
-    "DlgjkLinkPosesF32/F64 of dlgjk_jax.robots.kinematics and "
-    "DlgjkDlnetLogitsF32 of dlgjk_jax.learning.dlnet (load with ctypes).",
+    "XLA FFI handlers DlgjkPosedGjkF32/F64 of dlgjk_jax._src.geometry.posed and "
+    "DlgjkPairBoundsF32/F64 of dlgjk_jax._src.geometry.pair_bounds, "
+    "DlgjkGroupedCheckF32/F64 of dlgjk_jax._src.geometry.grouped and "
+    "DlgjkLinkPosesF32/F64 of dlgjk_jax._src.robots.kinematics and "
+    "DlgjkDlnetLogitsF32 of dlgjk_jax._src.learning.dlnet (load with ctypes).",
     -1, nullptr, nullptr, nullptr, nullptr, nullptr};
 
 PyMODINIT_FUNC PyInit__gjk_native(void) {

@@ -42,8 +42,8 @@ class _VersionAction(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from .. import backend_info
         from .._version import __version__
+        from ..checking.backend import backend_info
 
         info = backend_info()
         kernel = f"native (C++, {info['threads']} threads)" if info["threads"] else "pure JAX"

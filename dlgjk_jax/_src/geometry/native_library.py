@@ -1,4 +1,4 @@
-"""The native CPU kernels' library: the extension `dlgjk_jax.geometry._gjk_native`
+"""The native CPU kernels' library: the extension `dlgjk_jax._src.geometry._gjk_native`
 (C++17, `geometry/native/`, built by setup.py when a compiler is there), its XLA FFI
 targets, their registration with XLA (once per process, on first use), and whether the
 native kernels are in use.

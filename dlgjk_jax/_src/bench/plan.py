@@ -133,7 +133,7 @@ def arm_joints(robot: Robot) -> list[int] | None:
 
 
 def _run_process(spec, checker, seed, problems, planner, time_limit) -> list:
-    """`_worker` in a fresh Python process (`python -m dlgjk_jax.bench.plan JOB
+    """`_worker` in a fresh Python process (`python -m dlgjk_jax._src.bench.plan JOB
     RESULT`, pickles in a temporary folder): OMPL's seed is per process."""
     with tempfile.TemporaryDirectory() as tmp:
         job, result = pathlib.Path(tmp, "job.pkl"), pathlib.Path(tmp, "result.pkl")

@@ -1,4 +1,4 @@
-// The work of one state of dlgjk_jax.geometry.grouped (see grouped_check.cc for the
+// The work of one state of dlgjk_jax._src.geometry.grouped (see grouped_check.cc for the
 // rules of both modes): shared by the XLA FFI handler of grouped_check.cc and the
 // direct entry of direct.cc, so that both run the same code.
 #ifndef DLGJK_JAX_GEOMETRY_NATIVE_GROUPED_MATH_H_

@@ -1,5 +1,5 @@
 // Forward kinematics of one configuration of a link tree, the maths of
-// dlgjk_jax.robots.kinematics.link_frames (see link_poses.cc for the tables and the
+// dlgjk_jax._src.robots.kinematics.link_frames (see link_poses.cc for the tables and the
 // rules): shared by the XLA FFI handler of link_poses.cc and the direct entry of
 // direct.cc.
 #ifndef DLGJK_JAX_GEOMETRY_NATIVE_KINEMATICS_MATH_H_

@@ -1,7 +1,7 @@
-// XLA FFI lowering (CPU) of dlgjk_jax.geometry.pair_bounds: the broadphase bounds of
+// XLA FFI lowering (CPU) of dlgjk_jax._src.geometry.pair_bounds: the broadphase bounds of
 // collider pairs, one (lower, upper) per (state, collider pair).
 //
-// The JAX function `pair_bounds` (dlgjk_jax/geometry/pair_bounds.py) is the contract;
+// The JAX function `pair_bounds` (dlgjk_jax/_src/geometry/pair_bounds.py) is the contract;
 // this file is its CPU lowering, called through `jax.ffi.ffi_call` with targets
 // "dlgjk_pair_bounds_f32" / "dlgjk_pair_bounds_f64" (handler symbols
 // DlgjkPairBoundsF32, DlgjkPairBoundsF64).
