@@ -29,7 +29,7 @@ import tempfile
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-NATIVE = ROOT / "dlgjk_jax" / "geometry" / "native"
+NATIVE = ROOT / "dlgjk_jax" / "_src" / "geometry" / "native"
 SANITIZE = [
     "-fsanitize=address,undefined",
     "-fno-sanitize-recover=undefined",
