@@ -93,6 +93,56 @@ def test_public_modules_only_re_export_the_implementation(path):
     assert all(m.startswith("dlgjk_jax._src") for m in ours), sorted(ours)
 
 
+def _runtime_imports(path: pathlib.Path, modules: set[str]) -> set[str]:
+    """The `_src` modules a source file imports at run time (function-local imports
+    included; `if TYPE_CHECKING:` blocks left out), as absolute module names."""
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    package = parts[:-1]
+    tree = ast.parse(path.read_text(), str(path))
+    typing_only = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and getattr(node.test, "id", "") == "TYPE_CHECKING":
+            typing_only.update(id(n) for n in ast.walk(node))
+    out = set()
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
+        if isinstance(node, ast.ImportFrom):
+            base = list(package[: len(package) - node.level + 1]) if node.level else []
+            module = ".".join(base + ([node.module] if node.module else []))
+            for alias in node.names:
+                full = f"{module}.{alias.name}"
+                out.add(full if full in modules else module)
+        elif isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names)
+    return out & modules
+
+
+def test_no_import_cycles():
+    """The `_src` modules' import graph, function-local imports included, has no
+    cycle (a lazy import must not hide one)."""
+
+    def name(p):
+        parts = p.relative_to(PACKAGE.parent).with_suffix("").parts
+        return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+    paths = {name(p): p for p in SOURCES}
+    graph = {m: _runtime_imports(p, set(paths)) - {m} for m, p in paths.items()}
+    done: set[str] = set()
+
+    def visit(m, trail):
+        if m in trail:
+            raise AssertionError(" -> ".join(trail[trail.index(m) :] + [m]))
+        if m in done:
+            return
+        for n in sorted(graph[m]):
+            visit(n, trail + [m])
+        done.add(m)
+
+    for m in sorted(graph):
+        visit(m, [])
+
+
 def test_plain_import_loads_no_face_or_plotting():
     code = (
         "import sys, dlgjk_jax; "

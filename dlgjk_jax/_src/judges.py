@@ -276,7 +276,7 @@ class PinocchioReference:
     def _urdf_geometry(self, package_dirs):
         """The URDF's collision GeometryModel as Pinocchio builds it, without pairs;
         meshes resolved as `robot_from_urdf` resolves them."""
-        from .robots.examples import example_robot_share
+        from .robots.robot_data import example_robot_share
         from .robots.urdf_geometry import package_folders
 
         pin, robot = self._pin, self.robot

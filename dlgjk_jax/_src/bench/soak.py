@@ -31,10 +31,9 @@ import numpy as np
 from ..checking.exact import exact_check
 from ..robots.types import Robot
 from .soak_path import PERIOD_S, soak_path
+from .soak_report import RSS_BOUND_MB
 from .soak_result import SoakResult
 
-RSS_BOUND_MB = 10.0
-"""Bound on resident memory growth after the warm-up (MB, 10^6 bytes)."""
 WINDOWS = 10
 """Latency windows: the run is reported per tenth."""
 

@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .soak import RSS_BOUND_MB
-from .soak_result import SoakResult
+if TYPE_CHECKING:  # the record renders itself with `text` below: no import at run time
+    from .soak_result import SoakResult
+
+RSS_BOUND_MB = 10.0
+"""Bound on resident memory growth after the warm-up (MB, 10^6 bytes): the soak checks
+it (`soak.soak_guard`), the plot draws it."""
 
 
 def text(res: dict) -> str:

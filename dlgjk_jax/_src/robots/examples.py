@@ -12,7 +12,9 @@ from __future__ import annotations
 import pathlib
 from typing import NamedTuple
 
-from .types import Robot
+from .robot_data import example_robot_share
+from .types import Robot, RobotFileError
+from .urdf_reader import robot_from_urdf
 
 
 class ExampleRobot(NamedTuple):
@@ -117,27 +119,6 @@ fixed in this reduced model); talos_full the same with mimic gripper joints and
 grippers); alex 12, 144 (OBJ meshes, two-finger grippers)."""
 
 
-def example_robot_share() -> pathlib.Path:
-    """The `share` folder of the installed `example-robot-data` wheel: it holds
-    `example-robot-data/robots/` and is the folder its `package://` URIs resolve in.
-
-    Raises:
-      ImportError: the package is not installed (`pip install 'dlgjk_jax[robots]'`).
-    """
-    from importlib import metadata
-
-    try:
-        dist = metadata.distribution("example-robot-data")
-    except metadata.PackageNotFoundError:
-        raise ImportError(
-            "example-robot-data is not installed: pip install 'dlgjk_jax[robots]'"
-        ) from None
-    share = pathlib.Path(str(dist.locate_file("cmeel.prefix/share")))
-    if not (share / "example-robot-data" / "robots").is_dir():
-        raise ImportError(f"example-robot-data is installed but {share} has no robots/")
-    return share
-
-
 def example_urdf(name: str) -> pathlib.Path:
     """The URDF file of the example robot `name` (a key of `EXAMPLE_ROBOTS`).
 
@@ -168,9 +149,6 @@ def example_robot(name: str = "baxter", *, srdf=None, arms=None, **options) -> R
       KeyError: an unknown name. ImportError: example-robot-data is not installed.
       RobotFileError: see `robot_from_urdf`.
     """
-    from .types import RobotFileError
-    from .urdf_reader import robot_from_urdf
-
     urdf = example_urdf(name)
     entry = EXAMPLE_ROBOTS[name]
     if srdf is None:

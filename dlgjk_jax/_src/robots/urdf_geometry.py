@@ -19,6 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..geometry import decompose, hull
+from .robot_data import example_robot_share
 from .types import RobotFileError
 
 
@@ -161,8 +162,6 @@ def resolve_mesh(filename: str, folder, package_dirs, where: str = "") -> pathli
 
 def _installed_share() -> pathlib.Path | None:
     """The installed example-robot-data share folder, or None."""
-    from .examples import example_robot_share
-
     try:
         return example_robot_share()
     except ImportError:
