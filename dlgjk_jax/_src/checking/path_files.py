@@ -40,6 +40,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..files import atomic_write
 from ..robots.types import Robot
 from .documents import parse_document, read_text
 from .limits import robot_home
@@ -404,8 +405,6 @@ def save_trajectory(robot: Robot, path, q, times=None) -> None:
     import json
 
     import yaml
-
-    from ..files import atomic_write
 
     kind = path_format(path)
     if kind == "csv":

@@ -34,6 +34,10 @@ from typing import Callable
 
 import numpy as np
 
+from .._version import __version__
+from ..checking.exact import exact_check, free_tolerance
+from ..geometry.gjk_distance import DEFAULT_ITERATIONS, RELATIVE_GAP_EPS, TOLERANCE_EPS
+from ..robots.kinematics import reach_bound
 from ..robots.types import Robot
 from . import partial_run
 from .grids import Axis, PairGrid, check_reduction, dl_train_grid, space_col_grid
@@ -94,8 +98,6 @@ def _error_bound(robot: Robot, dtype: str, tolerance_eps: float) -> tuple[float,
     """(absolute m, relative) bound on the stored distance's error: GJK's duality-gap
     tolerance at the largest coordinate any collider point can reach plus its relative
     gap criterion, and float16 rounding if used."""
-    from ..geometry.gjk_distance import RELATIVE_GAP_EPS
-    from ..robots.kinematics import reach_bound
 
     eps32 = float(np.finfo(np.float32).eps)
     reach = reach_bound(robot)
@@ -108,9 +110,6 @@ def _error_bound(robot: Robot, dtype: str, tolerance_eps: float) -> tuple[float,
 
 
 def _config(robot: Robot, grid: PairGrid, chunk_size: int, dtype: str) -> dict:
-    from .._version import __version__
-    from ..checking.exact import free_tolerance
-    from ..geometry.gjk_distance import DEFAULT_ITERATIONS, RELATIVE_GAP_EPS, TOLERANCE_EPS
 
     absolute, relative = _error_bound(robot, dtype, TOLERANCE_EPS)
     return {
@@ -222,8 +221,6 @@ def _run_chunks(robot, grid, partial, mine, sizes, dtype, progress, on_chunk) ->
     its data is on disk (a killed run resumes from the files)."""
     import jax
     from tqdm.auto import tqdm
-
-    from ..checking.exact import exact_check
 
     chunk_size = sizes[0]
     files = [partial_run.chunk_file(partial, c) for c in range(len(sizes))]

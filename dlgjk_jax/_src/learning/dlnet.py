@@ -26,6 +26,7 @@ import optax
 
 from ..batching import padded_chunks
 from ..geometry.native_library import DLNET_LOGITS_TARGETS, check_backend, dispatch
+from .threshold import select_threshold
 
 PAPER_HIDDEN = (12, 24, 6)
 """Hidden layer sizes of the paper's DLNet (Fig. 12)."""
@@ -263,7 +264,6 @@ def train(
             bar.set_postfix(loss=f"{losses[-1]:.4f}")
 
     def record(r):
-        from .threshold import select_threshold
 
         sel = select_threshold(evaluate(params, x, cfg.hidden), free)
         rounds.append({"round": r, "logit_k_min": sel["logit_k_min"], "p": sel["p"]})

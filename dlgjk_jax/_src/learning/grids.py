@@ -11,7 +11,9 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from ..checking.exact import exact_check, free_tolerance
 from ..checking.limits import robot_home
+from ..geometry.gjk_distance import RELATIVE_GAP_EPS
 from ..robots.types import Robot
 from .reduction import ReductionError, pair_joints
 
@@ -250,8 +252,6 @@ def check_reduction(
     Raises:
       ReductionError: the reduction fails; the message names the worst state.
     """
-    from ..checking.exact import exact_check, free_tolerance
-    from ..geometry.gjk_distance import RELATIVE_GAP_EPS
 
     space = space_col_grid(robot, pair)
     train = dl_train_grid(robot, pair)

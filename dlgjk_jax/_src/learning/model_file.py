@@ -20,10 +20,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..files import unknown_key_hint
+from ..files import atomic_write, unknown_key_hint
 from ..robots.types import Robot
-from .dlnet import Normaliser, init_params
-from .grids import snap_to_axes
+from .dlnet import Normaliser, evaluate, init_params
+from .grids import dl_train_grid, snap_to_axes
 from .threshold import MARGIN_ATOL_M, certified_margin
 
 FORMAT = "dlgjk-dlnet"
@@ -189,7 +189,6 @@ def _digest(params_bytes: bytes, meta_json: str) -> str:
 def save_model(model: PairModel, path) -> pathlib.Path:
     """Write a model file (msgpack, see module docstring), atomically: a reader or a
     killed writer sees the old file or the complete new one (`files.atomic_write`)."""
-    from ..files import atomic_write
 
     path = pathlib.Path(path)
     params_bytes = flax.serialization.to_bytes(model.params)
@@ -307,7 +306,6 @@ def require_trusted(model: PairModel, robot: Robot, trust: str = "certified") ->
       ModelError: the model fails the rule; the message says which part and how to
         opt in where opting in is possible.
     """
-    from .grids import dl_train_grid
 
     if trust not in TRUST_LEVELS:
         raise ValueError(f"trust must be one of {TRUST_LEVELS}, got {trust!r}")
@@ -361,7 +359,6 @@ def grid_axes(model: PairModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def pair_logits(model: PairModel, reduced: np.ndarray) -> np.ndarray:
     """(N, 3) reduced coordinates (m, rad, rad) -> (N,) float32 logits of p_free, with
     the model's grid rounding (certified mode) and normalisation."""
-    from .dlnet import evaluate
 
     x = model.normaliser(snap_to_grid(model, np.asarray(reduced, np.float64)))
     return evaluate(model.params, x.astype(np.float32), model.hidden)

@@ -11,10 +11,21 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._version import __version__
+from ..checking.exact import exact_check
 from ..robots.types import Robot
-from .dlnet import Normaliser
+from .dlnet import Normaliser, TrainConfig, dense_layers, evaluate, train
 from .model_file import PairModel, grid_axes, pair_logits, snap_to_grid
-from .threshold import certified_margin
+from .reduction import configuration_from_reduced, pair_joints, reduced_coordinates
+from .threshold import (
+    bisect_k_min,
+    certified_margin,
+    gate_curve,
+    grid_input_error,
+    logit_error_bound,
+    rounding_slack,
+    select_threshold,
+)
 
 
 def fit_pair_model(
@@ -34,8 +45,6 @@ def fit_pair_model(
       The `PairModel`, with K_min, K, P, P_unsafe, the loss curve and the P/K curve
       in its metadata.
     """
-    from .._version import __version__
-    from .dlnet import TrainConfig, train
 
     if mode not in ("certified", "paper"):
         raise ValueError(f"mode must be 'certified' or 'paper', got {mode!r}")
@@ -85,8 +94,6 @@ def threshold_metadata(robot: Robot, dataset, params, hidden, mode: str) -> dict
       dict with `margin_m`, `threshold`, `k_min_bisection`, `logit_k_min_bisection`,
       `gate_curve` and `dataset_sha256`.
     """
-    from .dlnet import evaluate
-    from .threshold import bisect_k_min, gate_curve, select_threshold
 
     margin = certified_margin(robot, dataset.grid) if mode == "certified" else 0.0
     free = dataset.free(margin).reshape(-1)
@@ -107,8 +114,6 @@ def threshold_metadata(robot: Robot, dataset, params, hidden, mode: str) -> dict
 
 def _rounding_slack(params, grid: dict, norm: Normaliser, logit_k_min: float) -> float:
     """`threshold.rounding_slack` of a network over its DL-Train grid (metadata dict)."""
-    from .dlnet import dense_layers
-    from .threshold import rounding_slack
 
     axes = grid["axes"]
     lower, step = [a["lower"] for a in axes], [a["step"] for a in axes]
@@ -132,8 +137,6 @@ def _worst_unsafe_logit(model: PairModel, reduced: np.ndarray) -> float:
     its rounding bound (`threshold.logit_error_bound`); -inf for none. K covers float32
     rounding in every evaluation order iff it is at least this (by the labels, without
     trusting the stored K_min)."""
-    from .dlnet import dense_layers
-    from .threshold import grid_input_error, logit_error_bound
 
     if len(reduced) == 0:
         return -np.inf
@@ -195,8 +198,6 @@ def verify_model(
       `VerifyReport`; `ok` is True only when no false "free" verdict was found
       anywhere (a paper-mode model fails off the grid).
     """
-    from ..checking.exact import exact_check
-    from .reduction import configuration_from_reduced, pair_joints, reduced_coordinates
 
     grid = dataset.grid
     margin = model.metadata["margin_m"]

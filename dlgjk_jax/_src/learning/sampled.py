@@ -28,8 +28,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._version import __version__
 from ..checking.exact import exact_check
-from ..checking.limits import invalid_values, validate_q
+from ..checking.limits import invalid_values, robot_home, validate_q
 from ..files import atomic_path
 from ..robots.types import Robot
 from .dlnet import Normaliser, TrainConfig, evaluate, train
@@ -62,7 +63,6 @@ def moving_joints(robot: Robot, pair) -> np.ndarray:
 def sample_states(robot: Robot, pair, n: int, seed: int) -> np.ndarray:
     """(n, n_joints) uniform states over the pair's joints (`sample_range`), the other
     joints at mid-range; float32."""
-    from ..checking.limits import robot_home
 
     rng = np.random.default_rng(seed)
     q = np.tile(robot_home(robot, np.float64), (n, 1))
@@ -149,7 +149,6 @@ def fit_sampled_model(
 
 def _sampled_metadata(robot: Robot, pair: tuple[str, str], cfg: TrainConfig) -> dict:
     """A sampled model's robot, pair, network, joint inputs and their normaliser."""
-    from .._version import __version__
 
     joints = moving_joints(robot, pair)
     lower, upper = robot.sample_range

@@ -43,6 +43,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from ..checking.exact import exact_check
 from ..checking.limits import InvalidJointValueError, validate_q
 from ..checking.motions import DEFAULT_RESOLUTION, check_resolution
 from ..robots.types import Robot
@@ -193,7 +194,6 @@ def _require_free(robot: Robot, q: np.ndarray, what: str, collides: bool, judge:
     contact."""
     if not collides:
         return
-    from ..checking.exact import exact_check
 
     hits = np.asarray(exact_check(robot, q[None].astype(np.float32)).pair_collision)[0]
     pairs = ", ".join("-".join(p) for p, hit in zip(robot.pairs, hits, strict=True) if hit)
