@@ -34,7 +34,9 @@ import numpy as np
 
 from .checking.limits import invalid_values, wrap_continuous
 from .robots.kinematics import forward_kinematics
+from .robots.robot_data import example_robot_share
 from .robots.types import Robot
+from .robots.urdf_geometry import package_folders
 
 __all__ = [
     "coal_hull",
@@ -276,8 +278,6 @@ class PinocchioReference:
     def _urdf_geometry(self, package_dirs):
         """The URDF's collision GeometryModel as Pinocchio builds it, without pairs;
         meshes resolved as `robot_from_urdf` resolves them."""
-        from .robots.robot_data import example_robot_share
-        from .robots.urdf_geometry import package_folders
 
         pin, robot = self._pin, self.robot
         folders = package_folders(package_dirs)

@@ -9,6 +9,10 @@ from typing import Any
 import jax
 import numpy as np
 
+from ..geometry.native_library import native_available
+from ..learning.dlnet import evaluate
+from ..learning.grids import dl_train_grid
+from ..learning.model_file import load_model, model_path, snap_to_grid
 from ..robots.types import Robot
 from .result import BenchResult
 from .timing import best_of
@@ -19,7 +23,6 @@ INPUT_CHUNK = 1 << 20
 
 def grid_inputs(model, grid) -> np.ndarray:
     """(grid.size, 3) float32 DLNet inputs (snapped, normalised) of a pair's grid."""
-    from ..learning.model_file import snap_to_grid
 
     x = np.empty((grid.size, 3), np.float32)
     for start in range(0, grid.size, INPUT_CHUNK):  # small temporaries (fast to allocate)
@@ -32,7 +35,6 @@ def grid_inference(model, x: np.ndarray, backend: str | None = None) -> tuple[fl
     """(best of 2 seconds, (N,) logits) of DLNet over the inputs x, batched with the
     `backend` kernel ("native", "jax", or None: the native one where built), after a
     warm-up call."""
-    from ..learning.dlnet import evaluate
 
     out = []
 
@@ -68,9 +70,6 @@ def bench_dlnet(robot: Robot) -> DlnetResult:
     recomputed from the first kernel's logits (`p`) beside the figure the model file
     holds (`p_model_file`); `max_logit_difference` is the largest difference between
     the two kernels' logits, and `rounding_slack` the proven bound K covers."""
-    from ..geometry.native_library import native_available
-    from ..learning.grids import dl_train_grid
-    from ..learning.model_file import load_model, model_path
 
     backend = "native" if native_available() else "jax"
     out: dict[str, Any] = {"robot": robot.name, "device": str(jax.devices()[0])}

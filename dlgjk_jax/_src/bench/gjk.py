@@ -22,6 +22,8 @@ import numpy as np
 
 from ..checking import backend, colliders, exact
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, gjk, gjk_batch
+from ..geometry.native_library import native_available
+from ..geometry.posed import posed_gjk
 from ..robots.types import Robot
 from .coal_peer import coal_calls, coal_model_rate, coal_shapes
 from .result import BenchResult
@@ -177,8 +179,6 @@ def _native_rates(robot: Robot, poses, reference) -> dict:
     """Queries/s of the native kernel (`posed_gjk`, distance and check mode) on the
     `posed_pairs` queries, with their verdict differences from `reference` (the
     pure-JAX `gjk` on the same queries); {} where the native kernel is not built."""
-    from ..geometry.native_library import native_available
-    from ..geometry.posed import posed_gjk
 
     if not native_available():
         return {}

@@ -10,7 +10,9 @@ from typing import Any
 import numpy as np
 
 from ..checking import exact
-from ..robots.types import Robot
+from ..learning.grids import dl_train_grid
+from ..learning.guard import Guard
+from ..robots.types import Robot, is_scene_pair
 from .result import BenchResult
 
 
@@ -34,9 +36,6 @@ def bench_guard(robot: Robot, *, commands: int = 2000, seed: int = 0) -> GuardRe
     """Latency of `Guard.allow` for single commands (the paper's 50 Hz mode), after
     warm-up, on uniformly random commands and on commands near contact (grid states
     of each pair moved off the grid), side by side with a single-state `exact_check`."""
-    from ..learning.grids import dl_train_grid
-    from ..learning.guard import Guard
-    from ..robots.types import is_scene_pair
 
     rng = np.random.default_rng(seed)
     guard = Guard.pretrained(robot)

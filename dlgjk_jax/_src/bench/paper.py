@@ -12,7 +12,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..learning.grids import nearest_grid_index
+from ..checking.colliders import sphere_bounds
+from ..checking.exact import bucket_sizes, check_state, exact_check, free_tolerance
+from ..checking.paths import demo_path
+from ..learning.cascade import DLGJK, first_level_logit
+from ..learning.dataset import dataset_path, load_dataset
+from ..learning.grids import dl_train_grid, nearest_grid_index
+from ..learning.model_file import load_model, model_path
+from ..learning.reduction import pair_joints, reduced_coordinates
 from ..robots.types import Robot
 from .coal_peer import coal_seconds_per_state, coal_shapes
 from .dlnet import grid_inference, grid_inputs
@@ -104,17 +111,12 @@ def bench_paper(
 def _paper_pair(robot, pair, rng, *, states, data_dir, chunk, coal_states, single_states,
                 shapes, progress) -> dict:  # fmt: skip
     """One arm pair of `bench_paper`: set-up, the timed loop, then the row of figures."""
-    from ..learning.cascade import DLGJK
-    from ..learning.grids import dl_train_grid
-    from ..learning.model_file import load_model, model_path
 
     model = load_model(model_path(robot, pair), robot, pair)
     checker = DLGJK(robot, [model], pairs=[pair])
     grid = dl_train_grid(robot, pair)
     table = None
     if data_dir is not None:
-        from ..learning.dataset import dataset_path, load_dataset
-
         path = dataset_path(data_dir, robot, pair)
         if path.exists():
             table = _lookup_table(model, load_dataset(path, robot))
@@ -166,10 +168,6 @@ def _paper_loop(robot, pair, grid, flat, checker, table, rng, *, chunk, coal_sta
       `risky_sample` (at-risk states for the coal baseline).
     """
     from tqdm.auto import tqdm
-
-    from ..checking.colliders import sphere_bounds
-    from ..checking.exact import bucket_sizes, exact_check, free_tolerance
-    from ..learning.reduction import reduced_coordinates
 
     sphere_kernel = jax.jit(
         jax.vmap(
@@ -226,7 +224,6 @@ def _paper_loop(robot, pair, grid, flat, checker, table, rng, *, chunk, coal_sta
 def _no_broadphase(robot, pair, q: np.ndarray) -> tuple[float, int]:
     """(seconds, states): the paper's global GJK, every collider pair of `pair` without
     the broadphase (`check_state`), on up to 65,536 of the states `q`."""
-    from ..checking.exact import check_state
 
     nb = jax.jit(jax.vmap(lambda s, p=(pair,): check_state(robot, s, pairs=p).collision))
     part = jnp.asarray(q[: min(len(q), 65536)])
@@ -237,9 +234,6 @@ def _no_broadphase(robot, pair, q: np.ndarray) -> tuple[float, int]:
 def _paper_row(robot, pair, model, grid, loop, rng, *, t_dl_grid, p_grid, sample,
                single_states) -> dict:  # fmt: skip
     """Tables 3 to 8 of one pair from the timed loop, plus single-state latencies."""
-    from ..checking.exact import check_state
-    from ..learning.cascade import first_level_logit
-    from ..learning.reduction import pair_joints
 
     t, calls, mismatch, n = loop["t"], loop["calls"], loop["mismatch"], loop["n"]
     t_dl = t_dl_grid / grid.size
@@ -296,8 +290,6 @@ def _paper_row(robot, pair, model, grid, loop, rng, *, t_dl_grid, p_grid, sample
 
 def _fig18(robot) -> dict:
     """Fig. 18: GJK calls on the demo's 800-state path, LF-RF and the whole robot."""
-    from ..checking.paths import demo_path
-    from ..learning.cascade import DLGJK
 
     path = demo_path(robot).astype(np.float32)
     two = DLGJK.pretrained(robot).check(path)

@@ -35,7 +35,9 @@ import numpy as np
 
 from ..checking.motions import motion_samples
 from ..checking.paths import check_path
+from ..compilation_cache import enable_compilation_cache
 from ..planning.problems import swap_problems
+from ..robots.io import load_robot
 from ..robots.types import Robot
 from .result import BenchResult
 
@@ -54,10 +56,8 @@ def _first_collision(reference, states: np.ndarray) -> int | None:
 
 def _worker(spec: dict, checker: str, seed: int, problems, planner: str, time_limit: float):
     """One process: seed OMPL, plan every problem with `checker`; returns result dicts."""
-    from ..compilation_cache import enable_compilation_cache
     from ..judges import reference_checker
     from ..planning import StateChecker, plan, seed_ompl
-    from ..robots.io import load_robot
 
     if spec.get("compilation_cache", True):
         enable_compilation_cache()
@@ -194,7 +194,6 @@ def bench_plan(
     """
     from ..judges import reference_checker
     from ..planning import StateChecker
-    from ..robots.io import load_robot
 
     out = {"planner": planner, "problems": problems, "seeds": seeds, "time_limit_s": time_limit,
            "machine": f"{platform.processor() or platform.machine()}, "

@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..checking.exact import exact_check
+from ..learning.guard import Guard
 from ..robots.types import Robot
 from .soak_path import PERIOD_S, soak_path
 from .soak_report import RSS_BOUND_MB
@@ -244,7 +245,6 @@ def soak_guard(
         warm-up and the run (`realtime`); None: the scheduling it was started with.
       wait: `"sleep"`, `"spin"` or `"warm"` between commands (`WAITS`).
     """
-    from ..learning.guard import Guard
 
     n_warm = int(round(warmup_s / period_s))
     n = int(round(seconds / period_s))

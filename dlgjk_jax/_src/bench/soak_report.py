@@ -7,6 +7,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..files import atomic_path
+from ..tools.plotting import pyplot
+
 if TYPE_CHECKING:  # the record renders itself with `text` below: no import at run time
     from .soak_result import SoakResult
 
@@ -125,9 +128,6 @@ def plot_soak(res: SoakResult, out_dir) -> "os.PathLike":
       The PNG path.
     """
     import pathlib
-
-    from ..files import atomic_path
-    from ..tools.plotting import pyplot
 
     plt = pyplot(to_file=True)
 

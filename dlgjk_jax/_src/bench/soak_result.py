@@ -6,6 +6,7 @@ import dataclasses
 from typing import Any
 
 from .result import BenchResult, not_json
+from .soak_report import text
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +67,5 @@ class SoakResult(BenchResult):
     plot: str | None = None
 
     def text(self) -> str:
-        from .soak_report import text
 
         return text(self.to_json())

@@ -12,6 +12,15 @@ import dataclasses
 import json
 from typing import Callable, NamedTuple
 
+from ..bench.dlnet import bench_dlnet
+from ..bench.gjk import bench_gjk
+from ..bench.guard import bench_guard
+from ..bench.motions import bench_motions
+from ..bench.paper import bench_paper
+from ..bench.soak import soak_guard
+from ..bench.soak_report import plot_soak
+from ..bench.urdf import bench_urdf
+from ..tools.plotting import plot_fig18
 from .arg_types import non_negative, positive, positive_number, seconds
 from .options import is_urdf_robot, pairs_arg, require_grid_robot, robot_from_args, urdf_options
 
@@ -22,7 +31,6 @@ def _print(res, args) -> None:
 
 
 def run_paper(args) -> int:
-    from ..bench.paper import bench_paper
 
     robot = robot_from_args(args)
     require_grid_robot(robot, "bench paper times the shipped certified models")
@@ -34,8 +42,6 @@ def run_paper(args) -> int:
         progress=not args.no_progress,
     )
     if args.plot:
-        from ..tools.plotting import plot_fig18
-
         plot = str(plot_fig18(res.fig18, robot, args.plot))
         res = dataclasses.replace(res, fig18={**res.fig18, "plot": plot})
     _print(res, args)
@@ -43,7 +49,6 @@ def run_paper(args) -> int:
 
 
 def run_gjk(args) -> int:
-    from ..bench.gjk import bench_gjk
 
     robot = robot_from_args(args)
     pair = robot.pairs[robot.pair_index(args.pair)] if args.pair else robot.pairs[0]
@@ -52,7 +57,6 @@ def run_gjk(args) -> int:
 
 
 def run_dlnet(args) -> int:
-    from ..bench.dlnet import bench_dlnet
 
     robot = robot_from_args(args)
     require_grid_robot(robot, "bench dlnet times the shipped certified models")
@@ -64,12 +68,8 @@ def run_guard(args) -> int:
     robot = robot_from_args(args)
     require_grid_robot(robot, "bench guard times the shipped certified models")
     if args.soak is None:
-        from ..bench.guard import bench_guard
-
         _print(bench_guard(robot, commands=args.commands), args)
         return 0
-    from ..bench.soak import soak_guard
-    from ..bench.soak_report import plot_soak
 
     res = soak_guard(
         robot,
@@ -86,7 +86,6 @@ def run_guard(args) -> int:
 
 
 def run_urdf(args) -> int:
-    from ..bench.urdf import bench_urdf
 
     robot = robot_from_args(args)
     if robot.has_motor_grid:
@@ -101,7 +100,6 @@ def run_urdf(args) -> int:
 
 
 def run_motions(args) -> int:
-    from ..bench.motions import bench_motions
 
     robot = robot_from_args(args)
     res = bench_motions(robot, motions=args.motions, package_dirs=args.package_dir)

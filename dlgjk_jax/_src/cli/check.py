@@ -9,6 +9,9 @@ import math
 
 from ..checking.limits import InvalidJointValueError, validate_q
 from ..checking.path_files import Trajectory, parse_fixed, path_format, read_path_file
+from ..checking.paths import check_path
+from ..learning.cascade import DLGJK
+from ..learning.model_file import model_path
 from .options import add_fixed, robot_from_args
 
 
@@ -35,7 +38,6 @@ def add_parser(sub, parents) -> None:
 def run(args) -> int:
     """Check the path file: every state, and with `--segments` between states; print the
     figures (text or JSON) and return the exit code (`_exit_code`)."""
-    from ..checking.paths import check_path
 
     path_format(args.path)  # an unknown suffix is refused before the robot loads
     fixed = parse_fixed(args.fixed, args.path)
@@ -73,8 +75,6 @@ def _checker(robot, args):
     """DLGJK with the shipped certified models where the robot has them and neither
     `--exact` nor `--segments` is given (segments need every state's exact clearance:
     the first level would save nothing), else None (exact GJK on every state)."""
-    from ..learning.cascade import DLGJK
-    from ..learning.model_file import model_path
 
     shipped = robot.has_motor_grid and all(model_path(robot, p).is_file() for p in robot.pairs)
     if not shipped and not args.exact and not args.json:

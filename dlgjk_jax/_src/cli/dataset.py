@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import json
 
+from ..learning.dataset import build_dataset, load_dataset
+from ..learning.sampled import build_sampled_dataset
+from ..tools.plotting import plot_collision_maps
 from .arg_types import non_negative, positive
 from .options import pairs_arg, robot_from_args
 
@@ -52,7 +55,6 @@ def add_parser(sub, parents) -> None:
 
 def run(args) -> int:
     """Build the datasets of the asked pairs; print what was built (text or JSON)."""
-    from ..learning.dataset import build_dataset
 
     _init_distributed(args)
     robot = robot_from_args(args)
@@ -81,7 +83,6 @@ def run(args) -> int:
 
 def _sampled(robot, pairs, args) -> int:
     """The sampled datasets of a robot without a motor grid (one process)."""
-    from ..learning.sampled import build_sampled_dataset
 
     if _process_count() > 1:
         raise ValueError(
@@ -109,7 +110,6 @@ def _sampled(robot, pairs, args) -> int:
 def _summary(robot, path, args) -> dict:
     """One built grid dataset's figures (and its collision maps with `--plot`), printed
     as text unless `--json`."""
-    from ..learning.dataset import load_dataset
 
     ds = load_dataset(path, robot)
     meta = ds.metadata
@@ -117,8 +117,6 @@ def _summary(robot, path, args) -> dict:
     summary = {"path": str(path), "kind": ds.grid.kind, "shape": list(ds.grid.shape)}
     summary.update({k: meta[k] for k in keys}, reduction_check=meta["reduction_check"])
     if args.plot and ds.grid.kind == "dl-train":
-        from ..tools.plotting import plot_collision_maps
-
         png = path.with_suffix(".png")
         plot_collision_maps(ds, path=png)
         summary["plot"] = str(png)

@@ -8,6 +8,9 @@ import time
 
 import numpy as np
 
+from ..checking.exact import exact_check
+from ..checking.paths import demo_path, has_demo_path
+from ..learning.cascade import DLGJK
 from .options import robot_from_args
 
 
@@ -33,9 +36,6 @@ def _timed(fn, repeats: int = 3):
 def run(args) -> int:
     """The main job: an 800-state working path checked by global GJK and by DLGJK,
     for LF-RF alone and for the whole robot (paper section 5.3, Fig. 18)."""
-    from ..checking.exact import exact_check
-    from ..checking.paths import demo_path, has_demo_path
-    from ..learning.cascade import DLGJK
 
     robot = robot_from_args(args)
     if not has_demo_path(robot):

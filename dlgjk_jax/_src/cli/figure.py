@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import pathlib
 
+from ..tools.plotting import save_home_figure
 from .options import robot_from_args
 
 
@@ -16,7 +17,6 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args) -> int:
-    from ..tools.plotting import save_home_figure
 
     robot = robot_from_args(args)
     out = pathlib.Path(args.out or f"{robot.name}_home.png")

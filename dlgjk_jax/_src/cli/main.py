@@ -17,6 +17,8 @@ import os
 import sys
 import warnings
 
+from .._version import __version__
+from ..checking.backend import backend_info
 from ..compilation_cache import enable_compilation_cache
 from . import bench, check, dataset, demo, figure, robot, train, verify, view
 from .options import parents
@@ -42,8 +44,6 @@ class _VersionAction(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from .._version import __version__
-        from ..checking.backend import backend_info
 
         info = backend_info()
         kernel = f"native (C++, {info['threads']} threads)" if info["threads"] else "pure JAX"

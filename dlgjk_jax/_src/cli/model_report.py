@@ -3,10 +3,11 @@ and a model's report, as a dict for `--json` and as text."""
 
 from __future__ import annotations
 
+from ..learning.dataset import build_dataset, dataset_path, load_dataset
+
 
 def dataset_for(robot, pair, args):
     """The DL-Train dataset of `pair` in `--data`, built first when the folder lacks it."""
-    from ..learning.dataset import build_dataset, dataset_path, load_dataset
 
     path = dataset_path(args.data, robot, pair)
     if not path.exists():

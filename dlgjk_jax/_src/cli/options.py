@@ -25,6 +25,9 @@ from __future__ import annotations
 
 import argparse
 
+from ..checking.loading import load_robot
+from ..robots.types import is_scene_pair
+
 ARMS_HELP = (
     "URDF arm groups: NAME=PATTERN[,PATTERN...], shell-style patterns over link names; "
     "an item without '=' adds a pattern to the arm before it in the same value; "
@@ -186,7 +189,6 @@ def robot_from_args(args):
       ValueError (RobotFileError), KeyError, ImportError: bad options or files; the
         message names the option or file.
     """
-    from ..checking.loading import load_robot
 
     options = urdf_options(args)
     if options.get("srdf") is True and not str(args.robot).startswith("example:"):
@@ -223,7 +225,6 @@ def pairs_arg(robot, pair: str | None) -> list[tuple[str, str]]:
     Raises:
       ValueError: a scene's pair named, or an unknown pair (KeyError's message).
     """
-    from ..robots.types import is_scene_pair
 
     pairs = [p for p in robot.pairs if not is_scene_pair(p)]
     if pair is None:

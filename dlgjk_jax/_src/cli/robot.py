@@ -9,10 +9,18 @@ import shlex
 import sys
 import warnings
 
-from ..checking.pair_survey import ALWAYS_FRACTION, SURVEY_STATES
-from ..robots.types import RobotFileError
+from ..checking.pair_survey import (
+    ALWAYS_FRACTION,
+    SURVEY_STATES,
+    AlwaysCollidingWarning,
+    nearly_always_colliding,
+    srdf_lines,
+)
+from ..robots.examples import EXAMPLE_ROBOTS, example_urdf
+from ..robots.link_survey import suggest_arms, survey_links
+from ..robots.types import BODY_GROUP, RobotFileError
 from .arg_types import non_negative
-from .options import robot_from_args
+from .options import parse_arms, robot_from_args
 
 
 def add_parser(sub, parents) -> None:
@@ -91,18 +99,14 @@ def _links(args):
     link, with chain, joint and arm; others: the colliders), the file, the arms suggested
     for a URDF given without `--arms`, and the loaded robot (None where no arm is named,
     so no pair is checked)."""
-    from ..robots.link_survey import suggest_arms, survey_links
 
     if not (str(args.robot).lower().endswith(".urdf") or args.robot.startswith("example:")):
         robot = _load(args)
         return [_collider_row(robot, c) for c in robot.colliders], robot.source, None, robot
-    from .options import parse_arms
 
     arms = parse_arms(args.arms)
     path = args.robot
     if args.robot.startswith("example:"):
-        from ..robots.examples import EXAMPLE_ROBOTS, example_urdf
-
         name = args.robot.split(":", 1)[1]
         path = example_urdf(name)
         arms = arms or EXAMPLE_ROBOTS[name].arms
@@ -121,7 +125,6 @@ def _load(args):
     command surveys them itself (`--samples` > 0): the pairs are printed once."""
     if not args.samples:
         return robot_from_args(args)
-    from ..checking.pair_survey import AlwaysCollidingWarning
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", AlwaysCollidingWarning)
@@ -131,7 +134,6 @@ def _load(args):
 def _label_body(rows: list[dict], robot) -> None:
     """Rows of collision links in no arm that the loaded robot checks as its body group
     get the arm `BODY_GROUP`."""
-    from ..robots.types import BODY_GROUP
 
     if robot is None or BODY_GROUP not in robot.arm_names:
         return
@@ -184,14 +186,12 @@ def _always_colliding(robot, samples: int):
     (no robot loaded, or `--samples 0`)."""
     if robot is None or samples == 0:
         return None
-    from ..checking.pair_survey import nearly_always_colliding
 
     return nearly_always_colliding(robot, states=samples)
 
 
 def _always_text(pairs, samples: int) -> str:
     """`dlgjk robot`'s lines on the pairs that collide in almost every state."""
-    from ..checking.pair_survey import srdf_lines
 
     head = f"  collider pairs colliding in >= {ALWAYS_FRACTION:.0%} of {samples:,} sampled states:"
     if not pairs:

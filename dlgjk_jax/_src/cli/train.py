@@ -10,6 +10,10 @@ import pathlib
 import sys
 
 from ..files import exclusive_lock
+from ..learning.dlnet import TrainConfig
+from ..learning.model_file import save_model
+from ..learning.model_fit import fit_pair_model, verify_model
+from ..learning.sampled import SAMPLED_CONFIG, SAMPLED_STATES, TAIL_SCALES, fit_sampled_model
 from .arg_types import non_negative, positive, positive_number, rate
 from .model_report import dataset_for, format_model, model_report
 from .options import pairs_arg, robot_from_args
@@ -17,7 +21,6 @@ from .options import pairs_arg, robot_from_args
 
 def add_parser(sub, parents) -> None:
     """`dlgjk train` and its flags (`parents()`: fresh parent parsers)."""
-    from ..learning.sampled import SAMPLED_CONFIG, SAMPLED_STATES
 
     train = sub.add_parser(
         "train", parents=parents(), help="train a pair's DLNet and select its threshold K"
@@ -61,8 +64,6 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args) -> int:
-    from ..learning.dlnet import TrainConfig
-    from ..learning.sampled import SAMPLED_CONFIG
 
     robot = robot_from_args(args)
     pairs = pairs_arg(robot, args.pair)
@@ -92,8 +93,6 @@ def _model_out(robot, pair, args) -> pathlib.Path:
 
 
 def _train_grid(robot, pairs, cfg, args) -> int:
-    from ..learning.model_file import save_model
-    from ..learning.model_fit import fit_pair_model, verify_model
 
     reports, failed = [], False
     for pair in pairs:
@@ -130,8 +129,6 @@ def _train_grid(robot, pairs, cfg, args) -> int:
 
 
 def _train_sampled(robot, pairs, cfg, args) -> int:
-    from ..learning.model_file import save_model
-    from ..learning.sampled import TAIL_SCALES, fit_sampled_model
 
     reports, missed = [], []
     for pair in pairs:

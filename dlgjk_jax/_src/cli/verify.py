@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+from ..learning.model_file import load_model, model_path
+from ..learning.model_fit import verify_model
 from .arg_types import non_negative
 from .model_report import dataset_for, format_model, model_report
 from .options import pairs_arg, require_grid_robot, robot_from_args
@@ -23,8 +25,6 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args) -> int:
-    from ..learning.model_file import load_model, model_path
-    from ..learning.model_fit import verify_model
 
     robot = robot_from_args(args)
     require_grid_robot(

@@ -9,6 +9,8 @@ import numpy as np
 
 from ..checking.exact import exact_check
 from ..checking.limits import InvalidJointValueError, validate_q
+from ..checking.path_files import parse_fixed, read_path_file
+from ..checking.paths import demo_path, has_demo_path
 from ..robots.types import Robot
 from ..tools.viewer import (
     MAX_VIEW_STATES,
@@ -114,8 +116,6 @@ def _states(robot, args):
     """(q (T, n_joints), times (T,) s or None, title) of what to show: `--demo`'s path,
     the path file, or the robot's home (a free state near it where it collides)."""
     if args.demo:
-        from ..checking.paths import demo_path, has_demo_path
-
         if not has_demo_path(robot):
             raise ValueError(f"--demo shows four_arm's working path; robot {robot.name!r} has none")
         return demo_path(robot), None, "demo path"
@@ -134,7 +134,6 @@ def path_states(robot: Robot, path, fixed=None) -> tuple[np.ndarray, np.ndarray 
       ValueError: what `read_path_file` raises, or a NaN, infinite or out-of-limit
         value, named as `dlgjk check` names it (state, line or field, joint, limits).
     """
-    from ..checking.path_files import parse_fixed, read_path_file
 
     fixed = parse_fixed(fixed, path)
     traj = read_path_file(robot, path, fixed=fixed)

@@ -7,6 +7,7 @@ import pathlib
 
 import numpy as np
 
+from ..files import atomic_path
 from ..robots.kinematics import forward_kinematics
 from ..robots.types import Robot
 
@@ -30,7 +31,6 @@ def pyplot(*, to_file: bool):
 def save_figure(fig, path) -> None:
     """Write `fig` to `path` atomically (`files.atomic_path`), in the format its suffix
     names (PNG, SVG, PDF), at 110 dpi."""
-    from ..files import atomic_path
 
     path = pathlib.Path(path)
     with atomic_path(path) as tmp:
