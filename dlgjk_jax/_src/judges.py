@@ -28,7 +28,6 @@ import functools
 import itertools
 import pathlib
 
-import coal
 import jax
 import numpy as np
 
@@ -37,6 +36,11 @@ from .robots.kinematics import forward_kinematics
 from .robots.robot_data import example_robot_share
 from .robots.types import Robot
 from .robots.urdf_geometry import package_folders
+
+try:
+    import coal
+except ImportError as err:  # one line naming the extra, not a bare module name
+    raise ImportError(f"the judges need coal ({err}): pip install 'dlgjk_jax[test]'") from None
 
 __all__ = [
     "coal_hull",
