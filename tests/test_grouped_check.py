@@ -10,7 +10,7 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax._src.checking.colliders import collider_poses, collider_tables
-from dlgjk_jax._src.checking.exact import _chunk_tables, free_tolerance
+from dlgjk_jax._src.checking.exact import chunk_tables, free_tolerance
 from dlgjk_jax._src.geometry import grouped, native_library
 from dlgjk_jax.judges import coal_pair_distances
 
@@ -36,7 +36,7 @@ def states(robot, n, seed):
 
 def run(robot, q, dtype, backend, check=None, check_only=False):
     """Per-state `GroupedResult` (NumPy) of the robot's arm pairs at states q."""
-    col_a, col_b, owner, groups = _chunk_tables(robot, robot.pairs)
+    col_a, col_b, owner, groups = chunk_tables(robot, robot.pairs)
     tables = [jnp.asarray(collider_tables(robot)[k], dtype) for k in STATIC]
     n_groups = groups.shape[0]
     mask = jnp.ones(n_groups, bool) if check is None else jnp.asarray(check)
@@ -114,7 +114,7 @@ def test_groups_not_checked_are_skipped():
 @pytest.mark.parametrize("backend", [pytest.param("native", marks=pytest.mark.sanitize), "jax"])
 def test_bad_input_collides_or_raises(backend):
     robot = dlgjk_jax.load_robot("four_arm")
-    col_a, col_b, owner, groups = _chunk_tables(robot, robot.pairs)
+    col_a, col_b, owner, groups = chunk_tables(robot, robot.pairs)
     tables = [jnp.asarray(collider_tables(robot)[k], jnp.float32) for k in STATIC]
     rot, trans = collider_poses(robot, jnp.asarray(robot.lower, jnp.float32))
     g = groups.shape[0]
@@ -152,7 +152,7 @@ def test_nested_vmap_and_thread_count(monkeypatch):
     robot = dlgjk_jax.load_robot("example:baxter")
     q = states(robot, 12, seed=6).reshape(2, 12, -1)
     flat = run(robot, q.reshape(24, -1), np.float32, "native")
-    col_a, col_b, owner, groups = _chunk_tables(robot, robot.pairs)
+    col_a, col_b, owner, groups = chunk_tables(robot, robot.pairs)
     tables = [jnp.asarray(collider_tables(robot)[k], jnp.float32) for k in STATIC]
 
     def one(x):

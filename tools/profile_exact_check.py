@@ -34,7 +34,7 @@ def main():
     robot = dlgjk_jax.load_robot("example:baxter")
     q = np.random.default_rng(0).uniform(*robot.sample_range, (STATES, robot.n_joints))
     q = jnp.asarray(q.astype(np.float32))
-    col_a, col_b, _, _ = exact._chunk_tables(robot, robot.pairs)
+    col_a, col_b, _, _ = exact.chunk_tables(robot, robot.pairs)
     every = tuple(range(len(robot.colliders)))
 
     def poses(x):

@@ -232,7 +232,7 @@ from dlgjk_jax._src.checking import backend, exact
 from dlgjk_jax._src.geometry.gjk_distance import DEFAULT_ITERATIONS
 robot, pairs, chunk = pickle.load(open(sys.argv[1], "rb"))
 lowered = exact.check_chunk.lower(
-    jnp.zeros((chunk, robot.n_joints), jnp.float32), *exact._chunk_tables(robot, pairs),
+    jnp.zeros((chunk, robot.n_joints), jnp.float32), *exact.chunk_tables(robot, pairs),
     robot=robot, iterations=DEFAULT_ITERATIONS, block=chunk // 8,
     backend=backend.kernel_backend(),
 )

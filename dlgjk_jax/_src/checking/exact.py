@@ -144,7 +144,7 @@ def _check_state(robot, q, *, pairs, iterations):
 
 def _compacted_gjk(gather, need, iterations, block, free_tolerance=None):
     """GJK on the entries where `need`, gathered into fixed-size blocks (in check mode
-    where `free_tolerance` is given: `gjk_distance._iterate`).
+    where `free_tolerance` is given: `gjk_distance.iterate`).
 
     Args:
       gather: maps (block,) flat query indices to the two `support.Posed` hulls of
@@ -231,7 +231,7 @@ def check_chunk(q, col_a, col_b, owner, groups, *, robot, iterations, block, bac
     one call of the fused native kernel (`geometry.grouped.grouped_check`, the same
     rounds state by state): nothing per collider pair leaves it.
 
-    The arm pairs come as traced tables (`_chunk_tables`: (K,) collider indices
+    The arm pairs come as traced tables (`chunk_tables`: (K,) collider indices
     `col_a`, `col_b` into all the robot's colliders, (K,) arm-pair `owner`, and the
     (n_pairs, G) `groups`), so every choice of pairs with the same table shapes (each
     single arm pair of `four_arm`) shares one compiled program.
@@ -297,7 +297,7 @@ def _native_chunk(q, col_a, col_b, owner, n_pairs, robot, iterations):
     )
 
 
-def _chunk_tables(robot: Robot, pairs) -> tuple[jax.Array, ...]:
+def chunk_tables(robot: Robot, pairs) -> tuple[jax.Array, ...]:
     """`check_chunk`'s traced pair tables: (col_a, col_b, owner, groups) as int32
     arrays, the collider indices into all of `robot.colliders`."""
     col_a, col_b, owner, groups = pair_tables(robot, pairs)
@@ -401,7 +401,7 @@ def chunked(kernel, name, robot, flat, pairs, chunk_size, progress, **static):
     n_dev = jax.local_device_count()  # under jax.distributed each process checks its own batch
     sharding = _sharding(n_dev)
     outs = []
-    tables = _chunk_tables(robot, pairs)
+    tables = chunk_tables(robot, pairs)
     chunks = padded_chunks(n, chunk_size)
     backend = kernel_backend()
     desc = progress if isinstance(progress, str) else name

@@ -308,7 +308,7 @@ def step(a: Shape, b: Shape, st: State, tol: jax.Array) -> State:
     )
 
 
-def _iterate(a: Shape, b: Shape, state: State, tol: jax.Array, until,
+def iterate(a: Shape, b: Shape, state: State, tol: jax.Array, until,
              free_tolerance=None) -> State:  # fmt: skip
     """GJK iterations (paper Eqs. 11-12) on constant shapes until `state.i == until`
     or the query is done. Check mode (`free_tolerance` given, metres): a query is also
@@ -385,10 +385,10 @@ def gjk(
       Gilbert, Johnson, Keerthi 1988; Montanari et al. 2017 (see module docstring).
     """
     points_a, points_b = _points(points_a, points_b, batched=False)
-    _check_iterations(iterations)
+    check_iterations(iterations)
     valid = _tolerance_ok(tolerance)
     a, b, tol = constants(points_a, points_b, tolerance)
-    res = finish(points_a, points_b, _iterate(a, b, init(a, b), tol, iterations))
+    res = finish(points_a, points_b, iterate(a, b, init(a, b), tol, iterations))
     return res._replace(
         distance_lower_bound=jnp.where(valid, res.distance_lower_bound, 0.0),
         converged=res.converged & valid,
@@ -416,7 +416,7 @@ def _points(points_a, points_b, *, batched: bool) -> tuple[jax.Array, jax.Array]
     return points_a, points_b
 
 
-def _check_iterations(iterations) -> None:
+def check_iterations(iterations) -> None:
     if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
         raise ValueError(f"iterations must be an int >= 1, got {iterations!r}")
 
@@ -489,7 +489,7 @@ def gjk_batch(
       `GJKResult` with a leading (M,) axis; differentiable like `gjk`.
     """
     points_a, points_b = _points(points_a, points_b, batched=True)
-    _check_iterations(iterations)
+    check_iterations(iterations)
     return batched(points_a, points_b, iterations, first_stage, bucket_divisor)
 
 
@@ -497,7 +497,7 @@ def batched(shapes_a, shapes_b, iterations: int, first_stage: int = 5, bucket_di
             free_tolerance=None):  # fmt: skip
     """`gjk_batch`'s rounds on M shapes of either kind (`support.Shape` with a leading
     (M,) axis: (M, n, 3) points, or a `Posed` of (M, ...) fields), unchecked, in check
-    mode where `free_tolerance` is given (`_iterate`); its `GJKResult` has a leading
+    mode where `free_tolerance` is given (`iterate`); its `GJKResult` has a leading
     (M,) axis."""
     m = jax.tree.leaves(shapes_a)[0].shape[0]
     a, b, tol = jax.vmap(lambda x, y: constants(x, y, None))(shapes_a, shapes_b)
@@ -505,7 +505,7 @@ def batched(shapes_a, shapes_b, iterations: int, first_stage: int = 5, bucket_di
     block = max(-(-m // bucket_divisor), min(m, MIN_BLOCK))
 
     def more(x, y, st, t):  # up to `stage` more iterations of one query
-        return _iterate(x, y, st, t, jnp.minimum(st.i + stage, iterations), free_tolerance)
+        return iterate(x, y, st, t, jnp.minimum(st.i + stage, iterations), free_tolerance)
 
     resume = jax.vmap(more)
 

@@ -124,7 +124,7 @@ def grouped_check(
     ops = _operands(
         table, center, radius, segment, capsule_radius, rot, trans, col_a, col_b, owner, check
     )
-    gjk_distance._check_iterations(iterations)
+    gjk_distance.check_iterations(iterations)
     free_tolerance = float(free_tolerance)
     if not np.isfinite(free_tolerance) or free_tolerance < 0:
         raise ValueError(f"free_tolerance must be a finite number >= 0 (metres), got "

@@ -12,7 +12,7 @@ an arm pair's minimum and never collide), as `exact._compacted_gjk` treats them.
 
 Backends, one contract (the same arguments, shapes, dtypes and results):
   * "jax": the reference, the vmapped pure-JAX kernel (`gjk_distance.init`,
-    `_iterate`, `finish`) on the posed hulls (`support.Posed`: support points found in
+    `iterate`, `finish`) on the posed hulls (`support.Posed`: support points found in
     each collider's own frame, as the native kernel does); every platform. Its default
     tolerance takes the largest coordinate from `support.scale`'s bound, the same
     tolerance wherever that bound is <= 1 m, else at most the bound's excess larger;
@@ -130,7 +130,7 @@ def posed_gjk(
         `backend`; or backend="native" where the kernel is not available.
     """
     ops = _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a, pose_b)
-    gjk_distance._check_iterations(iterations)
+    gjk_distance.check_iterations(iterations)
     if free_tolerance is not None:
         free_tolerance = float(free_tolerance)
         if not np.isfinite(free_tolerance) or free_tolerance < 0:
@@ -293,7 +293,7 @@ def _jax_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_
         hull_b = posed(table[kb], rb, tb, mean[kb], radius[kb])
         a, b, tol = gjk_distance.constants(hull_a, hull_b, None)
         state = gjk_distance.init(a, b)
-        state = gjk_distance._iterate(a, b, state, tol, iterations, free_tolerance)
+        state = gjk_distance.iterate(a, b, state, tol, iterations, free_tolerance)
         res = gjk_distance.finish(hull_a, hull_b, state)
         return PosedGJKResult(
             distance=res.distance,
