@@ -36,7 +36,7 @@ from ..compilation_cache import persistent_kernel
 from ..geometry import grouped
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, batched, compacted_update
 from ..geometry.native_library import NATIVE_TARGETS
-from ..geometry.support import posed
+from ..geometry.support import posed, spread
 from ..robots.types import Robot
 from .backend import kernel_backend
 from .colliders import (
@@ -186,8 +186,7 @@ def _gatherer(robot: Robot, rot, trans, col_a, col_b):
     index state * K + pair: the two `support.Posed` hulls of a (block,) index array,
     read in their own frames from the robot's collider table."""
     local = jnp.asarray(collider_tables(robot)["points"], rot.dtype)
-    mean = jnp.mean(local, 1)  # (C, 3), (C,): once per collider
-    radius = jnp.sqrt(jnp.max(jnp.sum((local - mean[:, None]) ** 2, -1), -1))
+    mean, radius = spread(local)  # (C, 3), (C,): once per collider, not per query
     k = col_a.shape[0]
 
     def gather(idx):

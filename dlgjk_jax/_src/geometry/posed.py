@@ -56,7 +56,7 @@ from . import gjk_distance
 from .gjk_distance import DEFAULT_ITERATIONS
 from .native_library import POSED_GJK_TARGETS as _TARGETS
 from .native_library import check_backend, dispatch
-from .support import pose_points, posed
+from .support import pose_points, posed, spread
 
 
 class PosedGJKResult(NamedTuple):
@@ -285,8 +285,7 @@ def _jax_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_
     rot_a, trans_a = _gathered(rot_a, trans_a, pose_a)
     rot_b, trans_b = _gathered(rot_b, trans_b, pose_b)
 
-    mean = jnp.mean(table, 1)  # (C, 3): once per collider, not once per query
-    radius = jnp.sqrt(jnp.max(jnp.sum((table - mean[:, None]) ** 2, -1), -1))
+    mean, radius = spread(table)  # (C, 3), (C,): once per collider, not per query
 
     def one(ka, ra, ta, kb, rb, tb):
         hull_a = posed(table[ka], ra, ta, mean[ka], radius[ka])

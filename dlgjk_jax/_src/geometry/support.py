@@ -50,14 +50,20 @@ class Posed(NamedTuple):
 Shape = Union[jax.Array, Posed]
 
 
+def spread(local: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """((..., 3) vertex mean, (...) radius about it), metres, of (..., n, 3) vertex
+    tables: `Posed`'s `mean` and `radius` (for a hull table, once per collider)."""
+    mean = jnp.mean(local, -2)
+    radius = jnp.sqrt(jnp.max(jnp.sum((local - mean[..., None, :]) ** 2, -1), -1))
+    return mean, radius
+
+
 def posed(local, rot, trans, mean=None, radius=None) -> Posed:
-    """A `Posed` hull in world coordinates (`centre` 0), with `mean` and `radius` of the
-    (n, 3) `local` vertices computed here unless given (callers that pose one table many
-    times compute them once per collider)."""
-    if mean is None:
-        mean = jnp.mean(local, 0)
-    if radius is None:
-        radius = jnp.sqrt(jnp.max(jnp.sum((local - mean[None]) ** 2, -1)))
+    """A `Posed` hull in world coordinates (`centre` 0), with the `spread` of the (n, 3)
+    `local` vertices computed here unless given (callers that pose one table many times
+    compute it once per collider)."""
+    if mean is None or radius is None:
+        mean, radius = spread(local)
     return Posed(local, rot, trans, jnp.zeros_like(trans), mean, radius)
 
 
