@@ -19,6 +19,13 @@ from dlgjk_jax._src.learning import grids
 
 from .robot_files import CHUNK
 
+SANITIZED = os.environ.get("DLGJK_SANITIZED") == "1"
+"""True in `tools/sanitize_native.py`'s child, where the native kernel runs under ASan and
+UBSan: the tests marked `sanitize` then leave out the pure-JAX kernel, which holds no
+native code and which the normal run compares on the same states."""
+BACKENDS = ("native",) if SANITIZED else ("native", "jax")
+"""The kernels a `sanitize` test runs: both, or the native one alone when `SANITIZED`."""
+
 # -- the command line, in this process ------------------------------------------------------
 
 

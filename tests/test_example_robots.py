@@ -103,15 +103,15 @@ def test_every_command_takes_example_talos(tmp_path):
     runs = {
         "robot": ["robot"],
         "figure": ["figure", "--out", str(tmp_path / "talos.png")],
-        # sizes in one padded batch size (1,024), so the commands share compiled kernels
-        "dataset": ["dataset", "--samples", "1000", "--out", str(tmp_path)],
-        "bench urdf": ["bench", "urdf", "--states", "1000", "--boundary", "10", "--json"],
-        "bench gjk": ["bench", "gjk", "--queries", "500", "--states", "1000"],  # text output
+        # sizes in one padded batch size (256), so the commands share compiled kernels
+        "dataset": ["dataset", "--samples", "256", "--out", str(tmp_path)],
+        "bench urdf": ["bench", "urdf", "--states", "256", "--boundary", "4", "--json"],
+        "bench gjk": ["bench", "gjk", "--queries", "100", "--states", "256"],  # text output
     }
     for name, args in runs.items():
         rc, out, err = run_cli([*args, *talos])
         assert rc == 0 and out, (name, err)
-    sizes = ["--train-states", "1000", "--calibrate-states", "1000", "--holdout-states", "1000"]
+    sizes = ["--train-states", "256", "--calibrate-states", "256", "--holdout-states", "256"]
     rc, out, err = run_cli(["train", *sizes, "--epochs", "1", "--out-dir", str(tmp_path), *talos])
     model = tmp_path / "talos_left-right.dlnet"
     assert (rc, model.is_file()) in ((0, True), (3, False)), err  # written only if it passed

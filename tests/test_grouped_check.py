@@ -14,6 +14,8 @@ from dlgjk_jax._src.checking.exact import chunk_tables, free_tolerance
 from dlgjk_jax._src.geometry import grouped, native_library
 from dlgjk_jax.judges import coal_pair_distances
 
+from .helpers import BACKENDS
+
 pytest.importorskip("coal")
 
 needs_native = pytest.mark.skipif(
@@ -101,7 +103,7 @@ def test_groups_not_checked_are_skipped():
     q = states(robot, 8, seed=5)
     full = run(robot, q, np.float32, "native")
     check = np.arange(len(robot.pairs)) % 2 == 0
-    for backend in ("native", "jax"):
+    for backend in BACKENDS:
         part = run(robot, q, np.float32, backend, check=check)
         np.testing.assert_array_equal(part.collide[:, check], full.collide[:, check])
         np.testing.assert_allclose(part.distance[:, check], full.distance[:, check], atol=2e-5)

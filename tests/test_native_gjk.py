@@ -31,6 +31,8 @@ from dlgjk_jax._src.geometry import pair_bounds as bounds_mod
 from dlgjk_jax._src.geometry.posed import posed_gjk
 from dlgjk_jax.judges import coal_distance, coal_hull
 
+from .helpers import BACKENDS, SANITIZED
+
 coal = pytest.importorskip("coal")
 
 DTYPES = [np.float32, np.float64]
@@ -140,11 +142,13 @@ def assert_below_coal(res, ref, dtype, trans):
 def test_robot_pairs_match_reference_and_coal(dtype):
     ops = robot_queries(dtype, n_states=200, seed=0)
     need = np.random.default_rng(1).uniform(size=len(ops[1])) < 0.9
-    native, ref = run("native", *ops, need), run("jax", *ops, need)
-    assert_agree(native, ref, dtype, need)
+    native = run("native", *ops, need)
+    ref = None if SANITIZED else run("jax", *ops, need)
+    if ref is not None:
+        assert_agree(native, ref, dtype, need)
     dist = coal_distances(*ops)
     scale = np.maximum(np.abs(ops[3]).max(1), np.abs(ops[6]).max(1))
-    for res in (native, ref):
+    for res in (native,) if ref is None else (native, ref):
         assert_below_coal(res, np.where(need, dist, np.inf), dtype, scale)
     assert (dist[need] <= 0).sum() > 10 and (dist[need] > 0).sum() > 1000  # both verdicts
     assert (native.iterations[need] >= 1).all() and native.converged.all()
@@ -202,13 +206,15 @@ def hull_queries(dtype, seed, m=600):
 def test_random_and_degenerate_hulls(dtype):
     ops = hull_queries(dtype, seed=2)
     need = np.ones(len(ops[1]), bool)
-    native, ref = run("native", *ops, need), run("jax", *ops, need)
-    assert_agree(native, ref, dtype, need)
+    native = run("native", *ops, need)
+    ref = None if SANITIZED else run("jax", *ops, need)
+    if ref is not None:
+        assert_agree(native, ref, dtype, need)
     # qhull (inside coal) cannot hull the point and the flat polygon: coal judges the rest
     solid = (ops[1] < DEGENERATE) & (ops[4] < DEGENERATE)
     dist = coal_distances(*(x[solid] if x.shape[0] == len(solid) else x for x in ops))
     scale = np.maximum(np.abs(ops[3]).max(1), np.abs(ops[6]).max(1))[solid]
-    for res in (native, ref):
+    for res in (native,) if ref is None else (native, ref):
         assert_below_coal(jax.tree.map(lambda x: x[solid], res), dist, dtype, scale)
     free = certified_free(native.converged, native.lower_bound, dtype)
     assert free.sum() > 200 and (~free).sum() > 100
@@ -227,7 +233,7 @@ def test_non_finite_input_and_bad_traced_index(dtype):
     need = np.ones(8, bool)
     with pytest.raises(ValueError, match="col_a"):
         posed_gjk(table, ca, ra, ta, cb, rb, tb, need)
-    for backend in ("native", "jax"):
+    for backend in BACKENDS:
         res = run(backend, table, ca, ra, ta, cb, rb, tb, need)
         bad = slice(0, 6)
         assert np.isnan(res.distance[bad]).all(), backend
@@ -600,7 +606,7 @@ def test_native_pair_bounds_bad_indices_and_batches():
                                col_a, col_b)  # fmt: skip
     bad_a = col_a.copy()
     bad_a[[1, 4]] = [n_col, -3]
-    for backend in ("native", "jax"):
+    for backend in BACKENDS:
         fn = jax.jit(lambda r, t, a, b=backend: bounds_mod.pair_bounds(
             *statics, r, t, a, col_b, backend=b))  # fmt: skip
         lo, up = (np.asarray(x) for x in fn(rot[0], trans[0], bad_a))

@@ -2,7 +2,8 @@
 
 Builds the extension's C++ files (setup.py's NATIVE_SOURCES) with the flags of
 setup.py plus `-fsanitize=address,undefined -fno-sanitize-recover=undefined
--fno-omit-frame-pointer -O1` (the sanitizers' usual optimisation level: a faster build)
+-fno-omit-frame-pointer -O0` (unoptimised: a build of a quarter the time, and the tests
+are small)
 into a temporary folder, then runs the native kernels' tests marked `sanitize` (in
 `TESTS`) in a child process that loads that library in place of the installed
 `_gjk_native` (the sanitizer runtimes preloaded, as a Python host that was not built
@@ -35,7 +36,7 @@ SANITIZE = [
     "-fno-sanitize-recover=undefined",
     "-fno-omit-frame-pointer",
     "-g",
-    "-O1",
+    "-O0",
 ]
 TESTS = (
     "test_native_gjk.py",
@@ -121,6 +122,7 @@ def main(argv=None) -> int:
         env["ASAN_OPTIONS"] = "detect_leaks=0:abort_on_error=1"  # Python's own leaks aside
         env["UBSAN_OPTIONS"] = "print_stacktrace=1:halt_on_error=1"
         env["DLGJK_NATIVE"] = "1"
+        env["DLGJK_SANITIZED"] = "1"  # the tests leave out the pure-JAX reference (helpers)
         pytest_args = [
             "-q",
             "-p",
