@@ -129,7 +129,7 @@ def _usable(folder: pathlib.Path) -> bool:
     try:
         folder.mkdir(mode=0o700, parents=True, exist_ok=True)  # only yours, if new
         exported.mkdir(mode=0o700, exist_ok=True)
-        distrust = [(sub, _untrusted(sub)) for sub in (folder, exported)]
+        distrust = [(sub, untrusted(sub)) for sub in (folder, exported)]
     except OSError as err:
         return _refuse(folder, f"cannot be created ({err.strerror})", _fix_write(folder))
     for sub, why in distrust:
@@ -144,7 +144,7 @@ def _usable(folder: pathlib.Path) -> bool:
     return True
 
 
-def _untrusted(path: pathlib.Path, st: os.stat_result | None = None) -> str | None:
+def untrusted(path: pathlib.Path, st: os.stat_result | None = None) -> str | None:
     """Why `path` must not be trusted (writable by group or others, or owned by another
     user), or None. POSIX only: elsewhere there are no such mode bits to check."""
     if not hasattr(os, "getuid"):
@@ -328,7 +328,7 @@ def _load(path: pathlib.Path, text: str, args):
     from jax import export
 
     with open(path, "rb") as f:
-        why = _untrusted(path, os.fstat(f.fileno()))
+        why = untrusted(path, os.fstat(f.fileno()))
         blob = f.read()
     if why:
         raise ValueError(f"the file {why}")

@@ -193,10 +193,7 @@ def _shape(path: pathlib.Path, item: dict, where: str, shapes: Shapes) -> list:
                 raise RobotFileError(f"{path}: {where}.mesh: no such file {file}")
             scale = hull.check_lengths(item.get("scale", [1, 1, 1]), "scale").reshape(3)
             vertices, faces = mesh_triangles(file, f"{path}: {where}.mesh")
-            pieces = mesh_pieces(vertices * scale, faces, shapes)
-            for points, _ in pieces:
-                hull.check_solid(points)
-            return pieces
+            return mesh_pieces(vertices * scale, faces, shapes)
         if "scale" in item:
             raise RobotFileError(f"{path}: {where}.scale: only a mesh takes a scale")
         return [sc.shape_collider(kind, _numbers(item[kind]))]
@@ -344,10 +341,7 @@ class _Tokens:
                     raise ValueError("a triangle names a vertex the mesh does not have")
                 points = np.reshape(vertices, (-1, 3))
                 hull.check_solid(points)
-                pieces = mesh_pieces(points, faces, Shapes(geometry=MESH_GEOMETRY))
-                for piece, _ in pieces:
-                    hull.check_solid(piece)
-                return pieces
+                return mesh_pieces(points, faces, Shapes(geometry=MESH_GEOMETRY))
         except ValueError as err:
             if isinstance(err, RobotFileError):
                 raise

@@ -15,6 +15,7 @@ from typing import Callable, NamedTuple
 from ..bench.dlnet import bench_dlnet
 from ..bench.gjk import bench_gjk
 from ..bench.guard import bench_guard
+from ..bench.load import bench_load
 from ..bench.motions import bench_motions
 from ..bench.paper import bench_paper
 from ..bench.soak import soak_guard
@@ -97,6 +98,13 @@ def run_urdf(args) -> int:
     failed = res.verdict_mismatches or res.false_free or res.original_false_free
     failed = failed or res.boundary_false_free
     return 1 if failed or res.collides_verdict_differences else 0
+
+
+def run_load(args) -> int:
+    robot_from_args(args)  # bad robot options fail here, in one line
+    options = urdf_options(args) if is_urdf_robot(args.robot) else {}
+    _print(bench_load(args.robot, options, loads=args.loads), args)
+    return 0
 
 
 def run_motions(args) -> int:
@@ -198,6 +206,10 @@ def _urdf_flags(p) -> None:
     )
 
 
+def _load_flags(p) -> None:
+    p.add_argument("--loads", type=positive, default=3, help="loads from the cache")
+
+
 def _motions_flags(p) -> None:
     p.add_argument("--motions", type=positive, default=4096, help="planner motions")
 
@@ -231,6 +243,13 @@ BENCHES = (
         _urdf_flags,
         run_urdf,
         robot="example:baxter",
+    ),
+    Bench(
+        "load",
+        "loading a robot in a fresh process: the first time and from the cache",
+        _load_flags,
+        run_load,
+        robot="example:talos",
     ),
     Bench(
         "motions",

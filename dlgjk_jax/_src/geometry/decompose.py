@@ -35,6 +35,11 @@ How many cuts: `decompose` tries the `GRIDS` in order and keeps the first whose 
 add at most `tolerance` to the surface they cover (`concavity`: the largest distance
 from a piece's boundary, away from its cut planes, to the mesh surface, measured on
 samples), else the one that adds least.
+
+Checking pieces made elsewhere (a cache file): `covers` recomputes the points of S ∩ C
+for the cells a `Decomposition` names (its frame, which must be orthonormal, and its
+cuts) and requires each inside its cell's piece. That is the claim's premise, so pieces
+that pass it contain the solid, whoever wrote them.
 """
 
 from __future__ import annotations
@@ -61,6 +66,21 @@ class Piece(NamedTuple):
     added_m: float
     """Largest distance from the piece's outer boundary to the mesh surface, metres
     (sampled; see the module docstring)."""
+    cell: tuple[int, int] = (0, 0)
+    """(i, j): the cell of the grid it covers."""
+
+
+class Decomposition(NamedTuple):
+    """A mesh's cells and their pieces: what `covers` needs to check them."""
+
+    mean: np.ndarray
+    """(3,) origin of the principal frame, metres."""
+    axes: np.ndarray
+    """(3, 3) rows: the frame's axes (orthonormal), the cuts normal to the first two."""
+    grid: tuple[int, int]
+    """Cells along the first and the second axis."""
+    pieces: list[Piece]
+    """One per cell that holds some of the surface."""
 
 
 def decompose(vertices, faces, *, tolerance: float, max_vertices: int = hull.MAX_VERTICES,
@@ -77,20 +97,84 @@ def decompose(vertices, faces, *, tolerance: float, max_vertices: int = hull.MAX
     Returns:
       The pieces (one for the grid (1, 1): the single containing hull).
     """
+    return decomposition(vertices, faces, tolerance=tolerance, max_vertices=max_vertices,
+                         grids=grids).pieces  # fmt: skip
+
+
+def decomposition(vertices, faces, *, tolerance: float, max_vertices: int = hull.MAX_VERTICES,
+                  grids=GRIDS) -> Decomposition:  # fmt: skip
+    """`decompose`, with the frame and the grid its pieces were cut in."""
     v = hull.check_lengths(vertices, "mesh vertices").reshape(-1, 3)
     f = np.asarray(faces, np.int64).reshape(-1, 3)
     frame = _principal_frame(v)
     surface = _surface_tree(v, f)
-    edges = np.unique(np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), 1), axis=0)
-    best: tuple[float, list[Piece]] = (np.inf, [])
+    edges = _edges(f)
+    best: tuple[float, Decomposition | None] = (np.inf, None)
     for grid in grids:
         pieces = _grid_pieces(v, f, edges, frame, grid, max_vertices, surface)
         worst = max(p.added_m for p in pieces)
-        if not best[1] or worst < best[0]:
-            best = (worst, pieces)
+        if best[1] is None or worst < best[0]:
+            best = (worst, Decomposition(frame[0], frame[1], tuple(grid), pieces))
         if worst <= tolerance:
             break
+    assert best[1] is not None, "no grids"
     return best[1]
+
+
+def covers(vertices, faces, found: Decomposition) -> str | None:
+    """Why the pieces of `found` may not contain the mesh's solid, or None when they do:
+    the frame is orthonormal, the grid is one of at most 64 cells, and every point of
+    S ∩ C (`_cell_points`: the claim's premise, module docstring) of every cell lies
+    in that cell's piece, to 1e-9 of the mesh's extent.
+
+    Args:
+      vertices: (n, 3) mesh vertices, metres.
+      faces: (f, 3) integer triangles into `vertices`.
+      found: a decomposition of this mesh, from anywhere (a cache file).
+    """
+    v = hull.check_lengths(vertices, "mesh vertices").reshape(-1, 3)
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    mean, axes = np.asarray(found.mean, np.float64), np.asarray(found.axes, np.float64)
+    if mean.shape != (3,) or axes.shape != (3, 3) or not np.isfinite(axes).all():
+        return "its frame is not a (3,) origin and (3, 3) axes"
+    if not np.allclose(axes @ axes.T, np.eye(3), rtol=0, atol=1e-12):
+        return "its axes are not orthonormal"
+    grid = tuple(int(g) for g in found.grid)
+    if len(grid) != 2 or min(grid) < 1 or grid[0] * grid[1] > 64:
+        return f"its grid {found.grid} is not 1 to 64 cells"
+    pieces = {tuple(int(c) for c in p.cell): np.asarray(p.points, np.float64) for p in found.pieces}
+    s = (v - mean) @ axes.T
+    lo, hi = s.min(0), s.max(0)
+    cuts = [lo[k] + (hi[k] - lo[k]) * np.arange(1, grid[k]) / grid[k] for k in (0, 1)]
+    tol = 1e-9 * float(np.max(hi - lo))
+    edges = _edges(f)
+    for i in range(grid[0]):
+        for j in range(grid[1]):
+            pts = _cell_points(s, f, edges, cuts, _cell_bounds(cuts, i, j), tol)
+            if len(pts) == 0:
+                continue
+            if (i, j) not in pieces:
+                return f"cell {(i, j)} holds some of the surface but has no piece"
+            why = _outside(pts @ axes + mean if grid != (1, 1) else v, pieces[(i, j)], tol)
+            if why:
+                return f"cell {(i, j)}: {why}"
+    return None
+
+
+def _outside(points: np.ndarray, piece: np.ndarray, tol: float) -> str | None:
+    """Why the (p, 3) `points` are not all in conv(`piece`) to `tol`, or None."""
+    try:
+        hull.check_solid(piece)
+        equations = ConvexHull(piece).equations  # normal . x + offset <= 0 inside
+    except (ValueError, QhullError) as err:
+        return f"its piece is not a solid ({str(err).splitlines()[0]})"
+    out = (points @ equations[:, :3].T + equations[:, 3]).max()
+    return None if out <= tol else f"a point of the surface lies {out:.3g} m outside its piece"
+
+
+def _edges(f: np.ndarray) -> np.ndarray:
+    """(e, 2) the unique edges of the (f, 3) triangles."""
+    return np.unique(np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), 1), axis=0)
 
 
 def _principal_frame(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -118,7 +202,7 @@ def _grid_pieces(v, f, edges, frame, grid, max_vertices, surface) -> list[Piece]
             source = v if whole else _solid(pts, tol) @ axes + mean
             points, _ = hull.containing_hull(_solid(source, tol), max_vertices=max_vertices)
             added = concavity(points, (points - mean) @ axes.T, cell, surface, tol)
-            out.append(Piece(points, added))
+            out.append(Piece(points, added, (i, j)))
     return out
 
 

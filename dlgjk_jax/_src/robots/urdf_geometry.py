@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..geometry import decompose, hull
+from ..geometry import hull, piece_cache
 from .robot_data import example_robot_share
 from .types import RobotFileError
 
@@ -95,13 +95,21 @@ def mesh_pieces(vertices: np.ndarray, faces: np.ndarray, shapes: Shapes) -> list
     """[((n, 3) vertices, added metres), ...] of a mesh ((v, 3) vertices, metres, (f, 3)
     triangles), as `shapes` asks: one containing hull (`hull.containing_hull`; always
     for a point cloud, f = 0), or convex pieces whose union contains its solid
-    (`decompose.decompose`). The one rule for robot links and scene meshes."""
+    (`decompose.decomposition`, kept on disk by `piece_cache`), each a solid
+    (`hull.check_solid`). The one rule for robot links and scene meshes.
+
+    Raises:
+      ValueError: the mesh is not finite, too large, too few points or flat."""
     if shapes.geometry == "hull" or len(faces) == 0:
-        return [hull.containing_hull(vertices, max_vertices=shapes.max_vertices)]
-    tolerance = 0.0 if shapes.geometry == "decomposed" else shapes.tolerance
-    pieces = decompose.decompose(vertices, faces, tolerance=tolerance,
-                                 max_vertices=shapes.max_vertices)  # fmt: skip
-    return [(p.points, p.added_m) for p in pieces]
+        out = [hull.containing_hull(vertices, max_vertices=shapes.max_vertices)]
+    else:
+        tolerance = 0.0 if shapes.geometry == "decomposed" else shapes.tolerance
+        found = piece_cache.cached_decomposition(vertices, faces, tolerance=tolerance,
+                                                 max_vertices=shapes.max_vertices)  # fmt: skip
+        out = [(p.points, p.added_m) for p in found.pieces]
+    for points, _ in out:
+        hull.check_solid(points)
+    return out
 
 
 def package_folders(package_dirs) -> Mapping[str, pathlib.Path] | list[pathlib.Path]:

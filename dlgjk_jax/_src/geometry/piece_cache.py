@@ -1,0 +1,173 @@
+"""Convex pieces of meshes, kept on disk by mesh hash, and checked before use.
+
+Cutting a mesh into pieces (`decompose.decomposition`) takes 0.1 to 1 s a mesh, so
+loading a robot whose meshes are decomposed (`geometry="auto"`) would take seconds each
+time. `cached_decomposition` keeps every decomposition in the cache folder's `pieces`
+subfolder (`cache_dir()`: `$DLGJK_CACHE_DIR`, else
+`~/.cache/dlgjk_jax/xla`), one file per mesh and options, named by the SHA-256 of its
+key: the mesh's vertices and triangles, the tolerance, the vertex bound, the grids and
+the source of `decompose.py` and `hull.py`.
+
+Safety. A file is used only when it is this user's and writable by no one else, its
+SHA-256 checksum covers its key and its pieces, its key is exactly the caller's, and
+its pieces pass `decompose.covers` on the caller's mesh: every point of the mesh
+surface in each cell lies in that cell's piece, which is what the pieces' containment
+of the solid rests on. So a damaged, mixed-up or forged file can make a collider
+larger, never smaller: it is never trusted for "free". A file that fails any of this is
+decomposed again and written over, with one `PieceCacheWarning`.
+
+Off with the compilation cache (`DLGJK_COMPILATION_CACHE=0`), or where the folder is
+refused or takes no write: then every mesh is decomposed in the process.
+
+File format: the SHA-256 hex digest (64 ASCII bytes) of everything after it, then
+`MAGIC`, the key text's length as a decimal line, the key text (UTF-8), and an `.npz`
+archive (no pickles) of the frame, the grid, and each piece's points, added metres and
+cell.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import pathlib
+import warnings
+
+import numpy as np
+
+from ..compilation_cache import cache_dir, cache_disabled, untrusted
+from ..files import atomic_write
+from . import decompose, hull
+
+MAGIC = b"dlgjk_jax mesh pieces 1\n"
+_SOURCE: str | None = None
+
+
+class PieceCacheWarning(UserWarning):
+    """A cached decomposition was not used (damaged, another mesh's, or failing
+    `decompose.covers`), or could not be written."""
+
+
+def cached_decomposition(vertices, faces, *, tolerance: float, max_vertices: int,
+                         grids=decompose.GRIDS) -> decompose.Decomposition:  # fmt: skip
+    """`decompose.decomposition(vertices, faces, ...)`, from the cache when it holds
+    this mesh's (checked, module docstring), else computed and stored.
+
+    Args:
+      vertices: (n, 3) mesh vertices, metres.
+      faces: (f, 3) integer triangles into `vertices`.
+      tolerance: metres (`decompose.decomposition`).
+      max_vertices: vertex bound of each piece.
+      grids: the cell grids to try.
+    """
+    v = np.ascontiguousarray(hull.check_lengths(vertices, "mesh vertices").reshape(-1, 3))
+    f = np.ascontiguousarray(np.asarray(faces, np.int64).reshape(-1, 3))
+    folder = _folder()
+    text = _key_text(v, f, tolerance, max_vertices, grids)
+    path = None if folder is None else folder / hashlib.sha256(text.encode()).hexdigest()
+    if path is not None and path.exists():
+        try:
+            found = _read(path, text)
+            why = _unsound(found, max_vertices) or decompose.covers(v, f, found)
+        except (OSError, ValueError, KeyError) as err:
+            why = str(err) or type(err).__name__
+        if why is None:
+            return found
+        warnings.warn(f"dlgjk_jax: cached mesh pieces {path} are not used ({why}); "
+                      "decomposing the mesh again", PieceCacheWarning, stacklevel=3)  # fmt: skip
+    found = decompose.decomposition(v, f, tolerance=tolerance, max_vertices=max_vertices,
+                                    grids=grids)  # fmt: skip
+    if path is not None:
+        _write(path, text, found)
+    return found
+
+
+def _unsound(found: decompose.Decomposition, max_vertices: int) -> str | None:
+    """Why a read decomposition's pieces are not colliders (not finite, not solid, more
+    than `max_vertices` vertices), or None."""
+    for k, piece in enumerate(found.pieces):
+        points = np.asarray(piece.points)
+        if points.ndim != 2 or points.shape[1] != 3 or not 4 <= len(points) <= max_vertices:
+            return f"piece {k} has {points.shape} points, not 4 to {max_vertices} of 3"
+        if not np.isfinite(points).all():
+            return f"piece {k} is not finite"
+    return None
+
+
+def _folder() -> pathlib.Path | None:
+    """The `pieces` folder, made if needed and trusted (this user's, writable by no one
+    else), or None (the cache is off, or the folder is refused)."""
+    if cache_disabled():
+        return None
+    folder = cache_dir() / "pieces"
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        if untrusted(folder) or untrusted(folder.parent):
+            return None
+    except OSError:
+        return None
+    return folder
+
+
+def _source() -> str:
+    """SHA-256 of `decompose.py` and `hull.py` (changed code never reuses old pieces)."""
+    global _SOURCE
+    if _SOURCE is None:
+        digest = hashlib.sha256()
+        for module in (decompose, hull):
+            digest.update(pathlib.Path(module.__file__).read_bytes())
+        _SOURCE = digest.hexdigest()
+    return _SOURCE
+
+
+def _key_text(v: np.ndarray, f: np.ndarray, tolerance, max_vertices, grids) -> str:
+    """Everything a decomposition depends on, as text."""
+    mesh = hashlib.sha256(v.astype("<f8").tobytes() + f.astype("<i8").tobytes()).hexdigest()
+    options = (float(tolerance), int(max_vertices), tuple(map(tuple, grids)),
+               decompose.SURFACE_SAMPLES)  # fmt: skip
+    return repr(("mesh pieces", mesh, v.shape, f.shape, options, _source(), np.__version__))
+
+
+def _write(path: pathlib.Path, text: str, found: decompose.Decomposition) -> None:
+    """Store `found` under `path` (atomically, this user's only); a failure is one warning."""
+    arrays = {"mean": found.mean, "axes": found.axes, "grid": np.asarray(found.grid)}
+    for k, piece in enumerate(found.pieces):
+        arrays[f"points{k}"] = piece.points
+        arrays[f"added{k}"] = np.float64(piece.added_m)
+        arrays[f"cell{k}"] = np.asarray(piece.cell)
+    buffer = io.BytesIO()
+    np.savez(buffer, count=np.int64(len(found.pieces)), **arrays)
+    body = MAGIC + b"%d\n" % len(text.encode()) + text.encode() + buffer.getvalue()
+    try:
+        atomic_write(path, hashlib.sha256(body).hexdigest().encode() + body)
+        os.chmod(path, 0o600)
+    except OSError as err:
+        warnings.warn(f"dlgjk_jax: cannot write mesh pieces {path} ({err.strerror})",
+                      PieceCacheWarning, stacklevel=4)  # fmt: skip
+
+
+def _read(path: pathlib.Path, text: str) -> decompose.Decomposition:
+    """The decomposition in `path`, if the file is this user's only, whole, and keyed
+    exactly `text` (ValueError says which fails; `decompose.covers` is the caller's)."""
+    with open(path, "rb") as file:
+        why = untrusted(path, os.fstat(file.fileno()))
+        blob = file.read()
+    if why:
+        raise ValueError(f"the file {why}")
+    digest, body = blob[:64], blob[64:]
+    if digest != hashlib.sha256(body).hexdigest().encode() or not body.startswith(MAGIC):
+        raise ValueError("checksum mismatch")
+    length, _, rest = body[len(MAGIC) :].partition(b"\n")
+    if not length.isdigit() or rest[: int(length)] != text.encode():
+        raise ValueError("its key is another mesh's or another version's")
+    with np.load(io.BytesIO(rest[int(length) :]), allow_pickle=False) as data:
+        pieces = [
+            decompose.Piece(
+                data[f"points{k}"],
+                float(data[f"added{k}"]),
+                tuple(int(c) for c in data[f"cell{k}"]),
+            )  # fmt: skip
+            for k in range(int(data["count"]))
+        ]
+        return decompose.Decomposition(data["mean"], data["axes"],
+                                       tuple(int(g) for g in data["grid"]), pieces)  # fmt: skip
