@@ -51,7 +51,8 @@ def test_decomposition_is_tighter_where_the_hull_is_loose():
     100 mm from the walls); the pieces add much less, and a point in the middle of the
     slot, 50 mm or more from the solid by its closed form, is outside them."""
     solid = u_block()
-    single = decompose.decompose(solid.vertices, solid.faces, tolerance=0.0, grids=((1, 1),))
+    single = decompose.decompose(solid.vertices, solid.faces, tolerance=0.0, grids=((1, 1),),
+                                 refine=False)  # fmt: skip
     assert len(single) == 1 and single[0].added_m >= 0.05
     pieces = decompose.decompose(solid.vertices, solid.faces, tolerance=0.002)
     assert max(p.added_m for p in pieces) < single[0].added_m / 2

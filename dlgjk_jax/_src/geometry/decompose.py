@@ -5,10 +5,11 @@ covers the empty space inside its concavities, so a "collision" verdict can come
 centimetres of true clearance. `decompose` cuts the mesh into cells and takes one
 containing hull per cell.
 
-The cells have no corners. They are the slabs between planes normal to the mesh's first
-principal axis, or the prisms between planes normal to its first two axes: every cell
-C is an intersection of half-spaces whose boundary planes meet, if at all, in lines
-(never three in a point).
+The cells have no corners. Space is cut into slabs by planes normal to the mesh's first
+principal axis; a slab is one cell, or is cut further by planes normal to the second or
+the third axis (one of the two per slab) into prisms. Every cell C is an intersection
+of half-spaces whose boundary planes come in two parallel families, so they meet, if at
+all, in lines (never three in a point).
 
 Claim: for a compact solid A whose boundary lies in the mesh surface S (a closed
 mesh), A ∩ C ⊆ conv(S ∩ C) for every such cell C; for an open mesh, S ∩ C ⊆
@@ -27,19 +28,24 @@ step: that is why the cells have none.)
 
 S ∩ C is a union of convex polygons (triangles clipped by C); their vertices are (i)
 mesh vertices in C, (ii) intersections of mesh edges with the cell's planes, (iii)
-intersections of triangles with the cell's edge lines. `_cell_points` collects exactly
+intersections of triangles with the cell's edge lines. `cell_points` collects exactly
 these (with a tolerance that only adds points of S), and `hull.containing_hull` of them
 contains conv(S ∩ C). A flat or tiny piece is thickened by a box around its points.
 
-How many cuts: `decompose` tries the `GRIDS` in order and keeps the first whose pieces
-add at most `tolerance` to the surface they cover (`concavity`: the largest distance
-from a piece's boundary, away from its cut planes, to the mesh surface, measured on
-samples), else the one that adds least.
+Where to cut: `decompose` tries the uniform `GRIDS` in order and keeps the first whose
+pieces add at most `tolerance` to the surface they cover (`concavity`: the largest
+distance from a piece's boundary, away from its cut planes, to the mesh surface,
+measured on samples), else the one that adds least. While a piece still adds more than
+`tolerance` and the mesh has fewer than `MAX_PIECES`, the piece that adds most is cut in
+two where that helps most (`_refine`): a whole slab across any of the three axes, a
+prism across its slab's second axis, at a third, a half or two thirds of the surface it
+holds; a cut that does not lower what the piece adds by a tenth is not made.
 
-Checking pieces made elsewhere (a cache file): `covers` recomputes the points of S ∩ C
-for the cells a `Decomposition` names (its frame, which must be orthonormal, and its
-cuts) and requires each inside its cell's piece. That is the claim's premise, so pieces
-that pass it contain the solid, whoever wrote them.
+Checking pieces made elsewhere (a cache file): `covers` requires the cells a
+`Decomposition` names to tile space as above (in its frame, which must be orthonormal),
+recomputes the points of S ∩ C for each, and requires them inside that cell's piece.
+That is the claim's premise, so pieces that pass it contain the solid, whoever wrote
+them.
 """
 
 from __future__ import annotations
@@ -52,10 +58,32 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from . import hull
 
 GRIDS = ((1, 1), (2, 1), (3, 1), (2, 2), (4, 1), (3, 2), (4, 2))
-"""(cuts along the first principal axis, along the second): the candidate cell grids, in
+"""(cuts along the first principal axis, along the second): the uniform cell grids, in
 the order tried (fewest pieces first)."""
+MAX_PIECES = 16
+"""Pieces per mesh at most, after `_refine`."""
+SPLIT_AT = (1 / 3, 1 / 2, 2 / 3)
+"""Where `_refine` tries a cut: fractions of the extent of the surface a cell holds."""
 SURFACE_SAMPLES = 20_000
 """Points sampled on the mesh surface (by area, plus its vertices) to measure concavity."""
+MAX_CELLS = 256
+"""Cells a `Decomposition` may have (`covers` refuses more)."""
+
+
+class Cell(NamedTuple):
+    """{lo0 <= s0 <= hi0, lo1 <= s_k1 <= hi1} in the principal frame (s), metres; the
+    bounds may be infinite. `lo1, hi1 = -inf, inf` is a whole slab."""
+
+    lo0: float
+    hi0: float
+    k1: int
+    """The slab's second axis: 1 or 2."""
+    lo1: float
+    hi1: float
+
+
+WHOLE = Cell(-np.inf, np.inf, 1, -np.inf, np.inf)
+"""The one cell of the grid (1, 1): all of space."""
 
 
 class Piece(NamedTuple):
@@ -66,8 +94,8 @@ class Piece(NamedTuple):
     added_m: float
     """Largest distance from the piece's outer boundary to the mesh surface, metres
     (sampled; see the module docstring)."""
-    cell: tuple[int, int] = (0, 0)
-    """(i, j): the cell of the grid it covers."""
+    cell: Cell = WHOLE
+    """The cell whose surface it contains."""
 
 
 class Decomposition(NamedTuple):
@@ -76,15 +104,15 @@ class Decomposition(NamedTuple):
     mean: np.ndarray
     """(3,) origin of the principal frame, metres."""
     axes: np.ndarray
-    """(3, 3) rows: the frame's axes (orthonormal), the cuts normal to the first two."""
-    grid: tuple[int, int]
-    """Cells along the first and the second axis."""
+    """(3, 3) rows: the frame's axes (orthonormal)."""
+    cells: tuple[Cell, ...]
+    """Cells that tile space (module docstring), those without surface included."""
     pieces: list[Piece]
     """One per cell that holds some of the surface."""
 
 
 def decompose(vertices, faces, *, tolerance: float, max_vertices: int = hull.MAX_VERTICES,
-              grids=GRIDS) -> list[Piece]:  # fmt: skip
+              grids=GRIDS, refine: bool = True) -> list[Piece]:  # fmt: skip
     """Convex pieces whose union contains the mesh (module docstring).
 
     Args:
@@ -92,40 +120,116 @@ def decompose(vertices, faces, *, tolerance: float, max_vertices: int = hull.MAX
       faces: (f, 3) integer triangles into `vertices`.
       tolerance: metres; the first grid whose pieces add at most this is kept.
       max_vertices: vertex bound of each piece (`hull.containing_hull`).
-      grids: the cell grids to try (`GRIDS`).
+      grids: the uniform cell grids to try (`GRIDS`).
+      refine: cut the pieces that still add more than `tolerance` (`_refine`).
 
     Returns:
-      The pieces (one for the grid (1, 1): the single containing hull).
+      The pieces (one for the grid (1, 1) unrefined: the single containing hull).
     """
     return decomposition(vertices, faces, tolerance=tolerance, max_vertices=max_vertices,
-                         grids=grids).pieces  # fmt: skip
+                         grids=grids, refine=refine).pieces  # fmt: skip
 
 
 def decomposition(vertices, faces, *, tolerance: float, max_vertices: int = hull.MAX_VERTICES,
-                  grids=GRIDS) -> Decomposition:  # fmt: skip
-    """`decompose`, with the frame and the grid its pieces were cut in."""
-    v = hull.check_lengths(vertices, "mesh vertices").reshape(-1, 3)
-    f = np.asarray(faces, np.int64).reshape(-1, 3)
-    frame = _principal_frame(v)
-    surface = _surface_tree(v, f)
-    edges = _edges(f)
-    best: tuple[float, Decomposition | None] = (np.inf, None)
+                  grids=GRIDS, refine: bool = True) -> Decomposition:  # fmt: skip
+    """`decompose`, with the frame and the cells its pieces were cut in."""
+    mesh = _Mesh(vertices, faces, max_vertices)
+    best: tuple[float, dict] = (np.inf, {})
     for grid in grids:
-        pieces = _grid_pieces(v, f, edges, frame, grid, max_vertices, surface)
-        worst = max(p.added_m for p in pieces)
-        if best[1] is None or worst < best[0]:
-            best = (worst, Decomposition(frame[0], frame[1], tuple(grid), pieces))
+        pieces = {cell: mesh.piece(cell) for cell in mesh.grid_cells(grid)}
+        worst = max(p.added_m for p in pieces.values() if p is not None)
+        if not best[1] or worst < best[0]:
+            best = (worst, pieces)
         if worst <= tolerance:
             break
-    assert best[1] is not None, "no grids"
-    return best[1]
+    pieces = _refine(mesh, best[1], tolerance) if refine else best[1]
+    kept = [p for p in pieces.values() if p is not None]
+    return Decomposition(mesh.mean, mesh.axes, tuple(pieces), kept)
+
+
+class _Mesh:
+    """A mesh in its principal frame, with what building and measuring pieces needs."""
+
+    def __init__(self, vertices, faces, max_vertices: int):
+        self.v = hull.check_lengths(vertices, "mesh vertices").reshape(-1, 3)
+        self.f = np.asarray(faces, np.int64).reshape(-1, 3)
+        self.mean = self.v.mean(0)
+        self.axes = np.linalg.svd(self.v - self.mean, full_matrices=False)[2]
+        self.s = (self.v - self.mean) @ self.axes.T
+        self.tol = 1e-9 * float(np.max(self.s.max(0) - self.s.min(0)))
+        self.max_vertices = max_vertices
+        self.surface = _surface_tree(self.v, self.f)
+        self._points: dict[Cell, np.ndarray] = {}
+
+    def grid_cells(self, grid) -> list[Cell]:
+        """The cells of a uniform grid (cuts along the first two axes)."""
+        lo, hi = self.s.min(0), self.s.max(0)
+        bounds = [np.concatenate([[-np.inf], lo[k] + (hi[k] - lo[k]) * np.arange(1, grid[k])
+                                  / grid[k], [np.inf]]) for k in (0, 1)]  # fmt: skip
+        return [Cell(float(bounds[0][i]), float(bounds[0][i + 1]), 1, float(bounds[1][j]),
+                     float(bounds[1][j + 1]))  # fmt: skip
+                for i in range(grid[0]) for j in range(grid[1])]  # fmt: skip
+
+    def points(self, cell: Cell) -> np.ndarray:
+        """(p, 3) the points of S ∩ C in the principal frame (s), memoised."""
+        if cell not in self._points:
+            self._points[cell] = cell_points(self.s, self.f, cell, self.tol)
+        return self._points[cell]
+
+    def piece(self, cell: Cell) -> Piece | None:
+        """The containing hull of the cell's surface, with its concavity (None: the cell
+        holds none of the surface)."""
+        pts = self.points(cell)
+        if len(pts) == 0:
+            return None
+        source = self.v if cell == WHOLE else _solid(pts, self.tol) @ self.axes + self.mean
+        points, _ = hull.containing_hull(_solid(source, self.tol), max_vertices=self.max_vertices)
+        local = (points - self.mean) @ self.axes.T
+        added = concavity(points, local, cell, self.surface, self.tol)
+        return Piece(points, added, cell)
+
+
+def _refine(mesh: _Mesh, pieces: dict, tolerance: float) -> dict:
+    """`pieces` ({cell: piece or None}, tiling space) with the pieces that add more than
+    `tolerance` cut where it helps most (module docstring), up to `MAX_PIECES`."""
+    pieces, final = dict(pieces), set()
+    while sum(p is not None for p in pieces.values()) < MAX_PIECES:
+        open_ = [(p.added_m, c) for c, p in pieces.items() if p is not None and c not in final]
+        if not open_ or max(open_)[0] <= tolerance:
+            break
+        worst, cell = max(open_)
+        tried = [{kid: mesh.piece(kid) for kid in kids} for kids in _splits(mesh, cell)]
+        scores = [max((p.added_m for p in t.values() if p is not None), default=0.0) for t in tried]
+        if not tried or min(scores) > 0.9 * worst:
+            final.add(cell)
+            continue
+        del pieces[cell]
+        pieces.update(tried[int(np.argmin(scores))])
+    return pieces
+
+
+def _splits(mesh: _Mesh, cell: Cell) -> list[tuple[Cell, Cell]]:
+    """The cuts `_refine` tries on `cell`: a whole slab across any axis, a prism across
+    its slab's second axis, at `SPLIT_AT` of the extent of its surface."""
+    pts = mesh.points(cell)
+    slab = np.isinf(cell.lo1) and np.isinf(cell.hi1)
+    out = []
+    for axis in (0, 1, 2) if slab else (cell.k1,):
+        lo, hi = pts[:, axis].min(), pts[:, axis].max()
+        for at in lo + (hi - lo) * np.array(SPLIT_AT):
+            c = float(at)
+            if axis == 0:
+                out.append((cell._replace(hi0=c), cell._replace(lo0=c)))
+            else:
+                out.append((cell._replace(k1=axis, hi1=c), cell._replace(k1=axis, lo1=c)))
+    return out
 
 
 def covers(vertices, faces, found: Decomposition) -> str | None:
     """Why the pieces of `found` may not contain the mesh's solid, or None when they do:
-    the frame is orthonormal, the grid is one of at most 64 cells, and every point of
-    S ∩ C (`_cell_points`: the claim's premise, module docstring) of every cell lies
-    in that cell's piece, to 1e-9 of the mesh's extent.
+    the frame is orthonormal, the cells tile space as the module docstring says (at
+    most `MAX_CELLS`), and every point of S ∩ C of every cell (`cell_points`: the
+    claim's premise) lies in that cell's piece, to 1e-9 of the mesh's extent.
 
     Args:
       vertices: (n, 3) mesh vertices, metres.
@@ -139,26 +243,51 @@ def covers(vertices, faces, found: Decomposition) -> str | None:
         return "its frame is not a (3,) origin and (3, 3) axes"
     if not np.allclose(axes @ axes.T, np.eye(3), rtol=0, atol=1e-12):
         return "its axes are not orthonormal"
-    grid = tuple(int(g) for g in found.grid)
-    if len(grid) != 2 or min(grid) < 1 or grid[0] * grid[1] > 64:
-        return f"its grid {found.grid} is not 1 to 64 cells"
-    pieces = {tuple(int(c) for c in p.cell): np.asarray(p.points, np.float64) for p in found.pieces}
+    cells = [Cell(float(c[0]), float(c[1]), int(c[2]), float(c[3]), float(c[4]))
+             for c in found.cells]  # fmt: skip
+    why = _tiling(cells)
+    if why:
+        return why
+    pieces = {p.cell: np.asarray(p.points, np.float64) for p in found.pieces}
     s = (v - mean) @ axes.T
-    lo, hi = s.min(0), s.max(0)
-    cuts = [lo[k] + (hi[k] - lo[k]) * np.arange(1, grid[k]) / grid[k] for k in (0, 1)]
-    tol = 1e-9 * float(np.max(hi - lo))
-    edges = _edges(f)
-    for i in range(grid[0]):
-        for j in range(grid[1]):
-            pts = _cell_points(s, f, edges, cuts, _cell_bounds(cuts, i, j), tol)
-            if len(pts) == 0:
-                continue
-            if (i, j) not in pieces:
-                return f"cell {(i, j)} holds some of the surface but has no piece"
-            why = _outside(pts @ axes + mean if grid != (1, 1) else v, pieces[(i, j)], tol)
-            if why:
-                return f"cell {(i, j)}: {why}"
+    tol = 1e-9 * float(np.max(s.max(0) - s.min(0)))
+    for cell in cells:
+        pts = cell_points(s, f, cell, tol)
+        if len(pts) == 0:
+            continue
+        if cell not in pieces:
+            return f"cell {tuple(cell)} holds some of the surface but has no piece"
+        why = _outside(v if cell == WHOLE else pts @ axes + mean, pieces[cell], tol)
+        if why:
+            return f"cell {tuple(cell)}: {why}"
     return None
+
+
+def _tiling(cells: list[Cell]) -> str | None:
+    """Why `cells` do not tile space (slabs along the first axis, each whole or cut
+    along one of the other two), or None."""
+    if not 1 <= len(cells) <= MAX_CELLS:
+        return f"it has {len(cells)} cells, not 1 to {MAX_CELLS}"
+    slabs: dict[tuple[float, float], list[Cell]] = {}
+    for cell in cells:
+        slabs.setdefault((cell.lo0, cell.hi0), []).append(cell)
+    if not _chain(sorted(slabs)):
+        return "its slabs do not tile the first axis"
+    for bounds, inside in slabs.items():
+        if len({c.k1 for c in inside}) != 1 or inside[0].k1 not in (1, 2):
+            return f"slab {bounds} is cut along more than one axis, or not the second or third"
+        if not _chain(sorted((c.lo1, c.hi1) for c in inside)):
+            return f"the cells of slab {bounds} do not tile it"
+    return None
+
+
+def _chain(intervals: list[tuple[float, float]]) -> bool:
+    """Whether the sorted `intervals` run from -inf to inf, each ending where the next
+    begins, none empty."""
+    if not intervals or intervals[0][0] != -np.inf or intervals[-1][1] != np.inf:
+        return False
+    ends_meet = all(a[1] == b[0] for a, b in zip(intervals, intervals[1:], strict=False))
+    return ends_meet and all(lo < hi for lo, hi in intervals)
 
 
 def _outside(points: np.ndarray, piece: np.ndarray, tol: float) -> str | None:
@@ -172,74 +301,49 @@ def _outside(points: np.ndarray, piece: np.ndarray, tol: float) -> str | None:
     return None if out <= tol else f"a point of the surface lies {out:.3g} m outside its piece"
 
 
-def _edges(f: np.ndarray) -> np.ndarray:
-    """(e, 2) the unique edges of the (f, 3) triangles."""
-    return np.unique(np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), 1), axis=0)
+def _order(cell: Cell) -> list[int]:
+    """The principal-frame columns as (first axis, the slab's second axis, the third)."""
+    return [0, cell.k1, 3 - cell.k1]
 
 
-def _principal_frame(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(mean (3,), axes (3, 3) rows: the principal axes, longest first)."""
-    mean = v.mean(0)
-    return mean, np.linalg.svd(v - mean, full_matrices=False)[2]
-
-
-def _grid_pieces(v, f, edges, frame, grid, max_vertices, surface) -> list[Piece]:
-    """The pieces of one grid of cells, each with its measured concavity (`edges`: the
-    mesh's (e, 2) unique edges)."""
-    mean, axes = frame
-    s = (v - mean) @ axes.T  # mesh in the principal frame
-    lo, hi = s.min(0), s.max(0)
-    cuts = [lo[k] + (hi[k] - lo[k]) * np.arange(1, grid[k]) / grid[k] for k in (0, 1)]
-    tol = 1e-9 * float(np.max(hi - lo))
-    out = []
-    for i in range(grid[0]):
-        for j in range(grid[1]):
-            cell = _cell_bounds(cuts, i, j)
-            pts = _cell_points(s, f, edges, cuts, cell, tol)
-            if len(pts) == 0:
-                continue
-            whole = grid == (1, 1)  # the mesh itself, not its round trip through the frame
-            source = v if whole else _solid(pts, tol) @ axes + mean
-            points, _ = hull.containing_hull(_solid(source, tol), max_vertices=max_vertices)
-            added = concavity(points, (points - mean) @ axes.T, cell, surface, tol)
-            out.append(Piece(points, added, (i, j)))
-    return out
-
-
-def _cell_bounds(cuts, i: int, j: int) -> np.ndarray:
-    """(2, 2) [[lo0, hi0], [lo1, hi1]] of cell (i, j) in the principal frame (+-inf outside)."""
-    b0 = np.concatenate([[-np.inf], cuts[0], [np.inf]])
-    b1 = np.concatenate([[-np.inf], cuts[1], [np.inf]])
-    return np.array([[b0[i], b0[i + 1]], [b1[j], b1[j + 1]]])
-
-
-def _inside(s: np.ndarray, cell: np.ndarray, tol: float, axes=(0, 1)) -> np.ndarray:
+def _inside(s: np.ndarray, bounds: np.ndarray, tol: float, axes=(0, 1)) -> np.ndarray:
     ok = np.ones(len(s), bool)
     for k in axes:
-        ok &= (s[:, k] >= cell[k, 0] - tol) & (s[:, k] <= cell[k, 1] + tol)
+        ok &= (s[:, k] >= bounds[k, 0] - tol) & (s[:, k] <= bounds[k, 1] + tol)
     return ok
 
 
-def _cell_points(s, f, edges, cuts, cell, tol) -> np.ndarray:
-    """(p, 3) points of S in the cell (principal frame) that include every vertex of
-    S ∩ C (module docstring: (i) vertices, (ii) edge-plane, (iii) triangle-line)."""
-    parts = [s[_inside(s, cell, tol)]]
+def cell_points(s: np.ndarray, f: np.ndarray, cell: Cell, tol: float) -> np.ndarray:
+    """(p, 3) points of S in the cell, in the principal frame (`s`: the (n, 3) mesh
+    vertices there), that include every vertex of S ∩ C (module docstring: (i) mesh
+    vertices, (ii) edge-plane, (iii) triangle-line intersections). Only triangles whose
+    bounding box meets the cell are read: the others add none."""
+    order = _order(cell)
+    sp = s[:, order]  # the cell's axes first
+    bounds = np.array([[cell.lo0, cell.hi0], [cell.lo1, cell.hi1]])
+    tri = sp[f]
+    near = np.all((tri[:, :, :2].max(1) >= bounds[:, 0] - tol)
+                  & (tri[:, :, :2].min(1) <= bounds[:, 1] + tol), axis=1)  # fmt: skip
+    f = f[near]
+    used = np.unique(f)
+    parts = [sp[used[_inside(sp[used], bounds, tol)]]]
+    edges = np.unique(np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), 1), axis=0)
     for k in (0, 1):  # (ii) mesh edges through the cell's planes normal to axis k
-        for plane in cell[k]:
+        for plane in bounds[k]:
             if not np.isfinite(plane):
                 continue
-            a, b = s[edges[:, 0]], s[edges[:, 1]]
+            a, b = sp[edges[:, 0]], sp[edges[:, 1]]
             da, db = a[:, k] - plane, b[:, k] - plane
             cross = (da * db < 0) | (da == 0) | (db == 0)
             t = da[cross] / np.where(da[cross] == db[cross], 1.0, da[cross] - db[cross])
             p = a[cross] + (b[cross] - a[cross]) * t[:, None]
             p[:, k] = plane
-            parts.append(p[_inside(p, cell, tol, axes=(1 - k,))])
-    for c0 in cell[0]:  # (iii) triangles through the cell's edge lines
-        for c1 in cell[1]:
+            parts.append(p[_inside(p, bounds, tol, axes=(1 - k,))])
+    for c0 in bounds[0]:  # (iii) triangles through the cell's edge lines
+        for c1 in bounds[1]:
             if np.isfinite(c0) and np.isfinite(c1):
-                parts.append(_line_hits(s, f, c0, c1, tol))
-    return np.concatenate(parts)
+                parts.append(_line_hits(sp, f, c0, c1, tol))
+    return np.concatenate(parts)[:, order]  # the order is its own inverse
 
 
 def _line_hits(s, f, c0: float, c1: float, tol: float) -> np.ndarray:
@@ -291,11 +395,14 @@ def _surface_tree(v: np.ndarray, f: np.ndarray) -> cKDTree:
     return cKDTree(v)
 
 
-def concavity(points: np.ndarray, local: np.ndarray, cell, surface: cKDTree, tol) -> float:
+def concavity(points: np.ndarray, local: np.ndarray, cell: Cell, surface: cKDTree,
+              tol) -> float:  # fmt: skip
     """Largest distance, metres, from the outer boundary of conv(points) to the mesh
     surface (`surface`: samples of it): over the corners, edge midpoints and centres of
     the hull's triangles, leaving out those on the cell's cut planes (`local`: the same
     points in the principal frame), which lie inside the solid."""
+    local = local[:, _order(cell)]
+    bounds = ((cell.lo0, cell.hi0), (cell.lo1, cell.hi1))
     qhull = ConvexHull(points)
     tri, tri_local = points[qhull.simplices], local[qhull.simplices]
     mids = [(tri[:, i] + tri[:, j]) / 2 for i, j in ((0, 1), (1, 2), (2, 0))]
@@ -304,7 +411,7 @@ def concavity(points: np.ndarray, local: np.ndarray, cell, surface: cKDTree, tol
     probe_local = np.concatenate([local, tri_local.mean(1), *mids_local])
     on_cut = np.zeros(len(probe), bool)
     for k in (0, 1):
-        for plane in cell[k]:
+        for plane in bounds[k]:
             if np.isfinite(plane):
                 on_cut |= np.abs(probe_local[:, k] - plane) <= 1e3 * tol
     if on_cut.all():

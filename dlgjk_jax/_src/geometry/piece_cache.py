@@ -21,7 +21,7 @@ refused or takes no write: then every mesh is decomposed in the process.
 
 File format: the SHA-256 hex digest (64 ASCII bytes) of everything after it, then
 `MAGIC`, the key text's length as a decimal line, the key text (UTF-8), and an `.npz`
-archive (no pickles) of the frame, the grid, and each piece's points, added metres and
+archive (no pickles) of the frame, the cells, and each piece's points, added metres and
 cell.
 """
 
@@ -124,17 +124,18 @@ def _key_text(v: np.ndarray, f: np.ndarray, tolerance, max_vertices, grids) -> s
     """Everything a decomposition depends on, as text."""
     mesh = hashlib.sha256(v.astype("<f8").tobytes() + f.astype("<i8").tobytes()).hexdigest()
     options = (float(tolerance), int(max_vertices), tuple(map(tuple, grids)),
-               decompose.SURFACE_SAMPLES)  # fmt: skip
+               decompose.SURFACE_SAMPLES, decompose.MAX_PIECES, decompose.SPLIT_AT)  # fmt: skip
     return repr(("mesh pieces", mesh, v.shape, f.shape, options, _source(), np.__version__))
 
 
 def _write(path: pathlib.Path, text: str, found: decompose.Decomposition) -> None:
     """Store `found` under `path` (atomically, this user's only); a failure is one warning."""
-    arrays = {"mean": found.mean, "axes": found.axes, "grid": np.asarray(found.grid)}
+    cells = list(found.cells)
+    arrays = {"mean": found.mean, "axes": found.axes, "cells": np.array(cells, np.float64)}
     for k, piece in enumerate(found.pieces):
         arrays[f"points{k}"] = piece.points
         arrays[f"added{k}"] = np.float64(piece.added_m)
-        arrays[f"cell{k}"] = np.asarray(piece.cell)
+        arrays[f"cell{k}"] = np.int64(cells.index(piece.cell))
     buffer = io.BytesIO()
     np.savez(buffer, count=np.int64(len(found.pieces)), **arrays)
     body = MAGIC + b"%d\n" % len(text.encode()) + text.encode() + buffer.getvalue()
@@ -161,13 +162,12 @@ def _read(path: pathlib.Path, text: str) -> decompose.Decomposition:
     if not length.isdigit() or rest[: int(length)] != text.encode():
         raise ValueError("its key is another mesh's or another version's")
     with np.load(io.BytesIO(rest[int(length) :]), allow_pickle=False) as data:
+        rows = np.asarray(data["cells"], np.float64).reshape(-1, 5)
+        cells = tuple(decompose.Cell(r[0], r[1], int(r[2]), r[3], r[4]) for r in rows.tolist())
         pieces = [
             decompose.Piece(
-                data[f"points{k}"],
-                float(data[f"added{k}"]),
-                tuple(int(c) for c in data[f"cell{k}"]),
+                data[f"points{k}"], float(data[f"added{k}"]), cells[int(data[f"cell{k}"])]
             )  # fmt: skip
             for k in range(int(data["count"]))
         ]
-        return decompose.Decomposition(data["mean"], data["axes"],
-                                       tuple(int(g) for g in data["grid"]), pieces)  # fmt: skip
+        return decompose.Decomposition(data["mean"], data["axes"], cells, pieces)

@@ -26,6 +26,9 @@ class ExampleRobot(NamedTuple):
     """SRDF file (same folder), or None when the package ships none."""
     arms: dict
     """`{arm: [link name patterns]}` (`fnmatch`), as `robot_from_urdf` takes them."""
+    cell: bool = False
+    """True: `urdf` and `srdf` are this package's (`robots/cells/`, written by
+    `tools/dual_cell.py`): a cell of arms whose meshes stay in example-robot-data."""
 
 
 def _arms(left: list[str], right: list[str]) -> dict:
@@ -101,6 +104,15 @@ EXAMPLE_ROBOTS = {
         None,
         _arms(["arm_left_*", "gripper_left_*"], ["arm_right_*", "gripper_right_*"]),
     ),
+    "dual_panda": ExampleRobot(
+        "dual_panda.urdf",
+        "dual_panda.srdf",
+        _arms(
+            ["left_panda_link[1-8]", "left_panda_hand", "left_panda_*finger"],
+            ["right_panda_link[1-8]", "right_panda_hand", "right_panda_*finger"],
+        ),
+        cell=True,
+    ),
     "alex": ExampleRobot(
         "alex_description/urdf/alex_sake_hands.urdf",
         "alex_description/srdf/alex_sake_hands.srdf",
@@ -116,7 +128,8 @@ a shared torso lift; 87 joints in q); talos 17, 289 (meshes; the grippers' joint
 fixed in this reduced model); talos_full the same with mimic gripper joints and
 `package:///` mesh URIs; romeo 17, 289 (DAE meshes; mimic fingers); icub 5, 25; g1 15,
 225 (hands); centauro 7, 49 (mm meshes scaled 0.001); tiago_pro 14, 196 (mimic
-grippers); alex 12, 144 (OBJ meshes, two-finger grippers)."""
+grippers); alex 12, 144 (OBJ meshes, two-finger grippers); dual_panda 16, 256 (two
+Franka Pandas 0.6 m apart, their bases fixed to a world link; mimic fingers)."""
 
 
 def example_urdf(name: str) -> pathlib.Path:
@@ -128,7 +141,18 @@ def example_urdf(name: str) -> pathlib.Path:
     """
     if name not in EXAMPLE_ROBOTS:
         raise KeyError(f"no example robot {name!r}; known: {', '.join(sorted(EXAMPLE_ROBOTS))}")
-    return example_robot_share() / "example-robot-data" / "robots" / EXAMPLE_ROBOTS[name].urdf
+    return _folder(EXAMPLE_ROBOTS[name]) / EXAMPLE_ROBOTS[name].urdf
+
+
+def _folder(entry: ExampleRobot) -> pathlib.Path:
+    """Where `entry`'s files are: this package's cells, or example-robot-data's robots
+    (its share folder is needed either way: the meshes are there)."""
+    robots = example_robot_share() / "example-robot-data" / "robots"
+    return CELLS if entry.cell else robots
+
+
+CELLS = pathlib.Path(__file__).parent / "cells"
+"""The cells of arms this package ships (`tools/dual_cell.py`)."""
 
 
 def example_robot(name: str = "baxter", *, srdf=None, arms=None, **options) -> Robot:
@@ -156,6 +180,6 @@ def example_robot(name: str = "baxter", *, srdf=None, arms=None, **options) -> R
     if srdf is True:
         if entry.srdf is None:
             raise RobotFileError(f"example robot {name!r} ships no SRDF")
-        srdf = example_robot_share() / "example-robot-data" / "robots" / entry.srdf
+        srdf = _folder(entry) / entry.srdf
     options.setdefault("name", name)  # the key, not the URDF's <robot name>
     return robot_from_urdf(urdf, arms=arms or entry.arms, srdf=srdf or None, **options)
