@@ -10,7 +10,7 @@ coal = pytest.importorskip("coal", reason="coal is in the 'test' extra")
 trimesh = pytest.importorskip("trimesh")
 
 import dlgjk_jax  # noqa: E402
-from dlgjk_jax._src.geometry import decompose, hull  # noqa: E402
+from dlgjk_jax._src.geometry import cells, decompose, hull  # noqa: E402
 from dlgjk_jax.judges import coal_distance, coal_hull  # noqa: E402
 
 from .helpers import covered, in_u, u_block  # noqa: E402
@@ -105,3 +105,57 @@ def test_slivers_of_a_small_mesh_are_thickened_not_refused(grid):
     rng = np.random.default_rng(1)
     w = rng.dirichlet(np.ones(4), 2_000)
     assert covered(pieces, np.concatenate([v, w @ v])).all()
+
+
+def test_the_winding_number_is_one_inside_a_closed_mesh_and_zero_outside():
+    """`cells.winding` against the closed form of a torus (R 0.1 m, r 0.04 m)."""
+    torus = trimesh.creation.torus(0.1, 0.04, major_sections=48, minor_sections=24)
+    rng = np.random.default_rng(5)
+    p = rng.uniform(-0.15, 0.15, (600, 3))
+    depth = 0.04 - np.hypot(np.hypot(p[:, 0], p[:, 1]) - 0.1, p[:, 2])  # > 0 inside
+    clear = np.abs(depth) > 0.004  # away from the faceted surface
+    w = cells.winding(np.asarray(torus.vertices), np.asarray(torus.faces), p[clear])
+    np.testing.assert_allclose(w, (depth[clear] > 0).astype(float), atol=1e-6)
+
+
+def test_octants_of_a_cube_hold_its_centre():
+    """A cube cut by three planes through its centre: each octant's surface (three
+    quarter faces) leaves the centre out of its hull, so only the corner rule (a cell
+    corner inside the mesh joins the piece) keeps the whole solid covered."""
+    cube = trimesh.creation.box([0.3, 0.3, 0.3])
+    mesh = decompose._Mesh(cube.vertices, cube.faces, 64)
+    tree = decompose._Tree(mesh)
+    tree.split(0, 0, 0.0)
+    for leaf in list(tree.cells):
+        tree.split(leaf, 1, 0.0)
+    for leaf in list(tree.cells):
+        tree.split(leaf, 2, 0.0)
+    pieces = [p for p in tree.pieces().values() if p is not None]
+    assert len(pieces) == 8
+    rng = np.random.default_rng(6)
+    inside = rng.uniform(-0.15, 0.15, (5_000, 3))
+    assert covered(pieces, inside).all()
+    assert covered(pieces, np.zeros((1, 3))).all()
+    leaves = [p._replace(leaf=n) for n, p in tree.pieces().items()]
+    found = decompose.Decomposition(mesh.mean, mesh.axes, tuple(tree.nodes), leaves)
+    assert decompose.covers(cube.vertices, cube.faces, found) is None
+    without_centre = [p._replace(points=p.points[np.abs(p.points).max(1) > 1e-9]) for p in pieces]
+    assert not covered(without_centre, np.zeros((1, 3))).all()  # the corner is what holds it
+
+
+def test_a_refined_torus_holds_its_solid_and_not_its_hole():
+    """Refinement from one cell (cuts across more than one axis) on a torus: the pieces
+    hold every point of its solid by the closed form (1 mm inside it, where the faceted
+    mesh is too: its facets lie within 0.4 mm of the smooth torus), and leave the middle
+    of the hole out."""
+    torus = trimesh.creation.torus(0.1, 0.04, major_sections=48, minor_sections=24)
+    v, f = np.asarray(torus.vertices), np.asarray(torus.faces)
+    found = decompose.decomposition(v, f, tolerance=0.005, grids=((1, 1),))
+    assert 4 <= len(found.pieces) <= decompose.MAX_PIECES
+    assert len({n.axis for n in found.tree if n.axis >= 0}) >= 2
+    assert decompose.covers(v, f, found) is None
+    rng = np.random.default_rng(7)
+    p = rng.uniform(-0.15, 0.15, (40_000, 3))
+    solid = p[np.hypot(np.hypot(p[:, 0], p[:, 1]) - 0.1, p[:, 2]) < 0.039]
+    assert covered(found.pieces, solid).all()
+    assert not covered(found.pieces, np.zeros((1, 3))).any()

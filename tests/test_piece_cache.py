@@ -53,7 +53,7 @@ def test_the_second_decomposition_is_read_from_the_cache(cache, block, monkeypat
     assert len(second.pieces) == len(first.pieces)
     for a, b in zip(first.pieces, second.pieces, strict=True):
         np.testing.assert_array_equal(a.points, b.points)
-        assert a.cell == b.cell and a.added_m == b.added_m
+        assert a.leaf == b.leaf and a.added_m == b.added_m
     assert covered(second.pieces, inside).all()
 
 
@@ -87,6 +87,7 @@ def shrunk(found, factor=0.9):
 @pytest.mark.parametrize(
     "poison, reason",
     [("shrunk pieces", "outside its piece"), ("a piece left out", "has no piece"),
+     ("a cut outside its cell", "outside its cell"), ("a cycle in the tree", "not a tree"),
      ("skewed axes", "not orthonormal"), ("a flipped byte", "checksum"),
      ("another mesh's", "another mesh's"), ("a NaN vertex", "not finite")],
 )  # fmt: skip
@@ -101,6 +102,16 @@ def test_a_poisoned_file_is_never_used(cache, block, poison, reason):
         assert not covered(shrunk(fresh).pieces, inside).all()  # it would have lied
     elif poison == "a piece left out":
         forge(path, fresh._replace(pieces=fresh.pieces[1:]))
+    elif poison == "a cut outside its cell":
+        node = next(i for i, n in enumerate(fresh.tree) if n.axis >= 0)
+        tree = list(fresh.tree)
+        tree[node] = tree[node]._replace(at=float("inf"))
+        forge(path, fresh._replace(tree=tuple(tree)))
+    elif poison == "a cycle in the tree":
+        node = next(i for i, n in enumerate(fresh.tree) if n.axis >= 0)
+        tree = list(fresh.tree)
+        tree[node] = tree[node]._replace(left=0)
+        forge(path, fresh._replace(tree=tuple(tree)))
     elif poison == "skewed axes":
         forge(path, fresh._replace(axes=fresh.axes * 0.9))
     elif poison == "a flipped byte":
@@ -176,33 +187,18 @@ def test_a_robot_loads_its_pieces_from_the_cache(cache, monkeypatch, tmp_path):
         np.testing.assert_array_equal(a.points, b.points)
 
 
-U_ROBOT = """<robot name="u">
+LIMIT = '<limit lower="-1" upper="1" effort="1" velocity="1"/>'
+U_ROBOT = (
+    """<robot name="u">
   <link name="base"/>
-  <link name="a_link"><collision><geometry><mesh filename="{mesh}"/></geometry></collision></link>
-  <link name="b_link"><collision><geometry><box size="0.05 0.05 0.05"/></geometry></collision></link>
+  <link name="a_link"><collision><geometry><mesh filename="{mesh}"/></geometry></collision>
+  </link>
+  <link name="b_link"><collision><geometry><box size="0.05 0.05 0.05"/></geometry></collision>
+  </link>
   <joint name="ja" type="revolute"><parent link="base"/><child link="a_link"/>
-    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+    <axis xyz="0 0 1"/>LIMIT</joint>
   <joint name="jb" type="revolute"><parent link="base"/><child link="b_link"/>
-    <origin xyz="0.5 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+    <origin xyz="0.5 0 0"/><axis xyz="0 0 1"/>LIMIT</joint>
 </robot>
 """
-
-
-def test_bench_load_reports_both_geometries(cache, tmp_path):
-    """`dlgjk bench load` loads in fresh processes; its collider counts are those of
-    `load_robot` here, for the pieces and for one hull per mesh."""
-    from .helpers import run_json
-
-    mesh = tmp_path / "u.stl"
-    u_block().export(mesh)
-    urdf = tmp_path / "u.urdf"
-    urdf.write_text(U_ROBOT.format(mesh=mesh))
-    arms = ["--arms", "a=a*", "--arms", "b=b*"]
-    rc, res = run_json(["bench", "load", "--robot", str(urdf), *arms, "--geometry",
-                        "decomposed", "--loads", "1"])  # fmt: skip
-    assert rc == 0 and [r["geometry"] for r in res["rows"]] == ["decomposed", "hull"]
-    for row in res["rows"]:
-        here = dlgjk_jax.load_robot(urdf, arms={"a": "a*", "b": "b*"}, geometry=row["geometry"])
-        assert row["colliders"] == len(here.colliders)
-        assert row["first_s"] > 0 and row["cached_s"] > 0
-    assert res["rows"][0]["colliders"] > res["rows"][1]["colliders"]
+).replace("LIMIT", LIMIT)

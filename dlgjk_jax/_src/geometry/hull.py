@@ -91,13 +91,15 @@ def bounded_hull(points, *, max_vertices: int = MAX_VERTICES) -> np.ndarray:
       ValueError: `max_vertices` < 8, or the points are too few, flat, not finite or
         beyond `MAX_LENGTH_M`.
     """
-    return containing_hull(points, max_vertices=max_vertices)[0]
+    return containing_hull(points, max_vertices=max_vertices, measure=False)[0]
 
 
-def containing_hull(points, *, max_vertices: int = MAX_VERTICES) -> tuple[np.ndarray, float]:
+def containing_hull(points, *, max_vertices: int = MAX_VERTICES,
+                    measure: bool = True) -> tuple[np.ndarray, float]:  # fmt: skip
     """`bounded_hull(points)` and how much it adds: (vertices (m, 3), metres >= 0), the
     second the Hausdorff distance of the polytope from conv(points) (`added_distance`;
-    0.0 when the hull's own vertices are few enough to be the result)."""
+    0.0 when the hull's own vertices are few enough to be the result; NaN unmeasured,
+    `measure=False`)."""
     if max_vertices < 8:
         raise ValueError(f"max_vertices must be >= 8 (the bounding box), got {max_vertices}")
     pts = check_lengths(points, "collider points").reshape(-1, 3)
@@ -106,13 +108,13 @@ def containing_hull(points, *, max_vertices: int = MAX_VERTICES) -> tuple[np.nda
         sample = ConvexHull(_sample_with_extremes(pts, MAX_QHULL_POINTS))
         vertices = _outer_polytope(sample, pts, max_vertices)
         # the sample's hull lies inside the points' hull: an upper bound on the distance
-        return vertices, _hull_distance(vertices, sample)
+        return vertices, _hull_distance(vertices, sample) if measure else float("nan")
     qhull = ConvexHull(pts)
     own = pts[np.sort(qhull.vertices)]
     if len(own) <= max_vertices:
         return own, 0.0
     vertices = _outer_polytope(qhull, own, max_vertices)
-    return vertices, _hull_distance(vertices, qhull)
+    return vertices, _hull_distance(vertices, qhull) if measure else float("nan")
 
 
 def _outer_polytope(qhull: ConvexHull, vertices: np.ndarray, max_vertices: int) -> np.ndarray:

@@ -21,8 +21,8 @@ refused or takes no write: then every mesh is decomposed in the process.
 
 File format: the SHA-256 hex digest (64 ASCII bytes) of everything after it, then
 `MAGIC`, the key text's length as a decimal line, the key text (UTF-8), and an `.npz`
-archive (no pickles) of the frame, the cells, and each piece's points, added metres and
-cell.
+archive (no pickles) of the frame, the k-d tree, and each piece's points, added metres
+and leaf.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ import numpy as np
 
 from ..compilation_cache import cache_dir, cache_disabled, untrusted
 from ..files import atomic_write
-from . import decompose, hull
+from . import cells, decompose, hull
 
 MAGIC = b"dlgjk_jax mesh pieces 1\n"
 _SOURCE: str | None = None
@@ -49,7 +49,7 @@ class PieceCacheWarning(UserWarning):
 
 
 def cached_decomposition(vertices, faces, *, tolerance: float, max_vertices: int,
-                         grids=decompose.GRIDS) -> decompose.Decomposition:  # fmt: skip
+                         grids=decompose.START) -> decompose.Decomposition:  # fmt: skip
     """`decompose.decomposition(vertices, faces, ...)`, from the cache when it holds
     this mesh's (checked, module docstring), else computed and stored.
 
@@ -124,18 +124,19 @@ def _key_text(v: np.ndarray, f: np.ndarray, tolerance, max_vertices, grids) -> s
     """Everything a decomposition depends on, as text."""
     mesh = hashlib.sha256(v.astype("<f8").tobytes() + f.astype("<i8").tobytes()).hexdigest()
     options = (float(tolerance), int(max_vertices), tuple(map(tuple, grids)),
-               decompose.SURFACE_SAMPLES, decompose.MAX_PIECES, decompose.SPLIT_AT)  # fmt: skip
+               decompose.SURFACE_SAMPLES, decompose.MAX_PIECES, decompose.SPLIT_AT,
+               cells.WINDING_IN)  # fmt: skip
     return repr(("mesh pieces", mesh, v.shape, f.shape, options, _source(), np.__version__))
 
 
 def _write(path: pathlib.Path, text: str, found: decompose.Decomposition) -> None:
     """Store `found` under `path` (atomically, this user's only); a failure is one warning."""
-    cells = list(found.cells)
-    arrays = {"mean": found.mean, "axes": found.axes, "cells": np.array(cells, np.float64)}
+    tree = np.array([tuple(node) for node in found.tree], np.float64).reshape(-1, 4)
+    arrays = {"mean": found.mean, "axes": found.axes, "tree": tree}
     for k, piece in enumerate(found.pieces):
         arrays[f"points{k}"] = piece.points
         arrays[f"added{k}"] = np.float64(piece.added_m)
-        arrays[f"cell{k}"] = np.int64(cells.index(piece.cell))
+        arrays[f"leaf{k}"] = np.int64(piece.leaf)
     buffer = io.BytesIO()
     np.savez(buffer, count=np.int64(len(found.pieces)), **arrays)
     body = MAGIC + b"%d\n" % len(text.encode()) + text.encode() + buffer.getvalue()
@@ -162,12 +163,11 @@ def _read(path: pathlib.Path, text: str) -> decompose.Decomposition:
     if not length.isdigit() or rest[: int(length)] != text.encode():
         raise ValueError("its key is another mesh's or another version's")
     with np.load(io.BytesIO(rest[int(length) :]), allow_pickle=False) as data:
-        rows = np.asarray(data["cells"], np.float64).reshape(-1, 5)
-        cells = tuple(decompose.Cell(r[0], r[1], int(r[2]), r[3], r[4]) for r in rows.tolist())
-        pieces = [
-            decompose.Piece(
-                data[f"points{k}"], float(data[f"added{k}"]), cells[int(data[f"cell{k}"])]
-            )  # fmt: skip
-            for k in range(int(data["count"]))
-        ]
-        return decompose.Decomposition(data["mean"], data["axes"], cells, pieces)
+        rows = np.asarray(data["tree"], np.float64).reshape(-1, 4).tolist()
+        tree = tuple(decompose.Node(int(r[0]), r[1], int(r[2]), int(r[3])) for r in rows)
+        count = int(data["count"])
+        points = [data[f"points{k}"] for k in range(count)]
+        added = [float(data[f"added{k}"]) for k in range(count)]
+        leaves = [int(data[f"leaf{k}"]) for k in range(count)]
+        pieces = [decompose.Piece(*piece) for piece in zip(points, added, leaves, strict=True)]
+        return decompose.Decomposition(data["mean"], data["axes"], tree, pieces)

@@ -1,0 +1,116 @@
+"""Boxes in a mesh's principal frame, and the points of the mesh's solid in each.
+
+A cell is a box {lo <= s <= hi} (bounds may be infinite) in the frame s of a mesh.
+`cell_points` gives the points whose convex hull holds the cell's part of the mesh's
+solid: the vertices of S ∩ C, where S is the mesh surface, and the cell's corners that
+lie in the solid or on S (`decompose.py` states and proves the claim). `winding` tells
+those corners: the generalised winding number (Jacobson, Kavan and Sorkine-Hornung,
+"Robust inside-outside segmentation using generalized winding numbers", SIGGRAPH 2013),
+1 inside a closed mesh, 0 outside, 1/2 on it, and graded near the holes of an open one.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import NamedTuple
+
+import numpy as np
+
+WINDING_IN = 0.1
+"""A cell corner whose |winding number| is at least this joins the cell's piece."""
+INF = float("inf")
+
+
+class Cell(NamedTuple):
+    """The box {lo <= s <= hi} in the principal frame s, metres (bounds may be infinite)."""
+
+    lo: tuple[float, float, float]
+    hi: tuple[float, float, float]
+
+
+WHOLE = Cell((-INF, -INF, -INF), (INF, INF, INF))
+"""All of space: the one cell of the grid (1, 1)."""
+
+
+def halves(cell: Cell, axis: int, at: float) -> tuple[Cell, Cell]:
+    """The two cells of `cell` below and above the plane s[axis] = at."""
+    hi, lo = list(cell.hi), list(cell.lo)
+    hi[axis] = lo[axis] = at
+    return Cell(cell.lo, tuple(hi)), Cell(tuple(lo), cell.hi)
+
+
+def _inside(p: np.ndarray, cell: Cell, tol: float, axes=(0, 1, 2)) -> np.ndarray:
+    ok = np.ones(len(p), bool)
+    for k in axes:
+        ok &= (p[:, k] >= cell.lo[k] - tol) & (p[:, k] <= cell.hi[k] + tol)
+    return ok
+
+
+def cell_points(s: np.ndarray, f: np.ndarray, cell: Cell, tol: float) -> np.ndarray:
+    """(p, 3) points in the principal frame (`s`: the (n, 3) mesh vertices there) whose
+    hull holds the cell's part of the solid (module docstring: (i) mesh vertices, (ii)
+    edge-plane and (iii) triangle-line intersections, (iv) corners with |winding| at
+    least `WINDING_IN`). Only triangles whose bounding box meets the cell add to (i) to
+    (iii): the others add none."""
+    tri = s[f]
+    near = np.all((tri.max(1) >= np.array(cell.lo) - tol)
+                  & (tri.min(1) <= np.array(cell.hi) + tol), axis=1)  # fmt: skip
+    g = f[near]
+    used = np.unique(g)
+    parts = [s[used[_inside(s[used], cell, tol)]]]
+    edges = np.unique(np.sort(g[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), 1), axis=0)
+    planes = [(k, b) for k in (0, 1, 2) for b in (cell.lo[k], cell.hi[k]) if np.isfinite(b)]
+    for k, plane in planes:  # (ii) mesh edges through the cell's planes
+        a, b = s[edges[:, 0]], s[edges[:, 1]]
+        da, db = a[:, k] - plane, b[:, k] - plane
+        cross = (da * db < 0) | (da == 0) | (db == 0)
+        t = da[cross] / np.where(da[cross] == db[cross], 1.0, da[cross] - db[cross])
+        p = a[cross] + (b[cross] - a[cross]) * t[:, None]
+        p[:, k] = plane
+        parts.append(p[_inside(p, cell, tol, axes=[j for j in (0, 1, 2) if j != k])])
+    for (ka, pa), (kb, pb) in itertools.combinations(planes, 2):  # (iii) the edge lines
+        if ka != kb:
+            kc = 3 - ka - kb
+            order = [ka, kb, kc]
+            hits = _line_hits(s[:, order], g, pa, pb, tol)[:, np.argsort(order)]
+            parts.append(hits[_inside(hits, cell, tol, axes=(kc,))])
+    corners = np.array(list(itertools.product(*zip(cell.lo, cell.hi, strict=True))))
+    corners = corners[np.isfinite(corners).all(1)]
+    if len(corners):  # (iv) corners inside the mesh, or on it
+        parts.append(corners[winding(s, f, corners) >= WINDING_IN])
+    return np.concatenate(parts)
+
+
+def winding(s: np.ndarray, f: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(p,) |generalised winding number| of the mesh (`s` (n, 3) vertices, `f` (f, 3)
+    triangles) at the (p, 3) `points`: the sum of the triangles' signed solid angles
+    over 4 pi (Van Oosterom and Strackee's formula), 1 inside a closed mesh, 0 outside."""
+    tri = s[f]
+    out = np.empty(len(points))
+    step = max(1, 2_000_000 // max(len(f), 1))
+    for i in range(0, len(points), step):
+        r = tri[None] - points[i : i + step, None, None, :]  # (P, F, 3 corners, 3)
+        a, b, c = r[:, :, 0], r[:, :, 1], r[:, :, 2]
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        det = np.einsum("pfi,pfi->pf", a, np.cross(b, c))
+        dots = (np.einsum("pfi,pfi->pf", a, b) * lc + np.einsum("pfi,pfi->pf", b, c) * la
+                + np.einsum("pfi,pfi->pf", c, a) * lb)  # fmt: skip
+        out[i : i + step] = np.abs(np.arctan2(det, la * lb * lc + dots).sum(1) / (2 * np.pi))
+    return out
+
+
+def _line_hits(s, f, c0: float, c1: float, tol: float) -> np.ndarray:
+    """(h, 3) points where the line {s0 = c0, s1 = c1} meets the mesh's triangles (their
+    projection on the first two axes holds (c0, c1), with a relative tolerance)."""
+    a, b, c = s[f[:, 0]], s[f[:, 1]], s[f[:, 2]]
+    e1, e2 = b[:, :2] - a[:, :2], c[:, :2] - a[:, :2]
+    r = np.array([c0, c1]) - a[:, :2]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    ok = np.abs(det) > 0
+    slack = 1e-9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = (r[:, 0] * e2[:, 1] - r[:, 1] * e2[:, 0]) / det
+        w = (e1[:, 0] * r[:, 1] - e1[:, 1] * r[:, 0]) / det
+        ok &= (u >= -slack) & (w >= -slack) & (u + w <= 1 + slack)
+    z = a[ok, 2] + u[ok] * (b[ok, 2] - a[ok, 2]) + w[ok] * (c[ok, 2] - a[ok, 2])
+    return np.stack([np.full(len(z), c0), np.full(len(z), c1), z], 1)
