@@ -73,26 +73,39 @@ def test_an_open_shell_is_covered_on_its_surface():
 
 
 @pytest.mark.slow
-def test_decomposed_baxter_never_calls_a_colliding_state_free():
-    """Baxter with its meshes decomposed (the default, `geometry="auto"`), judged by
-    Pinocchio + coal on the original geometry: uniform states and both ends of
-    bisections to the checker's own boundary, 0 false "free"."""
+@pytest.mark.parametrize("name", ["baxter", "pr2", "talos", "dual_panda"])
+def test_decomposed_robots_never_call_a_colliding_state_free(name):
+    """The whole robot with its meshes in pieces (`geometry="auto"`), judged by Pinocchio
+    + coal in float64 on the original geometry (the whole robot, by Pinocchio's joint
+    tree and the robot's SRDF): uniform states, both sides of the judge's contact
+    boundary and both sides of the checker's own, bisected to within 1e-4 rad; 0 states
+    the judge finds colliding are called free."""
     from dlgjk_jax._src.bench.conservativeness import bisect_to_boundary
+    from dlgjk_jax._src.robots import examples
     from dlgjk_jax.judges import PinocchioReference
 
-    robot = dlgjk_jax.load_robot("example:baxter", geometry="decomposed")
+    robot = dlgjk_jax.load_robot(f"example:{name}", geometry="auto")
     assert any("#" in c.name for c in robot.colliders)  # meshes in pieces
-    judge = PinocchioReference(robot, geometry="original")
+    judge = PinocchioReference(robot, geometry="whole", srdf=examples.example_srdf(name))
     rng = np.random.default_rng(11)
-    q = rng.uniform(*robot.sample_range, (2_000, robot.n_joints))
+    q = rng.uniform(*robot.sample_range, (400, robot.n_joints))
+    hit = judge.collisions(q).any(1)
     ours = np.asarray(dlgjk_jax.exact_collides(robot, q.astype(np.float32)))
-    assert not (judge.collisions(q).any(1) & ~ours).any()
-    k = 60
-    free, hit = bisect_to_boundary(
-        robot, q[~ours][rng.integers((~ours).sum(), size=k)],
-        q[ours][rng.integers(ours.sum(), size=k)],
-    )  # fmt: skip
-    assert not judge.collisions(free).any()
+    assert hit.any() and (~hit).any() and ours.any() and (~ours).any()
+    k = 24
+    pick = lambda mask: q[mask][rng.integers(mask.sum(), size=k)]  # noqa: E731
+    lo, hi = pick(~hit), pick(hit)  # the judge's boundary
+    for _ in range(17):  # 2**-17 of a joint range: < 1e-4 rad on these robots
+        mid = 0.5 * (lo + hi)
+        mid_hit = judge.collisions(mid).any(1)[:, None]
+        lo, hi = np.where(mid_hit, lo, mid), np.where(mid_hit, mid, hi)
+    own = bisect_to_boundary(robot, pick(~ours), pick(ours))  # the checker's boundary
+    states = np.concatenate([q, lo, hi, *own])
+    judged = judge.collisions(states).any(1)
+    called = np.asarray(dlgjk_jax.exact_collides(robot, states.astype(np.float32)))
+    false_free = np.flatnonzero(judged & ~called)
+    assert false_free.size == 0, f"{name}: false 'free' at states {false_free}"
+    assert called[len(q) + k : len(q) + 2 * k].all(), "a contact the judge bracketed is free"
 
 
 @pytest.mark.parametrize("grid", decompose.GRIDS)

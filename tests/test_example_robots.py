@@ -220,3 +220,45 @@ def test_pr2_near_contact_states_are_certified_free():
     assert ours.collision[coal_min <= 0].all()
     assert ours.collision[~ours.converged].all()
     assert ours.converged[:hard].all()
+
+
+def test_the_shipped_dual_panda_cell_is_what_the_tool_writes():
+    """`robots/cells/dual_panda.*` equal `tools/dual_cell.py`'s output on the installed
+    example-robot-data (not a stale copy), and the cell's two arms are the Panda twice:
+    each copy's link poses at a state equal Pinocchio's on the single Panda's URDF,
+    moved by its mount (the mimic finger set by hand)."""
+    import importlib.util
+    import pathlib
+
+    pin = pytest.importorskip("pinocchio")
+    root = pathlib.Path(__file__).parent.parent
+    spec = importlib.util.spec_from_file_location("dual_cell", root / "tools" / "dual_cell.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    for file, text in tool.cell_files("panda", 0.6).items():
+        assert (examples.CELLS / file).read_text() == text, file
+    robot = examples.example_robot("dual_panda")
+    single = pin.buildModelFromUrdf(
+        str(examples.example_robot_share() / "example-robot-data/robots/panda_description"
+            / "urdf/panda.urdf"))  # fmt: skip
+    data = single.createData()
+    rng = np.random.default_rng(2)
+    q = rng.uniform(*robot.sample_range, (1, robot.n_joints))[0]
+    from dlgjk_jax._src.robots.kinematics import robot_frames
+
+    frames = np.asarray(robot_frames(robot, q))
+    for side, y in (("left_", 0.3), ("right_", -0.3)):
+        qs = np.zeros(single.nq)
+        for j, name in enumerate(robot.joint_names):
+            if name.startswith(side) and single.existJointName(name[len(side) :]):
+                qs[single.idx_qs[single.getJointId(name[len(side) :])]] = q[j]
+        finger = [single.idx_qs[single.getJointId(f"panda_finger_joint{k}")] for k in (1, 2)]
+        qs[finger[1]] = qs[finger[0]]  # the second finger mimics the first
+        pin.forwardKinematics(single, data, qs)
+        pin.updateFramePlacements(single, data)
+        for i, link in enumerate(robot.links):
+            if link.name.startswith(side):
+                ref = data.oMf[single.getFrameId(link.name[len(side) :])]
+                np.testing.assert_allclose(frames[i, :3, 3], ref.translation + [0, y, 0],
+                                           atol=1e-9)  # fmt: skip
+                np.testing.assert_allclose(frames[i, :3, :3], ref.rotation, atol=1e-9)

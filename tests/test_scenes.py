@@ -217,12 +217,7 @@ def test_a_table_and_a_carried_box_are_judged_by_pinocchio(name, tmp_path):
     coal = pytest.importorskip("coal")
     from dlgjk_jax.judges import PinocchioReference
 
-    if examples.EXAMPLE_ROBOTS[name].srdf:
-        srdf = examples.example_robot_share() / (
-            "example-robot-data/robots/" + examples.EXAMPLE_ROBOTS[name].srdf
-        )
-    else:
-        srdf = survey_srdf(name, tmp_path)
+    srdf = examples.example_srdf(name) or survey_srdf(name, tmp_path)
     bare = dlgjk_jax.load_robot(f"example:{name}", srdf=srdf)
     scene = _cell_scene(bare, name)
     robot = sc.with_scene(bare, scene)

@@ -66,3 +66,35 @@ def test_batch_shapes_and_invalid_states():
     with pytest.raises(ValueError, match="invalid joint value"):
         dlgjk_jax.exact_collides(robot, q)
     assert dlgjk_jax.exact_collides(robot, q, on_invalid="collision")[0, 0]
+
+
+# A PR2 state (geometry="auto") where the native distance-mode GJK of one collider pair
+# (pieces of the two shoulder pan links, 0.122 m apart) cycles one iteration short of its
+# relative gap, so `exact_check` says "collision" by the safety rule; the check mode
+# certifies the separation and stops.
+CYCLING_PR2 = [0.05817471072077751, -2.4799671173095703, 0.09876833856105804,
+               0.8663093447685242, -1.6797165870666504, -0.19651758670806885,
+               -1.9713729619979858, -0.23781074583530426, -0.7813522219657898,
+               -1.6885040998458862, -1.209030032157898, 0.42694586515426636,
+               1.5513594150543213, 0.9875877499580383, -0.48840007185935974,
+               2.9578256607055664, -1.2941287755966187, -1.0110379457473755,
+               -2.7702760696411133, 0.3027612268924713]  # fmt: skip
+
+
+@pytest.mark.slow
+def test_check_mode_may_certify_what_an_unconverged_distance_mode_refused():
+    """Where `exact_check` and `exact_collides` differ, `exact_check` did not converge
+    and `exact_collides` is free, and coal (float64, our hulls) puts every collider pair
+    more than 0.1 m apart: a false alarm of the distance mode, never a false "free" of
+    the check mode. Both kernels give this state the same check-mode verdict."""
+    robot = dlgjk_jax.load_robot("example:pr2", geometry="auto")
+    q = np.array([CYCLING_PR2], np.float32)
+    checked = dlgjk_jax.exact_check(robot, q)
+    collides = np.asarray(dlgjk_jax.exact_collides(robot, q))
+    differ = checked.collision != collides
+    assert not (differ & checked.converged).any() and not (differ & collides).any()
+    assert not collides.any()
+    assert hull_judge(robot).collider_pair_distances(q[0]).min() > 0.1
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("DLGJK_NATIVE", "0")
+        assert not np.asarray(dlgjk_jax.exact_collides(robot, q)).any()

@@ -31,12 +31,7 @@ CONTACT_RAD = 1e-4
 
 
 def _shipped_srdf(name):
-    entry = examples.EXAMPLE_ROBOTS[name]
-    return (
-        None
-        if entry.srdf is None
-        else examples.example_robot_share() / ("example-robot-data/robots/" + entry.srdf)
-    )
+    return examples.example_srdf(name)
 
 
 @pytest.fixture(scope="module", params=["baxter", "talos", "tiago_dual"])

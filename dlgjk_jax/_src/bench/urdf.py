@@ -32,6 +32,11 @@ class UrdfResult(BenchResult):
     collides_over_collisions_parallel: float
     collides_over_original_parallel: float
     collides_verdict_differences: int
+    """States where `exact_collides` and a converged `exact_check` differ (must be 0)."""
+    collides_unconverged_alarms: int
+    """States `exact_collides` certifies free where `exact_check`'s distance-mode GJK did
+    not converge (rounding made it cycle), so said "collision" by the safety rule: a
+    false alarm of `exact_check`, not a difference of the rule."""
     robot: str
     device: str
     n_devices: int
@@ -145,13 +150,17 @@ def bench_urdf(
 def _collides_figures(rate: float, parallel: tuple[float, float], collides, ours) -> dict:
     """`exact_collides` (verdicts only, stopping at a state's first colliding pair, as
     `computeCollisionsInParallel` does): its rate, its ratios to the `parallel` rates
-    (on our hulls, on the original geometry) and its verdicts against `exact_check`'s
-    (must be 0 apart)."""
+    (on our hulls, on the original geometry) and its verdicts against `exact_check`'s:
+    equal wherever `exact_check` converged; where it did not, `exact_collides`, which
+    stops once separation is certified, may certify free what `exact_check` refused."""
+    differ = np.asarray(collides) != np.asarray(ours.collision)
+    alarms = differ & ~np.asarray(collides) & ~np.asarray(ours.converged)
     return {
         "exact_collides_states_per_s": rate,
         "collides_over_collisions_parallel": rate / parallel[0],
         "collides_over_original_parallel": rate / parallel[1],
-        "collides_verdict_differences": int(np.sum(collides != ours.collision)),
+        "collides_verdict_differences": int(np.sum(differ & ~alarms)),
+        "collides_unconverged_alarms": int(np.sum(alarms)),
     }
 
 
@@ -267,6 +276,10 @@ def _rate_rows(res: dict) -> list[tuple[str, str]]:
         (
             "exact_collides verdicts differing from exact_check (must be 0)",
             f"{res['collides_verdict_differences']}",
+        ),
+        (
+            "exact_collides free, exact_check not converged so 'collision'",
+            f"{res['collides_unconverged_alarms']}",
         ),
     ]
 

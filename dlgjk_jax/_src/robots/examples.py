@@ -144,6 +144,17 @@ def example_urdf(name: str) -> pathlib.Path:
     return _folder(EXAMPLE_ROBOTS[name]) / EXAMPLE_ROBOTS[name].urdf
 
 
+def example_srdf(name: str) -> pathlib.Path | None:
+    """The SRDF file the example robot `name` ships, or None.
+
+    Raises:
+      KeyError: an unknown name. ImportError: example-robot-data is not installed.
+    """
+    example_urdf(name)  # an unknown name: the same KeyError
+    entry = EXAMPLE_ROBOTS[name]
+    return None if entry.srdf is None else _folder(entry) / entry.srdf
+
+
 def _folder(entry: ExampleRobot) -> pathlib.Path:
     """Where `entry`'s files are: this package's cells, or example-robot-data's robots
     (its share folder is needed either way: the meshes are there)."""
@@ -178,8 +189,8 @@ def example_robot(name: str = "baxter", *, srdf=None, arms=None, **options) -> R
     if srdf is None:
         srdf = entry.srdf is not None
     if srdf is True:
-        if entry.srdf is None:
+        srdf = example_srdf(name)
+        if srdf is None:
             raise RobotFileError(f"example robot {name!r} ships no SRDF")
-        srdf = _folder(entry) / entry.srdf
     options.setdefault("name", name)  # the key, not the URDF's <robot name>
     return robot_from_urdf(urdf, arms=arms or entry.arms, srdf=srdf or None, **options)
