@@ -210,7 +210,7 @@ def _verdict_figures(ref, q, ours, par, check: int) -> dict:
 
 def _text(res: dict) -> str:
     """`bench_urdf`'s figures as a two-column table."""
-    rows = _rate_rows(res) + _verdict_rows(res)
+    rows = _rate_rows(res) + _collides_rows(res) + _verdict_rows(res)
     width = max(len(r[0]) for r in rows)
     head = (
         f"dlgjk bench urdf -- robot {res['robot']}, {res['states']:,} random states, "
@@ -264,6 +264,12 @@ def _rate_rows(res: dict) -> list[tuple[str, str]]:
             f"states; must be 0)",
             f"{res['original_false_free']}",
         ),
+    ]
+
+
+def _collides_rows(res: dict) -> list[tuple[str, str]]:
+    """The `exact_collides` rows of `_text`'s table."""
+    return [
         ("exact_collides states/s (verdicts only)", f"{res['exact_collides_states_per_s']:,.0f}"),
         (
             "ratio exact_collides / computeCollisionsInParallel",
