@@ -120,21 +120,39 @@ def test_slivers_of_a_small_mesh_are_thickened_not_refused(grid):
     assert covered(pieces, np.concatenate([v, w @ v])).all()
 
 
-def test_the_winding_number_is_one_inside_a_closed_mesh_and_zero_outside():
-    """`cells.winding` against the closed form of a torus (R 0.1 m, r 0.04 m)."""
-    torus = trimesh.creation.torus(0.1, 0.04, major_sections=48, minor_sections=24)
+def _torus():
+    return trimesh.creation.torus(0.1, 0.04, major_sections=48, minor_sections=24)
+
+
+@pytest.mark.parametrize("faces", ["outward", "half flipped", "two shells, one inverted"])
+def test_no_point_of_the_solid_is_certified_outside(faces):
+    """`cells.outside_by_rays` against closed forms: no point inside the solid (a torus,
+    and a box overlapping it) is ever certified outside, whatever the triangles'
+    orientation; points above it, and the middle of the hole, are."""
+    torus = _torus()
+    v, f = np.asarray(torus.vertices), np.asarray(torus.faces)
+    if faces == "half flipped":
+        f = np.where((np.arange(len(f)) % 2 == 0)[:, None], f[:, ::-1], f)
+    if faces == "two shells, one inverted":
+        box = trimesh.creation.box([0.06, 0.06, 0.06])
+        box.apply_translation([0.1, 0, 0])  # overlaps the ring
+        f = np.concatenate([f, np.asarray(box.faces)[:, ::-1] + len(v)])
+        v = np.concatenate([v, np.asarray(box.vertices)])
     rng = np.random.default_rng(5)
-    p = rng.uniform(-0.15, 0.15, (600, 3))
-    depth = 0.04 - np.hypot(np.hypot(p[:, 0], p[:, 1]) - 0.1, p[:, 2])  # > 0 inside
-    clear = np.abs(depth) > 0.004  # away from the faceted surface
-    w = cells.winding(np.asarray(torus.vertices), np.asarray(torus.faces), p[clear])
-    np.testing.assert_allclose(w, (depth[clear] > 0).astype(float), atol=1e-6)
+    p = rng.uniform(-0.15, 0.15, (400, 3))
+    inside = np.hypot(np.hypot(p[:, 0], p[:, 1]) - 0.1, p[:, 2]) < 0.039  # 1 mm in
+    if faces == "two shells, one inverted":
+        inside |= np.all(np.abs(p - [0.1, 0, 0]) < 0.03, axis=1)
+    assert inside.sum() > 20
+    assert not cells.outside_by_rays(v, f, p[inside], 1e-10).any()
+    away = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.1], [0.0, -0.1, -0.08]])
+    assert cells.outside_by_rays(v, f, away, 1e-10).all()
 
 
 def test_octants_of_a_cube_hold_its_centre():
     """A cube cut by three planes through its centre: each octant's surface (three
     quarter faces) leaves the centre out of its hull, so only the corner rule (a cell
-    corner inside the mesh joins the piece) keeps the whole solid covered."""
+    corner that may lie inside the mesh joins the piece) keeps the solid covered."""
     cube = trimesh.creation.box([0.3, 0.3, 0.3])
     mesh = decompose._Mesh(cube.vertices, cube.faces, 64)
     tree = decompose._Tree(mesh)
@@ -161,7 +179,7 @@ def test_a_refined_torus_holds_its_solid_and_not_its_hole():
     hold every point of its solid by the closed form (1 mm inside it, where the faceted
     mesh is too: its facets lie within 0.4 mm of the smooth torus), and leave the middle
     of the hole out."""
-    torus = trimesh.creation.torus(0.1, 0.04, major_sections=48, minor_sections=24)
+    torus = _torus()
     v, f = np.asarray(torus.vertices), np.asarray(torus.faces)
     found = decompose.decomposition(v, f, tolerance=0.005, grids=((1, 1),))
     assert 4 <= len(found.pieces) <= decompose.MAX_PIECES
@@ -172,3 +190,25 @@ def test_a_refined_torus_holds_its_solid_and_not_its_hole():
     solid = p[np.hypot(np.hypot(p[:, 0], p[:, 1]) - 0.1, p[:, 2]) < 0.039]
     assert covered(found.pieces, solid).all()
     assert not covered(found.pieces, np.zeros((1, 3))).any()
+
+
+def test_overlapping_shells_of_either_orientation_are_covered():
+    """Three boxes that overlap, one of them inside out, as one triangle soup: the pieces
+    hold every point of their union (by its closed form), also where the shells overlap
+    and a winding number would cancel."""
+    rng = np.random.default_rng(8)
+    v, f, boxes = [], [], []
+    for k in range(3):
+        size, centre = rng.uniform(0.05, 0.12, 3), rng.uniform(-0.03, 0.03, 3)
+        box = trimesh.creation.box(size)
+        box.apply_translation(centre)
+        faces = np.asarray(box.faces)
+        f.append((faces[:, ::-1] if k == 1 else faces) + sum(len(x) for x in v))
+        v.append(np.asarray(box.vertices))
+        boxes.append((centre, size / 2))
+    v, f = np.concatenate(v), np.concatenate(f)
+    found = decompose.decomposition(v, f, tolerance=0.0)
+    assert decompose.covers(v, f, found) is None
+    p = rng.uniform(-0.1, 0.1, (20_000, 3))
+    inside = np.any([np.all(np.abs(p - c) <= h, axis=1) for c, h in boxes], axis=0)
+    assert covered(found.pieces, p[inside]).all()

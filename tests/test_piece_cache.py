@@ -2,6 +2,7 @@
 file, however it was written, makes a piece smaller than the solid needs. Judged by the
 closed form of a U-shaped block (`helpers.in_u`), not by the pieces' own records."""
 
+import hashlib
 import os
 import warnings
 
@@ -89,7 +90,10 @@ def shrunk(found, factor=0.9):
     [("shrunk pieces", "outside its piece"), ("a piece left out", "has no piece"),
      ("a cut outside its cell", "outside its cell"), ("a cycle in the tree", "not a tree"),
      ("skewed axes", "not orthonormal"), ("a flipped byte", "checksum"),
-     ("another mesh's", "another mesh's"), ("a NaN vertex", "not finite")],
+     ("another mesh's", "another mesh's"), ("a NaN vertex", "finite points"),
+     ("a NaN origin", "origin"), ("a far origin", "origin"), ("no pieces", "no pieces"),
+     ("a piece 1e20 m away", "farther"), ("a flat extra piece", "flat"),
+     ("a piece twice", "distinct leaves"), ("a broken archive", "(BadZipFile|ValueError)")],
 )  # fmt: skip
 def test_a_poisoned_file_is_never_used(cache, block, poison, reason):
     """Each poison is refused for its own reason (the checksum and key alone would pass
@@ -122,9 +126,28 @@ def test_a_poisoned_file_is_never_used(cache, block, poison, reason):
         piece_cache.cached_decomposition(v * 0.5, f, **OPTIONS)
         other = next(p for p in cache.iterdir() if p != path)
         path.write_bytes(other.read_bytes())
-    else:
+    elif poison == "a NaN vertex":
         bad = fresh.pieces[0]._replace(points=np.where(True, np.nan, fresh.pieces[0].points))
         forge(path, fresh._replace(pieces=[bad, *fresh.pieces[1:]]))
+    elif poison == "a NaN origin":
+        forge(path, fresh._replace(mean=np.full(3, np.nan)))
+    elif poison == "a far origin":
+        forge(path, fresh._replace(mean=np.full(3, 1e20)))
+    elif poison == "no pieces":
+        forge(path, fresh._replace(pieces=[]))
+    elif poison == "a piece 1e20 m away":
+        far = fresh.pieces[0]._replace(points=fresh.pieces[0].points * 1e20)
+        forge(path, fresh._replace(pieces=[far, *fresh.pieces[1:]]))
+    elif poison == "a flat extra piece":
+        flat = fresh.pieces[0]._replace(points=np.eye(3)[[0, 1, 0, 1]] * 0.01, leaf=10_000)
+        forge(path, fresh._replace(pieces=[*fresh.pieces, flat]))
+    elif poison == "a piece twice":
+        forge(path, fresh._replace(pieces=[*fresh.pieces, fresh.pieces[0]]))
+    else:  # a valid checksum and key over bytes that are no archive
+        blob = path.read_bytes()
+        length, _, rest = blob[64 + len(piece_cache.MAGIC) :].partition(b"\n")
+        body = piece_cache.MAGIC + length + b"\n" + rest[: int(length)] + b"PK not a zip"
+        path.write_bytes(hashlib.sha256(body).hexdigest().encode() + body)
     with pytest.warns(piece_cache.PieceCacheWarning, match=f"not used.*{reason}"):
         again = piece_cache.cached_decomposition(v, f, **OPTIONS)
     assert covered(again.pieces, inside).all()  # the closed form's solid, all of it

@@ -3,10 +3,11 @@
 A cell is a box {lo <= s <= hi} (bounds may be infinite) in the frame s of a mesh.
 `cell_points` gives the points whose convex hull holds the cell's part of the mesh's
 solid: the vertices of S ∩ C, where S is the mesh surface, and the cell's corners that
-lie in the solid or on S (`decompose.py` states and proves the claim). `winding` tells
-those corners: the generalised winding number (Jacobson, Kavan and Sorkine-Hornung,
-"Robust inside-outside segmentation using generalized winding numbers", SIGGRAPH 2013),
-1 inside a closed mesh, 0 outside, 1/2 on it, and graded near the holes of an open one.
+may lie in the solid (`decompose.py` states and proves the claim). `outside_by_rays`
+tells which corners certainly do not: a ray from the corner along an axis that meets no
+triangle reaches infinity without crossing the solid's boundary. It assumes nothing of
+the mesh (closed or open, oriented or not, one shell or several), and where it cannot
+certify a corner outside, the corner joins the piece.
 """
 
 from __future__ import annotations
@@ -16,8 +17,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-WINDING_IN = 0.1
-"""A cell corner whose |winding number| is at least this joins the cell's piece."""
 INF = float("inf")
 
 
@@ -49,8 +48,8 @@ def _inside(p: np.ndarray, cell: Cell, tol: float, axes=(0, 1, 2)) -> np.ndarray
 def cell_points(s: np.ndarray, f: np.ndarray, cell: Cell, tol: float) -> np.ndarray:
     """(p, 3) points in the principal frame (`s`: the (n, 3) mesh vertices there) whose
     hull holds the cell's part of the solid (module docstring: (i) mesh vertices, (ii)
-    edge-plane and (iii) triangle-line intersections, (iv) corners with |winding| at
-    least `WINDING_IN`). Only triangles whose bounding box meets the cell add to (i) to
+    edge-plane and (iii) triangle-line intersections, (iv) corners not certified outside
+    by `outside_by_rays`). Only triangles whose bounding box meets the cell add to (i) to
     (iii): the others add none."""
     tri = s[f]
     near = np.all((tri.max(1) >= np.array(cell.lo) - tol)
@@ -76,27 +75,44 @@ def cell_points(s: np.ndarray, f: np.ndarray, cell: Cell, tol: float) -> np.ndar
             parts.append(hits[_inside(hits, cell, tol, axes=(kc,))])
     corners = np.array(list(itertools.product(*zip(cell.lo, cell.hi, strict=True))))
     corners = corners[np.isfinite(corners).all(1)]
-    if len(corners):  # (iv) corners inside the mesh, or on it
-        parts.append(corners[winding(s, f, corners) >= WINDING_IN])
+    if len(corners):  # (iv) the corners no ray certifies outside the solid
+        parts.append(corners[~outside_by_rays(s, f, corners, tol)])
     return np.concatenate(parts)
 
 
-def winding(s: np.ndarray, f: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """(p,) |generalised winding number| of the mesh (`s` (n, 3) vertices, `f` (f, 3)
-    triangles) at the (p, 3) `points`: the sum of the triangles' signed solid angles
-    over 4 pi (Van Oosterom and Strackee's formula), 1 inside a closed mesh, 0 outside."""
-    tri = s[f]
-    out = np.empty(len(points))
-    step = max(1, 2_000_000 // max(len(f), 1))
-    for i in range(0, len(points), step):
-        r = tri[None] - points[i : i + step, None, None, :]  # (P, F, 3 corners, 3)
-        a, b, c = r[:, :, 0], r[:, :, 1], r[:, :, 2]
-        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
-        det = np.einsum("pfi,pfi->pf", a, np.cross(b, c))
-        dots = (np.einsum("pfi,pfi->pf", a, b) * lc + np.einsum("pfi,pfi->pf", b, c) * la
-                + np.einsum("pfi,pfi->pf", c, a) * lb)  # fmt: skip
-        out[i : i + step] = np.abs(np.arctan2(det, la * lb * lc + dots).sum(1) / (2 * np.pi))
+def outside_by_rays(s: np.ndarray, f: np.ndarray, points: np.ndarray, tol: float) -> np.ndarray:
+    """(p,) bool: some ray from the point along one of the six axis directions meets no
+    triangle of the mesh (`s` (n, 3) vertices, `f` (f, 3) triangles), so the point lies
+    outside every compact solid whose boundary is in the mesh (a path to infinity that
+    crosses no boundary). Conservative: a triangle within `tol` of a ray, or seen edge-on
+    along it, counts as met; False means "may be inside". No orientation is assumed."""
+    out = np.zeros(len(points), bool)
+    for i, p in enumerate(points):
+        for c in (0, 1, 2):
+            a, b = [k for k in (0, 1, 2) if k != c]
+            order = [a, b, c]
+            hits, edge_on = _ray_hits(s[:, order], f, p[a], p[b], tol)
+            if edge_on:
+                continue
+            if not (hits >= p[c] - tol).any() or not (hits <= p[c] + tol).any():
+                out[i] = True
+                break
     return out
+
+
+def _ray_hits(s: np.ndarray, f: np.ndarray, c0: float, c1: float, tol: float):
+    """(z (h,) of the line {s0 = c0, s1 = c1}'s crossings of the triangles, whether a
+    triangle seen edge-on along the line (a tiny projected area) lies within `tol` of it
+    in projection: the line may run along that triangle)."""
+    tri = s[f]
+    e1, e2 = tri[:, 1, :2] - tri[:, 0, :2], tri[:, 2, :2] - tri[:, 0, :2]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    size = np.maximum(np.abs(e1).max(1), np.abs(e2).max(1))
+    thin = np.abs(det) <= 1e-9 * size**2
+    lo, hi = tri[:, :, :2].min(1) - tol, tri[:, :, :2].max(1) + tol
+    near = np.all((lo <= [c0, c1]) & ([c0, c1] <= hi), axis=1)
+    edge_on = bool((thin & near).any())
+    return _line_hits(s, f[~thin], c0, c1, tol)[:, 2], edge_on
 
 
 def _line_hits(s, f, c0: float, c1: float, tol: float) -> np.ndarray:

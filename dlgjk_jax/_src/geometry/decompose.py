@@ -28,11 +28,11 @@ S ∩ C is a union of convex polygons (triangles clipped by C); their vertices a
 mesh vertices in C, (ii) intersections of mesh edges with the cell's planes, (iii)
 intersections of triangles with the cell's edge lines, and corners of C on a triangle.
 `cells.cell_points` collects (i) to (iii) (with a tolerance that only adds points of S)
-and (iv) every corner whose generalised winding number (`cells.winding`: 1 inside a
-closed mesh, 0 outside, 1/2 on it) is at least `cells.WINDING_IN`: the corners in A and
-on S, and, for an open mesh, those its holes leave uncertain. `hull.bounded_hull` of
-them contains the cell's part of the claim. A flat or tiny piece is thickened by a box
-around its points.
+and (iv) every corner of C that no axis ray certifies outside (`cells.outside_by_rays`:
+a ray from a point of A leaves A through ∂A ⊆ S, so a ray that meets no triangle starts
+outside A). That holds the corners in A, and those on S, whatever the mesh's
+orientation or closure. `hull.bounded_hull` of them contains the cell's part of the
+claim. A flat or tiny piece is thickened by a box around its points.
 
 Where to cut: from one cell (or a uniform grid of `GRIDS`, when asked), the piece that
 adds most to the surface it covers (`concavity`: the largest distance from a piece's
@@ -273,12 +273,19 @@ def covers(vertices, faces, found: Decomposition) -> str | None:
         return "its frame is not a (3,) origin and (3, 3) axes"
     if not np.allclose(axes @ axes.T, np.eye(3), rtol=0, atol=1e-12):
         return "its axes are not orthonormal"
+    if not (np.all(v.min(0) <= mean) and np.all(mean <= v.max(0))):
+        return "its frame's origin lies outside the mesh's bounding box"
+    s = (v - mean) @ axes.T
+    tol = 1e-9 * float(np.max(s.max(0) - s.min(0)))
+    if not (tol > 0 and np.allclose(s @ axes + mean, v, rtol=0, atol=tol)):
+        return "its frame does not map the mesh back onto itself"
     leaves = _leaves(list(found.tree))
     if isinstance(leaves, str):
         return leaves
+    named = [int(p.leaf) for p in found.pieces]
+    if len(set(named)) != len(named) or not set(named) <= set(leaves):
+        return "its pieces do not name distinct leaves of its tree"
     pieces = {int(p.leaf): np.asarray(p.points, np.float64) for p in found.pieces}
-    s = (v - mean) @ axes.T
-    tol = 1e-9 * float(np.max(s.max(0) - s.min(0)))
     for leaf, cell in leaves.items():
         pts = cell_points(s, f, cell, tol)
         if len(pts) == 0:

@@ -68,9 +68,9 @@ def cached_decomposition(vertices, faces, *, tolerance: float, max_vertices: int
     if path is not None and path.exists():
         try:
             found = _read(path, text)
-            why = _unsound(found, max_vertices) or decompose.covers(v, f, found)
-        except (OSError, ValueError, KeyError) as err:
-            why = str(err) or type(err).__name__
+            why = _unsound(found, v, max_vertices) or decompose.covers(v, f, found)
+        except Exception as err:  # a file from anywhere: any failure means "not used"
+            why = f"{type(err).__name__}: {err}"
         if why is None:
             return found
         warnings.warn(f"dlgjk_jax: cached mesh pieces {path} are not used ({why}); "
@@ -82,15 +82,24 @@ def cached_decomposition(vertices, faces, *, tolerance: float, max_vertices: int
     return found
 
 
-def _unsound(found: decompose.Decomposition, max_vertices: int) -> str | None:
-    """Why a read decomposition's pieces are not colliders (not finite, not solid, more
-    than `max_vertices` vertices), or None."""
+def _unsound(found: decompose.Decomposition, v: np.ndarray, max_vertices: int) -> str | None:
+    """Why a read decomposition's pieces are not colliders of the mesh `v` ((n, 3)
+    vertices): none; one not a finite solid of 4 to `max_vertices` float points; one
+    farther from the mesh than its diameter (where Qhull's rounding would hide a point
+    outside it). None when every piece is sound."""
+    if not found.pieces:
+        return "it has no pieces"
+    lo, hi = v.min(0), v.max(0)
+    reach = float(np.max(hi - lo))
     for k, piece in enumerate(found.pieces):
         points = np.asarray(piece.points)
-        if points.ndim != 2 or points.shape[1] != 3 or not 4 <= len(points) <= max_vertices:
-            return f"piece {k} has {points.shape} points, not 4 to {max_vertices} of 3"
-        if not np.isfinite(points).all():
-            return f"piece {k} is not finite"
+        if points.dtype.kind != "f" or points.ndim != 2 or points.shape[1] != 3:
+            return f"piece {k} is {points.dtype} of shape {points.shape}, not (m, 3) floats"
+        if not 4 <= len(points) <= max_vertices or not np.isfinite(points).all():
+            return f"piece {k} is not 4 to {max_vertices} finite points"
+        if np.any(points < lo - reach) or np.any(points > hi + reach):
+            return f"piece {k} reaches farther from the mesh than its diameter"
+        hull.check_solid(points.astype(np.float64))
     return None
 
 
@@ -110,11 +119,12 @@ def _folder() -> pathlib.Path | None:
 
 
 def _source() -> str:
-    """SHA-256 of `decompose.py` and `hull.py` (changed code never reuses old pieces)."""
+    """SHA-256 of `decompose.py`, `cells.py` and `hull.py` (changed code never reuses old
+    pieces)."""
     global _SOURCE
     if _SOURCE is None:
         digest = hashlib.sha256()
-        for module in (decompose, hull):
+        for module in (decompose, cells, hull):
             digest.update(pathlib.Path(module.__file__).read_bytes())
         _SOURCE = digest.hexdigest()
     return _SOURCE
@@ -124,8 +134,7 @@ def _key_text(v: np.ndarray, f: np.ndarray, tolerance, max_vertices, grids) -> s
     """Everything a decomposition depends on, as text."""
     mesh = hashlib.sha256(v.astype("<f8").tobytes() + f.astype("<i8").tobytes()).hexdigest()
     options = (float(tolerance), int(max_vertices), tuple(map(tuple, grids)),
-               decompose.SURFACE_SAMPLES, decompose.MAX_PIECES, decompose.SPLIT_AT,
-               cells.WINDING_IN)  # fmt: skip
+               decompose.SURFACE_SAMPLES, decompose.MAX_PIECES, decompose.SPLIT_AT)  # fmt: skip
     return repr(("mesh pieces", mesh, v.shape, f.shape, options, _source(), np.__version__))
 
 
