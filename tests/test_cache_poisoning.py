@@ -263,11 +263,11 @@ def test_a_read_only_folder_is_one_line_in_a_fresh_process(robot, tmp_path):
 def test_a_full_disk_mid_run_gives_one_warning_and_goes_on_uncached(
     robot, cache_folder, monkeypatch
 ):
-    def full(path, data):
+    def full(path, *args):
         raise OSError(errno.ENOSPC, "No space left on device")
 
     assert dlgjk_jax.enable_compilation_cache(cache_folder) == cache_folder
-    monkeypatch.setattr(compilation_cache, "atomic_write", full)
+    monkeypatch.setattr(compilation_cache, "write_keyed", full)
     q = np.random.default_rng(24).uniform(*robot.sample_range, (40, robot.n_joints))
     q = q.astype(np.float32)
     with warnings.catch_warnings(record=True) as caught:

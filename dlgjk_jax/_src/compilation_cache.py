@@ -34,7 +34,6 @@ from __future__ import annotations
 import hashlib
 import os
 import pathlib
-import stat
 import tempfile
 import warnings
 from collections.abc import Callable
@@ -44,7 +43,7 @@ import jaxlib
 import numpy
 import scipy
 
-from .files import atomic_write
+from .files import read_keyed, untrusted, write_keyed
 
 MAX_BYTES = 2 * 1024**3
 """Size limit of the cache folder (least recently used entries are evicted)."""
@@ -144,19 +143,6 @@ def _usable(folder: pathlib.Path) -> bool:
     return True
 
 
-def untrusted(path: pathlib.Path, st: os.stat_result | None = None) -> str | None:
-    """Why `path` must not be trusted (writable by group or others, or owned by another
-    user), or None. POSIX only: elsewhere there are no such mode bits to check."""
-    if not hasattr(os, "getuid"):
-        return None
-    st = st if st is not None else os.stat(path)
-    if st.st_uid != os.getuid():
-        return f"is owned by uid {st.st_uid}, not by you (uid {os.getuid()})"
-    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        return f"is writable by group or others (mode {stat.S_IMODE(st.st_mode):o})"
-    return None
-
-
 def _probe_write(folder: pathlib.Path) -> None:
     """Write `PROBE_BYTES` to a temporary file in `folder` and remove it (OSError: it
     takes no writes -- read-only, or a full disk)."""
@@ -201,9 +187,8 @@ def _stop_xla_cache(folder: pathlib.Path) -> None:
 # package's own source, the JAX, NumPy and SciPy versions, the JAX configuration, the
 # static arguments and the input shapes, so a later process loads it instead of tracing.
 #
-# File format: the SHA-256 hex digest (64 ASCII bytes) of everything after it, then
-# `_MAGIC`, the key text's length in bytes as a decimal line, the key text (UTF-8),
-# and the serialized `Exported`.
+# File format: `files.write_keyed`'s, with `_MAGIC` and the serialized `Exported` as
+# its payload.
 
 _MAGIC = b"dlgjk_jax exported kernel 2\n"
 _SOURCE_DIGEST: str | None = None
@@ -306,10 +291,8 @@ def _load_or_export(
         payload = bytes(exported.serialize())
     except Exception:  # not exportable here: trace it as usual (an error re-raises)
         return lambda *a: jitted(*a, **static)
-    body = _MAGIC + b"%d\n" % len(text.encode()) + text.encode() + payload
     try:  # readers see the old file or the whole new one
-        atomic_write(path, hashlib.sha256(body).hexdigest().encode() + body)
-        os.chmod(path, 0o600)  # only this user's (atomic_write follows the umask)
+        write_keyed(path, _MAGIC, text, payload)
     except OSError as err:  # a full disk: said once, then uncached
         _refuse(folder, f"failed a write ({err.strerror})", _fix_write(folder))
         _stop_xla_cache(folder)
@@ -327,21 +310,8 @@ def _load(path: pathlib.Path, text: str, args):
     """
     from jax import export
 
-    with open(path, "rb") as f:
-        why = untrusted(path, os.fstat(f.fileno()))
-        blob = f.read()
-    if why:
-        raise ValueError(f"the file {why}")
-    digest, body = blob[:64], blob[64:]
-    if digest != hashlib.sha256(body).hexdigest().encode():
-        raise ValueError("checksum mismatch")
-    if not body.startswith(_MAGIC):
-        raise ValueError("not an exported-kernel file of this format")
-    length, _, rest = body[len(_MAGIC) :].partition(b"\n")
-    stored = rest[: int(length)] if length.isdigit() else b""
-    if stored != text.encode():
-        raise ValueError("its key is another kernel's: another robot, pairs, shapes or version")
-    exported = export.deserialize(bytearray(rest[int(length) :]))
+    payload = read_keyed(path, _MAGIC, text, "exported-kernel")
+    exported = export.deserialize(bytearray(payload))
     avals = [(tuple(a.shape), str(a.dtype)) for a in exported.in_avals]
     if avals != [(tuple(a.shape), str(a.dtype)) for a in args]:
         raise ValueError(f"its inputs {avals} are not the call's")

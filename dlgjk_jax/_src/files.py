@@ -6,6 +6,12 @@ file in the same folder, are flushed to disk (`fsync`), and the temporary file i
 renamed over the target (`os.replace`, atomic on POSIX and Windows). A process killed
 at any point leaves either the old file or the complete new one, never a torn file.
 
+`write_keyed` and `read_keyed` hold the cache files' one format (compiled kernels,
+mesh pieces): the SHA-256 hex digest (64 ASCII bytes) of everything after it, a magic
+line, the key text's length in bytes as a decimal line, the key text (UTF-8), and the
+payload; written atomically, readable by this user only, and read back only from a file
+this user alone could have written (`untrusted`), whole and keyed exactly as asked.
+
 `exclusive_lock` guards outputs that one process at a time may write (a model path,
 a dataset folder). It uses an OS file lock (`filelock`, `fcntl.flock` on POSIX),
 which the kernel releases when the holder dies, so a killed run never leaves a
@@ -15,8 +21,10 @@ stale lock behind.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import pathlib
+import stat
 import tempfile
 from collections.abc import Iterator
 
@@ -149,3 +157,48 @@ def unknown_key_hint(key, valid) -> str:
 
     near = difflib.get_close_matches(str(key), list(valid), n=1, cutoff=0.5)
     return f"; did you mean {near[0]!r}?" if near else ""
+
+
+def untrusted(path: pathlib.Path, st: os.stat_result | None = None) -> str | None:
+    """Why `path` must not be trusted (writable by group or others, or owned by another
+    user), or None. POSIX only: elsewhere there are no such mode bits to check."""
+    if not hasattr(os, "getuid"):
+        return None
+    st = st if st is not None else os.stat(path)
+    if st.st_uid != os.getuid():
+        return f"is owned by uid {st.st_uid}, not by you (uid {os.getuid()})"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"is writable by group or others (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
+def write_keyed(path, magic: bytes, key: str, payload: bytes) -> None:
+    """Write a cache file (module docstring) atomically, readable by this user only
+    (OSError: the write failed)."""
+    body = magic + b"%d\n" % len(key.encode()) + key.encode() + payload
+    atomic_write(path, hashlib.sha256(body).hexdigest().encode() + body)
+    os.chmod(path, 0o600)  # only this user's (atomic_write follows the umask)
+
+
+def read_keyed(path, magic: bytes, key: str, what: str) -> bytes:
+    """The payload of a cache file (module docstring) whose key is exactly `key`.
+
+    Raises:
+      FileNotFoundError: there is no file.
+      ValueError: the file is another user's or writable by others, torn or changed
+        (checksum), not a `what` file of this format, or keyed otherwise.
+    """
+    with open(path, "rb") as f:
+        why = untrusted(pathlib.Path(path), os.fstat(f.fileno()))
+        blob = f.read()
+    if why:
+        raise ValueError(f"the file {why}")
+    digest, body = blob[:64], blob[64:]
+    if digest != hashlib.sha256(body).hexdigest().encode():
+        raise ValueError("checksum mismatch")
+    if not body.startswith(magic):
+        raise ValueError(f"not a {what} file of this format")
+    length, _, rest = body[len(magic) :].partition(b"\n")
+    if not length.isdigit() or rest[: int(length)] != key.encode():
+        raise ValueError(f"its key is another {what}'s: another input, option or version")
+    return rest[int(length) :]

@@ -19,24 +19,22 @@ decomposed again and written over, with one `PieceCacheWarning`.
 Off with the compilation cache (`DLGJK_COMPILATION_CACHE=0`), or where the folder is
 refused or takes no write: then every mesh is decomposed in the process.
 
-File format: the SHA-256 hex digest (64 ASCII bytes) of everything after it, then
-`MAGIC`, the key text's length as a decimal line, the key text (UTF-8), and an `.npz`
-archive (no pickles) of the frame, the k-d tree, and each piece's points, added metres
-and leaf.
+File format: `files.write_keyed`'s (a checksum over a magic line, the key text and the
+payload), with `MAGIC` and, as the payload, an `.npz` archive (no pickles) of the frame,
+the k-d tree, and each piece's points, added metres and leaf.
 """
 
 from __future__ import annotations
 
 import hashlib
 import io
-import os
 import pathlib
 import warnings
 
 import numpy as np
 
-from ..compilation_cache import cache_dir, cache_disabled, untrusted
-from ..files import atomic_write
+from ..compilation_cache import cache_dir, cache_disabled
+from ..files import read_keyed, untrusted, write_keyed
 from . import cells, decompose, hull
 
 MAGIC = b"dlgjk_jax mesh pieces 1\n"
@@ -148,10 +146,8 @@ def _write(path: pathlib.Path, text: str, found: decompose.Decomposition) -> Non
         arrays[f"leaf{k}"] = np.int64(piece.leaf)
     buffer = io.BytesIO()
     np.savez(buffer, count=np.int64(len(found.pieces)), **arrays)
-    body = MAGIC + b"%d\n" % len(text.encode()) + text.encode() + buffer.getvalue()
     try:
-        atomic_write(path, hashlib.sha256(body).hexdigest().encode() + body)
-        os.chmod(path, 0o600)
+        write_keyed(path, MAGIC, text, buffer.getvalue())
     except OSError as err:
         warnings.warn(f"dlgjk_jax: cannot write mesh pieces {path} ({err.strerror})",
                       PieceCacheWarning, stacklevel=4)  # fmt: skip
@@ -160,18 +156,8 @@ def _write(path: pathlib.Path, text: str, found: decompose.Decomposition) -> Non
 def _read(path: pathlib.Path, text: str) -> decompose.Decomposition:
     """The decomposition in `path`, if the file is this user's only, whole, and keyed
     exactly `text` (ValueError says which fails; `decompose.covers` is the caller's)."""
-    with open(path, "rb") as file:
-        why = untrusted(path, os.fstat(file.fileno()))
-        blob = file.read()
-    if why:
-        raise ValueError(f"the file {why}")
-    digest, body = blob[:64], blob[64:]
-    if digest != hashlib.sha256(body).hexdigest().encode() or not body.startswith(MAGIC):
-        raise ValueError("checksum mismatch")
-    length, _, rest = body[len(MAGIC) :].partition(b"\n")
-    if not length.isdigit() or rest[: int(length)] != text.encode():
-        raise ValueError("its key is another mesh's or another version's")
-    with np.load(io.BytesIO(rest[int(length) :]), allow_pickle=False) as data:
+    payload = read_keyed(path, MAGIC, text, "mesh-pieces")
+    with np.load(io.BytesIO(payload), allow_pickle=False) as data:
         rows = np.asarray(data["tree"], np.float64).reshape(-1, 4).tolist()
         tree = tuple(decompose.Node(int(r[0]), r[1], int(r[2]), int(r[3])) for r in rows)
         count = int(data["count"])
