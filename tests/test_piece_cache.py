@@ -90,7 +90,7 @@ def shrunk(found, factor=0.9):
     [("shrunk pieces", "outside its piece"), ("a piece left out", "has no piece"),
      ("a cut outside its cell", "outside its cell"), ("a cycle in the tree", "not a tree"),
      ("skewed axes", "not orthonormal"), ("a flipped byte", "checksum"),
-     ("another mesh's", "another mesh's"), ("a NaN vertex", "finite points"),
+     ("another mesh's", "key is another"), ("a NaN vertex", "finite points"),
      ("a NaN origin", "origin"), ("a far origin", "origin"), ("no pieces", "no pieces"),
      ("a piece 1e20 m away", "farther"), ("a flat extra piece", "flat"),
      ("a piece twice", "distinct leaves"), ("a broken archive", "(BadZipFile|ValueError)")],
