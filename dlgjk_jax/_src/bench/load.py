@@ -97,8 +97,8 @@ def _child(spec: dict) -> dict:
         warnings.simplefilter("ignore")  # the load-time survey's warning is not timed apart
         robot = dlgjk_jax.load_robot(spec["robot"], **spec["options"])
     seconds = time.perf_counter() - start
-    pairs = sum(len(robot.collider_pairs(*p)) for p in robot.pairs)
-    return {"seconds": seconds, "colliders": len(robot.colliders), "collider_pairs": pairs}
+    return {"seconds": seconds, "colliders": len(robot.colliders),
+            "collider_pairs": robot.n_collider_pairs}  # fmt: skip
 
 
 if __name__ == "__main__":

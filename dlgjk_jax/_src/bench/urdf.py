@@ -128,7 +128,7 @@ def bench_urdf(
             "robot": robot.name,
             "device": str(jax.devices()[0]),
             "n_devices": jax.device_count(),
-            "collider_pairs": sum(len(robot.collider_pairs(*p)) for p in robot.pairs),
+            "collider_pairs": robot.n_collider_pairs,
             "states": states,
             "colliding_fraction": float(np.mean(ours.collision)),
             "exact_check_states_per_s": rate,

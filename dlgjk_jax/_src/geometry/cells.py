@@ -71,7 +71,7 @@ def cell_points(s: np.ndarray, f: np.ndarray, cell: Cell, tol: float) -> np.ndar
         if ka != kb:
             kc = 3 - ka - kb
             order = [ka, kb, kc]
-            hits = _line_hits(s[:, order], g, pa, pb, tol)[:, np.argsort(order)]
+            hits = _line_hits(s[:, order], g, pa, pb)[:, np.argsort(order)]
             parts.append(hits[_inside(hits, cell, tol, axes=(kc,))])
     corners = np.array(list(itertools.product(*zip(cell.lo, cell.hi, strict=True))))
     corners = corners[np.isfinite(corners).all(1)]
@@ -87,41 +87,43 @@ def outside_by_rays(s: np.ndarray, f: np.ndarray, points: np.ndarray, tol: float
     crosses no boundary). Conservative: a triangle within `tol` of a ray, or seen edge-on
     along it, counts as met; False means "may be inside". No orientation is assumed."""
     out = np.zeros(len(points), bool)
-    for i, p in enumerate(points):
-        for c in (0, 1, 2):
-            a, b = [k for k in (0, 1, 2) if k != c]
-            order = [a, b, c]
-            hits, edge_on = _ray_hits(s[:, order], f, p[a], p[b], tol)
-            if edge_on:
+    for c in (0, 1, 2):  # the rays along axis c: the triangles projected once for all
+        a, b = [k for k in (0, 1, 2) if k != c]
+        tri = s[f][:, :, [a, b, c]]
+        det = _projected_det(tri)
+        size = np.maximum(np.abs(tri[:, 1, :2] - tri[:, 0, :2]).max(1),
+                          np.abs(tri[:, 2, :2] - tri[:, 0, :2]).max(1))  # fmt: skip
+        thin = np.abs(det) <= 1e-9 * size**2  # seen edge-on: the ray may run along it
+        lo, hi = tri[:, :, :2].min(1) - tol, tri[:, :, :2].max(1) + tol
+        proper, proper_det = tri[~thin], det[~thin]
+        for i in np.flatnonzero(~out):
+            p = points[i]
+            if np.all((lo[thin] <= p[[a, b]]) & (p[[a, b]] <= hi[thin]), axis=1).any():
                 continue
-            if not (hits >= p[c] - tol).any() or not (hits <= p[c] + tol).any():
-                out[i] = True
-                break
+            z = _crossings(proper, proper_det, p[a], p[b])[:, 2]
+            out[i] = not (z >= p[c] - tol).any() or not (z <= p[c] + tol).any()
     return out
 
 
-def _ray_hits(s: np.ndarray, f: np.ndarray, c0: float, c1: float, tol: float):
-    """(z (h,) of the line {s0 = c0, s1 = c1}'s crossings of the triangles, whether a
-    triangle seen edge-on along the line (a tiny projected area) lies within `tol` of it
-    in projection: the line may run along that triangle)."""
-    tri = s[f]
+def _projected_det(tri: np.ndarray) -> np.ndarray:
+    """(f,) twice the signed area of the (f, 3, 3) triangles projected on the first two
+    axes."""
     e1, e2 = tri[:, 1, :2] - tri[:, 0, :2], tri[:, 2, :2] - tri[:, 0, :2]
-    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    size = np.maximum(np.abs(e1).max(1), np.abs(e2).max(1))
-    thin = np.abs(det) <= 1e-9 * size**2
-    lo, hi = tri[:, :, :2].min(1) - tol, tri[:, :, :2].max(1) + tol
-    near = np.all((lo <= [c0, c1]) & ([c0, c1] <= hi), axis=1)
-    edge_on = bool((thin & near).any())
-    return _line_hits(s, f[~thin], c0, c1, tol)[:, 2], edge_on
+    return e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
 
 
-def _line_hits(s, f, c0: float, c1: float, tol: float) -> np.ndarray:
+def _line_hits(s, f, c0: float, c1: float) -> np.ndarray:
     """(h, 3) points where the line {s0 = c0, s1 = c1} meets the mesh's triangles (their
     projection on the first two axes holds (c0, c1), with a relative tolerance)."""
-    a, b, c = s[f[:, 0]], s[f[:, 1]], s[f[:, 2]]
+    tri = s[f]
+    return _crossings(tri, _projected_det(tri), c0, c1)
+
+
+def _crossings(tri: np.ndarray, det: np.ndarray, c0: float, c1: float) -> np.ndarray:
+    """`_line_hits` of the (f, 3, 3) triangles `tri`, given their `_projected_det`."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
     e1, e2 = b[:, :2] - a[:, :2], c[:, :2] - a[:, :2]
     r = np.array([c0, c1]) - a[:, :2]
-    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
     ok = np.abs(det) > 0
     slack = 1e-9
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -160,8 +160,7 @@ class _Mesh:
         self.f = np.asarray(faces, np.int64).reshape(-1, 3)
         self.mean = self.v.mean(0)
         self.axes = np.linalg.svd(self.v - self.mean, full_matrices=False)[2]
-        self.s = (self.v - self.mean) @ self.axes.T
-        self.tol = 1e-9 * float(np.max(self.s.max(0) - self.s.min(0)))
+        self.s, self.tol = _in_frame(self.v, self.mean, self.axes)
         self.max_vertices = max_vertices
         self.surface = _surface_tree(self.v, self.f)
         self._points: dict[Cell, np.ndarray] = {}
@@ -275,8 +274,7 @@ def covers(vertices, faces, found: Decomposition) -> str | None:
         return "its axes are not orthonormal"
     if not (np.all(v.min(0) <= mean) and np.all(mean <= v.max(0))):
         return "its frame's origin lies outside the mesh's bounding box"
-    s = (v - mean) @ axes.T
-    tol = 1e-9 * float(np.max(s.max(0) - s.min(0)))
+    s, tol = _in_frame(v, mean, axes)
     if not (tol > 0 and np.allclose(s @ axes + mean, v, rtol=0, atol=tol)):
         return "its frame does not map the mesh back onto itself"
     leaves = _leaves(list(found.tree))
@@ -296,6 +294,14 @@ def covers(vertices, faces, found: Decomposition) -> str | None:
         if why:
             return f"leaf {leaf}: {why}"
     return None
+
+
+def _in_frame(v: np.ndarray, mean: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, float]:
+    """((n, 3) the mesh vertices `v` in the frame (`mean`, `axes` rows), the tolerance of
+    its cell tests: 1e-9 of the mesh's largest extent there, metres). One rule for
+    building pieces and for checking them."""
+    s = (v - mean) @ axes.T
+    return s, 1e-9 * float(np.max(s.max(0) - s.min(0)))
 
 
 def _leaves(nodes: list) -> dict[int, Cell] | str:

@@ -222,6 +222,11 @@ class Robot:
         a, b = body[link_a], body[link_b]
         return bool(a != b and parent[a] != b and parent[b] != a)
 
+    @property
+    def n_collider_pairs(self) -> int:
+        """Collider pairs checked over all of `pairs` (`collider_pairs` of each)."""
+        return sum(len(self.collider_pairs(a, b)) for a, b in self.pairs)
+
     def collider_pairs(self, arm_a: str, arm_b: str) -> list[tuple[int, int]]:
         """Collider index pairs checked for the arm pair (arm_a, arm_b).
 
