@@ -21,6 +21,7 @@ pytest.importorskip("pinocchio", reason="Pinocchio and example-robot-data are in
 import dlgjk_jax  # noqa: E402
 from dlgjk_jax import cli  # noqa: E402
 from dlgjk_jax._src.robots import examples  # noqa: E402
+from dlgjk_jax._src.robots.robot_data import example_robots_folder  # noqa: E402
 from dlgjk_jax.judges import PinocchioReference  # noqa: E402
 
 from .helpers import path_file, run_cli
@@ -28,7 +29,7 @@ from .helpers import path_file, run_cli
 pytestmark = pytest.mark.slow
 
 try:
-    examples.example_robot_share()
+    example_robots_folder()
 except ImportError as err:
     pytest.skip(str(err), allow_module_level=True)
 
@@ -238,9 +239,9 @@ def test_the_shipped_dual_panda_cell_is_what_the_tool_writes():
     for file, text in tool.cell_files("panda", 0.6).items():
         assert (examples.CELLS / file).read_text() == text, file
     robot = examples.example_robot("dual_panda")
-    single = pin.buildModelFromUrdf(
-        str(examples.example_robot_share() / "example-robot-data/robots/panda_description"
-            / "urdf/panda.urdf"))  # fmt: skip
+
+    panda = example_robots_folder() / "panda_description/urdf/panda.urdf"
+    single = pin.buildModelFromUrdf(str(panda))
     data = single.createData()
     rng = np.random.default_rng(2)
     q = rng.uniform(*robot.sample_range, (1, robot.n_joints))[0]

@@ -27,12 +27,13 @@ from dlgjk_jax._src.geometry.gjk_distance import RELATIVE_GAP_EPS  # noqa: E402
 from dlgjk_jax._src.geometry.native_library import native_available, native_unavailable_reason  # noqa: E402
 from dlgjk_jax._src.robots import examples  # noqa: E402
 from dlgjk_jax._src.robots.kinematics import link_poses  # noqa: E402
+from dlgjk_jax._src.robots.robot_data import example_robots_folder  # noqa: E402
 from dlgjk_jax.judges import PinocchioReference  # noqa: E402
 
 pytestmark = pytest.mark.slow  # minutes of compilation or training
 
 try:
-    examples.example_robot_share()
+    example_robots_folder()
 except ImportError as err:
     pytest.skip(str(err), allow_module_level=True)
 
@@ -150,8 +151,7 @@ def test_verdicts_equal_pinocchio_on_10000_random_states(real, judged, kernel):
 
 def test_srdf_disables_the_pairs_pinocchio_removes(reference, tmp_path):
     """Our SRDF reading against pinocchio.removeCollisionPairs on the same geometry."""
-    share = examples.example_robot_share()
-    srdf = share / "example-robot-data/robots" / examples.EXAMPLE_ROBOTS["baxter"].srdf
+    srdf = examples.example_srdf("baxter")
     ours = examples.example_robot("baxter", pairs="arms", srdf=True)
     model, geometry = reference.model, reference.geometry.copy()
     pin.removeCollisionPairs(model, geometry, str(srdf))

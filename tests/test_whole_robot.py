@@ -16,13 +16,14 @@ pin = pytest.importorskip("pinocchio", reason="Pinocchio is in the 'test' extra"
 
 import dlgjk_jax  # noqa: E402
 from dlgjk_jax._src.robots import examples  # noqa: E402
+from dlgjk_jax._src.robots.robot_data import example_robots_folder  # noqa: E402
 from dlgjk_jax._src.robots.types import BODY_GROUP  # noqa: E402
 from dlgjk_jax.judges import PinocchioReference  # noqa: E402
 
 from .helpers import survey_srdf  # noqa: E402
 
 try:
-    examples.example_robot_share()
+    example_robots_folder()
 except ImportError as err:
     pytest.skip(str(err), allow_module_level=True)
 

@@ -67,9 +67,9 @@ def cell_srdf(arm_srdf: ET.Element, name: str) -> str:
 def cell_files(arm: str = "panda", spacing: float = 0.6) -> dict[str, str]:
     """{file name: text} of the cell of `arm` (a key of `ARMS`)."""
     sys.path.insert(0, str(ROOT))
-    from dlgjk_jax._src.robots.robot_data import example_robot_share
+    from dlgjk_jax._src.robots.robot_data import example_robots_folder
 
-    robots = example_robot_share() / "example-robot-data" / "robots"
+    robots = example_robots_folder()
     urdf, srdf = ARMS[arm]
     name = f"dual_{arm}"
     return {

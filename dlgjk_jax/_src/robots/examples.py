@@ -12,7 +12,7 @@ from __future__ import annotations
 import pathlib
 from typing import NamedTuple
 
-from .robot_data import example_robot_share
+from .robot_data import example_robots_folder
 from .types import Robot, RobotFileError
 from .urdf_reader import robot_from_urdf
 
@@ -158,7 +158,7 @@ def example_srdf(name: str) -> pathlib.Path | None:
 def _folder(entry: ExampleRobot) -> pathlib.Path:
     """Where `entry`'s files are: this package's cells, or example-robot-data's robots
     (its share folder is needed either way: the meshes are there)."""
-    robots = example_robot_share() / "example-robot-data" / "robots"
+    robots = example_robots_folder()
     return CELLS if entry.cell else robots
 
 
