@@ -59,8 +59,9 @@ def geometry_points(geometry, where, folder, package_dirs, shapes: Shapes) -> li
     concavity, `decompose.concavity`)."""
     try:
         out = _points(geometry, where, folder, package_dirs, shapes)
-        for points, _ in out:
-            hull.check_solid(points)
+        if geometry.mesh is None:  # a mesh's pieces are checked by `mesh_pieces`
+            for points, _ in out:
+                hull.check_solid(points)
         return out
     except RobotFileError:  # already names the file and the link
         raise
