@@ -1,7 +1,18 @@
 """Strict numerics for every test, and shared fixtures."""
 
 import os
+import sys
 import tempfile
+
+# The suite's workers (pytest -n 2) share the machine's cores: each runs XLA and BLAS on
+# one thread, so they do not oversubscribe them (BLAS reads its variable when numpy is
+# first imported, below; the native kernel keeps its own thread count).
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    assert "numpy" not in sys.modules, "numpy imported before the thread limits"
+    for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
+    _flags = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_flags}".strip()
 
 import jax
 import numpy as np

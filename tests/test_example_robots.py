@@ -118,7 +118,7 @@ def test_every_command_takes_example_talos(tmp_path):
     assert (rc, model.is_file()) in ((0, True), (3, False)), err  # written only if it passed
     for args in (["demo"], ["verify"], ["bench", "paper"], ["bench", "guard"], ["bench", "dlnet"]):
         rc, _, err = run_cli([*args, *talos])
-        assert rc == 2 and err.count("\n") == 1 and "'talos'" in err, (args, err)
+        assert rc == 2 and err.count("\n") == 1 and "--robot example:talos " in err, (args, err)
 
 
 @pytest.mark.parametrize("name", sorted(examples.EXAMPLE_ROBOTS))

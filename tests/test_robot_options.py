@@ -72,12 +72,18 @@ def test_arms_syntax_groups_patterns_by_arm():
         parse_arms(["left="])
 
 
+GRID_ONLY = [["demo"], ["verify"], ["bench", "paper"], ["bench", "guard"], ["bench", "dlnet"]]
+"""The commands that serve robots with a motor grid and shipped models only."""
+
+
 @pytest.mark.parametrize("command", COMMANDS, ids=lambda c: "-".join(c))
 def test_every_command_refuses_bad_robot_options_in_one_line(command, tmp_path, twin_file):
     """A URDF without --arms, URDF options on a TOML robot, an unknown example robot,
     a missing file: one line on stderr naming the file or option, exit 2."""
+    # the commands that serve grid robots only refuse any URDF robot first, from its name
+    grid_only = command in GRID_ONLY
     cases = [
-        (["--robot", twin_file], "needs arms"),
+        (["--robot", twin_file], "twin.urdf" if grid_only else "needs arms"),
         (["--robot", "four_arm", "--arms", "left=l_*"], "--arms apply to URDF robots only"),
         (["--robot", "example:no_such_robot"], "no example robot 'no_such_robot'"),
         (["--robot", str(tmp_path / "gone.urdf"), "--arms", "left=l_*"], "gone.urdf"),
@@ -89,14 +95,10 @@ def test_every_command_refuses_bad_robot_options_in_one_line(command, tmp_path, 
         assert err.count("\n") == 1 and message in err, err
 
 
-@pytest.mark.parametrize(
-    "command",
-    [["demo"], ["verify"], ["bench", "paper"], ["bench", "guard"], ["bench", "dlnet"]],
-    ids=lambda c: "-".join(c),
-)
+@pytest.mark.parametrize("command", GRID_ONLY, ids=lambda c: "-".join(c))
 def test_grid_only_commands_say_why_in_one_line_for_a_urdf_robot(command, twin_file):
     rc, _, err = run_cli([*command, "--robot", twin_file, "--arms", "left=l_*,right=r_*"])
-    assert rc == 2 and err.count("\n") == 1 and "'twin'" in err, err
+    assert rc == 2 and err.count("\n") == 1 and f"--robot {twin_file} " in err, err
 
 
 def test_debug_shows_the_traceback(tmp_path):

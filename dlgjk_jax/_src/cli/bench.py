@@ -23,7 +23,7 @@ from ..bench.soak_report import plot_soak
 from ..bench.urdf import bench_urdf
 from ..tools.plotting import plot_fig18
 from .arg_types import non_negative, positive, positive_number, seconds
-from .options import is_urdf_robot, pairs_arg, require_grid_robot, robot_from_args, urdf_options
+from .options import grid_robot_from_args, is_urdf_robot, pairs_arg, robot_from_args, urdf_options
 
 
 def _print(res, args) -> None:
@@ -33,8 +33,7 @@ def _print(res, args) -> None:
 
 def run_paper(args) -> int:
 
-    robot = robot_from_args(args)
-    require_grid_robot(robot, "bench paper times the shipped certified models")
+    robot = grid_robot_from_args(args, "bench paper times the shipped certified models")
     res = bench_paper(
         robot,
         pairs=pairs_arg(robot, args.pair or "all"),
@@ -59,15 +58,13 @@ def run_gjk(args) -> int:
 
 def run_dlnet(args) -> int:
 
-    robot = robot_from_args(args)
-    require_grid_robot(robot, "bench dlnet times the shipped certified models")
+    robot = grid_robot_from_args(args, "bench dlnet times the shipped certified models")
     _print(bench_dlnet(robot), args)
     return 0
 
 
 def run_guard(args) -> int:
-    robot = robot_from_args(args)
-    require_grid_robot(robot, "bench guard times the shipped certified models")
+    robot = grid_robot_from_args(args, "bench guard times the shipped certified models")
     if args.soak is None:
         _print(bench_guard(robot, commands=args.commands), args)
         return 0

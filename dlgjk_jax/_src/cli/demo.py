@@ -11,7 +11,7 @@ import numpy as np
 from ..checking.exact import exact_check
 from ..checking.paths import demo_path, has_demo_path
 from ..learning.cascade import DLGJK
-from .options import robot_from_args
+from .options import refuse_urdf_robot, robot_from_args
 
 
 def add_parser(sub, parents) -> None:
@@ -37,12 +37,14 @@ def run(args) -> int:
     """The main job: an 800-state working path checked by global GJK and by DLGJK,
     for LF-RF alone and for the whole robot (paper section 5.3, Fig. 18)."""
 
+    refusal = (
+        f"the demo's working path is four_arm's; for --robot {args.robot} check a path "
+        f"of your own: dlgjk check PATH.csv --robot {args.robot}"
+    )
+    refuse_urdf_robot(args, refusal)  # before a long load
     robot = robot_from_args(args)
     if not has_demo_path(robot):
-        raise ValueError(
-            f"the demo's working path is four_arm's; for robot {robot.name!r} check a "
-            f"path of your own: dlgjk check PATH.csv --robot {args.robot}"
-        )
+        raise ValueError(refusal)
     path = demo_path(robot).astype(np.float32)
     checker = DLGJK.pretrained(robot)
     front = [("LF", "RF")]

@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 
 from ..checking.loading import load_robot
+from ..robots.examples import example_urdf
 from ..robots.types import is_scene_pair
 
 ARMS_HELP = (
@@ -206,15 +207,32 @@ def robot_from_args(args):
     return load_robot(args.robot, scene=scene)
 
 
-def require_grid_robot(robot, why: str) -> None:
-    """Refuse, in one line, a command that serves robots with a motor grid and shipped
-    certified models (four_arm and TOML robots like it) only.
+def grid_robot_from_args(args, why: str):
+    """The `Robot` of `args` for a command that serves robots with a motor grid and
+    shipped certified models (four_arm and TOML robots like it) only; a URDF robot is
+    refused in one line from `--robot` alone, before it is loaded.
 
     Raises:
-      ValueError: naming the robot, why and what to use instead.
+      ValueError: naming `--robot`, why and what to use instead; or `robot_from_args`'s.
     """
+    refuse_urdf_robot(args, f"--robot {args.robot} is a URDF robot: {why}")
+    robot = robot_from_args(args)
     if not robot.has_motor_grid:
-        raise ValueError(f"robot {robot.name!r} is a URDF robot: {why}")
+        raise ValueError(f"robot {robot.name!r} has no motor grid: {why}")
+    return robot
+
+
+def refuse_urdf_robot(args, message: str) -> None:
+    """Raise ValueError(message) if `--robot` names a URDF robot, without loading it (an
+    unknown example robot gets its own error first).
+
+    Raises:
+      ValueError: `message`. KeyError: an unknown `example:NAME`.
+    """
+    if str(args.robot).startswith("example:"):
+        example_urdf(str(args.robot).removeprefix("example:"))
+    if is_urdf_robot(args.robot):
+        raise ValueError(message)
 
 
 def pairs_arg(robot, pair: str | None) -> list[tuple[str, str]]:

@@ -9,7 +9,7 @@ from ..learning.model_file import load_model, model_path
 from ..learning.model_fit import verify_model
 from .arg_types import non_negative
 from .model_report import dataset_for, format_model, model_report
-from .options import pairs_arg, require_grid_robot, robot_from_args
+from .options import grid_robot_from_args, pairs_arg
 
 
 def add_parser(sub, parents) -> None:
@@ -26,9 +26,8 @@ def add_parser(sub, parents) -> None:
 
 def run(args) -> int:
 
-    robot = robot_from_args(args)
-    require_grid_robot(
-        robot,
+    robot = grid_robot_from_args(
+        args,
         "verify re-checks certified grid models; a URDF robot's models are sampled, "
         "and dlgjk train checks their statistical bound on held-out states",
     )

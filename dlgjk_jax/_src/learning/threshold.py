@@ -243,7 +243,7 @@ def logit_error_bound(layers, x: np.ndarray, input_error) -> tuple[np.ndarray, n
 
 
 def rounding_slack(
-    layers, lower, step, top, center, half_range, logit_k_min: float, chunk: int = 1 << 19
+    layers, lower, step, top, center, half_range, logit_k_min: float, chunk: int = 1 << 14
 ) -> float:
     """The proven slack of K above K_min (module docstring), in logit, over a whole
     grid: 2 max E(g) over the grid states g with N(g) <= K_min + E(g).
