@@ -20,6 +20,9 @@ from ._src.geometry.gjk_distance import GJKResult as GJKResult
 from ._src.geometry.gjk_distance import gjk as gjk
 from ._src.geometry.gjk_distance import gjk_batch as gjk_batch
 from ._src.geometry.hull import bounded_hull as bounded_hull
+from ._src.geometry.epa import EPAResult as EPAResult
+from ._src.geometry.signed_distance import SignedDistance as SignedDistance
+from ._src.geometry.signed_distance import signed_distance as signed_distance
 
 # robots
 from ._src.checking.loading import load_robot as load_robot
@@ -39,6 +42,8 @@ from ._src.checking.exact import check_state as check_state
 from ._src.checking.pair_distances import ColliderPairDistances as ColliderPairDistances
 from ._src.checking.pair_distances import collider_pair_distances as collider_pair_distances
 from ._src.checking.pair_distances import collider_pair_table as collider_pair_table
+from ._src.checking.pair_distances import SignedDistances as SignedDistances
+from ._src.checking.pair_distances import signed_distances as signed_distances
 from ._src.checking.exact import exact_check as exact_check
 from ._src.checking.verdicts import exact_collides as exact_collides
 from ._src.checking.scene_files import read_scene as read_scene
@@ -64,6 +69,10 @@ from ._src.checking.paths import demo_path as demo_path
 from ._src.checking.paths import resample_path as resample_path
 from ._src.checking.repair import RepairResult as RepairResult
 from ._src.checking.repair import repair_path as repair_path
+from ._src.checking.path_cost import PathCost as PathCost
+from ._src.checking.path_cost import path_cost as path_cost
+from ._src.checking.optimize import OptimizeResult as OptimizeResult
+from ._src.checking.optimize import optimize_paths as optimize_paths
 
 # learning
 from ._src.learning.cascade import DLGJK as DLGJK
@@ -98,6 +107,9 @@ __all__ = [
     "gjk",
     "gjk_batch",
     "bounded_hull",
+    "EPAResult",
+    "SignedDistance",
+    "signed_distance",
     "load_robot",
     "forward_kinematics",
     "Collider",
@@ -113,6 +125,8 @@ __all__ = [
     "ColliderPairDistances",
     "collider_pair_distances",
     "collider_pair_table",
+    "SignedDistances",
+    "signed_distances",
     "exact_check",
     "exact_collides",
     "read_scene",
@@ -138,6 +152,10 @@ __all__ = [
     "resample_path",
     "RepairResult",
     "repair_path",
+    "PathCost",
+    "path_cost",
+    "OptimizeResult",
+    "optimize_paths",
     "DLGJK",
     "CascadeResult",
     "Dataset",

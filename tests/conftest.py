@@ -4,15 +4,14 @@ import os
 import sys
 import tempfile
 
-# The suite's workers (pytest -n 2) share the machine's cores: each runs XLA and BLAS on
-# one thread, so they do not oversubscribe them (BLAS reads its variable when numpy is
-# first imported, below; the native kernel keeps its own thread count).
+# The suite's workers (pytest -n 2) share the machine's cores: each runs BLAS on one
+# thread, so NumPy's float64 passes do not oversubscribe them (BLAS reads its variable
+# when numpy is first imported, below). XLA keeps its threads: the native kernel's
+# custom calls and the sanitizer run measured slower on one.
 if os.environ.get("PYTEST_XDIST_WORKER"):
-    assert "numpy" not in sys.modules, "numpy imported before the thread limits"
+    assert "numpy" not in sys.modules, "numpy imported before the thread limit"
     for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(_var, "1")
-    _flags = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_flags}".strip()
 
 import jax
 import numpy as np

@@ -8,6 +8,10 @@ the package's one safety rule (`exact.certified_free`, and q within its limits) 
 the witness points in T0. `collider_pair_table` names the pairs. `check_state`
 reduces these to arm pairs; `dlgjk view` draws them.
 
+`signed_distances(robot, q)` gives the same pairs' signed distances (negative inside,
+`geometry.signed_distance`) and their minimum per arm pair, over any leading batch axes:
+the collision cost of trajectory optimisation.
+
 Traceable and differentiable through `distance` (GJK's recomputation from the
 inputs), for one configuration; `jax.vmap` batches it. For batches of verdicts,
 `exact_check` is faster (it skips pairs its bounds certify).
@@ -22,8 +26,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..geometry import grouped
+from ..geometry import epa, grouped
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS, gjk
+from ..geometry.signed_distance import signed_distance
 from ..robots.kinematics import robot_centre
 from ..robots.types import Robot, joint_dtype
 from .colliders import pair_tables, posed_colliders, used_colliders
@@ -121,6 +126,80 @@ def pair_kernel(robot: Robot, q, *, pairs, iterations) -> ColliderPairDistances:
         lower_bound=res.distance_lower_bound,
         converged=res.converged,
         collision=collide | ~within_limits(robot, q),
+        point_a=res.point_a + back[None],
+        point_b=res.point_b + back[None],
+    )
+
+
+class SignedDistances(NamedTuple):
+    """Signed distances of the checked collider pairs (K, `collider_pair_table` order)
+    and of the arm pairs (P, `robot.select_pairs(pairs)` order), for q of shape
+    (..., n_joints)."""
+
+    collider_pairs: jax.Array
+    """(..., K) metres: positive where separation is certified, else minus the
+    penetration depth."""
+    arm_pairs: jax.Array
+    """(..., P) metres: the least of each arm pair's collider pairs."""
+    converged: jax.Array
+    """(..., K) bool: GJK converged (apart) or EPA's bracket closed (inside)."""
+    point_a: jax.Array
+    """(..., K, 3) witness point on the first collider, metres in T0."""
+    point_b: jax.Array
+    """(..., K, 3) witness point on the second collider, metres in T0."""
+
+
+def signed_distances(
+    robot: Robot,
+    q,
+    *,
+    pairs=None,
+    iterations: int = DEFAULT_ITERATIONS,
+    epa_iterations: int = epa.DEFAULT_ITERATIONS,
+) -> SignedDistances:
+    """Signed distance of every checked collider pair, for configurations q.
+
+    Args:
+      robot: the robot (static).
+      q: (..., n_joints) joint values, SI units (integers are read as float32).
+      pairs: arm pairs (default `robot.pairs`).
+      iterations, epa_iterations: GJK's and EPA's iteration bounds (static).
+
+    Returns:
+      `SignedDistances`; differentiable in q (`jax.grad` of a sum of them is finite
+      everywhere). The joint limits are not applied: a cost adds its own limit term.
+
+    Raises:
+      ValueError: q's last axis is not n_joints, or q is not real.
+    """
+    q = jnp.asarray(q)
+    q = q.astype(joint_dtype(q.dtype))
+    if q.ndim < 1 or q.shape[-1] != robot.n_joints:
+        raise ValueError(
+            f"signed_distances: q must have shape (..., {robot.n_joints}), got {q.shape}"
+        )
+    flat = q.reshape(-1, robot.n_joints)
+    kernel = functools.partial(
+        signed_kernel, robot, pairs=robot.select_pairs(pairs), iterations=iterations,
+        epa_iterations=epa_iterations,
+    )  # fmt: skip
+    out = jax.vmap(kernel)(flat)
+    return jax.tree.map(lambda x: x.reshape(q.shape[:-1] + x.shape[1:]), out)
+
+
+@functools.partial(jax.jit, static_argnames=("robot", "pairs", "iterations", "epa_iterations"))
+def signed_kernel(robot: Robot, q, *, pairs, iterations, epa_iterations) -> SignedDistances:
+    """`signed_distances` for one validated (n_joints,) q and canonical `pairs`."""
+    col_a, col_b, owner, _ = pair_tables(robot, pairs)
+    points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
+    one = functools.partial(signed_distance, iterations=iterations, epa_iterations=epa_iterations)
+    res = jax.vmap(one)(points[col_a], points[col_b])
+    arm = jax.ops.segment_min(res.signed_distance, jnp.asarray(owner), num_segments=len(pairs))
+    back = jnp.asarray(robot_centre(robot), q.dtype)
+    return SignedDistances(
+        collider_pairs=res.signed_distance,
+        arm_pairs=arm,
+        converged=res.converged,
         point_a=res.point_a + back[None],
         point_b=res.point_b + back[None],
     )

@@ -1,4 +1,4 @@
-"""Gradient-based repair of a colliding path through the differentiable GJK.
+"""Gradient-based repair of a colliding path through the differentiable signed distance.
 
 Beyond the paper: given a planned path (T, n_joints) whose inner states collide,
 move those states by gradient descent on a clearance penalty until every state is
@@ -7,15 +7,14 @@ joint values inside their limits -- or say that it could not.
 
 Objective, for the joint values Q of the inner states (float32, SI units):
 
-    L(Q) = sum_{t, k} relu(c* - d_tk(Q))^2                       (clearance)
-         + sum_{t, k overlapping} relu(r_k - |m_a - m_b|_tk)^2    (push apart)
+    L(Q) = sum_{t, k} relu(c* - sd_tk(Q))^2                      (clearance)
          + lambda * sum_t |q_{t+1} - q_t|^2                       (smoothness)
          + mu * sum_t |q_t - q_t^0|^2                             (stay near the plan)
 
-with d_tk the GJK distance of collider pair k at state t (`gjk.gjk`, whose gradient is
-the envelope-theorem gradient on the witness points), c* = `target_factor` *
-`clearance`, and, for overlapping pairs (d = 0 has zero gradient), the distance of the
-colliders' vertex means m_a, m_b pushed towards the sum r_k of their bounding radii.
+with sd_tk the signed distance of collider pair k at state t (`signed_distances`:
+GJK's distance outside, minus EPA's penetration depth inside, so its gradient pushes
+overlapping colliders apart from deep penetration, not only from grazing contact) and
+c* = `target_factor` * `clearance`.
 optax's Adam takes the steps; after each step the joint values are projected onto the
 limits and the endpoints reset. The result is accepted only when `exact_check` finds
 every state free with the clearance (its certified lower bound, never its distance
@@ -33,12 +32,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from ..geometry.gjk_distance import gjk
 from ..robots.types import Robot
-from .colliders import collider_tables, pair_tables, posed_colliders, used_colliders
 from .exact import exact_check
 from .limits import validate_q
 from .motions import certified_clearance
+from .pair_distances import signed_distances
 from .paths import check_path
 
 
@@ -61,16 +59,8 @@ class RepairResult(NamedTuple):
 
 def _state_penalty(robot: Robot, pairs, target, q: jax.Array) -> jax.Array:
     """() clearance penalty (m^2) of one (n_joints,) configuration."""
-    col_a, col_b, _, _ = pair_tables(robot, pairs)
-    used = used_colliders(robot, pairs)
-    points, centers = posed_colliders(robot, q, used)
-    res = jax.vmap(gjk)(points[col_a], points[col_b])
-    radius = jnp.asarray(collider_tables(robot)["radius"][list(used)], q.dtype)
-    reach = radius[col_a] + radius[col_b]
-    overlap = jax.lax.stop_gradient(res.distance <= 1e-6)
-    gap = jnp.linalg.norm(centers[col_a] - centers[col_b] + 1e-12, axis=-1)
-    push = jnp.where(overlap, jax.nn.relu(reach - gap) ** 2, 0.0)
-    return jnp.sum(jax.nn.relu(target - res.distance) ** 2) + jnp.sum(push)
+    sd = signed_distances(robot, q, pairs=pairs).collider_pairs
+    return jnp.sum(jax.nn.relu(target - sd) ** 2)
 
 
 @functools.partial(

@@ -384,9 +384,9 @@ def gjk(
     References:
       Gilbert, Johnson, Keerthi 1988; Montanari et al. 2017 (see module docstring).
     """
-    points_a, points_b = _points(points_a, points_b, batched=False)
+    points_a, points_b = checked_points(points_a, points_b, batched=False)
     check_iterations(iterations)
-    valid = _tolerance_ok(tolerance)
+    valid = tolerance_ok(tolerance)
     a, b, tol = constants(points_a, points_b, tolerance)
     res = finish(points_a, points_b, iterate(a, b, init(a, b), tol, iterations))
     return res._replace(
@@ -395,7 +395,7 @@ def gjk(
     )
 
 
-def _points(points_a, points_b, *, batched: bool) -> tuple[jax.Array, jax.Array]:
+def checked_points(points_a, points_b, *, batched: bool) -> tuple[jax.Array, jax.Array]:
     """The two point arrays as float arrays of one dtype, shapes checked: (n, 3) each,
     or (M, n, 3) with one M when `batched`."""
     points_a = jnp.asarray(points_a)
@@ -421,7 +421,7 @@ def check_iterations(iterations) -> None:
         raise ValueError(f"iterations must be an int >= 1, got {iterations!r}")
 
 
-def _tolerance_ok(tolerance) -> jax.Array:
+def tolerance_ok(tolerance) -> jax.Array:
     """() bool: `tolerance` is None or finite and >= 0 (a concrete bad one raises)."""
     if tolerance is None:
         return jnp.bool_(True)
@@ -488,7 +488,7 @@ def gjk_batch(
     Returns:
       `GJKResult` with a leading (M,) axis; differentiable like `gjk`.
     """
-    points_a, points_b = _points(points_a, points_b, batched=True)
+    points_a, points_b = checked_points(points_a, points_b, batched=True)
     check_iterations(iterations)
     return batched(points_a, points_b, iterations, first_stage, bucket_divisor)
 
