@@ -16,6 +16,7 @@ FIGURES = {
     "03_dlnet": "nb03_dlnet.png",
     "04_paths": "nb04_paths.png",
     "05_planning": "nb05_planning.png",
+    "06_trajopt": "nb06_trajopt.png",
 }
 
 

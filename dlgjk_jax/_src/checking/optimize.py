@@ -48,26 +48,37 @@ class OptimizeResult(NamedTuple):
     """Wall time of the call, compilation included."""
 
 
+def projected_adam(loss, x, robot: Robot, *, steps: int, learning_rate: float):
+    """(x after `steps` Adam steps on `loss`, (steps,) losses) for paths x of shape
+    (..., T, n_joints): the inner waypoints move, projected onto the joint limits after
+    each step; the first and last stay. Traceable (one `lax.scan`); the one descent
+    rule of `optimize_paths` and `repair_path`."""
+    lower, upper = (
+        jnp.broadcast_to(jnp.asarray(v, x.dtype), x.shape) for v in (robot.lower, robot.upper)
+    )
+    t = jnp.arange(x.shape[-2])
+    inner = jnp.broadcast_to(((t > 0) & (t < x.shape[-2] - 1))[:, None], x.shape)
+    opt = optax.adam(learning_rate)
+
+    def step(carry, _):
+        p, state = carry
+        value, grad = jax.value_and_grad(loss)(p)
+        updates, state = opt.update(jnp.where(inner, grad, 0.0), state, p)
+        moved = jnp.clip(optax.apply_updates(p, updates), lower, upper)
+        return (jnp.where(inner, moved, p), state), value
+
+    (x, _), losses = jax.lax.scan(step, (x, opt.init(x)), None, length=steps)
+    return x, losses
+
+
 @functools.partial(jax.jit, static_argnames=("robot", "steps", "learning_rate", "margin"))
 def _descend(x, *, robot, steps, learning_rate, margin):
-    """`steps` projected Adam steps on the inner waypoints of (C, T, n_joints) paths."""
-    lower, upper = (jnp.asarray(v, x.dtype)[None, None] for v in (robot.lower, robot.upper))
-    inner = (jnp.arange(x.shape[1]) > 0) & (jnp.arange(x.shape[1]) < x.shape[1] - 1)
-    inner = inner[None, :, None]
-    opt = optax.adam(learning_rate)
+    """`projected_adam` on the summed `path_cost` of (C, T, n_joints) paths."""
 
     def loss(p):
         return jnp.sum(path_cost(robot, p, margin).total)
 
-    def step(carry, _):
-        p, state = carry
-        grad = jnp.where(inner, jax.grad(loss)(p), 0.0)
-        updates, state = opt.update(grad, state, p)
-        p = jnp.where(inner, jnp.clip(optax.apply_updates(p, updates), lower, upper), p)
-        return (p, state), None
-
-    (x, _), _ = jax.lax.scan(step, (x, opt.init(x)), None, length=steps)
-    return x
+    return projected_adam(loss, x, robot, steps=steps, learning_rate=learning_rate)[0]
 
 
 def optimize_paths(

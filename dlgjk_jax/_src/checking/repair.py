@@ -30,12 +30,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from ..robots.types import Robot
 from .exact import exact_check
 from .limits import validate_q
 from .motions import certified_clearance
+from .optimize import projected_adam
 from .pair_distances import signed_distances
 from .paths import check_path
 
@@ -57,38 +57,20 @@ class RepairResult(NamedTuple):
     """Gradient steps taken."""
 
 
-def _state_penalty(robot: Robot, pairs, target, q: jax.Array) -> jax.Array:
-    """() clearance penalty (m^2) of one (n_joints,) configuration."""
-    sd = signed_distances(robot, q, pairs=pairs).collider_pairs
-    return jnp.sum(jax.nn.relu(target - sd) ** 2)
-
-
 @functools.partial(
     jax.jit, static_argnames=("robot", "pairs", "steps", "learning_rate", "smoothness", "fidelity")
 )
 def _descend(q0, q, target, *, robot, pairs, steps, learning_rate, smoothness, fidelity):
-    """`steps` projected Adam steps on the inner states of the (T, n_joints) path `q`."""
-    lower = jnp.broadcast_to(jnp.asarray(robot.lower, q.dtype), q.shape)
-    upper = jnp.broadcast_to(jnp.asarray(robot.upper, q.dtype), q.shape)
-    inner = jnp.zeros(q.shape[0], bool).at[1:-1].set(True)[:, None]
-    penalty = jax.vmap(functools.partial(_state_penalty, robot, pairs, target))
+    """`steps` projected Adam steps (`optimize.projected_adam`) on the inner states of
+    the (T, n_joints) path `q`."""
 
     def loss(x):
+        sd = signed_distances(robot, x, pairs=pairs).collider_pairs  # (T, K)
         smooth = jnp.sum((x[1:] - x[:-1]) ** 2)
-        return jnp.sum(penalty(x)) + smoothness * smooth + fidelity * jnp.sum((x - q0) ** 2)
+        clearance = jnp.sum(jax.nn.relu(target - sd) ** 2)
+        return clearance + smoothness * smooth + fidelity * jnp.sum((x - q0) ** 2)
 
-    opt = optax.adam(learning_rate)
-
-    def step(carry, _):
-        x, state = carry
-        value, grad = jax.value_and_grad(loss)(x)
-        grad = jnp.where(inner, grad, 0.0)
-        updates, state = opt.update(grad, state, x)
-        x = jnp.clip(optax.apply_updates(x, updates), lower, upper)
-        return (jnp.where(inner, x, q0), state), value
-
-    (x, _), losses = jax.lax.scan(step, (q, opt.init(q)), None, length=steps)
-    return x, losses
+    return projected_adam(loss, q, robot, steps=steps, learning_rate=learning_rate)
 
 
 def repair_path(

@@ -20,6 +20,7 @@ from ..bench.motions import bench_motions
 from ..bench.paper import bench_paper
 from ..bench.soak import soak_guard
 from ..bench.soak_report import plot_soak
+from ..bench.trajopt import bench_trajopt
 from ..bench.urdf import bench_urdf
 from ..tools.plotting import plot_fig18
 from .arg_types import non_negative, positive, positive_number, seconds
@@ -143,6 +144,15 @@ def run_plan(args) -> int:
     return 0
 
 
+def run_trajopt(args) -> int:
+    robot = robot_from_args(args)
+    res = bench_trajopt(
+        [robot], problems=args.problems, seeds=args.seeds, time_limit=args.time_limit
+    )
+    _print(res, args)
+    return 0
+
+
 def _paper_flags(p) -> None:
     p.add_argument("--pair", help="arm pair (default all)")
     p.add_argument(
@@ -218,6 +228,14 @@ def _plan_flags(p) -> None:
     p.add_argument("--planner", default="RRTConnect", help="an ompl.geometric planner")
 
 
+def _trajopt_flags(p) -> None:
+    p.add_argument("--problems", type=positive, default=5, help="start/goal pairs")
+    p.add_argument("--seeds", type=non_negative, default=15, help="noisy candidates per problem")
+    p.add_argument(
+        "--time-limit", type=positive_number, default=30.0, help="OMPL's seconds per plan"
+    )
+
+
 class Bench(NamedTuple):
     """One `dlgjk bench` sub-command."""
 
@@ -261,6 +279,12 @@ BENCHES = (
         _plan_flags,
         run_plan,
         robot=None,
+    ),
+    Bench(
+        "trajopt",
+        "time to a certified path: optimize_paths against OMPL RRTConnect (planning extra)",
+        _trajopt_flags,
+        run_trajopt,
     ),
 )
 
