@@ -236,3 +236,23 @@ def test_version_names_the_kernel(monkeypatch):
         assert (
             kernel or ("native" if info["kernel"] == "native" else "pure JAX")
         ) in out.getvalue()
+
+
+def test_the_core_install_runs_the_cli_without_the_optional_extras():
+    """`pip install -e .` (the README's first line) has none of the extras: the command
+    line imports and runs with OMPL, Pinocchio, coal, viser and matplotlib absent, and a
+    command that needs one says which extra."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "for m in ('ompl', 'pinocchio', 'coal', 'viser', 'matplotlib', 'yourdfpy', 'trimesh'):\n"
+        "    sys.modules[m] = None\n"
+        "from dlgjk_jax import cli\n"
+        "assert cli.main(['robot', '--json']) == 0\n"
+        "sys.exit(cli.main(['bench', 'trajopt', '--problems', '1']))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert "planning" in out.stderr and out.stderr.count("\n") == 1, out.stderr

@@ -27,7 +27,6 @@ import numpy as np
 from ..checking.optimize import optimize_paths
 from ..checking.paths import check_paths
 from ..robots.types import Robot
-from .plan import _median, _warm_up, arm_joints
 from .result import BenchResult
 
 STEP = 0.05
@@ -68,6 +67,7 @@ def _planned(robot: Robot, pairs, states, time_limit: float, simplify: bool) -> 
     """Per problem: OMPL RRTConnect with the certified validator, its path certified by
     `check_paths(segments=True)`, and the wall time of the plan call."""
     from ..planning import plan
+    from .plan import arm_joints
 
     out = []
     for start, goal in pairs:
@@ -82,6 +82,8 @@ def _planned(robot: Robot, pairs, states, time_limit: float, simplify: bool) -> 
 
 
 def _row(runs: list[dict]) -> dict:
+    from .plan import _median
+
     done = [r for r in runs if r["certified"]]
     return {"solved": len(done), "median_time_s": _median([r["seconds"] for r in done])}
 
@@ -98,12 +100,17 @@ def bench_trajopt(robots, *, problems: int = 5, seeds: int = 15, time_limit: flo
 
     Returns:
       `TrajoptResult`, JSON-ready.
+
+    Raises:
+      ImportError: OMPL is not installed (the `planning` extra).
     """
-    from ..judges import reference_checker
-    from ..planning import StateChecker
+    from ..planning import StateChecker  # OMPL (the planning extra): imported when run
     from ..planning.problems import swap_problems
+    from .plan import _warm_up, arm_joints
 
     machine = f"{platform.processor() or platform.machine()}, {multiprocessing.cpu_count()} CPUs"
+    from ..judges import reference_checker  # after OMPL's: its error names that extra first
+
     rows = []
     for robot in robots:
         states = StateChecker(robot)
