@@ -20,7 +20,6 @@ from ._src.geometry.gjk_distance import GJKResult as GJKResult
 from ._src.geometry.gjk_distance import gjk as gjk
 from ._src.geometry.gjk_distance import gjk_batch as gjk_batch
 from ._src.geometry.hull import bounded_hull as bounded_hull
-from ._src.geometry.epa import EPAResult as EPAResult
 from ._src.geometry.signed_distance import SignedDistance as SignedDistance
 from ._src.geometry.signed_distance import signed_distance as signed_distance
 
@@ -107,7 +106,6 @@ __all__ = [
     "gjk",
     "gjk_batch",
     "bounded_hull",
-    "EPAResult",
     "SignedDistance",
     "signed_distance",
     "load_robot",

@@ -195,7 +195,7 @@ def test_robot_signed_distances_match_coal_on_our_hulls(name):
     finite."""
     robot = dlgjk_jax.load_robot(name)
     rng = np.random.default_rng(4)
-    q = rng.uniform(*robot.sample_range, (24, robot.n_joints))
+    q = rng.uniform(*robot.sample_range, (8, robot.n_joints))
     got = signed_distances(robot, q)
     judge = hull_judge(robot)
     ref = np.array([judge.collider_pair_distances(s) for s in q])

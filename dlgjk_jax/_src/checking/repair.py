@@ -37,6 +37,7 @@ from .limits import validate_q
 from .motions import certified_clearance
 from .optimize import projected_adam
 from .pair_distances import signed_distances
+from .path_cost import PATH_EPA_ITERATIONS
 from .paths import check_path
 
 
@@ -65,7 +66,8 @@ def _descend(q0, q, target, *, robot, pairs, steps, learning_rate, smoothness, f
     the (T, n_joints) path `q`."""
 
     def loss(x):
-        sd = signed_distances(robot, x, pairs=pairs).collider_pairs  # (T, K)
+        found = signed_distances(robot, x, pairs=pairs, epa_iterations=PATH_EPA_ITERATIONS)
+        sd = found.collider_pairs  # (T, K); depths a guide, as the path cost's
         smooth = jnp.sum((x[1:] - x[:-1]) ** 2)
         clearance = jnp.sum(jax.nn.relu(target - sd) ** 2)
         return clearance + smoothness * smooth + fidelity * jnp.sum((x - q0) ** 2)
