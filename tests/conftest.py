@@ -1,15 +1,14 @@
 """Strict numerics for every test, and shared fixtures."""
 
 import os
-import sys
 import tempfile
 
 # The suite's workers (pytest -n 2) share the machine's cores: each runs BLAS on one
 # thread, so NumPy's float64 passes do not oversubscribe them (BLAS reads its variable
-# when numpy is first imported, below). XLA keeps its threads: the native kernel's
-# custom calls and the sanitizer run measured slower on one.
+# when numpy is first imported, below; a plugin that imported it earlier only loses the
+# speed-up). XLA keeps its threads: the native kernel's custom calls and the sanitizer
+# run measured slower on one.
 if os.environ.get("PYTEST_XDIST_WORKER"):
-    assert "numpy" not in sys.modules, "numpy imported before the thread limit"
     for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(_var, "1")
 

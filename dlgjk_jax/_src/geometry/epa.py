@@ -162,12 +162,6 @@ def _nearest(unit, dist, usable):
     return f, unit[f], dist[f], jnp.any(usable)
 
 
-def _support(a: Shape, b: Shape, d):
-    """(index into A, index into B, (3,) point of C) of C's support point in d."""
-    (ja, pa), (jb, pb) = shapes.support(a, d), shapes.support(b, -d)
-    return ja, jb, pa - pb
-
-
 def _ring(a: Shape, b: Shape, p, q):
     """(3,) indices into A, into B and (3, 3) points of C: its support points in three
     directions normal to the line p-q, 120 degrees apart (turned off the axes, so that
@@ -178,7 +172,7 @@ def _ring(a: Shape, b: Shape, p, q):
     u = jnp.cross(line, eye[jnp.argmin(jnp.abs(line))])
     u = u / jnp.sqrt(jnp.maximum(jnp.dot(u, u), tiny))
     v = jnp.cross(line, u) / jnp.sqrt(jnp.maximum(jnp.dot(line, line), tiny))
-    found = [_support(a, b, np.cos(t) * u + np.sin(t) * v) for t in _RING_ANGLES]
+    found = [shapes.difference_support(a, b, np.cos(t) * u + np.sin(t) * v) for t in _RING_ANGLES]
     return tuple(jnp.stack(x) for x in zip(*found, strict=True))
 
 
@@ -188,14 +182,14 @@ def _five(a: Shape, b: Shape, st: gjk_lib.State):
     k = jnp.sum(st.mask)
     tri = st.simplex[:3]
     n = jnp.cross(tri[1] - tri[0], tri[2] - tri[0])
-    ja_up, jb_up, up = _support(a, b, n)
-    ja_dn, jb_dn, dn = _support(a, b, -n)
+    ja_up, jb_up, up = shapes.difference_support(a, b, n)
+    ja_dn, jb_dn, dn = shapes.difference_support(a, b, -n)
     over = (jnp.concatenate([st.ia[:3], jnp.stack([ja_up, ja_dn])]),
             jnp.concatenate([st.ib[:3], jnp.stack([jb_up, jb_dn])]),
             jnp.concatenate([tri, up[None], dn[None]]))  # fmt: skip
     d = jnp.asarray(_AXIS, st.simplex.dtype)
-    ja_lo, jb_lo, lo = _support(a, b, -d)
-    ja_hi, jb_hi, hi = _support(a, b, d)
+    ja_lo, jb_lo, lo = shapes.difference_support(a, b, -d)
+    ja_hi, jb_hi, hi = shapes.difference_support(a, b, d)
     two = k == 2  # GJK's segment holds the origin; else one through C along _AXIS
     ends_a = jnp.where(two, st.ia[:2], jnp.stack([ja_lo, ja_hi]))
     ends_b = jnp.where(two, st.ib[:2], jnp.stack([jb_lo, jb_hi]))
@@ -219,8 +213,8 @@ def seed(a: Shape, b: Shape, st: gjk_lib.State, iterations: int) -> State:
     ib5 = jnp.where(tetra, jnp.append(st.ib, st.ib[0]), ib5)
 
     def pick(table):  # the seed's (size, 3) rows: tetrahedron, bipyramid or spindle
-        five = jnp.where(bipyramid, table(_BIPYRAMID), table(_SPINDLE))
-        return jnp.where(tetra, table(_TETRA), five)
+        five_vertex = jnp.where(bipyramid, table(_BIPYRAMID), table(_SPINDLE))
+        return jnp.where(tetra, table(_TETRA), five_vertex)
 
     faces = pick(lambda f: _padded(f, size))
     adj = pick(lambda f: _padded(_adjacency(f), size))
@@ -338,7 +332,7 @@ def step(a: Shape, b: Shape, st: State, tol) -> State:
     """One EPA iteration (module docstring) on the shapes in GJK's frame."""
     unit, dist, usable = face_planes(st.verts, st.faces, st.valid)
     f, n, d, any_face = _nearest(unit, dist, usable)
-    ja, jb, w = _support(a, b, n)
+    ja, jb, w = shapes.difference_support(a, b, n)
     hw = jnp.dot(n, w)
     upper = jnp.minimum(st.upper, jnp.where(any_face, hw, jnp.inf))
     rel = gjk_lib.RELATIVE_GAP_EPS * jnp.finfo(w.dtype).eps

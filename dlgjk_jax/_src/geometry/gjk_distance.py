@@ -241,17 +241,17 @@ class State(NamedTuple):
 def init(a: Shape, b: Shape) -> State:
     """Loop state of one query: the support point of the centroid difference."""
     v0 = shapes.mean(a) - shapes.mean(b)
-    (ja, pa), (jb, pb) = shapes.support(a, -v0), shapes.support(b, v0)
+    ja, jb, w = shapes.difference_support(a, b, -v0)
     false = jnp.bool_(False)
     first = jnp.arange(4) == 0
     return State(
         i=jnp.int32(0),
         ia=jnp.where(first, ja, 0),
         ib=jnp.where(first, jb, 0),
-        simplex=jnp.where(first[:, None], pa - pb, 0.0),
+        simplex=jnp.where(first[:, None], w, 0.0),
         mask=first,
-        lam=first.astype(pa.dtype),
-        lower=jnp.zeros((), pa.dtype),
+        lam=first.astype(w.dtype),
+        lower=jnp.zeros((), w.dtype),
         overlap=false,
         converged=false,
         done=false,
@@ -274,8 +274,7 @@ def step(a: Shape, b: Shape, st: State, tol: jax.Array) -> State:
     uu = jnp.dot(u, u)
     u = jnp.where(uu > 0, u, v)  # the face's search direction (v in exact arithmetic)
     norm_u = jnp.sqrt(jnp.where(uu > 0, uu, vv))
-    (ja, pa), (jb, pb) = shapes.support(a, -u), shapes.support(b, u)
-    w = pa - pb
+    ja, jb, w = shapes.difference_support(a, b, -u)
     uw = _safe_div(jnp.dot(u, w), norm_u, norm_u > 0)  # <u, w> / |u|: certified bound
     lower = jnp.maximum(st.lower, uw)
     overlap = norm_v <= tol  # (not vv <= tol**2, which overflows for tol > 1.8e19)

@@ -1,9 +1,9 @@
 """Convex shapes as GJK reads them: a point set, or a hull posed by a rigid motion.
 
 GJK (`gjk_distance.py`) reads a shape through five operations, all here: its support
-point in a direction (paper Eq. 11), its vertices at given indices, its vertex mean, a
-bound on its largest coordinate magnitude (for the default tolerance) and whether its
-data are finite. A shape is either
+point in a direction (paper Eq. 11; `difference_support` for the pair's difference),
+its vertices at given indices, its vertex mean, a bound on its largest coordinate
+magnitude (for the default tolerance) and whether its data are finite. A shape is either
 
   * an (n, 3) array of points, metres, in the frame GJK iterates in; or
   * a `Posed` hull: the points `rot @ local_j + trans - centre` of an (n, 3) vertex
@@ -99,6 +99,14 @@ def support(shape: Shape, direction: jax.Array) -> tuple[jax.Array, jax.Array]:
     local_d = rot[0] * d[0] + rot[1] * d[1] + rot[2] * d[2]  # rot^T d
     j, p = _scan(shape.local, local_d)
     return j, _place(shape, p[None])[0]
+
+
+def difference_support(a: Shape, b: Shape, direction: jax.Array):
+    """(index into A, index into B, (3,) point) of the support point of the Minkowski
+    difference C = A - B in `direction` (3,): s_A(d) - s_B(-d) (paper Eqs. 11-12), the
+    point GJK and EPA add."""
+    (ja, pa), (jb, pb) = support(a, direction), support(b, -direction)
+    return ja, jb, pa - pb
 
 
 def vertices(shape: Shape, index: jax.Array) -> jax.Array:
