@@ -19,9 +19,9 @@ BOTTOM = ("_version", "batching", "compilation_cache", "files")
 """Top-level modules below every layer (they import no layer)."""
 FACES = ("tools", "bench", "cli")
 """The faces: the viewer and figures, the benchmarks, and the command line on top."""
-FACES_ONLY = ("judges", "public")
-"""The test judges (coal, Pinocchio) and the package's public names: only the faces
-import them."""
+FACES_ONLY = ("judges", "mujoco_judge", "public")
+"""The test judges (coal, Pinocchio; MuJoCo) and the package's public names: only the
+faces import them."""
 KNOWN: dict[str, set[str]] = {}
 """Breaches still to mend, each named (none)."""
 MODULES = {p.stem for p in INTERNAL.iterdir()}
@@ -64,7 +64,7 @@ def test_imports_follow_the_layers(path):
     own = path.relative_to(INTERNAL).parts[0].removesuffix(".py")
     imports = imported_modules(path)
     assert not any(m == "jax._src" or m.startswith("jax._src.") for m in imports)
-    if own in ("__init__", "judges"):
+    if own in ("__init__", "judges", "mujoco_judge"):
         return  # the judges read every layer
     targets = {layer_of(m) for m in imports} - {None, own}
     if own in BOTTOM:

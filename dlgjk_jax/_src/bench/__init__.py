@@ -6,7 +6,8 @@ they are never timed tests. Nothing in the package's core imports them.
 `gjk` (pair queries and `exact_check` against coal), `dlnet` (DLNet over a whole grid),
 `guard` and `soak` (the real-time gate, back to back and at 50 Hz), `urdf` (a URDF robot
 against Pinocchio + coal), `paper` (the paper's tables and Fig. 18), `motions`
-(certified motions against OMPL-style discrete checks), `plan` (OMPL planning);
+(certified motions against OMPL-style discrete checks), `plan` (OMPL planning),
+`peers` (an MJCF robot against MuJoCo and MJX);
 `timing` and `coal_peer` hold what they share.
 
 Public names: the benchmark functions and their result records, imported on first use.
@@ -30,6 +31,8 @@ _HOMES = {
     "MotionsResult": "motions",
     "bench_plan": "plan",
     "PlanResult": "plan",
+    "bench_peers": "peers",
+    "PeersResult": "peers",
 }
 __all__ = list(_HOMES)
 """The public names, for `import *` and the API reference."""

@@ -18,10 +18,12 @@ from ..bench.guard import bench_guard
 from ..bench.load import bench_load
 from ..bench.motions import bench_motions
 from ..bench.paper import bench_paper
+from ..bench.peers import bench_peers
 from ..bench.soak import soak_guard
 from ..bench.soak_report import plot_soak
 from ..bench.trajopt import bench_trajopt
 from ..bench.urdf import bench_urdf
+from ..checking.loading import load_robot
 from ..tools.plotting import plot_fig18
 from .arg_types import non_negative, positive, positive_number, seconds
 from .options import grid_robot_from_args, is_urdf_robot, pairs_arg, robot_from_args, urdf_options
@@ -153,6 +155,27 @@ def run_trajopt(args) -> int:
     return 0
 
 
+def run_peers(args) -> int:
+    robot = robot_from_args(args)
+    urdf = None if args.urdf_robot == "none" else load_robot(args.urdf_robot)
+    res = bench_peers(robot, states=args.states, threads=args.threads, urdf_robot=urdf,
+                      motions=args.motions)  # fmt: skip
+    _print(res, args)
+    drake_false = (res.urdf or {}).get("drake_colliding_called_free") or 0
+    return 0 if res.false_free == 0 and drake_false == 0 else 1
+
+
+def _peers_flags(p) -> None:
+    p.add_argument("--states", type=positive, default=2000, help="uniform states")
+    p.add_argument("--threads", type=positive, default=2, help="the peers' thread pools")
+    p.add_argument(
+        "--urdf-robot",
+        default="example:baxter",
+        help="a URDF robot for Drake and Pinocchio ('none': skip them)",
+    )
+    p.add_argument("--motions", type=positive, default=200, help="motions for Drake's edges")
+
+
 def _paper_flags(p) -> None:
     p.add_argument("--pair", help="arm pair (default all)")
     p.add_argument(
@@ -279,6 +302,13 @@ BENCHES = (
         _plan_flags,
         run_plan,
         robot=None,
+    ),
+    Bench(
+        "peers",
+        "an MJCF robot against MuJoCo's C collision pipeline and MJX (the mujoco extra)",
+        _peers_flags,
+        run_peers,
+        robot="robosuite:baxter",
     ),
     Bench(
         "trajopt",

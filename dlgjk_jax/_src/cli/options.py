@@ -27,6 +27,7 @@ import argparse
 
 from ..checking.loading import load_robot
 from ..robots.examples import example_urdf
+from ..robots.io import MJCF_SUFFIXES
 from ..robots.types import is_scene_pair
 
 ARMS_HELP = (
@@ -44,8 +45,9 @@ def robot_parser() -> argparse.ArgumentParser:
     group.add_argument(
         "--robot",
         default="four_arm",
-        help="a shipped name (four_arm), FILE.toml, FILE.urdf (with --arms) or "
-        "example:NAME (example-robot-data: baxter, pr2, tiago_dual, talos, ...)",
+        help="a shipped name (four_arm), FILE.toml, FILE.urdf or FILE.xml (MJCF; both with "
+        "--arms), example:NAME (example-robot-data: baxter, pr2, tiago_dual, talos, ...) or "
+        "robosuite:NAME (robosuite's MJCF robots: baxter, tiago, ...)",
     )
     group.add_argument("--arms", action="append", metavar="NAME=PATTERN,...", help=ARMS_HELP)
     group.add_argument(
@@ -115,8 +117,13 @@ def parse_arms(values: list[str] | None) -> dict[str, list[str]] | None:
 
 
 def is_urdf_robot(robot: str) -> bool:
-    """Whether `--robot` names a URDF robot (a `.urdf` file or `example:NAME`)."""
-    return str(robot).startswith("example:") or str(robot).lower().endswith(".urdf")
+    """Whether `--robot` names a robot of linked bodies that takes the file options
+    (`--arms` ...): a URDF (a `.urdf` file or `example:NAME`) or an MJCF robot (a
+    `.xml`/`.mjcf` file or `robosuite:NAME`)."""
+    text = str(robot)
+    return text.startswith(("example:", "robosuite:")) or text.lower().endswith(
+        (".urdf",) + MJCF_SUFFIXES
+    )
 
 
 def _add_geometry_options(group) -> None:
@@ -215,7 +222,7 @@ def grid_robot_from_args(args, why: str):
     Raises:
       ValueError: naming `--robot`, why and what to use instead; or `robot_from_args`'s.
     """
-    refuse_urdf_robot(args, f"--robot {args.robot} is a URDF robot: {why}")
+    refuse_urdf_robot(args, f"--robot {args.robot} is a URDF or MJCF robot: {why}")
     robot = robot_from_args(args)
     if not robot.has_motor_grid:
         raise ValueError(f"robot {robot.name!r} has no motor grid: {why}")

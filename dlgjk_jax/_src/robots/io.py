@@ -12,6 +12,8 @@ import tomllib
 from .toml_reader import robot_from_dict
 from .types import Robot, RobotFileError
 
+MJCF_SUFFIXES = (".xml", ".mjcf")
+"""File suffixes `load_robot` reads as MJCF (`mjcf_reader`)."""
 ROBOTS_DIR = pathlib.Path(__file__).parent
 """The shipped robot description files (`four_arm.toml`)."""
 
@@ -21,11 +23,13 @@ def load_robot(name_or_path: str | pathlib.Path, **urdf_options) -> Robot:
 
     Args:
       name_or_path: a shipped robot's name (`"four_arm"`), a path to a `.toml` file,
-        a path to a `.urdf` file, or `"example:NAME"` for a robot of
-        example-robot-data (`dlgjk_jax._src.robots.examples.EXAMPLE_ROBOTS`).
-      **urdf_options: for a URDF: `arms` (required for a file, optional for an
-        example robot), `pairs`, `srdf`, `package_dirs`, `self_collision`,
-        `max_vertices`; see `dlgjk_jax.robot_from_urdf`.
+        a `.urdf` file or an MJCF file (`.xml`, `.mjcf`), `"example:NAME"` for a robot
+        of example-robot-data (`dlgjk_jax._src.robots.examples.EXAMPLE_ROBOTS`), or
+        `"robosuite:NAME"` for one of robosuite's MJCF robots (`mjcf_models`).
+      **urdf_options: for a URDF or MJCF file: `arms` (required for a file, optional
+        for an example or robosuite robot), `pairs`, `self_collision`, `max_vertices`,
+        `geometry`, `geometry_tolerance`; for URDF also `srdf`, `package_dirs`; see
+        `dlgjk_jax.robot_from_urdf` and `robot_from_mjcf`.
 
     Returns:
       The `Robot`, in SI units.
@@ -41,7 +45,15 @@ def load_robot(name_or_path: str | pathlib.Path, **urdf_options) -> Robot:
         from .examples import example_robot
 
         return example_robot(text.split(":", 1)[1], **urdf_options)
+    if text.startswith("robosuite:"):
+        from .mjcf_models import robosuite_robot
+
+        return robosuite_robot(text.split(":", 1)[1], **urdf_options)
     path = pathlib.Path(name_or_path)
+    if path.suffix.lower() in MJCF_SUFFIXES:
+        from .mjcf_reader import mjcf_robot
+
+        return mjcf_robot(path, urdf_options)
     if path.suffix.lower() == ".urdf":
         from .urdf_reader import robot_from_urdf  # yourdfpy is an optional extra
 

@@ -132,6 +132,14 @@ class Robot:
     """(n_arms, 4, 4) fixed transform from T0 to each D-H arm's frame 0 (or None)."""
     disabled: frozenset = frozenset()
     """Link-name pairs `frozenset({a, b})` never checked (an SRDF's disable_collisions)."""
+    filter_colliders: frozenset = frozenset()
+    """`(arm, name)` of the colliders whose pairs `filter_pairs` decides (an MJCF
+    robot's: the geoms MuJoCo collides); a pair with any other collider (a scene's,
+    whose groups no robot arm may take) follows the link rule."""
+    filter_pairs: frozenset = frozenset()
+    """Pairs `frozenset({(arm, name), (arm, name)})` of `filter_colliders` that are
+    checked (an MJCF robot: the geom pairs MuJoCo's collision filter tests,
+    `mjcf_pairs`)."""
     scene_base: str = ""
     """The fingerprint of this robot without its scene ("" for a robot without one):
     a scene adds colliders and pairs but moves no arm collider, so models trained for
@@ -231,9 +239,10 @@ class Robot:
         """Collider index pairs checked for the arm pair (arm_a, arm_b).
 
         Every collider of one arm against every collider of the other (for one arm
-        against itself, each unordered pair once) whose links move apart
-        (`links_move_apart`: not one rigid body, not joined by one joint), minus the
-        link pairs in `disabled`.
+        against itself, each unordered pair once) that the robot's rule checks: for
+        two of `filter_colliders`, the pairs in `filter_pairs` (MuJoCo's filter);
+        otherwise those whose links move apart (`links_move_apart`: not one rigid
+        body, not joined by one joint), minus the link pairs in `disabled`.
         """
         out = []
         for i, ci in enumerate(self.colliders):
@@ -242,13 +251,18 @@ class Robot:
             for j, cj in enumerate(self.colliders):
                 if cj.arm != arm_b or (arm_a == arm_b and j <= i):
                     continue
-                if not self.links_move_apart(ci.link, cj.link):
-                    continue
-                names = frozenset((self.links[ci.link].name, self.links[cj.link].name))
-                if names in self.disabled:
-                    continue
-                out.append((i, j))
+                if self._checks(ci, cj):
+                    out.append((i, j))
         return out
+
+    def _checks(self, ci: Collider, cj: Collider) -> bool:
+        """The one pair rule of `collider_pairs` for two colliders."""
+        a, b = (ci.arm, ci.name), (cj.arm, cj.name)
+        if a in self.filter_colliders and b in self.filter_colliders:
+            return frozenset((a, b)) in self.filter_pairs
+        if not self.links_move_apart(ci.link, cj.link):
+            return False
+        return frozenset((self.links[ci.link].name, self.links[cj.link].name)) not in self.disabled
 
     def arm_index(self, arm: str) -> int:
         try:

@@ -12,8 +12,9 @@ from collections.abc import Mapping
 from .types import RobotFileError
 
 
-def arm_groups(path, link_names: list[str], arms) -> dict[str, str]:
-    """{link: arm} from `arms` ({arm: pattern or patterns}); each link in one arm."""
+def arm_groups(path, link_names: list[str], arms, noun: str = "link") -> dict[str, str]:
+    """{link: arm} from `arms` ({arm: pattern or patterns}); each link in one arm
+    (`noun`: what the names are, for the messages: an MJCF's are bodies)."""
     if not arms:
         raise RobotFileError(f"{path}: arms: name at least one arm (a group of links)")
     group = {}
@@ -22,11 +23,11 @@ def arm_groups(path, link_names: list[str], arms) -> dict[str, str]:
         for pattern in patterns:
             matched = fnmatch.filter(link_names, pattern)
             if not matched:
-                raise RobotFileError(f"{path}: arms[{arm!r}]: no link matches {pattern!r}")
+                raise RobotFileError(f"{path}: arms[{arm!r}]: no {noun} matches {pattern!r}")
             for link in matched:
                 if group.setdefault(link, arm) != arm:
                     raise RobotFileError(
-                        f"{path}: link {link!r} is in arms {group[link]!r} and {arm!r}"
+                        f"{path}: {noun} {link!r} is in arms {group[link]!r} and {arm!r}"
                     )
     return group
 
