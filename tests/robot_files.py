@@ -1,5 +1,6 @@
 """Robot descriptions the tests share: the shipped file, a coarse four_arm, and a small
-two-arm URDF with a shared torso, a continuous, a prismatic and a mimic joint."""
+two-arm URDF with a shared torso, a continuous, a prismatic and a mimic joint, and a
+two-arm MJCF model with every geom type, multi-joint bodies, `<pair>` and `<exclude>`."""
 
 import pathlib
 
@@ -61,3 +62,49 @@ SRDF = """<?xml version="1.0"?>
 """
 
 ARMS = {"left": "l_*", "right": ["r_upper", "r_fore", "r_finger"]}
+
+
+MJCF_TWIN = """\
+<mujoco model="twin">
+  <compiler angle="degree"/>
+  <default><geom contype="1" conaffinity="1"/></default>
+  <asset>
+    <mesh name="wedge" vertex="0 0 0  0.06 0 0  0 0.06 0  0 0 0.06  0.03 0.03 0.05"/>
+  </asset>
+  <worldbody>
+    <geom name="table" type="box" size="0.3 0.3 0.02" pos="0 0 -0.08"/>
+    <body name="left_base" pos="0 0.16 0">
+      <joint name="left_lift" type="slide" axis="0 0 1" range="-0.05 0.05" ref="0.01"/>
+      <geom name="left_post" type="cylinder" size="0.03 0.04"/>
+      <body name="left_upper" pos="0 0 0.08" euler="0 0 -30">
+        <joint name="left_yaw" axis="0 0 1" range="-120 120" pos="0 0 0.01"/>
+        <joint name="left_pitch" axis="0 1 0" range="-60 60" pos="0.01 0 0" ref="10"/>
+        <geom name="left_bar" type="capsule" fromto="0 0 0 0.2 0 0" size="0.025"/>
+        <body name="left_hand" pos="0.2 0 0" quat="0.9 0.1 0.3 0.2">
+          <joint name="left_roll" axis="1 1 0"/>
+          <geom type="ellipsoid" size="0.03 0.02 0.05"/>
+          <geom type="mesh" mesh="wedge" pos="0.03 0 0"/>
+        </body>
+      </body>
+    </body>
+    <body name="right_base" pos="0 -0.16 0">
+      <joint name="right_lift" type="slide" axis="0 0 1" range="-0.05 0.05"/>
+      <geom name="right_post" type="box" size="0.03 0.03 0.04"/>
+      <body name="right_upper" pos="0 0 0.08" euler="0 0 30">
+        <joint name="right_yaw" axis="0 0 1" range="-120 120"/>
+        <geom name="right_bar" type="capsule" fromto="0 0 0 0.2 0 0" size="0.025"/>
+        <body name="right_hand" pos="0.2 0 0">
+          <joint name="right_roll" axis="1 0 0" range="-90 90"/>
+          <geom name="right_ball" type="sphere" size="0.04"/>
+          <geom name="ghost" type="sphere" size="0.05" contype="0" conaffinity="0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <contact>
+    <exclude body1="left_hand" body2="right_upper"/>
+    <pair geom1="left_bar" geom2="left_post"/>
+  </contact>
+</mujoco>
+"""
+MJCF_ARMS = {"left": "left_*", "right": "right_*"}

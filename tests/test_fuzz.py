@@ -30,7 +30,7 @@ from dlgjk_jax._src.robots.toml_reader import robot_from_dict
 from dlgjk_jax._src.robots.types import RobotFileError
 
 from .helpers import MOVEIT_SCENE, run_cli
-from .robot_files import ARMS, SHIPPED, SRDF, TWO_ARMS
+from .robot_files import ARMS, MJCF_ARMS, MJCF_TWIN, SHIPPED, SRDF, TWO_ARMS
 
 pytest.importorskip("yourdfpy")
 
@@ -117,6 +117,29 @@ def test_mutated_urdf_loads_soundly_or_is_refused_naming_the_file(tmp_path, data
         assert _refused(err, path)
         return
     _assert_sound_robot(robot)
+
+
+@FUZZ
+@given(data=st.data())
+def test_mutated_mjcf_loads_soundly_or_is_refused_never_dropping_a_geom(tmp_path, data):
+    mujoco = pytest.importorskip("mujoco")
+    from dlgjk_jax._src.mujoco_judge import mujoco_tested_pairs
+
+    text = data.draw(text_mutation(MJCF_TWIN))
+    path = tmp_path / "mutant.xml"
+    path.write_text(text)
+    try:
+        robot = dlgjk_jax.load_robot(path, arms=MJCF_ARMS)
+    except Exception as err:
+        assert _refused(err, path) and "\n" not in str(err)
+        return
+    _assert_sound_robot(robot)
+    model = mujoco.MjModel.from_xml_path(str(path))  # MuJoCo's own word on what collides
+    ours = {c.name.split("#")[0] for c in robot.colliders}
+    for g in {g for pair in mujoco_tested_pairs(model) for g in pair}:
+        body = model.body(model.geom_bodyid[g]).name
+        name = model.geom(g).name or f"{body}/geom{g - model.body(body).geomadr[0]}"
+        assert name in ours, f"geom {name!r}, which MuJoCo collides, is not checked"
 
 
 @FUZZ

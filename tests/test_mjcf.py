@@ -25,51 +25,8 @@ from dlgjk_jax._src.robots.mjcf_pairs import geom_pairs  # noqa: E402
 from dlgjk_jax._src.robots.types import RobotFileError  # noqa: E402
 
 from .helpers import run_json  # noqa: E402
+from .robot_files import MJCF_ARMS, MJCF_TWIN  # noqa: E402
 
-TWIN = """\
-<mujoco model="twin">
-  <compiler angle="degree"/>
-  <default><geom contype="1" conaffinity="1"/></default>
-  <asset>
-    <mesh name="wedge" vertex="0 0 0  0.06 0 0  0 0.06 0  0 0 0.06  0.03 0.03 0.05"/>
-  </asset>
-  <worldbody>
-    <geom name="table" type="box" size="0.3 0.3 0.02" pos="0 0 -0.08"/>
-    <body name="left_base" pos="0 0.16 0">
-      <joint name="left_lift" type="slide" axis="0 0 1" range="-0.05 0.05" ref="0.01"/>
-      <geom name="left_post" type="cylinder" size="0.03 0.04"/>
-      <body name="left_upper" pos="0 0 0.08" euler="0 0 -30">
-        <joint name="left_yaw" axis="0 0 1" range="-120 120" pos="0 0 0.01"/>
-        <joint name="left_pitch" axis="0 1 0" range="-60 60" pos="0.01 0 0" ref="10"/>
-        <geom name="left_bar" type="capsule" fromto="0 0 0 0.2 0 0" size="0.025"/>
-        <body name="left_hand" pos="0.2 0 0" quat="0.9 0.1 0.3 0.2">
-          <joint name="left_roll" axis="1 1 0"/>
-          <geom type="ellipsoid" size="0.03 0.02 0.05"/>
-          <geom type="mesh" mesh="wedge" pos="0.03 0 0"/>
-        </body>
-      </body>
-    </body>
-    <body name="right_base" pos="0 -0.16 0">
-      <joint name="right_lift" type="slide" axis="0 0 1" range="-0.05 0.05"/>
-      <geom name="right_post" type="box" size="0.03 0.03 0.04"/>
-      <body name="right_upper" pos="0 0 0.08" euler="0 0 30">
-        <joint name="right_yaw" axis="0 0 1" range="-120 120"/>
-        <geom name="right_bar" type="capsule" fromto="0 0 0 0.2 0 0" size="0.025"/>
-        <body name="right_hand" pos="0.2 0 0">
-          <joint name="right_roll" axis="1 0 0" range="-90 90"/>
-          <geom name="right_ball" type="sphere" size="0.04"/>
-          <geom name="ghost" type="sphere" size="0.05" contype="0" conaffinity="0"/>
-        </body>
-      </body>
-    </body>
-  </worldbody>
-  <contact>
-    <exclude body1="left_hand" body2="right_upper"/>
-    <pair geom1="left_bar" geom2="left_post"/>
-  </contact>
-</mujoco>
-"""
-TWIN_ARMS = {"left": "left_*", "right": "right_*"}
 ROBOSUITE = ("baxter", "tiago", "ur5e", "panda", "sawyer", "jaco", "xarm7", "spot_arm")
 """robosuite's robots without free joints, whose filter is compared with MuJoCo's."""
 
@@ -77,7 +34,7 @@ ROBOSUITE = ("baxter", "tiago", "ur5e", "panda", "sawyer", "jaco", "xarm7", "spo
 @pytest.fixture(scope="module")
 def twin_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("mjcf") / "twin.xml"
-    path.write_text(TWIN)
+    path.write_text(MJCF_TWIN)
     return path
 
 
@@ -111,7 +68,7 @@ def test_the_pair_rule_is_mujocos(twin_file):
 
 
 def test_link_frames_are_mujocos(twin_file, rng):
-    for path, arms in ((twin_file, TWIN_ARMS), (_robosuite_file("baxter"), None)):
+    for path, arms in ((twin_file, MJCF_ARMS), (_robosuite_file("baxter"), None)):
         robot = dlgjk_jax.load_robot(path, arms=arms or {"left": "left_*", "right": "right_*"})
         judge = MujocoJudge(robot)
         q = _uniform(robot, rng, 16)
@@ -154,7 +111,7 @@ def _surface(model, g, rng, n=400):
 def test_colliders_contain_their_geoms(twin_file, rng):
     from scipy.spatial import ConvexHull
 
-    robot = dlgjk_jax.load_robot(twin_file, arms=TWIN_ARMS)
+    robot = dlgjk_jax.load_robot(twin_file, arms=MJCF_ARMS)
     judge = MujocoJudge(robot)
     model, data = judge.model, judge.data
     mujoco.mj_kinematics(model, data)  # at qpos0
@@ -201,15 +158,15 @@ def test_baxter_is_never_free_where_mujoco_collides(kernel, rng):
 
 
 def test_the_twin_is_never_free_where_mujoco_collides(twin_file, kernel, rng):
-    robot = dlgjk_jax.load_robot(twin_file, arms=TWIN_ARMS)
+    robot = dlgjk_jax.load_robot(twin_file, arms=MJCF_ARMS)
     assert ("left", "right") in robot.pairs and ("body", "left") not in robot.pairs
     _never_false_free(robot, rng, uniform=1500, segments=48)
 
 
 def _edited(tmp_path, old, new):
-    assert old in TWIN
+    assert old in MJCF_TWIN
     path = tmp_path / "edited.xml"
-    path.write_text(TWIN.replace(old, new, 1))
+    path.write_text(MJCF_TWIN.replace(old, new, 1))
     return path
 
 
@@ -227,7 +184,7 @@ def _edited(tmp_path, old, new):
 def test_hostile_mjcf_files_are_one_line_errors(tmp_path, old, new, message):
     path = _edited(tmp_path, old, new)
     with pytest.raises(RobotFileError) as info:
-        dlgjk_jax.load_robot(path, arms=TWIN_ARMS)
+        dlgjk_jax.load_robot(path, arms=MJCF_ARMS)
     assert message in str(info.value) and "\n" not in str(info.value)
 
 
@@ -235,15 +192,15 @@ def test_mjcf_options_are_checked(twin_file, tmp_path):
     with pytest.raises(RobotFileError, match="needs arms"):
         dlgjk_jax.load_robot(twin_file)
     with pytest.raises(RobotFileError, match="apply to URDF robots only"):
-        dlgjk_jax.load_robot(twin_file, arms=TWIN_ARMS, srdf=tmp_path / "x.srdf")
+        dlgjk_jax.load_robot(twin_file, arms=MJCF_ARMS, srdf=tmp_path / "x.srdf")
     with pytest.raises(RobotFileError, match="no body matches 'middle_[*]'"):
-        dlgjk_jax.load_robot(twin_file, arms={**TWIN_ARMS, "middle": "middle_*"})
+        dlgjk_jax.load_robot(twin_file, arms={**MJCF_ARMS, "middle": "middle_*"})
     with pytest.raises(RobotFileError, match="no such MJCF file"):
-        dlgjk_jax.load_robot(tmp_path / "missing.xml", arms=TWIN_ARMS)
+        dlgjk_jax.load_robot(tmp_path / "missing.xml", arms=MJCF_ARMS)
 
 
 def test_the_cli_checks_an_mjcf_path(twin_file, tmp_path, rng):
-    robot = dlgjk_jax.load_robot(twin_file, arms=TWIN_ARMS)
+    robot = dlgjk_jax.load_robot(twin_file, arms=MJCF_ARMS)
     q = _uniform(robot, rng, 40)
     csv = tmp_path / "path.csv"
     csv.write_text(",".join(robot.joint_names) + "\n"

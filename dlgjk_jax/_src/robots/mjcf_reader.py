@@ -195,7 +195,7 @@ def _link_tree(path, model, bodies, geoms) -> tuple[list[Link], dict[int, int], 
     links = [Link(bodies[0], -1, np.eye(4), np.array([1.0, 0, 0]), -1)]
     body_link = {0: 0}
     for b in sorted(needed - {0}):  # MuJoCo numbers a body after its parent
-        parent, origin = body_link[int(model.body_parentid[b])], _pose(model, b)
+        parent, origin = body_link[int(model.body_parentid[b])], _pose(path, model, bodies, b)
         joints = _body_joints(model, b)
         for k, j in enumerate(joints):
             kind = _JOINT_TYPES[model.jnt_type[j]]
@@ -205,17 +205,21 @@ def _link_tree(path, model, bodies, geoms) -> tuple[list[Link], dict[int, int], 
                     f"joint moves a geom MuJoCo collides; only hinge and slide joints are "
                     f"supported (give the body fixed, or its geoms contype=0 conaffinity=0)"
                 )
-            anchor = np.eye(4)
-            anchor[:3, 3] = model.jnt_pos[j]
-            back = np.eye(4)
-            back[:3, 3] = -model.jnt_pos[j]
+            where = f"{path}: joint {_joint_name(model, j)!r}"
+            anchor = _transform(model.jnt_pos[j], (1.0, 0, 0, 0), where)
+            back = _transform(-model.jnt_pos[j], (1.0, 0, 0, 0), where)
             axis = np.asarray(model.jnt_axis[j], float)
+            if not (np.all(np.isfinite(axis)) and np.linalg.norm(axis) > 0):
+                raise RobotFileError(f"{where}: axis must be finite and non-zero, got {axis}")
+            ref = float(model.qpos0[model.jnt_qposadr[j]])
+            if not np.isfinite(ref):
+                raise RobotFileError(f"{where}: ref must be finite, got {ref}")
             link_name = (
                 bodies[b] if k == len(joints) - 1 else f"{bodies[b]}/{_joint_name(model, j)}"
             )
             links.append(Link(link_name, parent, origin @ anchor, axis / np.linalg.norm(axis),
                               q_index[j], prismatic=kind == "slide",
-                              offset=-float(model.qpos0[model.jnt_qposadr[j]]),
+                              offset=-ref,
                               post=None if not np.any(model.jnt_pos[j]) else back))  # fmt: skip
             parent, origin = len(links) - 1, np.eye(4)
         if not joints:
@@ -250,14 +254,26 @@ def _joint_row(path, model, j: int) -> list:
     return [name, "prismatic" if kind == "slide" else "revolute", lo, hi]
 
 
-def _pose(model, b: int) -> np.ndarray:
+def _pose(path, model, bodies, b: int) -> np.ndarray:
     """(4, 4) frame of body b in its parent's, as compiled."""
-    return _transform(model.body_pos[b], model.body_quat[b])
+    return _transform(model.body_pos[b], model.body_quat[b], f"{path}: body {bodies[b]!r}")
 
 
-def _transform(pos, quat) -> np.ndarray:
-    """(4, 4) of a position (metres) and a MuJoCo quaternion (w, x, y, z)."""
-    w, x, y, z = np.asarray(quat, float) / np.linalg.norm(quat)
+def _transform(pos, quat, where: str) -> np.ndarray:
+    """(4, 4) of a position (metres, within `hull.MAX_LENGTH_M`) and a MuJoCo
+    quaternion (w, x, y, z; finite, non-zero).
+
+    Raises:
+      RobotFileError: a value that is not finite or out of range, naming `where`."""
+    quat = np.asarray(quat, float)
+    norm = float(np.linalg.norm(quat))
+    try:
+        pos = hull.check_lengths(pos, f"{where}: pos")
+    except ValueError as err:
+        raise RobotFileError(str(err)) from None
+    if not (np.isfinite(norm) and norm > 0):
+        raise RobotFileError(f"{where}: orientation must be finite and non-zero, got {quat}")
+    w, x, y, z = quat / norm
     out = np.eye(4)
     out[:3, :3] = [
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -277,7 +293,7 @@ def _colliders(path, model, bodies, geoms, group, body_link, shapes):
         b = int(model.geom_bodyid[g])
         name = _name(model.geom(g).name, f"{bodies[b]}/geom{g - int(model.body_geomadr[b])}")
         where = f"{path}: geom {name!r} of body {bodies[b]!r}"
-        frame = _transform(model.geom_pos[g], model.geom_quat[g])
+        frame = _transform(model.geom_pos[g], model.geom_quat[g], where)
         shells = _geom_points(model, g, where, shapes)
         names = [name if len(shells) == 1 else f"{name}#{i}" for i in range(len(shells))]
         arm = group[bodies[b]]
@@ -299,6 +315,8 @@ def _geom_points(model, g: int, where: str, shapes: Shapes) -> list:
     kind = GEOM_TYPES[model.geom_type[g]]
     size = np.asarray(model.geom_size[g], float)
     try:
+        if kind != "mesh":
+            hull.check_lengths(size, "size")
         if kind == "box":
             return [shape_collider("box", 2 * size, max_vertices=shapes.max_vertices)]
         if kind == "sphere":
