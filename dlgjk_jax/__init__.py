@@ -32,6 +32,8 @@ from ._src.robots.types import Robot as Robot
 from ._src.robots.types import RobotFileError as RobotFileError
 from ._src.robots.examples import example_robot as example_robot
 from ._src.robots.examples import example_urdf as example_urdf
+from ._src.robots.mjcf_models import robosuite_mjcf as robosuite_mjcf
+from ._src.robots.mjcf_reader import robot_from_mjcf as robot_from_mjcf
 from ._src.robots.urdf_reader import robot_from_urdf as robot_from_urdf
 
 # checking
@@ -117,6 +119,8 @@ __all__ = [
     "example_robot",
     "example_urdf",
     "robot_from_urdf",
+    "robot_from_mjcf",
+    "robosuite_mjcf",
     "CheckResult",
     "backend_info",
     "check_state",

@@ -151,9 +151,11 @@ def _never_false_free(robot, rng, uniform, segments):
 
 
 @pytest.mark.slow
-def test_baxter_is_never_free_where_mujoco_collides(kernel, rng):
-    _robosuite_file("baxter")  # skips without robosuite
-    robot = dlgjk_jax.load_robot("robosuite:baxter")
+@pytest.mark.parametrize("name", ["baxter", "two_panda"])
+def test_robosuite_robots_are_never_free_where_mujoco_collides(name, rng):
+    _robosuite_file(name)  # skips without robosuite
+    robot = dlgjk_jax.load_robot(f"robosuite:{name}")  # the native kernel (the twin: both)
+    assert robot.arm_names[:2] == ("left", "right")
     _never_false_free(robot, rng, uniform=1500, segments=48)
 
 
@@ -211,3 +213,12 @@ def test_the_cli_checks_an_mjcf_path(twin_file, tmp_path, rng):
     ours = np.asarray(out["collision"], bool)
     assert colliding.any() and (~colliding).any()
     assert not (colliding & ~ours).any() and rc == (3 if ours.any() else 0)
+
+
+def test_bench_peers_agrees_with_mujoco(twin_file):
+    rc, out = run_json(["bench", "peers", "--robot", str(twin_file), "--arms", "left=left_*",
+                        "--arms", "right=right_*", "--urdf-robot", "none", "--states", "300",
+                        "--mjx-states", "0"])  # fmt: skip
+    assert rc == 0 and out["false_free"] == 0 and 0 < out["colliding_fraction"] < 1
+    assert out["collider_pairs"] == out["mujoco_pairs"]  # the whole robot: MuJoCo's pairs
+    assert out["dlgjk_collides_per_s"] > 0 and out["mujoco_per_s"] > 0

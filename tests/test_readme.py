@@ -1,4 +1,4 @@
-"""The snippets of the README and of docs/urdf.md run as written, in order, one
+"""The snippets of the README, docs/urdf.md and docs/mjcf.md run as written, in order, one
 namespace per file (as a reader pastes them into one session)."""
 
 import importlib.metadata
@@ -16,7 +16,7 @@ def python_blocks(path: pathlib.Path) -> list[str]:
     return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
 
 
-@pytest.mark.parametrize("doc", ["README.md", "docs/urdf.md"])
+@pytest.mark.parametrize("doc", ["README.md", "docs/urdf.md", "docs/mjcf.md"])
 def test_snippets_run_as_written(doc, tmp_path, monkeypatch):
     blocks = python_blocks(ROOT / doc)
     assert blocks, f"{doc} has no python snippets"

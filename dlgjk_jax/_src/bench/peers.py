@@ -11,9 +11,10 @@ robot, the collider pairs we check: the counts are printed side by side).
   `mj_forward` runs for collisions), a Python loop as MuJoCo's users write it.
 - MuJoCo C, `threads` threads: the same loop split over a thread pool, one `MjData`
   each (MuJoCo's bindings release the GIL inside its C functions).
-- MJX: `jax.jit(jax.vmap(kinematics then collision))` on the batch, CPU; its first
-  call (compilation) reported apart. MJX lacks some geom pairs (cylinder against mesh,
-  say); then its row says which, and it is not timed.
+- MJX: `jax.jit(jax.vmap(kinematics then collision))` on the first `mjx_states`
+  states, CPU; its first call (compilation) reported apart. MJX lacks some geom pairs
+  (cylinder against mesh, say), and its mesh collisions take memory in proportion to the
+  batch and the meshes' faces; then its row says why, and it is not timed.
 
 Verdicts: a state collides for MuJoCo when a contact it reports has `dist <= 0` (our
 "collision" includes touching); every state MuJoCo finds colliding must be one of ours
@@ -24,7 +25,9 @@ counted (`false_alarms`: our colliders contain MuJoCo's geoms).
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import dataclasses
+import io
 import multiprocessing
 import platform
 import time
@@ -51,6 +54,7 @@ class PeersResult(BenchResult):
     dlgjk_check_per_s: float
     mujoco_per_s: float
     mujoco_threads_per_s: float
+    mjx_states: int
     mjx_per_s: float | None
     mjx_first_call_s: float | None
     mjx_unsupported: str | None
@@ -68,7 +72,8 @@ class PeersResult(BenchResult):
 
 
 def bench_peers(robot: Robot, *, states: int = 2000, threads: int = 2, seed: int = 0,
-                urdf_robot: Robot | None = None, motions: int = 200):  # fmt: skip
+                urdf_robot: Robot | None = None, motions: int = 200,
+                mjx_states: int = 4):  # fmt: skip
     """`dlgjk bench peers` (module docstring): rates in states/s and their ratios.
 
     Args:
@@ -78,6 +83,8 @@ def bench_peers(robot: Robot, *, states: int = 2000, threads: int = 2, seed: int
       seed: NumPy seed of the states.
       urdf_robot: a URDF robot for Drake and Pinocchio (`urdf_peers`), or None.
       motions: `bench motions`' motions of `urdf_robot` for Drake's edge check.
+      mjx_states: MJX's batch (the first states; 0: MJX not run): its memory grows
+        with the batch times the meshes' faces.
 
     Raises:
       ValueError: the robot is not read from an MJCF file. ImportError: no MuJoCo.
@@ -101,12 +108,14 @@ def bench_peers(robot: Robot, *, states: int = 2000, threads: int = 2, seed: int
     t_check = best_of(lambda: exact.exact_check(robot, q32).collision, REPEATS)
     t_one, hit = _best(lambda: _mujoco_loop(mujoco, model, qpos))
     t_pool, _ = _best(lambda: _mujoco_pool(mujoco, model, qpos, threads))
-    mjx = _mjx(model, qpos)
+    skipped = {"mjx_per_s": None, "mjx_first_call_s": None, "mjx_unsupported": "not asked for"}
+    mjx = _mjx(model, qpos[:mjx_states]) if mjx_states else skipped
     rate = states / t_collides
     return PeersResult.from_figures({
         "machine": f"{platform.processor() or platform.machine()}, "
                    f"{multiprocessing.cpu_count()} CPUs",
         "robot": robot.name, "states": states, "threads": threads,
+        "mjx_states": min(mjx_states, states),
         "collider_pairs": robot.n_collider_pairs,
         "mujoco_pairs": len(mujoco_tested_pairs(model)),
         "dlgjk_collides_per_s": rate, "dlgjk_check_per_s": states / t_check,
@@ -201,7 +210,9 @@ def _mjx(model, qpos: np.ndarray) -> dict:
     none = {"mjx_per_s": None, "mjx_first_call_s": None}
     try:
         import jax
-        from mujoco import mjx
+
+        with contextlib.redirect_stdout(io.StringIO()):  # MJX prints which backends it lacks
+            from mujoco import mjx
     except ImportError:
         return {**none, "mjx_unsupported": "mujoco-mjx is not installed"}
     try:
@@ -217,7 +228,11 @@ def _mjx(model, qpos: np.ndarray) -> dict:
     fn = jax.jit(jax.vmap(contact_dist))
     batch = jax.numpy.asarray(qpos, jax.numpy.float32)
     t0 = time.perf_counter()
-    jax.block_until_ready(fn(batch))
+    try:
+        jax.block_until_ready(fn(batch))
+    except Exception as err:  # noqa: BLE001  (XLA's errors: out of memory, say)
+        first_line = str(err).strip().splitlines()[0][:160]
+        return {**none, "mjx_unsupported": f"failed on {len(qpos)} states: {first_line}"}
     first = time.perf_counter() - t0
     t = best_of(lambda: fn(batch), REPEATS)
     return {"mjx_per_s": len(qpos) / t, "mjx_first_call_s": first, "mjx_unsupported": None}
@@ -240,7 +255,10 @@ def _text(res: dict) -> str:
         rows.append(("MJX (jit, vmap, CPU)", f"not run: {res['mjx_unsupported']}"))
     else:
         rows += [
-            ("MJX (jit, vmap, CPU) states/s", f"{res['mjx_per_s']:,.0f}"),
+            (
+                f"MJX (jit, vmap, CPU) states/s, batch of {res['mjx_states']}",
+                f"{res['mjx_per_s']:,.0f}",
+            ),
             ("MJX first call (compilation) s", f"{res['mjx_first_call_s']:.1f}"),
             ("ratio exact_collides / MJX", f"{res['ratio_mjx']:.2f}x"),
         ]

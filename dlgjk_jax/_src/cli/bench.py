@@ -159,7 +159,7 @@ def run_peers(args) -> int:
     robot = robot_from_args(args)
     urdf = None if args.urdf_robot == "none" else load_robot(args.urdf_robot)
     res = bench_peers(robot, states=args.states, threads=args.threads, urdf_robot=urdf,
-                      motions=args.motions)  # fmt: skip
+                      motions=args.motions, mjx_states=args.mjx_states)  # fmt: skip
     _print(res, args)
     drake_false = (res.urdf or {}).get("drake_colliding_called_free") or 0
     return 0 if res.false_free == 0 and drake_false == 0 else 1
@@ -174,6 +174,9 @@ def _peers_flags(p) -> None:
         help="a URDF robot for Drake and Pinocchio ('none': skip them)",
     )
     p.add_argument("--motions", type=positive, default=200, help="motions for Drake's edges")
+    p.add_argument(
+        "--mjx-states", type=non_negative, default=4, help="MJX's batch of states (0: skip MJX)"
+    )
 
 
 def _paper_flags(p) -> None:
@@ -308,7 +311,7 @@ BENCHES = (
         "an MJCF robot against MuJoCo's C collision pipeline and MJX (the mujoco extra)",
         _peers_flags,
         run_peers,
-        robot="robosuite:baxter",
+        robot="robosuite:two_panda",
     ),
     Bench(
         "trajopt",

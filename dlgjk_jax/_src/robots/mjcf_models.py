@@ -1,16 +1,23 @@
-"""MJCF robots by name: robosuite's robot models (`load_robot("robosuite:baxter")`).
+"""MJCF robots by name: robosuite's robot models (`load_robot("robosuite:baxter")`),
+and two of one arm side by side (`"robosuite:two_panda"`).
 
 robosuite ships its robots as MJCF files, meshes beside them
 (`robosuite/models/assets/robots/NAME/robot.xml`). They are read where robosuite is
 installed, without importing it (its import pulls in its simulation stack), and
 compiled by MuJoCo (`mjcf_reader.robot_from_mjcf`). The two-armed ones have default
-arms; any other takes `arms=`.
+arms; any other takes `arms=`. `two_NAME` is a two-arm layout as robosuite's
+"parallel" two-arm environments set one up: two copies of the arm `SEPARATION_M` apart
+along y, facing +x, built with MuJoCo's own `MjSpec.attach` (names prefixed `left_`
+and `right_`), written to a folder of this process and read from there.
 """
 
 from __future__ import annotations
 
+import atexit
 import importlib.util
 import pathlib
+import shutil
+import tempfile
 
 from .mjcf_reader import mjcf_robot
 from .types import Robot
@@ -20,6 +27,10 @@ ROBOSUITE_ARMS = {
     "tiago": {"left": ["arm_left_*", "left_hand"], "right": ["arm_right_*", "right_hand"]},
 }
 """Default arms (body-name patterns) of robosuite's two-armed robots."""
+SEPARATION_M = 0.7
+"""Distance between the two bases of a `two_NAME` layout, metres."""
+_LAYOUTS: dict[str, pathlib.Path] = {}
+"""The layouts written by this process, by name."""
 
 
 def robosuite_folder() -> pathlib.Path:
@@ -41,6 +52,8 @@ def robosuite_mjcf(name: str) -> pathlib.Path:
       KeyError: no such robot (the message lists robosuite's). ImportError: as
         `robosuite_folder`.
     """
+    if name.startswith("two_"):
+        return two_arm_layout(name.removeprefix("two_"))
     folder = robosuite_folder()
     path = folder / name / "robot.xml"
     if not path.is_file():
@@ -58,6 +71,34 @@ def robosuite_robot(name: str, **options) -> Robot:
         or no arms given for a robot without default ones.
     """
     path = robosuite_mjcf(name)
-    if options.get("arms") is None and name in ROBOSUITE_ARMS:
-        options = {**options, "arms": ROBOSUITE_ARMS[name]}
+    arms = {"left": "left_*", "right": "right_*"} if name.startswith("two_") else None
+    if options.get("arms") is None and (arms or name in ROBOSUITE_ARMS):
+        options = {**options, "arms": arms or ROBOSUITE_ARMS[name]}
     return mjcf_robot(path, options)
+
+
+def two_arm_layout(arm: str) -> pathlib.Path:
+    """The MJCF file of two of robosuite's `arm` side by side (module docstring),
+    written once per process.
+
+    Raises:
+      KeyError, ImportError: as `robosuite_mjcf` for `arm`.
+    """
+    import mujoco
+
+    if arm not in _LAYOUTS:
+        path = robosuite_mjcf(arm)
+        spec = mujoco.MjSpec()
+        spec.modelname = f"two_{arm}"
+        for prefix, y in (("left_", SEPARATION_M / 2), ("right_", -SEPARATION_M / 2)):
+            child = mujoco.MjSpec.from_file(str(path))
+            for mesh in child.meshes:  # absolute, so the layout reads from anywhere
+                mesh.file = str((path.parent / child.meshdir / mesh.file).resolve())
+            frame = spec.worldbody.add_frame(pos=[0.0, y, 0.0])
+            frame.attach_body(child.worldbody.first_body(), prefix, "")
+        folder = pathlib.Path(tempfile.mkdtemp(prefix="dlgjk-mjcf-"))
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        out = folder / f"two_{arm}.xml"
+        out.write_text(spec.to_xml())
+        _LAYOUTS[arm] = out
+    return _LAYOUTS[arm]
