@@ -257,10 +257,10 @@ def _text(res: dict) -> str:
         rows += [
             (
                 f"MJX (jit, vmap, CPU) states/s, batch of {res['mjx_states']}",
-                f"{res['mjx_per_s']:,.0f}",
+                f"{res['mjx_per_s']:,.3g}",
             ),
             ("MJX first call (compilation) s", f"{res['mjx_first_call_s']:.1f}"),
-            ("ratio exact_collides / MJX", f"{res['ratio_mjx']:.2f}x"),
+            ("ratio exact_collides / MJX", f"{res['ratio_mjx']:,.0f}x"),
         ]
     rows += [
         ("states MuJoCo finds colliding", f"{res['colliding_fraction']:.1%}"),
