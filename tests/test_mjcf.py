@@ -222,3 +222,23 @@ def test_bench_peers_agrees_with_mujoco(twin_file):
     assert rc == 0 and out["false_free"] == 0 and 0 < out["colliding_fraction"] < 1
     assert out["collider_pairs"] == out["mujoco_pairs"]  # the whole robot: MuJoCo's pairs
     assert out["dlgjk_collides_per_s"] > 0 and out["mujoco_per_s"] > 0
+
+
+def test_menagerie_models_load_from_its_checkout_or_are_one_line_errors(
+    twin_file, tmp_path, monkeypatch
+):
+    pytest.importorskip("mujoco_menagerie")
+    (tmp_path / "aloha").mkdir()
+    (tmp_path / "aloha" / "aloha.xml").write_text(twin_file.read_text())  # a stand-in
+    monkeypatch.setenv("MENAGERIE_ROOT", str(tmp_path))
+    robot = dlgjk_jax.load_robot("menagerie:aloha", arms=MJCF_ARMS)
+    assert robot.source == str(tmp_path / "aloha" / "aloha.xml") and robot.n_collider_pairs
+    with pytest.raises(RobotFileError, match="menagerie:aloha/nope: .*no entry point 'nope'"):
+        dlgjk_jax.load_robot("menagerie:aloha/nope", arms=MJCF_ARMS)
+    with pytest.raises(RobotFileError, match="menagerie:alohha: Unknown robot .*'aloha'"):
+        dlgjk_jax.load_robot("menagerie:alohha", arms=MJCF_ARMS)
+    monkeypatch.delenv("MENAGERIE_ROOT")
+    monkeypatch.setenv("MENAGERIE_CACHE_DIR", str(tmp_path / "empty"))
+    monkeypatch.setenv("MENAGERIE_BASE_URL", "http://127.0.0.1:9")  # nothing listens
+    with pytest.raises(RobotFileError, match="menagerie:aloha: "):
+        dlgjk_jax.load_robot("menagerie:aloha", arms=MJCF_ARMS)

@@ -47,7 +47,8 @@ def robot_parser() -> argparse.ArgumentParser:
         default="four_arm",
         help="a shipped name (four_arm), FILE.toml, FILE.urdf or FILE.xml (MJCF; both with "
         "--arms), example:NAME (example-robot-data: baxter, pr2, tiago_dual, talos, ...) or "
-        "robosuite:NAME (robosuite's MJCF robots: baxter, tiago, ...)",
+        "robosuite:NAME (robosuite's MJCF robots: baxter, tiago, two_panda, ...) or "
+        "menagerie:NAME (MuJoCo Menagerie's, with mujoco-menagerie)",
     )
     group.add_argument("--arms", action="append", metavar="NAME=PATTERN,...", help=ARMS_HELP)
     group.add_argument(
@@ -121,7 +122,7 @@ def is_urdf_robot(robot: str) -> bool:
     (`--arms` ...): a URDF (a `.urdf` file or `example:NAME`) or an MJCF robot (a
     `.xml`/`.mjcf` file or `robosuite:NAME`)."""
     text = str(robot)
-    return text.startswith(("example:", "robosuite:")) or text.lower().endswith(
+    return text.startswith(("example:", "robosuite:", "menagerie:")) or text.lower().endswith(
         (".urdf",) + MJCF_SUFFIXES
     )
 

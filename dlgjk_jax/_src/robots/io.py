@@ -25,7 +25,8 @@ def load_robot(name_or_path: str | pathlib.Path, **urdf_options) -> Robot:
       name_or_path: a shipped robot's name (`"four_arm"`), a path to a `.toml` file,
         a `.urdf` file or an MJCF file (`.xml`, `.mjcf`), `"example:NAME"` for a robot
         of example-robot-data (`dlgjk_jax._src.robots.examples.EXAMPLE_ROBOTS`), or
-        `"robosuite:NAME"` for one of robosuite's MJCF robots (`mjcf_models`).
+        `"robosuite:NAME"` for one of robosuite's MJCF robots, `"menagerie:NAME"` for
+        one of MuJoCo Menagerie's (`mjcf_models`).
       **urdf_options: for a URDF or MJCF file: `arms` (required for a file, optional
         for an example or robosuite robot), `pairs`, `self_collision`, `max_vertices`,
         `geometry`, `geometry_tolerance`; for URDF also `srdf`, `package_dirs`; see
@@ -49,6 +50,10 @@ def load_robot(name_or_path: str | pathlib.Path, **urdf_options) -> Robot:
         from .mjcf_models import robosuite_robot
 
         return robosuite_robot(text.split(":", 1)[1], **urdf_options)
+    if text.startswith("menagerie:"):
+        from .mjcf_models import menagerie_robot
+
+        return menagerie_robot(text.split(":", 1)[1], **urdf_options)
     path = pathlib.Path(name_or_path)
     if path.suffix.lower() in MJCF_SUFFIXES:
         from .mjcf_reader import mjcf_robot

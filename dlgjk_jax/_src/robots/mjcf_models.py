@@ -1,5 +1,11 @@
 """MJCF robots by name: robosuite's robot models (`load_robot("robosuite:baxter")`),
-and two of one arm side by side (`"robosuite:two_panda"`).
+two of one arm side by side (`"robosuite:two_panda"`), and MuJoCo Menagerie's models
+(`"menagerie:aloha"`, `"menagerie:NAME/ENTRY"`).
+
+Menagerie's models come through its own package (`mujoco-menagerie`): from its cache
+(or a checkout named by `MENAGERIE_ROOT`), downloaded on first use where a network is
+there; the robot alone (its default model) unless an entry point is named, since its
+scenes add a floor plane.
 
 robosuite ships its robots as MJCF files, meshes beside them
 (`robosuite/models/assets/robots/NAME/robot.xml`). They are read where robosuite is
@@ -20,13 +26,15 @@ import shutil
 import tempfile
 
 from .mjcf_reader import mjcf_robot
-from .types import Robot
+from .types import Robot, RobotFileError
 
 ROBOSUITE_ARMS = {
     "baxter": {"left": "left_*", "right": "right_*"},
     "tiago": {"left": ["arm_left_*", "left_hand"], "right": ["arm_right_*", "right_hand"]},
 }
 """Default arms (body-name patterns) of robosuite's two-armed robots."""
+MENAGERIE_ARMS = {"aloha": {"left": "left/*", "right": "right/*"}}
+"""Default arms of Menagerie's two-armed models."""
 SEPARATION_M = 0.7
 """Distance between the two bases of a `two_NAME` layout, metres."""
 _LAYOUTS: dict[str, pathlib.Path] = {}
@@ -102,3 +110,36 @@ def two_arm_layout(arm: str) -> pathlib.Path:
         out.write_text(spec.to_xml())
         _LAYOUTS[arm] = out
     return _LAYOUTS[arm]
+
+
+def menagerie_mjcf(name: str) -> pathlib.Path:
+    """The MJCF file of Menagerie's model `NAME` (its default model) or `NAME/ENTRY`.
+
+    Raises:
+      ImportError: mujoco-menagerie is not installed. RobotFileError: an unknown model
+        or entry point, or a model neither cached nor downloadable (Menagerie's
+        message, naming it).
+    """
+    try:
+        import mujoco_menagerie
+    except ImportError as err:
+        raise ImportError(
+            f"menagerie:{name} needs mujoco-menagerie: pip install mujoco-menagerie (a "
+            f"model is downloaded once; its cache or a MENAGERIE_ROOT checkout serves offline)"
+        ) from err
+    model, _, entry = name.partition("/")
+    try:
+        found = mujoco_menagerie.get(model)
+        return found.xml(entry or found.default_model)
+    except mujoco_menagerie.MenagerieError as err:
+        raise RobotFileError(f"menagerie:{name}: {err}") from err
+
+
+def menagerie_robot(name: str, **options) -> Robot:
+    """Menagerie's model `name` as a `Robot` (`menagerie_mjcf`; `arms` defaults to
+    `MENAGERIE_ARMS` for its two-armed models; other options as `robot_from_mjcf`)."""
+    path = menagerie_mjcf(name)
+    model = name.partition("/")[0]
+    if options.get("arms") is None and model in MENAGERIE_ARMS:
+        options = {**options, "arms": MENAGERIE_ARMS[model]}
+    return mjcf_robot(path, options)
