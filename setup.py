@@ -25,7 +25,9 @@ and never -ffast-math, which would reorder sums and drop the NaN and infinity te
 that the kernel's rules rely on.
 """
 
+import os
 import platform
+from concurrent.futures import ThreadPoolExecutor
 
 from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
@@ -63,6 +65,7 @@ class OptionalBuildExt(build_ext):
 
     def build_extension(self, ext):
         try:
+            _compile_in_parallel(self.compiler)
             super().build_extension(ext)
         except Exception as err:
             self._notice(err)
@@ -80,6 +83,21 @@ class OptionalBuildExt(build_ext):
             f"dlgjk_jax: native GJK kernel not built ({first}); posed_gjk will use the "
             "pure-JAX kernel. Reinstall with a C++17 compiler (g++) to get it."
         )
+
+
+def _compile_in_parallel(compiler):
+    """Make `compiler.compile` compile its sources side by side, one g++ per core (the
+    same commands and objects as one after the other; only the wall time changes)."""
+    one_by_one = compiler.compile
+
+    def compile(sources, *args, **kwargs):
+        if len(sources) < 2:
+            return one_by_one(sources, *args, **kwargs)
+        with ThreadPoolExecutor(min(len(sources), os.cpu_count() or 1)) as pool:
+            parts = pool.map(lambda source: one_by_one([source], *args, **kwargs), sources)
+            return [obj for part in parts for obj in part]
+
+    compiler.compile = compile
 
 
 setup(
