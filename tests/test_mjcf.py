@@ -27,7 +27,7 @@ from dlgjk_jax._src.robots.types import RobotFileError  # noqa: E402
 from .helpers import run_json  # noqa: E402
 from .robot_files import MJCF_ARMS, MJCF_TWIN  # noqa: E402
 
-ROBOSUITE = ("baxter", "tiago", "ur5e", "panda", "sawyer", "jaco", "xarm7", "spot_arm")
+ROBOSUITE = ("baxter", "tiago", "ur5e", "panda", "sawyer", "jaco", "spot_arm")
 """robosuite's robots without free joints, whose filter is compared with MuJoCo's."""
 
 

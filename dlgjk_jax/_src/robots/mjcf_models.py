@@ -22,6 +22,7 @@ from __future__ import annotations
 import atexit
 import importlib.util
 import pathlib
+import re
 import shutil
 import tempfile
 
@@ -38,7 +39,7 @@ MENAGERIE_ARMS = {"aloha": {"left": "left/*", "right": "right/*"}}
 SEPARATION_M = 0.7
 """Distance between the two bases of a `two_NAME` layout, metres."""
 _LAYOUTS: dict[str, pathlib.Path] = {}
-"""The layouts written by this process, by name."""
+"""The files this process wrote or checked, by name or source path ("": their folder)."""
 
 
 def robosuite_folder() -> pathlib.Path:
@@ -67,7 +68,56 @@ def robosuite_mjcf(name: str) -> pathlib.Path:
     if not path.is_file():
         known = sorted(p.parent.name for p in folder.glob("*/robot.xml"))
         raise KeyError(f"robosuite:{name}: no such robosuite robot; robots: {', '.join(known)}")
-    return path
+    return _compilable(path)
+
+
+def _compilable(path: pathlib.Path) -> pathlib.Path:
+    """`path`, or where MuJoCo refuses a mesh of too little volume for its inertia (a
+    thin visual shell of robosuite 1.5.1's Baxter, which MuJoCo 4 compiles only as
+    `inertia="shell"`, as robosuite 1.5.2 writes it), a copy with those meshes'
+    inertia computed as shells, written once per process. Inertia is dynamics: no
+    geometry changes, and any other error is MuJoCo's to report."""
+    import mujoco
+
+    key = str(path)
+    if key in _LAYOUTS:
+        return _LAYOUTS[key]
+    spec, fixed = mujoco.MjSpec.from_file(str(path)), False
+    for _ in range(len(spec.meshes)):
+        try:
+            spec.compile()
+            break
+        except ValueError as err:
+            found = re.search(r"mesh volume is too small: (\S+)", str(err))
+            if found is None:
+                return path  # MuJoCo's own error, when the robot is loaded
+            spec.mesh(found.group(1)).inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+            fixed = True
+    if not fixed:
+        _LAYOUTS[key] = path
+        return path
+    _LAYOUTS[key] = _written(spec, path.parent, f"{path.parent.name}.xml")
+    return _LAYOUTS[key]
+
+
+def _written(spec, meshes: pathlib.Path, name: str) -> pathlib.Path:
+    """`spec` as an MJCF file in this process's folder, its mesh files absolute."""
+    for mesh in spec.meshes:
+        if mesh.file and not pathlib.Path(mesh.file).is_absolute():
+            mesh.file = str((meshes / spec.meshdir / mesh.file).resolve())
+    spec.meshdir = ""
+    out = _folder() / name
+    out.write_text(spec.to_xml())
+    return out
+
+
+def _folder() -> pathlib.Path:
+    """This process's folder of written MJCF files (removed at exit)."""
+    if "" not in _LAYOUTS:
+        folder = pathlib.Path(tempfile.mkdtemp(prefix="dlgjk-mjcf-"))
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        _LAYOUTS[""] = folder
+    return _LAYOUTS[""]
 
 
 def robosuite_robot(name: str, **options) -> Robot:
@@ -104,9 +154,7 @@ def two_arm_layout(arm: str) -> pathlib.Path:
                 mesh.file = str((path.parent / child.meshdir / mesh.file).resolve())
             frame = spec.worldbody.add_frame(pos=[0.0, y, 0.0])
             frame.attach_body(child.worldbody.first_body(), prefix, "")
-        folder = pathlib.Path(tempfile.mkdtemp(prefix="dlgjk-mjcf-"))
-        atexit.register(shutil.rmtree, folder, ignore_errors=True)
-        out = folder / f"two_{arm}.xml"
+        out = _folder() / f"two_{arm}.xml"
         out.write_text(spec.to_xml())
         _LAYOUTS[arm] = out
     return _LAYOUTS[arm]
