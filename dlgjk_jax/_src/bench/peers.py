@@ -102,8 +102,7 @@ def bench_peers(robot: Robot, *, states: int = 2000, threads: int = 2, seed: int
     qpos[:, [model.joint(n).qposadr[0] for n in robot.joint_names]] = q
     q32 = q.astype(np.float32)
     collides = np.asarray(verdicts.exact_collides(robot, q32))  # compiles
-    jax_check = exact.exact_check(robot, q32)  # compiles
-    del jax_check
+    exact.exact_check(robot, q32)  # compiles
     t_collides = best_of(lambda: verdicts.exact_collides(robot, q32), REPEATS)
     t_check = best_of(lambda: exact.exact_check(robot, q32).collision, REPEATS)
     t_one, hit = _best(lambda: _mujoco_loop(mujoco, model, qpos))

@@ -20,6 +20,7 @@ and `right_`), written to a folder of this process and read from there.
 from __future__ import annotations
 
 import atexit
+import functools
 import importlib.util
 import pathlib
 import re
@@ -38,8 +39,8 @@ MENAGERIE_ARMS = {"aloha": {"left": "left/*", "right": "right/*"}}
 """Default arms of Menagerie's two-armed models."""
 SEPARATION_M = 0.7
 """Distance between the two bases of a `two_NAME` layout, metres."""
-_LAYOUTS: dict[str, pathlib.Path] = {}
-"""The files this process wrote or checked, by name or source path ("": their folder)."""
+_WRITTEN: dict[str, pathlib.Path] = {}
+"""The file each source path or layout name (`two_NAME`) is read from, this process."""
 
 
 def robosuite_folder() -> pathlib.Path:
@@ -80,8 +81,13 @@ def _compilable(path: pathlib.Path) -> pathlib.Path:
     import mujoco
 
     key = str(path)
-    if key in _LAYOUTS:
-        return _LAYOUTS[key]
+    if key not in _WRITTEN:
+        _WRITTEN[key] = _shell_inertia(mujoco, path)
+    return _WRITTEN[key]
+
+
+def _shell_inertia(mujoco, path: pathlib.Path) -> pathlib.Path:
+    """`_compilable`'s work, uncached."""
     spec, fixed = mujoco.MjSpec.from_file(str(path)), False
     for _ in range(len(spec.meshes)):
         try:
@@ -94,30 +100,28 @@ def _compilable(path: pathlib.Path) -> pathlib.Path:
             spec.mesh(found.group(1)).inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
             fixed = True
     if not fixed:
-        _LAYOUTS[key] = path
         return path
-    _LAYOUTS[key] = _written(spec, path.parent, f"{path.parent.name}.xml")
-    return _LAYOUTS[key]
-
-
-def _written(spec, meshes: pathlib.Path, name: str) -> pathlib.Path:
-    """`spec` as an MJCF file in this process's folder, its mesh files absolute."""
-    for mesh in spec.meshes:
-        if mesh.file and not pathlib.Path(mesh.file).is_absolute():
-            mesh.file = str((meshes / spec.meshdir / mesh.file).resolve())
-    spec.meshdir = ""
-    out = _folder() / name
+    _absolute_meshes(spec, path.parent)
+    out = _folder() / f"{path.parent.name}.xml"
     out.write_text(spec.to_xml())
     return out
 
 
+def _absolute_meshes(spec, folder: pathlib.Path) -> None:
+    """Make `spec`'s mesh files absolute (read from `folder`), so its MJCF can be
+    written and read anywhere."""
+    for mesh in spec.meshes:
+        if mesh.file and not pathlib.Path(mesh.file).is_absolute():
+            mesh.file = str((folder / spec.meshdir / mesh.file).resolve())
+    spec.meshdir = ""
+
+
+@functools.cache
 def _folder() -> pathlib.Path:
     """This process's folder of written MJCF files (removed at exit)."""
-    if "" not in _LAYOUTS:
-        folder = pathlib.Path(tempfile.mkdtemp(prefix="dlgjk-mjcf-"))
-        atexit.register(shutil.rmtree, folder, ignore_errors=True)
-        _LAYOUTS[""] = folder
-    return _LAYOUTS[""]
+    folder = pathlib.Path(tempfile.mkdtemp(prefix="dlgjk-mjcf-"))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
 
 
 def robosuite_robot(name: str, **options) -> Robot:
@@ -144,20 +148,20 @@ def two_arm_layout(arm: str) -> pathlib.Path:
     """
     import mujoco
 
-    if arm not in _LAYOUTS:
+    key = f"two_{arm}"
+    if key not in _WRITTEN:
         path = robosuite_mjcf(arm)
         spec = mujoco.MjSpec()
-        spec.modelname = f"two_{arm}"
+        spec.modelname = key
         for prefix, y in (("left_", SEPARATION_M / 2), ("right_", -SEPARATION_M / 2)):
             child = mujoco.MjSpec.from_file(str(path))
-            for mesh in child.meshes:  # absolute, so the layout reads from anywhere
-                mesh.file = str((path.parent / child.meshdir / mesh.file).resolve())
+            _absolute_meshes(child, path.parent)  # before attaching: the child's folder
             frame = spec.worldbody.add_frame(pos=[0.0, y, 0.0])
             frame.attach_body(child.worldbody.first_body(), prefix, "")
-        out = _folder() / f"two_{arm}.xml"
+        out = _folder() / f"{key}.xml"
         out.write_text(spec.to_xml())
-        _LAYOUTS[arm] = out
-    return _LAYOUTS[arm]
+        _WRITTEN[key] = out
+    return _WRITTEN[key]
 
 
 def menagerie_mjcf(name: str) -> pathlib.Path:
