@@ -110,6 +110,7 @@ if LoadScopeScheduling is not None:
             module = nodeid.split("::", 1)[0]
             return nodeid if module.endswith("test_notebooks.py") else module
 
+    @pytest.hookimpl(optionalhook=True)  # `-p no:xdist` (tools/sanitize_native.py) lacks it
     def pytest_xdist_make_scheduler(config, log):
         if config.getoption("dist") == "load":  # the default of -n; an explicit --dist wins
             return ModuleScheduling(config, log)
