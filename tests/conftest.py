@@ -86,10 +86,38 @@ def kernel(request, monkeypatch):
     return request.param
 
 
+LONGEST_FIRST = (
+    "test_notebooks.py::test_notebook_runs[06_trajopt]",
+    "test_native_sanitizers.py",
+    "test_native_gjk.py",
+    "test_example_robots.py",
+    "test_notebooks.py",
+    "test_signed_distance.py",
+    "test_verdicts.py",
+    "test_cli.py",
+    "test_grouped_check.py",
+    "test_gjk.py",
+    "test_trajopt.py",
+    "test_decompose.py",
+)
+"""The units of work (`ModuleScheduling`) that took longest, longest first (measured
+in one `pytest -n 2` run: 50 to 200 s each, of 1,900 s in all); a unit missing here
+only starts later. Longest first, the last units to finish are short ones, so neither
+worker waits long for the other at the end."""
+
+
+def _rank(item) -> tuple[int, bool]:
+    """Sort key of a test: its unit's place in `LONGEST_FIRST` (the rest after, in
+    collection order), then the tests marked `slow` first within it."""
+    nodeid = item.nodeid.removeprefix("tests/")
+    rank = next((i for i, unit in enumerate(LONGEST_FIRST) if nodeid.startswith(unit)), None)
+    return (len(LONGEST_FIRST) if rank is None else rank), item.get_closest_marker("slow") is None
+
+
 def pytest_collection_modifyitems(config, items):
-    """The long tests (marked `slow`) first, in their own order, so that with
-    pytest-xdist they start early instead of one of them running alone at the end."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    """The longest units of work first (`LONGEST_FIRST`), then the tests marked `slow`,
+    so that with pytest-xdist they start early instead of running alone at the end."""
+    items.sort(key=_rank)
 
 
 try:
