@@ -55,8 +55,9 @@ def test_path_cost_gradient_matches_central_differences(four_arm):
     lower, upper = robot.sample_range
     with jax.enable_x64(True):
         path = rng.uniform(lower, upper, (1, 3, robot.n_joints))
-        total = jax.jit(lambda p: path_cost(robot, p, 0.05, epa_iterations=32).total[0])
-        cost = path_cost(robot, path, 0.05, epa_iterations=32)
+        cost_of = jax.jit(lambda p: path_cost(robot, p, 0.05, epa_iterations=32))
+        total = lambda p: cost_of(p).total[0]  # noqa: E731 (one compiled cost, reused)
+        cost = cost_of(path)
         assert cost.collision[0] > 0 and cost.clearance[0] < 0  # an overlap is on it
         grad = np.asarray(jax.grad(total)(path))
         h = 1e-6
