@@ -128,8 +128,8 @@ except ImportError:  # pytest-xdist is in the `test` extra; without it the suite
 if LoadScopeScheduling is not None:
 
     class ModuleScheduling(LoadScopeScheduling):
-        """`pytest -n N` hands each worker whole test modules, in collection order (so the
-        modules holding `slow` tests first): a module's tests share kernels compiled for
+        """`pytest -n N` hands each worker whole test modules, in collection order (the
+        longest first: `pytest_collection_modifyitems`): a module's tests share kernels compiled for
         the same robots and shapes, which two workers would each compile again (measured:
         the suite's worker time fell from 2,547 s to 1,895 s). A notebook test starts a
         kernel process of its own and shares nothing, so each is a unit of its own."""
@@ -140,6 +140,7 @@ if LoadScopeScheduling is not None:
 
     @pytest.hookimpl(optionalhook=True)  # `-p no:xdist` (tools/sanitize_native.py) lacks it
     def pytest_xdist_make_scheduler(config, log):
-        if config.getoption("dist") == "load":  # the default of -n; an explicit --dist wins
+        explicit = any(arg.startswith("--dist") for arg in config.invocation_params.args)
+        if config.getoption("dist") == "load" and not explicit:  # -n's default, not asked for
             return ModuleScheduling(config, log)
         return None

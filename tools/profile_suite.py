@@ -1,0 +1,131 @@
+"""Where the test suite's time goes: wall time and XLA compile time per test module.
+
+Runs pytest (any arguments; default: the whole suite, `-q -n 2`) with this file as a
+plugin in every worker: a `jax.monitoring` listener sums JAX's compile events
+(`/jax/core/compile/backend_compile_duration`, tracing and lowering) per test, and each
+worker writes its sums to a temporary folder. Then it prints, per module, the worker
+time (seconds a worker spent in its tests), the backend compile and the trace + lower
+time, and the totals. Compiles in child processes (notebook kernels, `dlgjk` run as a
+subprocess, the sanitized child) are in the worker time but not in the compile columns.
+
+    .venv/bin/python tools/profile_suite.py [--top 30] [--json] [-- PYTEST_ARGS...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+COMPILE = "/jax/core/compile/backend_compile_duration"
+LOWER = (
+    "/jax/core/compile/jaxpr_trace_duration",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration",
+)
+OUT_VAR = "DLGJK_PROFILE_SUITE_DIR"
+
+# -- the plugin, in each pytest process (loaded with -p profile_suite) ----------------------
+
+_sums: collections.Counter = collections.Counter()
+_current: list = [None]
+
+
+def pytest_configure(config):
+    import jax.monitoring
+
+    def listen(event, duration, **_):
+        if _current[0] is not None:
+            _sums[(_current[0], event)] += duration
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _current[0] = item.nodeid
+    start = time.perf_counter()
+    try:
+        return (yield)
+    finally:
+        _sums[(item.nodeid, "wall")] += time.perf_counter() - start
+        _current[0] = None
+
+
+def pytest_sessionfinish(session):
+    folder = os.environ.get(OUT_VAR)
+    if folder:
+        name = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        rows = [[node, event, value] for (node, event), value in _sums.items()]
+        pathlib.Path(folder, f"{name}.json").write_text(json.dumps(rows))
+
+
+# -- the command -----------------------------------------------------------------------------
+
+
+def per_module(rows) -> dict[str, dict[str, float]]:
+    """{module: {"wall", "compile", "lower"}} seconds, from the workers' (node, event, s)."""
+    out: dict = collections.defaultdict(lambda: {"wall": 0.0, "compile": 0.0, "lower": 0.0})
+    for node, event, value in rows:
+        sums = out[node.split("::", 1)[0]]
+        if event == "wall":
+            sums["wall"] += value
+        elif event == COMPILE:
+            sums["compile"] += value
+        elif event in LOWER:
+            sums["lower"] += value
+    return dict(out)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--top", type=int, default=30, help="modules to list (default 30)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("pytest_args", nargs="*", help="pytest's arguments (after --)")
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="dlgjk-profile-") as folder:
+        env = dict(os.environ, **{OUT_VAR: folder})
+        env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "tools"), env.get("PYTHONPATH", "")])
+        start = time.perf_counter()
+        rc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "pytest",
+                "-p",
+                "profile_suite",
+                *(args.pytest_args or ["-q", "-n", "2"]),
+            ],
+            cwd=ROOT,
+            env=env,
+        ).returncode
+        wall = time.perf_counter() - start
+        rows = [
+            row for f in pathlib.Path(folder).glob("*.json") for row in json.loads(f.read_text())
+        ]
+    modules = per_module(rows)
+    totals = {key: sum(m[key] for m in modules.values()) for key in ("wall", "compile", "lower")}
+    if args.json:
+        print(json.dumps({"exit_code": rc, "run_s": wall, "totals": totals, "modules": modules}))
+        return rc
+    print(f"{'worker s':>9} {'compile s':>9} {'lower s':>8}  module")
+    ranked = sorted(modules.items(), key=lambda kv: -kv[1]["wall"])
+    for name, m in ranked[: args.top]:
+        print(f"{m['wall']:9.1f} {m['compile']:9.1f} {m['lower']:8.1f}  {name}")
+    print(
+        f"{totals['wall']:9.1f} {totals['compile']:9.1f} {totals['lower']:8.1f}  all "
+        f"{len(modules)} modules; pytest exit {rc}, {wall:.0f} s wall"
+    )
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())
