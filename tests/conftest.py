@@ -101,7 +101,7 @@ LONGEST_FIRST = (
     "test_decompose.py",
 )
 """The units of work (`ModuleScheduling`) that took longest, longest first (measured
-in one `pytest -n 2` run: 50 to 200 s each, of 1,900 s in all); a unit missing here
+by `tools/profile_suite.py`: 50 to 200 s each, of 1,900 s in all); a unit missing here
 only starts later. Longest first, the last units to finish are short ones, so neither
 worker waits long for the other at the end."""
 
@@ -129,10 +129,11 @@ if LoadScopeScheduling is not None:
 
     class ModuleScheduling(LoadScopeScheduling):
         """`pytest -n N` hands each worker whole test modules, in collection order (the
-        longest first: `pytest_collection_modifyitems`): a module's tests share kernels compiled for
-        the same robots and shapes, which two workers would each compile again (measured:
-        the suite's worker time fell from 2,547 s to 1,895 s). A notebook test starts a
-        kernel process of its own and shares nothing, so each is a unit of its own."""
+        longest first: `pytest_collection_modifyitems`): a module's tests share kernels
+        compiled for the same robots and shapes, which two workers would each compile
+        again (`tools/profile_suite.py`: the suite's worker time 2,547 s with `--dist
+        load`, 1,895 s by module). A notebook test starts a kernel process of its own and
+        shares nothing, so each is a unit of its own."""
 
         def _split_scope(self, nodeid):
             module = nodeid.split("::", 1)[0]
