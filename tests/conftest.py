@@ -1,6 +1,8 @@
 """Strict numerics for every test, and shared fixtures."""
 
 import os
+import subprocess
+import sys
 import tempfile
 
 # The suite's workers (pytest -n 2) share the machine's cores: each runs BLAS on one
@@ -12,9 +14,39 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
     for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(_var, "1")
 
-import jax
-import numpy as np
-import pytest
+FAST_COMPILE = "--xla_cpu_use_fusion_emitters=false"
+"""The XLA flag the suite compiles with: XLA:CPU's loop emitters in place of its
+fusion emitters, which compile this suite's pure-JAX kernels in about 30 % less time
+(tests/test_gjk.py alone: 52 s, 37 s with it). Compilation is half of the suite's time;
+what XLA computes is the same program. tests/test_xla_defaults.py runs the pure-JAX
+kernels' comparisons with coal again under XLA's defaults, as users run them."""
+
+
+def _compile_fast() -> None:
+    """Adds `FAST_COMPILE` to XLA_FLAGS, for this process and the ones it starts (pytest
+    workers, notebook kernels, `dlgjk` subprocesses), once a child has shown that this
+    jaxlib knows the flag (XLA aborts on one it does not know). The user's own flags are
+    kept in DLGJK_TEST_USER_XLA_FLAGS; DLGJK_TEST_XLA_DEFAULTS=1 leaves XLA_FLAGS alone."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    os.environ.setdefault("DLGJK_TEST_USER_XLA_FLAGS", flags)
+    if os.environ.get("DLGJK_TEST_XLA_DEFAULTS") == "1" or "DLGJK_TEST_XLA_PROBED" in os.environ:
+        return
+    os.environ["DLGJK_TEST_XLA_PROBED"] = "1"
+    fast = f"{flags} {FAST_COMPILE}".strip()
+    probe = subprocess.run(
+        [sys.executable, "-c", "import jax.numpy as jnp; jnp.zeros(1).block_until_ready()"],
+        env=dict(os.environ, XLA_FLAGS=fast),
+        capture_output=True,
+    )
+    if probe.returncode == 0:
+        os.environ["XLA_FLAGS"] = fast
+
+
+_compile_fast()
+
+import jax  # noqa: E402  (after XLA_FLAGS is set)
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update("jax_enable_x64", True)  # float64 available; tests pick dtypes explicitly

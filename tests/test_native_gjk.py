@@ -66,6 +66,14 @@ def _jitted(backend, options):
     return _cache[key]
 
 
+@jax.jit(static_argnums=0)
+def states_poses(robot, q):
+    """(rot (n, C, 3, 3), trans (n, C, 3)) of every collider at each of the (n, n_joints)
+    states q: one compiled kernel per robot and shape (vmapped outside jit, each of
+    forward kinematics' operations would compile on its own)."""
+    return jax.vmap(lambda x: collider_poses(robot, x))(q)
+
+
 def robot_queries(dtype, n_states, seed):
     """(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b): every collider pair of
     four_arm's arm pairs at n_states random states (the queries of exact_check)."""
@@ -73,7 +81,7 @@ def robot_queries(dtype, n_states, seed):
     rng = np.random.default_rng(seed)
     lower, upper = robot.sample_range
     q = rng.uniform(lower, upper, (n_states, robot.n_joints)).astype(dtype)
-    rot, trans = jax.vmap(lambda x: collider_poses(robot, x))(jnp.asarray(q))
+    rot, trans = states_poses(robot, jnp.asarray(q))
     rot, trans = np.asarray(rot), np.asarray(trans)
     col_a, col_b, _, _ = pair_tables(robot, robot.pairs)
     used = np.asarray(used_colliders(robot, robot.pairs))
@@ -428,7 +436,7 @@ def robot_pose_tables(dtype, n_states, seed):
     rng = np.random.default_rng(seed)
     lower, upper = robot.sample_range
     q = rng.uniform(lower, upper, (n_states, robot.n_joints)).astype(dtype)
-    rot, trans = jax.vmap(lambda x: collider_poses(robot, x))(jnp.asarray(q))
+    rot, trans = states_poses(robot, jnp.asarray(q))
     n_col = rot.shape[1]
     rot, trans = np.asarray(rot).reshape(-1, 3, 3), np.asarray(trans).reshape(-1, 3)
     col_a, col_b, _, _ = pair_tables(robot, robot.pairs)
@@ -550,7 +558,7 @@ def robot_bounds(robot_name, dtype, n_states, seed):
     robot = dlgjk_jax.load_robot(robot_name)
     lower, upper = robot.sample_range
     q = np.random.default_rng(seed).uniform(lower, upper, (n_states, robot.n_joints))
-    rot, trans = jax.vmap(lambda x: collider_poses(robot, x))(jnp.asarray(q.astype(dtype)))
+    rot, trans = states_poses(robot, jnp.asarray(q.astype(dtype)))
     col_a, col_b, _, _ = pair_tables(robot, robot.pairs)
     used = np.asarray(used_colliders(robot, robot.pairs))
     return robot, np.asarray(rot), np.asarray(trans), used[col_a], used[col_b]
