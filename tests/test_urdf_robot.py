@@ -249,3 +249,19 @@ def test_check_path_segments_on_a_urdf_robot(twin, rng):
     inner = path[done, None] + t * (path[done + 1, None] - path[done, None])
     assert not dlgjk_jax.exact_check(robot, inner).collision.any()
     assert 0 < len(done) < len(path) - 1
+
+
+def test_a_remembered_hull_is_the_hull_and_no_caller_can_change_it():
+    """`remembered_hull` gives `containing_hull`'s vertices and added distance, for each
+    vertex bound; a caller that writes into its copy changes no later caller's hull."""
+    from dlgjk_jax._src.robots.urdf_geometry import remembered_hull
+
+    points = np.random.default_rng(3).normal(size=(400, 3)) * [0.1, 0.05, 0.2]
+    for bound in (16, 32):
+        want, added = hull.containing_hull(points, max_vertices=bound)
+        got, got_added = remembered_hull(points, bound)
+        np.testing.assert_array_equal(got, want)
+        assert got_added == added and len(got) <= bound
+        got[:] = 0.0  # the caller's copy
+        again, _ = remembered_hull(points, bound)
+        np.testing.assert_array_equal(again, want)

@@ -11,8 +11,11 @@ a caller may give the package folders in.
 
 from __future__ import annotations
 
+import collections
+import hashlib
 import os
 import pathlib
+import threading
 from collections.abc import Mapping
 from typing import NamedTuple
 
@@ -102,7 +105,7 @@ def mesh_pieces(vertices: np.ndarray, faces: np.ndarray, shapes: Shapes) -> list
     Raises:
       ValueError: the mesh is not finite, too large, too few points or flat."""
     if shapes.geometry == "hull" or len(faces) == 0:
-        out = [hull.containing_hull(vertices, max_vertices=shapes.max_vertices)]
+        out = [remembered_hull(vertices, shapes.max_vertices)]
     else:
         tolerance = 0.0 if shapes.geometry == "decomposed" else shapes.tolerance
         found = piece_cache.cached_decomposition(vertices, faces, tolerance=tolerance,
@@ -111,6 +114,34 @@ def mesh_pieces(vertices: np.ndarray, faces: np.ndarray, shapes: Shapes) -> list
     for points, _ in out:
         hull.check_solid(points)
     return out
+
+
+HULLS_REMEMBERED = 4096
+"""Containing hulls `remembered_hull` keeps in memory (about 1.5 KB each)."""
+_hulls: collections.OrderedDict = collections.OrderedDict()
+_hulls_lock = threading.Lock()
+
+
+def remembered_hull(vertices: np.ndarray, max_vertices: int) -> tuple[np.ndarray, float]:
+    """`hull.containing_hull(vertices, max_vertices=max_vertices)`, computed once per
+    process for the same (n, 3) vertices (metres, keyed by their SHA-256) and bound: a
+    robot loaded again (each `dlgjk` command in one process, a notebook's second
+    `load_robot`) reuses its hulls instead of computing them again (a second each for
+    Talos's 47 meshes). The least recently used are dropped beyond `HULLS_REMEMBERED`;
+    each caller gets its own copy of the vertices."""
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    key = (hashlib.sha256(v.tobytes()).digest(), v.shape, int(max_vertices))
+    with _hulls_lock:
+        found = _hulls.get(key)
+        if found is not None:
+            _hulls.move_to_end(key)
+    if found is None:
+        found = hull.containing_hull(v, max_vertices=max_vertices)
+        with _hulls_lock:
+            _hulls[key] = found
+            while len(_hulls) > HULLS_REMEMBERED:
+                _hulls.popitem(last=False)
+    return found[0].copy(), found[1]
 
 
 def package_folders(package_dirs) -> Mapping[str, pathlib.Path] | list[pathlib.Path]:
