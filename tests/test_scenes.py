@@ -237,7 +237,7 @@ def test_a_table_and_a_carried_box_are_judged_by_pinocchio(name, tmp_path):
             lo, hi = (lo, mid) if judge.collisions(mid[None])[0].any() else (mid, hi)
         near += [lo, hi]
     states = np.concatenate([q, near])
-    judged = judge.collisions(states).any(1)
+    judged = np.concatenate([hit, judge.collisions(np.array(near)).any(1)])  # q's judged above
     ours = dlgjk_jax.exact_check(robot, states.astype(np.float32))
     assert not (judged & ~ours.collision).any(), "a false 'free'"
     for group in ("world", "attached"):
