@@ -14,18 +14,21 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
     for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(_var, "1")
 
-FAST_COMPILE = "--xla_cpu_use_fusion_emitters=false"
-"""The XLA flag the suite compiles with: XLA:CPU's loop emitters in place of its
-fusion emitters, which compile this suite's pure-JAX kernels in about 30 % less time
-(tests/test_gjk.py alone: 52 s, 37 s with it). Compilation is half of the suite's time;
-what XLA computes is the same program. tests/test_xla_defaults.py runs the pure-JAX
-kernels' comparisons with coal again under XLA's defaults, as users run them."""
+FAST_COMPILE = "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=1"
+"""The XLA flags the suite compiles with: XLA:CPU's loop emitters in place of its
+fusion emitters, and LLVM's lighter optimisation. Compilation is half of the suite's
+time, and these take less of it: the pure-JAX `exact_check` of four_arm 3.3 s in
+place of 4.1 s, `signed_distances` 4.6 s in place of 6.2 s. The loop emitters alone
+spend seconds unrolling some small reductions (`jnp.sum` of a (4, 32, 27) array: 5 s);
+the lighter optimisation stops that. The compiled kernels run up to a third slower,
+which costs the suite little. tests/test_xla_defaults.py runs the pure-JAX kernels'
+comparisons with coal again under XLA's defaults, as users run them."""
 
 
 def _compile_fast() -> None:
     """Adds `FAST_COMPILE` to XLA_FLAGS, for this process and the ones it starts (pytest
     workers, notebook kernels, `dlgjk` subprocesses), once a child has shown that this
-    jaxlib knows the flag (XLA aborts on one it does not know). The user's own flags are
+    jaxlib knows the flags (XLA aborts on one it does not know). The user's own flags are
     kept in DLGJK_TEST_USER_XLA_FLAGS; DLGJK_TEST_XLA_DEFAULTS=1 leaves XLA_FLAGS alone."""
     flags = os.environ.get("XLA_FLAGS", "")
     os.environ.setdefault("DLGJK_TEST_USER_XLA_FLAGS", flags)

@@ -1,9 +1,10 @@
 """The pure-JAX kernels compiled by XLA's default CPU code generator, as users run them.
 
-The suite compiles with `conftest.FAST_COMPILE` (XLA:CPU's loop emitters, a third less
-compile time). Here a child pytest, with the user's own XLA_FLAGS, runs the pure-JAX
-kernels' comparisons with coal again: GJK's distances on random hulls in both dtypes,
-and `exact_check`'s pair distances and verdicts on 400 four_arm states."""
+The suite compiles with `conftest.FAST_COMPILE` (XLA:CPU's loop emitters and LLVM's
+lighter optimisation, for less compile time). Here a child pytest, with the user's own
+XLA_FLAGS, runs the pure-JAX kernels' comparisons with coal again: GJK's distances on
+random hulls in both dtypes, and `exact_check`'s pair distances and verdicts on 400
+four_arm states."""
 
 import os
 import pathlib
