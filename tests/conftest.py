@@ -122,21 +122,24 @@ def kernel(request, monkeypatch):
 
 
 LONGEST_FIRST = (
-    "test_notebooks.py::test_notebook_runs[06_trajopt]",
-    "test_native_sanitizers.py",
-    "test_native_gjk.py",
     "test_example_robots.py",
-    "test_notebooks.py",
-    "test_signed_distance.py",
-    "test_verdicts.py",
+    "test_native_gjk.py",
     "test_cli.py",
     "test_grouped_check.py",
-    "test_gjk.py",
+    "test_signed_distance.py",
+    "test_verdicts.py",
+    "test_pinocchio_robots.py",
+    "test_native_sanitizers.py",
     "test_trajopt.py",
+    "test_gjk.py",
+    "test_notebooks.py::test_notebook_runs[06_trajopt]",
     "test_decompose.py",
+    "test_crash_safety.py",
+    "test_scenes.py",
+    "test_xla_defaults.py",
 )
 """The units of work (`ModuleScheduling`) that took longest, longest first (measured
-by `tools/profile_suite.py`: 50 to 200 s each, of 1,900 s in all); a unit missing here
+by `tools/profile_suite.py`: 28 to 83 s each, of 1,280 s in all); a unit missing here
 only starts later. Longest first, the last units to finish are short ones, so neither
 worker waits long for the other at the end."""
 

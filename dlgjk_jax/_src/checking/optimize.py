@@ -73,12 +73,15 @@ def projected_adam(loss, x, robot: Robot, *, steps: int, learning_rate: float):
 
 @functools.partial(jax.jit, static_argnames=("robot", "steps", "learning_rate", "margin"))
 def _descend(x, *, robot, steps, learning_rate, margin):
-    """`projected_adam` on the summed `path_cost` of (C, T, n_joints) paths."""
+    """(paths after `projected_adam` on the summed `path_cost` of (C, T, n_joints) paths,
+    (C,) each one's `path_cost` total after it): the costs in the same compiled kernel,
+    so the caller compiles no other."""
 
     def loss(p):
         return jnp.sum(path_cost(robot, p, margin).total)
 
-    return projected_adam(loss, x, robot, steps=steps, learning_rate=learning_rate)[0]
+    x = projected_adam(loss, x, robot, steps=steps, learning_rate=learning_rate)[0]
+    return x, path_cost(robot, x, margin).total
 
 
 def optimize_paths(
@@ -131,13 +134,12 @@ def optimize_paths(
     free = np.zeros(len(x), bool)
     taken = 0
     for _ in range(rounds):
-        x = _descend(jnp.asarray(x), robot=robot, steps=steps, learning_rate=float(learning_rate),
-                     margin=float(margin))  # fmt: skip
-        x, taken = np.asarray(x), taken + steps
+        x, cost = _descend(jnp.asarray(x), robot=robot, steps=steps,
+                           learning_rate=float(learning_rate), margin=float(margin))  # fmt: skip
+        x, cost, taken = np.asarray(x), np.asarray(cost), taken + steps
         free = check_paths(robot, x, segments=True, resolution=resolution).free
         if free.any():
             break
-    cost = np.asarray(path_cost(robot, x, margin).total)
     best = int(np.argmin(np.where(free, cost, np.inf)) if free.any() else np.argmin(cost))
     seconds = time.perf_counter() - t0
     return OptimizeResult(x[best], bool(free[best]), float(cost[best]), x, free, taken, seconds)
