@@ -12,7 +12,20 @@ from dlgjk_jax import signed_distance, signed_distances
 coal = pytest.importorskip("coal")
 from dlgjk_jax.judges import coal_hull, hull_judge  # noqa: E402
 
-batched = jax.jit(jax.vmap(signed_distance))
+_batched = jax.jit(jax.vmap(signed_distance))
+PAIRS, VERTICES = 2048, 24
+"""Every batch of pairs in this module is padded to PAIRS pairs of VERTICES points
+(`batched`), so its tests share one compiled kernel per dtype."""
+
+
+def batched(a, b):
+    """`vmap(signed_distance)` of (n, m, 3) point sets a and b (n <= PAIRS, m <=
+    VERTICES): each set padded with its first point, the batch with copies of its first
+    pair (both harmless, `_padded`), and the result cut back to the n pairs."""
+    n = len(a)
+    a, b = (np.array([_padded(x, VERTICES) for x in side]) for side in (a, b))
+    a, b = (np.concatenate([side, np.repeat(side[:1], PAIRS - n, 0)]) for side in (a, b))
+    return jax.tree.map(lambda x: x[:n], _batched(a, b))
 
 
 def box(lo, hi):
