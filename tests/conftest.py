@@ -17,10 +17,11 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
 FAST_COMPILE = "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=1"
 """The XLA flags the suite compiles with: XLA:CPU's loop emitters in place of its
 fusion emitters, and LLVM's lighter optimisation. Compilation is half of the suite's
-time, and these take less of it: the pure-JAX `exact_check` of four_arm 3.3 s in
-place of 4.1 s, `signed_distances` 4.6 s in place of 6.2 s. The loop emitters alone
-spend seconds unrolling some small reductions (`jnp.sum` of a (4, 32, 27) array: 5 s);
-the lighter optimisation stops that. The compiled kernels run up to a third slower,
+time, and these take less of it (`tools/compile_times.py`, run under each: the first
+pure-JAX `exact_check` of four_arm 3.1 s in place of 4.3 s, `signed_distances` 4.7 s
+in place of 6.8 s). The loop emitters alone spend seconds unrolling some small
+reductions (`jnp.sum` of a (4, 32, 27) array: 4.7 s); the lighter optimisation stops
+that. The compiled kernels run about 1.6x slower (46 ms in place of 29 ms a call),
 which costs the suite little. tests/test_xla_defaults.py runs the pure-JAX kernels'
 comparisons with coal again under XLA's defaults, as users run them."""
 
