@@ -5,10 +5,13 @@ plugin in every worker: a `jax.monitoring` listener sums JAX's compile events
 (`/jax/core/compile/backend_compile_duration`, tracing and lowering) per test, and each
 worker writes its sums to a temporary folder. Then it prints, per module, the worker
 time (seconds a worker spent in its tests), the backend compile and the trace + lower
-time, and the totals. Compiles in child processes (notebook kernels, `dlgjk` run as a
-subprocess, the sanitized child) are in the worker time but not in the compile columns.
+time, and the totals; with `--functions N`, the N compiled functions (JAX's names, such
+as `jit(signed_kernel)`) of most backend compile time, with their compile counts.
+Compiles in child processes (notebook kernels, `dlgjk` run as a subprocess, the
+sanitized child) are in the worker time but not in the compile columns.
 
-    .venv/bin/python tools/profile_suite.py [--top 30] [--json] [-- PYTEST_ARGS...]
+    .venv/bin/python tools/profile_suite.py [--top 30] [--functions N] [--json]
+        [-- PYTEST_ARGS...]
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ LOWER = (
     "/jax/core/compile/jaxpr_to_mlir_module_duration",
 )
 OUT_VAR = "DLGJK_PROFILE_SUITE_DIR"
+FUNCTION, COUNT = "compile:", "compiles:"  # event prefixes of the per-function sums
 
 # -- the plugin, in each pytest process (loaded with -p profile_suite) ----------------------
 
@@ -42,9 +46,12 @@ _current: list = [None]
 def pytest_configure(config):
     import jax.monitoring
 
-    def listen(event, duration, **_):
+    def listen(event, duration, fun_name=None, **_):
         if _current[0] is not None:
             _sums[(_current[0], event)] += duration
+            if event == COMPILE:  # and per compiled function, as `--functions` lists them
+                _sums[(_current[0], f"{FUNCTION}{fun_name}")] += duration
+                _sums[(_current[0], f"{COUNT}{fun_name}")] += 1
 
     jax.monitoring.register_event_duration_secs_listener(listen)
 
@@ -85,9 +92,23 @@ def per_module(rows) -> dict[str, dict[str, float]]:
     return dict(out)
 
 
+def per_function(rows) -> dict[str, dict[str, float]]:
+    """{compiled function: {"compile" seconds, "compiles", "modules"}} from the rows."""
+    out: dict = collections.defaultdict(lambda: {"compile": 0.0, "compiles": 0, "modules": set()})
+    for node, event, value in rows:
+        for prefix, key in ((FUNCTION, "compile"), (COUNT, "compiles")):
+            if event.startswith(prefix):
+                sums = out[event.removeprefix(prefix)]
+                sums[key] += value
+                sums["modules"].add(node.split("::", 1)[0])
+    return {name: {**v, "modules": len(v["modules"])} for name, v in out.items()}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--top", type=int, default=30, help="modules to list (default 30)")
+    parser.add_argument("--functions", type=int, default=0,
+                        help="also list the N compiled functions of most compile time")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("pytest_args", nargs="*", help="pytest's arguments (after --)")
     args = parser.parse_args(argv)
@@ -112,9 +133,11 @@ def main(argv=None) -> int:
             row for f in pathlib.Path(folder).glob("*.json") for row in json.loads(f.read_text())
         ]
     modules = per_module(rows)
+    functions = per_function(rows)
     totals = {key: sum(m[key] for m in modules.values()) for key in ("wall", "compile", "lower")}
     if args.json:
-        print(json.dumps({"exit_code": rc, "run_s": wall, "totals": totals, "modules": modules}))
+        print(json.dumps({"exit_code": rc, "run_s": wall, "totals": totals, "modules": modules,
+                          "functions": functions}))  # fmt: skip
         return rc
     print(f"{'worker s':>9} {'compile s':>9} {'lower s':>8}  module")
     ranked = sorted(modules.items(), key=lambda kv: -kv[1]["wall"])
@@ -124,6 +147,11 @@ def main(argv=None) -> int:
         f"{totals['wall']:9.1f} {totals['compile']:9.1f} {totals['lower']:8.1f}  all "
         f"{len(modules)} modules; pytest exit {rc}, {wall:.0f} s wall"
     )
+    if args.functions:
+        print(f"{'compile s':>9} {'compiles':>8} {'modules':>7}  compiled function")
+        ranked_f = sorted(functions.items(), key=lambda kv: -kv[1]["compile"])
+        for name, f in ranked_f[: args.functions]:
+            print(f"{f['compile']:9.1f} {f['compiles']:8d} {f['modules']:7d}  {name}")
     return rc
 
 
