@@ -125,12 +125,15 @@ def kernel(request, monkeypatch):
 LONGEST_FIRST = (
     "test_example_robots.py",
     "test_native_gjk.py",
-    "test_cli.py",
     "test_grouped_check.py",
+    "test_cli.py",
+    "test_state_check.py",
+    "test_kinematics.py",
+    "test_dlnet_rounding.py",
     "test_signed_distance.py",
     "test_verdicts.py",
-    "test_pinocchio_robots.py",
     "test_native_sanitizers.py",
+    "test_pinocchio_robots.py",
     "test_trajopt.py",
     "test_gjk.py",
     "test_notebooks.py::test_notebook_runs[06_trajopt]",
@@ -139,10 +142,13 @@ LONGEST_FIRST = (
     "test_scenes.py",
     "test_xla_defaults.py",
 )
-"""The units of work (`ModuleScheduling`) that took longest, longest first (measured
-by `tools/profile_suite.py`: 28 to 83 s each, of 1,280 s in all); a unit missing here
-only starts later. Longest first, the last units to finish are short ones, so neither
-worker waits long for the other at the end."""
+"""The order the units of work (`ModuleScheduling`) start in: the longest first
+(measured by `tools/profile_suite.py`: 28 to 83 s each, of 1,280 s in all; a unit
+missing here only starts later), so the last units to finish are short ones and
+neither worker waits long for the other at the end. The sanitized run starts after the
+five modules whose `sanitize` tests it repeats: it then finds their kernels in the
+session's compilation cache (`tools/sanitize_native.py` alone, 29.5 s of tests on a
+cold cache, 11.1 s after those modules ran)."""
 
 
 def _rank(item) -> tuple[int, bool]:

@@ -12,6 +12,9 @@ import pytest
 
 import dlgjk_jax
 from dlgjk_jax import cli
+from dlgjk_jax._src.bench.dlnet import grid_inputs
+from dlgjk_jax._src.learning.dlnet import evaluate
+from dlgjk_jax._src.learning.grids import dl_train_grid
 from dlgjk_jax._src.learning.model_file import load_model, model_path
 
 from .helpers import near_contact_states, path_file, run_cli, run_json
@@ -50,15 +53,25 @@ def test_bench_motions_certifies_nothing_coal_finds_colliding():
 
 @pytest.mark.slow
 def test_bench_dlnet_recomputes_the_shipped_models_gjk_rate(robot):
-    rc, res = run_json(["bench", "dlnet"])
-    assert rc == 0
+    """`bench dlnet --pair` over one pair's whole grid, both kernels; the other shipped
+    models' P recomputed over their grids with the kernel in use."""
+    rc, res = run_json(["bench", "dlnet", "--pair", "RF-RS"])
+    assert rc == 0 and list(res["pairs"]) == ["RF-RS"]
     for pair in robot.pairs:
         name = "-".join(pair)
-        meta = load_model(model_path(robot, pair), robot, pair).metadata
-        assert res["pairs"][name]["states"] == 13_162_421
-        assert res["pairs"][name]["p_model_file"] == meta["threshold"]["p"]
+        model = load_model(model_path(robot, pair), robot, pair)
+        grid = dl_train_grid(robot, pair)
+        if name in res["pairs"]:
+            row = res["pairs"][name]
+            assert row["states"] == grid.size == 13_162_421
+            assert row["p_model_file"] == model.metadata["threshold"]["p"]
+            assert row["max_logit_difference"] <= row["rounding_slack"]
+            p = row["p"]
+        else:
+            logits = evaluate(model.params, grid_inputs(model, grid), model.hidden)
+            p = float(np.mean(np.asarray(logits) <= model.logit_k))
         # P recomputed by running the shipped network over the whole grid: 30 % +- 13 states
-        assert res["pairs"][name]["p"] == pytest.approx(meta["threshold"]["p"], abs=1e-6)
+        assert p == pytest.approx(model.metadata["threshold"]["p"], abs=1e-6), name
 
 
 @pytest.mark.slow

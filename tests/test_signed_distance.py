@@ -203,13 +203,18 @@ def test_bad_input_is_nan_or_an_error_never_apart():
 
 @pytest.mark.parametrize("name", ["four_arm"])
 def test_robot_signed_distances_match_coal_on_our_hulls(name):
-    """Every checked collider pair at random states: coal (float64, our hulls, its EPA
-    inside) within 1e-4 m + 1e-3 of the depth; the per-arm-pair minimum; jax.grad in q
-    finite."""
+    """Every checked collider pair at random float32 states: coal (float64, our hulls, its
+    EPA inside) within 1e-4 m + 1e-3 of the depth; the per-arm-pair minimum; jax.grad in
+    q finite (values and gradient from one compiled kernel)."""
     robot = dlgjk_jax.load_robot(name)
     rng = np.random.default_rng(4)
-    q = rng.uniform(*robot.sample_range, (8, robot.n_joints))
-    got = signed_distances(robot, q)
+    q = rng.uniform(*robot.sample_range, (8, robot.n_joints)).astype(np.float32)
+
+    def cost(x):
+        res = signed_distances(robot, x)
+        return jnp.sum(jnp.minimum(res.collider_pairs, 0)), res
+
+    (_, got), g = jax.jit(jax.value_and_grad(cost, has_aux=True))(q)
     judge = hull_judge(robot)
     ref = np.array([judge.collider_pair_distances(s) for s in q])
     sd = np.asarray(got.collider_pairs, np.float64)
@@ -219,8 +224,7 @@ def test_robot_signed_distances_match_coal_on_our_hulls(name):
     _, _, owner = dlgjk_jax.collider_pair_table(robot)
     for p in range(len(robot.pairs)):
         np.testing.assert_array_equal(got.arm_pairs[:, p], sd[:, owner == p].min(1))
-    cost = jax.grad(lambda x: jnp.sum(jnp.minimum(signed_distances(robot, x).collider_pairs, 0)))
-    g = np.asarray(cost(q[:4].astype(np.float32)))
+    g = np.asarray(g)
     assert np.isfinite(g).all() and np.abs(g).max() > 0
     with pytest.raises(ValueError, match="signed_distances"):
         signed_distances(robot, q[:, :-1])

@@ -87,8 +87,8 @@ def test_optimize_paths_finds_certified_paths_that_coal_confirms(four_arm):
     rng = np.random.default_rng(4)  # a problem found in a round (success rates: bench trajopt)
     path = _straight_problem(robot, rng)  # 12 waypoints: the problem
     path = np.linspace(path[0, 0], path[0, -1], 32)[None].astype(np.float32)  # 0.05 rad steps
-    res = optimize_paths(robot, path, seeds=3)
-    assert res.paths.shape == (4, *path.shape[1:]) and res.free.shape == (4,)
+    res = optimize_paths(robot, path, seeds=1)  # notebook 06's size: one compiled descent
+    assert res.paths.shape == (2, *path.shape[1:]) and res.free.shape == (2,)
     assert res.found, "no certified path"
     np.testing.assert_array_equal(res.path[[0, -1]], path[0, [0, -1]])  # endpoints kept
     assert dlgjk_jax.check_paths(robot, res.path[None], segments=True).free[0]

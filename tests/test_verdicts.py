@@ -1,7 +1,9 @@
 """`exact_collides`, verdicts only (check mode, stopping at a state's first colliding
-arm pair): the verdicts of `exact_check` on both kernels, on uniform states and on both
-sides of the contact boundary, and never "free" where coal (float64, our hulls) finds
-contact; on four_arm, a whole URDF robot, and each with a scene."""
+arm pair), on both kernels: the verdicts of `exact_check` on the native kernel (one
+pure-JAX compile fewer; test_exact_check compares the two kernels' `exact_check`), on
+uniform states and on both sides of the contact boundary, and never "free" where coal
+(float64, our hulls) finds contact; on four_arm, a whole URDF robot, and each with a
+scene."""
 
 import numpy as np
 import pytest
@@ -31,7 +33,10 @@ def test_verdicts_equal_exact_check_and_coal(robot_name, kernel, tmp_path):
         q = np.random.default_rng(3).uniform(lower, upper, (300, robot.n_joints))
         q = np.concatenate([q.astype(np.float32), _at_the_boundary(robot, q[:200])])
         got = dlgjk_jax.exact_collides(robot, q)
-        np.testing.assert_array_equal(got, dlgjk_jax.exact_check(robot, q).collision)
+        with pytest.MonkeyPatch.context() as patch:
+            if native_unavailable_reason() is None:
+                patch.setenv("DLGJK_NATIVE", "1")
+            np.testing.assert_array_equal(got, dlgjk_jax.exact_check(robot, q).collision)
         assert got.shape == (len(q),) and got[300:].any() and (~got[300:]).any()
         judge = hull_judge(robot)
         sample = np.r_[0:100, 300 : len(q)]

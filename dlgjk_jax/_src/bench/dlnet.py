@@ -4,6 +4,7 @@ with the shipped models' figures."""
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from typing import Any
 
 import jax
@@ -61,8 +62,9 @@ class DlnetResult(BenchResult):
         return _text(self.to_json())
 
 
-def bench_dlnet(robot: Robot) -> DlnetResult:
-    """Inference time of each shipped DLNet over its pair's whole DL-Train grid
+def bench_dlnet(robot: Robot, pairs: Sequence[tuple[str, str]] | None = None) -> DlnetResult:
+    """Inference time of each shipped DLNet (of the arm `pairs`, default the robot's
+    pairs) over its pair's whole DL-Train grid
     (13.2 million states for `four_arm`), batched on the CPU, after a warm-up call,
     with the kernel in use (`seconds`, the native one where built) and the pure-JAX
     one (`seconds_jax`) side by side; the inputs (grid coordinates, snapped and
@@ -74,7 +76,7 @@ def bench_dlnet(robot: Robot) -> DlnetResult:
     backend = "native" if native_available() else "jax"
     out: dict[str, Any] = {"robot": robot.name, "device": str(jax.devices()[0])}
     out["backend"], out["pairs"] = backend, {}
-    for pair in robot.pairs:
+    for pair in robot.pairs if pairs is None else pairs:
         model = load_model(model_path(robot, pair), robot, pair)
         grid = dl_train_grid(robot, pair)
         x = grid_inputs(model, grid)

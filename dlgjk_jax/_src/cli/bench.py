@@ -62,7 +62,7 @@ def run_gjk(args) -> int:
 def run_dlnet(args) -> int:
 
     robot = grid_robot_from_args(args, "bench dlnet times the shipped certified models")
-    _print(bench_dlnet(robot), args)
+    _print(bench_dlnet(robot, pairs=pairs_arg(robot, args.pair or "all")), args)
     return 0
 
 
@@ -190,6 +190,10 @@ def _paper_flags(p) -> None:
     p.add_argument("--plot", help="folder for the Fig. 18 PNG")
 
 
+def _dlnet_flags(p) -> None:
+    p.add_argument("--pair", help="arm pair (default all)")
+
+
 def _gjk_flags(p) -> None:
     p.add_argument("--pair", help="arm pair (default the first, LF-RF)")
     p.add_argument("--queries", type=positive, default=200_000, help="GJK queries")
@@ -276,7 +280,7 @@ class Bench(NamedTuple):
 BENCHES = (
     Bench("paper", "the paper's Tables 3-8 and Fig. 18, with baselines", _paper_flags, run_paper),
     Bench("gjk", "GJK queries and exact_check against coal", _gjk_flags, run_gjk),
-    Bench("dlnet", "DLNet inference over the whole grid", lambda p: None, run_dlnet),
+    Bench("dlnet", "DLNet inference over the whole grid", _dlnet_flags, run_dlnet),
     Bench("guard", "latency of one Guard.allow command; --soak: 50 Hz", _guard_flags, run_guard),
     Bench(
         "urdf",
