@@ -3,6 +3,8 @@ reference (one process, the same states), both against coal's float64 distances 
 each arm pair, in distance mode and check mode, with the group mask, bad input and
 batching."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -38,19 +40,27 @@ def states(robot, n, seed):
 
 def run(robot, q, dtype, backend, check=None, check_only=False):
     """Per-state `GroupedResult` (NumPy) of the robot's arm pairs at states q."""
-    col_a, col_b, owner, groups = chunk_tables(robot, robot.pairs)
-    tables = [jnp.asarray(collider_tables(robot)[k], dtype) for k in STATIC]
-    n_groups = groups.shape[0]
+    n_groups = chunk_tables(robot, robot.pairs)[3].shape[0]
     mask = jnp.ones(n_groups, bool) if check is None else jnp.asarray(check)
+    kernel = _kernel(robot, np.dtype(dtype), backend, check_only)
+    return jax.tree.map(np.asarray, kernel(jnp.asarray(q, dtype), mask))
 
-    def one(x):
+
+@functools.cache
+def _kernel(robot, dtype, backend, check_only):
+    """The jitted, vmapped `grouped_check` of (states, group mask): one per robot, dtype,
+    backend and mode, so a test that runs it again compiles nothing."""
+    col_a, col_b, owner, _ = chunk_tables(robot, robot.pairs)
+    tables = [jnp.asarray(collider_tables(robot)[k], dtype) for k in STATIC]
+
+    def one(x, mask):
         rot, trans = collider_poses(robot, x)
         return grouped.grouped_check(
             *tables, rot, trans, col_a, col_b, owner, mask, check_only=check_only,
             free_tolerance=free_tolerance(dtype), backend=backend,
         )  # fmt: skip
 
-    return jax.tree.map(np.asarray, jax.jit(jax.vmap(one))(jnp.asarray(q, dtype)))
+    return jax.jit(jax.vmap(one, in_axes=(0, None)))
 
 
 @needs_native
