@@ -89,7 +89,7 @@ def test_decomposed_robots_never_call_a_colliding_state_free(name):
     judge = PinocchioReference(robot, geometry="whole", srdf=examples.example_srdf(name))
     rng = np.random.default_rng(11)
     q = rng.uniform(*robot.sample_range, (400, robot.n_joints))
-    hit = judge.collisions(q).any(1)
+    hit = judge.collides_any(q)
     ours = np.asarray(dlgjk_jax.exact_collides(robot, q.astype(np.float32)))
     assert hit.any() and (~hit).any() and ours.any() and (~ours).any()
     k = 24
@@ -97,11 +97,11 @@ def test_decomposed_robots_never_call_a_colliding_state_free(name):
     lo, hi = pick(~hit), pick(hit)  # the judge's boundary
     for _ in range(17):  # 2**-17 of a joint range: < 1e-4 rad on these robots
         mid = 0.5 * (lo + hi)
-        mid_hit = judge.collisions(mid).any(1)[:, None]
+        mid_hit = judge.collides_any(mid)[:, None]
         lo, hi = np.where(mid_hit, lo, mid), np.where(mid_hit, mid, hi)
     own = bisect_to_boundary(robot, pick(~ours), pick(ours))  # the checker's boundary
     states = np.concatenate([q, lo, hi, *own])
-    judged = judge.collisions(states).any(1)
+    judged = judge.collides_any(states)
     called = np.asarray(dlgjk_jax.exact_collides(robot, states.astype(np.float32)))
     false_free = np.flatnonzero(judged & ~called)
     assert false_free.size == 0, f"{name}: false 'free' at states {false_free}"

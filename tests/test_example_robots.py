@@ -46,7 +46,7 @@ def near_contact(ref, q_free, q_hit, steps: int = BISECTIONS):
     lo, hi = q_free.copy(), q_hit.copy()
     for _ in range(steps):
         mid = (lo + hi) / 2
-        hit = ref.collisions(mid).any(1)
+        hit = ref.collides_any(mid)
         hi = np.where(hit[:, None], mid, hi)
         lo = np.where(hit[:, None], lo, mid)
     return hi, lo
@@ -60,7 +60,7 @@ def test_example_robot_never_calls_a_colliding_state_free(name):
     ref = PinocchioReference(robot, geometry="original")
     rng = np.random.default_rng(0)
     q = rng.uniform(*robot.sample_range, (UNIFORM, robot.n_joints))
-    hit = ref.collisions(q).any(1)
+    hit = ref.collides_any(q)
     free_q, hit_q = q[~hit], q[hit]
     assert len(hit_q) >= 3, f"{name}: too few colliding uniform states to bracket contact"
     k = min(NEAR, len(hit_q), len(free_q))
@@ -93,14 +93,14 @@ def test_every_command_takes_example_talos(tmp_path):
     ref = PinocchioReference(robot, geometry="original")
     rng = np.random.default_rng(1)
     q = rng.uniform(*robot.sample_range, (400, robot.n_joints))
-    hit = ref.collisions(q).any(1)
+    hit = ref.collides_any(q)
     q = np.concatenate([q[hit][:20], q[~hit][:20]])
     csv = path_file(tmp_path / "talos.csv", robot, q)
     rc, out, _ = run_cli(["check", str(csv), *talos, "--json"])
     res = json.loads(out)
     assert res["checker"] == "exact" and rc == (3 if hit.any() else 0)
     ours = np.array(res["collision"], bool)
-    assert not (ref.collisions(q).any(1) & ~ours).any()  # no false "free"
+    assert not (ref.collides_any(q) & ~ours).any()  # no false "free"
     runs = {
         "robot": ["robot"],
         "figure": ["figure", "--out", str(tmp_path / "talos.png")],

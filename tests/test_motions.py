@@ -175,7 +175,7 @@ def test_baxter_certified_motions_are_free_on_the_original_geometry():
     assert 0 < len(done) < len(q0)
     dense = np.concatenate([along(q0[i], q1[i], 20) for i in done])
     assert not judge.collisions(dense).any()
-    ends = judge.collisions(np.concatenate([q0, q1])).any(1).reshape(2, -1).T
+    ends = judge.collides_any(np.concatenate([q0, q1])).reshape(2, -1).T
     assert not res.certified[ends.any(1)].any()
 
 

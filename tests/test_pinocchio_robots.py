@@ -113,7 +113,7 @@ def judged(real):
     robot for both kernels."""
     robot, reference = real
     q = np.random.default_rng(12345).uniform(*robot.sample_range, (STATES, robot.n_joints))
-    return q, reference.distances(q).min(1), reference.collisions(q).any(1)
+    return q, reference.distances(q).min(1), reference.collides_any(q)
 
 
 def test_verdicts_equal_pinocchio_on_10000_random_states(real, judged, kernel):
@@ -189,3 +189,31 @@ def test_original_geometry_reads_meshes_relative_to_the_urdf(tmp_path):
     (tmp_path / "meshes/hand.stl").unlink()
     with pytest.raises(ValueError, match="twin.urdf: Pinocchio cannot read"):
         PinocchioReference(robot, geometry="original")
+
+
+@pytest.mark.parametrize("geometry", ["ours", "original", "whole"])
+def test_collides_any_is_the_any_of_every_pairs_verdict(baxter, geometry):
+    """`collides_any` (computeCollisions stopping at a state's first colliding pair), the
+    judge most tests call, against `collisions` (every pair tested and read) on uniform
+    states and the states bisected to within 1e-4 rad of the judge's contact boundary;
+    on the original geometry also against each state judged alone, in reverse order (a
+    verdict that does not depend on the states judged before)."""
+    srdf = examples.example_srdf("baxter") if geometry == "whole" else None
+    judge = PinocchioReference(baxter, geometry=geometry, srdf=srdf)
+    rng = np.random.default_rng(8)
+    q = rng.uniform(*baxter.sample_range, (300, baxter.n_joints))
+    hit = judge.collisions(q).any(1)
+    k = min(hit.sum(), (~hit).sum(), 20)
+    lo, hi = q[~hit][:k], q[hit][:k]
+    for _ in range(15):
+        mid = 0.5 * (lo + hi)
+        mid_hit = judge.collisions(mid).any(1)[:, None]
+        lo, hi = np.where(mid_hit, lo, mid), np.where(mid_hit, mid, hi)
+    states = np.concatenate([q, lo, hi])
+    expected = judge.collisions(states).any(1)
+    assert 20 < expected.sum() < len(states) - 20
+    np.testing.assert_array_equal(judge.collides_any(states), expected)
+    if geometry != "ours":  # on our hulls coal carries a support vertex hint over
+        alone = [judge.collisions(x[None]).any() for x in states[::-1]][::-1]
+        np.testing.assert_array_equal(alone, expected)
+    assert not expected[len(q) : len(q) + len(lo)].any() and expected[len(q) + len(lo) :].all()

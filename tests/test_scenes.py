@@ -234,10 +234,10 @@ def test_a_table_and_a_carried_box_are_judged_by_pinocchio(name, tmp_path):
         lo, hi = free[k % len(free)], colliding[rng.integers(len(colliding))]
         while np.abs(hi - lo).max() > 1e-4:
             mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if judge.collisions(mid[None])[0].any() else (mid, hi)
+            lo, hi = (lo, mid) if judge.collides_any(mid[None])[0] else (mid, hi)
         near += [lo, hi]
     states = np.concatenate([q, near])
-    judged = np.concatenate([hit, judge.collisions(np.array(near)).any(1)])  # q's judged above
+    judged = np.concatenate([hit, judge.collides_any(np.array(near))])  # q's judged above
     ours = dlgjk_jax.exact_check(robot, states.astype(np.float32))
     assert not (judged & ~ours.collision).any(), "a false 'free'"
     for group in ("world", "attached"):
@@ -272,7 +272,7 @@ def _add_scene_to_judge(pin, coal, judge, scene):
         if link_of[i] not in allowed:
             geometry.addCollisionPair(pin.CollisionPair(i, part_id))
     geometry.addCollisionPair(pin.CollisionPair(table_id, part_id))
-    judge.geometry_data = pin.GeometryData(geometry)
+    judge.rebuild_geometry_data()
     owner = np.zeros(len(geometry.collisionPairs), int)  # 0: the robot's pairs
     owner[len(judge.pair_owner) :] = 1  # 1: the scene's
     judge.pair_owner = owner

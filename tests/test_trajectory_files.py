@@ -158,7 +158,7 @@ def test_baxter_verdict_judged_by_pinocchio_on_the_original_geometry(tmp_path):
     fixed = {"r_gripper_l_finger_joint": 0.02}
     q = read_trajectory(baxter, path, fixed=fixed).positions
     ref = PinocchioReference(baxter, geometry="original")
-    hit = ref.collisions(q).any(1)
+    hit = ref.collides_any(q)
     distance = ref.distances(q).min(1)
     assert np.all(np.where(hit, distance < -CLEAR_M, distance > CLEAR_M))  # clear verdicts
     assert hit.tolist() == [False, False, True, True]  # free into collision

@@ -76,7 +76,7 @@ def _bisect(judge, free, hit):
     segment from `free` to `hit`."""
     while np.abs(hit - free).max() > CONTACT_RAD:
         mid = 0.5 * (free + hit)
-        if judge.collisions(mid[None])[0].any():
+        if judge.collides_any(mid[None])[0]:
             hit = mid
         else:
             free = mid
@@ -102,11 +102,11 @@ def test_no_state_the_judge_finds_colliding_is_called_free(whole):
     rng = np.random.default_rng(7)
     lower, upper = robot.sample_range
     q = rng.uniform(lower, upper, (300, robot.n_joints))
-    hit = judge.collisions(q).any(1)
+    hit = judge.collides_any(q)
     assert 0 < hit.sum() < len(q), "both verdicts occur"
     near = _near_contact(judge, q, hit, 12 if robot.name == "tiago_dual" else 30, rng)
     q_all = np.concatenate([q, near])
-    judged = np.concatenate([hit, judge.collisions(near).any(1)])
+    judged = np.concatenate([hit, judge.collides_any(near)])
     ours = np.asarray(dlgjk_jax.exact_check(robot, q_all.astype(np.float32)).collision)
     false_free = np.flatnonzero(judged & ~ours)
     assert false_free.size == 0, f"{robot.name}: false 'free' at states {false_free[:10]}"
@@ -129,7 +129,7 @@ def test_a_baxter_arm_inside_its_torso_or_head_is_a_collision():
     rng = np.random.default_rng(3)
     lower, upper = robot.sample_range
     q = rng.uniform(lower, upper, (500, robot.n_joints))
-    hit = judge.collisions(q).any(1)
+    hit = judge.collides_any(q)
     free = q[~hit][0]
     found = 0
     for target in q[hit][:200]:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import functools
 import itertools
 import pathlib
+import warnings
 
 import jax
 import numpy as np
@@ -178,7 +179,7 @@ class PinocchioReference:
         else:
             raise ValueError(f"geometry must be 'ours', 'original' or 'whole', got {geometry!r}")
         self.data = self.model.createData()
-        self.geometry_data = pin.GeometryData(self.geometry)
+        self.rebuild_geometry_data()
         self._slots = []  # (our joint index, scale, offset, pinocchio idx_q, nq)
         for k, name in enumerate(robot.joint_names):
             jid = self.model.getJointId(name)
@@ -193,6 +194,21 @@ class PinocchioReference:
             if self.model.names[joint_id] not in robot.joint_names:
                 joint = self.model.joints[joint_id]
                 self._slots.append((link.joint, link.scale, link.offset, joint.idx_q, joint.nq))
+
+    def rebuild_geometry_data(self) -> None:
+        """A new `geometry_data` for `geometry` (after objects or pairs were added), with
+        coal's cached GJK guess off in every request. Pinocchio turns it on: each query
+        then starts from the previous state's answer, and within about 10 µm of contact
+        a verdict on the original geometry depended on the states judged before (Baxter:
+        3 of 336 uniform and bisected states). Off, each state's verdict there is its
+        own (tests/test_pinocchio_robots.py). On our hulls coal also carries a support
+        vertex hint from query to query, which this does not reset."""
+        self.geometry_data = self._pin.GeometryData(self.geometry)
+        data = self.geometry_data
+        with warnings.catch_warnings():  # Pinocchio sets the deprecated flag; only it undoes it
+            warnings.simplefilter("ignore", DeprecationWarning)
+            for request in [*data.collisionRequests, *data.distanceRequests]:
+                request.enable_cached_gjk_guess = False
 
     def _our_geometry(self):
         """(GeometryModel of our hulls, (K,) arm pair index of each collision pair)."""
@@ -344,6 +360,25 @@ class PinocchioReference:
             np.logical_or.at(out[s], self.pair_owner, hit)
         return out
 
+    def collides_any(self, q: np.ndarray) -> np.ndarray:
+        """(S,) bool: some tested pair collides at each of the (S, n_joints) states q,
+        from `computeCollisions` stopping at a state's first colliding pair (the same
+        verdict as `collisions(q).any(1)`, without testing or reading every pair)."""
+        return np.array(
+            [
+                self._pin.computeCollisions(
+                    self.model,
+                    self.data,
+                    self.geometry,
+                    self.geometry_data,
+                    self.pin_configuration(qs),
+                    True,
+                )
+                for qs in q
+            ],
+            bool,
+        ).reshape(len(q))
+
     def configurations(self, q: np.ndarray) -> np.ndarray:
         """(nq, S) Pinocchio configurations for our (S, n_joints) states (column-major
         batch, as `computeCollisionsInParallel` takes it)."""
@@ -388,7 +423,7 @@ class PinocchioOriginal:
         q = wrap_continuous(self.robot, np.asarray(q, np.float64))
         if invalid_values(self.robot, q).any():
             return True
-        return bool(self.reference.collisions(q[None])[0].any())
+        return bool(self.reference.collides_any(q[None])[0])
 
 
 def reference_checker(robot: Robot, package_dirs=None) -> HullJudge | PinocchioOriginal:

@@ -79,7 +79,7 @@ def conservativeness(
         b = ends_hit[rng.integers(len(ends_hit), size=k)]
         last_free, first_hit = bisect_to_boundary(robot, a, b)
         clearance = tuple(sorted(float(d) for d in original.distances(first_hit).min(1)))
-        false_free = int(original.collisions(last_free).any(1).sum())
+        false_free = int(original.collides_any(last_free).sum())
     return Conservativeness(int(free.sum()), alarm, k, clearance, false_free)
 
 

@@ -116,7 +116,7 @@ def bench_urdf(
     par = ref.collisions_parallel(configs, threads)
     check = min(states, 10_000)
     rate = states / t_ours
-    orig_hit = orig.collisions(q[:check]).any(1)
+    orig_hit = orig.collides_any(q[:check])
     original = _original_figures(orig, q, configs, ours, rate, threads, orig_hit)
     tight = cons.conservativeness(
         robot, orig, q[:check], ours.collision[:check], orig_hit, boundary=boundary
