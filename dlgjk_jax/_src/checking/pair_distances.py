@@ -27,11 +27,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..geometry import epa, grouped
-from ..geometry.gjk_distance import DEFAULT_ITERATIONS, gjk
+from ..geometry.gjk_distance import DEFAULT_ITERATIONS
+from ..geometry.posed import posed_gjk
 from ..geometry.signed_distance import signed_distance
 from ..robots.kinematics import robot_centre
 from ..robots.types import Robot, joint_dtype
-from .colliders import pair_tables, posed_colliders, used_colliders
+from .colliders import collider_poses, collider_tables, pair_tables, posed_colliders, used_colliders
 from .limits import within_limits
 
 
@@ -115,20 +116,33 @@ def one_configuration(robot: Robot, q, who: str, batches: str) -> jax.Array:
 def pair_kernel(robot: Robot, q, *, pairs, iterations) -> ColliderPairDistances:
     """`collider_pair_distances` for a validated (n_joints,) q and canonical `pairs`,
     jitted (called eagerly it compiles once per robot, pairs and dtype; inside a
-    user's jit it is inlined)."""
+    user's jit it is inlined): `posed_gjk` on the colliders' hull table and link poses
+    (the native kernel on CPU, the pure-JAX one elsewhere), the witness points from
+    its final faces' vertices and weights."""
     col_a, col_b, _, _ = pair_tables(robot, pairs)
-    points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
-    res = jax.vmap(functools.partial(gjk, iterations=iterations))(points[col_a], points[col_b])
-    collide = ~certified_free(res.converged, res.distance_lower_bound, q.dtype)
+    used = used_colliders(robot, pairs)
+    rot, trans = collider_poses(robot, q, used)
+    table = jnp.asarray(collider_tables(robot)["points"][list(used)], q.dtype)
+    a, b = jnp.asarray(col_a, jnp.int32), jnp.asarray(col_b, jnp.int32)
+    res = posed_gjk(table, a, rot, trans, b, rot, trans, None, a, b, iterations=iterations)
+    collide = ~certified_free(res.converged, res.lower_bound, q.dtype)
     back = jnp.asarray(robot_centre(robot), q.dtype)  # posed relative to it: back to T0
     return ColliderPairDistances(
         distance=res.distance,
-        lower_bound=res.distance_lower_bound,
+        lower_bound=res.lower_bound,
         converged=res.converged,
         collision=collide | ~within_limits(robot, q),
-        point_a=res.point_a + back[None],
-        point_b=res.point_b + back[None],
+        point_a=_witness(table, a, rot, trans, res.ia, res.lam) + back[None],
+        point_b=_witness(table, b, rot, trans, res.ib, res.lam) + back[None],
     )
+
+
+def _witness(table, col, rot, trans, index, lam):
+    """(K, 3) the nearest points of K posed colliders: the `lam`-weighted (K, 4) final
+    face vertices `index` of `table[col]` (C, V, 3), posed by `rot[col]`, `trans[col]`."""
+    local = table[col[:, None], index]  # (K, 4, 3)
+    posed = jnp.einsum("kij,kvj->kvi", rot[col], local) + trans[col][:, None]
+    return jnp.einsum("kv,kvi->ki", lam, posed)
 
 
 class SignedDistances(NamedTuple):
