@@ -7,10 +7,10 @@ import time
 
 import numpy as np
 
-from ..checking.exact import exact_check
 from ..checking.limits import InvalidJointValueError, validate_q
 from ..checking.path_files import parse_fixed, read_path_file
 from ..checking.paths import demo_path, has_demo_path
+from ..checking.verdicts import exact_collides
 from ..robots.types import Robot
 from ..tools.viewer import (
     MAX_VIEW_STATES,
@@ -65,8 +65,9 @@ def run(args) -> int:
     q, times, title = _states(robot, args)
     q = validate_q(robot, np.asarray(q)).astype(np.float32)  # wrapped in float64, then cast
     # A path that fits on the slider is checked once, by scene_state; a longer one is
-    # checked whole first, to pick the states shown (and its first collision among them).
-    collision = exact_check(robot, q).collision if len(q) > MAX_VIEW_STATES else None
+    # checked whole first (verdicts only), to pick the states shown (and its first
+    # collision among them).
+    collision = exact_collides(robot, q) if len(q) > MAX_VIEW_STATES else None
     index = np.arange(len(q)) if collision is None else shown_indices(collision)
     scene = scene_state(robot, q[index])
     collision = scene.collision if collision is None else collision
