@@ -348,14 +348,7 @@ class PinocchioReference:
         """(S, n_pairs) bool per arm pair from `computeCollisions` (all pairs tested)."""
         out = np.zeros((len(q), len(self.robot.pairs)), bool)
         for s, qs in enumerate(q):
-            self._pin.computeCollisions(
-                self.model,
-                self.data,
-                self.geometry,
-                self.geometry_data,
-                self.pin_configuration(qs),
-                False,
-            )
+            self._collide(qs, stop_at_first=False)
             hit = np.array([r.isCollision() for r in self.geometry_data.collisionResults])
             np.logical_or.at(out[s], self.pair_owner, hit)
         return out
@@ -364,20 +357,18 @@ class PinocchioReference:
         """(S,) bool: some tested pair collides at each of the (S, n_joints) states q,
         from `computeCollisions` stopping at a state's first colliding pair (the same
         verdict as `collisions(q).any(1)`, without testing or reading every pair)."""
-        return np.array(
-            [
-                self._pin.computeCollisions(
-                    self.model,
-                    self.data,
-                    self.geometry,
-                    self.geometry_data,
-                    self.pin_configuration(qs),
-                    True,
-                )
-                for qs in q
-            ],
-            bool,
-        ).reshape(len(q))
+        return np.array([self._collide(qs, stop_at_first=True) for qs in q], bool).reshape(len(q))
+
+    def _collide(self, q: np.ndarray, *, stop_at_first: bool) -> bool:
+        """`computeCollisions` at one (n_joints,) state: True if some pair collides."""
+        return self._pin.computeCollisions(
+            self.model,
+            self.data,
+            self.geometry,
+            self.geometry_data,
+            self.pin_configuration(q),
+            stop_at_first,
+        )
 
     def configurations(self, q: np.ndarray) -> np.ndarray:
         """(nq, S) Pinocchio configurations for our (S, n_joints) states (column-major
