@@ -204,6 +204,7 @@ class PinocchioReference:
         own (tests/test_pinocchio_robots.py). On our hulls coal also carries a support
         vertex hint from query to query, which this does not reset."""
         self.geometry_data = self._pin.GeometryData(self.geometry)
+        self.__dict__.pop("peer_data", None)  # made again, for the new geometry, when used
         data = self.geometry_data
         with warnings.catch_warnings():  # Pinocchio sets the deprecated flag; only it undoes it
             warnings.simplefilter("ignore", DeprecationWarning)
@@ -375,17 +376,23 @@ class PinocchioReference:
         batch, as `computeCollisionsInParallel` takes it)."""
         return np.stack([self.pin_configuration(x) for x in q], 1)
 
+    @functools.cached_property
+    def peer_data(self):
+        """A `GeometryData` with Pinocchio's own defaults (coal's cached GJK guess on),
+        for timing the peer as its users run it; the judge's calls use `geometry_data`."""
+        return self._pin.GeometryData(self.geometry)
+
     def distance_loop(self, configurations: np.ndarray) -> None:
         """`computeDistances` for each column of (nq, S) configurations; results are
-        left in `geometry_data` (the peer's fastest use from Python)."""
+        left in `peer_data` (the peer's fastest use from Python)."""
         for x in configurations.T:
-            self._pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, x)
+            self._pin.computeDistances(self.model, self.data, self.geometry, self.peer_data, x)
 
     def collision_loop(self, configurations: np.ndarray) -> None:
         """`computeCollisions` (every pair tested) for each column of (nq, S)."""
         for x in configurations.T:
             self._pin.computeCollisions(
-                self.model, self.data, self.geometry, self.geometry_data, x, False
+                self.model, self.data, self.geometry, self.peer_data, x, False
             )
 
     def collisions_parallel(self, configurations: np.ndarray, threads: int) -> np.ndarray:
