@@ -147,7 +147,7 @@ LONGEST_FIRST = (
 missing here only starts later), so the last units to finish are short ones and
 neither worker waits long for the other at the end. The sanitized run starts after the
 five modules whose `sanitize` tests it repeats: it then finds their kernels in the
-session's compilation cache (`tools/sanitize_native.py` alone, 29.5 s of tests on a
+test run's compilation cache (`tools/sanitize_native.py` alone, 29.5 s of tests on a
 cold cache, 11.1 s after those modules ran)."""
 
 

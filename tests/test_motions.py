@@ -174,7 +174,7 @@ def test_baxter_certified_motions_are_free_on_the_original_geometry():
     done = np.flatnonzero(res.certified)
     assert 0 < len(done) < len(q0)
     dense = np.concatenate([along(q0[i], q1[i], 20) for i in done])
-    assert not judge.collisions(dense).any()
+    assert not judge.collides_any(dense).any()
     ends = judge.collides_any(np.concatenate([q0, q1])).reshape(2, -1).T
     assert not res.certified[ends.any(1)].any()
 

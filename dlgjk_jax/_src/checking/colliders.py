@@ -143,6 +143,12 @@ def collider_poses(
     return link_poses(robot, q, links, shift=robot_centre(robot), backend=backend)
 
 
+def collider_points(robot: Robot, colliders, dtype) -> jax.Array:
+    """(n_sel, n_max, 3) the selected colliders' padded vertices in their link frames,
+    metres, as a `dtype` array (the hull table `posed_gjk` and the posing take)."""
+    return jnp.asarray(collider_tables(robot)["points"][list(colliders)], dtype)
+
+
 def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | None = None):
     """World-frame collider vertices and bounding-sphere centres for one configuration.
 
@@ -159,7 +165,7 @@ def posed_colliders(robot: Robot, q: jax.Array, colliders: tuple[int, ...] | Non
     tables = collider_tables(robot)
     colliders = tuple(range(len(robot.colliders))) if colliders is None else colliders
     rot, trans = collider_poses(robot, q, colliders)
-    local = jnp.asarray(tables["points"][list(colliders)], q.dtype)
+    local = collider_points(robot, colliders, q.dtype)
     center = jnp.asarray(tables["center"][list(colliders)], q.dtype)
     return pose_points(local, rot, trans), pose_points(center[:, None], rot, trans)[:, 0]
 
@@ -173,8 +179,7 @@ def sphere_bounds(robot, pairs, q):
     """
     used = used_colliders(robot, pairs)
     rot, trans, lower, upper = pose_bounds(robot, pairs, q)
-    local = jnp.asarray(collider_tables(robot)["points"][list(used)], q.dtype)
-    return pose_points(local, rot, trans), lower, upper
+    return pose_points(collider_points(robot, used, q.dtype), rot, trans), lower, upper
 
 
 def pose_bounds(robot, pairs, q):

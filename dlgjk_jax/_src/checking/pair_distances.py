@@ -32,7 +32,7 @@ from ..geometry.posed import posed_gjk
 from ..geometry.signed_distance import signed_distance
 from ..robots.kinematics import robot_centre
 from ..robots.types import Robot, joint_dtype
-from .colliders import collider_poses, collider_tables, pair_tables, posed_colliders, used_colliders
+from .colliders import collider_points, collider_poses, pair_tables, posed_colliders, used_colliders
 from .limits import within_limits
 
 
@@ -122,7 +122,7 @@ def pair_kernel(robot: Robot, q, *, pairs, iterations) -> ColliderPairDistances:
     col_a, col_b, _, _ = pair_tables(robot, pairs)
     used = used_colliders(robot, pairs)
     rot, trans = collider_poses(robot, q, used)
-    table = jnp.asarray(collider_tables(robot)["points"][list(used)], q.dtype)
+    table = collider_points(robot, used, q.dtype)
     a, b = jnp.asarray(col_a, jnp.int32), jnp.asarray(col_b, jnp.int32)
     res = posed_gjk(table, a, rot, trans, b, rot, trans, None, a, b, iterations=iterations)
     collide = ~certified_free(res.converged, res.lower_bound, q.dtype)
