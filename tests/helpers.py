@@ -26,6 +26,23 @@ native code and which the normal run compares on the same states."""
 BACKENDS = ("native",) if SANITIZED else ("native", "jax")
 """The kernels a `sanitize` test runs: both, or the native one alone when `SANITIZED`."""
 
+
+@contextlib.contextmanager
+def native_where_built():
+    """The native kernel inside the block where it is built, whatever `DLGJK_NATIVE` the
+    test set outside it (the default kernel where it is not built): for the reference
+    side of a comparison, which then compiles in a fraction of a second."""
+    import pytest
+
+    from dlgjk_jax._src.geometry.native_library import native_unavailable_reason
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("DLGJK_NATIVE", "1")
+        if native_unavailable_reason() is not None:  # not built
+            patch.delenv("DLGJK_NATIVE")
+        yield
+
+
 # -- the command line, in this process ------------------------------------------------------
 
 

@@ -17,11 +17,10 @@ import pytest
 import dlgjk_jax
 from dlgjk_jax import RobotFileError
 from dlgjk_jax._src.checking.scene_files import read_scene
-from dlgjk_jax._src.geometry.native_library import native_available
 from dlgjk_jax._src.robots import examples
 from dlgjk_jax._src.robots import scene as sc
 
-from .helpers import MOVEIT_SCENE, path_file, run_cli, survey_srdf
+from .helpers import MOVEIT_SCENE, native_where_built, path_file, run_cli, survey_srdf
 
 TABLE_SIZE, TABLE_XYZ = (0.9, 1.6, 0.05), (0.85, 0.0, -0.18)
 BOX_SIZE, BOX_LINK, BOX_XYZ = (0.04, 0.04, 0.06), "left_gripper_base_link", (0.0, 0.0, 0.09)
@@ -309,8 +308,8 @@ def test_the_guard_takes_a_scene(tmp_path, kernel, monkeypatch):
     are `exact_check`'s (computed on the native kernel where it is built)."""
     robot, q, world, arms = _post_robot(tmp_path)
     q = q[:200]
-    monkeypatch.setenv("DLGJK_NATIVE", "1" if native_available() else "0")
-    want = dlgjk_jax.exact_check(robot, q)
+    with native_where_built():
+        want = dlgjk_jax.exact_check(robot, q)
     monkeypatch.setenv("DLGJK_NATIVE", "1" if kernel == "native" else "0")
     guard = dlgjk_jax.Guard.pretrained(robot)
     assert guard.pairs[-len(world) :] == tuple(robot.pairs[i] for i in world)

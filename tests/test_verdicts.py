@@ -5,14 +5,13 @@ uniform states and on both sides of the contact boundary, and never "free" where
 (float64, our hulls) finds contact; on four_arm, a whole URDF robot, and each with a
 scene."""
 
-import contextlib
-
 import numpy as np
 import pytest
 
 import dlgjk_jax
-from dlgjk_jax._src.geometry.native_library import native_unavailable_reason
 from dlgjk_jax.judges import hull_judge
+
+from .helpers import native_where_built
 
 pytest.importorskip("coal")
 
@@ -35,7 +34,7 @@ def test_verdicts_equal_exact_check_and_coal(robot_name, kernel, tmp_path):
         q = np.random.default_rng(3).uniform(lower, upper, (300, robot.n_joints))
         q = np.concatenate([q.astype(np.float32), _at_the_boundary(robot, q[:200])])
         got = dlgjk_jax.exact_collides(robot, q)
-        with _native_where_built():
+        with native_where_built():
             np.testing.assert_array_equal(got, dlgjk_jax.exact_check(robot, q).collision)
         assert got.shape == (len(q),) and got[300:].any() and (~got[300:]).any()
         judge = hull_judge(robot)
@@ -44,22 +43,13 @@ def test_verdicts_equal_exact_check_and_coal(robot_name, kernel, tmp_path):
         assert not (hit & ~got[sample]).any(), "a false 'free'"
 
 
-@contextlib.contextmanager
-def _native_where_built():
-    """The native kernel inside the block where it is built (the default otherwise)."""
-    with pytest.MonkeyPatch.context() as patch:
-        if native_unavailable_reason() is None:
-            patch.setenv("DLGJK_NATIVE", "1")
-        yield
-
-
 def _at_the_boundary(robot, q):
     """States on both sides of the contact boundary: the ends of 12 bisection steps
     between free and colliding states of `q` (float32), where a GJK that stops early is
     most likely to differ. Bisected with the native kernel where there is one (fast to
     compile); the test then compares both kernels on them."""
     q = q.astype(np.float32)
-    with _native_where_built():
+    with native_where_built():
         hit = dlgjk_jax.exact_collides(robot, q)
         n = min(hit.sum(), (~hit).sum(), 40)
         free, coll = q[~hit][:n], q[hit][:n]
