@@ -123,27 +123,37 @@ def kernel(request, monkeypatch):
 
 
 LONGEST_FIRST = (
-    "test_example_robots.py",
     "test_native_gjk.py",
     "test_grouped_check.py",
+    "test_example_robots.py",
     "test_cli.py",
     "test_state_check.py",
-    "test_kinematics.py",
     "test_dlnet_rounding.py",
-    "test_signed_distance.py",
-    "test_verdicts.py",
-    "test_native_sanitizers.py",
-    "test_pinocchio_robots.py",
+    "test_kinematics.py",
     "test_trajopt.py",
+    "test_pinocchio_robots.py",
+    "test_signed_distance.py",
+    "test_native_sanitizers.py",
     "test_gjk.py",
-    "test_notebooks.py::test_notebook_runs[06_trajopt]",
     "test_decompose.py",
     "test_crash_safety.py",
+    "test_fuzz.py",
+    "test_verdicts.py",
+    "test_notebooks.py::test_notebook_runs[06_trajopt]",
     "test_scenes.py",
+    "test_mjcf.py",
+    "test_distributed.py",
+    "test_repair.py",
+    "test_dataset.py",
+    "test_types.py",
+    "test_exact_check.py",
+    "test_notebooks.py::test_notebook_runs[04_paths]",
+    "test_piece_cache.py",
     "test_xla_defaults.py",
 )
 """The order the units of work (`ModuleScheduling`) start in: the longest first
-(measured by `tools/profile_suite.py`: 28 to 83 s each, of 1,280 s in all; a unit
+(measured by `tools/profile_suite.py`: 17 to 87 s each, of 1,208 s in all; mypy's
+cold run, 20-35 s in a fresh clone, is warm in a checkout that ran it before; a unit
 missing here only starts later), so the last units to finish are short ones and
 neither worker waits long for the other at the end. The sanitized run starts after the
 five modules whose `sanitize` tests it repeats: it then finds their kernels in the

@@ -6,11 +6,12 @@ plugin in every worker: a `jax.monitoring` listener sums JAX's compile events
 worker writes its sums to a temporary folder. Then it prints, per module, the worker
 time (seconds a worker spent in its tests), the backend compile and the trace + lower
 time, and the totals; with `--functions N`, the N compiled functions (JAX's names, such
-as `jit(signed_kernel)`) of most backend compile time, with their compile counts.
+as `jit(signed_kernel)`) of most backend compile time, with their compile counts; with
+`--tests N`, the N tests of most backend compile time.
 Compiles in child processes (notebook kernels, `dlgjk` run as a subprocess, the
 sanitized child) are in the worker time but not in the compile columns.
 
-    .venv/bin/python tools/profile_suite.py [--top 30] [--functions N] [--json]
+    .venv/bin/python tools/profile_suite.py [--top 30] [--functions N] [--tests N] [--json]
         [-- PYTEST_ARGS...]
 """
 
@@ -78,11 +79,12 @@ def pytest_sessionfinish(session):
 # -- the command -----------------------------------------------------------------------------
 
 
-def per_module(rows) -> dict[str, dict[str, float]]:
-    """{module: {"wall", "compile", "lower"}} seconds, from the workers' (node, event, s)."""
+def per_module(rows, unit=lambda node: node.split("::", 1)[0]) -> dict[str, dict[str, float]]:
+    """{module: {"wall", "compile", "lower"}} seconds, from the workers' (node, event, s);
+    per test with `unit` the identity."""
     out: dict = collections.defaultdict(lambda: {"wall": 0.0, "compile": 0.0, "lower": 0.0})
     for node, event, value in rows:
-        sums = out[node.split("::", 1)[0]]
+        sums = out[unit(node)]
         if event == "wall":
             sums["wall"] += value
         elif event == COMPILE:
@@ -109,6 +111,8 @@ def main(argv=None) -> int:
     parser.add_argument("--top", type=int, default=30, help="modules to list (default 30)")
     parser.add_argument("--functions", type=int, default=0,
                         help="also list the N compiled functions of most compile time")  # fmt: skip
+    parser.add_argument("--tests", type=int, default=0,
+                        help="also list the N tests of most compile time")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("pytest_args", nargs="*", help="pytest's arguments (after --)")
     args = parser.parse_args(argv)
@@ -136,8 +140,9 @@ def main(argv=None) -> int:
     functions = per_function(rows)
     totals = {key: sum(m[key] for m in modules.values()) for key in ("wall", "compile", "lower")}
     if args.json:
+        tests = per_module(rows, unit=lambda node: node)
         print(json.dumps({"exit_code": rc, "run_s": wall, "totals": totals, "modules": modules,
-                          "functions": functions}))  # fmt: skip
+                          "functions": functions, "tests": tests}))  # fmt: skip
         return rc
     print(f"{'worker s':>9} {'compile s':>9} {'lower s':>8}  module")
     ranked = sorted(modules.items(), key=lambda kv: -kv[1]["wall"])
@@ -152,6 +157,11 @@ def main(argv=None) -> int:
         ranked_f = sorted(functions.items(), key=lambda kv: -kv[1]["compile"])
         for name, f in ranked_f[: args.functions]:
             print(f"{f['compile']:9.1f} {f['compiles']:8d} {f['modules']:7d}  {name}")
+    if args.tests:
+        print(f"{'worker s':>9} {'compile s':>9} {'lower s':>8}  test")
+        tests = per_module(rows, unit=lambda node: node)
+        for name, t in sorted(tests.items(), key=lambda kv: -kv[1]["compile"])[: args.tests]:
+            print(f"{t['wall']:9.1f} {t['compile']:9.1f} {t['lower']:8.1f}  {name}")
     return rc
 
 
