@@ -7,7 +7,10 @@ its whole limit (RRTstar, the default here) shows the overrun: the call's wall t
 against `time_limit`, and `PlanResult.time_s` (OMPL's solve alone).
 
     .venv/bin/python tools/plan_first_call.py [--robot four_arm] [--time-limit 5]
-        [--planner RRTstar] [--json]
+        [--planner RRTstar] [--arms NAME=PATTERN ...] [--json]
+
+`--arms` names the arms of a URDF file given as `--robot`, as `dlgjk --arms` does (one
+pattern per arm here).
 """
 
 from __future__ import annotations
@@ -21,11 +24,11 @@ import sys
 import tempfile
 
 DRAW = """
-import sys, numpy as np, dlgjk_jax
+import json, sys, numpy as np, dlgjk_jax
 from dlgjk_jax.judges import reference_checker
 from dlgjk_jax._src.planning.checkers import StateChecker
 from dlgjk_jax._src.planning.problems import swap_problems
-robot = dlgjk_jax.load_robot(sys.argv[1])
+robot = dlgjk_jax.load_robot(sys.argv[1], arms=json.loads(sys.argv[3]))
 ((a, b),) = swap_problems(robot, reference_checker(robot), StateChecker(robot), 1, seed=1)
 np.save(sys.argv[2], np.stack([a, b]))
 """
@@ -35,7 +38,7 @@ import json, sys, time
 t_start = time.perf_counter()
 import numpy as np, dlgjk_jax
 from dlgjk_jax.planning import plan
-robot = dlgjk_jax.load_robot(sys.argv[1])
+robot = dlgjk_jax.load_robot(sys.argv[1], arms=json.loads(sys.argv[5]))
 a, b = np.load(sys.argv[2])
 t0 = time.perf_counter()
 res = plan(robot, a, b, seed=7, time_limit=float(sys.argv[3]), planner=sys.argv[4])
@@ -45,15 +48,16 @@ print(json.dumps({"wall_s": t1 - t0, "time_s": res.time_s, "solved": res.solved,
 """
 
 
-def measure(robot: str, time_limit: float, planner: str) -> dict:
+def measure(robot: str, time_limit: float, planner: str, arms: dict | None = None) -> dict:
     """{"wall_s", "time_s", "solved", "process_s", "overrun"} of `plan()`'s first call
     in a fresh process with an empty cache (module docstring)."""
     with tempfile.TemporaryDirectory(prefix="dlgjk-plan-") as tmp:
         problem = str(pathlib.Path(tmp) / "problem.npy")
-        subprocess.run([sys.executable, "-c", DRAW, robot, problem], check=True)
+        arms_json = json.dumps(arms or None)
+        subprocess.run([sys.executable, "-c", DRAW, robot, problem, arms_json], check=True)
         env = dict(os.environ, DLGJK_CACHE_DIR=str(pathlib.Path(tmp) / "cache"))
         out = subprocess.run(
-            [sys.executable, "-c", PLAN, robot, problem, str(time_limit), planner],
+            [sys.executable, "-c", PLAN, robot, problem, str(time_limit), planner, arms_json],
             env=env,
             check=True,
             capture_output=True,
@@ -70,9 +74,12 @@ def main(argv=None) -> int:
     parser.add_argument("--robot", default="four_arm")
     parser.add_argument("--time-limit", type=float, default=5.0)
     parser.add_argument("--planner", default="RRTstar")
+    parser.add_argument("--arms", action="append", default=[], metavar="NAME=PATTERN",
+                        help="an arm of a URDF robot (repeatable)")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
-    res = measure(args.robot, args.time_limit, args.planner)
+    arms = dict(item.split("=", 1) for item in args.arms)
+    res = measure(args.robot, args.time_limit, args.planner, arms)
     if args.json:
         print(json.dumps(res))
     else:
