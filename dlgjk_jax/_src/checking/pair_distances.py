@@ -10,7 +10,9 @@ reduces these to arm pairs; `dlgjk view` draws them.
 
 `signed_distances(robot, q)` gives the same pairs' signed distances (negative inside,
 `geometry.signed_distance`) and their minimum per arm pair, over any leading batch axes:
-the collision cost of trajectory optimisation.
+the collision cost of trajectory optimisation. `nearest_signed_distances(robot, q,
+count)` gives them for the `count` pairs nearest by GJK's distance only, which is all a
+hinge on the signed distance needs when no more pairs are within its margin.
 
 Traceable and differentiable through `distance` (GJK's recomputation from the
 inputs), for one configuration; `jax.vmap` batches it. For batches of verdicts,
@@ -217,3 +219,71 @@ def signed_kernel(robot: Robot, q, *, pairs, iterations, epa_iterations) -> Sign
         point_a=res.point_a + back[None],
         point_b=res.point_b + back[None],
     )
+
+
+def nearest_signed_distances(
+    robot: Robot,
+    q,
+    count: int,
+    *,
+    pairs=None,
+    iterations: int = DEFAULT_ITERATIONS,
+    epa_iterations: int = epa.DEFAULT_ITERATIONS,
+) -> tuple[jax.Array, jax.Array]:
+    """Signed distances of the `count` collider pairs nearest by GJK's distance, for
+    configurations q.
+
+    GJK's distance (`pair_kernel`: the native kernel on CPU) ranks every checked
+    collider pair at each configuration, outside the gradient; `signed_distance` (GJK,
+    then EPA inside) then runs on the `count` nearest only. Any pair left out is at
+    least as far apart as every pair kept, so a cost that is zero beyond a margin (the
+    hinge of `path_cost`) is unchanged whenever fewer than `count` pairs are within the
+    margin; overlapping pairs (distance 0) beyond `count` are left out in index order.
+
+    Args:
+      robot: the robot (static).
+      q: (..., n_joints) joint values, SI units.
+      count: pairs kept per configuration (static, >= 1); all of them when the robot
+        has no more (then this is `signed_distances`' `collider_pairs`).
+      pairs: arm pairs (default `robot.pairs`).
+      iterations, epa_iterations: GJK's and EPA's iteration bounds (static).
+
+    Returns:
+      (signed, index): (..., min(count, K)) metres, differentiable in q as
+      `signed_distances`; and their (..., min(count, K)) int indices into
+      `collider_pair_table`.
+
+    Raises:
+      ValueError: q's last axis is not n_joints, q is not real, or count < 1.
+    """
+    if count < 1:
+        raise ValueError(f"nearest_signed_distances: count must be >= 1, got {count}")
+    q = jnp.asarray(q)
+    q = q.astype(joint_dtype(q.dtype))
+    if q.ndim < 1 or q.shape[-1] != robot.n_joints:
+        raise ValueError(
+            f"nearest_signed_distances: q must have shape (..., {robot.n_joints}), got {q.shape}"
+        )
+    kernel = functools.partial(
+        nearest_kernel, robot, pairs=robot.select_pairs(pairs), count=count,
+        iterations=iterations, epa_iterations=epa_iterations,
+    )  # fmt: skip
+    signed, index = jax.vmap(kernel)(q.reshape(-1, robot.n_joints))
+    lead = q.shape[:-1]
+    return signed.reshape(lead + signed.shape[1:]), index.reshape(lead + index.shape[1:])
+
+
+@functools.partial(
+    jax.jit, static_argnames=("robot", "pairs", "count", "iterations", "epa_iterations")
+)
+def nearest_kernel(robot: Robot, q, *, pairs, count, iterations, epa_iterations):
+    """`nearest_signed_distances` for one validated (n_joints,) q: ((k,), (k,))."""
+    col_a, col_b, _, _ = pair_tables(robot, pairs)
+    k = min(count, len(col_a))
+    ranked = pair_kernel(robot, jax.lax.stop_gradient(q), pairs=pairs, iterations=iterations)
+    distance = jnp.where(jnp.isnan(ranked.distance), 0.0, ranked.distance)  # NaN: nearest
+    _, index = jax.lax.top_k(-distance, k)
+    points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
+    one = functools.partial(signed_distance, iterations=iterations, epa_iterations=epa_iterations)
+    a, b = jnp.asarray(col_a)[index], jnp.asarray(col_b)[index]
+    return jax.vmap(one)(points[a], points[b]).signed_distance, index

@@ -19,13 +19,18 @@ import jax
 import jax.numpy as jnp
 
 from ..robots.types import Robot
-from .pair_distances import signed_distances
+from .pair_distances import nearest_signed_distances, signed_distances
 
 PATH_EPA_ITERATIONS = 8
 """EPA iterations of the cost's depths: the cost guides, it certifies nothing, and an EPA
 stopped early gives a depth below the true one (its polytope lies inside the
 Minkowski difference) whose gradient still points out. 8 close 2 in 3 brackets on
 small hulls (`tests/test_signed_distance.py`'s pairs) at a quarter of 32's time."""
+NEAREST_PAIRS = 32
+"""Collider pairs the cost takes at each waypoint: the nearest by GJK's distance
+(`pair_distances.nearest_signed_distances`). The hinge is the same as over every pair
+wherever fewer are within the margin; a robot with as few pairs takes them all
+(four_arm: 27), and a whole Baxter (519) runs EPA on 32."""
 
 
 class PathCost(NamedTuple):
@@ -34,13 +39,15 @@ class PathCost(NamedTuple):
     total: jax.Array
     """(B,) collision + limits_weight * limits + smoothness_weight * smoothness."""
     collision: jax.Array
-    """(B,) metres: sum over waypoints and collider pairs of max(0, margin - sd)."""
+    """(B,) metres: sum over waypoints and collider pairs of max(0, margin - sd) (the
+    `nearest` pairs of each waypoint)."""
     limits: jax.Array
     """(B,) sum of squared excursions beyond the joint limits."""
     smoothness: jax.Array
     """(B,) sum of squared steps between consecutive waypoints."""
     clearance: jax.Array
-    """(B,) metres: the least signed distance along each path (its waypoints)."""
+    """(B,) metres: the least signed distance along each path (its waypoints; of the
+    `nearest` pairs, so exact wherever fewer pairs overlap)."""
 
 
 def path_cost(
@@ -52,6 +59,7 @@ def path_cost(
     limits_weight: float = 100.0,
     smoothness_weight: float = 1.0,
     epa_iterations: int = PATH_EPA_ITERATIONS,
+    nearest: int | None = NEAREST_PAIRS,
 ) -> PathCost:
     """Collision, limit and smoothness cost of each of B paths.
 
@@ -62,6 +70,8 @@ def path_cost(
       pairs: arm pairs checked (default `robot.pairs`).
       limits_weight, smoothness_weight: weights of the limit and smoothness terms.
       epa_iterations: EPA's iteration bound (static; `PATH_EPA_ITERATIONS`).
+      nearest: collider pairs per waypoint, nearest by GJK's distance (static;
+        `NEAREST_PAIRS`); None: every pair.
 
     Returns:
       `PathCost`, each term (B,); `total` is differentiable in `paths`.
@@ -76,8 +86,13 @@ def path_cost(
         )
     if not margin >= 0:
         raise ValueError(f"path_cost: margin must be >= 0 metres, got {margin}")
-    found = signed_distances(robot, paths, pairs=pairs, epa_iterations=epa_iterations)
-    sd = found.collider_pairs  # (B, T, K)
+    if nearest is None:
+        found = signed_distances(robot, paths, pairs=pairs, epa_iterations=epa_iterations)
+        sd = found.collider_pairs  # (B, T, K)
+    else:
+        sd, _ = nearest_signed_distances(
+            robot, paths, nearest, pairs=pairs, epa_iterations=epa_iterations
+        )  # (B, T, min(nearest, K))
     collision = jnp.sum(jax.nn.relu(margin - sd), (1, 2))
     lower, upper = (jnp.asarray(x, paths.dtype)[None, None] for x in (robot.lower, robot.upper))
     beyond = jax.nn.relu(paths - upper) + jax.nn.relu(lower - paths)
