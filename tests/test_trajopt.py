@@ -25,9 +25,12 @@ def test_path_cost_terms_match_coal_and_closed_forms(four_arm):
     paths = rng.uniform(lower, upper, (3, 5, robot.n_joints))
     paths[0, 2, 0] = upper[0] + 0.3  # beyond a limit
     margin = 0.02
-    cost = path_cost(robot, paths.astype(np.float32), margin, epa_iterations=32)
+    # 8 of the 27 collider pairs per waypoint, nearest by GJK's distance: the cost over
+    # every pair, as no waypoint has more than 8 within the margin (coal's count)
+    cost = path_cost(robot, paths.astype(np.float32), margin, epa_iterations=32, nearest=8)
     judge = hull_judge(robot)
     sd = np.array([[judge.collider_pair_distances(s) for s in path] for path in paths])
+    assert 1 < (sd < margin).sum(2).max() <= 8 < sd.shape[2]
     collision = np.maximum(margin - sd, 0).sum((1, 2))
     np.testing.assert_allclose(cost.collision, collision, atol=2e-4 * sd.shape[2], rtol=1e-3)
     assert cost.collision[np.argmin(sd.min((1, 2)))] > 0
@@ -45,6 +48,8 @@ def test_path_cost_terms_match_coal_and_closed_forms(four_arm):
         path_cost(robot, paths[0], margin)
     with pytest.raises(ValueError, match="margin"):
         path_cost(robot, paths, -1.0)
+    with pytest.raises(ValueError, match="count must be >= 1"):
+        path_cost(robot, paths, margin, nearest=0)
 
 
 def test_path_cost_gradient_matches_central_differences(four_arm):

@@ -12,7 +12,7 @@ reduces these to arm pairs; `dlgjk view` draws them.
 `geometry.signed_distance`) and their minimum per arm pair, over any leading batch axes:
 the collision cost of trajectory optimisation. `nearest_signed_distances(robot, q,
 count)` gives them for the `count` pairs nearest by GJK's distance only, which is all a
-hinge on the signed distance needs when no more pairs are within its margin.
+hinge on the signed distance needs where no more pairs are within its margin.
 
 Traceable and differentiable through `distance` (GJK's recomputation from the
 inputs), for one configuration; `jax.vmap` batches it. For batches of verdicts,
@@ -237,8 +237,8 @@ def nearest_signed_distances(
     collider pair at each configuration, outside the gradient; `signed_distance` (GJK,
     then EPA inside) then runs on the `count` nearest only. Any pair left out is at
     least as far apart as every pair kept, so a cost that is zero beyond a margin (the
-    hinge of `path_cost`) is unchanged whenever fewer than `count` pairs are within the
-    margin; overlapping pairs (distance 0) beyond `count` are left out in index order.
+    hinge of `path_cost`) is unchanged wherever no more than `count` pairs are within
+    the margin; overlapping pairs (distance 0) beyond `count` are left out in index order.
 
     Args:
       robot: the robot (static).

@@ -29,7 +29,7 @@ small hulls (`tests/test_signed_distance.py`'s pairs) at a quarter of 32's time.
 NEAREST_PAIRS = 32
 """Collider pairs the cost takes at each waypoint: the nearest by GJK's distance
 (`pair_distances.nearest_signed_distances`). The hinge is the same as over every pair
-wherever fewer are within the margin; a robot with as few pairs takes them all
+wherever no more are within the margin; a robot with as few pairs takes them all
 (four_arm: 27), and a whole Baxter (519) runs EPA on 32."""
 
 

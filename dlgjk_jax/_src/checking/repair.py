@@ -13,8 +13,10 @@ Objective, for the joint values Q of the inner states (float32, SI units):
 
 with sd_tk the signed distance of collider pair k at state t (`signed_distances`:
 GJK's distance outside, minus EPA's penetration depth inside, so its gradient pushes
-overlapping colliders apart from deep penetration, not only from grazing contact) and
-c* = `target_factor` * `clearance`.
+overlapping colliders apart from deep penetration, not only from grazing contact),
+over the `path_cost.NEAREST_PAIRS` pairs of each state nearest by GJK's distance (the
+hinge is zero beyond c*, so this is the sum over every pair wherever no more are
+within c*), and c* = `target_factor` * `clearance`.
 optax's Adam takes the steps; after each step the joint values are projected onto the
 limits and the endpoints reset. The result is accepted only when `exact_check` finds
 every state free with the clearance (its certified lower bound, never its distance
@@ -36,8 +38,8 @@ from .exact import exact_check
 from .limits import validate_q
 from .motions import certified_clearance
 from .optimize import projected_adam
-from .pair_distances import signed_distances
-from .path_cost import PATH_EPA_ITERATIONS
+from .pair_distances import nearest_signed_distances
+from .path_cost import NEAREST_PAIRS, PATH_EPA_ITERATIONS
 from .paths import check_path
 
 
@@ -66,8 +68,9 @@ def _descend(q0, q, target, *, robot, pairs, steps, learning_rate, smoothness, f
     the (T, n_joints) path `q`."""
 
     def loss(x):
-        found = signed_distances(robot, x, pairs=pairs, epa_iterations=PATH_EPA_ITERATIONS)
-        sd = found.collider_pairs  # (T, K); depths a guide, as the path cost's
+        sd, _ = nearest_signed_distances(
+            robot, x, NEAREST_PAIRS, pairs=pairs, epa_iterations=PATH_EPA_ITERATIONS
+        )  # (T, K) of the nearest pairs; depths a guide, as the path cost's
         smooth = jnp.sum((x[1:] - x[:-1]) ** 2)
         clearance = jnp.sum(jax.nn.relu(target - sd) ** 2)
         return clearance + smoothness * smooth + fidelity * jnp.sum((x - q0) ** 2)

@@ -124,11 +124,7 @@ def run_plan(args) -> int:
             f"--planner {args.planner}: not an ompl.geometric planner of this OMPL; it has "
             f"{', '.join(planner_names())}"
         )
-    if args.robot is None:  # the default: both example robots
-        names = ["four_arm", "example:baxter"]
-    else:
-        robot_from_args(args)  # bad robot options fail here, in one line
-        names = [args.robot]
+    names = _robot_names(args)
     options = urdf_options(args)
     specs = [
         {"robot": n, "options": options if is_urdf_robot(n) else {},
@@ -146,10 +142,21 @@ def run_plan(args) -> int:
     return 0
 
 
+def _robot_names(args) -> list[str]:
+    """`--robot`, or by default (`plan`'s and `trajopt`'s) both example robots; bad robot
+    options fail here, in one line."""
+    if args.robot is None:
+        return list(BOTH_ROBOTS)
+    robot_from_args(args)
+    return [args.robot]
+
+
 def run_trajopt(args) -> int:
-    robot = robot_from_args(args)
+    from ..planning import StateChecker  # noqa: F401  (OMPL: its extra named before any load)
+
+    robots = [robot_from_args(args)] if args.robot else [load_robot(n) for n in BOTH_ROBOTS]
     res = bench_trajopt(
-        [robot], problems=args.problems, seeds=args.seeds, time_limit=args.time_limit
+        robots, problems=args.problems, seeds=args.seeds, time_limit=args.time_limit
     )
     _print(res, args)
     return 0
@@ -274,7 +281,11 @@ class Bench(NamedTuple):
     flags: Callable
     run: Callable
     robot: str | None = "four_arm"
-    """Its default `--robot` (None: `plan`'s two example robots)."""
+    """Its default `--robot` (None: the two example robots, `BOTH_ROBOTS`)."""
+
+
+BOTH_ROBOTS = ("four_arm", "example:baxter")
+"""The robots `bench plan` and `bench trajopt` run without `--robot`."""
 
 
 BENCHES = (
@@ -322,6 +333,7 @@ BENCHES = (
         "time to a certified path: optimize_paths against OMPL RRTConnect (planning extra)",
         _trajopt_flags,
         run_trajopt,
+        robot=None,
     ),
 )
 
