@@ -48,11 +48,12 @@ class OptimizeResult(NamedTuple):
     """Wall time of the call, compilation included."""
 
 
-def projected_adam(loss, x, robot: Robot, *, steps: int, learning_rate: float):
-    """(x after `steps` Adam steps on `loss`, (steps,) losses) for paths x of shape
-    (..., T, n_joints): the inner waypoints move, projected onto the joint limits after
-    each step; the first and last stay. Traceable (one `lax.scan`); the one descent
-    rule of `optimize_paths` and `repair_path`."""
+def projected_adam(loss, x, robot: Robot, *, steps, learning_rate):
+    """x after `steps` Adam steps on `loss`, for paths x of shape (..., T, n_joints): the
+    inner waypoints move, projected onto the joint limits after each step; the first and
+    last stay. Traceable, `steps` and `learning_rate` too (one `lax.fori_loop`, so one
+    compiled descent serves every step count and rate); the one descent rule of
+    `optimize_paths` and `repair_path`."""
     lower, upper = (
         jnp.broadcast_to(jnp.asarray(v, x.dtype), x.shape) for v in (robot.lower, robot.upper)
     )
@@ -60,19 +61,18 @@ def projected_adam(loss, x, robot: Robot, *, steps: int, learning_rate: float):
     inner = jnp.broadcast_to(((t > 0) & (t < x.shape[-2] - 1))[:, None], x.shape)
     opt = optax.adam(learning_rate)
 
-    def step(carry, _):
+    def step(_, carry):
         p, state = carry
-        value, grad = jax.value_and_grad(loss)(p)
+        grad = jax.grad(loss)(p)
         updates, state = opt.update(jnp.where(inner, grad, 0.0), state, p)
         moved = jnp.clip(optax.apply_updates(p, updates), lower, upper)
-        return (jnp.where(inner, moved, p), state), value
+        return jnp.where(inner, moved, p), state
 
-    (x, _), losses = jax.lax.scan(step, (x, opt.init(x)), None, length=steps)
-    return x, losses
+    return jax.lax.fori_loop(0, steps, step, (x, opt.init(x)))[0]
 
 
-@functools.partial(jax.jit, static_argnames=("robot", "steps", "learning_rate", "margin"))
-def _descend(x, *, robot, steps, learning_rate, margin):
+@functools.partial(jax.jit, static_argnames=("robot", "margin"))
+def _descend(x, steps, learning_rate, *, robot, margin):
     """(paths after `projected_adam` on the summed `path_cost` of (C, T, n_joints) paths,
     (C,) each one's `path_cost` total after it): the costs in the same compiled kernel,
     so the caller compiles no other."""
@@ -80,7 +80,7 @@ def _descend(x, *, robot, steps, learning_rate, margin):
     def loss(p):
         return jnp.sum(path_cost(robot, p, margin).total)
 
-    x = projected_adam(loss, x, robot, steps=steps, learning_rate=learning_rate)[0]
+    x = projected_adam(loss, x, robot, steps=steps, learning_rate=learning_rate)
     return x, path_cost(robot, x, margin).total
 
 
@@ -134,8 +134,8 @@ def optimize_paths(
     free = np.zeros(len(x), bool)
     taken = 0
     for _ in range(rounds):
-        x, cost = _descend(jnp.asarray(x), robot=robot, steps=steps,
-                           learning_rate=float(learning_rate), margin=float(margin))  # fmt: skip
+        x, cost = _descend(jnp.asarray(x), jnp.int32(steps), jnp.float32(learning_rate),
+                           robot=robot, margin=float(margin))  # fmt: skip
         x, cost, taken = np.asarray(x), np.asarray(cost), taken + steps
         free = check_paths(robot, x, segments=True, resolution=resolution).free
         if free.any():

@@ -114,6 +114,16 @@ def one_configuration(robot: Robot, q, who: str, batches: str) -> jax.Array:
     return q
 
 
+def configurations(robot: Robot, q, who: str) -> jax.Array:
+    """q as (..., n_joints) real configurations (`joint_dtype`), the input rule of the
+    batched signed distances; ValueError naming `who`."""
+    q = jnp.asarray(q)
+    q = q.astype(joint_dtype(q.dtype))
+    if q.ndim < 1 or q.shape[-1] != robot.n_joints:
+        raise ValueError(f"{who}: q must have shape (..., {robot.n_joints}), got {q.shape}")
+    return q
+
+
 @functools.partial(jax.jit, static_argnames=("robot", "pairs", "iterations"))
 def pair_kernel(robot: Robot, q, *, pairs, iterations) -> ColliderPairDistances:
     """`collider_pair_distances` for a validated (n_joints,) q and canonical `pairs`,
@@ -188,12 +198,7 @@ def signed_distances(
     Raises:
       ValueError: q's last axis is not n_joints, or q is not real.
     """
-    q = jnp.asarray(q)
-    q = q.astype(joint_dtype(q.dtype))
-    if q.ndim < 1 or q.shape[-1] != robot.n_joints:
-        raise ValueError(
-            f"signed_distances: q must have shape (..., {robot.n_joints}), got {q.shape}"
-        )
+    q = configurations(robot, q, "signed_distances")
     flat = q.reshape(-1, robot.n_joints)
     kernel = functools.partial(
         signed_kernel, robot, pairs=robot.select_pairs(pairs), iterations=iterations,
@@ -258,12 +263,7 @@ def nearest_signed_distances(
     """
     if count < 1:
         raise ValueError(f"nearest_signed_distances: count must be >= 1, got {count}")
-    q = jnp.asarray(q)
-    q = q.astype(joint_dtype(q.dtype))
-    if q.ndim < 1 or q.shape[-1] != robot.n_joints:
-        raise ValueError(
-            f"nearest_signed_distances: q must have shape (..., {robot.n_joints}), got {q.shape}"
-        )
+    q = configurations(robot, q, "nearest_signed_distances")
     kernel = functools.partial(
         nearest_kernel, robot, pairs=robot.select_pairs(pairs), count=count,
         iterations=iterations, epa_iterations=epa_iterations,

@@ -60,10 +60,8 @@ class RepairResult(NamedTuple):
     """Gradient steps taken."""
 
 
-@functools.partial(
-    jax.jit, static_argnames=("robot", "pairs", "steps", "learning_rate", "smoothness", "fidelity")
-)
-def _descend(q0, q, target, *, robot, pairs, steps, learning_rate, smoothness, fidelity):
+@functools.partial(jax.jit, static_argnames=("robot", "pairs", "smoothness", "fidelity"))
+def _descend(q0, q, target, steps, learning_rate, *, robot, pairs, smoothness, fidelity):
     """`steps` projected Adam steps (`optimize.projected_adam`) on the inner states of
     the (T, n_joints) path `q`."""
 
@@ -156,14 +154,14 @@ def repair_path(
     for _ in range(rounds):
         if ok:
             break
-        q, _ = _descend(
+        q = _descend(
             jnp.asarray(q0),
             jnp.asarray(q),
             jnp.float32(target_factor * clearance),
+            jnp.int32(steps),
+            jnp.float32(learning_rate),
             robot=robot,
             pairs=pairs,
-            steps=steps,
-            learning_rate=learning_rate,
             smoothness=smoothness,
             fidelity=fidelity,
         )
