@@ -52,25 +52,32 @@ def _waypoints(pairs) -> int:
     return max(int(np.ceil(np.abs(g - s).max() / STEP)) + 1 for s, g in pairs)
 
 
-def _optimised(robot: Robot, pairs, n: int, seeds: int) -> list[dict]:
+def _optimised(robot: Robot, pairs, n: int, seeds: int, progress: bool) -> list[dict]:
     """Per problem: certified, seconds (the first call, compiling, is run before)."""
+    from tqdm.auto import tqdm
+
     paths = [np.linspace(s, g, n).astype(np.float32) for s, g in pairs]
     optimize_paths(robot, paths[0], seeds=seeds, rounds=1)  # compile
     out = []
-    for path in paths:
+    desc = f"bench trajopt {robot.name} optimize_paths"
+    for path in tqdm(paths, desc=desc, disable=not progress, unit="problem"):
         res = optimize_paths(robot, path, seeds=seeds)
         out.append({"certified": res.found, "seconds": res.seconds, "steps": res.steps})
     return out
 
 
-def _planned(robot: Robot, pairs, states, time_limit: float, simplify: bool) -> list[dict]:
+def _planned(robot: Robot, pairs, states, time_limit: float, simplify: bool,
+             progress: bool) -> list[dict]:  # fmt: skip
     """Per problem: OMPL RRTConnect with the certified validator, its path certified by
     `check_paths(segments=True)`, and the wall time of the plan call."""
+    from tqdm.auto import tqdm
+
     from ..planning import plan
     from .plan import arm_joints
 
     out = []
-    for start, goal in pairs:
+    desc = f"bench trajopt {robot.name} RRTConnect{' + shortcutting' if simplify else ''}"
+    for start, goal in tqdm(pairs, desc=desc, disable=not progress, unit="problem"):
         t0 = time.perf_counter()
         res = plan(robot, start, goal, seed=1, time_limit=time_limit, simplify=simplify,
                    states=states, joints=arm_joints(robot))  # fmt: skip
@@ -88,7 +95,8 @@ def _row(runs: list[dict]) -> dict:
     return {"solved": len(done), "median_time_s": _median([r["seconds"] for r in done])}
 
 
-def bench_trajopt(robots, *, problems: int = 5, seeds: int = 15, time_limit: float = 30.0):
+def bench_trajopt(robots, *, problems: int = 5, seeds: int = 15, time_limit: float = 30.0,
+                  progress: bool = True):  # fmt: skip
     """Time to a certified path on `problems` swap problems per robot, by batched
     optimisation and by OMPL (module docstring).
 
@@ -97,6 +105,7 @@ def bench_trajopt(robots, *, problems: int = 5, seeds: int = 15, time_limit: flo
       problems: start/goal pairs per robot.
       seeds: `optimize_paths`' extra candidates per problem.
       time_limit: OMPL's seconds per plan.
+      progress: a progress bar per method and robot (stderr).
 
     Returns:
       `TrajoptResult`, JSON-ready.
@@ -121,9 +130,11 @@ def bench_trajopt(robots, *, problems: int = 5, seeds: int = 15, time_limit: flo
         rows.append({
             "robot": robot.name,
             "waypoints": n,
-            "optimize_paths": _row(_optimised(robot, pairs, n, seeds)),
-            "ompl_rrtconnect": _row(_planned(robot, pairs, states, time_limit, False)),
-            "ompl_rrtconnect_shortcut": _row(_planned(robot, pairs, states, time_limit, True)),
+            "optimize_paths": _row(_optimised(robot, pairs, n, seeds, progress)),
+            "ompl_rrtconnect": _row(_planned(robot, pairs, states, time_limit, False, progress)),
+            "ompl_rrtconnect_shortcut": _row(
+                _planned(robot, pairs, states, time_limit, True, progress)
+            ),
         })  # fmt: skip
     return TrajoptResult.from_figures(
         {

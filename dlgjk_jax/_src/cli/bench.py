@@ -155,9 +155,8 @@ def run_trajopt(args) -> int:
     from ..planning import StateChecker  # noqa: F401  (OMPL: its extra named before any load)
 
     robots = [robot_from_args(args)] if args.robot else [load_robot(n) for n in BOTH_ROBOTS]
-    res = bench_trajopt(
-        robots, problems=args.problems, seeds=args.seeds, time_limit=args.time_limit
-    )
+    res = bench_trajopt(robots, problems=args.problems, seeds=args.seeds,
+                        time_limit=args.time_limit, progress=not args.no_progress)  # fmt: skip
     _print(res, args)
     return 0
 
