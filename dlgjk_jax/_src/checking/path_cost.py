@@ -47,7 +47,7 @@ class PathCost(NamedTuple):
     """(B,) sum of squared steps between consecutive waypoints."""
     clearance: jax.Array
     """(B,) metres: the least signed distance along each path (its waypoints; of the
-    `nearest` pairs, so exact wherever fewer pairs overlap)."""
+    `nearest` pairs, so exact wherever no more than `nearest` pairs overlap)."""
 
 
 def path_cost(
