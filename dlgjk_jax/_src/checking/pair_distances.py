@@ -248,8 +248,9 @@ def nearest_signed_distances(
     Args:
       robot: the robot (static).
       q: (..., n_joints) joint values, SI units.
-      count: pairs kept per configuration (static, >= 1); all of them when the robot
-        has no more (then this is `signed_distances`' `collider_pairs`).
+      count: pairs kept per configuration (static, >= 1); all of them, in
+        `collider_pair_table` order and unranked, when the robot has no more (then this
+        is `signed_distances`' `collider_pairs`).
       pairs: arm pairs (default `robot.pairs`).
       iterations, epa_iterations: GJK's and EPA's iteration bounds (static).
 
@@ -279,10 +280,12 @@ def nearest_signed_distances(
 def nearest_kernel(robot: Robot, q, *, pairs, count, iterations, epa_iterations):
     """`nearest_signed_distances` for one validated (n_joints,) q: ((k,), (k,))."""
     col_a, col_b, _, _ = pair_tables(robot, pairs)
-    k = min(count, len(col_a))
-    ranked = pair_kernel(robot, jax.lax.stop_gradient(q), pairs=pairs, iterations=iterations)
-    distance = jnp.where(jnp.isnan(ranked.distance), 0.0, ranked.distance)  # NaN: nearest
-    _, index = jax.lax.top_k(-distance, k)
+    if count >= len(col_a):  # every pair: nothing to rank
+        index = jnp.arange(len(col_a))
+    else:
+        ranked = pair_kernel(robot, jax.lax.stop_gradient(q), pairs=pairs, iterations=iterations)
+        distance = jnp.where(jnp.isnan(ranked.distance), 0.0, ranked.distance)  # NaN: nearest
+        _, index = jax.lax.top_k(-distance, count)
     points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
     one = functools.partial(signed_distance, iterations=iterations, epa_iterations=epa_iterations)
     a, b = jnp.asarray(col_a)[index], jnp.asarray(col_b)[index]
