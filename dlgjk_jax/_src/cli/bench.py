@@ -154,7 +154,7 @@ def _robot_names(args) -> list[str]:
 def run_trajopt(args) -> int:
     from ..planning import StateChecker  # noqa: F401  (OMPL: its extra named before any load)
 
-    robots = [robot_from_args(args)] if args.robot else [load_robot(n) for n in BOTH_ROBOTS]
+    robots = [load_robot(n) for n in BOTH_ROBOTS] if args.robot is None else [robot_from_args(args)]
     res = bench_trajopt(robots, problems=args.problems, seeds=args.seeds,
                         time_limit=args.time_limit, progress=not args.no_progress)  # fmt: skip
     _print(res, args)
