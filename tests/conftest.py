@@ -61,6 +61,12 @@ import dlgjk_jax  # noqa: E402
 # compiled once per run), shared with the `dlgjk` subprocesses the tests start.
 if not os.environ.get("DLGJK_CACHE_DIR"):
     os.environ["DLGJK_CACHE_DIR"] = tempfile.mkdtemp(prefix="dlgjk-test-xla-")
+os.environ.setdefault("DLGJK_CACHE_MIN_COMPILE_SECONDS", "0.2")
+"""Only programs that took 0.2 s or more to compile are written to the suite's cache
+(the package writes every one). JAX's size-limited cache reads every entry's timestamp
+on each write: in a whole run that wrote every program, its 1,006 writes took 60 s of
+the workers' 1,200 s, and its 224 hits saved less. Three compiles in four take under
+0.2 s (eager operations, small helpers); a process that needs one again compiles it."""
 dlgjk_jax.enable_compilation_cache()
 
 from .robot_files import CHUNK, TWO_ARMS, coarse_toml  # noqa: E402

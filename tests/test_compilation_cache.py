@@ -16,7 +16,7 @@ import dlgjk_jax
 from dlgjk_jax._src import compilation_cache
 from dlgjk_jax.judges import coal_pair_distances
 
-from .helpers import path_file
+from .helpers import path_file, run_cli
 
 
 def test_cache_folder_is_the_users_never_the_working_tree(monkeypatch, tmp_path):
@@ -35,6 +35,19 @@ def test_cache_can_be_turned_off(monkeypatch, tmp_path, value):
     monkeypatch.setenv("DLGJK_COMPILATION_CACHE", value)
     assert dlgjk_jax.enable_compilation_cache(tmp_path / "c") is None
     assert not (tmp_path / "c").exists()
+
+
+def test_min_compile_seconds_is_read_from_the_environment(monkeypatch):
+    for text, value in (("", compilation_cache.MIN_COMPILE_SECONDS), ("0", 0.0), (" 0.25 ", 0.25)):
+        monkeypatch.setenv("DLGJK_CACHE_MIN_COMPILE_SECONDS", text)
+        assert compilation_cache.min_compile_seconds() == value
+    for bad in ("-1", "nan", "inf", "soon"):
+        monkeypatch.setenv("DLGJK_CACHE_MIN_COMPILE_SECONDS", bad)
+        with pytest.raises(ValueError, match="DLGJK_CACHE_MIN_COMPILE_SECONDS .* got"):
+            compilation_cache.min_compile_seconds()
+        rc, out, err = run_cli(["robot"])  # refused before the cache is touched
+        assert rc == 2 and not out and err.count("\n") == 1
+        assert "DLGJK_CACHE_MIN_COMPILE_SECONDS" in err and repr(bad) in err
 
 
 def _check(robot, q):

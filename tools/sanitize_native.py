@@ -2,7 +2,7 @@
 
 Builds the extension's C++ files (setup.py's NATIVE_SOURCES) with the flags of
 setup.py plus `-fsanitize=address,undefined -fno-sanitize-recover=undefined
--fno-omit-frame-pointer -O0` (unoptimised: a build of a quarter the time, and the tests
+-fno-omit-frame-pointer -g1 -O0` (unoptimised: a build of a quarter the time, and the tests
 are small)
 into a temporary folder, then runs the native kernels' tests marked `sanitize` (in
 `TESTS`) in a child process that loads that library in place of the installed
@@ -35,7 +35,7 @@ SANITIZE = [
     "-fsanitize=address,undefined",
     "-fno-sanitize-recover=undefined",
     "-fno-omit-frame-pointer",
-    "-g",
+    "-g1",  # line tables: reports name file and line; full debug info builds 16 % slower
     "-O0",
 ]
 TESTS = (

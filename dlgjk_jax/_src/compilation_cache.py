@@ -6,7 +6,11 @@ command, and the notebooks call `enable_compilation_cache()` in their first cell
 
 Where: `$DLGJK_CACHE_DIR`, else `$XDG_CACHE_HOME/dlgjk_jax/xla`, else
 `~/.cache/dlgjk_jax/xla` -- never the working tree. Off: `DLGJK_COMPILATION_CACHE=0`
-(or `dlgjk --no-compilation-cache`).
+(or `dlgjk --no-compilation-cache`). Every program is cached, however fast it compiled,
+so a warm process compiles nothing; `DLGJK_CACHE_MIN_COMPILE_SECONDS` caches only those
+that took at least that long (JAX's size-limited cache reads every entry's timestamp on
+each write, so a full folder makes each write slower: where many programs are compiled
+once, as in a test run, writing the fast ones costs more than compiling them again).
 
 Safety. A cached kernel gives verdicts, so the folder must be one only this user can
 write: a folder (or its `exported` subfolder) writable by group or others, or owned
@@ -48,7 +52,8 @@ from .files import read_keyed, untrusted, write_keyed
 MAX_BYTES = 2 * 1024**3
 """Size limit of the cache folder (least recently used entries are evicted)."""
 MIN_COMPILE_SECONDS = 0.0
-"""Kernels that compile faster than this are not cached."""
+"""Kernels that compile faster than this are not cached (default of
+`$DLGJK_CACHE_MIN_COMPILE_SECONDS`, `min_compile_seconds`)."""
 PROBE_BYTES = 64 * 1024
 """Bytes written (and removed) once per folder to learn that it takes writes."""
 
@@ -76,6 +81,27 @@ def cache_disabled() -> bool:
     }
 
 
+def min_compile_seconds() -> float:
+    """Seconds: `$DLGJK_CACHE_MIN_COMPILE_SECONDS` if set, else `MIN_COMPILE_SECONDS`;
+    programs that compiled faster are not written to the cache.
+
+    Raises:
+      ValueError: the variable is not a finite number >= 0.
+    """
+    text = os.environ.get("DLGJK_CACHE_MIN_COMPILE_SECONDS", "").strip()
+    if not text:
+        return MIN_COMPILE_SECONDS
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value >= 0 and value != float("inf")):
+        raise ValueError(
+            f"DLGJK_CACHE_MIN_COMPILE_SECONDS must be a number of seconds >= 0, got {text!r}"
+        )
+    return value
+
+
 def enable_compilation_cache(path: str | os.PathLike | None = None) -> pathlib.Path | None:
     """Turn on JAX's persistent compilation cache for this process.
 
@@ -87,15 +113,20 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> pathlib.P
       the folder is refused (writable by others, another user's) or cannot be
       written: then one `CacheWarning` says why and how to fix it, and the process
       runs uncached (the cache is an optimisation, never required).
+
+    Raises:
+      ValueError: `$DLGJK_CACHE_MIN_COMPILE_SECONDS` is set to something other than a
+        number >= 0.
     """
     if cache_disabled():
         return None
+    minimum = min_compile_seconds()
     folder = pathlib.Path(path).expanduser() if path is not None else cache_dir()
     if not _usable(folder):
         return None
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_compilation_cache_max_size", MAX_BYTES)  # file-locked access
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", minimum)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return folder
 

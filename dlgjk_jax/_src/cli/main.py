@@ -69,12 +69,12 @@ def main(argv=None) -> int:
     3 a path that collides or is not certified, or a model that misses its bound,
     70 an internal error)."""
     args = build_parser().parse_args(argv)
-    if not args.no_compilation_cache:
-        enable_compilation_cache()
     debug = args.debug or bool(os.environ.get("DLGJK_TRACEBACK"))
     with warnings.catch_warnings():
         warnings.showwarning = functools.partial(_one_line_warning, args.command)
         try:
+            if not args.no_compilation_cache:
+                enable_compilation_cache()
             return args.func(args)
         except (ValueError, KeyError, OSError, ImportError) as err:  # bad input: one line
             if debug:
