@@ -51,9 +51,41 @@ def rel_gap(dtype):
     return 2 * gjk_distance.RELATIVE_GAP_EPS * np.finfo(dtype).eps
 
 
+REFERENCE_SIZES = (1024, 16384)
+"""The query counts the pure-JAX reference runs at (`_padded`)."""
+
+
 def run(backend, *args, **kwargs):
+    """`posed_gjk(*args, backend=backend, **kwargs)` as NumPy arrays, jitted once per
+    backend and options; the pure-JAX reference on its queries padded to the least of
+    `REFERENCE_SIZES` that holds them (`_padded`), so that its programs (1 to 3 s of
+    compilation each) are compiled once for all of a module's query counts."""
+    m = len(args[1])
+    if backend == "jax":
+        args = _padded(args, next((n for n in REFERENCE_SIZES if n >= m), m))
     out = _jitted(backend, tuple(sorted(kwargs.items())))(*args)
-    return jax.tree.map(np.asarray, out)
+    return jax.tree.map(lambda x: np.asarray(x)[:m], out)
+
+
+def _padded(args, size):
+    """`posed_gjk`'s positional operands (table, col_a, rot_a, trans_a, col_b, rot_b,
+    trans_b[, need[, pose_a[, pose_b]]]) with `size` queries: each per-query operand
+    (the colliders, the poses where no pose index is given, need, the pose indices)
+    gets copies of its first query, which need marks as not run; need is all True where
+    none was given (the same queries run)."""
+    args = list(args) + [None] * (10 - len(args))
+    m = len(args[1])
+    if args[7] is None:
+        args[7] = np.ones(m, bool)
+    per_query = [1, 4, 7, 8, 9] + [2, 3] * (args[8] is None) + [5, 6] * (args[9] is None)
+    for i in per_query:
+        if args[i] is not None:
+            x = np.asarray(args[i])
+            fill = np.zeros_like(x[:1]) if i == 7 else x[:1]
+            args[i] = np.concatenate([x, np.repeat(fill, size - m, 0)])
+    while args[-1] is None:
+        args.pop()
+    return args
 
 
 _cache = {}
