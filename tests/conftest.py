@@ -56,6 +56,7 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update("jax_enable_x64", True)  # float64 available; tests pick dtypes explicitly
 
 import dlgjk_jax  # noqa: E402
+from dlgjk_jax._src import compilation_cache  # noqa: E402
 
 # One persistent compilation cache per test session, fresh (so every kernel is still
 # compiled once per run), shared with the `dlgjk` subprocesses the tests start.
@@ -164,7 +165,25 @@ missing here only starts later), so the last units to finish are short ones and
 neither worker waits long for the other at the end. The sanitized run starts after the
 five modules whose `sanitize` tests it repeats: it then finds their kernels in the
 test run's compilation cache (`tools/sanitize_native.py` alone, 29.5 s of tests on a
-cold cache, 11.1 s after those modules ran)."""
+cold cache, 11.1 s after those modules ran), as those tests write every program they
+compile (`_sanitize_tests_cache_every_program`)."""
+
+
+@pytest.fixture(autouse=True)
+def _sanitize_tests_cache_every_program(request):
+    """A test marked `sanitize` writes every program it compiles to the cache, also those
+    under `DLGJK_CACHE_MIN_COMPILE_SECONDS` (the native kernels' programs compile in a
+    fraction of that): the sanitized run repeats it and loads them."""
+    if request.node.get_closest_marker("sanitize") is None:
+        yield
+        return
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    try:
+        yield
+    finally:
+        jax.config.update(
+            "jax_persistent_cache_min_compile_time_secs", compilation_cache.min_compile_seconds()
+        )
 
 
 def _rank(item) -> tuple[int, bool]:
