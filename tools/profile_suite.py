@@ -7,7 +7,11 @@ worker writes its sums to a temporary folder. Then it prints, per module, the wo
 time (seconds a worker spent in its tests), the backend compile and the trace + lower
 time, and the totals; with `--functions N`, the N compiled functions (JAX's names, such
 as `jit(signed_kernel)`) of most backend compile time, with their compile counts; with
-`--tests N`, the N tests of most backend compile time.
+`--tests N`, the N tests of most backend compile time. It also counts the persistent
+compilation cache's hits and writes (JAX's cache events; JAX names a write a "miss")
+and its misses, with the seconds spent writing (JAX's private `compiler._cache_write`,
+called after every miss and returning early for a program under
+`DLGJK_CACHE_MIN_COMPILE_SECONDS`, wrapped where this JAX has it).
 Compiles in child processes (notebook kernels, `dlgjk` run as a subprocess, the
 sanitized child) are in the worker time but not in the compile columns.
 
@@ -37,6 +41,11 @@ LOWER = (
 )
 OUT_VAR = "DLGJK_PROFILE_SUITE_DIR"
 FUNCTION, COUNT = "compile:", "compiles:"  # event prefixes of the per-function sums
+CACHE_EVENTS = {
+    "/jax/compilation_cache/cache_hits": "cache hits",
+    "/jax/compilation_cache/cache_misses": "cache writes",  # recorded as it writes
+}
+MISSES, WRITE_S = "cache misses", "cache write s"
 
 # -- the plugin, in each pytest process (loaded with -p profile_suite) ----------------------
 
@@ -55,6 +64,34 @@ def pytest_configure(config):
                 _sums[(_current[0], f"{COUNT}{fun_name}")] += 1
 
     jax.monitoring.register_event_duration_secs_listener(listen)
+
+    def count(event, **_):
+        if _current[0] is not None and event in CACHE_EVENTS:
+            _sums[(_current[0], CACHE_EVENTS[event])] += 1
+
+    jax.monitoring.register_event_listener(count)
+    _time_cache_writes()
+
+
+def _time_cache_writes() -> None:
+    """Wraps JAX's `compiler._cache_write` (private; skipped where this JAX lacks it) to
+    count the cache's misses and the seconds spent writing, per test."""
+    from jax._src import compiler
+
+    write = getattr(compiler, "_cache_write", None)
+    if write is None:
+        return
+
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return write(*args, **kwargs)
+        finally:
+            if _current[0] is not None:
+                _sums[(_current[0], MISSES)] += 1
+                _sums[(_current[0], WRITE_S)] += time.perf_counter() - start
+
+    compiler._cache_write = timed
 
 
 @pytest.hookimpl(wrapper=True)
@@ -139,10 +176,12 @@ def main(argv=None) -> int:
     modules = per_module(rows)
     functions = per_function(rows)
     totals = {key: sum(m[key] for m in modules.values()) for key in ("wall", "compile", "lower")}
+    cache_keys = (*CACHE_EVENTS.values(), MISSES, WRITE_S)
+    cache = {key: sum(v for _, e, v in rows if e == key) for key in cache_keys}
     if args.json:
         tests = per_module(rows, unit=lambda node: node)
-        print(json.dumps({"exit_code": rc, "run_s": wall, "totals": totals, "modules": modules,
-                          "functions": functions, "tests": tests}))  # fmt: skip
+        print(json.dumps({"exit_code": rc, "run_s": wall, "totals": totals, "cache": cache,
+                          "modules": modules, "functions": functions, "tests": tests}))  # fmt: skip
         return rc
     print(f"{'worker s':>9} {'compile s':>9} {'lower s':>8}  module")
     ranked = sorted(modules.items(), key=lambda kv: -kv[1]["wall"])
@@ -151,6 +190,10 @@ def main(argv=None) -> int:
     print(
         f"{totals['wall']:9.1f} {totals['compile']:9.1f} {totals['lower']:8.1f}  all "
         f"{len(modules)} modules; pytest exit {rc}, {wall:.0f} s wall"
+    )
+    print(
+        f"compilation cache: {cache['cache hits']:.0f} hits, {cache[MISSES]:.0f} misses, "
+        f"{cache['cache writes']:.0f} writes, {cache[WRITE_S]:.1f} s writing"
     )
     if args.functions:
         print(f"{'compile s':>9} {'compiles':>8} {'modules':>7}  compiled function")

@@ -36,6 +36,7 @@ the folder's own permissions are the guard.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import pathlib
 import tempfile
@@ -94,8 +95,8 @@ def min_compile_seconds() -> float:
     try:
         value = float(text)
     except ValueError:
-        value = float("nan")
-    if not (value >= 0 and value != float("inf")):
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
         raise ValueError(
             f"DLGJK_CACHE_MIN_COMPILE_SECONDS must be a number of seconds >= 0, got {text!r}"
         )
