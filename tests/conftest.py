@@ -65,10 +65,10 @@ if not os.environ.get("DLGJK_CACHE_DIR"):
 os.environ.setdefault("DLGJK_CACHE_MIN_COMPILE_SECONDS", "0.2")
 """Only programs that took 0.2 s or more to compile are written to the suite's cache
 (the package writes every one). JAX's size-limited cache reads every entry's timestamp
-on each write: in a whole run that wrote every program, its 1,006 writes took 60 s of
-the workers' 1,200 s. Three compiles in four take under 0.2 s (eager operations, small
-helpers); a process that needs one again compiles it. With the threshold the workers
-took 1,121 s in place of 1,207 s (`tools/profile_suite.py --json`, one run each)."""
+on each write. Most compiles take under 0.2 s (eager operations, small helpers); a
+process that needs one again compiles it. Two whole runs back to back
+(`tools/profile_suite.py`): with DLGJK_CACHE_MIN_COMPILE_SECONDS=0, 990 writes in 85.2
+s and 1,377 s of worker time; then with 0.2, 302 writes in 13.9 s and 1,267 s."""
 dlgjk_jax.enable_compilation_cache()
 
 from .robot_files import CHUNK, TWO_ARMS, coarse_toml  # noqa: E402
