@@ -165,9 +165,9 @@ cold run, 20-35 s in a fresh clone, is warm in a checkout that ran it before; a 
 missing here only starts later), so the last units to finish are short ones and
 neither worker waits long for the other at the end. The sanitized run starts after the
 five modules whose `sanitize` tests it repeats: it then finds their kernels in the
-test run's compilation cache (`tools/sanitize_native.py` alone, 29.5 s of tests on a
-cold cache, 11.1 s after those modules ran), as those tests write every program they
-compile (`_sanitize_tests_cache_every_program`)."""
+test run's compilation cache, as those tests write every program they compile
+(`_sanitize_tests_cache_every_program`; `tools/sanitize_native.py --json`: 26.5 s of
+tests on a cold cache, 14.6 s after those tests ran with the same DLGJK_CACHE_DIR)."""
 
 
 @pytest.fixture(autouse=True)
