@@ -138,8 +138,24 @@ def write_path_csv(robot, q, path) -> pathlib.Path:
     return path
 
 
+CHROMIUM_INSTALL_WAIT_S = 600  # the most the browser test waits for CI's background install
+
+
+def _wait_for_chromium_install() -> None:
+    """Wait until the background install of chromium that `.ci/run` starts has ended:
+    it names, in DLGJK_CHROMIUM_INSTALL, a file it writes then (nothing to wait for
+    where the variable is unset)."""
+    done = os.environ.get("DLGJK_CHROMIUM_INSTALL")
+    deadline = time.monotonic() + CHROMIUM_INSTALL_WAIT_S
+    while done and not os.path.exists(done):
+        if time.monotonic() > deadline:
+            pytest.fail(f"chromium's install did not end in {CHROMIUM_INSTALL_WAIT_S} s ({done})")
+        time.sleep(1.0)
+
+
 def _browser():
     """A playwright-driven headless chromium, or a skip (never in CI: there it fails)."""
+    _wait_for_chromium_install()
     reason = None
     if not os.path.exists(CHROMIUM):
         reason = f"{CHROMIUM} is missing (apt-get install chromium)"
