@@ -36,6 +36,7 @@ NATIVE = "dlgjk_jax/_src/geometry/native"
 NATIVE_HEADERS = (
     "bounds_math",
     "dlnet_math",
+    "epa_math",
     "ffi_batch",
     "gjk_math",
     "grouped_math",

@@ -11,9 +11,11 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
 
 import dlgjk_jax
 from dlgjk_jax import cli
+from dlgjk_jax._src.geometry import native_library as _native_library
 from dlgjk_jax._src.learning import dataset as ds
 from dlgjk_jax._src.learning import grids
 
@@ -418,3 +420,56 @@ def survey_srdf(name, folder):
         f'<?xml version="1.0"?>\n<robot name="{name}">\n' + "\n".join(lines) + "\n</robot>\n"
     )
     return path
+
+
+needs_native = pytest.mark.skipif(
+    not _native_library.native_available(), reason=str(_native_library.native_unavailable_reason())
+)
+"""Skips a test of the native kernel where it is not built."""
+
+
+def rotation(rng):
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return q * np.sign(np.linalg.det(q))
+
+
+DEGENERATE = 4  # hull_table's colliders 4 (a point) and 5 (flat)
+
+
+def hull_table(rng, n_vertices=16):
+    """(6, V, 3) colliders: 3 random clouds, one of repeated vertices, one point
+    (every vertex the same), one flat (z = 0) polygon."""
+    clouds = [rng.normal(size=(n_vertices, 3)) * rng.uniform(0.02, 0.2, 3) for _ in range(3)]
+    repeated = np.repeat(rng.normal(size=(n_vertices // 4, 3)) * 0.1, 4, 0)
+    point = np.repeat(rng.normal(size=(1, 3)) * 0.05, n_vertices, 0)
+    flat = rng.normal(size=(n_vertices, 3)) * [0.1, 0.1, 0.0]
+    return np.stack(clouds + [repeated, point, flat])
+
+
+def hull_queries(dtype, seed, m=600):
+    """Random pairs of `hull_table` colliders, posed far apart (0.5 to 50 m), near
+    contact (a gap of 1e-5 to 1e-2 m between their extents along a random direction) or
+    mostly overlapping (their extents overlapping by 40 to 100 %)."""
+    rng = np.random.default_rng(seed)
+    table = hull_table(rng)
+    col_a, col_b = rng.integers(0, len(table), m), rng.integers(0, len(table), m)
+    rot_a = np.stack([rotation(rng) for _ in range(m)])
+    rot_b = np.stack([rotation(rng) for _ in range(m)])
+    trans_a = rng.normal(size=(m, 3))
+    direction = rng.normal(size=(m, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    posed_a = np.einsum("mij,mvj->mvi", rot_a, table[col_a]) + trans_a[:, None]
+    local_b = np.einsum("mij,mvj->mvi", rot_b, table[col_b])
+    reach_a = np.max(np.einsum("mvi,mi->mv", posed_a - trans_a[:, None], direction), 1)
+    reach_b = np.max(np.einsum("mvi,mi->mv", local_b, -direction), 1)
+    kind = rng.integers(0, 3, m)  # 0 far, 1 near contact, 2 overlapping
+    reach = reach_a + reach_b  # the extents along `direction` touch at this offset
+    offset = np.select(
+        [kind == 0, kind == 1],
+        [reach + rng.uniform(0.5, 50.0, m), reach + 10.0 ** rng.uniform(-5, -2, m)],
+        reach * rng.uniform(0.0, 0.6, m),
+    )
+    trans_b = trans_a + direction * offset[:, None]
+    cast = lambda x: x.astype(dtype)  # noqa: E731
+    ops = (cast(table), col_a.astype(np.int32), cast(rot_a), cast(trans_a))
+    return ops + (col_b.astype(np.int32), cast(rot_b), cast(trans_b))

@@ -40,6 +40,7 @@ SANITIZE = [
 ]
 TESTS = (
     "test_native_gjk.py",
+    "test_posed_signed.py",
     "test_grouped_check.py",
     "test_state_check.py",
     "test_dlnet_rounding.py",

@@ -31,10 +31,10 @@ import numpy as np
 from ..geometry import epa, grouped
 from ..geometry.gjk_distance import DEFAULT_ITERATIONS
 from ..geometry.posed import posed_gjk
-from ..geometry.signed_distance import signed_distance
+from ..geometry.posed_signed import posed_signed_distance
 from ..robots.kinematics import robot_centre
 from ..robots.types import Robot, joint_dtype
-from .colliders import collider_points, collider_poses, pair_tables, posed_colliders, used_colliders
+from .colliders import collider_points, collider_poses, pair_tables, used_colliders
 from .limits import within_limits
 
 
@@ -210,20 +210,35 @@ def signed_distances(
 
 @functools.partial(jax.jit, static_argnames=("robot", "pairs", "iterations", "epa_iterations"))
 def signed_kernel(robot: Robot, q, *, pairs, iterations, epa_iterations) -> SignedDistances:
-    """`signed_distances` for one validated (n_joints,) q and canonical `pairs`."""
+    """`signed_distances` for one validated (n_joints,) q and canonical `pairs`:
+    `posed_signed_distance` on the colliders' hull table and link poses (the native
+    kernel on CPU, the pure-JAX one elsewhere)."""
     col_a, col_b, owner, _ = pair_tables(robot, pairs)
-    points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
-    one = functools.partial(signed_distance, iterations=iterations, epa_iterations=epa_iterations)
-    res = jax.vmap(one)(points[col_a], points[col_b])
+    a, b = jnp.asarray(col_a, jnp.int32), jnp.asarray(col_b, jnp.int32)
+    res, witness = _signed(robot, q, pairs, a, b, iterations, epa_iterations)
     arm = jax.ops.segment_min(res.signed_distance, jnp.asarray(owner), num_segments=len(pairs))
-    back = jnp.asarray(robot_centre(robot), q.dtype)
     return SignedDistances(
         collider_pairs=res.signed_distance,
         arm_pairs=arm,
         converged=res.converged,
-        point_a=res.point_a + back[None],
-        point_b=res.point_b + back[None],
+        point_a=witness[0],
+        point_b=witness[1],
     )
+
+
+def _signed(robot: Robot, q, pairs, a, b, iterations: int, epa_iterations: int):
+    """(`PosedSignedResult` of the (k,) collider pairs a[i]-b[i] (int32 indices into
+    `used_colliders`), ((k, 3), (k, 3)) witness points on a and on b, metres in T0) at
+    one configuration q."""
+    used = used_colliders(robot, pairs)
+    rot, trans = collider_poses(robot, q, used)
+    table = collider_points(robot, used, q.dtype)
+    res = posed_signed_distance(table, a, rot, trans, b, rot, trans, None, a, b,
+                                iterations=iterations, epa_iterations=epa_iterations)  # fmt: skip
+    back = jnp.asarray(robot_centre(robot), q.dtype)  # posed relative to it: back to T0
+    witness = (_witness(table, a, rot, trans, res.ia, res.lam) + back[None],
+               _witness(table, b, rot, trans, res.ib, res.lam) + back[None])  # fmt: skip
+    return res, witness
 
 
 def nearest_signed_distances(
@@ -286,7 +301,6 @@ def nearest_kernel(robot: Robot, q, *, pairs, count, iterations, epa_iterations)
         ranked = pair_kernel(robot, jax.lax.stop_gradient(q), pairs=pairs, iterations=iterations)
         distance = jnp.where(jnp.isnan(ranked.distance), 0.0, ranked.distance)  # NaN: nearest
         _, index = jax.lax.top_k(-distance, count)
-    points, _ = posed_colliders(robot, q, used_colliders(robot, pairs))
-    one = functools.partial(signed_distance, iterations=iterations, epa_iterations=epa_iterations)
-    a, b = jnp.asarray(col_a)[index], jnp.asarray(col_b)[index]
-    return jax.vmap(one)(points[a], points[b]).signed_distance, index
+    a = jnp.asarray(col_a, jnp.int32)[index]
+    b = jnp.asarray(col_b, jnp.int32)[index]
+    return _signed(robot, q, pairs, a, b, iterations, epa_iterations)[0].signed_distance, index

@@ -116,6 +116,13 @@ class EPAResult(NamedTuple):
     """() bool: the bracket closed within the tolerance."""
     iterations: jax.Array
     """() int32 support points added."""
+    ia: jax.Array
+    """(3,) int32 the nearest face's vertex indices into A."""
+    ib: jax.Array
+    """(3,) int32 the nearest face's vertex indices into B."""
+    lam: jax.Array
+    """(3,) barycentric weights of the origin's projection on that face (not
+    differentiable): point_a = lam @ A[ia], point_b = lam @ B[ib]."""
 
 
 class State(NamedTuple):
@@ -386,4 +393,7 @@ def finish(points_a: Shape, points_b: Shape, st: State) -> EPAResult:
         point_b=near_b + c,
         converged=st.converged & finite,
         iterations=st.i,
+        ia=st.ia[st.faces[f]],
+        ib=st.ib[st.faces[f]],
+        lam=lam,
     )

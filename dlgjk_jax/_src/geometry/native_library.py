@@ -4,9 +4,9 @@ targets, their registration with XLA (once per process, on first use), and wheth
 native kernels are in use.
 
 Each kernel is the CPU lowering of a JAX function, its contract, defined beside it:
-`posed.posed_gjk`, `pair_bounds.pair_bounds`, `grouped.grouped_check`,
-`robots.kinematics.link_poses` and `learning.dlnet.logit_free`. `DLGJK_NATIVE=0`
-(read at each call) asks for the pure-JAX kernels everywhere.
+`posed.posed_gjk`, `posed_signed.posed_signed_distance`, `pair_bounds.pair_bounds`,
+`grouped.grouped_check`, `robots.kinematics.link_poses` and `learning.dlnet.logit_free`.
+`DLGJK_NATIVE=0` (read at each call) asks for the pure-JAX kernels everywhere.
 """
 
 from __future__ import annotations
@@ -18,13 +18,18 @@ import threading
 import jax
 import numpy as np
 
-KERNEL_VERSION = 7
+KERNEL_VERSION = 8
 """The FFI signatures this package calls; the extension's own KERNEL_VERSION must match."""
 POSED_GJK_TARGETS = {
     np.dtype(np.float32): ("dlgjk_posed_gjk_f32", "DlgjkPosedGjkF32"),
     np.dtype(np.float64): ("dlgjk_posed_gjk_f64", "DlgjkPosedGjkF64"),
 }
 """The handlers of `posed.py`: (target name, handler symbol) per dtype."""
+POSED_SIGNED_TARGETS = {
+    np.dtype(np.float32): ("dlgjk_posed_signed_f32", "DlgjkPosedSignedF32"),
+    np.dtype(np.float64): ("dlgjk_posed_signed_f64", "DlgjkPosedSignedF64"),
+}
+"""The handlers of `posed_signed.py`."""
 PAIR_BOUNDS_TARGETS = {
     np.dtype(np.float32): ("dlgjk_pair_bounds_f32", "DlgjkPairBoundsF32"),
     np.dtype(np.float64): ("dlgjk_pair_bounds_f64", "DlgjkPairBoundsF64"),
@@ -44,6 +49,7 @@ DLNET_LOGITS_TARGETS = {np.dtype(np.float32): ("dlgjk_dlnet_logits_f32", "DlgjkD
 """The handler of `learning.dlnet.logit_free` (float32 only, as DLNet is)."""
 _ALL_TARGETS = (
     POSED_GJK_TARGETS,
+    POSED_SIGNED_TARGETS,
     PAIR_BOUNDS_TARGETS,
     GROUPED_CHECK_TARGETS,
     LINK_POSES_TARGETS,

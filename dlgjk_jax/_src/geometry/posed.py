@@ -46,6 +46,7 @@ certified lower bound exceeds `free_tolerance` -- its verdict `converged &
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -129,7 +130,9 @@ def posed_gjk(
         concrete collider or pose index out of range, `iterations`, `free_tolerance`, or
         `backend`; or backend="native" where the kernel is not available.
     """
-    ops = _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a, pose_b)
+    ops = checked_operands(
+        table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a, pose_b
+    )
     gjk_distance.check_iterations(iterations)
     if free_tolerance is not None:
         free_tolerance = float(free_tolerance)
@@ -146,10 +149,10 @@ def posed_gjk(
 
     frozen = [jax.lax.stop_gradient(x) for x in ops]
     raw = dispatch(backend, native, reference, *frozen)
-    return raw._replace(distance=_differentiable(raw.distance, *ops, raw.ia, raw.ib, raw.lam))
+    return raw._replace(distance=differentiable(False, raw.distance, *ops, raw.ia, raw.ib, raw.lam))
 
 
-def _operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a, pose_b):
+def checked_operands(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a, pose_b):
     """The operands as JAX arrays, checked: (C, V, 3) float32/float64 table, (M,) int32
     collider indices, (P, 3, 3) and (P, 3) pose tables in the table's dtype, (M,) bool
     need, (M,) int32 pose indices (arange(M) where not given)."""
@@ -281,9 +284,9 @@ def _jax_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_
     points found in each hull's own frame, `support.Posed`), vmapped."""
     n_colliders = table.shape[0]
     valid = (col_a >= 0) & (col_a < n_colliders) & (col_b >= 0) & (col_b < n_colliders)
-    valid &= _valid_pose(pose_a, rot_a) & _valid_pose(pose_b, rot_b)
-    rot_a, trans_a = _gathered(rot_a, trans_a, pose_a)
-    rot_b, trans_b = _gathered(rot_b, trans_b, pose_b)
+    valid &= valid_pose(pose_a, rot_a) & valid_pose(pose_b, rot_b)
+    rot_a, trans_a = gathered(rot_a, trans_a, pose_a)
+    rot_b, trans_b = gathered(rot_b, trans_b, pose_b)
 
     mean, radius = spread(table)  # (C, 3), (C,): once per collider, not per query
 
@@ -308,12 +311,12 @@ def _jax_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_
     return _masked(raw, need, valid)
 
 
-def _valid_pose(pose, rot):
+def valid_pose(pose, rot):
     """(M,) bool: the pose indices inside [0, P) of the (P, 3, 3) table `rot`."""
     return (pose >= 0) & (pose < rot.shape[0])
 
 
-def _gathered(rot, trans, pose):
+def gathered(rot, trans, pose):
     """(M, 3, 3), (M, 3): the poses of the queries (indices clamped into the table; an
     empty table gives identity poses, every index being invalid)."""
     if rot.shape[0] == 0:
@@ -339,32 +342,37 @@ def _masked(raw: PosedGJKResult, need, valid) -> PosedGJKResult:
     )
 
 
-@jax.custom_jvp
-def _differentiable(distance, table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need,
-                    pose_a, pose_b, ia, ib, lam):  # fmt: skip
-    """(M,) the kernel's `distance`, with the derivative of `_recomputed` in the table and
-    the poses (the recomputation runs only where something is differentiated)."""
-    return distance
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def differentiable(signed: bool, value, table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need,
+                   pose_a, pose_b, ia, ib, lam):  # fmt: skip
+    """(M,) a kernel's `value`, with the derivative of its recomputation (`_recomputed`)
+    in the table and the poses (the recomputation runs only where something is
+    differentiated). `signed` (static): `value` is a signed distance, whose magnitude
+    the face (ia, ib, lam) gives and whose sign stays (`posed_signed.py`); else a
+    distance >= 0."""
+    return value
 
 
-@_differentiable.defjvp
-def _differentiable_jvp(primals, tangents):
-    distance, table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need = primals[:9]
+@differentiable.defjvp
+def _differentiable_jvp(signed, primals, tangents):
+    value, table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need = primals[:9]
     pose_a, pose_b, ia, ib, lam = primals[9:]
     _, t_table, _, t_rot_a, t_trans_a, _, t_rot_b, t_trans_b = tangents[:8]
 
     def recomputed(table, rot_a, trans_a, rot_b, trans_b):
-        rot_a, trans_a = _gathered(rot_a, trans_a, pose_a)
-        rot_b, trans_b = _gathered(rot_b, trans_b, pose_b)
-        return _recomputed(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need,
-                           distance, ia, ib, lam)  # fmt: skip
+        rot_a, trans_a = gathered(rot_a, trans_a, pose_a)
+        rot_b, trans_b = gathered(rot_b, trans_b, pose_b)
+        size = jnp.abs(value) if signed else value
+        out = _recomputed(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, size, ia,
+                          ib, lam)  # fmt: skip
+        return jnp.where(value < 0, -out, out) if signed else out
 
     _, tangent = jax.jvp(
         recomputed,
         (table, rot_a, trans_a, rot_b, trans_b),
         (t_table, t_rot_a, t_trans_a, t_rot_b, t_trans_b),
     )
-    return distance, tangent
+    return value, tangent
 
 
 def _recomputed(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, distance, ia, ib,

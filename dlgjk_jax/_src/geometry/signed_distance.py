@@ -23,6 +23,7 @@ import jax.numpy as jnp
 
 from . import epa
 from . import gjk_distance as gjk_lib
+from .support import Shape
 
 
 class SignedDistance(NamedTuple):
@@ -71,6 +72,17 @@ def signed_distance(
     points_a, points_b = gjk_lib.checked_points(points_a, points_b, batched=False)
     gjk_lib.check_iterations(iterations)
     gjk_lib.check_iterations(epa_iterations)
+    return signed_query(points_a, points_b, tolerance, iterations, epa_iterations)[0]
+
+
+def signed_query(
+    points_a: Shape, points_b: Shape, tolerance, iterations: int, epa_iterations: int
+) -> tuple[SignedDistance, jax.Array, jax.Array, jax.Array]:
+    """`signed_distance` of checked shapes (point sets or `support.Posed` hulls), with
+    the face that gives its value: (result, (4,) int32 indices into A, (4,) into B,
+    (4,) weights), GJK's final simplex where the value is GJK's distance (or 0), EPA's
+    nearest face (and a 4th weight 0) where it is minus a depth. The one rule of the
+    sign, shared with the native kernel's reference (`posed_signed.py`)."""
     valid = gjk_lib.tolerance_ok(tolerance)
     a, b, tol = gjk_lib.constants(points_a, points_b, tolerance)
     st = gjk_lib.iterate(a, b, gjk_lib.init(a, b), tol, iterations)
@@ -81,10 +93,15 @@ def signed_distance(
     apart = lower > 0
     inside = ~apart & st.overlap  # EPA ran (`epa.seed`); else GJK stopped short: 0
     short = jnp.where(jnp.isfinite(out.distance), 0.0, jnp.nan)  # NaN for non-finite input
-    return SignedDistance(
+    result = SignedDistance(
         signed_distance=jnp.where(apart, out.distance, -jnp.where(inside, pen.depth, short)),
         point_a=jnp.where(inside, pen.point_a, out.point_a),
         point_b=jnp.where(inside, pen.point_b, out.point_b),
         distance_lower_bound=lower,
         converged=valid & jnp.where(apart, out.converged, inside & pen.converged),
     )
+    zero = jnp.zeros(1, jnp.int32)
+    ia = jnp.where(inside, jnp.concatenate([pen.ia, zero]), st.ia)
+    ib = jnp.where(inside, jnp.concatenate([pen.ib, zero]), st.ib)
+    lam = jnp.where(inside, jnp.concatenate([pen.lam, jnp.zeros(1, pen.lam.dtype)]), st.lam)
+    return result, ia, ib, lam
