@@ -3,7 +3,8 @@
 Everything else (metadata, dependencies, packages) is in pyproject.toml; setuptools
 reads this file's `ext_modules` alongside it. The extension
 `dlgjk_jax._src.geometry._gjk_native` is a C++17 library of XLA FFI handlers
-(dlgjk_jax/_src/geometry/native/gjk_posed.cc, pair_bounds.cc for
+(dlgjk_jax/_src/geometry/native/gjk_posed.cc, posed_signed.cc for
+`dlgjk_jax._src.geometry.posed_signed`, pair_bounds.cc for
 `dlgjk_jax._src.geometry.pair_bounds`, grouped_check.cc for `dlgjk_jax._src.geometry.grouped`
 link_poses.cc for `dlgjk_jax._src.robots.kinematics.link_poses`, dlnet_logits.cc for
 `dlgjk_jax._src.learning.dlnet.logit_free`, and direct.cc, the
@@ -16,6 +17,8 @@ notice and succeeds, and `posed_gjk` runs its pure-JAX kernel
 
 Flags, fixed so that every build rounds alike:
   -O3 -std=c++17 -fvisibility=hidden   optimised; only the handlers and PyInit exported
+  -g0                                  no debug information (Python's own flags ask for
+                                       -g, which costs a fifth or more of the compile)
   -ffp-contract=off                    no fused multiply-adds: the kernel rounds every
                                        product and sum as gjk_distance.py writes it
   -march=x86-64-v2 (x86-64 only)       SSE4.2, which every x86-64 machine of the last
@@ -41,16 +44,19 @@ NATIVE_HEADERS = (
     "gjk_math",
     "grouped_math",
     "kinematics_math",
+    "posed_query",
 )
 NATIVE_SOURCES = (
-    "gjk_posed",
-    "pair_bounds",
     "grouped_check",
+    "posed_signed",
+    "gjk_posed",
     "link_poses",
+    "pair_bounds",
     "dlnet_logits",
     "direct",
 )
-FLAGS = ["-O3", "-std=c++17", "-fvisibility=hidden", "-ffp-contract=off", "-pthread"]
+"""The extension's C++ files, the longest to compile first (they compile side by side)."""
+FLAGS = ["-O3", "-g0", "-std=c++17", "-fvisibility=hidden", "-ffp-contract=off", "-pthread"]
 if platform.machine().lower() in ("x86_64", "amd64"):
     FLAGS.append("-march=x86-64-v2")
 
@@ -87,16 +93,20 @@ class OptionalBuildExt(build_ext):
 
 
 def _compile_in_parallel(compiler):
-    """Make `compiler.compile` compile its sources side by side, one g++ per core (the
-    same commands and objects as one after the other; only the wall time changes)."""
+    """Make `compiler.compile` compile its sources side by side, one g++ per core, the
+    longest first (`NATIVE_SOURCES`' order): the same commands and objects, in the
+    same order, as one after the other; only the wall time changes."""
     one_by_one = compiler.compile
+    rank = {os.path.normpath(f"{NATIVE}/{name}.cc"): i for i, name in enumerate(NATIVE_SOURCES)}
 
     def compile(sources, *args, **kwargs):
         if len(sources) < 2:
             return one_by_one(sources, *args, **kwargs)
+        first = sorted(sources, key=lambda source: rank.get(os.path.normpath(source), len(rank)))
         with ThreadPoolExecutor(min(len(sources), os.cpu_count() or 1)) as pool:
-            parts = pool.map(lambda source: one_by_one([source], *args, **kwargs), sources)
-            return [obj for part in parts for obj in part]
+            built = pool.map(lambda source: one_by_one([source], *args, **kwargs), first)
+            objects = dict(zip(first, built, strict=True))
+        return [obj for source in sources for obj in objects[source]]
 
     compiler.compile = compile
 
