@@ -412,7 +412,7 @@ def chunked(kernel, name, robot, flat, pairs, chunk_size, progress, **static):
             part = np.concatenate(
                 [part, np.repeat(robot_home(robot, part.dtype)[None], size - len(part), 0)]
             )
-        part = jax.device_put(part, sharding) if sharding else jnp.asarray(part)
+        part = jax.device_put(part, sharding) if sharding else jax.device_put(part)
         outs.append(
             jax.tree.map(
                 np.asarray,

@@ -158,7 +158,7 @@ def evaluate(
         part = x[start:stop]
         if len(part) < size:
             part = np.concatenate([part, np.zeros((size - len(part), x.shape[1]), part.dtype)])
-        logits = batched_logits(params, jnp.asarray(part), hidden, backend)
+        logits = batched_logits(params, jax.device_put(part), hidden, backend)
         out[start:stop] = np.asarray(logits)[: stop - start]
     return out
 

@@ -271,7 +271,7 @@ def load_model(path, robot: Robot | None = None, pair=None) -> PairModel:
         ) from err
     params = {
         "params": {
-            k: {n: jnp.asarray(v) for n, v in layer.items()}
+            k: {n: jax.device_put(v) for n, v in layer.items()}
             for k, layer in params["params"].items()
         }
     }

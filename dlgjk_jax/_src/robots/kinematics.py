@@ -203,7 +203,7 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
     Returns:
       (..., n_links, 4, 4) homogeneous transforms, metres, in `robot.links` order.
     """
-    q = jnp.asarray(q)
+    q = jax.device_put(q) if isinstance(q, np.ndarray) else jnp.asarray(q)  # no jit(stage)
     if not jnp.issubdtype(q.dtype, jnp.floating):
         joint_dtype(q.dtype)  # refuses complex, boolean or text values
         q = q.astype(jnp.result_type(float))
