@@ -48,6 +48,21 @@ def run(backend, *ops, need=None):
     return jax.tree.map(np.asarray, _jitted[backend](*ops, need))
 
 
+def assert_faces_give_the_values(ops, res, tol):
+    """Each query's face (ia, ib, lam), posed in NumPy, gives its value's magnitude: the
+    face the gradient is recomputed from (`posed.differentiable`)."""
+    table, col_a, rot_a, trans_a, col_b, rot_b, trans_b = (np.float64(x) for x in ops)
+    col_a, col_b = col_a.astype(int), col_b.astype(int)
+    on_a = np.einsum("mij,mvj->mvi", rot_a, table[col_a[:, None], res.ia]) + trans_a[:, None]
+    on_b = np.einsum("mij,mvj->mvi", rot_b, table[col_b[:, None], res.ib]) + trans_b[:, None]
+    gap = np.einsum("mv,mvi->mi", res.lam, on_a) - np.einsum("mv,mvi->mi", res.lam, on_b)
+    size = np.linalg.norm(gap, axis=1)
+    value = np.abs(res.signed_distance)
+    ok = np.isfinite(value) & (value > 0)
+    assert ok.sum() > 0.9 * len(value)
+    np.testing.assert_array_less(np.abs(size - value)[ok], (tol + 1e-6 * value)[ok])
+
+
 def coal_signed(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b):
     """(M,) coal's float64 signed distances (negative inside: its EPA's depth) of the
     posed colliders, with GJK's and EPA's tolerances tightened to 1e-10 m."""
@@ -83,6 +98,7 @@ def test_backends_agree_and_match_coal(dtype):
         assert (err <= (tol[solid] + 1e-6 * np.abs(judge))[done]).all(), (name, err.max())
         assert done.mean() > 0.95, name
         assert np.isfinite(res.signed_distance).all(), name
+        assert_faces_give_the_values(ops, res, tol)
     if not SANITIZED:
         ref = results["jax"]
         both = native.converged & ref.converged
@@ -126,26 +142,28 @@ def test_gradients_match_central_differences():
     keep = (np.abs(ref.signed_distance) > 1e-3) & ref.converged & (ca < 3) & (cb < 3)
     keep &= np.arange(QUERIES) < 200
     h = 1e-6
-    for backend in ("native", "jax"):
+    # the native kernel's; the pure-JAX kernel's is the same recomputation
+    # (`posed.differentiable`) from its own faces, which `assert_faces_give_the_values`
+    # checks
 
-        def total(tb, backend=backend):
-            res = posed_signed_distance(table, ca, ra, ta, cb, rb, tb, jnp.asarray(keep),
-                                        backend=backend)  # fmt: skip
-            return jnp.sum(jnp.where(keep, res.signed_distance, 0.0))
+    def total(tb):
+        res = posed_signed_distance(table, ca, ra, ta, cb, rb, tb, jnp.asarray(keep),
+                                    backend="native")  # fmt: skip
+        return jnp.sum(jnp.where(keep, res.signed_distance, 0.0))
 
-        f, grad = jax.jit(total), jax.jit(jax.grad(total))(tb)
-        rng = np.random.default_rng(7)
-        rows = rng.choice(np.nonzero(keep)[0], 12, replace=False)
-        inside = 0
-        for m in rows:
-            inside += ref.signed_distance[m] < 0
-            for k in range(3):
-                plus, minus = tb.copy(), tb.copy()
-                plus[m, k] += h
-                minus[m, k] -= h
-                fd = (float(f(plus)) - float(f(minus))) / (2 * h)
-                assert abs(float(grad[m, k]) - fd) <= 1e-5 * max(1.0, abs(fd)), (backend, m, k)
-        assert inside >= 3, "too few overlapping queries checked"
+    f, grad = jax.jit(total), jax.jit(jax.grad(total))(tb)
+    rng = np.random.default_rng(7)
+    rows = rng.choice(np.nonzero(keep)[0], 12, replace=False)
+    inside = 0
+    for m in rows:
+        inside += ref.signed_distance[m] < 0
+        for k in range(3):
+            plus, minus = tb.copy(), tb.copy()
+            plus[m, k] += h
+            minus[m, k] -= h
+            fd = (float(f(plus)) - float(f(minus))) / (2 * h)
+            assert abs(float(grad[m, k]) - fd) <= 1e-5 * max(1.0, abs(fd)), (m, k)
+    assert inside >= 3, "too few overlapping queries checked"
 
 
 @needs_native
