@@ -136,35 +136,37 @@ LONGEST_FIRST = (
     "test_example_robots.py",
     "test_cli.py",
     "test_state_check.py",
+    "test_posed_signed.py",
     "test_dlnet_rounding.py",
     "test_kinematics.py",
-    "test_trajopt.py",
     "test_pinocchio_robots.py",
-    "test_signed_distance.py",
     "test_native_sanitizers.py",
     "test_gjk.py",
     "test_decompose.py",
     "test_crash_safety.py",
+    "test_signed_distance.py",
     "test_fuzz.py",
+    "test_scenes.py",
+    "test_types.py",
+    "test_mjcf.py",
     "test_verdicts.py",
     "test_notebooks.py::test_notebook_runs[06_trajopt]",
-    "test_scenes.py",
-    "test_mjcf.py",
-    "test_distributed.py",
-    "test_repair.py",
     "test_dataset.py",
-    "test_types.py",
-    "test_exact_check.py",
-    "test_notebooks.py::test_notebook_runs[04_paths]",
+    "test_distributed.py",
+    "test_trajopt.py",
     "test_piece_cache.py",
+    "test_exact_check.py",
     "test_xla_defaults.py",
+    "test_view.py",
+    "test_notebooks.py::test_notebook_runs[05_planning]",
+    "test_repair.py",
 )
 """The order the units of work (`ModuleScheduling`) start in: the longest first
-(measured by `tools/profile_suite.py`: 17 to 87 s each, of 1,208 s in all; mypy's
-cold run, 20-35 s in a fresh clone, is warm in a checkout that ran it before; a unit
+(measured by `tools/profile_suite.py`: 11 to 62 s each, of 867 s in all; mypy's
+cold run, 18-35 s in a fresh clone, is warm in a checkout that ran it before; a unit
 missing here only starts later), so the last units to finish are short ones and
 neither worker waits long for the other at the end. The sanitized run starts after the
-five modules whose `sanitize` tests it repeats: it then finds their kernels in the
+six modules whose `sanitize` tests it repeats: it then finds their kernels in the
 test run's compilation cache, as those tests write every program they compile
 (`_sanitize_tests_cache_every_program`; `tools/sanitize_native.py --json`: 26.5 s of
 tests on a cold cache, 14.6 s after those tests ran with the same DLGJK_CACHE_DIR)."""
