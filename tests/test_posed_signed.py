@@ -17,7 +17,7 @@ import pytest
 import dlgjk_jax
 from dlgjk_jax._src.geometry.posed_signed import posed_signed_distance
 
-from .helpers import DEGENERATE, SANITIZED, hull_queries, needs_native
+from .helpers import DEGENERATE, SANITIZED, hull_queries, needs_native, rotation
 
 coal = pytest.importorskip("coal")
 from dlgjk_jax.judges import coal_hull  # noqa: E402
@@ -106,6 +106,41 @@ def test_backends_agree_and_match_coal(dtype):
         assert (gap <= 2 * tol[both] + 2e-6 * np.abs(ref.signed_distance[both])).all()
         apart = ref.lower_bound > tol  # GJK certified both ways: the sign is the same
         np.testing.assert_array_equal(native.signed_distance[apart] > 0, True)
+
+
+@needs_native
+def test_an_unconverged_clearance_is_never_more_than_coals():
+    """GJK stopped at 4 iterations on 500-vertex spheres 5 cm apart (float32; the rule
+    is the same code in float64): where it did not converge the value is its certified
+    lower bound, so no value exceeds coal's float64 distance (GJK's distance, an upper
+    bound, exceeds it by up to 1.4 mm there)."""
+    dtype = np.float32
+    rng = np.random.default_rng(25)
+    points = rng.normal(size=(2, 500, 3))
+    table = (0.1 * points / np.linalg.norm(points, axis=-1, keepdims=True)).astype(dtype)
+    m = 200
+    direction = rng.normal(size=(m, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    rot = np.stack([rotation(rng) for _ in range(2 * m)]).astype(dtype)
+    ops = (table, np.zeros(m, np.int32), rot[:m], np.zeros((m, 3), dtype),
+           np.ones(m, np.int32), rot[m:], (0.25 * direction).astype(dtype))  # fmt: skip
+    judge = coal_signed(*ops)
+    tol = TOL_M[dtype]
+    backends = ("native",) if SANITIZED else ("native", "jax")
+    for backend in backends:
+        res = jax.tree.map(np.asarray, posed_signed_distance(*ops, iterations=4, backend=backend))
+        assert (~res.converged).sum() > m // 4, backend  # the case is exercised
+        assert (res.signed_distance > 0).all(), backend  # apart, and certified so
+        over = res.signed_distance - judge
+        assert over.max() <= tol, (backend, over.max())
+        np.testing.assert_array_equal(res.signed_distance[~res.converged],
+                                      res.lower_bound[~res.converged])  # fmt: skip
+
+
+def test_an_iteration_bound_beyond_the_largest_is_refused():
+    ops = hull_queries(np.float32, seed=26, m=8)
+    with pytest.raises(ValueError, match="iterations must be <= 65536"):
+        posed_signed_distance(*ops, epa_iterations=10**18)
 
 
 @needs_native

@@ -163,8 +163,9 @@ class SignedDistances(NamedTuple):
     (..., n_joints)."""
 
     collider_pairs: jax.Array
-    """(..., K) metres: positive where separation is certified, else minus the
-    penetration depth."""
+    """(..., K) metres: positive where separation is certified (never more than the
+    true distance: GJK's certified lower bound where it did not converge), else minus
+    the penetration depth."""
     arm_pairs: jax.Array
     """(..., P) metres: the least of each arm pair's collider pairs."""
     converged: jax.Array

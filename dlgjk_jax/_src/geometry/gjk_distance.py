@@ -77,6 +77,9 @@ from .support import Shape
 
 DEFAULT_ITERATIONS = 32
 """Upper bound on GJK iterations; polytopes of a few dozen vertices need < 15."""
+MAX_ITERATIONS = 2**16
+"""The largest iteration bound (GJK's or EPA's) a caller may set: EPA's polytope grows
+with its bound (the native kernel's `kMaxIterations`)."""
 MIN_BLOCK = 256
 """Smallest compaction block of `gjk_batch` (per-block overhead on small batches)."""
 TOLERANCE_EPS = 64.0
@@ -416,8 +419,12 @@ def checked_points(points_a, points_b, *, batched: bool) -> tuple[jax.Array, jax
 
 
 def check_iterations(iterations) -> None:
+    """Refuses an iteration bound (GJK's or EPA's) that is not an int in [1,
+    `MAX_ITERATIONS`]."""
     if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
         raise ValueError(f"iterations must be an int >= 1, got {iterations!r}")
+    if iterations > MAX_ITERATIONS:
+        raise ValueError(f"iterations must be <= {MAX_ITERATIONS}, got {iterations!r}")
 
 
 def tolerance_ok(tolerance) -> jax.Array:

@@ -18,8 +18,9 @@ import threading
 import jax
 import numpy as np
 
-KERNEL_VERSION = 8
-"""The FFI signatures this package calls; the extension's own KERNEL_VERSION must match."""
+KERNEL_VERSION = 9
+"""The FFI signatures this package calls and the rules of their results; the
+extension's own KERNEL_VERSION must match."""
 POSED_GJK_TARGETS = {
     np.dtype(np.float32): ("dlgjk_posed_gjk_f32", "DlgjkPosedGjkF32"),
     np.dtype(np.float64): ("dlgjk_posed_gjk_f64", "DlgjkPosedGjkF64"),

@@ -240,21 +240,30 @@ def _check_indices(name, index, size, what, holder) -> None:
         )
 
 
+def face_results(m: int, dtype) -> dict:
+    """The custom-call results a posed kernel (`posed_gjk`, `posed_signed_distance`)
+    returns beside its value, for M queries: `lower_bound` (M,) of `dtype`, metres;
+    `converged` (M,) bool; the face, `ia` and `ib` (M, 4) int32 and `lam` (M, 4) of
+    `dtype`."""
+    index = jax.ShapeDtypeStruct((m, 4), jnp.int32)
+    return dict(
+        lower_bound=jax.ShapeDtypeStruct((m,), dtype),
+        converged=jax.ShapeDtypeStruct((m,), jnp.bool_),
+        ia=index,
+        ib=index,
+        lam=jax.ShapeDtypeStruct((m, 4), dtype),
+    )
+
+
 def _native_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, pose_a, pose_b,
                    *, iterations, free_tolerance) -> PosedGJKResult:  # fmt: skip
     """The XLA FFI custom call (CPU): raw results, `distance` not differentiable."""
     m, dtype = col_a.shape[0], table.dtype
-    scalar, face = jax.ShapeDtypeStruct((m,), dtype), jax.ShapeDtypeStruct((m, 4), dtype)
-    index = jax.ShapeDtypeStruct((m, 4), jnp.int32)
     call = jax.ffi.ffi_call(
         _TARGETS[np.dtype(dtype)][0],
         PosedGJKResult(
-            distance=scalar,
-            lower_bound=scalar,
-            converged=jax.ShapeDtypeStruct((m,), jnp.bool_),
-            ia=index,
-            ib=index,
-            lam=face,
+            distance=jax.ShapeDtypeStruct((m,), dtype),
+            **face_results(m, dtype),
             iterations=jax.ShapeDtypeStruct((m,), jnp.int32),
         ),
         vmap_method="expand_dims",

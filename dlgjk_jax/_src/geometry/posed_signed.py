@@ -2,8 +2,9 @@
 
 Query m is `signed_distance(pose_points(table[col_a[m]], rot_a[pose_a[m]],
 trans_a[pose_a[m]]), pose_points(table[col_b[m]], rot_b[pose_b[m]], trans_b[pose_b[m]]))`
-of `signed_distance.py`: GJK's distance where its certified lower bound is > 0, else
-minus EPA's penetration depth (`epa.py`) where GJK found the origin inside, else 0.
+of `signed_distance.py`: GJK's distance where its certified lower bound is > 0 (that
+bound where GJK did not converge), else minus EPA's penetration depth (`epa.py`) where
+GJK found the origin inside, else 0.
 The operands, their checks, the pose tables and the rules for skipped queries (`need`
 False: +inf, converged) and invalid indices (NaN, lower bound 0, not converged) are
 `posed.posed_gjk`'s.
@@ -35,7 +36,7 @@ import numpy as np
 from . import epa, gjk_distance
 from .native_library import POSED_SIGNED_TARGETS as _TARGETS
 from .native_library import check_backend, dispatch
-from .posed import checked_operands, differentiable, gathered, valid_pose
+from .posed import checked_operands, differentiable, face_results, gathered, valid_pose
 from .signed_distance import signed_query
 from .support import posed, spread
 
@@ -44,9 +45,11 @@ class PosedSignedResult(NamedTuple):
     """Results of M posed signed-distance queries (more leading axes under `jax.vmap`)."""
 
     signed_distance: jax.Array
-    """(M,) metres: positive only where GJK certified the separation, else minus the
-    penetration depth (<= 0); NaN for non-finite input or an invalid index, +inf
-    where not `need`; differentiable in the table, rotations and translations."""
+    """(M,) metres: positive only where GJK certified the separation (its certified
+    lower bound where it did not converge: never more than the true distance), else
+    minus the penetration depth (<= 0); NaN for non-finite input or an invalid index,
+    +inf where not `need`; differentiable in the table, rotations and translations (the
+    derivative of the distance of the face `ia`, `ib`, `lam`)."""
     lower_bound: jax.Array
     """(M,) GJK's certified lower bound on the distance, metres (+inf where not `need`)."""
     converged: jax.Array
@@ -85,8 +88,8 @@ def posed_signed_distance(
         `posed.posed_gjk`: (M,) collider indices, (P, 3, 3) rotations and (P, 3)
         translations (metres) of the link frames, (M,) bool queries to run, (M,) pose
         indices.
-      iterations: static GJK iteration bound, >= 1.
-      epa_iterations: static EPA iteration bound, >= 1.
+      iterations: static GJK iteration bound, 1 to `gjk_distance.MAX_ITERATIONS`.
+      epa_iterations: static EPA iteration bound, 1 to `gjk_distance.MAX_ITERATIONS`.
       backend: None (native on CPU where built, else JAX), "native" or "jax".
 
     Returns:
@@ -118,17 +121,10 @@ def _native_kernel(table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need, po
                    *, iterations, epa_iterations) -> PosedSignedResult:  # fmt: skip
     """The XLA FFI custom call (CPU): raw results, `signed_distance` not differentiable."""
     m, dtype = col_a.shape[0], table.dtype
-    scalar, face = jax.ShapeDtypeStruct((m,), dtype), jax.ShapeDtypeStruct((m, 4), dtype)
-    index = jax.ShapeDtypeStruct((m, 4), jnp.int32)
     call = jax.ffi.ffi_call(
         _TARGETS[np.dtype(dtype)][0],
         PosedSignedResult(
-            signed_distance=scalar,
-            lower_bound=scalar,
-            converged=jax.ShapeDtypeStruct((m,), jnp.bool_),
-            ia=index,
-            ib=index,
-            lam=face,
+            signed_distance=jax.ShapeDtypeStruct((m,), dtype), **face_results(m, dtype)
         ),
         vmap_method="expand_dims",
     )

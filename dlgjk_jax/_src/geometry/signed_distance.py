@@ -30,8 +30,9 @@ class SignedDistance(NamedTuple):
     """Result of one signed-distance query (add leading axes when vmapped)."""
 
     signed_distance: jax.Array
-    """() metres: the distance where separation is certified, else minus the
-    penetration depth (<= 0)."""
+    """() metres: where separation is certified, the distance (GJK's certified lower
+    bound where GJK did not converge: never more than the true distance), else minus
+    the penetration depth (<= 0)."""
     point_a: jax.Array
     """(3,) witness point on A: nearest B outside, deepest into B inside."""
     point_b: jax.Array
@@ -51,14 +52,15 @@ def signed_distance(
     tolerance: float | jax.Array | None = None,
 ) -> SignedDistance:
     """Signed distance between the convex hulls of two point sets (one pair; vmap to
-    batch): GJK's distance where they are certainly apart, minus the penetration depth
-    (EPA, seeded by GJK's final simplex) where they may overlap.
+    batch): GJK's distance where they are certainly apart (its certified lower bound
+    where GJK did not converge), minus the penetration depth (EPA, seeded by GJK's
+    final simplex) where they may overlap.
 
     Args:
       points_a: (n_a, 3) points of shape A, metres, n_a >= 1.
       points_b: (n_b, 3) points of shape B, metres, cast to the dtype of `points_a`.
-      iterations: static GJK iteration bound, >= 1.
-      epa_iterations: static EPA iteration bound, >= 1.
+      iterations: static GJK iteration bound, 1 to `gjk_distance.MAX_ITERATIONS`.
+      epa_iterations: static EPA iteration bound, 1 to `gjk_distance.MAX_ITERATIONS`.
       tolerance: GJK's duality-gap tolerance and EPA's bracket tolerance, metres; default
         `gjk_distance.default_tolerance`.
 
@@ -93,8 +95,9 @@ def signed_query(
     apart = lower > 0
     inside = ~apart & st.overlap  # EPA ran (`epa.seed`); else GJK stopped short: 0
     short = jnp.where(jnp.isfinite(out.distance), 0.0, jnp.nan)  # NaN for non-finite input
+    clearance = jnp.where(out.converged, out.distance, lower)  # never above the true one
     result = SignedDistance(
-        signed_distance=jnp.where(apart, out.distance, -jnp.where(inside, pen.depth, short)),
+        signed_distance=jnp.where(apart, clearance, -jnp.where(inside, pen.depth, short)),
         point_a=jnp.where(inside, pen.point_a, out.point_a),
         point_b=jnp.where(inside, pen.point_b, out.point_b),
         distance_lower_bound=lower,

@@ -48,6 +48,11 @@ struct EpaRules {
 // Slots for vertices and faces (`epa._size`).
 inline int64_t epa_size(int64_t iterations) { return 6 + 2 * iterations + 2; }
 
+// The largest iteration bound a call may ask for (`gjk_distance.MAX_ITERATIONS`) and the
+// largest horizon: the polytope's scratch stays small and its int32 indices in range.
+constexpr int64_t kMaxIterations = int64_t{1} << 16;
+constexpr int64_t kMaxHorizon = 4096;
+
 // One query's polytope, in arrays reused across the queries of a thread.
 template <typename T>
 struct Polytope {
@@ -493,7 +498,8 @@ inline SignedResult<T> uncertain_signed() {
 
 // One query: `signed_distance.signed_distance(pose_points(A), pose_points(B),
 // iterations=rules.iterations, epa_iterations=epa.iterations)` with the face that
-// gives its value: GJK's distance where its certified lower bound is > 0, else minus
+// gives its value: GJK's distance where its certified lower bound is > 0 (that bound
+// itself where GJK did not converge, never more than the true distance), else minus
 // EPA's depth where GJK found the origin inside, else 0 (NaN for a non-finite
 // distance). `poly` is scratch of epa_size(epa.iterations) slots.
 template <typename T>
@@ -519,8 +525,8 @@ inline SignedResult<T> signed_query(const PosedHull<T>& a, const ColliderInfo<T>
     out.ib[k] = gjk.ib[k];
     out.lam[k] = gjk.lam[k];
   }
-  if (gjk.lower_bound > 0) {  // apart: certified
-    out.signed_distance = gjk.distance;
+  if (gjk.lower_bound > 0) {  // apart: certified; unconverged, the certified bound
+    out.signed_distance = gjk.converged ? gjk.distance : gjk.lower_bound;
     out.converged = gjk.converged;
     return out;
   }

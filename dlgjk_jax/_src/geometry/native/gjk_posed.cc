@@ -102,11 +102,7 @@ ffi::Error posed_gjk(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a, ffi::Bu
       lower_bound->typed_data()[q] = res.lower_bound;
       converged->typed_data()[q] = res.converged;
       used->typed_data()[q] = res.iterations;
-      for (int k = 0; k < 4; ++k) {
-        ia->typed_data()[4 * q + k] = res.ia[k];
-        ib->typed_data()[4 * q + k] = res.ib[k];
-        lam->typed_data()[4 * q + k] = res.lam[k];
-      }
+      dlgjk::write_face<DT>(q, res, ia, ib, lam);
     };
   };
   const PosedOperands<DT> in{table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need,
@@ -149,8 +145,9 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(DlgjkPosedGjkF64, posed_gjk<ffi::F64>, bind<ffi::F
 
 // A Python module only so that setuptools builds, installs and finds the library
 // like any extension (`dlgjk_jax._src.geometry._gjk_native`); the handlers are read from
-// it with ctypes. KERNEL_VERSION changes whenever the FFI signature does, so a stale
-// build is refused rather than called with the wrong operands.
+// it with ctypes. KERNEL_VERSION changes whenever the FFI signature or the rules of
+// its results do, so a stale build is refused rather than called with the wrong
+// operands or trusted for the wrong values.
 static struct PyModuleDef kModule = {
     PyModuleDef_HEAD_INIT, "_gjk_native",
     "XLA FFI handlers DlgjkPosedGjkF32/F64 of dlgjk_jax._src.geometry.posed, "
@@ -163,7 +160,7 @@ static struct PyModuleDef kModule = {
 
 PyMODINIT_FUNC PyInit__gjk_native(void) {
   PyObject* module = PyModule_Create(&kModule);
-  if (module != nullptr && PyModule_AddIntConstant(module, "KERNEL_VERSION", 8) < 0) {
+  if (module != nullptr && PyModule_AddIntConstant(module, "KERNEL_VERSION", 9) < 0) {
     Py_DECREF(module);
     return nullptr;
   }

@@ -149,6 +149,18 @@ ffi::Error each_query(const char* who, const PosedOperands<DT>& in,
   return ffi::Error::Success();
 }
 
+// Writes query q's face (`posed.face_results`): 4 vertex indices into A and into B and
+// their 4 weights, from a result with arrays ia, ib and lam.
+template <ffi::DataType DT, typename Result>
+inline void write_face(int64_t q, const Result& res, ffi::ResultBuffer<ffi::S32>& ia,
+                       ffi::ResultBuffer<ffi::S32>& ib, ffi::ResultBuffer<DT>& lam) {
+  for (int k = 0; k < 4; ++k) {
+    ia->typed_data()[4 * q + k] = res.ia[k];
+    ib->typed_data()[4 * q + k] = res.ib[k];
+    lam->typed_data()[4 * q + k] = res.lam[k];
+  }
+}
+
 // The operands of `PosedOperands`, in order.
 template <ffi::DataType DT>
 auto bind_operands() {

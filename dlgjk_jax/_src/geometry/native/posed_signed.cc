@@ -33,9 +33,13 @@ ffi::Error posed_signed(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a,
                         ffi::ResultBuffer<ffi::S32> ia, ffi::ResultBuffer<ffi::S32> ib,
                         ffi::ResultBuffer<DT> lam) {
   using T = ffi::NativeType<DT>;
-  if (iterations < 1 || epa_iterations < 1 || horizon < 3) {
+  // The polytope's scratch grows with epa_iterations and horizon; it is allocated on
+  // each worker thread, where a failed allocation could not be reported.
+  if (iterations < 1 || epa_iterations < 1 || epa_iterations > dlgjk::kMaxIterations ||
+      horizon < 3 || horizon > dlgjk::kMaxHorizon) {
     return ffi::Error::InvalidArgument(
-        "posed_signed: iterations and epa_iterations must be >= 1, horizon >= 3");
+        "posed_signed: iterations must be >= 1, epa_iterations in [1, 65536], horizon in "
+        "[3, 4096]");
   }
   if (axis.size() != 3 || ring.size() != 3) {
     return ffi::Error::InvalidArgument("posed_signed: axis and ring must hold 3 values");
@@ -60,11 +64,7 @@ ffi::Error posed_signed(ffi::Buffer<DT> table, ffi::Buffer<ffi::S32> col_a,
       signed_distance->typed_data()[q] = res.signed_distance;
       lower_bound->typed_data()[q] = res.lower_bound;
       converged->typed_data()[q] = res.converged;
-      for (int k = 0; k < 4; ++k) {
-        ia->typed_data()[4 * q + k] = res.ia[k];
-        ib->typed_data()[4 * q + k] = res.ib[k];
-        lam->typed_data()[4 * q + k] = res.lam[k];
-      }
+      dlgjk::write_face<DT>(q, res, ia, ib, lam);
     };
   };
   const PosedOperands<DT> in{table, col_a, rot_a, trans_a, col_b, rot_b, trans_b, need,
