@@ -110,13 +110,13 @@ def test_backends_agree_and_match_coal(dtype):
 
 @needs_native
 def test_an_unconverged_clearance_is_never_more_than_coals():
-    """GJK stopped at 4 iterations on 500-vertex spheres 5 cm apart (float32; the rule
+    """GJK stopped at 4 iterations on 64-vertex spheres 5 cm apart (float32; the rule
     is the same code in float64): where it did not converge the value is its certified
     lower bound, so no value exceeds coal's float64 distance (GJK's distance, an upper
-    bound, exceeds it by up to 1.4 mm there)."""
+    bound, exceeds it by up to 5.9 mm there)."""
     dtype = np.float32
     rng = np.random.default_rng(25)
-    points = rng.normal(size=(2, 500, 3))
+    points = rng.normal(size=(2, 64, 3))
     table = (0.1 * points / np.linalg.norm(points, axis=-1, keepdims=True)).astype(dtype)
     m = 200
     direction = rng.normal(size=(m, 3))
@@ -128,7 +128,8 @@ def test_an_unconverged_clearance_is_never_more_than_coals():
     tol = TOL_M[dtype]
     backends = ("native",) if SANITIZED else ("native", "jax")
     for backend in backends:
-        res = jax.tree.map(np.asarray, posed_signed_distance(*ops, iterations=4, backend=backend))
+        kernel = jax.jit(lambda *a, b=backend: posed_signed_distance(*a, iterations=4, backend=b))
+        res = jax.tree.map(np.asarray, kernel(*ops))
         assert (~res.converged).sum() > m // 4, backend  # the case is exercised
         assert (res.signed_distance > 0).all(), backend  # apart, and certified so
         over = res.signed_distance - judge

@@ -223,7 +223,8 @@ def test_a_table_and_a_carried_box_are_judged_by_pinocchio(name, tmp_path):
     judge = PinocchioReference(bare, geometry="whole", srdf=srdf)
     _add_scene_to_judge(pin, coal, judge, scene)
     rng = np.random.default_rng(11)
-    q = _cell_states(robot, name, rng, 400)
+    # its judge tests 5,982 pairs a state (18 ms): half the uniform states
+    q = _cell_states(robot, name, rng, 200 if name == "tiago_dual" else 400)
     judged_pairs = judge.collisions(q)  # column 1: the scene's pairs
     hit = judged_pairs.any(1)
     free, colliding = q[~hit], q[judged_pairs[:, 1] & ~judged_pairs[:, 0]]  # by the scene
