@@ -113,7 +113,8 @@ def test_every_command_takes_example_talos(tmp_path):
         rc, out, err = run_cli([*args, *talos])
         assert rc == 0 and out, (name, err)
     sizes = ["--train-states", "256", "--calibrate-states", "256", "--holdout-states", "256"]
-    rc, out, err = run_cli(["train", *sizes, "--epochs", "1", "--out-dir", str(tmp_path), *talos])
+    short = ["--epochs", "1", "--hard-rounds", "0", "--batch-size", "8"]  # a run, not a fit
+    rc, out, err = run_cli(["train", *sizes, *short, "--out-dir", str(tmp_path), *talos])
     model = tmp_path / "talos_left-right.dlnet"
     assert (rc, model.is_file()) in ((0, True), (3, False)), err  # written only if it passed
     for args in (["demo"], ["verify"], ["bench", "paper"], ["bench", "guard"], ["bench", "dlnet"]):
