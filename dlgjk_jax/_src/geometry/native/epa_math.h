@@ -476,24 +476,32 @@ inline Penetration<T> epa_finish(Polytope<T>* p) {
 
 }  // namespace internal
 
-// Result of a query that did not run (`need` false): +inf, never the minimum.
+// A GJK query's result as a signed one: its distance, bound, convergence and face.
 template <typename T>
-inline SignedResult<T> skipped_signed() {
+inline SignedResult<T> as_signed(const QueryResult<T>& gjk) {
   SignedResult<T> out{};
-  out.signed_distance = std::numeric_limits<T>::infinity();
-  out.lower_bound = std::numeric_limits<T>::infinity();
-  out.converged = true;
+  out.signed_distance = gjk.distance;
+  out.lower_bound = gjk.lower_bound;
+  out.converged = gjk.converged;
+  for (int k = 0; k < 4; ++k) {
+    out.ia[k] = gjk.ia[k];
+    out.ib[k] = gjk.ib[k];
+    out.lam[k] = gjk.lam[k];
+  }
   return out;
 }
 
-// Result of a query with a non-finite posed vertex or an invalid collider index.
+// Result of a query that did not run (`need` false): `skipped_query`'s (+inf).
+template <typename T>
+inline SignedResult<T> skipped_signed() {
+  return as_signed(skipped_query<T>());
+}
+
+// Result of a query with a non-finite posed vertex or an invalid collider index:
+// `uncertain_query`'s (NaN, not converged).
 template <typename T>
 inline SignedResult<T> uncertain_signed() {
-  SignedResult<T> out{};
-  out.signed_distance = std::numeric_limits<T>::quiet_NaN();
-  out.lower_bound = T(0);
-  out.converged = false;
-  return out;
+  return as_signed(uncertain_query<T>());
 }
 
 // One query: `signed_distance.signed_distance(pose_points(A), pose_points(B),
@@ -518,16 +526,9 @@ inline SignedResult<T> signed_query(const PosedHull<T>& a, const ColliderInfo<T>
   }
   QueryResult<T> gjk;
   internal::finish(st, &gjk);
-  SignedResult<T> out{};
-  out.lower_bound = gjk.lower_bound;
-  for (int k = 0; k < 4; ++k) {
-    out.ia[k] = gjk.ia[k];
-    out.ib[k] = gjk.ib[k];
-    out.lam[k] = gjk.lam[k];
-  }
+  SignedResult<T> out = as_signed(gjk);
   if (gjk.lower_bound > 0) {  // apart: certified; unconverged, the certified bound
-    out.signed_distance = gjk.converged ? gjk.distance : gjk.lower_bound;
-    out.converged = gjk.converged;
+    if (!gjk.converged) out.signed_distance = gjk.lower_bound;
     return out;
   }
   out.converged = false;
